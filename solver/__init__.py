@@ -1,0 +1,38 @@
+"""A compact weakly compressible SPH solver that writes CF-compliant particle histories.
+
+Public API::
+
+    import solver
+    scene = solver.load_scene("dam_break_2d", spacing=0.05, end_time=0.2)
+    summary = solver.run(scene, out="dam_break_2d.nc")
+
+Scenes are TOML files (``python -m solver scenes`` lists the bundled ones); the physics is
+METHOD.md §1 (density summation, Tait EOS, artificial and laminar viscosity, XSPH,
+predictor-corrector); the history format is ``data_schema.md``.
+"""
+
+from importlib.metadata import PackageNotFoundError, version
+
+try:
+    __version__ = version("flowstruct")
+except PackageNotFoundError:  # running from a source tree that is not installed
+    __version__ = "0.1.0+unknown"
+
+# The public names load on first use (PEP 562), so that importing a light submodule such
+# as ``solver.sph.schema`` (flowstruct's reader does) does not import the whole solver.
+_LAZY = {
+    "load_scene": "scene", "list_scenes": "scene", "Scene": "scene", "SceneError": "scene",
+    "run": "run", "RunSummary": "run", "SimulationError": "integrator",
+}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module 'solver' has no attribute {name!r}")
+
+
+__all__ = ["load_scene", "list_scenes", "run", "Scene", "SceneError", "SimulationError",
+           "RunSummary", "__version__"]

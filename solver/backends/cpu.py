@@ -1,0 +1,333 @@
+"""CPU backend: numba-parallel particle loops over the shared SPH primitives.
+
+Each loop visits one particle ``a`` per iteration (``numba.prange``, so threads never write
+to the same particle) and gathers from its neighbours ``b`` through the cell list of
+:mod:`solver.sph.neighbours`. The physics of a pair is not written here: it comes from
+:mod:`solver.physics` and :mod:`solver.sph.kernels`, the same functions the CUDA backend
+compiles. Loops write into preallocated arrays, so a step allocates nothing.
+
+Particle kinds: 0 fluid, 1 boundary (see :mod:`solver.sph.schema`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from ..physics import (
+    artificial_viscosity_pair,
+    laminar_viscosity_pair,
+    pressure_pair,
+    sound_speed,
+    tait_density,
+    tait_pressure,
+    xsph_pair,
+)
+from ..sph.kernels import kernel_shape, kernel_shape_dq
+from ..sph.neighbours import neighbour_cell
+
+FLUID = 0
+BOUNDARY = 1
+
+
+@numba.njit(cache=True, parallel=True)
+def density_pass(position, mass, kind, cell, order, cell_start, ncell, periodic, length,
+                 offsets, kernel_id, h, w_factor, rho0, tait_b, gamma, background,
+                 clamp_negative, density, pressure):
+    """Summation density (24) and the Tait pressure (25) of every fluid particle.
+
+    ``rho_a = sum_b m_b W_ab`` over fluid and boundary neighbours, self included. Boundary
+    particles enter with their current effective mass (see :func:`wall_pass`), so that a
+    fluid particle next to a wall sees a complete, hydrostatically compressed neighbourhood.
+    With ``clamp_negative`` (free-surface scenes) negative pressures are set to zero: the
+    kernel deficit at a free surface would otherwise pull surface particles together.
+    """
+    n, dim = position.shape
+    support2 = 4.0 * h * h
+    inv_h = 1.0 / h
+    for a in numba.prange(n):
+        if kind[a] != FLUID:
+            continue
+        xa0 = position[a, 0]
+        xa1 = position[a, 1]
+        xa2 = position[a, 2] if dim == 3 else 0.0
+        rho = 0.0
+        for k in range(offsets.shape[0]):
+            nc, ox, oy, oz = neighbour_cell(cell[a], k, ncell, periodic, length, offsets)
+            if nc < 0:
+                continue
+            for j in range(cell_start[nc], cell_start[nc + 1]):
+                b = order[j]
+                if kind[b] > BOUNDARY:
+                    continue
+                d0 = xa0 - position[b, 0] - ox
+                d1 = xa1 - position[b, 1] - oy
+                r2 = d0 * d0 + d1 * d1
+                if dim == 3:
+                    d2 = xa2 - position[b, 2] - oz
+                    r2 += d2 * d2
+                if r2 >= support2:
+                    continue
+                rho += mass[b] * kernel_shape(kernel_id, math.sqrt(r2) * inv_h)
+        rho *= w_factor
+        density[a] = rho
+        p = tait_pressure(rho, rho0, tait_b, gamma, background)
+        if clamp_negative and p < 0.0:
+            p = 0.0
+        pressure[a] = p
+
+
+@numba.njit(cache=True, parallel=True)
+def wall_pass(position, density, pressure, kind, cell, order, cell_start, ncell, periodic,
+              length, offsets, kernel_id, h, w_factor, rho0, tait_b, gamma, background,
+              clamp_negative, gravity, volume, mass):
+    """Boundary pressure and density extrapolated from the fluid (Adami, Hu & Adams 2012).
+
+    ``p_w = (sum_f p_f W_wf + g . sum_f rho_f (x_w - x_f) W_wf) / sum_f W_wf`` over fluid
+    neighbours ``f`` of a fixed wall particle ``w``: the wall carries the hydrostatic pressure
+    the fluid would have there, so the pressure force stops the fluid at the wall and keeps
+    still water still. ``rho_w`` follows from the inverse Tait EOS and the wall's effective
+    mass is ``rho_w * volume`` (used by :func:`density_pass`). A wall particle with no fluid
+    neighbour gets the background state.
+    """
+    n, dim = position.shape
+    support2 = 4.0 * h * h
+    inv_h = 1.0 / h
+    g0 = gravity[0]
+    g1 = gravity[1]
+    g2 = gravity[2]
+    for a in numba.prange(n):
+        if kind[a] != BOUNDARY:
+            continue
+        xa0 = position[a, 0]
+        xa1 = position[a, 1]
+        xa2 = position[a, 2] if dim == 3 else 0.0
+        wsum = 0.0
+        psum = 0.0
+        hydro = 0.0
+        for k in range(offsets.shape[0]):
+            nc, ox, oy, oz = neighbour_cell(cell[a], k, ncell, periodic, length, offsets)
+            if nc < 0:
+                continue
+            for j in range(cell_start[nc], cell_start[nc + 1]):
+                b = order[j]
+                if kind[b] != FLUID:
+                    continue
+                d0 = xa0 - position[b, 0] - ox
+                d1 = xa1 - position[b, 1] - oy
+                r2 = d0 * d0 + d1 * d1
+                gd = g0 * d0 + g1 * d1
+                if dim == 3:
+                    d2 = xa2 - position[b, 2] - oz
+                    r2 += d2 * d2
+                    gd += g2 * d2
+                if r2 >= support2:
+                    continue
+                w = kernel_shape(kernel_id, math.sqrt(r2) * inv_h)
+                wsum += w
+                psum += pressure[b] * w
+                hydro += density[b] * gd * w
+        if wsum > 0.0:
+            p = (psum + hydro) / wsum
+        else:
+            p = background
+        if clamp_negative and p < 0.0:
+            p = 0.0
+        pressure[a] = p
+        rho = tait_density(p, rho0, tait_b, gamma, background)
+        density[a] = rho
+        mass[a] = rho * volume
+
+
+@numba.njit(cache=True, parallel=True)
+def force_pass(position, velocity, mass, density, pressure, kind, cell, order, cell_start,
+               ncell, periodic, length, offsets, kernel_id, h, w_factor, dw_factor, rho0,
+               c_s, gamma, alpha, beta, nu, xsph_eps, acceleration, xsph):
+    """Momentum equation and XSPH velocity correction of every fluid particle.
+
+    ``dv_a/dt = sum_b [pressure (symmetric) + artificial viscosity] grad_a W_ab
+    + sum_b laminar viscosity v_ab`` (Monaghan 1992; Morris et al. 1997), over fluid and
+    boundary neighbours (boundary particles have zero velocity: no-slip). Body forces are
+    added by the caller. The viscous terms are evaluated only when their coefficient is
+    non-zero, so a scene that declares none pays nothing for them.
+
+    ``xsph`` receives ``eps sum_b m_b/rho_ab (v_b - v_a) W_ab`` (26) over fluid neighbours,
+    the correction added to ``v_a`` in the position update; zero when ``xsph_eps == 0``.
+    """
+    n, dim = position.shape
+    support2 = 4.0 * h * h
+    inv_h = 1.0 / h
+    use_av = alpha > 0.0 or beta > 0.0
+    use_nu = nu > 0.0
+    use_xsph = xsph_eps > 0.0
+    for a in numba.prange(n):
+        if kind[a] != FLUID:
+            continue
+        xa0 = position[a, 0]
+        xa1 = position[a, 1]
+        xa2 = position[a, 2] if dim == 3 else 0.0
+        va0 = velocity[a, 0]
+        va1 = velocity[a, 1]
+        va2 = velocity[a, 2] if dim == 3 else 0.0
+        rho_a = density[a]
+        p_a = pressure[a]
+        c_a = sound_speed(rho_a, rho0, c_s, gamma) if use_av else c_s
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for k in range(offsets.shape[0]):
+            nc, ox, oy, oz = neighbour_cell(cell[a], k, ncell, periodic, length, offsets)
+            if nc < 0:
+                continue
+            for j in range(cell_start[nc], cell_start[nc + 1]):
+                b = order[j]
+                if b == a or kind[b] > BOUNDARY:
+                    continue
+                d0 = xa0 - position[b, 0] - ox
+                d1 = xa1 - position[b, 1] - oy
+                d2 = 0.0
+                r2 = d0 * d0 + d1 * d1
+                if dim == 3:
+                    d2 = xa2 - position[b, 2] - oz
+                    r2 += d2 * d2
+                if r2 >= support2 or r2 == 0.0:
+                    continue
+                r = math.sqrt(r2)
+                q = r * inv_h
+                dwdr = dw_factor * kernel_shape_dq(kernel_id, q)
+                m_b = mass[b]
+                rho_b = density[b]
+                u0 = va0 - velocity[b, 0]
+                u1 = va1 - velocity[b, 1]
+                u2 = va2 - velocity[b, 2] if dim == 3 else 0.0
+                coef = pressure_pair(m_b, p_a, rho_a, pressure[b], rho_b)
+                if use_av:
+                    vdotx = u0 * d0 + u1 * d1 + u2 * d2
+                    c_b = sound_speed(rho_b, rho0, c_s, gamma)
+                    coef += artificial_viscosity_pair(m_b, vdotx, r2, h, c_a, c_b, rho_a,
+                                                      rho_b, alpha, beta)
+                # grad_a W_ab = x_ab / r * dW/dr
+                g = coef * dwdr / r
+                f0 += g * d0
+                f1 += g * d1
+                f2 += g * d2
+                if use_nu:
+                    lv = laminar_viscosity_pair(m_b, rho_a, rho_b, nu, r2, dwdr * r, h)
+                    f0 += lv * u0
+                    f1 += lv * u1
+                    f2 += lv * u2
+                if use_xsph and kind[b] == FLUID:
+                    xw = xsph_pair(m_b, rho_a, rho_b, w_factor * kernel_shape(kernel_id, q))
+                    s0 -= xw * u0
+                    s1 -= xw * u1
+                    s2 -= xw * u2
+        acceleration[a, 0] = f0
+        acceleration[a, 1] = f1
+        xsph[a, 0] = xsph_eps * s0
+        xsph[a, 1] = xsph_eps * s1
+        if dim == 3:
+            acceleration[a, 2] = f2
+            xsph[a, 2] = xsph_eps * s2
+
+
+@numba.njit(cache=True, parallel=True)
+def add_gravity(acceleration, kind, gravity):
+    """``dv/dt += g`` for fluid particles; only called when the scene declares gravity."""
+    n, dim = acceleration.shape
+    for a in numba.prange(n):
+        if kind[a] == FLUID:
+            for k in range(dim):
+                acceleration[a, k] += gravity[k]
+
+
+@numba.njit(cache=True, parallel=True)
+def advance(x0, v0, acceleration, xsph, kind, dt, x_out, v_out):
+    """``v = v0 + dt a``, ``x = x0 + dt (v + xsph)`` for fluid particles; others stay.
+
+    The predictor and the corrector of :mod:`solver.integrator` are both this update with
+    ``dt/2``; the corrector's velocity enters the position update, as in Monaghan (1989).
+    """
+    n, dim = x0.shape
+    for a in numba.prange(n):
+        if kind[a] != FLUID:
+            for k in range(dim):
+                x_out[a, k] = x0[a, k]
+                v_out[a, k] = v0[a, k]
+            continue
+        for k in range(dim):
+            v = v0[a, k] + dt * acceleration[a, k]
+            v_out[a, k] = v
+            x_out[a, k] = x0[a, k] + dt * (v + xsph[a, k])
+
+
+@numba.njit(cache=True, parallel=True)
+def extrapolate(x0, v0, x_half, v_half, kind, x_out, v_out):
+    """The corrector's last stage: ``x = 2 x_half - x0``, ``v = 2 v_half - v0`` (fluid)."""
+    n, dim = x0.shape
+    for a in numba.prange(n):
+        if kind[a] != FLUID:
+            continue
+        for k in range(dim):
+            x_out[a, k] = 2.0 * x_half[a, k] - x0[a, k]
+            v_out[a, k] = 2.0 * v_half[a, k] - v0[a, k]
+
+
+@numba.njit(cache=True)
+def step_limits(velocity, acceleration, kind):
+    """``(max |v|, max |a|, all finite)`` over fluid particles, in one pass."""
+    n, dim = velocity.shape
+    vmax2 = 0.0
+    amax2 = 0.0
+    finite = True
+    for a in range(n):
+        if kind[a] != FLUID:
+            continue
+        v2 = 0.0
+        a2 = 0.0
+        for k in range(dim):
+            v2 += velocity[a, k] * velocity[a, k]
+            a2 += acceleration[a, k] * acceleration[a, k]
+        if not (math.isfinite(v2) and math.isfinite(a2)):
+            finite = False
+        if v2 > vmax2:
+            vmax2 = v2
+        if a2 > amax2:
+            amax2 = a2
+    return math.sqrt(vmax2), math.sqrt(amax2), finite
+
+
+@numba.njit(cache=True)
+def wrap_and_check(position, kind, lower, upper, periodic):
+    """Wrap fluid particles on periodic axes; return the first escaped particle or -1.
+
+    A fluid particle outside the domain on a non-periodic axis, or with a non-finite
+    coordinate, has escaped: the caller stops the run with a clear message.
+    """
+    n, dim = position.shape
+    for a in range(n):
+        if kind[a] != FLUID:
+            continue
+        for k in range(dim):
+            x = position[a, k]
+            if not math.isfinite(x):
+                return a
+            if periodic[k]:
+                span = upper[k] - lower[k]
+                if x < lower[k] or x >= upper[k]:
+                    x = lower[k] + (x - lower[k]) % span
+                    if x >= upper[k]:  # round-off of the modulo
+                        x = lower[k]
+                    position[a, k] = x
+            elif x < lower[k] or x > upper[k]:
+                return a
+    return -1
+
+
+def permute(order: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
+    """The arrays re-ordered by ``order`` (new storage order = cell order)."""
+    return [np.ascontiguousarray(arr[order]) for arr in arrays]

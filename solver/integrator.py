@@ -1,0 +1,310 @@
+"""The step loop: right-hand side assembled from what the scene declares, and a
+second-order predictor-corrector with time-step control and stability checks.
+
+One evaluation of the right-hand side is a short list of stages, chosen once from the scene:
+
+    neighbours -> density (24, 25) -> [walls] -> forces (+ XSPH, 26) -> [gravity]
+
+A scene without walls never runs the wall stage; one without gravity never adds it; the
+laminar and artificial viscosity terms run only with non-zero coefficients. Each stage is
+timed, so benchmarks can report where a step goes.
+
+Time stepping (Monaghan 1989, as in SPHysics): with ``a^n = a(x^n, v^n)``,
+
+    predictor:  v* = v^n + dt/2 a^n,          x* = x^n + dt/2 (v* + xsph^n)
+    corrector:  v' = v^n + dt/2 a(x*, v*),    x' = x^n + dt/2 (v' + xsph*)
+                v^{n+1} = 2 v' - v^n,         x^{n+1} = 2 x' - x^n
+
+two evaluations per step. Density is recomputed by summation at every evaluation, so only
+positions and velocities are integrated.
+
+The time step is ``min(cfl h / (c_s + |v|max), force_factor sqrt(h / |a|max),
+viscous_factor h^2 / nu)`` (Monaghan 1992; Morris et al. 1997), or the scene's fixed ``dt``,
+which is refused once its Courant number ``dt (c_s + |v|max) / h`` exceeds one.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .backends import cpu
+from .sph.kernels import KernelConstants
+from .sph.neighbours import build_cells, make_grid
+from .sph.schema import KIND_BOUNDARY, KIND_FLUID
+
+
+class SimulationError(RuntimeError):
+    """The run went unstable (non-finite values, a CFL violation, escaping particles)."""
+
+    def __init__(self, message: str, step: int, time: float):
+        super().__init__(message)
+        self.step = step
+        self.time = time
+
+
+@dataclass
+class StageTimers:
+    """Wall seconds spent in each stage of the right-hand side and in integration."""
+
+    seconds: dict = field(default_factory=dict)
+
+    def add(self, name: str, seconds: float) -> None:
+        self.seconds[name] = self.seconds.get(name, 0.0) + seconds
+
+    def reset(self) -> None:
+        self.seconds.clear()
+
+
+class Stepper:
+    """Holds the particle state of one run and advances it one time step at a time.
+
+    Parameters
+    ----------
+    scene : solver.scene.Scene
+    particles : solver.geometry.ParticleSet
+        The initial particles (any storage order; ``particles.id`` labels them).
+    """
+
+    def __init__(self, scene, particles):
+        self.scene = scene
+        dim = scene.dimension
+        dtype = np.float32 if scene.numerics.precision == "float32" else np.float64
+        self.dtype = dtype
+        self.kernel = KernelConstants(scene.kernel, scene.smoothing_length, dim)
+        self.grid = make_grid(scene.domain.lower, scene.domain.upper, scene.domain.periodic,
+                              self.kernel.support)
+        self.lower = np.asarray(scene.domain.lower, dtype=np.float64)
+        self.upper = np.asarray(scene.domain.upper, dtype=np.float64)
+        self.periodic = np.asarray(scene.domain.periodic, dtype=np.bool_)
+
+        fl = scene.fluid
+        self.tait_b = fl.c_s**2 * fl.rho0 / fl.gamma
+        self.volume = scene.spacing**dim  # the volume a lattice particle stands for
+        self.has_walls = bool(np.any(particles.kind == KIND_BOUNDARY))
+        self.gravity = None
+        if scene.gravity is not None and any(g != 0.0 for g in scene.gravity):
+            self.gravity = np.zeros(3)
+            self.gravity[:dim] = scene.gravity
+
+        # State, in storage (cell) order; `ids` maps storage rows to particle ids.
+        self.ids = np.asarray(particles.id, dtype=np.int64).copy()
+        self.kind = np.asarray(particles.kind, dtype=np.int8).copy()
+        self.position = np.asarray(particles.position, dtype=dtype).copy()
+        self.velocity = np.asarray(particles.velocity, dtype=dtype).copy()
+        self.mass = np.asarray(particles.mass, dtype=dtype).copy()  # walls: effective mass
+        n = self.ids.size
+        self.density = np.full(n, fl.rho0, dtype=dtype)
+        self.pressure = np.zeros(n, dtype=dtype)
+        self.acceleration = np.zeros((n, dim), dtype=dtype)
+        self.xsph = np.zeros((n, dim), dtype=dtype)
+        self._x_half = np.zeros_like(self.position)
+        self._v_half = np.zeros_like(self.velocity)
+        self._x0 = np.zeros_like(self.position)
+        self._v0 = np.zeros_like(self.velocity)
+
+        self.time = 0.0
+        self.step_count = 0
+        self.vmax = 0.0
+        self.amax = 0.0
+        self.timers = StageTimers()
+        self.stages = self._assemble_stages()
+
+    # ---- the right-hand side, assembled from the scene ------------------------------------
+    def _assemble_stages(self):
+        stages = [("neighbours", self._neighbours), ("density", self._density)]
+        if self.has_walls:
+            stages.append(("walls", self._walls))
+        stages.append(("forces", self._forces))
+        if self.gravity is not None:
+            stages.append(("gravity", self._gravity))
+        return stages
+
+    def _grid_args(self):
+        g = self.grid
+        return (self._cell, self._order, self._cell_start, g.ncell, g.periodic, g.length,
+                g.offsets)
+
+    def _neighbours(self, x, v):
+        self._cell, self._order, self._cell_start = build_cells(x, self.grid)
+
+    def _density(self, x, v):
+        k, fl = self.kernel, self.scene.fluid
+        cpu.density_pass(x, self.mass, self.kind, *self._grid_args(), k.kernel_id, k.h,
+                         k.w_factor, fl.rho0, self.tait_b, fl.gamma, fl.background_pressure,
+                         fl.clamp_negative_pressure, self.density, self.pressure)
+
+    def _walls(self, x, v):
+        k, fl = self.kernel, self.scene.fluid
+        g = self.gravity if self.gravity is not None else np.zeros(3)
+        cpu.wall_pass(x, self.density, self.pressure, self.kind, *self._grid_args(),
+                      k.kernel_id, k.h, k.w_factor, fl.rho0, self.tait_b, fl.gamma,
+                      fl.background_pressure, fl.clamp_negative_pressure, g, self.volume,
+                      self.mass)
+
+    def _forces(self, x, v):
+        k, fl, nm = self.kernel, self.scene.fluid, self.scene.numerics
+        cpu.force_pass(x, v, self.mass, self.density, self.pressure, self.kind,
+                       *self._grid_args(), k.kernel_id, k.h, k.w_factor, k.dw_factor,
+                       fl.rho0, fl.c_s, fl.gamma, nm.alpha, nm.beta, fl.viscosity,
+                       nm.xsph_eps, self.acceleration, self.xsph)
+
+    def _gravity(self, x, v):
+        cpu.add_gravity(self.acceleration, self.kind, self.gravity)
+
+    def evaluate(self, x, v):
+        """Run every stage on state ``(x, v)``: fills density, pressure, acceleration, xsph."""
+        for name, stage in self.stages:
+            t0 = time.perf_counter()
+            stage(x, v)
+            self.timers.add(name, time.perf_counter() - t0)
+
+    # ---- start-up ---------------------------------------------------------------------------
+    def initialise(self):
+        """First evaluation at t = 0 (this is where numba compiles, or loads its cache).
+
+        With walls, density and wall pressure are iterated a few times, because the fluid's
+        summation density uses the wall's effective mass, which follows from the fluid.
+        """
+        self.sort_by_cell()
+        if self.has_walls:
+            for _ in range(3):
+                self._neighbours(self.position, self.velocity)
+                self._density(self.position, self.velocity)
+                self._walls(self.position, self.velocity)
+        self.evaluate(self.position, self.velocity)
+        self.vmax, self.amax, _ = cpu.step_limits(self.velocity, self.acceleration, self.kind)
+        self.timers.reset()
+
+    def sort_by_cell(self):
+        """Permute the particle arrays into cell order, so neighbours are near in memory."""
+        _, order, _ = build_cells(self.position, self.grid)
+        (self.position, self.velocity, self.mass, self.kind, self.ids, self.density,
+         self.pressure) = cpu.permute(order, self.position, self.velocity, self.mass,
+                                      self.kind, self.ids, self.density, self.pressure)
+
+    # ---- time step ----------------------------------------------------------------------------
+    def stable_dt(self) -> float:
+        """The adaptive step from the CFL, force and viscous limits (module docstring)."""
+        nm, fl, h = self.scene.numerics, self.scene.fluid, self.kernel.h
+        dt = nm.cfl * h / (fl.c_s + self.vmax)
+        if self.amax > 0.0:
+            dt = min(dt, nm.force_factor * math.sqrt(h / self.amax))
+        if fl.viscosity > 0.0:
+            dt = min(dt, nm.viscous_factor * h * h / fl.viscosity)
+        return dt
+
+    def choose_dt(self, t_limit: float) -> float:
+        """The step to take now: fixed (checked against CFL) or adaptive, not past t_limit."""
+        nm, fl, h = self.scene.numerics, self.scene.fluid, self.kernel.h
+        if nm.dt is not None:
+            courant = nm.dt * (fl.c_s + self.vmax) / h
+            if courant > 1.0:
+                raise SimulationError(
+                    f"CFL condition violated at step {self.step_count} (t = {self.time:.6g} s): "
+                    f"the fixed time step numerics.dt = {nm.dt:g} s gives a Courant number "
+                    f"dt (c_s + |v|max) / h = {courant:.3g} > 1; the stable step here is about "
+                    f"{self.stable_dt():.3g} s (remove numerics.dt for adaptive stepping)",
+                    self.step_count, self.time)
+            return nm.dt
+        dt = self.stable_dt()
+        if not dt > 1e-14 * max(1.0, self.scene.end_time):
+            raise SimulationError(
+                f"time step collapsed to {dt:.3g} s at step {self.step_count} "
+                f"(t = {self.time:.6g} s): |v|max = {self.vmax:.3g} m/s, "
+                f"|a|max = {self.amax:.3g} m/s^2", self.step_count, self.time)
+        remaining = t_limit - self.time
+        if remaining < dt * 1.5:
+            # Land exactly on the output time (and avoid a sliver of a step after it).
+            dt = remaining if remaining <= dt else 0.5 * remaining
+        return dt
+
+    # ---- one step -------------------------------------------------------------------------------
+    def step(self, t_limit: float) -> float:
+        """Advance one predictor-corrector step, not past ``t_limit``; returns dt.
+
+        The particles are first re-sorted by cell, then the right-hand side is evaluated at
+        step n and at the predicted half step: two evaluations per step. Raises
+        :class:`SimulationError` without changing the state if the step goes unstable, so
+        the caller still holds the last good state.
+        """
+        dt = self.choose_dt(t_limit)
+        t0 = time.perf_counter()
+        self.sort_by_cell()
+        self.timers.add("sort", time.perf_counter() - t0)
+
+        self.evaluate(self.position, self.velocity)  # a^n, xsph^n
+
+        x, v = self.position, self.velocity
+        xh, vh, x1, v1 = self._x_half, self._v_half, self._x0, self._v0
+        t0 = time.perf_counter()
+        cpu.advance(x, v, self.acceleration, self.xsph, self.kind, 0.5 * dt, xh, vh)
+        escaped = cpu.wrap_and_check(xh, self.kind, self.lower, self.upper, self.periodic)
+        self.timers.add("integration", time.perf_counter() - t0)
+        if escaped >= 0:
+            self._raise_escaped(escaped, xh)
+
+        self.evaluate(xh, vh)
+
+        t0 = time.perf_counter()
+        cpu.advance(x, v, self.acceleration, self.xsph, self.kind, 0.5 * dt, xh, vh)
+        x1[...] = x
+        v1[...] = v
+        cpu.extrapolate(x, v, xh, vh, self.kind, x1, v1)
+        escaped = cpu.wrap_and_check(x1, self.kind, self.lower, self.upper, self.periodic)
+        vmax, amax, finite = cpu.step_limits(v1, self.acceleration, self.kind)
+        self.timers.add("integration", time.perf_counter() - t0)
+        if escaped >= 0:
+            self._raise_escaped(escaped, x1)
+        if not finite:
+            raise SimulationError(
+                f"non-finite velocity or acceleration at step {self.step_count} "
+                f"(t = {self.time:.6g} s, dt = {dt:.3g} s): the run went unstable",
+                self.step_count, self.time)
+
+        # Accept: swap buffers so the new state is current and the old one is scratch.
+        self.position, self._x0 = x1, x
+        self.velocity, self._v0 = v1, v
+        self.vmax, self.amax = vmax, amax
+        self.time += dt
+        self.step_count += 1
+        return dt
+
+    def _raise_escaped(self, row, x):
+        pid = int(self.ids[row])
+        pos = ", ".join(f"{c:.4g}" for c in x[row])
+        raise SimulationError(
+            f"particle {pid} left the domain at step {self.step_count} "
+            f"(t = {self.time:.6g} s): position ({pos}) outside "
+            f"[{', '.join(map(str, self.scene.domain.lower))}] .. "
+            f"[{', '.join(map(str, self.scene.domain.upper))}]; the run went unstable or the "
+            f"domain is too small", self.step_count, self.time)
+
+    def refresh_density(self):
+        """Density and pressure of the current state (for an output frame).
+
+        After a step, the density arrays hold the half-step evaluation; a frame should show
+        the density of the positions it records.
+        """
+        for name in ("neighbours", "density", "walls"):
+            if name == "walls" and not self.has_walls:
+                continue
+            t0 = time.perf_counter()
+            getattr(self, "_" + name)(self.position, self.velocity)
+            self.timers.add(name, time.perf_counter() - t0)
+
+    # ---- output ------------------------------------------------------------------------------
+    def frame(self):
+        """Current position, velocity, density, pressure in particle-id order (copies)."""
+        inv = np.empty_like(self.ids)
+        inv[self.ids] = np.arange(self.ids.size)
+        return (self.position[inv], self.velocity[inv], self.density[inv],
+                self.pressure[inv])
+
+    def counts(self) -> dict:
+        return {"fluid": int(np.sum(self.kind == KIND_FLUID)),
+                "boundary": int(np.sum(self.kind == KIND_BOUNDARY)),
+                "total": int(self.kind.size)}

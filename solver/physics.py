@@ -1,0 +1,91 @@
+"""The weakly compressible SPH equations, one scalar function per idea.
+
+Equation numbers refer to the seed paper (``shared/seed_paper.txt``) as restated in
+``shared/METHOD.md`` §1. Notation: ``a`` is the particle being updated, ``b`` a neighbour,
+``x_ab = x_a - x_b``, ``v_ab = v_a - v_b``, ``r = |x_ab|``, and
+``grad_a W_ab = x_ab / r * dW/dr``. Each function returns a scalar that the pair loop
+multiplies by a vector (``x_ab`` or ``v_ab``), so the same source serves 2D and 3D and
+compiles for both numba targets (see :mod:`solver.sph.jit`).
+"""
+
+from __future__ import annotations
+
+import math
+
+from .sph.jit import sph_function
+
+
+@sph_function
+def tait_pressure(rho, rho0, tait_b, gamma, background):
+    """Tait equation of state (25): ``p = B ((rho/rho0)^gamma - 1) + p_bg``.
+
+    ``B = c_s^2 rho0 / gamma`` is passed precomputed as ``tait_b``; ``background`` is a
+    constant background pressure (0 unless the scene declares one).
+    """
+    return tait_b * ((rho / rho0) ** gamma - 1.0) + background
+
+
+@sph_function
+def tait_density(p, rho0, tait_b, gamma, background):
+    """Inverse of :func:`tait_pressure`: the density at which the fluid has pressure ``p``.
+
+    Pressures below ``background - B`` (which no density reaches) give density 0.
+    """
+    ratio = 1.0 + (p - background) / tait_b
+    if ratio <= 0.0:
+        return 0.0
+    return rho0 * ratio ** (1.0 / gamma)
+
+
+@sph_function
+def pressure_pair(m_b, p_a, rho_a, p_b, rho_b):
+    """Symmetric SPH pressure force: ``dv_a/dt += -m_b (p_a/rho_a^2 + p_b/rho_b^2) grad_a W``.
+
+    Returns the scalar in front of ``grad_a W_ab``. Being antisymmetric in a <-> b (with
+    ``grad_a W_ab = -grad_b W_ba``), it conserves linear momentum exactly.
+    """
+    return -m_b * (p_a / (rho_a * rho_a) + p_b / (rho_b * rho_b))
+
+
+@sph_function
+def artificial_viscosity_pair(m_b, vdotx, r2, h, c_a, c_b, rho_a, rho_b, alpha, beta):
+    """Monaghan (1992) artificial viscosity, the scalar in front of ``grad_a W_ab``.
+
+    ``Pi_ab = (-alpha c_ab mu_ab + beta mu_ab^2) / rho_ab`` with
+    ``mu_ab = h v_ab.x_ab / (r^2 + 0.01 h^2)`` for approaching pairs (``v_ab.x_ab < 0``)
+    and 0 otherwise; ``dv_a/dt += -m_b Pi_ab grad_a W_ab``.
+    """
+    if vdotx >= 0.0:
+        return 0.0
+    mu = h * vdotx / (r2 + 0.01 * h * h)
+    c_ab = 0.5 * (c_a + c_b)
+    rho_ab = 0.5 * (rho_a + rho_b)
+    return -m_b * (-alpha * c_ab * mu + beta * mu * mu) / rho_ab
+
+
+@sph_function
+def laminar_viscosity_pair(m_b, rho_a, rho_b, nu, r2, dwdr_r, h):
+    """Morris, Fox & Zhu (1997) laminar viscosity, the scalar in front of ``v_ab``.
+
+    ``dv_a/dt += m_b (mu_a + mu_b) / (rho_a rho_b) * (x_ab . grad_a W_ab) / (r^2 + 0.01 h^2) v_ab``
+    with ``mu = rho nu``; ``x_ab . grad_a W_ab = r dW/dr``, passed as ``dwdr_r``. Negative
+    (dW/dr < 0), so it damps relative motion; symmetric in a <-> b.
+    """
+    return m_b * nu * (rho_a + rho_b) / (rho_a * rho_b) * dwdr_r / (r2 + 0.01 * h * h)
+
+
+@sph_function
+def xsph_pair(m_b, rho_a, rho_b, w):
+    """XSPH (26): ``dx_a/dt = v_a + eps sum_b m_b / rho_ab (v_b - v_a) W_ab``.
+
+    Returns ``m_b / rho_ab W_ab``, the scalar in front of ``(v_b - v_a)`` (times eps).
+    """
+    return m_b * w / (0.5 * (rho_a + rho_b))
+
+
+@sph_function
+def sound_speed(rho, rho0, c_s, gamma):
+    """Local sound speed of the Tait fluid, ``c = c_s (rho/rho0)^((gamma-1)/2)``."""
+    if rho <= 0.0:
+        return c_s
+    return c_s * math.pow(rho / rho0, 0.5 * (gamma - 1.0))

@@ -1,0 +1,162 @@
+"""SPH smoothing kernels, written once as plain scalar functions.
+
+Every kernel here has compact support of radius ``2 h`` and is written in terms of
+``q = r / h`` in ``[0, 2]``::
+
+    W(r, h)     = sigma_d / h**d * f(q)
+    dW/dr(r, h) = sigma_d / h**(d+1) * f'(q)
+
+so that a pair loop computes ``f`` and ``f'`` and multiplies by a per-run constant. The
+functions take only scalars and call only ``math``, which lets the same source be compiled
+by ``numba.njit`` for the CPU loops and by ``numba.cuda.jit(device=True)`` for the GPU
+kernels (see :mod:`solver.sph.jit`).
+
+Kernels are identified in compiled code by a small integer (``KERNEL_IDS``), because a
+branch on an integer costs nothing next to a pair's arithmetic and keeps the compiled
+loops cacheable.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .jit import sph_function
+
+#: Kernel name -> integer id used inside compiled loops.
+KERNEL_IDS = {"wendland_c2": 0, "cubic_spline": 1}
+
+#: Support radius in units of h, for every kernel here.
+SUPPORT = 2.0
+
+#: Default target neighbour counts (particles inside the support, self included, on a
+#: lattice). 55 in 3D follows the paper (METHOD.md §1); 18 in 2D keeps the same h/dx (~1.18).
+DEFAULT_NEIGHBOURS = {2: 18.0, 3: 55.0}
+
+
+def smoothing_length(spacing: float, neighbours: float, dimension: int) -> float:
+    """Smoothing length h for a lattice of spacing ``dx`` holding ``neighbours`` particles
+    inside the kernel support (a disc or ball of radius 2 h).
+
+    3D: ``N = (4/3) pi (2h)^3 / dx^3``  ->  ``h = dx/2 (3N / 4pi)^(1/3)``;
+    2D: ``N = pi (2h)^2 / dx^2``        ->  ``h = dx/2 sqrt(N / pi)``.
+    """
+    if dimension == 3:
+        return 0.5 * spacing * (3.0 * neighbours / (4.0 * math.pi)) ** (1.0 / 3.0)
+    if dimension == 2:
+        return 0.5 * spacing * math.sqrt(neighbours / math.pi)
+    raise ValueError(f"dimension must be 2 or 3, got {dimension!r}")
+
+
+def normalisation(kernel: str, dimension: int) -> float:
+    """The constant ``sigma_d`` so that ``W = sigma_d / h^d f(q)`` integrates to one."""
+    if kernel == "wendland_c2":
+        # Wendland (1995) C2 in the (1 - q/2)^4 (2q + 1) form, e.g. Dehnen & Aly (2012).
+        return {2: 7.0 / (4.0 * math.pi), 3: 21.0 / (16.0 * math.pi)}[dimension]
+    if kernel == "cubic_spline":
+        # Monaghan & Lattanzio (1985) M4 spline.
+        return {2: 10.0 / (7.0 * math.pi), 3: 1.0 / math.pi}[dimension]
+    raise ValueError(f"unknown kernel {kernel!r}; expected one of {sorted(KERNEL_IDS)}")
+
+
+@sph_function
+def wendland_c2(q):
+    """Shape ``f(q) = (1 - q/2)^4 (2q + 1)`` for ``q < 2``, else 0."""
+    if q >= 2.0:
+        return 0.0
+    t = 1.0 - 0.5 * q
+    t2 = t * t
+    return t2 * t2 * (2.0 * q + 1.0)
+
+
+@sph_function
+def wendland_c2_dq(q):
+    """Derivative ``f'(q) = -5 q (1 - q/2)^3`` for ``q < 2``, else 0."""
+    if q >= 2.0:
+        return 0.0
+    t = 1.0 - 0.5 * q
+    return -5.0 * q * t * t * t
+
+
+@sph_function
+def cubic_spline(q):
+    """Shape ``f(q) = 1 - 3/2 q^2 + 3/4 q^3`` (q < 1), ``(2 - q)^3 / 4`` (1 <= q < 2)."""
+    if q >= 2.0:
+        return 0.0
+    if q >= 1.0:
+        t = 2.0 - q
+        return 0.25 * t * t * t
+    return 1.0 - 1.5 * q * q + 0.75 * q * q * q
+
+
+@sph_function
+def cubic_spline_dq(q):
+    """Derivative ``f'(q) = -3 q + 9/4 q^2`` (q < 1), ``-3/4 (2 - q)^2`` (1 <= q < 2)."""
+    if q >= 2.0:
+        return 0.0
+    if q >= 1.0:
+        t = 2.0 - q
+        return -0.75 * t * t
+    return -3.0 * q + 2.25 * q * q
+
+
+@sph_function
+def kernel_shape(kernel_id, q):
+    """``f(q)`` of the kernel with id ``kernel_id`` (see ``KERNEL_IDS``)."""
+    if kernel_id == 0:
+        return wendland_c2(q)
+    return cubic_spline(q)
+
+
+@sph_function
+def kernel_shape_dq(kernel_id, q):
+    """``f'(q)`` of the kernel with id ``kernel_id`` (see ``KERNEL_IDS``)."""
+    if kernel_id == 0:
+        return wendland_c2_dq(q)
+    return cubic_spline_dq(q)
+
+
+class KernelConstants:
+    """Per-run kernel constants, so compiled loops get plain scalars.
+
+    Attributes
+    ----------
+    kernel_id : int
+    h : float
+        Smoothing length [m].
+    support : float
+        ``2 h`` [m].
+    w_factor : float
+        ``sigma_d / h^d``: ``W = w_factor * f(q)``.
+    dw_factor : float
+        ``sigma_d / h^(d+1)``: ``dW/dr = dw_factor * f'(q)``.
+    """
+
+    def __init__(self, kernel: str, h: float, dimension: int):
+        if kernel not in KERNEL_IDS:
+            raise ValueError(f"unknown kernel {kernel!r}; expected one of {sorted(KERNEL_IDS)}")
+        if not h > 0:
+            raise ValueError(f"smoothing length must be > 0, got {h!r}")
+        sigma = normalisation(kernel, dimension)
+        self.kernel = kernel
+        self.kernel_id = KERNEL_IDS[kernel]
+        self.h = float(h)
+        self.dimension = int(dimension)
+        self.support = SUPPORT * self.h
+        self.w_factor = sigma / self.h**dimension
+        self.dw_factor = sigma / self.h ** (dimension + 1)
+
+    def value(self, r):
+        """W(r) for scalar or numpy ``r`` (for analysis code and tests; not a hot path)."""
+        import numpy as np
+
+        q = np.asarray(r, dtype=float) / self.h
+        f = np.vectorize(lambda x: kernel_shape(self.kernel_id, x), otypes=[float])
+        return self.w_factor * f(q)
+
+    def gradient_magnitude(self, r):
+        """dW/dr for scalar or numpy ``r``."""
+        import numpy as np
+
+        q = np.asarray(r, dtype=float) / self.h
+        f = np.vectorize(lambda x: kernel_shape_dq(self.kernel_id, x), otypes=[float])
+        return self.dw_factor * f(q)

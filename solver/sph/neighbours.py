@@ -1,0 +1,215 @@
+"""Cell-linked-list neighbour search, O(N) per build.
+
+The domain is cut into cells at least one kernel support (2 h) wide, so every neighbour of a
+particle lies in its own cell or one of the 3^d cells around it. Particles are binned and
+counting-sorted by cell: ``order[cell_start[c]:cell_start[c + 1]]`` are the particles of cell
+``c``. The solver also permutes its particle arrays into that order once per step, so that
+neighbours are close in memory and the pair loops stream through it.
+
+Periodic axes wrap: the neighbour cell across the boundary is found by wrapping its index,
+and :func:`neighbour_cell` returns the image offset to add to that cell's positions, so pair
+loops never need a minimum-image rounding.
+
+A 2D grid is a 3D grid of one cell in z, visited with the 9 in-plane offsets only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from .jit import sph_function
+
+
+@dataclass(frozen=True)
+class CellGrid:
+    """The cell grid over a box domain (arrays padded to 3 entries; z unused in 2D)."""
+
+    dimension: int
+    lower: np.ndarray  # (3,) float64, lower corner of the grid
+    cell_size: np.ndarray  # (3,) float64
+    ncell: np.ndarray  # (3,) int64, cells per axis (1 in z for 2D)
+    periodic: np.ndarray  # (3,) bool
+    length: np.ndarray  # (3,) float64, domain length (the period on periodic axes)
+    offsets: np.ndarray  # (3^d, 3) int64, the neighbour cell offsets
+
+    @property
+    def total_cells(self) -> int:
+        return int(np.prod(self.ncell))
+
+
+def make_grid(lower, upper, periodic, support: float) -> CellGrid:
+    """Cells of edge >= ``support`` covering the box ``[lower, upper]``.
+
+    On a periodic axis the cell count divides the period exactly and must be at least 3,
+    so that the 3 cells visited along that axis are distinct.
+    """
+    lower = np.asarray(lower, dtype=np.float64)
+    upper = np.asarray(upper, dtype=np.float64)
+    dim = lower.size
+    if not support > 0:
+        raise ValueError(f"kernel support must be > 0, got {support!r}")
+    length = upper - lower
+    ncell = np.ones(3, dtype=np.int64)
+    cell_size = np.ones(3, dtype=np.float64)
+    per = np.zeros(3, dtype=np.bool_)
+    per[:dim] = np.asarray(periodic, dtype=bool)
+    for k in range(dim):
+        if per[k]:
+            n = int(math.floor(length[k] / support))
+            if n < 3:
+                raise ValueError(
+                    f"periodic axis {'xyz'[k]} is {length[k]:g} m long, shorter than 3 kernel "
+                    f"supports (3 x {support:g} m): enlarge the domain or reduce spacing/neighbours"
+                )
+            cell_size[k] = length[k] / n
+        else:
+            n = max(1, int(math.ceil(length[k] / support)))
+            cell_size[k] = support
+        ncell[k] = n
+    lo = np.zeros(3)
+    lo[:dim] = lower
+    ln = np.ones(3)
+    ln[:dim] = length
+    ranges = [range(-1, 2) if k < dim else range(0, 1) for k in range(3)]
+    offsets = np.array([(i, j, m) for m in ranges[2] for j in ranges[1] for i in ranges[0]],
+                       dtype=np.int64)
+    return CellGrid(dim, lo, cell_size, ncell, per, ln, offsets)
+
+
+@numba.njit(cache=True)
+def _bin(position, lower, cell_size, ncell):
+    n, dim = position.shape
+    cell = np.empty(n, dtype=np.int64)
+    for a in range(n):
+        c = 0
+        stride = 1
+        for k in range(dim):
+            i = int(math.floor((position[a, k] - lower[k]) / cell_size[k]))
+            # Particles are kept inside the domain by the solver; clamp anyway so a particle
+            # exactly on the upper face (or a round-off outside it) lands in the last cell.
+            if i < 0:
+                i = 0
+            elif i >= ncell[k]:
+                i = ncell[k] - 1
+            c += i * stride
+            stride *= ncell[k]
+        cell[a] = c
+    return cell
+
+
+@numba.njit(cache=True)
+def _counting_sort(cell, total_cells):
+    n = cell.size
+    cell_start = np.zeros(total_cells + 1, dtype=np.int64)
+    for a in range(n):
+        cell_start[cell[a] + 1] += 1
+    for c in range(total_cells):
+        cell_start[c + 1] += cell_start[c]
+    fill = cell_start[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for a in range(n):
+        c = cell[a]
+        order[fill[c]] = a
+        fill[c] += 1
+    return order, cell_start
+
+
+def build_cells(position: np.ndarray, grid: CellGrid):
+    """Bin particles into ``grid`` and sort them by cell.
+
+    Returns
+    -------
+    cell : (N,) int64, the cell of each particle (in its current storage order)
+    order : (N,) int64, particle indices sorted by cell (stable)
+    cell_start : (total_cells + 1,) int64, where each cell's run starts in ``order``
+    """
+    cell = _bin(position, grid.lower, grid.cell_size, grid.ncell)
+    order, cell_start = _counting_sort(cell, grid.total_cells)
+    return cell, order, cell_start
+
+
+@sph_function
+def neighbour_cell(c, k, ncell, periodic, length, offsets):
+    """The ``k``-th neighbour cell of cell ``c`` and the image offset of its particles.
+
+    Returns ``(cell, ox, oy, oz)``: ``cell = -1`` when the neighbour lies outside a
+    non-periodic boundary; otherwise ``x_b + (ox, oy, oz)`` is the image of a particle ``b``
+    of that cell nearest to cell ``c``.
+    """
+    nx = ncell[0]
+    ny = ncell[1]
+    nz = ncell[2]
+    ix = c % nx
+    iy = (c // nx) % ny
+    iz = c // (nx * ny)
+    jx = ix + offsets[k, 0]
+    jy = iy + offsets[k, 1]
+    jz = iz + offsets[k, 2]
+    ox = 0.0
+    oy = 0.0
+    oz = 0.0
+    if jx < 0 or jx >= nx:
+        if not periodic[0]:
+            return -1, ox, oy, oz
+        if jx < 0:
+            jx += nx
+            ox = -length[0]
+        else:
+            jx -= nx
+            ox = length[0]
+    if jy < 0 or jy >= ny:
+        if not periodic[1]:
+            return -1, ox, oy, oz
+        if jy < 0:
+            jy += ny
+            oy = -length[1]
+        else:
+            jy -= ny
+            oy = length[1]
+    if jz < 0 or jz >= nz:
+        if not periodic[2]:
+            return -1, ox, oy, oz
+        if jz < 0:
+            jz += nz
+            oz = -length[2]
+        else:
+            jz -= nz
+            oz = length[2]
+    return jx + nx * (jy + ny * jz), ox, oy, oz
+
+
+@numba.njit(cache=True, parallel=True)
+def count_neighbours(position, cell, order, cell_start, ncell, periodic, length, offsets,
+                     support):
+    """Number of particles within ``support`` of each particle (self included).
+
+    Used by benchmarks (pair interactions per second) and tests; not in the step loop.
+    """
+    n, dim = position.shape
+    counts = np.zeros(n, dtype=np.int64)
+    s2 = support * support
+    for a in numba.prange(n):
+        xa0 = position[a, 0]
+        xa1 = position[a, 1]
+        xa2 = position[a, 2] if dim == 3 else 0.0
+        m = 0
+        for k in range(offsets.shape[0]):
+            nc, ox, oy, oz = neighbour_cell(cell[a], k, ncell, periodic, length, offsets)
+            if nc < 0:
+                continue
+            for j in range(cell_start[nc], cell_start[nc + 1]):
+                b = order[j]
+                d0 = xa0 - position[b, 0] - ox
+                d1 = xa1 - position[b, 1] - oy
+                r2 = d0 * d0 + d1 * d1
+                if dim == 3:
+                    d2 = xa2 - position[b, 2] - oz
+                    r2 += d2 * d2
+                if r2 < s2:
+                    m += 1
+        counts[a] = m
+    return counts

@@ -1,0 +1,39 @@
+"""Cell-list neighbour search against a brute-force count (scipy's KD-tree)."""
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from solver.sph.neighbours import build_cells, count_neighbours, make_grid
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("periodic", [False, True])
+def test_counts_match_kdtree(dim, periodic):
+    rng = np.random.default_rng(1)
+    lower, upper = np.zeros(dim), np.array([1.0, 0.8, 0.6][:dim])
+    x = rng.uniform(lower, upper, size=(3000 if dim == 3 else 1500, dim))
+    support = 0.13
+    grid = make_grid(lower, upper, [periodic] * dim, support)
+    cell, order, start = build_cells(x, grid)
+    counts = count_neighbours(x, cell, order, start, grid.ncell, grid.periodic, grid.length,
+                              grid.offsets, support)
+    tree = cKDTree(x, boxsize=(upper - lower) if periodic else None)
+    expected = np.array([len(v) for v in tree.query_ball_point(x, support - 1e-12)])
+    np.testing.assert_array_equal(counts, expected)
+
+
+def test_sorted_order_groups_cells():
+    rng = np.random.default_rng(2)
+    x = rng.uniform(0, 1, size=(500, 2))
+    grid = make_grid([0, 0], [1, 1], [False, False], 0.1)
+    cell, order, start = build_cells(x, grid)
+    assert np.all(np.diff(cell[order]) >= 0)
+    assert start[-1] == x.shape[0]
+    for c in range(grid.total_cells):
+        assert np.all(cell[order[start[c]:start[c + 1]]] == c)
+
+
+def test_short_periodic_axis_is_refused():
+    with pytest.raises(ValueError, match="periodic axis x"):
+        make_grid([0, 0], [0.25, 1], [True, False], 0.1)

@@ -1,0 +1,407 @@
+"""Read particle histories into xarray, or build the same Dataset from arrays.
+
+:func:`open_history` reads the CF-1.11 trajectory file that the solver writes
+(layout in ``data_schema.md``, table in :mod:`solver.sph.schema`) and presents it
+as an :class:`xarray.Dataset` with dimensions ``time``, ``particle`` and ``space``.
+:func:`from_arrays` builds the same structure from in-memory arrays, so analysis
+code can run on data that did not come from the solver.
+"""
+
+import os
+import warnings
+
+import numpy as np
+import xarray as xr
+
+from solver.sph import schema
+
+
+class HistoryFormatError(ValueError):
+    """A file that is not a particle history as documented in data_schema.md."""
+
+
+# -- reading ------------------------------------------------------------------------------
+
+
+def open_history(path, chunks=None):
+    """Open a particle-history file as an xarray Dataset.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A file written by :class:`solver.history.HistoryWriter`.
+    chunks : dict, int, str or None, optional
+        None (default): read everything into memory (numpy-backed) and close the file.
+        Otherwise the Dataset is lazy and dask-backed, with these chunks, given with
+        the presented dimension names, e.g. ``{"time": 1}`` (one whole frame per
+        chunk) or ``{"time": 10, "particle": 4096}``. A dimension not named is not
+        split; ``{}`` uses the on-disk chunks; ``space`` is never split. Call
+        ``ds.close()`` when done with a lazy Dataset.
+
+    Returns
+    -------
+    xarray.Dataset
+        Coordinates ``time`` (time,) [s], ``particle`` (particle,), ``space`` (space,)
+        with labels "x", "y"[, "z"]; data variables ``position`` and ``velocity``
+        (time, particle, space), ``density`` and ``pressure`` (time, particle),
+        ``mass``, ``kind`` and, if the file has it, ``parent`` (particle,). A particle
+        that does not exist in a frame is NaN there. ``ds.attrs`` holds the file's
+        global attributes (the run parameters).
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``path`` does not exist.
+    HistoryFormatError
+        If the file is not netCDF or does not match the schema; the message names the
+        file and every missing or wrong item.
+    """
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"{path}: no such particle-history file")
+    try:
+        with warnings.catch_warnings():
+            # Dask chunks of one frame split the disk chunks (4 frames); xarray warns,
+            # but HDF5's chunk cache serves the neighbouring frames and iterating over
+            # frames measured as fast as with aligned chunks (see data_schema.md).
+            warnings.filterwarnings("ignore", message="The specified chunks separate")
+            raw = xr.open_dataset(
+                path,
+                engine="netcdf4",
+                chunks=_disk_chunks(chunks),
+                # Times are simulated seconds, not dates: keep them as floats.
+                decode_times=False,
+                decode_timedelta=False,
+                # Take every variable by name; "coordinates" attributes are for CF tools.
+                decode_coords=False,
+            )
+    except (OSError, ValueError) as error:
+        raise HistoryFormatError(f"{path}: cannot be read as a netCDF file: {error}") from error
+
+    try:
+        dimension, has_parent = _check_schema(raw, path)
+        if chunks is None:
+            raw.load()
+        ds = _present(raw, dimension, has_parent)
+    except BaseException:
+        raw.close()
+        raise
+    if chunks is None:
+        raw.close()  # everything is in memory
+    else:
+        ds.set_close(raw.close)  # dask still reads from the file
+    return ds
+
+
+def _disk_chunks(chunks):
+    """Translate ``chunks`` from presented dimension names to on-disk ones."""
+    if not isinstance(chunks, dict) or not chunks:
+        return chunks  # None, "auto", an int, or {} (xarray: the on-disk chunks)
+    # A dimension not named is not split: {"time": 1} means one whole frame per dask
+    # chunk. (xarray would otherwise split it like the disk chunks, and thousands of
+    # small tasks per frame cost far more than the reads.)
+    disk = {schema.OBS_DIM: -1, schema.TRAJECTORY_DIM: -1}
+    for dim, size in chunks.items():
+        if dim == schema.SPACE_DIM:
+            continue  # the components are separate variables on disk
+        if dim not in schema.PRESENTED_TO_DISK_DIMS:
+            raise ValueError(
+                f"chunks: unknown dimension {dim!r}; use "
+                f"{schema.TIME_DIM!r}, {schema.PARTICLE_DIM!r} or {schema.SPACE_DIM!r}"
+            )
+        disk[schema.PRESENTED_TO_DISK_DIMS[dim]] = size
+    return disk
+
+
+def _check_schema(raw, path):
+    """Check a raw (on-disk names) Dataset against the schema.
+
+    Returns
+    -------
+    dimension : int
+    has_parent : bool
+
+    Raises
+    ------
+    HistoryFormatError
+        Listing every problem found.
+    """
+    problems = []
+
+    feature_type = raw.attrs.get("featureType")
+    if feature_type is None:
+        problems.append(f"missing global attribute featureType (expected {schema.FEATURE_TYPE!r})")
+    elif feature_type != schema.FEATURE_TYPE:
+        problems.append(f"featureType is {feature_type!r}, expected {schema.FEATURE_TYPE!r}")
+
+    missing_attrs = [
+        name
+        for name in schema.REQUIRED_FILE_ATTRIBUTES
+        if name not in raw.attrs and name != "featureType"  # featureType: reported above
+    ]
+    if missing_attrs:
+        problems.append(f"missing global attribute(s): {', '.join(missing_attrs)}")
+
+    # The spatial dimension: from the attribute, else from whether z is there.
+    inferred = 3 if "z" in raw.variables else 2
+    dimension = raw.attrs.get("dimension", inferred)
+    if dimension not in (2, 3):  # also catches strings and arrays
+        problems.append(f"global attribute dimension is {dimension!r}, expected 2 or 3")
+        dimension = inferred
+    dimension = int(dimension)
+    if dimension == 2 and ("z" in raw.variables or "vz" in raw.variables):
+        problems.append("dimension is 2 but the file has variable z or vz")
+
+    has_parent = "parent" in raw.variables
+    for spec in schema.variables_for(dimension, has_parent):
+        if spec.name not in raw.variables:
+            problems.append(f"missing variable {spec.name!r} with dims {spec.dims}")
+            continue
+        var = raw.variables[spec.name]
+        if var.dims != spec.dims:
+            problems.append(f"variable {spec.name!r} has dims {var.dims}, expected {spec.dims}")
+        if not _dtype_matches(var.dtype, spec.dtype):
+            expected = "float32 or float64" if spec.dtype == schema.PRECISION else spec.dtype
+            problems.append(f"variable {spec.name!r} has dtype {var.dtype}, expected {expected}")
+        units = spec.units_for(dimension)
+        if units is not None and var.attrs.get("units") != units:
+            problems.append(
+                f"variable {spec.name!r} has units {var.attrs.get('units')!r}, expected {units!r}"
+            )
+
+    if problems:
+        raise HistoryFormatError(
+            f"{path}: not a particle history as described in data_schema.md:\n  - "
+            + "\n  - ".join(problems)
+        )
+    return dimension, has_parent
+
+
+def _dtype_matches(dtype, expected):
+    if expected == schema.PRECISION:
+        return np.dtype(dtype).name in schema.PRECISIONS
+    return np.dtype(dtype) == np.dtype(expected)
+
+
+def _frame_times(time):
+    """The 1-D frame times from the 2-D ``time(obs, trajectory)`` variable.
+
+    Every particle that exists in a frame has the frame's time; the others are NaN.
+    Reading one particle's column and, only for the frames where it is NaN, the whole
+    row keeps this cheap on a large lazy file (no full read of ``time``).
+    """
+    times = np.array(time[:, 0].values, dtype=np.float64)
+    missing = np.flatnonzero(np.isnan(times))
+    if missing.size:
+        rows = np.asarray(time[missing, :].values)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # a frame with no particle
+            times[missing] = np.nanmax(rows, axis=1)
+    return times
+
+
+def _present(raw, dimension, has_parent):
+    """Build the presented Dataset from a checked raw one (numpy or dask, untouched)."""
+    position = xr.Variable.concat(
+        [raw.variables[name] for name in schema.POSITION_VARIABLES[dimension]],
+        dim=schema.SPACE_DIM,
+    ).transpose(schema.OBS_DIM, schema.TRAJECTORY_DIM, schema.SPACE_DIM)
+    velocity = xr.Variable.concat(
+        [raw.variables[name] for name in schema.VELOCITY_VARIABLES[dimension]],
+        dim=schema.SPACE_DIM,
+    ).transpose(schema.OBS_DIM, schema.TRAJECTORY_DIM, schema.SPACE_DIM)
+    return _assemble(
+        time=_frame_times(raw.variables["time"]),
+        particle=np.asarray(raw.variables["trajectory"].values),
+        position=position.data,
+        velocity=velocity.data,
+        density=raw.variables["density"].data,
+        pressure=raw.variables["pressure"].data,
+        mass=raw.variables["mass"].data,
+        kind=raw.variables["kind"].data,
+        parent=raw.variables["parent"].data if has_parent else None,
+        dimension=dimension,
+        attrs=dict(raw.attrs),
+    )
+
+
+def _variable_attrs(name, dimension):
+    spec = schema.PRESENTED_BY_NAME[name]
+    attrs = {"long_name": spec.long_name}
+    units = spec.units_for(dimension)
+    if units is not None:
+        attrs["units"] = units
+    if name == "kind":
+        attrs["flag_values"] = np.array(schema.KIND_VALUES, dtype=np.int8)
+        attrs["flag_meanings"] = " ".join(schema.KIND_NAMES)
+    return attrs
+
+
+def _assemble(
+    *, time, particle, position, velocity, density, pressure, mass, kind, parent, dimension, attrs
+):
+    """The one place that lays out the presented Dataset (for open_history and from_arrays)."""
+    frame = (schema.TIME_DIM, schema.PARTICLE_DIM)
+    vector = (schema.TIME_DIM, schema.PARTICLE_DIM, schema.SPACE_DIM)
+    per_particle = (schema.PARTICLE_DIM,)
+    data_vars = {
+        "position": (vector, position, _variable_attrs("position", dimension)),
+        "velocity": (vector, velocity, _variable_attrs("velocity", dimension)),
+        "density": (frame, density, _variable_attrs("density", dimension)),
+        "pressure": (frame, pressure, _variable_attrs("pressure", dimension)),
+        "mass": (per_particle, mass, _variable_attrs("mass", dimension)),
+        "kind": (per_particle, kind, _variable_attrs("kind", dimension)),
+    }
+    if parent is not None:
+        data_vars["parent"] = (per_particle, parent, _variable_attrs("parent", dimension))
+    coords = {
+        schema.TIME_DIM: (
+            schema.TIME_DIM, np.asarray(time, dtype=np.float64), _variable_attrs("time", dimension)
+        ),
+        schema.PARTICLE_DIM: (
+            schema.PARTICLE_DIM, np.asarray(particle, dtype=np.int64),
+            _variable_attrs("particle", dimension),
+        ),
+        schema.SPACE_DIM: (
+            schema.SPACE_DIM, np.array(schema.COMPONENTS[:dimension]),
+            _variable_attrs("space", dimension),
+        ),
+    }
+    return xr.Dataset(data_vars, coords=coords, attrs=attrs)
+
+
+# -- building from arrays -------------------------------------------------------------------
+
+
+def from_arrays(
+    position,
+    velocity,
+    mass,
+    density,
+    smoothing_length,
+    *,
+    pressure=None,
+    time=None,
+    kind=None,
+    particle=None,
+    kernel="wendland_c2",
+    **attrs,
+):
+    """Build a Dataset shaped like :func:`open_history`'s from in-memory arrays.
+
+    Parameters
+    ----------
+    position, velocity : array_like, shape (particle, space) or (time, particle, space)
+        One frame or many; ``space`` is 2 or 3 and sets the dimension.
+    mass : array_like, shape (particle,), or scalar
+        Particle masses [kg; kg m-1 in 2D]. A scalar is the mass of every particle.
+    density : array_like, shape (particle,) or (time, particle)
+        Density [kg m-3], one row per frame like ``position``.
+    smoothing_length : float
+        Smoothing length h [m] (stored as the ``smoothing_length`` attribute).
+    pressure : array_like, shape like ``density``, optional
+        Pressure [Pa]; NaN if not given.
+    time : float or array_like, shape (time,), optional
+        Frame times [s]; default 0 for one frame, 0, 1, 2, ... for many.
+    kind : array_like of int, shape (particle,), optional
+        Particle kinds (0 fluid, 1 boundary, 2 tracer); default all fluid.
+    particle : array_like of int, shape (particle,), optional
+        Particle ids; default 0 .. n-1.
+    kernel : str, default "wendland_c2"
+        Kernel name, stored as the ``kernel`` attribute.
+    **attrs
+        Further global attributes (e.g. ``rho0=1000.0``), stored as given.
+
+    Returns
+    -------
+    xarray.Dataset
+        Same variables, coordinates and attribute names as :func:`open_history`;
+        attrs ``kernel``, ``dimension``, ``smoothing_length`` and ``precision`` are set.
+    """
+    position = np.asarray(position)
+    if position.ndim not in (2, 3):
+        raise ValueError(
+            "position must have shape (particle, space) or (time, particle, space), "
+            f"got {position.shape}"
+        )
+    single_frame = position.ndim == 2
+    if single_frame:
+        position = position[np.newaxis]
+    n_time, n_particle, dimension = position.shape
+    if dimension not in (2, 3):
+        raise ValueError(f"position: the last axis (space) must have length 2 or 3, got {dimension}")
+    dtype = position.dtype if position.dtype.name in schema.PRECISIONS else np.dtype(np.float64)
+
+    def per_frame(name, values, shape):
+        array = np.asarray(values, dtype=dtype)
+        if single_frame:
+            array = array[np.newaxis]
+        if array.shape != shape:
+            expected = shape[1:] if single_frame else shape
+            actual = array.shape[1:] if single_frame else array.shape
+            raise ValueError(f"{name} must have shape {expected} like position, got {actual}")
+        return array
+
+    position = position.astype(dtype, copy=False)
+    velocity = per_frame("velocity", velocity, (n_time, n_particle, dimension))
+    density = per_frame("density", density, (n_time, n_particle))
+    if pressure is None:
+        pressure = np.full((n_time, n_particle), np.nan, dtype=dtype)
+    else:
+        pressure = per_frame("pressure", pressure, (n_time, n_particle))
+
+    mass = np.asarray(mass, dtype=dtype)
+    if mass.ndim == 0:
+        mass = np.full(n_particle, mass, dtype=dtype)
+    if mass.shape != (n_particle,):
+        raise ValueError(f"mass must be a scalar or have shape ({n_particle},), got {mass.shape}")
+
+    if time is None:
+        time = np.arange(n_time, dtype=np.float64)
+    time = np.atleast_1d(np.asarray(time, dtype=np.float64))
+    if time.shape != (n_time,):
+        raise ValueError(f"time must have shape ({n_time},) (one per frame), got {time.shape}")
+
+    if kind is None:
+        kind = np.full(n_particle, schema.KIND_FLUID, dtype=np.int8)
+    kind = np.asarray(kind, dtype=np.int8)
+    if kind.shape != (n_particle,):
+        raise ValueError(f"kind must have shape ({n_particle},), got {kind.shape}")
+    unknown = sorted(set(np.unique(kind).tolist()) - set(schema.KIND_VALUES))
+    if unknown:
+        raise ValueError(f"kind has unknown code(s) {unknown}; valid codes are {schema.KIND_VALUES}")
+
+    if particle is None:
+        particle = np.arange(n_particle, dtype=np.int64)
+    particle = np.asarray(particle, dtype=np.int64)
+    if particle.shape != (n_particle,) or np.unique(particle).size != n_particle:
+        raise ValueError(f"particle must be {n_particle} unique ids, got shape {particle.shape}")
+
+    smoothing_length = np.asarray(smoothing_length, dtype=np.float64)
+    if smoothing_length.ndim != 0 or not smoothing_length > 0:
+        raise ValueError(f"smoothing_length must be one positive number, got {smoothing_length}")
+
+    if "dimension" in attrs and int(attrs["dimension"]) != dimension:
+        raise ValueError(
+            f"dimension={attrs['dimension']!r} contradicts position, which has {dimension} components"
+        )
+    all_attrs = {
+        "kernel": kernel,
+        "dimension": dimension,
+        "smoothing_length": float(smoothing_length),
+        "precision": dtype.name,
+    }
+    all_attrs.update(attrs)
+    return _assemble(
+        time=time,
+        particle=particle,
+        position=position,
+        velocity=velocity,
+        density=density,
+        pressure=pressure,
+        mass=mass,
+        kind=kind,
+        parent=None,
+        dimension=dimension,
+        attrs=all_attrs,
+    )

@@ -1,0 +1,357 @@
+"""Write particle histories: a CF-1.11 trajectory netCDF file, one frame at a time.
+
+The layout (variable names, dimensions, units) comes from :mod:`solver.sph.schema`
+and is documented in ``data_schema.md``; :func:`flowstruct.open_history` reads it.
+
+Every frame is synced to disk as soon as it is written, so a run that is killed
+between two frames leaves a valid file holding every frame written so far.
+
+Examples
+--------
+>>> with HistoryWriter("run.nc", particle_id=ids, mass=m, kind=k, dimension=2,
+...                    attrs=params) as writer:                    # doctest: +SKIP
+...     for t, state in frames:
+...         writer.write_frame(t, state.x, state.v, state.rho, state.p)
+"""
+
+import datetime
+
+import netCDF4
+import numpy as np
+
+from solver.sph import schema
+
+#: Frames per chunk along ``obs``. A few frames: reading one frame reads this many
+#: times the data it needs, and reading one particle's history touches
+#: n_frames / CHUNK_FRAMES chunks. See data_schema.md for the measurements.
+CHUNK_FRAMES = 4
+#: Particles per chunk along ``trajectory``: reading one particle's history reads
+#: this many particles' worth of data.
+CHUNK_PARTICLES = 4096
+# Appending a frame rewrites the partly filled chunks of the current chunk row
+# (CHUNK_FRAMES frames x all particles). netCDF's default per-variable chunk cache
+# (64 MiB) holds that row up to about 2 million float64 particles, so the writer does
+# not read those chunks back from disk and leaves the cache alone.
+
+
+def _attribute_value(key, value):
+    """Convert one ``attrs`` entry to something netCDF can store as an attribute.
+
+    bool -> int 0/1, tuple/list -> numpy array (bool elements -> 0/1), str and
+    numbers as they are. None is handled by the caller (the attribute is omitted).
+    """
+    if isinstance(value, (bool, np.bool_)):
+        return np.int32(int(value))
+    if isinstance(value, str):
+        return value
+    if isinstance(value, (tuple, list, np.ndarray)):
+        array = np.asarray(value)
+        if array.dtype == bool:
+            array = array.astype(np.int32)
+        if array.dtype.kind not in "iuf":
+            raise TypeError(
+                f"attrs[{key!r}]: only numeric sequences can be stored as netCDF attributes, "
+                f"got {value!r}"
+            )
+        return array
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return value
+    raise TypeError(
+        f"attrs[{key!r}]: cannot store a {type(value).__name__} as a netCDF attribute; "
+        "use str, a number, a bool or a sequence of numbers"
+    )
+
+
+class HistoryWriter:
+    """Write a particle history, one output frame at a time.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        File to create (overwritten if it exists).
+    particle_id : array_like of int, shape (N,)
+        Particle ids, unique. Every array given to :meth:`write_frame` has row ``k``
+        for particle ``particle_id[k]``.
+    mass : array_like of float, shape (N,)
+        Particle masses [kg; kg m-1 per unit depth in 2D].
+    kind : array_like of int, shape (N,)
+        Particle kinds, see ``schema.KIND_NAMES`` (0 fluid, 1 boundary, 2 tracer).
+    dimension : int
+        2 or 3. A 2D file has no ``z`` and no ``vz``.
+    attrs : dict
+        Physical and numerical parameters, written as global attributes. Every name
+        in ``schema.REQUIRED_ATTRIBUTES`` must be present (``dimension`` is filled in
+        from the argument if missing). Bools are stored as 0/1, sequences as arrays,
+        entries whose value is None are left out. Extra entries are written too.
+    parent : array_like of int, shape (N,), optional
+        Id of the particle each one was born from, ``schema.NO_PARENT`` (-1) for none.
+        The ``parent`` variable exists only if this is given.
+    title : str, optional
+        The ``title`` attribute; a default naming the scene otherwise.
+    dtype : str or numpy dtype, optional
+        Float type of the per-frame variables and ``mass``: float32 or float64.
+        Default: ``attrs["precision"]``.
+    compression : bool, default False
+        zlib-compress the per-frame variables (smaller files, slower writes).
+    chunk_frames, chunk_particles : int, optional
+        netCDF chunk shape of the per-frame variables; defaults :data:`CHUNK_FRAMES`
+        and :data:`CHUNK_PARTICLES` (clipped to the number of particles).
+
+    Attributes
+    ----------
+    path : str
+        The file being written.
+    frames_written : int
+        Frames written (and synced) so far.
+    """
+
+    def __init__(
+        self,
+        path,
+        *,
+        particle_id,
+        mass,
+        kind,
+        dimension,
+        attrs,
+        parent=None,
+        title=None,
+        dtype=None,
+        compression=False,
+        chunk_frames=None,
+        chunk_particles=None,
+    ):
+        self.path = str(path)
+        self.frames_written = 0
+        self._last_time = None
+        self._dataset = None
+
+        if dimension not in (2, 3):
+            raise ValueError(f"{self.path}: dimension must be 2 or 3, got {dimension!r}")
+        self.dimension = int(dimension)
+
+        particle_id = np.asarray(particle_id)
+        if particle_id.ndim != 1 or particle_id.size == 0:
+            raise ValueError(
+                f"{self.path}: particle_id must be a non-empty 1-D array, "
+                f"got shape {particle_id.shape}"
+            )
+        if particle_id.dtype.kind not in "iu":
+            raise ValueError(f"{self.path}: particle_id must be integers, got {particle_id.dtype}")
+        if np.unique(particle_id).size != particle_id.size:
+            raise ValueError(f"{self.path}: particle_id has repeated ids")
+        self.n_particles = particle_id.size
+
+        attrs = dict(attrs)
+        attrs.setdefault("dimension", self.dimension)
+        if int(attrs["dimension"]) != self.dimension:
+            raise ValueError(
+                f"{self.path}: attrs['dimension'] = {attrs['dimension']!r} contradicts "
+                f"dimension = {self.dimension}"
+            )
+        self.dtype = self._choose_dtype(dtype, attrs)
+        attrs.setdefault("precision", self.dtype.name)
+        missing = [name for name in schema.REQUIRED_ATTRIBUTES if attrs.get(name) is None]
+        if missing:
+            raise ValueError(
+                f"{self.path}: attrs is missing required attribute(s) {', '.join(missing)} "
+                "(see solver.sph.schema.REQUIRED_ATTRIBUTES)"
+            )
+
+        mass = self._per_particle("mass", mass, self.dtype)
+        kind = self._per_particle("kind", kind, np.int8)
+        unknown = sorted(set(np.unique(kind).tolist()) - set(schema.KIND_VALUES))
+        if unknown:
+            raise ValueError(
+                f"{self.path}: kind has unknown code(s) {unknown}; "
+                f"valid codes are {dict(zip(schema.KIND_VALUES, schema.KIND_NAMES))}"
+            )
+        if parent is not None:
+            parent = self._per_particle("parent", parent, np.int64)
+
+        n = self.n_particles
+        chunk_frames = CHUNK_FRAMES if chunk_frames is None else int(chunk_frames)
+        chunk_particles = CHUNK_PARTICLES if chunk_particles is None else int(chunk_particles)
+        self._chunks = (max(1, chunk_frames), max(1, min(chunk_particles, n)))
+
+        self._dataset = netCDF4.Dataset(self.path, "w", format="NETCDF4")
+        try:
+            self._define(attrs, title, parent is not None, compression)
+            self._dataset["trajectory"][:] = particle_id.astype(np.int64)
+            self._dataset["mass"][:] = mass
+            self._dataset["kind"][:] = kind
+            if parent is not None:
+                self._dataset["parent"][:] = parent
+            # The header and per-particle data are on disk before the first frame.
+            self._dataset.sync()
+        except BaseException:
+            self._dataset.close()
+            self._dataset = None
+            raise
+
+    # -- set-up -------------------------------------------------------------------------
+
+    def _choose_dtype(self, dtype, attrs):
+        """Float type of the data: ``dtype`` if given, else ``attrs['precision']``."""
+        precision = attrs.get("precision")
+        if dtype is None:
+            if precision is None:
+                raise ValueError(
+                    f"{self.path}: give dtype= or attrs['precision'] ('float32' or 'float64')"
+                )
+            dtype = precision
+        dtype = np.dtype(dtype)
+        if dtype.name not in schema.PRECISIONS:
+            raise ValueError(
+                f"{self.path}: data dtype must be float32 or float64, got {dtype.name}"
+            )
+        if precision is not None and np.dtype(precision) != dtype:
+            raise ValueError(
+                f"{self.path}: dtype={dtype.name} contradicts attrs['precision']={precision!r}"
+            )
+        return dtype
+
+    def _per_particle(self, name, values, dtype):
+        array = np.asarray(values)
+        if array.shape != (self.n_particles,):
+            raise ValueError(
+                f"{self.path}: {name} must have shape ({self.n_particles},) like particle_id, "
+                f"got {array.shape}"
+            )
+        return array.astype(dtype)
+
+    def _define(self, attrs, title, has_parent, compression):
+        """Create dimensions, variables and attributes, all from the schema table."""
+        ds = self._dataset
+        ds.createDimension(schema.OBS_DIM, None)  # UNLIMITED: one per frame, appended
+        ds.createDimension(schema.TRAJECTORY_DIM, self.n_particles)
+
+        scene = attrs.get("scene", "unnamed")
+        code_version = attrs.get("code_version", "unknown")
+        stamp = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+        ds.setncattr("Conventions", schema.CONVENTIONS)
+        ds.setncattr("featureType", schema.FEATURE_TYPE)
+        ds.setncattr("title", title if title is not None else f"SPH particle history: {scene}")
+        ds.setncattr("source", f"flowstruct weakly compressible SPH solver {code_version}")
+        ds.setncattr("history", f"{stamp} created by solver.history.HistoryWriter")
+        for key, value in attrs.items():
+            if value is None:
+                continue
+            ds.setncattr(key, _attribute_value(key, value))
+
+        coordinates = " ".join(("time",) + schema.POSITION_VARIABLES[self.dimension])
+        for spec in schema.variables_for(self.dimension, has_parent):
+            dtype = self.dtype if spec.dtype == schema.PRECISION else np.dtype(spec.dtype)
+            options = {}
+            if spec.fill_nan:
+                options["fill_value"] = dtype.type(np.nan)
+                options["chunksizes"] = self._chunks
+                if compression:
+                    options["compression"] = "zlib"
+                    options["complevel"] = 1
+                    options["shuffle"] = True
+            var = ds.createVariable(spec.name, dtype, spec.dims, **options)
+            var.setncattr("long_name", spec.long_name)
+            units = spec.units_for(self.dimension)
+            if units is not None:
+                var.setncattr("units", units)
+            if spec.standard_name is not None:
+                var.setncattr("standard_name", spec.standard_name)
+            if spec.axis is not None:
+                var.setncattr("axis", spec.axis)
+            for key, value in spec.extra_attrs:
+                if key == "flag_values":
+                    value = np.asarray(value, dtype=dtype)  # must match the variable type
+                var.setncattr(key, value)
+            if spec.fill_nan and spec.name not in ("time",) + schema.COMPONENTS:
+                var.setncattr("coordinates", coordinates)
+
+    # -- writing ------------------------------------------------------------------------
+
+    def write_frame(self, time, position, velocity, density, pressure, exists=None):
+        """Append one output frame and sync it to disk.
+
+        Parameters
+        ----------
+        time : float
+            Simulated time [s]; must be finite and larger than the previous frame's.
+        position, velocity : array_like, shape (N, dimension)
+            Row ``k`` is particle ``particle_id[k]``.
+        density, pressure : array_like, shape (N,)
+            Density [kg m-3] and pressure [Pa].
+        exists : array_like of bool, shape (N,), optional
+            False for particles that do not exist in this frame (not yet born, or
+            removed): they are stored as NaN. Default: every particle exists.
+        """
+        if self._dataset is None:
+            raise RuntimeError(f"{self.path}: write_frame on a closed HistoryWriter")
+        time = float(time)
+        if not np.isfinite(time):
+            raise ValueError(f"{self.path}: frame time must be finite, got {time}")
+        if self._last_time is not None and time <= self._last_time:
+            raise ValueError(
+                f"{self.path}: frame times must increase: got {time} after {self._last_time}"
+            )
+        n, dim = self.n_particles, self.dimension
+        position = self._frame_array("position", position, (n, dim))
+        velocity = self._frame_array("velocity", velocity, (n, dim))
+        density = self._frame_array("density", density, (n,))
+        pressure = self._frame_array("pressure", pressure, (n,))
+        if exists is None:
+            exists = np.ones(n, dtype=bool)
+        else:
+            exists = np.asarray(exists)
+            if exists.shape != (n,) or exists.dtype != bool:
+                raise ValueError(
+                    f"{self.path}: exists must be a bool array of shape ({n},), "
+                    f"got {exists.dtype} {exists.shape}"
+                )
+            if not exists.any():
+                # The frame time is stored per particle: a frame with no particle
+                # would lose its time.
+                raise ValueError(f"{self.path}: at least one particle must exist in a frame")
+
+        frame = self.frames_written
+        ds = self._dataset
+        ds["time"][frame, :] = np.where(exists, time, np.nan)
+        columns = {
+            **dict(zip(schema.POSITION_VARIABLES[dim], position.T)),
+            **dict(zip(schema.VELOCITY_VARIABLES[dim], velocity.T)),
+            "density": density,
+            "pressure": pressure,
+        }
+        for name, values in columns.items():
+            ds[name][frame, :] = np.where(exists, values, np.nan).astype(self.dtype, copy=False)
+        # On disk now, so that a killed run keeps every frame written so far.
+        ds.sync()
+        self.frames_written += 1
+        self._last_time = time
+
+    def _frame_array(self, name, values, shape):
+        array = np.asarray(values)
+        if array.shape != shape:
+            raise ValueError(
+                f"{self.path}: frame {self.frames_written}: {name} must have shape {shape}, "
+                f"got {array.shape}"
+            )
+        return array.astype(self.dtype, copy=False)
+
+    def close(self):
+        """Close the file (safe to call more than once)."""
+        if self._dataset is not None:
+            self._dataset.close()
+            self._dataset = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, traceback):
+        self.close()
+        return False
+
+    def __repr__(self):
+        state = "closed" if self._dataset is None else "open"
+        return (
+            f"HistoryWriter({self.path!r}, particles={self.n_particles}, "
+            f"dimension={self.dimension}, frames_written={self.frames_written}, {state})"
+        )

@@ -1,0 +1,386 @@
+"""The particle-history file format: one table used by the writer and the reader.
+
+The solver writes its output with :class:`solver.history.HistoryWriter` and the
+analysis toolkit reads it with :func:`flowstruct.open_history`. Both take every
+name, dimension, dtype, unit and description from this module, and
+``data_schema.md`` documents the same tables (a test checks that they agree).
+
+The file is a CF-1.11 discrete sampling geometry: ``featureType = "trajectory"``,
+time-aligned incomplete multidimensional layout. Each particle is a trajectory;
+the ``obs`` dimension is the output frame index, the same for every particle, and
+a particle that does not exist in a frame (born later, or removed) is NaN there.
+
+This module is pure Python on purpose (no numpy, no netCDF) so that it can be
+imported anywhere, cheaply.
+"""
+
+from dataclasses import dataclass
+
+# --- particle kinds (stored in the int8 ``kind`` variable) -----------------------------
+KIND_FLUID = 0
+KIND_BOUNDARY = 1
+KIND_TRACER = 2
+KIND_NAMES = ("fluid", "boundary", "tracer")
+KIND_VALUES = (KIND_FLUID, KIND_BOUNDARY, KIND_TRACER)
+
+#: Value of ``parent`` for a particle that has no parent (not born from another one).
+NO_PARENT = -1
+
+# --- CF identity ----------------------------------------------------------------------
+CONVENTIONS = "CF-1.11"
+FEATURE_TYPE = "trajectory"
+
+# The simulation clock starts at the reference epoch, so a time value is the number of
+# simulated seconds since the start of the run. CF needs a "since" reference; the epoch
+# is arbitrary but fixed, and decoding it to dates is meaningless (readers keep floats).
+TIME_UNITS = "seconds since 1970-01-01 00:00:00"
+TIME_CALENDAR = "standard"
+# CF-1.11 asks which leap-second handling the time values follow; a simulated clock
+# has none.
+TIME_UNITS_METADATA = "leap_seconds: none"
+
+# --- dimensions -----------------------------------------------------------------------
+OBS_DIM = "obs"  # on disk: output frame index (UNLIMITED, appended one frame at a time)
+TRAJECTORY_DIM = "trajectory"  # on disk: one per particle
+TIME_DIM = "time"  # as presented by open_history
+PARTICLE_DIM = "particle"  # as presented by open_history
+SPACE_DIM = "space"  # as presented by open_history: labels "x", "y"[, "z"]
+
+#: Maps presented dimension names to on-disk ones (used to translate ``chunks``).
+PRESENTED_TO_DISK_DIMS = {TIME_DIM: OBS_DIM, PARTICLE_DIM: TRAJECTORY_DIM}
+
+#: Spatial component names, in order; a 2D file has the first two only.
+COMPONENTS = ("x", "y", "z")
+
+#: dtype placeholder: the floating-point precision of the run ("float32" or "float64").
+PRECISION = "precision"
+PRECISIONS = ("float32", "float64")
+
+# When a variable is present.
+ALWAYS = "always"
+ONLY_3D = "3d"  # z and vz: absent from 2D files
+ONLY_WITH_PARENT = "parent"  # parent: only when the writer was given one
+
+
+@dataclass(frozen=True)
+class VariableSpec:
+    """One variable as stored on disk.
+
+    Attributes
+    ----------
+    name : str
+        Variable name in the netCDF file.
+    dims : tuple of str
+        Dimensions on disk.
+    dtype : str
+        ``"int64"``, ``"int8"``, ``"float64"`` or :data:`PRECISION` (the run's float type).
+    units : str or None
+        UDUNITS string; None for ids and flags (no units attribute is written).
+    long_name : str
+        The ``long_name`` attribute.
+    meaning : str
+        A sentence for the documentation.
+    presented_as : str
+        Name of the variable open_history builds from this one.
+    standard_name : str or None
+        CF standard name, only where a real one applies.
+    axis : str or None
+        CF ``axis`` attribute.
+    when : str
+        :data:`ALWAYS`, :data:`ONLY_3D` or :data:`ONLY_WITH_PARENT`.
+    units_2d : str or None
+        Units in 2D files when they differ (mass is per unit depth in 2D).
+    extra_attrs : tuple of (str, object)
+        Further attributes written as they are (e.g. ``positive``, ``cf_role``).
+    fill_nan : bool
+        True for per-frame variables: ``_FillValue = NaN`` where a particle does not exist.
+    """
+
+    name: str
+    dims: tuple
+    dtype: str
+    units: str | None
+    long_name: str
+    meaning: str
+    presented_as: str
+    standard_name: str | None = None
+    axis: str | None = None
+    when: str = ALWAYS
+    units_2d: str | None = None
+    extra_attrs: tuple = ()
+    fill_nan: bool = False
+
+    def units_for(self, dimension):
+        """Units of this variable in a file of the given spatial dimension."""
+        if dimension == 2 and self.units_2d is not None:
+            return self.units_2d
+        return self.units
+
+    def present_in(self, dimension, has_parent):
+        """Whether a file of this dimension (and with or without parent) has this variable."""
+        if self.when == ONLY_3D:
+            return dimension == 3
+        if self.when == ONLY_WITH_PARENT:
+            return has_parent
+        return True
+
+
+# x and y carry no ``axis`` attribute: the IOOS compliance checker takes any variable
+# with axis X / Y for a longitude / latitude and then wants degrees. z keeps axis Z.
+_FRAME = (OBS_DIM, TRAJECTORY_DIM)
+_PER_PARTICLE = (TRAJECTORY_DIM,)
+
+VARIABLES = (
+    VariableSpec(
+        "trajectory", _PER_PARTICLE, "int64", None, "particle id",
+        "Particle id (stable for the whole run); one trajectory per particle.",
+        presented_as="particle", extra_attrs=(("cf_role", "trajectory_id"),),
+    ),
+    VariableSpec(
+        "time", _FRAME, "float64", TIME_UNITS, "simulated time",
+        "Simulated time of the frame in seconds since the start of the run "
+        "(the run starts at the reference epoch). NaN where the particle does not exist.",
+        presented_as="time", standard_name="time", axis="T",
+        extra_attrs=(("calendar", TIME_CALENDAR), ("units_metadata", TIME_UNITS_METADATA)),
+        fill_nan=True,
+    ),
+    VariableSpec(
+        "x", _FRAME, PRECISION, "m", "particle position x",
+        "Position, x component.", presented_as="position", fill_nan=True,
+    ),
+    VariableSpec(
+        "y", _FRAME, PRECISION, "m", "particle position y",
+        "Position, y component (the vertical in 2D scenes with gravity along -y).",
+        presented_as="position", fill_nan=True,
+    ),
+    VariableSpec(
+        "z", _FRAME, PRECISION, "m", "particle position z",
+        "Position, z component (3D files only).", presented_as="position", axis="Z",
+        when=ONLY_3D, extra_attrs=(("positive", "up"),), fill_nan=True,
+    ),
+    VariableSpec(
+        "vx", _FRAME, PRECISION, "m s-1", "particle velocity x",
+        "Velocity, x component.", presented_as="velocity", fill_nan=True,
+    ),
+    VariableSpec(
+        "vy", _FRAME, PRECISION, "m s-1", "particle velocity y",
+        "Velocity, y component.", presented_as="velocity", fill_nan=True,
+    ),
+    VariableSpec(
+        "vz", _FRAME, PRECISION, "m s-1", "particle velocity z",
+        "Velocity, z component (3D files only).", presented_as="velocity",
+        when=ONLY_3D, fill_nan=True,
+    ),
+    VariableSpec(
+        "density", _FRAME, PRECISION, "kg m-3", "particle density",
+        "SPH density of the particle.", presented_as="density", fill_nan=True,
+    ),
+    VariableSpec(
+        "pressure", _FRAME, PRECISION, "Pa", "particle pressure",
+        "Pressure from the equation of state (Tait, plus background pressure).",
+        presented_as="pressure", fill_nan=True,
+    ),
+    VariableSpec(
+        "mass", _PER_PARTICLE, PRECISION, "kg", "particle mass",
+        "Particle mass, constant over the run. In 2D it is a mass per unit depth.",
+        presented_as="mass", units_2d="kg m-1",
+    ),
+    VariableSpec(
+        "kind", _PER_PARTICLE, "int8", None, "particle kind",
+        "Particle kind, a flag: 0 fluid, 1 boundary, 2 tracer.",
+        presented_as="kind",
+        extra_attrs=(("flag_values", KIND_VALUES), ("flag_meanings", " ".join(KIND_NAMES))),
+    ),
+    VariableSpec(
+        "parent", _PER_PARTICLE, "int64", None, "parent particle id",
+        f"Id of the particle this one was born from; {NO_PARENT} for none. "
+        "Only in files whose writer was given parents.",
+        presented_as="parent", when=ONLY_WITH_PARENT,
+    ),
+)
+
+VARIABLES_BY_NAME = {spec.name: spec for spec in VARIABLES}
+
+#: On-disk names of the per-frame position and velocity components, by dimension.
+POSITION_VARIABLES = {2: ("x", "y"), 3: ("x", "y", "z")}
+VELOCITY_VARIABLES = {2: ("vx", "vy"), 3: ("vx", "vy", "vz")}
+
+
+@dataclass(frozen=True)
+class PresentedSpec:
+    """One variable (or coordinate) of the xarray Dataset that open_history returns.
+
+    Attributes
+    ----------
+    name, dims, dtype, units, long_name, meaning, when, units_2d
+        As for :class:`VariableSpec`, but for the in-memory Dataset.
+    sources : tuple of str
+        On-disk variables it is built from.
+    """
+
+    name: str
+    dims: tuple
+    dtype: str
+    units: str | None
+    long_name: str
+    meaning: str
+    sources: tuple
+    when: str = ALWAYS
+    units_2d: str | None = None
+
+    def units_for(self, dimension):
+        """Units of this variable in a Dataset of the given spatial dimension."""
+        if dimension == 2 and self.units_2d is not None:
+            return self.units_2d
+        return self.units
+
+
+PRESENTED = (
+    PresentedSpec(
+        "time", (TIME_DIM,), "float64", "s", "simulated time",
+        "Coordinate: simulated seconds since the start of the run, one per frame "
+        "(the frame time, taken over the particles that exist in that frame).",
+        sources=("time",),
+    ),
+    PresentedSpec(
+        "particle", (PARTICLE_DIM,), "int64", None, "particle id",
+        "Coordinate: the particle ids.", sources=("trajectory",),
+    ),
+    PresentedSpec(
+        "space", (SPACE_DIM,), "str", None, "spatial component",
+        'Coordinate: component labels "x", "y"[, "z"].', sources=(),
+    ),
+    PresentedSpec(
+        "position", (TIME_DIM, PARTICLE_DIM, SPACE_DIM), PRECISION, "m", "particle position",
+        "Position; NaN where the particle does not exist.", sources=("x", "y", "z"),
+    ),
+    PresentedSpec(
+        "velocity", (TIME_DIM, PARTICLE_DIM, SPACE_DIM), PRECISION, "m s-1",
+        "particle velocity", "Velocity; NaN where the particle does not exist.",
+        sources=("vx", "vy", "vz"),
+    ),
+    PresentedSpec(
+        "density", (TIME_DIM, PARTICLE_DIM), PRECISION, "kg m-3", "particle density",
+        "SPH density; NaN where the particle does not exist.", sources=("density",),
+    ),
+    PresentedSpec(
+        "pressure", (TIME_DIM, PARTICLE_DIM), PRECISION, "Pa", "particle pressure",
+        "Pressure; NaN where the particle does not exist.", sources=("pressure",),
+    ),
+    PresentedSpec(
+        "mass", (PARTICLE_DIM,), PRECISION, "kg", "particle mass",
+        "Particle mass (per unit depth in 2D).", sources=("mass",), units_2d="kg m-1",
+    ),
+    PresentedSpec(
+        "kind", (PARTICLE_DIM,), "int8", None, "particle kind",
+        "Particle kind flag (flag_values / flag_meanings kept).", sources=("kind",),
+    ),
+    PresentedSpec(
+        "parent", (PARTICLE_DIM,), "int64", None, "parent particle id",
+        f"Parent particle id, {NO_PARENT} for none; only when the file has it.",
+        sources=("parent",), when=ONLY_WITH_PARENT,
+    ),
+)
+
+PRESENTED_BY_NAME = {spec.name: spec for spec in PRESENTED}
+
+
+@dataclass(frozen=True)
+class AttributeSpec:
+    """One global attribute.
+
+    Attributes
+    ----------
+    name : str
+        Attribute name.
+    type : str
+        What is stored: ``"str"``, ``"int"``, ``"float"``, ``"int array"``, ``"float array"``.
+    units : str or None
+        Units of the value (netCDF global attributes cannot carry units: they live here
+        and in data_schema.md).
+    meaning : str
+        A sentence for the documentation.
+    required : bool
+        Whether open_history refuses a file without it.
+    """
+
+    name: str
+    type: str
+    units: str | None
+    meaning: str
+    required: bool = True
+
+
+# Written by the writer itself (CF identity and provenance).
+CF_ATTRIBUTES = (
+    AttributeSpec("Conventions", "str", None, f'"{CONVENTIONS}".'),
+    AttributeSpec("featureType", "str", None, f'"{FEATURE_TYPE}" (CF discrete sampling geometry).'),
+    AttributeSpec("title", "str", None, "Human-readable title."),
+    AttributeSpec("source", "str", None, "The program that wrote the file, with its version."),
+    AttributeSpec("history", "str", None, "Creation time stamp and program."),
+)
+
+# Physical and numerical parameters of the run, given to the writer in ``attrs``.
+PARAMETER_ATTRIBUTES = (
+    AttributeSpec("scene", "str", None, "Scene name."),
+    AttributeSpec("kernel", "str", None, 'SPH kernel: "wendland_c2" or "cubic_spline".'),
+    AttributeSpec("dimension", "int", "1", "Spatial dimension, 2 or 3."),
+    AttributeSpec("spacing", "float", "m", "Initial particle spacing dx."),
+    AttributeSpec("smoothing_length", "float", "m", "Smoothing length h (support radius 2 h)."),
+    AttributeSpec("neighbours", "float", "1", "Target neighbour count used to choose h."),
+    AttributeSpec("rho0", "float", "kg m-3", "Reference density of the fluid."),
+    AttributeSpec("c_s", "float", "m s-1", "Numerical speed of sound."),
+    AttributeSpec("gamma", "float", "1", "Tait equation-of-state exponent."),
+    AttributeSpec("alpha", "float", "1", "Artificial viscosity coefficient alpha."),
+    AttributeSpec("beta", "float", "1", "Artificial viscosity coefficient beta."),
+    AttributeSpec("xsph_eps", "float", "1", "XSPH velocity-smoothing coefficient."),
+    AttributeSpec("viscosity", "float", "m2 s-1", "Kinematic viscosity (0: no laminar term)."),
+    AttributeSpec("background_pressure", "float", "Pa", "Background pressure added to Tait."),
+    AttributeSpec(
+        "clamp_negative_pressure", "int", None, "1 if negative pressures are clamped to 0, else 0."
+    ),
+    AttributeSpec(
+        "gravity", "float array", "m s-2",
+        "Gravity vector (length dimension); absent when the scene has no gravity.",
+        required=False,
+    ),
+    AttributeSpec("periodic", "int array", None, "Per axis: 1 if periodic, else 0."),
+    AttributeSpec("domain_lower", "float array", "m", "Lower corner of the domain."),
+    AttributeSpec("domain_upper", "float array", "m", "Upper corner of the domain."),
+    AttributeSpec("precision", "str", None, 'Floating-point precision: "float32" or "float64".'),
+    AttributeSpec(
+        "dt_mode", "str", None, 'Time-step mode ("fixed" or "adaptive"), when the solver gives it.',
+        required=False,
+    ),
+    AttributeSpec("code_version", "str", None, "Version of the solver that wrote the file."),
+    AttributeSpec("scene_toml", "str", None, "Scene TOML text after overrides (provenance)."),
+)
+
+ATTRIBUTES = CF_ATTRIBUTES + PARAMETER_ATTRIBUTES
+ATTRIBUTES_BY_NAME = {spec.name: spec for spec in ATTRIBUTES}
+
+#: Parameter attributes the solver must give (and the reader requires).
+REQUIRED_ATTRIBUTES = tuple(spec.name for spec in PARAMETER_ATTRIBUTES if spec.required)
+#: Every global attribute the reader requires: the CF ones and the required parameters.
+REQUIRED_FILE_ATTRIBUTES = tuple(spec.name for spec in ATTRIBUTES if spec.required)
+#: Parameter attributes that may be absent (gravity: a scene without gravity).
+OPTIONAL_ATTRIBUTES = tuple(spec.name for spec in PARAMETER_ATTRIBUTES if not spec.required)
+
+
+def variables_for(dimension, has_parent=False):
+    """On-disk variables a file of this dimension has, in schema order.
+
+    Parameters
+    ----------
+    dimension : int
+        2 or 3.
+    has_parent : bool
+        Whether the file has the ``parent`` variable.
+
+    Returns
+    -------
+    tuple of VariableSpec
+    """
+    if dimension not in (2, 3):
+        raise ValueError(f"dimension must be 2 or 3, got {dimension!r}")
+    return tuple(spec for spec in VARIABLES if spec.present_in(dimension, has_parent))

@@ -1,0 +1,388 @@
+"""Particle-history files: write with HistoryWriter, read back with xarray and netCDF4."""
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import netCDF4
+import numpy as np
+import pytest
+import xarray as xr
+
+from flowstruct import HistoryFormatError, from_arrays, open_history
+from solver.history import HistoryWriter
+from solver.sph import schema
+
+REPO = Path(__file__).resolve().parents[1]
+N_PARTICLES = 12
+N_FRAMES = 21
+BIRTH_FRAME = 5
+# Particle rows born at BIRTH_FRAME. Row 0 is among them on purpose: the reader takes
+# the frame times from the first particle and must fall back where it is NaN.
+BORN_LATE = np.array([0, 5, 9, 10])
+DEATH_FRAME = 14  # row 3 is gone from this frame on
+DIES = 3
+
+
+def example_attrs(dimension, precision="float64", gravity=True):
+    """The attrs the solver gives, for a small box."""
+    attrs = {
+        "scene": "test_box", "kernel": "wendland_c2", "dimension": dimension,
+        "spacing": 0.1, "smoothing_length": 0.118, "neighbours": 18.0 if dimension == 2 else 55.0,
+        "rho0": 1000.0, "c_s": 20.0, "gamma": 7.0, "alpha": 0.3, "beta": 0.0, "xsph_eps": 0.5,
+        "viscosity": 1e-6, "background_pressure": 0.0, "clamp_negative_pressure": True,
+        "periodic": (True,) + (False,) * (dimension - 1), "domain_lower": (0.0,) * dimension,
+        "domain_upper": (1.0,) * dimension, "precision": precision, "dt_mode": "adaptive",
+        "code_version": "0.1.0-test", "scene_toml": 'name = "test_box"\nspacing = 0.1\n',
+    }
+    if gravity:
+        attrs["gravity"] = (0.0,) * (dimension - 1) + (-9.81,)
+    return attrs
+
+
+def example_frames(dimension, dtype=np.float64):
+    """Deterministic frames: (time, position, velocity, density, pressure, exists) each."""
+    rng = np.random.default_rng(dimension)
+    frames = []
+    for frame in range(N_FRAMES):
+        exists = np.ones(N_PARTICLES, dtype=bool)
+        if frame < BIRTH_FRAME:
+            exists[BORN_LATE] = False
+        if frame >= DEATH_FRAME:
+            exists[DIES] = False
+        frames.append((
+            0.05 * frame,
+            rng.random((N_PARTICLES, dimension)).astype(dtype),
+            rng.standard_normal((N_PARTICLES, dimension)).astype(dtype),
+            (1000.0 + rng.random(N_PARTICLES)).astype(dtype),
+            rng.standard_normal(N_PARTICLES).astype(dtype),
+            exists,
+        ))
+    return frames
+
+
+def write_example(path, dimension, precision="float64", parent=True, gravity=True):
+    """Write the example history; return the frames written."""
+    dtype = np.dtype(precision)
+    frames = example_frames(dimension, dtype)
+    parents = np.full(N_PARTICLES, schema.NO_PARENT)
+    parents[BORN_LATE] = 1
+    kind = np.full(N_PARTICLES, schema.KIND_FLUID)
+    kind[-3:] = schema.KIND_BOUNDARY
+    kind[-1] = schema.KIND_TRACER
+    with HistoryWriter(
+        path,
+        particle_id=np.arange(N_PARTICLES) + 100,
+        mass=np.linspace(1.0, 2.0, N_PARTICLES),
+        kind=kind,
+        dimension=dimension,
+        attrs=example_attrs(dimension, precision, gravity),
+        parent=parents if parent else None,
+    ) as writer:
+        for frame in frames:
+            writer.write_frame(*frame[:5], exists=frame[5])
+        assert writer.frames_written == N_FRAMES
+    return frames
+
+
+def expected(frames, index):
+    """Stack item ``index`` of every frame, NaN where the particle does not exist."""
+    rows = []
+    for frame in frames:
+        values = np.array(frame[index], dtype=np.float64)
+        values[~frame[5]] = np.nan
+        rows.append(values)
+    return np.stack(rows)
+
+
+@pytest.mark.parametrize("dimension", [2, 3])
+def test_round_trip_eager_lazy_and_netcdf4(tmp_path, dimension):
+    path = tmp_path / f"history_{dimension}d.nc"
+    frames = write_example(path, dimension)
+
+    ds = open_history(path)
+    assert dict(ds.sizes) == {"time": N_FRAMES, "particle": N_PARTICLES, "space": dimension}
+    assert list(ds["space"].values) == ["x", "y", "z"][:dimension]
+    np.testing.assert_array_equal(ds["particle"], np.arange(N_PARTICLES) + 100)
+    # The frame times are complete although row 0 is NaN in the first frames.
+    np.testing.assert_allclose(ds["time"], [frame[0] for frame in frames])
+    np.testing.assert_array_equal(ds["position"], expected(frames, 1))
+    np.testing.assert_array_equal(ds["velocity"], expected(frames, 2))
+    np.testing.assert_array_equal(ds["density"], expected(frames, 3))
+    np.testing.assert_array_equal(ds["pressure"], expected(frames, 4))
+    np.testing.assert_allclose(ds["mass"], np.linspace(1.0, 2.0, N_PARTICLES))
+    assert ds["kind"].dtype == np.int8
+    assert ds["kind"].attrs["flag_meanings"] == "fluid boundary tracer"
+    assert ds["parent"].values[BORN_LATE].tolist() == [1] * len(BORN_LATE)
+    assert ds["position"].dims == ("time", "particle", "space")
+    assert ds["mass"].attrs["units"] == ("kg m-1" if dimension == 2 else "kg")
+    assert ds.attrs["featureType"] == "trajectory"
+    assert ds.attrs["rho0"] == 1000.0
+    assert ds.attrs["clamp_negative_pressure"] == 1
+    assert list(ds.attrs["periodic"]) == [1] + [0] * (dimension - 1)
+    assert isinstance(ds["position"].data, np.ndarray)
+
+    lazy = open_history(path, chunks={"time": 1})
+    try:
+        assert lazy["position"].chunks is not None
+        assert lazy["position"].data.chunksize == (1, N_PARTICLES, 1)
+        assert lazy["density"].chunks is not None
+        xr.testing.assert_identical(lazy.compute(), ds)
+    finally:
+        lazy.close()
+
+    with netCDF4.Dataset(path) as nc:
+        nc.set_auto_mask(False)  # NaN fill values come back as NaN, not masked
+        assert nc.dimensions["obs"].isunlimited()
+        assert len(nc.dimensions["obs"]) == N_FRAMES
+        assert ("z" in nc.variables) == (dimension == 3)
+        np.testing.assert_array_equal(nc["x"][:], expected(frames, 1)[:, :, 0])
+        np.testing.assert_array_equal(nc["density"][:], expected(frames, 3))
+        assert nc["trajectory"].cf_role == "trajectory_id"
+        time = nc["time"][:]
+        assert np.isnan(time[:BIRTH_FRAME, BORN_LATE]).all()
+        assert nc["kind"][:].tolist() == [0] * 9 + [1, 1, 2]
+
+
+def test_nan_fill_where_particle_does_not_exist(tmp_path):
+    path = tmp_path / "fill.nc"
+    write_example(path, 3)
+    ds = open_history(path)
+    present = np.isfinite(ds["density"].values)
+    expected_present = np.ones((N_FRAMES, N_PARTICLES), dtype=bool)
+    expected_present[:BIRTH_FRAME, BORN_LATE] = False
+    expected_present[DEATH_FRAME:, DIES] = False
+    np.testing.assert_array_equal(present, expected_present)
+    for name in ("position", "velocity"):
+        np.testing.assert_array_equal(
+            np.isfinite(ds[name].values), np.repeat(expected_present[:, :, None], 3, axis=2)
+        )
+    np.testing.assert_array_equal(np.isfinite(ds["pressure"].values), expected_present)
+    with netCDF4.Dataset(path) as nc:
+        nc.set_auto_mask(False)
+        np.testing.assert_array_equal(np.isfinite(nc["time"][:]), expected_present)
+
+
+def test_float32_is_stored_as_float32(tmp_path):
+    path = tmp_path / "single.nc"
+    frames = write_example(path, 2, precision="float32")
+    with netCDF4.Dataset(path) as nc:
+        for name in ("x", "y", "vx", "vy", "density", "pressure", "mass"):
+            assert nc[name].dtype == np.float32, name
+        assert nc["time"].dtype == np.float64
+    ds = open_history(path)
+    assert ds["position"].dtype == np.float32
+    assert ds["density"].dtype == np.float32
+    assert ds.attrs["precision"] == "float32"
+    np.testing.assert_array_equal(ds["density"], expected(frames, 3).astype(np.float32))
+
+
+def test_compression_and_explicit_dtype(tmp_path):
+    path = tmp_path / "compressed.nc"
+    frames = example_frames(2, np.float32)
+    attrs = example_attrs(2, precision="float32")
+    with HistoryWriter(
+        path, particle_id=np.arange(N_PARTICLES), mass=np.ones(N_PARTICLES),
+        kind=np.zeros(N_PARTICLES, dtype=np.int8), dimension=2, attrs=attrs,
+        dtype=np.float32, compression=True, chunk_frames=2, chunk_particles=5,
+    ) as writer:
+        for frame in frames:
+            writer.write_frame(*frame[:5], exists=frame[5])
+    with netCDF4.Dataset(path) as nc:
+        assert nc["density"].filters()["zlib"]
+        assert nc["density"].chunking() == [2, 5]
+        assert nc["density"].dtype == np.float32
+    ds = open_history(path)
+    np.testing.assert_array_equal(ds["density"], expected(frames, 3).astype(np.float32))
+
+
+def test_no_parent_and_no_gravity(tmp_path):
+    path = tmp_path / "plain.nc"
+    write_example(path, 2, parent=False, gravity=False)
+    ds = open_history(path)
+    assert "parent" not in ds
+    assert "gravity" not in ds.attrs
+    with netCDF4.Dataset(path) as nc:
+        assert "parent" not in nc.variables
+
+
+def test_lazy_chunks_use_presented_dimension_names(tmp_path):
+    path = tmp_path / "chunks.nc"
+    write_example(path, 3)
+    ds = open_history(path, chunks={"time": 5, "particle": 4})
+    try:
+        assert ds["position"].chunks == ((5, 5, 5, 5, 1), (4, 4, 4), (1, 1, 1))
+        assert ds["mass"].chunks == ((4, 4, 4),)
+    finally:
+        ds.close()
+    with pytest.raises(ValueError, match="unknown dimension 'obs'"):
+        open_history(path, chunks={"obs": 1})
+
+
+def test_interrupted_writer_leaves_readable_file(tmp_path):
+    """A process killed after 3 frames (no close) leaves a file with those 3 frames."""
+    path = tmp_path / "killed.nc"
+    script = textwrap.dedent(f"""
+        import os
+        import sys
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        import numpy as np
+        from test_history import example_attrs, example_frames
+        from solver.history import HistoryWriter
+
+        writer = HistoryWriter(
+            {str(path)!r}, particle_id=np.arange(12), mass=np.ones(12),
+            kind=np.zeros(12, dtype=np.int8), dimension=2, attrs=example_attrs(2),
+        )
+        for frame in example_frames(2)[:3]:
+            writer.write_frame(*frame[:5], exists=frame[5])
+        os._exit(1)  # like a kill: no close, no flush, no atexit
+    """)
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
+    result = subprocess.run(
+        [sys.executable, "-c", script], cwd=REPO, env=env, capture_output=True, text=True,
+        check=False,
+    )
+    assert result.returncode == 1, result.stderr
+    ds = open_history(path)
+    assert ds.sizes["time"] == 3
+    np.testing.assert_allclose(ds["time"], [0.0, 0.05, 0.1])
+    np.testing.assert_array_equal(ds["density"], expected(example_frames(2)[:3], 3))
+
+
+def test_writer_refuses_bad_input(tmp_path):
+    path = tmp_path / "bad.nc"
+    attrs = example_attrs(2)
+    del attrs["c_s"]
+    common = {"particle_id": np.arange(4), "mass": np.ones(4), "kind": np.zeros(4, dtype=int)}
+    with pytest.raises(ValueError, match="c_s"):
+        HistoryWriter(path, dimension=2, attrs=attrs, **common)
+    with pytest.raises(ValueError, match="kind has unknown code"):
+        HistoryWriter(path, dimension=2, attrs=example_attrs(2), **{**common, "kind": [0, 7, 0, 0]})
+    with pytest.raises(ValueError, match="contradicts"):
+        HistoryWriter(path, dimension=3, attrs=example_attrs(2), **common)
+    with HistoryWriter(path, dimension=2, attrs=example_attrs(2), **common) as writer:
+        with pytest.raises(ValueError, match=r"position must have shape \(4, 2\)"):
+            writer.write_frame(0.0, np.zeros((4, 3)), np.zeros((4, 2)), np.ones(4), np.ones(4))
+        writer.write_frame(0.0, np.zeros((4, 2)), np.zeros((4, 2)), np.ones(4), np.ones(4))
+        with pytest.raises(ValueError, match="must increase"):
+            writer.write_frame(0.0, np.zeros((4, 2)), np.zeros((4, 2)), np.ones(4), np.ones(4))
+    with pytest.raises(RuntimeError, match="closed"):
+        writer.write_frame(1.0, np.zeros((4, 2)), np.zeros((4, 2)), np.ones(4), np.ones(4))
+
+
+# -- refused files ------------------------------------------------------------------------
+
+
+@pytest.fixture
+def valid_file(tmp_path):
+    path = tmp_path / "valid.nc"
+    write_example(path, 3)
+    return path
+
+
+def test_refuses_missing_variable(valid_file):
+    with netCDF4.Dataset(valid_file, "a") as nc:
+        nc.renameVariable("pressure", "p")
+    with pytest.raises(HistoryFormatError, match="missing variable 'pressure'") as info:
+        open_history(valid_file)
+    assert str(valid_file) in str(info.value)
+
+
+def test_refuses_wrong_dims(tmp_path):
+    path = tmp_path / "wrong_dims.nc"
+    write_example(path, 2)
+    with netCDF4.Dataset(path, "a") as nc:
+        nc.renameDimension("obs", "frame")
+    with pytest.raises(HistoryFormatError, match=r"'density' has dims \('frame', 'trajectory'\)"):
+        open_history(path)
+
+
+def test_refuses_wrong_feature_type(valid_file):
+    with netCDF4.Dataset(valid_file, "a") as nc:
+        nc.featureType = "point"
+    with pytest.raises(HistoryFormatError, match="featureType is 'point'") as info:
+        open_history(valid_file)
+    assert str(valid_file) in str(info.value)
+
+
+def test_refuses_missing_attribute(valid_file):
+    with netCDF4.Dataset(valid_file, "a") as nc:
+        nc.delncattr("rho0")
+        nc.delncattr("scene_toml")
+    with pytest.raises(HistoryFormatError, match="missing global attribute.*rho0, scene_toml"):
+        open_history(valid_file)
+
+
+def test_refuses_wrong_units(valid_file):
+    with netCDF4.Dataset(valid_file, "a") as nc:
+        nc["time"].units = "seconds"
+    with pytest.raises(HistoryFormatError, match="'time' has units 'seconds'"):
+        open_history(valid_file)
+
+
+def test_refuses_non_netcdf_and_missing_files(tmp_path):
+    path = tmp_path / "text.nc"
+    path.write_text("not a netCDF file\n")
+    with pytest.raises(HistoryFormatError, match="text.nc"):
+        open_history(path)
+    with pytest.raises(FileNotFoundError, match="nowhere.nc"):
+        open_history(tmp_path / "nowhere.nc")
+
+
+# -- from_arrays ---------------------------------------------------------------------------
+
+
+def test_from_arrays_one_frame():
+    rng = np.random.default_rng(0)
+    position = rng.random((6, 2))
+    ds = from_arrays(position, np.zeros((6, 2)), 0.01, np.full(6, 1000.0), 0.012, rho0=1000.0)
+    assert dict(ds.sizes) == {"time": 1, "particle": 6, "space": 2}
+    np.testing.assert_array_equal(ds["position"].isel(time=0), position)
+    np.testing.assert_array_equal(ds["mass"], np.full(6, 0.01))
+    assert np.isnan(ds["pressure"]).all()
+    assert ds["kind"].values.tolist() == [schema.KIND_FLUID] * 6
+    assert ds.attrs["smoothing_length"] == 0.012
+    assert ds.attrs["kernel"] == "wendland_c2"
+    assert ds.attrs["dimension"] == 2
+    assert ds.attrs["rho0"] == 1000.0
+    assert ds["time"].values.tolist() == [0.0]
+
+
+def test_from_arrays_many_frames_matches_open_history(tmp_path):
+    path = tmp_path / "history.nc"
+    frames = write_example(path, 3, parent=False)
+    from_file = open_history(path)
+    built = from_arrays(
+        expected(frames, 1),
+        expected(frames, 2),
+        from_file["mass"].values,
+        expected(frames, 3),
+        0.118,
+        pressure=expected(frames, 4),
+        time=[frame[0] for frame in frames],
+        kind=from_file["kind"].values,
+        particle=from_file["particle"].values,
+        kernel="wendland_c2",
+    )
+    # Same structure: variables, dims, coordinates, dtypes and variable attributes.
+    assert set(built.variables) == set(from_file.variables)
+    for name, variable in from_file.variables.items():
+        assert built[name].dims == variable.dims, name
+        assert built[name].dtype == variable.dtype, name
+        assert built[name].attrs.keys() == variable.attrs.keys(), name
+    xr.testing.assert_equal(built, from_file)
+    for key in ("smoothing_length", "kernel", "dimension", "precision"):
+        assert built.attrs[key] == from_file.attrs[key], key
+
+
+def test_from_arrays_refuses_bad_shapes():
+    with pytest.raises(ValueError, match="velocity must have shape"):
+        from_arrays(np.zeros((4, 2)), np.zeros((4, 3)), 1.0, np.ones(4), 0.1)
+    with pytest.raises(ValueError, match="length 2 or 3"):
+        from_arrays(np.zeros((4, 4)), np.zeros((4, 4)), 1.0, np.ones(4), 0.1)
+    with pytest.raises(ValueError, match="smoothing_length"):
+        from_arrays(np.zeros((4, 2)), np.zeros((4, 2)), 1.0, np.ones(4), np.ones(4))

@@ -22,7 +22,7 @@ except PackageNotFoundError:  # running from a source tree that is not installed
 # as ``solver.sph.schema`` (flowstruct's reader does) does not import the whole solver.
 _LAZY = {
     "load_scene": "scene", "list_scenes": "scene", "Scene": "scene", "SceneError": "scene",
-    "run": "run", "RunSummary": "run", "SimulationError": "integrator",
+    "run": "runner", "RunSummary": "runner", "SimulationError": "integrator",
 }
 
 

@@ -29,7 +29,7 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_command(args) -> int:
     from .integrator import SimulationError
-    from .run import run
+    from .runner import run
     from .scene import SceneError, load_scene, parse_override
 
     try:

@@ -21,6 +21,7 @@ import numpy as np
 
 from solver.scene import Block, Scene, Wall, lattice_count
 from solver.sph.schema import KIND_BOUNDARY, KIND_FLUID, KIND_NAMES
+from solver.sph.kernels import lattice_volume
 
 __all__ = ["ParticleSet", "build_particles", "density_from_pressure"]
 
@@ -192,13 +193,15 @@ def build_particles(scene: Scene) -> ParticleSet:
     -------
     ParticleSet
         Fluid (block by block, in scene order) then boundary particles, float64.
-        Fluid mass is ``rho_initial dx^dim`` with ``rho_initial`` the inverse Tait density
+        Fluid mass is ``rho_initial V`` with ``rho_initial`` the inverse Tait density
         (:func:`density_from_pressure`) of the block's initial pressure; wall mass is
-        ``rho0 dx^dim`` and wall velocity zero.
+        ``rho0 V`` and wall velocity zero. ``V`` is the lattice volume of
+        :func:`solver.sph.kernels.lattice_volume` (about ``dx^dim``), so that summation
+        density gives exactly ``rho_initial`` on the initial lattice.
     """
     dim, dx = scene.dimension, scene.spacing
     fluid = scene.fluid
-    cell = dx**dim
+    cell = lattice_volume(scene.kernel, scene.smoothing_length, dx, dim)
 
     positions, velocities, masses = [], [], []
     for block in scene.blocks:

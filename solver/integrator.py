@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .backends import cpu
-from .sph.kernels import KernelConstants
+from .sph.kernels import KernelConstants, lattice_gradient_moment, lattice_volume
 from .sph.neighbours import build_cells, make_grid
 from .sph.schema import KIND_BOUNDARY, KIND_FLUID
 
@@ -75,6 +75,12 @@ class Stepper:
         dtype = np.float32 if scene.numerics.precision == "float32" else np.float64
         self.dtype = dtype
         self.kernel = KernelConstants(scene.kernel, scene.smoothing_length, dim)
+        # Kernel gradients are normalised on the initial lattice (see
+        # kernels.lattice_gradient_moment): exact pressure gradients there, and a constant
+        # factor, so conservation is untouched.
+        self.gradient_moment = lattice_gradient_moment(scene.kernel, self.kernel.h,
+                                                       scene.spacing, dim)
+        self.dw_factor = self.kernel.dw_factor / self.gradient_moment
         self.grid = make_grid(scene.domain.lower, scene.domain.upper, scene.domain.periodic,
                               self.kernel.support)
         self.lower = np.asarray(scene.domain.lower, dtype=np.float64)
@@ -83,7 +89,9 @@ class Stepper:
 
         fl = scene.fluid
         self.tait_b = fl.c_s**2 * fl.rho0 / fl.gamma
-        self.volume = scene.spacing**dim  # the volume a lattice particle stands for
+        # The volume a wall particle stands for (its mass is rho_w * volume), the same as
+        # the fluid's in geometry.build_particles.
+        self.volume = lattice_volume(scene.kernel, self.kernel.h, scene.spacing, dim)
         self.has_walls = bool(np.any(particles.kind == KIND_BOUNDARY))
         self.gravity = None
         if scene.gravity is not None and any(g != 0.0 for g in scene.gravity):
@@ -105,6 +113,10 @@ class Stepper:
         self._v_half = np.zeros_like(self.velocity)
         self._x0 = np.zeros_like(self.position)
         self._v0 = np.zeros_like(self.velocity)
+
+        self.shifting = scene.numerics.shifting > 0.0
+        if self.shifting:
+            self._grad_c = np.zeros_like(self.position)
 
         self.time = 0.0
         self.step_count = 0
@@ -148,7 +160,7 @@ class Stepper:
     def _forces(self, x, v):
         k, fl, nm = self.kernel, self.scene.fluid, self.scene.numerics
         cpu.force_pass(x, v, self.mass, self.density, self.pressure, self.kind,
-                       *self._grid_args(), k.kernel_id, k.h, k.w_factor, k.dw_factor,
+                       *self._grid_args(), k.kernel_id, k.h, k.w_factor, self.dw_factor,
                        fl.rho0, fl.c_s, fl.gamma, nm.alpha, nm.beta, fl.viscosity,
                        nm.xsph_eps, self.acceleration, self.xsph)
 
@@ -248,12 +260,21 @@ class Stepper:
             self._raise_escaped(escaped, xh)
 
         self.evaluate(xh, vh)
+        if self.shifting:
+            t0 = time.perf_counter()
+            cpu.concentration_gradient(xh, self.mass, self.density, self.kind,
+                                       *self._grid_args(), self.kernel.kernel_id,
+                                       self.kernel.h, self.dw_factor, self._grad_c)
+            self.timers.add("shifting", time.perf_counter() - t0)
 
         t0 = time.perf_counter()
         cpu.advance(x, v, self.acceleration, self.xsph, self.kind, 0.5 * dt, xh, vh)
         x1[...] = x
         v1[...] = v
         cpu.extrapolate(x, v, xh, vh, self.kind, x1, v1)
+        if self.shifting:
+            cpu.apply_shifting(x1, self._grad_c, self.kind, self.scene.numerics.shifting,
+                               self.kernel.h, self.vmax, dt)
         escaped = cpu.wrap_and_check(x1, self.kind, self.lower, self.upper, self.periodic)
         vmax, amax, finite = cpu.step_limits(v1, self.acceleration, self.kind)
         self.timers.add("integration", time.perf_counter() - t0)

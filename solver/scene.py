@@ -28,6 +28,7 @@ The TOML layout (all quantities SI)::
     alpha = 0.3                  # Monaghan artificial viscosity
     beta = 0.0
     xsph_eps = 0.5               # XSPH (eq. 26)
+    shifting = 0.0               # particle shifting coefficient A (0: off; no free surface)
     cfl = 0.25
     force_factor = 0.25
     viscous_factor = 0.125
@@ -154,6 +155,7 @@ class Numerics:
     alpha: float = 0.3
     beta: float = 0.0
     xsph_eps: float = 0.5
+    shifting: float = 0.0
     cfl: float = 0.25
     force_factor: float = 0.25
     viscous_factor: float = 0.125
@@ -289,6 +291,8 @@ _NUMERICS = {
     "alpha": _Field("number", "a number >= 0 (artificial viscosity alpha)", check=_non_negative),
     "beta": _Field("number", "a number >= 0 (artificial viscosity beta)", check=_non_negative),
     "xsph_eps": _Field("number", "a number >= 0 (XSPH epsilon)", check=_non_negative),
+    "shifting": _Field("number", "a number >= 0 (particle shifting coefficient A)",
+                       check=_non_negative),
     "cfl": _Field("number", "a number in (0, 1] (CFL factor)", check=lambda v: 0 < v <= 1),
     "force_factor": _Field("number", "a number > 0 (force time-step factor)", check=_positive),
     "viscous_factor": _Field("number", "a number > 0 (viscous time-step factor)", check=_positive),

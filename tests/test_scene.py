@@ -19,6 +19,7 @@ from solver.scene import (
     scene_from_toml,
 )
 from solver.sph.schema import KIND_BOUNDARY, KIND_FLUID
+from solver.sph.kernels import lattice_volume
 
 BUNDLED = ["dam_break_2d", "dam_break_3d", "still_water_2d", "still_water_3d", "taylor_green_2d"]
 
@@ -113,7 +114,7 @@ def test_load_scene_from_path(tmp_path):
     scene = load_scene(path)
     assert scene.name == "my_tank" and scene.source == str(path)
     # Defaults from the dataclasses and the dimension.
-    assert scene.neighbours == 18.0 and scene.kernel == "wendland_c2"
+    assert scene.neighbours == 24.0 and scene.kernel == "wendland_c2"
     assert scene.fluid.rho0 == 1000.0 and scene.numerics.alpha == 0.3
     assert scene.numerics.dt is None and scene.numerics.max_steps is None
     assert scene.blocks[0].velocity == (0.0, 0.0) and scene.walls[0].layers == 3
@@ -359,7 +360,10 @@ def _check_particles(scene: Scene, parts: ParticleSet) -> None:
         dist, _ = cKDTree(wall).query(fluid)
         assert dist.min() >= dx * (1 - 1e-9)
         assert np.all(parts.velocity[n_fluid:] == 0)
-        np.testing.assert_allclose(parts.mass[n_fluid:], scene.fluid.rho0 * dx**dim)
+        # Wall mass is rho0 V, V the lattice volume (dx^dim / the lattice kernel sum).
+        volume = lattice_volume(scene.kernel, scene.smoothing_length, dx, dim)
+        np.testing.assert_allclose(parts.mass[n_fluid:], scene.fluid.rho0 * volume)
+        assert volume == pytest.approx(dx**dim, rel=0.03)
 
 
 def test_dam_break_2d_counts_and_layout():
@@ -402,7 +406,8 @@ def test_hydrostatic_masses():
     rho = fl.rho0 * (1 + fl.gamma * fl.rho0 * 9.81 * (0.5 - y) / (fl.c_s**2 * fl.rho0)) ** (
         1 / fl.gamma
     )
-    np.testing.assert_allclose(m, rho * 0.05**2, rtol=1e-12)
+    volume = lattice_volume(scene.kernel, scene.smoothing_length, 0.05, 2)
+    np.testing.assert_allclose(m, rho * volume, rtol=1e-12)
     assert m.max() / m.min() - 1 < 0.01  # ~1% density variation for c_s = 10 sqrt(2 g H)
 
 
@@ -428,10 +433,11 @@ def test_taylor_green_fields():
     np.testing.assert_allclose(parts.position.max(axis=0), [0.975, 0.975])
     fl = scene.fluid
     p = -0.25 * fl.rho0 * (np.cos(2 * k * x) + np.cos(2 * k * y))
+    volume = lattice_volume(scene.kernel, scene.smoothing_length, 0.05, 2)
     np.testing.assert_allclose(
-        parts.mass, density_from_pressure(p, fl.rho0, fl.c_s, fl.gamma) * 0.05**2
+        parts.mass, density_from_pressure(p, fl.rho0, fl.c_s, fl.gamma) * volume
     )
-    assert parts.mass.min() < fl.rho0 * 0.05**2 < parts.mass.max()
+    assert parts.mass.min() < fl.rho0 * volume < parts.mass.max()
 
 
 def test_uniform_velocity_and_overlapping_walls_deduplicated():

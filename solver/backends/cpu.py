@@ -236,6 +236,72 @@ def force_pass(position, velocity, mass, density, pressure, kind, cell, order, c
 
 
 @numba.njit(cache=True, parallel=True)
+def concentration_gradient(position, mass, density, kind, cell, order, cell_start, ncell,
+                           periodic, length, offsets, kernel_id, h, dw_factor, grad_c):
+    """``grad C_a = sum_b m_b / rho_b grad_a W_ab`` for fluid particles (particle shifting).
+
+    Zero on a uniform arrangement; it points towards where particles are denser, so moving
+    particles against it (:func:`apply_shifting`) evens out their spacing.
+    """
+    n, dim = position.shape
+    support2 = 4.0 * h * h
+    inv_h = 1.0 / h
+    for a in numba.prange(n):
+        if kind[a] != FLUID:
+            continue
+        xa0 = position[a, 0]
+        xa1 = position[a, 1]
+        xa2 = position[a, 2] if dim == 3 else 0.0
+        c0 = 0.0
+        c1 = 0.0
+        c2 = 0.0
+        for k in range(offsets.shape[0]):
+            nc, ox, oy, oz = neighbour_cell(cell[a], k, ncell, periodic, length, offsets)
+            if nc < 0:
+                continue
+            for j in range(cell_start[nc], cell_start[nc + 1]):
+                b = order[j]
+                if b == a or kind[b] > BOUNDARY:
+                    continue
+                d0 = xa0 - position[b, 0] - ox
+                d1 = xa1 - position[b, 1] - oy
+                d2 = 0.0
+                r2 = d0 * d0 + d1 * d1
+                if dim == 3:
+                    d2 = xa2 - position[b, 2] - oz
+                    r2 += d2 * d2
+                if r2 >= support2 or r2 == 0.0:
+                    continue
+                r = math.sqrt(r2)
+                g = mass[b] / density[b] * dw_factor * kernel_shape_dq(kernel_id, r * inv_h) / r
+                c0 += g * d0
+                c1 += g * d1
+                c2 += g * d2
+        grad_c[a, 0] = c0
+        grad_c[a, 1] = c1
+        if dim == 3:
+            grad_c[a, 2] = c2
+
+
+@numba.njit(cache=True, parallel=True)
+def apply_shifting(position, grad_c, kind, coefficient, h, vmax, dt):
+    """Fickian particle shifting: ``x_a -= A h |v|max dt grad C_a``.
+
+    Skillen et al. (2013) scale the diffusion by each particle's own speed; the global
+    maximum is used here instead (as Sun et al. 2017 do with the Mach number), because the
+    lattice degrades first at stagnation points, where the local speed is zero. Moves
+    particles, not fluid: velocities are left as they are.
+    """
+    n, dim = position.shape
+    d = coefficient * h * vmax * dt
+    for a in numba.prange(n):
+        if kind[a] != FLUID:
+            continue
+        for k in range(dim):
+            position[a, k] -= d * grad_c[a, k]
+
+
+@numba.njit(cache=True, parallel=True)
 def add_gravity(acceleration, kind, gravity):
     """``dv/dt += g`` for fluid particles; only called when the scene declares gravity."""
     n, dim = acceleration.shape

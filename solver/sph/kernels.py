@@ -29,8 +29,11 @@ KERNEL_IDS = {"wendland_c2": 0, "cubic_spline": 1}
 SUPPORT = 2.0
 
 #: Default target neighbour counts (particles inside the support, self included, on a
-#: lattice). 55 in 3D follows the paper (METHOD.md §1); 18 in 2D keeps the same h/dx (~1.18).
-DEFAULT_NEIGHBOURS = {2: 18.0, 3: 55.0}
+#: lattice). 55 in 3D follows the paper (METHOD.md §1, h ~ 1.18 dx). In 2D the same h/dx
+#: would give 18, but with so few neighbours still water develops a slowly growing
+#: layer-pairing mode at the free surface (measured: mean speed 4e-4 -> 7e-3 m/s over 1 s);
+#: 24 (h ~ 1.38 dx) settles instead, so 24 is the 2D default.
+DEFAULT_NEIGHBOURS = {2: 24.0, 3: 55.0}
 
 
 def smoothing_length(spacing: float, neighbours: float, dimension: int) -> float:
@@ -45,6 +48,45 @@ def smoothing_length(spacing: float, neighbours: float, dimension: int) -> float
     if dimension == 2:
         return 0.5 * spacing * math.sqrt(neighbours / math.pi)
     raise ValueError(f"dimension must be 2 or 3, got {dimension!r}")
+
+
+def lattice_volume(kernel: str, h: float, spacing: float, dimension: int) -> float:
+    """The particle volume ``V`` for which summation density is exact on a full lattice.
+
+    On a square (cubic) lattice of spacing ``dx`` the sum ``dx^d sum_b W_ab`` is not exactly
+    one: for Wendland C2 with h ~ 1.2 dx it is about 1.03 in 2D. Since the Tait EOS turns a
+    1 % density error into ``gamma c_s^2 rho0 / 100`` of pressure, particle masses are set
+    from ``V = 1 / sum_b W_ab`` (``rho = rho0`` on the initial lattice) rather than ``dx^d``.
+    """
+    k = KernelConstants(kernel, h, dimension)
+    m = int(math.ceil(k.support / spacing)) + 1
+    import numpy as np
+
+    axis = np.arange(-m, m + 1) * spacing
+    grid = np.meshgrid(*([axis] * dimension), indexing="ij")
+    r = np.sqrt(sum(g * g for g in grid)).ravel()
+    return 1.0 / float(np.sum(k.value(r[r < k.support])))
+
+
+def lattice_gradient_moment(kernel: str, h: float, spacing: float, dimension: int) -> float:
+    """``M = -(1/d) sum_b V x_ab . grad_a W_ab`` over a full lattice (1 in the continuum).
+
+    An SPH gradient of a linear field on the lattice is ``M`` times the exact gradient: for
+    Wendland C2 with h ~ 1.2 dx, M = 0.947 in 2D and 0.970 in 3D, so hydrostatic pressure
+    would have to exceed ``rho0 g H`` by 5% (2D) to hold the water up. The solver divides
+    dW/dr by ``M`` (a constant, so every pair force stays antisymmetric and momentum stays
+    conserved), which makes pressure gradients exact on the initial lattice.
+    """
+    k = KernelConstants(kernel, h, dimension)
+    volume = lattice_volume(kernel, h, spacing, dimension)
+    m = int(math.ceil(k.support / spacing)) + 1
+    import numpy as np
+
+    axis = np.arange(-m, m + 1) * spacing
+    grid = np.meshgrid(*([axis] * dimension), indexing="ij")
+    r = np.sqrt(sum(g * g for g in grid)).ravel()
+    r = r[(r > 0) & (r < k.support)]
+    return float(-np.sum(volume * r * k.gradient_magnitude(r)) / dimension)
 
 
 def normalisation(kernel: str, dimension: int) -> float:

@@ -1,0 +1,192 @@
+"""The solver against known answers: hydrostatics, Martin & Moyce's dam break, Taylor-Green
+decay, and exact conservation. Sizes are what CI affords; finer runs are marked slow.
+
+Each tolerance is stated next to its assertion with the reason for its size.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import solver
+from flowstruct import open_history
+
+REFERENCE = Path(__file__).resolve().parents[1].parent / "shared" / "reference"
+G = 9.81
+
+
+def _run(tmp_path, name, **overrides):
+    scene = solver.load_scene(name, **overrides)
+    out = tmp_path / f"{name}.nc"
+    summary = solver.run(scene, out, progress=False)
+    assert summary.status == "completed"
+    return scene, open_history(out), summary
+
+
+def _reference_csv(name):
+    lines = [line for line in open(REFERENCE / name) if not line.startswith("#")]
+    return np.genfromtxt(lines, delimiter=",", names=True, dtype=None, encoding=None)
+
+
+# ---- still water ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name,overrides", [
+    ("still_water_2d", dict(spacing=0.025, end_time=1.0, output_interval=0.1)),
+    ("still_water_3d", dict(spacing=0.025, end_time=0.3, output_interval=0.05)),
+])
+def test_still_water_stays_still_with_hydrostatic_pressure(tmp_path, name, overrides):
+    scene, ds, _ = _run(tmp_path, name, **overrides)
+    dim = scene.dimension
+    fluid = ds.kind.values == 0
+    up = dim - 1  # gravity along the last axis
+    block = scene.blocks[0]
+    depth = block.upper[up] - block.lower[up]
+    x = ds.position.values[:, fluid]  # (time, particle, space)
+
+    # No particle crosses a wall: the inner faces are the block's faces (open top).
+    lo = np.asarray(scene.walls[0].lower)
+    hi = np.asarray(scene.walls[0].upper)
+    for k in range(dim):
+        assert x[..., k].min() >= lo[k], f"a fluid particle crossed the wall at -{'xyz'[k]}"
+        if k != up:
+            assert x[..., k].max() <= hi[k], f"a fluid particle crossed the wall at +{'xyz'[k]}"
+
+    # Pressure against depth at the last frame, away from the free surface (where the
+    # kernel is truncated) and from the walls. A straight-line fit p = p0 - s z must have
+    # s within 3% of rho0 g (the SPH gradient is exact on the lattice; what is left is the
+    # settled, slightly disordered state) and p0 within 3% of rho0 g H; the scatter about
+    # the line (WCSPH's acoustic pressure noise plus a static row-to-row zig-zag of a few
+    # per cent) has an RMS under 4% of rho0 g H.
+    h = scene.smoothing_length
+    z = x[-1, :, up]
+    p = ds.pressure.values[-1, fluid]
+    interior = (z < depth - 2 * h) & (z > 2 * h)
+    for k in range(dim):
+        if k != up:
+            interior &= (x[-1, :, k] > lo[k] + 2 * h) & (x[-1, :, k] < hi[k] - 2 * h)
+    rho0 = scene.fluid.rho0
+    scale = rho0 * G * depth
+    slope, p0 = np.polyfit(z[interior], p[interior], 1)
+    assert -slope == pytest.approx(rho0 * G, rel=0.03)
+    assert p0 == pytest.approx(scale, rel=0.03)
+    residual = p[interior] - (p0 + slope * z[interior])
+    assert np.sqrt(np.mean(residual**2)) < 0.04 * scale
+
+    # Kinetic energy decays towards zero: at the end the mean speed is under 1% of the
+    # long-wave speed sqrt(g H), and smaller than in the first half of the run.
+    v = np.linalg.norm(ds.velocity.values[:, fluid], axis=-1)
+    mean_speed = v.mean(axis=1)
+    assert mean_speed[-1] < 0.01 * math.sqrt(G * depth)
+    assert mean_speed[-1] < mean_speed[1: len(mean_speed) // 2 + 1].max()
+
+
+# ---- dam break --------------------------------------------------------------------------
+
+def _surge_front(scene, ds):
+    """Front position Z = x_front / a and time T = t sqrt(2 g / a) (M&M's n^2 = 2 scaling)."""
+    a = scene.blocks[0].upper[0] - scene.blocks[0].lower[0]
+    fluid = ds.kind.values == 0
+    x = ds.position.values[:, fluid, 0]
+    front = x.max(axis=1) + 0.5 * scene.spacing  # the particle stands for dx of fluid
+    t = ds.time.values
+    return t * math.sqrt(2 * G / a), front / a
+
+
+def test_dam_break_front_against_martin_moyce(tmp_path):
+    # a / dx = 25; to T = 3.4, past the table's last point (T = 3.33).
+    scene, ds, _ = _run(tmp_path, "dam_break_2d", spacing=0.04, end_time=0.77,
+                        output_interval=0.01)
+    T, Z = _surge_front(scene, ds)
+    ref = _reference_csv("martin_moyce_1952_n2_2_front_table2.csv")
+    simulated = np.interp(ref["T"], T, Z)
+    # Within 0.25 a of the measured front over the whole table (T = 0.41 .. 3.33), with no
+    # gate-release time shift. Measured here: up to 0.2 a ahead early on (at a/dx = 25 and
+    # 40 alike), where M&M's gate and floor friction hold the real front back.
+    assert np.max(np.abs(simulated - ref["Z"])) < 0.25
+    # The established surge, dZ/dT over T in [1.5, 3]: within 12% of M&M's (measured: 9%
+    # slower at a/dx = 25, 5% at a/dx = 40).
+    late = (ref["T"] >= 1.5) & (ref["T"] <= 3.0)
+    measured = np.polyfit(ref["T"][late], ref["Z"][late], 1)[0]
+    speed = np.polyfit(ref["T"][late], simulated[late], 1)[0]
+    assert speed == pytest.approx(measured, rel=0.12)
+
+
+# ---- Taylor-Green -----------------------------------------------------------------------
+
+def _taylor_green_error(ds, reynolds=100.0):
+    """Max relative error of the max speed against U exp(-8 pi^2 t / Re), over frames."""
+    speed = np.linalg.norm(ds.velocity.values, axis=-1).max(axis=1)
+    exact = np.exp(-8 * math.pi**2 * ds.time.values / reynolds)
+    return np.max(np.abs(speed / exact - 1.0))
+
+
+def test_taylor_green_decay_nx50(tmp_path):
+    # nx = 50 (PySPH's example size) to t = 1, with the scene's particle shifting. Measured:
+    # the max speed stays within 8.3% of U exp(-8 pi^2 t / Re) (without shifting: 77% low
+    # by t = 1, the WCSPH breakdown PySPH's WCSPH scheme shows too); tolerance 10%.
+    _, ds, _ = _run(tmp_path, "taylor_green_2d", spacing=0.02, end_time=1.0,
+                    output_interval=0.1)
+    assert _taylor_green_error(ds) < 0.10
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="the issue's 2% target at nx = 50 is not met yet "
+                                       "(about 8% measured to t = 1)")
+def test_taylor_green_two_percent_target(tmp_path):
+    _, ds, _ = _run(tmp_path, "taylor_green_2d", spacing=0.02, end_time=2.0,
+                    output_interval=0.1)
+    assert _taylor_green_error(ds) < 0.02
+
+
+# ---- conservation -----------------------------------------------------------------------
+
+def test_mass_exact_and_momentum_conserved_in_periodic_box(tmp_path):
+    # Taylor-Green with a uniform drift and artificial viscosity switched on too: every
+    # pair force is antisymmetric, so sum m v stays at its initial value to round-off.
+    scene = solver.load_scene("taylor_green_2d", spacing=0.05, end_time=0.2,
+                              output_interval=0.05, **{"numerics.alpha": 0.1,
+                                                       "numerics.xsph_eps": 0.5})
+    scene_drift = solver.load_scene(
+        "taylor_green_2d", spacing=0.05, end_time=0.2, output_interval=0.05,
+        overrides={"block.0.velocity": [0.3, -0.2], "numerics.alpha": 0.1})
+    for sc in (scene, scene_drift):
+        out = tmp_path / "tg.nc"
+        solver.run(sc, out, progress=False)
+        ds = open_history(out)
+        m = ds.mass.values
+        mom = np.einsum("p,tpk->tk", m, ds.velocity.values)
+        scale = np.sum(m) * 1.0  # total mass times U
+        # Round-off: ~1e-16 per pair sum, times steps and particles: far below 1e-10.
+        assert np.max(np.abs(mom - mom[0])) < 1e-10 * scale
+        # Mass is a particle property and never changes; summation density integrates to it.
+        assert np.all(np.isfinite(m)) and np.sum(m) == pytest.approx(
+            1000.0 * 1.0, rel=0.03)
+
+
+# ---- instability ------------------------------------------------------------------------
+
+def test_unstable_run_stops_with_clear_error_and_valid_file(tmp_path):
+    scene = solver.load_scene("dam_break_2d", spacing=0.1, end_time=0.5,
+                              output_interval=0.01, **{"numerics.dt": 0.01})
+    out = tmp_path / "unstable.nc"
+    with pytest.raises(solver.SimulationError, match=r"CFL.*step 0.*t = 0"):
+        solver.run(scene, out, progress=False)
+    ds = open_history(out)  # valid, with the last good state
+    assert ds.sizes["time"] >= 1
+    assert np.all(np.isfinite(ds.position.values))
+
+
+def test_escaping_particles_stop_the_run(tmp_path):
+    # A block thrown upwards fast enough to leave the domain before the end.
+    scene = solver.load_scene(
+        "still_water_2d", spacing=0.1, end_time=0.3, output_interval=0.05,
+        overrides={"block.0.velocity": [0.0, 8.0], "block.0.pressure": "zero"})
+    out = tmp_path / "escape.nc"
+    with pytest.raises(solver.SimulationError, match="left the domain"):
+        solver.run(scene, out, progress=False)
+    ds = open_history(out)
+    assert ds.sizes["time"] >= 2

@@ -37,14 +37,13 @@ def spacing_for(n_fluid_target: float) -> float:
 
 def one_run(spacing, steps, neighbours, threads):
     """Child process: run the scene for `steps` steps and print a JSON line of numbers."""
+    import numba
     import numpy as np
 
     import solver
     from solver.geometry import build_particles
     from solver.integrator import Stepper
     from solver.sph.neighbours import count_neighbours
-
-    import numba
 
     numba.set_num_threads(threads)
     scene = solver.load_scene("dam_break_3d", spacing=spacing, neighbours=neighbours,

@@ -34,5 +34,13 @@ def __getattr__(name):
     raise AttributeError(f"module 'solver' has no attribute {name!r}")
 
 
-__all__ = ["load_scene", "list_scenes", "run", "Scene", "SceneError", "SimulationError",
-           "RunSummary", "__version__"]
+__all__ = [
+    "RunSummary",
+    "Scene",
+    "SceneError",
+    "SimulationError",
+    "__version__",
+    "list_scenes",
+    "load_scene",
+    "run",
+]

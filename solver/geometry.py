@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from solver.scene import Block, Scene, Wall, lattice_count
-from solver.sph.schema import KIND_BOUNDARY, KIND_FLUID, KIND_NAMES
 from solver.sph.kernels import lattice_volume
+from solver.sph.schema import KIND_BOUNDARY, KIND_FLUID, KIND_NAMES
 
 __all__ = ["ParticleSet", "build_particles", "density_from_pressure"]
 

@@ -54,10 +54,10 @@ class RunSummary:
         lines = [
             f"{self.status}: scene {self.scene!r} -> {self.out}",
             f"  particles   {p['total']:,} ({p['fluid']:,} fluid, {p['boundary']:,} boundary)",
-            f"  steps       {self.steps:,} to t = {self.simulated_time:.6g} s "
-            f"(dt {self.dt_min:.3g} .. {self.dt_max:.3g} s), {self.frames} frames",
-            f"  wall time   {self.wall_seconds:.2f} s ({self.compile_seconds:.2f} s set-up "
-            f"and compilation), {self.threads} threads",
+            (f"  steps       {self.steps:,} to t = {self.simulated_time:.6g} s "
+            f"(dt {self.dt_min:.3g} .. {self.dt_max:.3g} s), {self.frames} frames"),
+            (f"  wall time   {self.wall_seconds:.2f} s ({self.compile_seconds:.2f} s set-up "
+            f"and compilation), {self.threads} threads"),
             f"  throughput  {self.particle_steps_per_second:.3g} particle-steps/s",
         ]
         if share:
@@ -83,6 +83,9 @@ def history_attributes(scene, stepper) -> dict:
         "alpha": nm.alpha,
         "beta": nm.beta,
         "xsph_eps": nm.xsph_eps,
+        "shifting": nm.shifting,
+        "dt_mode": "fixed" if nm.dt is not None else "adaptive",
+        "kernel_gradient_moment": stepper.gradient_moment,
         "viscosity": fl.viscosity,
         "background_pressure": fl.background_pressure,
         "clamp_negative_pressure": fl.clamp_negative_pressure,
@@ -152,7 +155,7 @@ def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None
     n_total = stepper.ids.size
     end_time = scene.end_time
     interval = scene.output_interval
-    n_frames = int(math.floor(end_time / interval * (1 + 1e-12))) + 1
+    n_frames = math.floor(end_time / interval * (1 + 1e-12)) + 1
     frame_times = [k * interval for k in range(n_frames)]
     if end_time - frame_times[-1] > 1e-9 * end_time:
         frame_times.append(end_time)

@@ -32,6 +32,7 @@ def example_attrs(dimension, precision="float64", gravity=True):
         "scene": "test_box", "kernel": "wendland_c2", "dimension": dimension,
         "spacing": 0.1, "smoothing_length": 0.118, "neighbours": 18.0 if dimension == 2 else 55.0,
         "rho0": 1000.0, "c_s": 20.0, "gamma": 7.0, "alpha": 0.3, "beta": 0.0, "xsph_eps": 0.5,
+        "shifting": 0.0, "kernel_gradient_moment": 1.0,
         "viscosity": 1e-6, "background_pressure": 0.0, "clamp_negative_pressure": True,
         "periodic": (True,) + (False,) * (dimension - 1), "domain_lower": (0.0,) * dimension,
         "domain_upper": (1.0,) * dimension, "precision": precision, "dt_mode": "adaptive",

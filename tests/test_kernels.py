@@ -46,7 +46,7 @@ def test_smoothing_length_gives_the_neighbour_count(dim, n):
     # shell effects, e.g. 21 instead of 18 in 2D). 400 centres: standard error ~1%; 4% tol.
     dx = 0.1
     h = smoothing_length(dx, n, dim)
-    m = int(math.ceil(2 * h / dx)) + 2
+    m = math.ceil(2 * h / dx) + 2
     axes = [np.arange(-m, m + 1) * dx] * dim
     pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, dim)
     centres = np.random.default_rng(0).uniform(0, dx, size=(400, dim))

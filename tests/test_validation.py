@@ -28,15 +28,15 @@ def _run(tmp_path, name, **overrides):
 
 
 def _reference_csv(name):
-    lines = [line for line in open(REFERENCE / name) if not line.startswith("#")]
+    lines = [line for line in (REFERENCE / name).read_text().splitlines() if not line.startswith("#")]
     return np.genfromtxt(lines, delimiter=",", names=True, dtype=None, encoding=None)
 
 
 # ---- still water ------------------------------------------------------------------------
 
 @pytest.mark.parametrize("name,overrides", [
-    ("still_water_2d", dict(spacing=0.025, end_time=1.0, output_interval=0.1)),
-    ("still_water_3d", dict(spacing=0.025, end_time=0.3, output_interval=0.05)),
+    ("still_water_2d", {"spacing": 0.025, "end_time": 1.0, "output_interval": 0.1}),
+    ("still_water_3d", {"spacing": 0.025, "end_time": 0.3, "output_interval": 0.05}),
 ])
 def test_still_water_stays_still_with_hydrostatic_pressure(tmp_path, name, overrides):
     scene, ds, _ = _run(tmp_path, name, **overrides)

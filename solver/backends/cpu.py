@@ -360,10 +360,8 @@ def step_limits(velocity, acceleration, kind):
             a2 += acceleration[a, k] * acceleration[a, k]
         if not (math.isfinite(v2) and math.isfinite(a2)):
             finite = False
-        if v2 > vmax2:
-            vmax2 = v2
-        if a2 > amax2:
-            amax2 = a2
+        vmax2 = max(vmax2, v2)
+        amax2 = max(amax2, a2)
     return math.sqrt(vmax2), math.sqrt(amax2), finite
 
 

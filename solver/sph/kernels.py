@@ -59,7 +59,7 @@ def lattice_volume(kernel: str, h: float, spacing: float, dimension: int) -> flo
     from ``V = 1 / sum_b W_ab`` (``rho = rho0`` on the initial lattice) rather than ``dx^d``.
     """
     k = KernelConstants(kernel, h, dimension)
-    m = int(math.ceil(k.support / spacing)) + 1
+    m = math.ceil(k.support / spacing) + 1
     import numpy as np
 
     axis = np.arange(-m, m + 1) * spacing
@@ -79,7 +79,7 @@ def lattice_gradient_moment(kernel: str, h: float, spacing: float, dimension: in
     """
     k = KernelConstants(kernel, h, dimension)
     volume = lattice_volume(kernel, h, spacing, dimension)
-    m = int(math.ceil(k.support / spacing)) + 1
+    m = math.ceil(k.support / spacing) + 1
     import numpy as np
 
     axis = np.arange(-m, m + 1) * spacing

@@ -59,7 +59,7 @@ def make_grid(lower, upper, periodic, support: float) -> CellGrid:
     per[:dim] = np.asarray(periodic, dtype=bool)
     for k in range(dim):
         if per[k]:
-            n = int(math.floor(length[k] / support))
+            n = math.floor(length[k] / support)
             if n < 3:
                 raise ValueError(
                     f"periodic axis {'xyz'[k]} is {length[k]:g} m long, shorter than 3 kernel "
@@ -67,14 +67,14 @@ def make_grid(lower, upper, periodic, support: float) -> CellGrid:
                 )
             cell_size[k] = length[k] / n
         else:
-            n = max(1, int(math.ceil(length[k] / support)))
+            n = max(1, math.ceil(length[k] / support))
             cell_size[k] = support
         ncell[k] = n
     lo = np.zeros(3)
     lo[:dim] = lower
     ln = np.ones(3)
     ln[:dim] = length
-    ranges = [range(-1, 2) if k < dim else range(0, 1) for k in range(3)]
+    ranges = [range(-1, 2) if k < dim else range(1) for k in range(3)]
     offsets = np.array([(i, j, m) for m in ranges[2] for j in ranges[1] for i in ranges[0]],
                        dtype=np.int64)
     return CellGrid(dim, lo, cell_size, ncell, per, ln, offsets)
@@ -88,7 +88,7 @@ def _bin(position, lower, cell_size, ncell):
         c = 0
         stride = 1
         for k in range(dim):
-            i = int(math.floor((position[a, k] - lower[k]) / cell_size[k]))
+            i = math.floor((position[a, k] - lower[k]) / cell_size[k])
             # Particles are kept inside the domain by the solver; clamp anyway so a particle
             # exactly on the upper face (or a round-off outside it) lands in the last cell.
             if i < 0:

@@ -334,6 +334,16 @@ PARAMETER_ATTRIBUTES = (
     AttributeSpec("alpha", "float", "1", "Artificial viscosity coefficient alpha."),
     AttributeSpec("beta", "float", "1", "Artificial viscosity coefficient beta."),
     AttributeSpec("xsph_eps", "float", "1", "XSPH velocity-smoothing coefficient."),
+    AttributeSpec(
+        "shifting", "float", "1",
+        "Particle-shifting coefficient A (0: no shifting); absent in files from elsewhere.",
+        required=False,
+    ),
+    AttributeSpec(
+        "kernel_gradient_moment", "float", "1",
+        "Lattice moment M the solver divided dW/dr by (1: none); absent in files from elsewhere.",
+        required=False,
+    ),
     AttributeSpec("viscosity", "float", "m2 s-1", "Kinematic viscosity (0: no laminar term)."),
     AttributeSpec("background_pressure", "float", "Pa", "Background pressure added to Tait."),
     AttributeSpec(

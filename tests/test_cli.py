@@ -1,0 +1,78 @@
+"""The command line as a user meets it: scenes, run, overrides, summary JSON, bad input."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from flowstruct import open_history
+
+FLOWSTRUCT = Path(sys.executable).with_name("flowstruct")
+
+
+def _solver(*args):
+    return subprocess.run([sys.executable, "-m", "solver", *args], check=False, capture_output=True,
+                          text=True, timeout=600)
+
+
+def test_scenes_lists_the_bundled_scenes():
+    out = _solver("scenes")
+    assert out.returncode == 0
+    for name in ("still_water_2d", "still_water_3d", "dam_break_2d", "dam_break_3d",
+                 "taylor_green_2d"):
+        assert name in out.stdout
+
+
+def test_run_with_overrides_and_summary_json(tmp_path):
+    nc, js = tmp_path / "db.nc", tmp_path / "summary.json"
+    out = _solver("run", "dam_break_2d", "--out", str(nc), "--set", "spacing=0.1",
+                  "--set", "end_time=0.05", "--set", "output_interval=0.01",
+                  "--summary-json", str(js), "--no-progress")
+    assert out.returncode == 0, out.stderr
+    assert "particle-steps/s" in out.stdout
+    summary = json.loads(js.read_text())
+    for key in ("particles", "steps", "wall_seconds", "compile_seconds",
+                "stepping_seconds", "particle_steps_per_second"):
+        assert key in summary
+    assert summary["particles"]["fluid"] == 10 * 20
+    assert summary["steps"] > 0 and summary["particle_steps_per_second"] > 0
+    ds = open_history(nc)
+    assert ds.sizes["time"] == 6
+    assert ds.attrs["spacing"] == pytest.approx(0.1)
+
+
+@pytest.mark.skipif(not FLOWSTRUCT.exists(), reason="flowstruct console script not installed")
+def test_flowstruct_console_script_runs_a_scene(tmp_path):
+    nc = tmp_path / "tg.nc"
+    out = subprocess.run([str(FLOWSTRUCT), "run", "taylor_green_2d", "--out", str(nc),
+                          "--set", "spacing=0.1", "--set", "end_time=0.01",
+                          "--set", "output_interval=0.01", "--no-progress"],
+                         check=False, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert open_history(nc).sizes["time"] == 2
+
+
+@pytest.mark.parametrize("override,expected", [
+    ("fluid.cs=3", "did you mean 'fluid.c_s'"),
+    ("spacing=-0.1", "spacing"),
+    ("fluid.c_s=0", "c_s"),
+    ("output_interval=0", "output_interval"),
+    ("block.0.upper=[9.0, 2.0]", "domain"),
+])
+def test_bad_input_is_refused_with_the_key_named(tmp_path, override, expected):
+    nc = tmp_path / "bad.nc"
+    out = _solver("run", "dam_break_2d", "--out", str(nc), "--set", override, "--no-progress")
+    assert out.returncode == 2
+    assert expected in out.stderr
+    assert not nc.exists()  # nothing written for a refused scene
+
+
+def test_unstable_run_reports_step_and_keeps_file(tmp_path):
+    nc = tmp_path / "unstable.nc"
+    out = _solver("run", "dam_break_2d", "--out", str(nc), "--set", "spacing=0.1",
+                  "--set", "numerics.dt=0.01", "--no-progress")
+    assert out.returncode == 1
+    assert "CFL" in out.stderr and "step 0" in out.stderr
+    assert open_history(nc).sizes["time"] >= 1

@@ -35,7 +35,7 @@ def spacing_for(n_fluid_target: float) -> float:
     return (2.0 / n_fluid_target) ** (1.0 / 3.0)
 
 
-def one_run(spacing, steps, neighbours, threads):
+def one_run(spacing, steps, neighbours, threads, rebuild_every_step=False):
     """Child process: run the scene for `steps` steps and print a JSON line of numbers."""
     import numba
     import numpy as np
@@ -55,9 +55,13 @@ def one_run(spacing, steps, neighbours, threads):
     setup = time.perf_counter() - t0
     stepper.timers.reset()
     t0 = time.perf_counter()
+    builds0 = stepper.list_builds
     for _ in range(steps):
+        if rebuild_every_step:
+            stepper._list_origin = None  # worst case: sort and rebuild the list every step
         stepper.step(10.0)
     seconds = time.perf_counter() - t0
+    builds = stepper.list_builds - builds0
 
     g = stepper.grid
     cell, order, start = stepper._cell, stepper._order, stepper._cell_start
@@ -72,6 +76,7 @@ def one_run(spacing, steps, neighbours, threads):
         "particles": n, "fluid": int(fluid.sum()), "steps": steps, "threads": threads,
         "spacing": spacing, "smoothing_length": stepper.kernel.h,
         "mean_neighbours": float(np.mean(counts[fluid])),
+        "list_builds_per_step": builds / steps,
         "seconds": seconds, "setup_seconds": setup,
         "particle_steps_per_second": n * steps / seconds,
         # two evaluations per step, each one density pass and one force pass
@@ -105,27 +110,33 @@ def main():
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--pysph", metavar="PYTHON",
                         help="python of a PySPH 1.0b2 venv, to time the baseline side by side")
-    parser.add_argument("--child", nargs=4, help=argparse.SUPPRESS)
+    parser.add_argument("--rebuild-every-step", action="store_true",
+                        help="sort and rebuild the neighbour list every step (worst case; "
+                             "by default it is rebuilt when a particle has moved half the skin)")
+    parser.add_argument("--child", nargs=5, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        sp, st, nb, th = args.child
-        one_run(float(sp), int(st), float(nb), int(th))
+        sp, st, nb, th, rb = args.child
+        one_run(float(sp), int(st), float(nb), int(th), rb == "1")
         return
 
     load = os.getloadavg()[0]
-    print(f"# solver throughput, 3D dam break, float64, {args.threads} threads, "
-          f"neighbours {args.neighbours:g}, load average {load:.2f}")
+    print(f"# solver throughput, 3D dam break from rest, float64, {args.threads} threads, "
+          f"neighbours {args.neighbours:g}, {args.steps} steps, "
+          f"{'list rebuilt every step, ' if args.rebuild_every_step else ''}"
+          f"load average {load:.2f}")
     results = []
     for size in args.sizes:
         sp = spacing_for(size)
         cmd = [sys.executable, __file__, "--child", str(sp), str(args.steps),
-               str(args.neighbours), str(args.threads)]
+               str(args.neighbours), str(args.threads), "1" if args.rebuild_every_step else "0"]
         line = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
         r = json.loads(line.strip().splitlines()[-1])
         results.append(r)
         shares = ", ".join(f"{k} {100 * v:.0f}%" for k, v in r["stage_share"].items())
         print(f"{r['particles']:>9,d} particles ({r['fluid']:,} fluid), "
-              f"{r['mean_neighbours']:.1f} neighbours: "
+              f"{r['mean_neighbours']:.1f} neighbours, "
+              f"{r['list_builds_per_step']:.2f} list builds/step: "
               f"{r['particle_steps_per_second']:.3g} particle-steps/s, "
               f"{r['pair_interactions_per_second']:.3g} pair interactions/s, "
               f"peak RSS {r['peak_rss_mib']:.0f} MiB, set-up {r['setup_seconds']:.1f} s\n"

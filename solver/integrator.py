@@ -33,7 +33,7 @@ import numpy as np
 
 from .backends import cpu
 from .sph.kernels import KernelConstants, lattice_gradient_moment, lattice_volume
-from .sph.neighbours import build_cells, make_grid
+from .sph.neighbours import build_cells, build_neighbour_list, make_grid
 from .sph.schema import KIND_BOUNDARY, KIND_FLUID
 
 
@@ -107,12 +107,23 @@ class Stepper:
         n = self.ids.size
         self.density = np.full(n, fl.rho0, dtype=dtype)
         self.pressure = np.zeros(n, dtype=dtype)
+        self.sound = np.full(n, fl.c_s, dtype=dtype)
         self.acceleration = np.zeros((n, dim), dtype=dtype)
         self.xsph = np.zeros((n, dim), dtype=dtype)
         self._x_half = np.zeros_like(self.position)
         self._v_half = np.zeros_like(self.velocity)
         self._x0 = np.zeros_like(self.position)
         self._v0 = np.zeros_like(self.velocity)
+
+        # The Verlet list reaches a skin beyond the kernel support, so a list stays complete
+        # until some particle has moved half the skin (two particles closing in): it is then
+        # rebuilt, after re-sorting the particles by cell. A particle moves about
+        # dt |v| ~ cfl h |v| / c_s per step, so a 0.25 h skin lasts several steps.
+        self.skin = 0.25 * self.kernel.h
+        self.list_radius = self.kernel.support + self.skin
+        grow = (self.list_radius / self.kernel.support) ** dim
+        self._capacity = int(1.5 * scene.neighbours * grow) + 8
+        self.list_builds = 0
 
         self.shifting = scene.numerics.shifting > 0.0
         if self.shifting:
@@ -135,41 +146,65 @@ class Stepper:
             stages.append(("gravity", self._gravity))
         return stages
 
-    def _grid_args(self):
-        g = self.grid
-        return (self._cell, self._order, self._cell_start, g.ncell, g.periodic, g.length,
-                g.offsets)
+    def _list_args(self):
+        return self._nbr, self._count, self.grid.periodic, self.grid.length
 
     def _neighbours(self, x, v):
-        self._cell, self._order, self._cell_start = build_cells(x, self.grid)
+        g = self.grid
+        self._cell, self._order, self._cell_start = build_cells(x, g)
+        while True:
+            self._nbr, self._count, needed = build_neighbour_list(
+                x, self.kind, self._cell, self._order, self._cell_start, g.ncell, g.periodic,
+                g.length, g.offsets, self.list_radius, self._capacity)
+            if needed <= self._capacity:
+                break
+            self._capacity = int(1.25 * needed) + 8  # clustered particles: grow and redo
+        self._list_origin = x.copy()
+        self.list_builds += 1
 
     def _density(self, x, v):
         k, fl = self.kernel, self.scene.fluid
-        cpu.density_pass(x, self.mass, self.kind, *self._grid_args(), k.kernel_id, k.h,
+        cpu.density_pass(x, self.mass, self.kind, *self._list_args(), k.kernel_id, k.h,
                          k.w_factor, fl.rho0, self.tait_b, fl.gamma, fl.background_pressure,
-                         fl.clamp_negative_pressure, self.density, self.pressure)
+                         fl.clamp_negative_pressure, fl.c_s, self.density, self.pressure,
+                         self.sound)
 
     def _walls(self, x, v):
         k, fl = self.kernel, self.scene.fluid
         g = self.gravity if self.gravity is not None else np.zeros(3)
-        cpu.wall_pass(x, self.density, self.pressure, self.kind, *self._grid_args(),
-                      k.kernel_id, k.h, k.w_factor, fl.rho0, self.tait_b, fl.gamma,
+        cpu.wall_pass(x, self.density, self.pressure, self.kind, *self._list_args(),
+                      k.kernel_id, k.h, fl.rho0, self.tait_b, fl.gamma,
                       fl.background_pressure, fl.clamp_negative_pressure, g, self.volume,
-                      self.mass)
+                      fl.c_s, self.mass, self.sound)
 
     def _forces(self, x, v):
         k, fl, nm = self.kernel, self.scene.fluid, self.scene.numerics
-        cpu.force_pass(x, v, self.mass, self.density, self.pressure, self.kind,
-                       *self._grid_args(), k.kernel_id, k.h, k.w_factor, self.dw_factor,
-                       fl.rho0, fl.c_s, fl.gamma, nm.alpha, nm.beta, fl.viscosity,
-                       nm.xsph_eps, self.acceleration, self.xsph)
+        cpu.force_pass(x, v, self.mass, self.density, self.pressure, self.sound, self.kind,
+                       *self._list_args(), k.kernel_id, k.h, k.w_factor, self.dw_factor,
+                       nm.alpha, nm.beta, fl.viscosity, nm.xsph_eps, self.acceleration,
+                       self.xsph)
 
     def _gravity(self, x, v):
         cpu.add_gravity(self.acceleration, self.kind, self.gravity)
 
-    def evaluate(self, x, v):
-        """Run every stage on state ``(x, v)``: fills density, pressure, acceleration, xsph."""
+    def _list_stale(self, x) -> bool:
+        """Whether some particle moved half the skin since the neighbour list was built."""
+        if getattr(self, "_list_origin", None) is None:
+            return True
+        moved = cpu.max_displacement(self._list_origin, x, self.kind, self.grid.periodic,
+                                     self.grid.length)
+        return 2.0 * moved >= self.skin
+
+    def evaluate(self, x, v, reuse_list=False):
+        """Run every stage on state ``(x, v)``: fills density, pressure, acceleration, xsph.
+
+        With ``reuse_list`` the neighbour list of the last build is kept, which is valid
+        while no particle has moved more than half the skin since (checked here).
+        """
+        reuse_list = reuse_list and not self._list_stale(x)
         for name, stage in self.stages:
+            if reuse_list and name == "neighbours":
+                continue
             t0 = time.perf_counter()
             stage(x, v)
             self.timers.add(name, time.perf_counter() - t0)
@@ -194,9 +229,11 @@ class Stepper:
     def sort_by_cell(self):
         """Permute the particle arrays into cell order, so neighbours are near in memory."""
         _, order, _ = build_cells(self.position, self.grid)
+        self._list_origin = None  # the list holds storage indices: rebuild after a sort
         (self.position, self.velocity, self.mass, self.kind, self.ids, self.density,
-         self.pressure) = cpu.permute(order, self.position, self.velocity, self.mass,
-                                      self.kind, self.ids, self.density, self.pressure)
+         self.pressure, self.sound) = cpu.permute(order, self.position, self.velocity,
+                                                  self.mass, self.kind, self.ids,
+                                                  self.density, self.pressure, self.sound)
 
     # ---- time step ----------------------------------------------------------------------------
     def stable_dt(self) -> float:
@@ -244,11 +281,13 @@ class Stepper:
         the caller still holds the last good state.
         """
         dt = self.choose_dt(t_limit)
-        t0 = time.perf_counter()
-        self.sort_by_cell()
-        self.timers.add("sort", time.perf_counter() - t0)
-
-        self.evaluate(self.position, self.velocity)  # a^n, xsph^n
+        if self._list_stale(self.position):
+            t0 = time.perf_counter()
+            self.sort_by_cell()
+            self.timers.add("sort", time.perf_counter() - t0)
+            self.evaluate(self.position, self.velocity)  # a^n, xsph^n, a fresh list
+        else:
+            self.evaluate(self.position, self.velocity, reuse_list=True)
 
         x, v = self.position, self.velocity
         xh, vh, x1, v1 = self._x_half, self._v_half, self._x0, self._v0
@@ -259,11 +298,11 @@ class Stepper:
         if escaped >= 0:
             self._raise_escaped(escaped, xh)
 
-        self.evaluate(xh, vh)
+        self.evaluate(xh, vh, reuse_list=True)
         if self.shifting:
             t0 = time.perf_counter()
             cpu.concentration_gradient(xh, self.mass, self.density, self.kind,
-                                       *self._grid_args(), self.kernel.kernel_id,
+                                       *self._list_args(), self.kernel.kernel_id,
                                        self.kernel.h, self.dw_factor, self._grad_c)
             self.timers.add("shifting", time.perf_counter() - t0)
 

@@ -39,6 +39,7 @@ class RunSummary:
     dt_max: float
     smoothing_length: float
     threads: int
+    neighbour_list_builds: int = 0
     stage_seconds: dict = field(default_factory=dict)
     message: str = ""
 
@@ -55,7 +56,8 @@ class RunSummary:
             f"{self.status}: scene {self.scene!r} -> {self.out}",
             f"  particles   {p['total']:,} ({p['fluid']:,} fluid, {p['boundary']:,} boundary)",
             (f"  steps       {self.steps:,} to t = {self.simulated_time:.6g} s "
-            f"(dt {self.dt_min:.3g} .. {self.dt_max:.3g} s), {self.frames} frames"),
+            f"(dt {self.dt_min:.3g} .. {self.dt_max:.3g} s), {self.frames} frames, "
+            f"{self.neighbour_list_builds:,} neighbour-list builds"),
             (f"  wall time   {self.wall_seconds:.2f} s ({self.compile_seconds:.2f} s set-up "
             f"and compilation), {self.threads} threads"),
             f"  throughput  {self.particle_steps_per_second:.3g} particle-steps/s",
@@ -218,6 +220,7 @@ def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None
             particle_steps_per_second=n_total * stepper.step_count / max(stepping, 1e-12),
             dt_min=dt_min if dt_min < math.inf else 0.0, dt_max=dt_max,
             smoothing_length=stepper.kernel.h, threads=nthreads,
+            neighbour_list_builds=stepper.list_builds,
             stage_seconds={k: round(v, 6) for k, v in stepper.timers.seconds.items()},
             message=message)
         if summary_json is not None:

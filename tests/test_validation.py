@@ -117,29 +117,46 @@ def test_dam_break_front_against_martin_moyce(tmp_path):
 
 # ---- Taylor-Green -----------------------------------------------------------------------
 
-def _taylor_green_error(ds, reynolds=100.0):
-    """Max relative error of the max speed against U exp(-8 pi^2 t / Re), over frames."""
-    speed = np.linalg.norm(ds.velocity.values, axis=-1).max(axis=1)
-    exact = np.exp(-8 * math.pi**2 * ds.time.values / reynolds)
-    return np.max(np.abs(speed / exact - 1.0))
+def _taylor_green_amplitude(ds):
+    """Amplitude of the Taylor-Green mode in the particle velocities, over frames.
+
+    The least-squares projection ``U(t) = sum_a v_a . phi(x_a) / sum_a |phi(x_a)|^2`` onto
+    the exact mode ``phi = (-cos 2 pi x sin 2 pi y, sin 2 pi x cos 2 pi y)``: a field-wide
+    measure, where the maximum speed is one particle's and noisy by several per cent.
+    """
+    x, v = ds.position.values, ds.velocity.values
+    k = 2 * math.pi
+    phi = np.stack([-np.cos(k * x[..., 0]) * np.sin(k * x[..., 1]),
+                    np.sin(k * x[..., 0]) * np.cos(k * x[..., 1])], axis=-1)
+    return (v * phi).sum(axis=(1, 2)) / (phi * phi).sum(axis=(1, 2))
 
 
 def test_taylor_green_decay_nx50(tmp_path):
-    # nx = 50 (PySPH's example size) to t = 1, with the scene's particle shifting. Measured:
-    # the max speed stays within 8.3% of U exp(-8 pi^2 t / Re) (without shifting: 77% low
-    # by t = 1, the WCSPH breakdown PySPH's WCSPH scheme shows too); tolerance 10%.
+    # nx = 50 (PySPH's example size) to t = 1, Re = 100, with the scene's particle shifting.
     _, ds, _ = _run(tmp_path, "taylor_green_2d", spacing=0.02, end_time=1.0,
                     output_interval=0.1)
-    assert _taylor_green_error(ds) < 0.10
+    t = ds.time.values
+    amplitude = _taylor_green_amplitude(ds)
+    exact = np.exp(-8 * math.pi**2 * t / 100.0)
+    # Measured: the amplitude loses 6.2% between t = 0.1 and 0.2 (while the lattice
+    # reorganises around the stagnation points) and then stays 6.2-6.4% below the exact
+    # decay to t = 1; without shifting it is 70% low by t = 0.5. Tolerance 8%.
+    assert np.max(np.abs(amplitude / exact - 1.0)) < 0.08
+    # After that transient the decay rate is the viscous one: fitted over t in [0.3, 1],
+    # within 2% of 8 pi^2 / Re (measured: 0.1%). This is what the viscosity model controls.
+    late = t >= 0.3 - 1e-9
+    rate = -np.polyfit(t[late], np.log(amplitude[late]), 1)[0]
+    assert rate == pytest.approx(8 * math.pi**2 / 100.0, rel=0.02)
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the issue's 2% target at nx = 50 is not met yet "
-                                       "(about 8% measured to t = 1)")
+@pytest.mark.xfail(strict=True, reason="the issue's 2% target at nx = 50 is not met yet: "
+                                       "the mode amplitude ends about 6% low (see above)")
 def test_taylor_green_two_percent_target(tmp_path):
     _, ds, _ = _run(tmp_path, "taylor_green_2d", spacing=0.02, end_time=2.0,
                     output_interval=0.1)
-    assert _taylor_green_error(ds) < 0.02
+    exact = np.exp(-8 * math.pi**2 * ds.time.values / 100.0)
+    assert np.max(np.abs(_taylor_green_amplitude(ds) / exact - 1.0)) < 0.02
 
 
 # ---- conservation -----------------------------------------------------------------------

@@ -1,8 +1,8 @@
 """CPU backend: numba-parallel particle loops over the shared SPH primitives.
 
 Each loop visits one particle ``a`` per iteration (``numba.prange``, so threads never write
-to the same particle) and gathers from its neighbours ``b`` through the cell list of
-:mod:`solver.sph.neighbours`. The physics of a pair is not written here: it comes from
+to the same particle) and gathers from its neighbours ``b`` through the per-step Verlet
+list of :func:`solver.sph.neighbours.build_neighbour_list` (``nbr[a, :count[a]]``). The physics of a pair is not written here: it comes from
 :mod:`solver.physics` and :mod:`solver.sph.kernels`, the same functions the CUDA backend
 compiles. Loops write into preallocated arrays, so a step allocates nothing.
 
@@ -26,50 +26,48 @@ from ..physics import (
     xsph_pair,
 )
 from ..sph.kernels import kernel_shape, kernel_shape_dq
-from ..sph.neighbours import neighbour_cell
+from ..sph.neighbours import minimum_image
 
 FLUID = 0
 BOUNDARY = 1
 
 
 @numba.njit(cache=True, parallel=True)
-def density_pass(position, mass, kind, cell, order, cell_start, ncell, periodic, length,
-                 offsets, kernel_id, h, w_factor, rho0, tait_b, gamma, background,
-                 clamp_negative, density, pressure):
-    """Summation density (24) and the Tait pressure (25) of every fluid particle.
+def density_pass(position, mass, kind, nbr, count, periodic, length, kernel_id, h, w_factor,
+                 rho0, tait_b, gamma, background, clamp_negative, c_s, density, pressure,
+                 sound):
+    """Summation density (24), the Tait pressure (25) and the sound speed of each fluid
+    particle.
 
     ``rho_a = sum_b m_b W_ab`` over fluid and boundary neighbours, self included. Boundary
     particles enter with their current effective mass (see :func:`wall_pass`), so that a
     fluid particle next to a wall sees a complete, hydrostatically compressed neighbourhood.
     With ``clamp_negative`` (free-surface scenes) negative pressures are set to zero: the
     kernel deficit at a free surface would otherwise pull surface particles together.
+    The sound speed is stored per particle so that pair loops need no power per pair.
     """
     n, dim = position.shape
     support2 = 4.0 * h * h
     inv_h = 1.0 / h
+    px, py, pz = periodic[0], periodic[1], periodic[2]
+    lx, ly, lz = length[0], length[1], length[2]
+    self_w = kernel_shape(kernel_id, 0.0)
     for a in numba.prange(n):
         if kind[a] != FLUID:
             continue
         xa0 = position[a, 0]
         xa1 = position[a, 1]
         xa2 = position[a, 2] if dim == 3 else 0.0
-        rho = 0.0
-        for k in range(offsets.shape[0]):
-            nc, ox, oy, oz = neighbour_cell(cell[a], k, ncell, periodic, length, offsets)
-            if nc < 0:
-                continue
-            for j in range(cell_start[nc], cell_start[nc + 1]):
-                b = order[j]
-                if kind[b] > BOUNDARY:
-                    continue
-                d0 = xa0 - position[b, 0] - ox
-                d1 = xa1 - position[b, 1] - oy
-                r2 = d0 * d0 + d1 * d1
-                if dim == 3:
-                    d2 = xa2 - position[b, 2] - oz
-                    r2 += d2 * d2
-                if r2 >= support2:
-                    continue
+        rho = mass[a] * self_w
+        for j in range(count[a]):
+            b = nbr[a, j]
+            d0 = minimum_image(xa0 - position[b, 0], px, lx)
+            d1 = minimum_image(xa1 - position[b, 1], py, ly)
+            r2 = d0 * d0 + d1 * d1
+            if dim == 3:
+                d2 = minimum_image(xa2 - position[b, 2], pz, lz)
+                r2 += d2 * d2
+            if r2 < support2:
                 rho += mass[b] * kernel_shape(kernel_id, math.sqrt(r2) * inv_h)
         rho *= w_factor
         density[a] = rho
@@ -77,12 +75,13 @@ def density_pass(position, mass, kind, cell, order, cell_start, ncell, periodic,
         if clamp_negative and p < 0.0:
             p = 0.0
         pressure[a] = p
+        sound[a] = sound_speed(rho, rho0, c_s, gamma)
 
 
 @numba.njit(cache=True, parallel=True)
-def wall_pass(position, density, pressure, kind, cell, order, cell_start, ncell, periodic,
-              length, offsets, kernel_id, h, w_factor, rho0, tait_b, gamma, background,
-              clamp_negative, gravity, volume, mass):
+def wall_pass(position, density, pressure, kind, nbr, count, periodic, length, kernel_id, h,
+              rho0, tait_b, gamma, background, clamp_negative, gravity, volume, c_s, mass,
+              sound):
     """Boundary pressure and density extrapolated from the fluid (Adami, Hu & Adams 2012).
 
     ``p_w = (sum_f p_f W_wf + g . sum_f rho_f (x_w - x_f) W_wf) / sum_f W_wf`` over fluid
@@ -98,6 +97,8 @@ def wall_pass(position, density, pressure, kind, cell, order, cell_start, ncell,
     g0 = gravity[0]
     g1 = gravity[1]
     g2 = gravity[2]
+    px, py, pz = periodic[0], periodic[1], periodic[2]
+    lx, ly, lz = length[0], length[1], length[2]
     for a in numba.prange(n):
         if kind[a] != BOUNDARY:
             continue
@@ -107,28 +108,22 @@ def wall_pass(position, density, pressure, kind, cell, order, cell_start, ncell,
         wsum = 0.0
         psum = 0.0
         hydro = 0.0
-        for k in range(offsets.shape[0]):
-            nc, ox, oy, oz = neighbour_cell(cell[a], k, ncell, periodic, length, offsets)
-            if nc < 0:
+        for j in range(count[a]):
+            b = nbr[a, j]  # fluid neighbours only (see build_neighbour_list)
+            d0 = minimum_image(xa0 - position[b, 0], px, lx)
+            d1 = minimum_image(xa1 - position[b, 1], py, ly)
+            r2 = d0 * d0 + d1 * d1
+            gd = g0 * d0 + g1 * d1
+            if dim == 3:
+                d2 = minimum_image(xa2 - position[b, 2], pz, lz)
+                r2 += d2 * d2
+                gd += g2 * d2
+            if r2 >= support2:
                 continue
-            for j in range(cell_start[nc], cell_start[nc + 1]):
-                b = order[j]
-                if kind[b] != FLUID:
-                    continue
-                d0 = xa0 - position[b, 0] - ox
-                d1 = xa1 - position[b, 1] - oy
-                r2 = d0 * d0 + d1 * d1
-                gd = g0 * d0 + g1 * d1
-                if dim == 3:
-                    d2 = xa2 - position[b, 2] - oz
-                    r2 += d2 * d2
-                    gd += g2 * d2
-                if r2 >= support2:
-                    continue
-                w = kernel_shape(kernel_id, math.sqrt(r2) * inv_h)
-                wsum += w
-                psum += pressure[b] * w
-                hydro += density[b] * gd * w
+            w = kernel_shape(kernel_id, math.sqrt(r2) * inv_h)
+            wsum += w
+            psum += pressure[b] * w
+            hydro += density[b] * gd * w
         if wsum > 0.0:
             p = (psum + hydro) / wsum
         else:
@@ -139,12 +134,13 @@ def wall_pass(position, density, pressure, kind, cell, order, cell_start, ncell,
         rho = tait_density(p, rho0, tait_b, gamma, background)
         density[a] = rho
         mass[a] = rho * volume
+        sound[a] = sound_speed(rho, rho0, c_s, gamma)
 
 
 @numba.njit(cache=True, parallel=True)
-def force_pass(position, velocity, mass, density, pressure, kind, cell, order, cell_start,
-               ncell, periodic, length, offsets, kernel_id, h, w_factor, dw_factor, rho0,
-               c_s, gamma, alpha, beta, nu, xsph_eps, acceleration, xsph):
+def force_pass(position, velocity, mass, density, pressure, sound, kind, nbr, count,
+               periodic, length, kernel_id, h, w_factor, dw_factor, alpha, beta, nu,
+               xsph_eps, acceleration, xsph):
     """Momentum equation and XSPH velocity correction of every fluid particle.
 
     ``dv_a/dt = sum_b [pressure (symmetric) + artificial viscosity] grad_a W_ab
@@ -162,6 +158,8 @@ def force_pass(position, velocity, mass, density, pressure, kind, cell, order, c
     use_av = alpha > 0.0 or beta > 0.0
     use_nu = nu > 0.0
     use_xsph = xsph_eps > 0.0
+    px, py, pz = periodic[0], periodic[1], periodic[2]
+    lx, ly, lz = length[0], length[1], length[2]
     for a in numba.prange(n):
         if kind[a] != FLUID:
             continue
@@ -173,59 +171,52 @@ def force_pass(position, velocity, mass, density, pressure, kind, cell, order, c
         va2 = velocity[a, 2] if dim == 3 else 0.0
         rho_a = density[a]
         p_a = pressure[a]
-        c_a = sound_speed(rho_a, rho0, c_s, gamma) if use_av else c_s
+        c_a = sound[a]
         f0 = 0.0
         f1 = 0.0
         f2 = 0.0
         s0 = 0.0
         s1 = 0.0
         s2 = 0.0
-        for k in range(offsets.shape[0]):
-            nc, ox, oy, oz = neighbour_cell(cell[a], k, ncell, periodic, length, offsets)
-            if nc < 0:
+        for j in range(count[a]):
+            b = nbr[a, j]
+            d0 = minimum_image(xa0 - position[b, 0], px, lx)
+            d1 = minimum_image(xa1 - position[b, 1], py, ly)
+            d2 = 0.0
+            r2 = d0 * d0 + d1 * d1
+            if dim == 3:
+                d2 = minimum_image(xa2 - position[b, 2], pz, lz)
+                r2 += d2 * d2
+            if r2 >= support2 or r2 == 0.0:
                 continue
-            for j in range(cell_start[nc], cell_start[nc + 1]):
-                b = order[j]
-                if b == a or kind[b] > BOUNDARY:
-                    continue
-                d0 = xa0 - position[b, 0] - ox
-                d1 = xa1 - position[b, 1] - oy
-                d2 = 0.0
-                r2 = d0 * d0 + d1 * d1
-                if dim == 3:
-                    d2 = xa2 - position[b, 2] - oz
-                    r2 += d2 * d2
-                if r2 >= support2 or r2 == 0.0:
-                    continue
-                r = math.sqrt(r2)
-                q = r * inv_h
-                dwdr = dw_factor * kernel_shape_dq(kernel_id, q)
-                m_b = mass[b]
-                rho_b = density[b]
-                u0 = va0 - velocity[b, 0]
-                u1 = va1 - velocity[b, 1]
-                u2 = va2 - velocity[b, 2] if dim == 3 else 0.0
-                coef = pressure_pair(m_b, p_a, rho_a, pressure[b], rho_b)
-                if use_av:
-                    vdotx = u0 * d0 + u1 * d1 + u2 * d2
-                    c_b = sound_speed(rho_b, rho0, c_s, gamma)
-                    coef += artificial_viscosity_pair(m_b, vdotx, r2, h, c_a, c_b, rho_a,
-                                                      rho_b, alpha, beta)
-                # grad_a W_ab = x_ab / r * dW/dr
-                g = coef * dwdr / r
-                f0 += g * d0
-                f1 += g * d1
-                f2 += g * d2
-                if use_nu:
-                    lv = laminar_viscosity_pair(m_b, rho_a, rho_b, nu, r2, dwdr * r, h)
-                    f0 += lv * u0
-                    f1 += lv * u1
-                    f2 += lv * u2
-                if use_xsph and kind[b] == FLUID:
-                    xw = xsph_pair(m_b, rho_a, rho_b, w_factor * kernel_shape(kernel_id, q))
-                    s0 -= xw * u0
-                    s1 -= xw * u1
-                    s2 -= xw * u2
+            r = math.sqrt(r2)
+            q = r * inv_h
+            dwdr = dw_factor * kernel_shape_dq(kernel_id, q)
+            m_b = mass[b]
+            rho_b = density[b]
+            u0 = va0 - velocity[b, 0]
+            u1 = va1 - velocity[b, 1]
+            u2 = va2 - velocity[b, 2] if dim == 3 else 0.0
+            coef = pressure_pair(m_b, p_a, rho_a, pressure[b], rho_b)
+            if use_av:
+                vdotx = u0 * d0 + u1 * d1 + u2 * d2
+                coef += artificial_viscosity_pair(m_b, vdotx, r2, h, c_a, sound[b], rho_a,
+                                                  rho_b, alpha, beta)
+            # grad_a W_ab = x_ab / r * dW/dr
+            g = coef * dwdr / r
+            f0 += g * d0
+            f1 += g * d1
+            f2 += g * d2
+            if use_nu:
+                lv = laminar_viscosity_pair(m_b, rho_a, rho_b, nu, r2, dwdr * r, h)
+                f0 += lv * u0
+                f1 += lv * u1
+                f2 += lv * u2
+            if use_xsph and kind[b] == FLUID:
+                xw = xsph_pair(m_b, rho_a, rho_b, w_factor * kernel_shape(kernel_id, q))
+                s0 -= xw * u0
+                s1 -= xw * u1
+                s2 -= xw * u2
         acceleration[a, 0] = f0
         acceleration[a, 1] = f1
         xsph[a, 0] = xsph_eps * s0
@@ -236,8 +227,8 @@ def force_pass(position, velocity, mass, density, pressure, kind, cell, order, c
 
 
 @numba.njit(cache=True, parallel=True)
-def concentration_gradient(position, mass, density, kind, cell, order, cell_start, ncell,
-                           periodic, length, offsets, kernel_id, h, dw_factor, grad_c):
+def concentration_gradient(position, mass, density, kind, nbr, count, periodic, length,
+                           kernel_id, h, dw_factor, grad_c):
     """``grad C_a = sum_b m_b / rho_b grad_a W_ab`` for fluid particles (particle shifting).
 
     Zero on a uniform arrangement; it points towards where particles are denser, so moving
@@ -246,6 +237,8 @@ def concentration_gradient(position, mass, density, kind, cell, order, cell_star
     n, dim = position.shape
     support2 = 4.0 * h * h
     inv_h = 1.0 / h
+    px, py, pz = periodic[0], periodic[1], periodic[2]
+    lx, ly, lz = length[0], length[1], length[2]
     for a in numba.prange(n):
         if kind[a] != FLUID:
             continue
@@ -255,28 +248,22 @@ def concentration_gradient(position, mass, density, kind, cell, order, cell_star
         c0 = 0.0
         c1 = 0.0
         c2 = 0.0
-        for k in range(offsets.shape[0]):
-            nc, ox, oy, oz = neighbour_cell(cell[a], k, ncell, periodic, length, offsets)
-            if nc < 0:
+        for j in range(count[a]):
+            b = nbr[a, j]
+            d0 = minimum_image(xa0 - position[b, 0], px, lx)
+            d1 = minimum_image(xa1 - position[b, 1], py, ly)
+            d2 = 0.0
+            r2 = d0 * d0 + d1 * d1
+            if dim == 3:
+                d2 = minimum_image(xa2 - position[b, 2], pz, lz)
+                r2 += d2 * d2
+            if r2 >= support2 or r2 == 0.0:
                 continue
-            for j in range(cell_start[nc], cell_start[nc + 1]):
-                b = order[j]
-                if b == a or kind[b] > BOUNDARY:
-                    continue
-                d0 = xa0 - position[b, 0] - ox
-                d1 = xa1 - position[b, 1] - oy
-                d2 = 0.0
-                r2 = d0 * d0 + d1 * d1
-                if dim == 3:
-                    d2 = xa2 - position[b, 2] - oz
-                    r2 += d2 * d2
-                if r2 >= support2 or r2 == 0.0:
-                    continue
-                r = math.sqrt(r2)
-                g = mass[b] / density[b] * dw_factor * kernel_shape_dq(kernel_id, r * inv_h) / r
-                c0 += g * d0
-                c1 += g * d1
-                c2 += g * d2
+            r = math.sqrt(r2)
+            g = mass[b] / density[b] * dw_factor * kernel_shape_dq(kernel_id, r * inv_h) / r
+            c0 += g * d0
+            c1 += g * d1
+            c2 += g * d2
         grad_c[a, 0] = c0
         grad_c[a, 1] = c1
         if dim == 3:
@@ -290,7 +277,9 @@ def apply_shifting(position, grad_c, kind, coefficient, h, vmax, dt):
     Skillen et al. (2013) scale the diffusion by each particle's own speed; the global
     maximum is used here instead (as Sun et al. 2017 do with the Mach number), because the
     lattice degrades first at stagnation points, where the local speed is zero. Moves
-    particles, not fluid: velocities are left as they are.
+    particles, not fluid: velocities are left as they are, so momentum stays exactly
+    conserved (a Taylor correction of the velocity, Xu et al. 2009, was tried and changed
+    the Taylor-Green error by less than 1%).
     """
     n, dim = position.shape
     d = coefficient * h * vmax * dt
@@ -390,6 +379,22 @@ def wrap_and_check(position, kind, lower, upper, periodic):
             elif x < lower[k] or x > upper[k]:
                 return a
     return -1
+
+
+@numba.njit(cache=True)
+def max_displacement(x0, x1, kind, periodic, length):
+    """Largest distance a fluid particle moved between two states (periodic-aware)."""
+    n, dim = x0.shape
+    worst = 0.0
+    for a in range(n):
+        if kind[a] != FLUID:
+            continue
+        d2 = 0.0
+        for k in range(dim):
+            d = minimum_image(x1[a, k] - x0[a, k], periodic[k], length[k])
+            d2 += d * d
+        worst = max(worst, d2)
+    return math.sqrt(worst)
 
 
 def permute(order: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:

@@ -182,6 +182,145 @@ def neighbour_cell(c, k, ncell, periodic, length, offsets):
     return jx + nx * (jy + ny * jz), ox, oy, oz
 
 
+@sph_function
+def minimum_image(d, periodic, length):
+    """The periodic image of a separation ``d`` along one axis nearest to zero."""
+    if periodic:
+        d -= length * math.floor(d / length + 0.5)
+    return d
+
+
+@sph_function
+def _row_cells(c, oy, oz, ncell, periodic, length):
+    """The row of cells at offset (., oy, oz) from cell ``c``: ``(first, last, oy_shift,
+    oz_shift, split)``. Cells ``first..last`` (x = ix-1..ix+1, clipped) are consecutive in
+    the sorted order, so their particles form one run. ``first = -1``: the row lies outside
+    a non-periodic boundary. ``split``: x is periodic and the row wraps, so it must be
+    visited cell by cell (see :func:`neighbour_cell`).
+    """
+    nx = ncell[0]
+    ny = ncell[1]
+    nz = ncell[2]
+    ix = c % nx
+    iy = (c // nx) % ny
+    iz = c // (nx * ny)
+    jy = iy + oy
+    jz = iz + oz
+    sy = 0.0
+    sz = 0.0
+    if jy < 0 or jy >= ny:
+        if not periodic[1]:
+            return -1, -1, sy, sz, False
+        if jy < 0:
+            jy += ny
+            sy = -length[1]
+        else:
+            jy -= ny
+            sy = length[1]
+    if jz < 0 or jz >= nz:
+        if not periodic[2]:
+            return -1, -1, sy, sz, False
+        if jz < 0:
+            jz += nz
+            sz = -length[2]
+        else:
+            jz -= nz
+            sz = length[2]
+    base = nx * (jy + ny * jz)
+    if periodic[0] and (ix == 0 or ix == nx - 1):
+        return base, base, sy, sz, True
+    lo = ix - 1 if ix > 0 else 0
+    hi = ix + 1 if ix < nx - 1 else nx - 1
+    return base + lo, base + hi, sy, sz, False
+
+
+@numba.njit(cache=True, parallel=True)
+def build_neighbour_list(position, kind, cell, order, cell_start, ncell, periodic, length,
+                         offsets, radius, capacity):
+    """Verlet list: the neighbours of each particle within ``radius``, self excluded.
+
+    Fluid particles (kind 0) list fluid and boundary neighbours; boundary particles (kind 1)
+    list their fluid neighbours only (all the wall stage needs); others list none. The list
+    is built with ``radius`` = kernel support plus a skin and serves every pass until a
+    particle has moved half the skin, so the cell search (which tests ~6 candidates per
+    neighbour in 3D) runs once every few steps instead of once per pass.
+
+    The 3^d neighbour cells are visited as 3^(d-1) rows of three x-consecutive cells, each
+    one contiguous run of the cell-sorted order.
+
+    Returns ``(neighbours (N, capacity) int32, count (N,) int32, needed)``; ``needed`` is the
+    largest neighbour count found: when it exceeds ``capacity`` the list is incomplete and
+    the caller must rebuild with a larger capacity.
+    """
+    n, dim = position.shape
+    nbr = np.empty((n, capacity), dtype=np.int32)
+    count = np.zeros(n, dtype=np.int32)
+    r2max = radius * radius
+    # Fluid particles per cell: a wall particle skips cells without fluid, so the thick
+    # wall layers far from the water cost almost nothing.
+    ncells = cell_start.size - 1
+    fluid_in_cell = np.zeros(ncells + 1, dtype=np.int32)
+    for a in range(n):
+        if kind[a] == 0:
+            fluid_in_cell[cell[a] + 1] += 1
+    for c in range(ncells):  # prefix sums: fluid in cells first..last in O(1)
+        fluid_in_cell[c + 1] += fluid_in_cell[c]
+    nz_rows = 3 if dim == 3 else 1
+    for a in numba.prange(n):
+        ka = kind[a]
+        if ka > 1:
+            continue
+        xa0 = position[a, 0]
+        xa1 = position[a, 1]
+        xa2 = position[a, 2] if dim == 3 else 0.0
+        m = 0
+        for row in range(3 * nz_rows):
+            oy = row % 3 - 1
+            oz = row // 3 - 1 if dim == 3 else 0
+            first, last, sy, sz, split = _row_cells(cell[a], oy, oz, ncell, periodic, length)
+            if first < 0:
+                continue
+            for part in range(3 if split else 1):
+                sx = 0.0
+                if split:
+                    # x wraps: visit the row's three cells one by one with their shifts.
+                    ix = cell[a] % ncell[0] + part - 1
+                    if ix < 0:
+                        ix += ncell[0]
+                        sx = -length[0]
+                    elif ix >= ncell[0]:
+                        ix -= ncell[0]
+                        sx = length[0]
+                    c0 = first + ix
+                    c1 = c0
+                else:
+                    c0 = first
+                    c1 = last
+                if ka == 1 and fluid_in_cell[c1 + 1] == fluid_in_cell[c0]:
+                    continue
+                for j in range(cell_start[c0], cell_start[c1 + 1]):
+                    b = order[j]
+                    kb = kind[b]
+                    if b == a or kb > 1 or (ka == 1 and kb != 0):
+                        continue
+                    d0 = xa0 - position[b, 0] - sx
+                    d1 = xa1 - position[b, 1] - sy
+                    r2 = d0 * d0 + d1 * d1
+                    if dim == 3:
+                        d2 = xa2 - position[b, 2] - sz
+                        r2 += d2 * d2
+                    if r2 < r2max:
+                        if m < capacity:
+                            nbr[a, m] = b
+                        m += 1
+        count[a] = m
+    needed = 0
+    for a in range(n):
+        needed = max(needed, count[a])
+        count[a] = min(count[a], capacity)
+    return nbr, count, needed
+
+
 @numba.njit(cache=True, parallel=True)
 def count_neighbours(position, cell, order, cell_start, ncell, periodic, length, offsets,
                      support):

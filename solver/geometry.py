@@ -151,18 +151,26 @@ def _wall_positions(wall: Wall, dx: float) -> np.ndarray:
     listed face. A site of this extended lattice is a wall particle when it lies outside the
     inner box along at least one axis; as sites beyond a face exist only for listed faces,
     it is then outside only across listed faces (an open top stays open, and the side walls
-    stop at the inner box's top).
+    stop at the inner box's top). The lattice is anchored at ``wall.lower``; where the
+    spacing does not divide the box, its far faces move in to the lattice (by less than one
+    spacing), so walls are continuous and meet the fluid lattice of a block anchored there.
     """
     axes, outside = [], []
     for d, ax in enumerate(_AXES[: len(wall.lower)]):
         layers = (np.arange(wall.layers) + 0.5) * dx
-        parts = [_lattice(wall.lower[d], wall.upper[d], dx)]
-        flags = [np.zeros(len(parts[0]), dtype=bool)]
+        inner = _lattice(wall.lower[d], wall.upper[d], dx)
+        parts = [inner]
+        flags = [np.zeros(len(inner), dtype=bool)]
         if f"-{ax}" in wall.faces:
             parts.insert(0, wall.lower[d] - layers[::-1])
             flags.insert(0, np.ones(wall.layers, dtype=bool))
         if f"+{ax}" in wall.faces:
-            parts.append(wall.upper[d] + layers)
+            # The far face is snapped to the lattice: when the spacing does not divide the
+            # box, the wall continues the lattice right after the last inner site, rather
+            # than at wall.upper, which would leave a hole in the perpendicular walls and a
+            # gap of up to one spacing that the fluid would fall into.
+            far = wall.lower[d] + len(inner) * dx
+            parts.append(far + layers)
             flags.append(np.ones(wall.layers, dtype=bool))
         axes.append(np.concatenate(parts))
         outside.append(np.concatenate(flags))

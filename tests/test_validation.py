@@ -207,3 +207,16 @@ def test_escaping_particles_stop_the_run(tmp_path):
         solver.run(scene, out, progress=False)
     ds = open_history(out)
     assert ds.sizes["time"] >= 2
+
+
+def test_still_water_at_a_spacing_that_does_not_divide_the_tank(tmp_path):
+    # 0.5 m / 0.03 m is not whole: the far walls snap to the lattice (geometry docs). Before
+    # that fix the walls had a hole along their far edges and the water fell through it.
+    scene, ds, _ = _run(tmp_path, "still_water_3d", spacing=0.03, end_time=0.15,
+                        output_interval=0.05)
+    fluid = ds.kind.values == 0
+    x = ds.position.values[:, fluid]
+    assert x[..., 2].min() >= 0.0
+    # Still: mean speed under 0.5% of sqrt(g H) (measured 0.1%).
+    speed = np.linalg.norm(ds.velocity.values[:, fluid], axis=-1).mean(axis=1)
+    assert speed.max() < 0.005 * math.sqrt(G * 0.3)

@@ -6,8 +6,10 @@ Run by hand (not a test)::
     python benchmarks/solver_throughput.py --sizes 50000 --steps 100 --neighbours 80
     python benchmarks/solver_throughput.py --pysph .baselines/pysph-venv/bin/python
 
-Each size runs in its own process (so peak memory is that run's own), with float64 and the
-requested number of threads (default 2). The first evaluation (numba compilation or cache
+Each size runs in its own process (so peak memory is that run's own), with float64 (or
+``--precision float32``) and the requested number of threads (default 2). The neighbour
+list is rebuilt when a particle has moved half its skin, as in a real run; from rest that
+is rare, so ``--rebuild-every-step`` gives the worst case as well. The first evaluation (numba compilation or cache
 load) is excluded from the rates. Pair interactions are counted as the neighbours of every
 fluid particle (self excluded) visited by one density pass plus one force pass, times two
 evaluations per step.
@@ -35,7 +37,8 @@ def spacing_for(n_fluid_target: float) -> float:
     return (2.0 / n_fluid_target) ** (1.0 / 3.0)
 
 
-def one_run(spacing, steps, neighbours, threads, rebuild_every_step=False):
+def one_run(spacing, steps, neighbours, threads, rebuild_every_step=False,
+            precision="float64"):
     """Child process: run the scene for `steps` steps and print a JSON line of numbers."""
     import numba
     import numpy as np
@@ -47,7 +50,8 @@ def one_run(spacing, steps, neighbours, threads, rebuild_every_step=False):
 
     numba.set_num_threads(threads)
     scene = solver.load_scene("dam_break_3d", spacing=spacing, neighbours=neighbours,
-                              end_time=10.0, output_interval=10.0)
+                              end_time=10.0, output_interval=10.0,
+                              **{"numerics.precision": precision})
     stepper = Stepper(scene, build_particles(scene))
     t0 = time.perf_counter()
     stepper.initialise()
@@ -113,15 +117,16 @@ def main():
     parser.add_argument("--rebuild-every-step", action="store_true",
                         help="sort and rebuild the neighbour list every step (worst case; "
                              "by default it is rebuilt when a particle has moved half the skin)")
-    parser.add_argument("--child", nargs=5, help=argparse.SUPPRESS)
+    parser.add_argument("--precision", default="float64", choices=["float64", "float32"])
+    parser.add_argument("--child", nargs=6, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        sp, st, nb, th, rb = args.child
-        one_run(float(sp), int(st), float(nb), int(th), rb == "1")
+        sp, st, nb, th, rb, pr = args.child
+        one_run(float(sp), int(st), float(nb), int(th), rb == "1", pr)
         return
 
     load = os.getloadavg()[0]
-    print(f"# solver throughput, 3D dam break from rest, float64, {args.threads} threads, "
+    print(f"# solver throughput, 3D dam break from rest, {args.precision}, {args.threads} threads, "
           f"neighbours {args.neighbours:g}, {args.steps} steps, "
           f"{'list rebuilt every step, ' if args.rebuild_every_step else ''}"
           f"load average {load:.2f}")
@@ -129,7 +134,8 @@ def main():
     for size in args.sizes:
         sp = spacing_for(size)
         cmd = [sys.executable, __file__, "--child", str(sp), str(args.steps),
-               str(args.neighbours), str(args.threads), "1" if args.rebuild_every_step else "0"]
+               str(args.neighbours), str(args.threads), "1" if args.rebuild_every_step else "0",
+               args.precision]
         line = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
         r = json.loads(line.strip().splitlines()[-1])
         results.append(r)

@@ -76,3 +76,25 @@ def test_unstable_run_reports_step_and_keeps_file(tmp_path):
     assert out.returncode == 1
     assert "CFL" in out.stderr and "step 0" in out.stderr
     assert open_history(nc).sizes["time"] >= 1
+
+
+def test_ctrl_c_closes_the_file_cleanly(tmp_path):
+    import signal
+    import time
+
+    nc = tmp_path / "interrupted.nc"
+    proc = subprocess.Popen([sys.executable, "-m", "solver", "run", "dam_break_2d", "--out",
+                             str(nc), "--set", "spacing=0.05", "--set", "output_interval=0.005",
+                             "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.time() + 120
+    while not nc.exists() and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(3.0)  # let it write a few frames
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "interrupted at step" in err
+    ds = open_history(nc)
+    assert ds.sizes["time"] >= 1
+    assert (ds.time.diff("time") > 0).all()

@@ -212,7 +212,7 @@ def test_escaping_particles_stop_the_run(tmp_path):
 def test_still_water_at_a_spacing_that_does_not_divide_the_tank(tmp_path):
     # 0.5 m / 0.03 m is not whole: the far walls snap to the lattice (geometry docs). Before
     # that fix the walls had a hole along their far edges and the water fell through it.
-    scene, ds, _ = _run(tmp_path, "still_water_3d", spacing=0.03, end_time=0.15,
+    _, ds, _ = _run(tmp_path, "still_water_3d", spacing=0.03, end_time=0.15,
                         output_interval=0.05)
     fluid = ds.kind.values == 0
     x = ds.position.values[:, fluid]
@@ -220,3 +220,16 @@ def test_still_water_at_a_spacing_that_does_not_divide_the_tank(tmp_path):
     # Still: mean speed under 0.5% of sqrt(g H) (measured 0.1%).
     speed = np.linalg.norm(ds.velocity.values[:, fluid], axis=-1).mean(axis=1)
     assert speed.max() < 0.005 * math.sqrt(G * 0.3)
+
+
+def test_float32_is_an_explicit_option_that_tracks_float64(tmp_path):
+    fronts = {}
+    for precision in ("float64", "float32"):
+        scene, ds, _ = _run(tmp_path, "dam_break_2d", spacing=0.1, end_time=0.3,
+                            output_interval=0.05,
+                            **{"numerics.precision": precision})
+        assert ds.position.dtype == np.dtype(precision)
+        fronts[precision] = _surge_front(scene, ds)[1]
+    # Same surge front within 2% of a: float32 round-off (1e-7) grows through the
+    # collapse but stays far below the resolution (a/dx = 10).
+    np.testing.assert_allclose(fronts["float32"], fronts["float64"], atol=0.02)

@@ -1,0 +1,414 @@
+"""The velocity gradient tensor (VGT) of SPH particles, its smoothing and normalisation.
+
+``A^ij = d v^i / d x^j`` (eq. 1 of the seed paper) is estimated at every fluid particle
+from its neighbours, with the solver's own kernels (:mod:`solver.sph.kernels`) and
+neighbour list (:func:`solver.sph.neighbours.build_neighbour_list`): the analysis sees
+exactly the interpolation the solver used, and there is one implementation of both.
+
+Two estimates (``method``):
+
+``"sph"``
+    Eq. 27 exactly: ``A_a^ij = sum_b m_b/rho_b (v_b - v_a)^i d_j W_ab``, with
+    ``d_j W_ab = dW_ab/dx_a^j`` the plain kernel gradient. Zeroth-order consistent only: on a
+    regular lattice a linear field's gradient comes out scaled by the lattice moment (a few
+    per cent low for Wendland C2, see ``solver.sph.kernels.lattice_gradient_moment``; the
+    solver divides its own pressure gradients by that moment, eq. 27 here does not), and
+    near free surfaces and walls, where the kernel is truncated, much worse.
+``"corrected"`` (default)
+    First-order consistent kernel-gradient correction (Bonet & Lok 1999; Randles &
+    Libersky 1996): with the moment matrix
+    ``M_a^kj = sum_b m_b/rho_b (x_b - x_a)^k d_j W_ab``, eq. 27 applied to a linear field
+    ``v = v0 + G x`` gives exactly ``A_sph = G M`` (whatever the particle arrangement), so
+    ``A = A_sph M^-1`` recovers ``G`` to round-off. ``M`` is the identity in the continuum;
+    where it is ill-conditioned (too few or one-sided neighbours: condition number above
+    ``max_condition`` or ``|det M|`` below ``min_determinant``) the particle falls back to
+    eq. 27 and is flagged.
+
+The result is a :class:`xarray.DataArray` named ``velocity_gradient`` with dims
+``(..., particle, i, j)`` (``i``: velocity component, ``j``: derivative direction, both
+labelled like ``space``) and a boolean coordinate ``vgt_valid`` on ``(..., particle)``:
+True where the particle is a fluid particle whose correction matrix was well conditioned.
+A coordinate (rather than a second variable of a Dataset) travels with the tensor through
+xarray arithmetic, selection, :func:`smooth_vgt`, :func:`normalise_vgt` and
+:func:`flowstruct.invariants`, so the flag cannot get separated from the values it
+qualifies. With ``method="sph"`` the flag reports the same neighbourhood test (the values
+are eq. 27 everywhere).
+
+Boundary (wall) particles are neighbours by default (``include_boundary=True``): they
+carry the wall's no-slip velocity (zero for the solver's fixed walls), so a fluid particle
+next to a wall sees the velocity drop to the wall, as the solver's own viscous and XSPH
+sums do; without them the kernel is truncated at the wall and the near-wall gradient is
+a one-sided estimate that misses the wall's shear. The VGT is computed for fluid
+particles only (kind 0); boundary particles, tracers and particles absent from a frame
+(NaN position) get NaN.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+import xarray as xr
+
+from solver.sph import schema
+from solver.sph.kernels import KernelConstants, kernel_shape, kernel_shape_dq
+from solver.sph.neighbours import build_cells, build_neighbour_list, make_grid, minimum_image
+
+#: Kind code given to particles absent from a frame, so that the neighbour search skips them
+#: (``build_neighbour_list`` lists nothing for, and never lists, kinds above 1).
+_ABSENT = 3
+
+METHODS = ("corrected", "sph")
+
+
+# -- the per-frame geometry ----------------------------------------------------------------
+
+
+def _geometry(attrs, dimension):
+    """Kernel and periodic-domain parameters of a history, from its attributes."""
+    for key in ("smoothing_length", "kernel"):
+        if key not in attrs:
+            raise ValueError(f"the Dataset needs the attribute {key!r} (see data_schema.md)")
+    periodic = np.zeros(dimension, dtype=bool)
+    if "periodic" in attrs:
+        periodic = np.atleast_1d(np.asarray(attrs["periodic"])).astype(bool)
+        if periodic.size != dimension:
+            raise ValueError(f"attribute 'periodic' must have {dimension} entries, got {periodic}")
+    lower = upper = None
+    if "domain_lower" in attrs and "domain_upper" in attrs:
+        lower = np.atleast_1d(np.asarray(attrs["domain_lower"], dtype=np.float64))
+        upper = np.atleast_1d(np.asarray(attrs["domain_upper"], dtype=np.float64))
+    if periodic.any() and lower is None:
+        raise ValueError("a periodic Dataset needs the attributes 'domain_lower' and 'domain_upper'")
+    return {
+        "kernel": str(attrs["kernel"]),
+        "h": float(attrs["smoothing_length"]),
+        "dimension": int(dimension),
+        "periodic": periodic,
+        "lower": lower,
+        "upper": upper,
+    }
+
+
+def _neighbours(position, kind, geometry):
+    """The solver's neighbour list for one frame (kernel support radius, no skin).
+
+    Returns ``(position, kind, nbr, count, grid)`` with ``position`` as float64 and wrapped
+    into the period on periodic axes, and ``kind`` with absent particles set to ``_ABSENT``.
+    """
+    k = KernelConstants(geometry["kernel"], geometry["h"], geometry["dimension"])
+    position = np.array(position, dtype=np.float64)
+    kind = np.array(kind, dtype=np.int8)
+    absent = ~np.all(np.isfinite(position), axis=1)
+    kind[absent] = _ABSENT
+    periodic = geometry["periodic"]
+    present = position[~absent]
+    dim = geometry["dimension"]
+    if geometry["lower"] is not None:
+        lower = geometry["lower"].copy()
+        upper = geometry["upper"].copy()
+    elif present.size:
+        lower, upper = present.min(axis=0), present.max(axis=0)
+    else:
+        lower, upper = np.zeros(dim), np.ones(dim)
+    # Non-periodic axes: the grid must cover every particle (a particle clamped into an
+    # edge cell from far outside would miss neighbours), so take the union with the data.
+    if present.size:
+        lo, hi = present.min(axis=0), present.max(axis=0)
+        lower = np.where(periodic, lower, np.minimum(lower, lo))
+        upper = np.where(periodic, upper, np.maximum(upper, hi))
+    upper = np.where(upper > lower, upper, lower + k.support)
+    position[absent] = lower  # anywhere inside the grid; they take part in nothing
+    # Periodic axes: the cell search assumes positions inside the period.
+    length = upper - lower
+    position = np.where(periodic, lower + np.mod(position - lower, length), position)
+    grid = make_grid(lower, upper, periodic, k.support)
+    cell, order, cell_start = build_cells(position, grid)
+    capacity = 64 if dim == 2 else 160
+    while True:
+        nbr, count, needed = build_neighbour_list(
+            position, kind, cell, order, cell_start, grid.ncell, grid.periodic, grid.length,
+            grid.offsets, k.support, capacity)
+        if needed <= capacity:
+            return position, kind, nbr, count, grid, k
+        capacity = int(needed) + 8
+
+
+# -- compiled pair loops -------------------------------------------------------------------
+
+
+@numba.njit(cache=True, parallel=True)
+def _gradient_sums(position, velocity, volume, kind, nbr, count, periodic, length, kernel_id,
+                   h, dw_factor, use_boundary):
+    """Eq. 27 ``A_a = sum_b V_b (v_b - v_a) (x) grad_a W_ab`` and the moment matrix
+    ``M_a = sum_b V_b (x_b - x_a) (x) grad_a W_ab`` of every fluid particle (NaN otherwise),
+    ``V_b = m_b / rho_b``."""
+    n, dim = position.shape
+    sph = np.full((n, dim, dim), np.nan)
+    moment = np.full((n, dim, dim), np.nan)
+    support2 = 4.0 * h * h
+    inv_h = 1.0 / h
+    for a in numba.prange(n):
+        if kind[a] != 0:
+            continue
+        acc = np.zeros((dim, dim))
+        mom = np.zeros((dim, dim))
+        d = np.zeros(dim)
+        for m in range(count[a]):
+            b = nbr[a, m]
+            if kind[b] == 1 and not use_boundary:
+                continue
+            r2 = 0.0
+            for k in range(dim):
+                d[k] = minimum_image(position[a, k] - position[b, k], periodic[k], length[k])
+                r2 += d[k] * d[k]
+            if r2 >= support2 or r2 == 0.0:
+                continue  # outside the support, or coincident (zero gradient anyway)
+            r = math.sqrt(r2)
+            # grad_a W_ab = dW/dr (x_a - x_b) / r; weight it by the neighbour's volume.
+            g = volume[b] * dw_factor * kernel_shape_dq(kernel_id, r * inv_h) / r
+            for i in range(dim):
+                dv = velocity[b, i] - velocity[a, i]
+                for j in range(dim):
+                    acc[i, j] += dv * g * d[j]
+                    mom[i, j] -= d[i] * g * d[j]
+        sph[a] = acc
+        moment[a] = mom
+    return sph, moment
+
+
+@numba.njit(cache=True, parallel=True)
+def _smooth(tensor, position, volume, kind, nbr, count, periodic, length, kernel_id, h,
+            w_factor, eps, iterations):
+    """Eq. 28, Jacobi style: every particle is updated from the previous iterate."""
+    n, dim = position.shape
+    old = tensor.copy()
+    support2 = 4.0 * h * h
+    inv_h = 1.0 / h
+    for _ in range(iterations):
+        new = old.copy()
+        for a in numba.prange(n):
+            if kind[a] != 0 or not np.isfinite(old[a, 0, 0]):
+                continue
+            acc = np.zeros((dim, dim))
+            for m in range(count[a]):
+                b = nbr[a, m]
+                # Only fluid neighbours carry a VGT (walls and tracers have NaN).
+                if kind[b] != 0 or not np.isfinite(old[b, 0, 0]):
+                    continue
+                r2 = 0.0
+                for k in range(dim):
+                    dk = minimum_image(position[a, k] - position[b, k], periodic[k], length[k])
+                    r2 += dk * dk
+                if r2 >= support2:
+                    continue
+                w = volume[b] * w_factor * kernel_shape(kernel_id, math.sqrt(r2) * inv_h)
+                for i in range(dim):
+                    for j in range(dim):
+                        acc[i, j] += w * (old[b, i, j] - old[a, i, j])
+            for i in range(dim):
+                for j in range(dim):
+                    new[a, i, j] = old[a, i, j] + eps * acc[i, j]
+        old = new
+    return old
+
+
+# -- one frame, numpy in and out -----------------------------------------------------------
+
+
+def _frame_vgt(position, velocity, density, mass, kind, *, geometry, method, include_boundary,
+               max_condition, min_determinant):
+    """VGT of one frame: ``(A (N, d, d), valid (N,))``."""
+    position, kind, nbr, count, grid, k = _neighbours(position, kind, geometry)
+    velocity = np.asarray(velocity, dtype=np.float64)
+    volume = np.asarray(mass, dtype=np.float64) / np.asarray(density, dtype=np.float64)
+    sph, moment = _gradient_sums(
+        position, velocity, volume, kind, nbr, count, grid.periodic, grid.length,
+        k.kernel_id, k.h, k.dw_factor, bool(include_boundary))
+    fluid = (kind == schema.KIND_FLUID) & np.all(np.isfinite(sph), axis=(1, 2)) \
+        & np.all(np.isfinite(moment), axis=(1, 2))
+    valid = fluid.copy()
+    if fluid.any():
+        m = moment[fluid]
+        with np.errstate(all="ignore"):
+            cond = np.linalg.cond(m)
+            det = np.linalg.det(m)
+        valid[fluid] = np.isfinite(cond) & (cond <= max_condition) & (np.abs(det) >= min_determinant)
+    result = sph
+    if method == "corrected" and valid.any():
+        # A M = A_sph  <=>  M^T A^T = A_sph^T: solve rather than invert, for round-off.
+        mt = np.swapaxes(moment[valid], -1, -2)
+        at = np.swapaxes(sph[valid], -1, -2)
+        result = sph.copy()
+        result[valid] = np.swapaxes(np.linalg.solve(mt, at), -1, -2)
+    return result, valid
+
+
+def _frame_smooth(tensor, position, density, mass, kind, *, geometry, eps, iterations):
+    position, kind, nbr, count, grid, k = _neighbours(position, kind, geometry)
+    volume = np.asarray(mass, dtype=np.float64) / np.asarray(density, dtype=np.float64)
+    return _smooth(np.asarray(tensor, dtype=np.float64), position, volume, kind, nbr, count,
+                   grid.periodic, grid.length, k.kernel_id, k.h, k.w_factor, float(eps),
+                   int(iterations))
+
+
+# -- xarray front ends ---------------------------------------------------------------------
+
+
+def _whole_particle_axis(*arrays):
+    """The particle axis is a core dimension: dask chunks must hold all of it."""
+    return [a.chunk({schema.PARTICLE_DIM: -1}) if a.chunks is not None else a for a in arrays]
+
+
+def _labels(ds):
+    return [str(s) for s in ds[schema.SPACE_DIM].values]
+
+
+def velocity_gradient(ds, method="corrected", include_boundary=True, *, max_condition=1e6,
+                      min_determinant=1e-6):
+    """Velocity gradient tensor ``A^ij = d v^i / d x^j`` (eq. 1) of every fluid particle.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A particle history (``open_history``/``from_arrays`` layout): one frame (no ``time``
+        dimension) or many. Needs ``position``, ``velocity``, ``density``, ``mass``,
+        ``kind`` and the attributes ``smoothing_length`` and ``kernel``; the attributes
+        ``periodic``, ``domain_lower`` and ``domain_upper`` are used when present (periodic
+        images by minimum image). Dask-backed data stay lazy: frames are computed one
+        chunk at a time (the particle axis is rechunked to one chunk if it was split).
+    method : {"corrected", "sph"}
+        ``"sph"``: eq. 27 as written. ``"corrected"``: eq. 27 times the inverse moment
+        matrix, exact for linear velocity fields (see the module docstring); falls back
+        to eq. 27 where the moment matrix is ill-conditioned.
+    include_boundary : bool, default True
+        Use boundary (wall) particles as neighbours. They carry the wall's no-slip
+        velocity, so the wall shear enters the gradient of the fluid next to it.
+    max_condition, min_determinant : float
+        A particle is valid (``vgt_valid``) when its moment matrix ``M`` has a 2-norm
+        condition number at most ``max_condition`` and ``|det M| >= min_determinant``
+        (``M`` is dimensionless, the identity for a full kernel support).
+
+    Returns
+    -------
+    xarray.DataArray
+        ``velocity_gradient`` with dims ``(..., particle, i, j)``, units ``s-1``; NaN for
+        non-fluid and absent particles. Coordinate ``vgt_valid`` (bool, ``(..., particle)``):
+        fluid particle with a well-conditioned correction.
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    labels = _labels(ds)
+    dim = len(labels)
+    geometry = _geometry(ds.attrs, dim)
+    p, s = schema.PARTICLE_DIM, schema.SPACE_DIM
+    arrays = _whole_particle_axis(ds.position, ds.velocity, ds.density, ds.mass, ds.kind)
+    tensor, valid = xr.apply_ufunc(
+        _frame_vgt, *arrays,
+        input_core_dims=[[p, s], [p, s], [p], [p], [p]],
+        output_core_dims=[[p, "i", "j"], [p]],
+        vectorize=True,
+        dask="parallelized",
+        output_dtypes=[np.float64, bool],
+        dask_gufunc_kwargs={"output_sizes": {"i": dim, "j": dim}},
+        kwargs={"geometry": geometry, "method": method,
+                "include_boundary": include_boundary, "max_condition": max_condition,
+                "min_determinant": min_determinant},
+    )
+    tensor = tensor.assign_coords(i=("i", labels), j=("j", labels), vgt_valid=valid)
+    tensor.coords["vgt_valid"].attrs = {
+        "long_name": "VGT correction well conditioned (fluid particle with enough neighbours)",
+    }
+    tensor.name = "velocity_gradient"
+    tensor.attrs = {
+        "units": "s-1",
+        "long_name": "velocity gradient tensor d v_i / d x_j",
+        "method": method,
+        "include_boundary": int(bool(include_boundary)),
+    }
+    return tensor
+
+
+def smooth_vgt(A, ds, eps_A, iterations=1):
+    """The paper's VGT smoothing (eq. 28), applied ``iterations`` times.
+
+    ``A_a <- A_a + eps_A sum_b m_b/rho_b (A_b - A_a) W_ab`` over fluid neighbours ``b``
+    (walls carry no VGT), every particle updated from the previous iterate (Jacobi style),
+    so the result does not depend on the particle order.
+
+    It is one explicit diffusion step: the weight of ``A_a`` itself is
+    ``1 - eps_A sum_b m_b/rho_b W_ab``, about ``1 - eps_A (1 - W(0) m/rho)``, which turns
+    negative (the step overshoots and oscillates) once ``eps_A`` exceeds about 1 / (1 -
+    W(0) m / rho): a bit above 1 for the usual neighbour counts.
+
+    Parameters
+    ----------
+    A : xarray.DataArray
+        A VGT from :func:`velocity_gradient` (dims ``(..., particle, i, j)``).
+    ds : xarray.Dataset
+        The history it was computed from (positions, densities, masses, kinds).
+    eps_A : float
+        Smoothing coefficient of eq. 28.
+    iterations : int, default 1
+
+    Returns
+    -------
+    xarray.DataArray
+        Same dims, coordinates (including ``vgt_valid``) and attributes as ``A``, with
+        ``smoothing_eps_A`` and ``smoothing_iterations`` recorded in the attributes.
+    """
+    if int(iterations) < 0:
+        raise ValueError(f"iterations must be >= 0, got {iterations!r}")
+    dim = A.sizes["i"]
+    geometry = _geometry(ds.attrs, dim)
+    p, s = schema.PARTICLE_DIM, schema.SPACE_DIM
+    arrays = _whole_particle_axis(A, ds.position, ds.density, ds.mass, ds.kind)
+    out = xr.apply_ufunc(
+        _frame_smooth, *arrays,
+        input_core_dims=[[p, "i", "j"], [p, s], [p], [p], [p]],
+        output_core_dims=[[p, "i", "j"]],
+        vectorize=True,
+        dask="parallelized",
+        output_dtypes=[np.float64],
+        kwargs={"geometry": geometry, "eps": float(eps_A), "iterations": int(iterations)},
+    )
+    out = out.transpose(*A.dims).assign_coords(A.coords)
+    out.name = A.name
+    out.attrs = dict(A.attrs, smoothing_eps_A=float(eps_A), smoothing_iterations=int(iterations))
+    return out
+
+
+def normalise_vgt(A, tolerance=0.0):
+    """Normalise each tensor by its Frobenius norm (eq. 29): ``A / sqrt(A^mn A^mn)``.
+
+    A tensor whose norm is not above ``tolerance`` (for ``tolerance=0``: ``A = 0``, e.g.
+    fluid at rest) has no direction. It is set to NaN explicitly, without a division, and
+    flagged by the boolean coordinate ``vgt_normalised`` (False there), so that it drops out
+    of PDFs instead of sitting at the origin; ``vgt_normalised`` is also False where ``A``
+    was NaN (non-fluid particles).
+
+    Parameters
+    ----------
+    A : xarray.DataArray
+        Dims ``(..., i, j)``.
+    tolerance : float, default 0
+        Norms ``<= tolerance`` [s-1] count as zero.
+
+    Returns
+    -------
+    xarray.DataArray
+        Dimensionless tensor, components in [-1, 1], with the coordinate ``vgt_normalised``.
+    """
+    norm = np.sqrt((A * A).sum(("i", "j"), skipna=False))
+    ok = norm > tolerance  # False for NaN too
+    out = A / norm.where(ok, 1.0)
+    out = out.where(ok)
+    out = out.assign_coords(vgt_normalised=ok)
+    out.coords["vgt_normalised"].attrs = {
+        "long_name": "VGT has a nonzero norm and could be normalised (eq. 29)",
+    }
+    out.name = A.name
+    out.attrs = dict(A.attrs, units="1",
+                     long_name="normalised velocity gradient tensor A / |A| (eq. 29)")
+    return out

@@ -4,8 +4,28 @@ Particle histories written by the solver (see ``data_schema.md``) are read with
 :func:`open_history` into an :class:`xarray.Dataset` with dimensions ``time``,
 ``particle`` and ``space``; :func:`from_arrays` builds the same Dataset from
 in-memory arrays.
+
+Analysis: :func:`velocity_gradient` (the VGT, eq. 27 or its first-order-consistent
+correction), :func:`smooth_vgt` (eq. 28), :func:`normalise_vgt` (eq. 29),
+:func:`invariants` (P, Q, R and Delta, eqs. 3-20), :func:`classify_flow` (Fig. 9) and
+:func:`classify_topology` (Table I, Fig. 1). Importing the package also registers the
+``ds.flowstruct`` accessor (:mod:`flowstruct.accessor`).
 """
 
+from . import accessor  # noqa: F401  (registers ds.flowstruct)
+from .classify import classify_flow, classify_topology
+from .invariants import invariants
 from .io import HistoryFormatError, from_arrays, open_history
+from .vgt import normalise_vgt, smooth_vgt, velocity_gradient
 
-__all__ = ["HistoryFormatError", "from_arrays", "open_history"]
+__all__ = [
+    "HistoryFormatError",
+    "classify_flow",
+    "classify_topology",
+    "from_arrays",
+    "invariants",
+    "normalise_vgt",
+    "open_history",
+    "smooth_vgt",
+    "velocity_gradient",
+]

@@ -221,8 +221,8 @@ def _frame_vgt(position, velocity, density, mass, kind, *, geometry, method, inc
                max_condition, min_determinant):
     """VGT of one frame: ``(A (N, d, d), valid (N,))``."""
     position, kind, nbr, count, grid, k = _neighbours(position, kind, geometry)
-    velocity = np.asarray(velocity, dtype=np.float64)
-    volume = np.asarray(mass, dtype=np.float64) / np.asarray(density, dtype=np.float64)
+    velocity = np.ascontiguousarray(velocity, dtype=np.float64)
+    volume = np.ascontiguousarray(np.asarray(mass, dtype=np.float64) / density)
     sph, moment = _gradient_sums(
         position, velocity, volume, kind, nbr, count, grid.periodic, grid.length,
         k.kernel_id, k.h, k.dw_factor, bool(include_boundary))
@@ -247,8 +247,8 @@ def _frame_vgt(position, velocity, density, mass, kind, *, geometry, method, inc
 
 def _frame_smooth(tensor, position, density, mass, kind, *, geometry, eps, iterations):
     position, kind, nbr, count, grid, k = _neighbours(position, kind, geometry)
-    volume = np.asarray(mass, dtype=np.float64) / np.asarray(density, dtype=np.float64)
-    return _smooth(np.asarray(tensor, dtype=np.float64), position, volume, kind, nbr, count,
+    volume = np.ascontiguousarray(np.asarray(mass, dtype=np.float64) / density)
+    return _smooth(np.ascontiguousarray(tensor, dtype=np.float64), position, volume, kind, nbr, count,
                    grid.periodic, grid.length, k.kernel_id, k.h, k.w_factor, float(eps),
                    int(iterations))
 
@@ -256,9 +256,14 @@ def _frame_smooth(tensor, position, density, mass, kind, *, geometry, eps, itera
 # -- xarray front ends ---------------------------------------------------------------------
 
 
-def _whole_particle_axis(*arrays):
-    """The particle axis is a core dimension: dask chunks must hold all of it."""
-    return [a.chunk({schema.PARTICLE_DIM: -1}) if a.chunks is not None else a for a in arrays]
+_CORE_DIMS = (schema.PARTICLE_DIM, schema.SPACE_DIM, "i", "j")
+
+
+def _whole_core_dims(*arrays):
+    """Dask chunks must hold whole core dimensions (a frame's particles and components:
+    ``open_history`` stacks ``x``, ``y``, ``z`` into one chunk each along ``space``)."""
+    return [a.chunk({d: -1 for d in a.dims if d in _CORE_DIMS}) if a.chunks is not None else a
+            for a in arrays]
 
 
 def _labels(ds):
@@ -303,7 +308,7 @@ def velocity_gradient(ds, method="corrected", include_boundary=True, *, max_cond
     dim = len(labels)
     geometry = _geometry(ds.attrs, dim)
     p, s = schema.PARTICLE_DIM, schema.SPACE_DIM
-    arrays = _whole_particle_axis(ds.position, ds.velocity, ds.density, ds.mass, ds.kind)
+    arrays = _whole_core_dims(ds.position, ds.velocity, ds.density, ds.mass, ds.kind)
     tensor, valid = xr.apply_ufunc(
         _frame_vgt, *arrays,
         input_core_dims=[[p, s], [p, s], [p], [p], [p]],
@@ -337,10 +342,12 @@ def smooth_vgt(A, ds, eps_A, iterations=1):
     (walls carry no VGT), every particle updated from the previous iterate (Jacobi style),
     so the result does not depend on the particle order.
 
-    It is one explicit diffusion step: the weight of ``A_a`` itself is
-    ``1 - eps_A sum_b m_b/rho_b W_ab``, about ``1 - eps_A (1 - W(0) m/rho)``, which turns
-    negative (the step overshoots and oscillates) once ``eps_A`` exceeds about 1 / (1 -
-    W(0) m / rho): a bit above 1 for the usual neighbour counts.
+    It is one explicit diffusion step (METHOD.md section 2): the weight of ``A_a`` itself
+    is ``1 - eps_A sum_{b != a} m_b/rho_b W_ab``, about ``1 - eps_A (1 - W(0) m / rho)``,
+    which turns negative (the step overshoots) once ``eps_A`` exceeds about
+    ``1 / (1 - W(0) m / rho)`` (about 1.4 in 2D and 3D for the default neighbour
+    counts); particle-scale oscillations can be amplified already below that, so the
+    stable range of a given run must be measured, not assumed from this bound.
 
     Parameters
     ----------
@@ -363,7 +370,7 @@ def smooth_vgt(A, ds, eps_A, iterations=1):
     dim = A.sizes["i"]
     geometry = _geometry(ds.attrs, dim)
     p, s = schema.PARTICLE_DIM, schema.SPACE_DIM
-    arrays = _whole_particle_axis(A, ds.position, ds.density, ds.mass, ds.kind)
+    arrays = _whole_core_dims(A, ds.position, ds.density, ds.mass, ds.kind)
     out = xr.apply_ufunc(
         _frame_smooth, *arrays,
         input_core_dims=[[p, "i", "j"], [p, s], [p], [p], [p]],

@@ -1,0 +1,71 @@
+"""Speed against accuracy on the 2D Taylor-Green vortices (Re = 100), by resolution.
+
+Run by hand::
+
+    python benchmarks/taylor_green_accuracy.py                  # nx = 25, 50, 100 to t = 1
+    python benchmarks/taylor_green_accuracy.py --nx 50 --end-time 2 --shifting 0 10
+
+For each resolution (and particle-shifting coefficient) it prints the error of the
+Taylor-Green mode amplitude against U exp(-8 pi^2 t / Re) (the maximum over the output
+frames), the decay rate fitted over t >= 0.3 against 8 pi^2 / Re, the max-speed error
+PySPH's example reports, and the wall time, so the cost of each digit is visible.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import tempfile
+import time
+
+import numpy as np
+
+import solver
+from flowstruct import open_history
+
+
+def mode_amplitude(ds):
+    x, v = ds.position.values, ds.velocity.values
+    k = 2 * math.pi
+    phi = np.stack([-np.cos(k * x[..., 0]) * np.sin(k * x[..., 1]),
+                    np.sin(k * x[..., 0]) * np.cos(k * x[..., 1])], axis=-1)
+    return (v * phi).sum(axis=(1, 2)) / (phi * phi).sum(axis=(1, 2))
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--nx", type=int, nargs="+", default=[25, 50, 100])
+    parser.add_argument("--end-time", type=float, default=1.0)
+    parser.add_argument("--shifting", type=float, nargs="+", default=[10.0])
+    parser.add_argument("--threads", type=int, default=2)
+    args = parser.parse_args()
+    print(f"# Taylor-Green 2D, Re = 100, to t = {args.end_time:g}, {args.threads} threads, "
+          f"load average {os.getloadavg()[0]:.2f}")
+    print(f"{'nx':>5} {'A':>5} {'particles':>9} {'steps':>7} {'amplitude err':>13} "
+          f"{'rate err':>9} {'max-speed err':>13} {'wall s':>8}")
+    with tempfile.TemporaryDirectory() as tmp:
+        for shifting in args.shifting:
+            for nx in args.nx:
+                scene = solver.load_scene("taylor_green_2d", spacing=1.0 / nx,
+                                          end_time=args.end_time, output_interval=0.1,
+                                          **{"numerics.shifting": shifting})
+                out = os.path.join(tmp, f"tg_{nx}.nc")
+                t0 = time.perf_counter()
+                summary = solver.run(scene, out, progress=False, threads=args.threads)
+                wall = time.perf_counter() - t0
+                ds = open_history(out)
+                t = ds.time.values
+                exact = np.exp(-8 * math.pi**2 * t / 100.0)
+                amp = mode_amplitude(ds)
+                late = t >= 0.3 - 1e-9
+                rate = -np.polyfit(t[late], np.log(amp[late]), 1)[0]
+                vmax = np.linalg.norm(ds.velocity.values, axis=-1).max(axis=1)
+                print(f"{nx:>5} {shifting:>5g} {summary.particles['total']:>9,} "
+                      f"{summary.steps:>7,} {np.max(np.abs(amp / exact - 1)):>13.2%} "
+                      f"{rate / (8 * math.pi**2 / 100) - 1:>+9.2%} "
+                      f"{np.max(np.abs(vmax / exact - 1)):>13.2%} {wall:>8.1f}")
+
+
+if __name__ == "__main__":
+    main()

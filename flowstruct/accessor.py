@@ -1,0 +1,49 @@
+"""The ``ds.flowstruct`` accessor: the toolkit's functions as methods of a history.
+
+Importing :mod:`flowstruct` registers it, so that::
+
+    A = ds.flowstruct.velocity_gradient()            # same as velocity_gradient(ds)
+    A = ds.flowstruct.smooth_vgt(A, eps_A=0.5)
+    inv = ds.flowstruct.invariants()                 # VGT, then eq. 17-20 invariants
+    cls = ds.flowstruct.classify_flow()
+"""
+
+from __future__ import annotations
+
+import xarray as xr
+
+from .classify import classify_flow, classify_topology
+from .invariants import invariants
+from .vgt import smooth_vgt, velocity_gradient
+
+
+@xr.register_dataset_accessor("flowstruct")
+class FlowstructAccessor:
+    """Flow-structure analysis of a particle-history Dataset (``open_history`` layout)."""
+
+    def __init__(self, ds):
+        self._ds = ds
+
+    def velocity_gradient(self, method="corrected", include_boundary=True, **kwargs):
+        """:func:`flowstruct.velocity_gradient` of this Dataset."""
+        return velocity_gradient(self._ds, method=method, include_boundary=include_boundary,
+                                 **kwargs)
+
+    def smooth_vgt(self, A, eps_A, iterations=1):
+        """:func:`flowstruct.smooth_vgt` of ``A`` on this Dataset's particles (eq. 28)."""
+        return smooth_vgt(A, self._ds, eps_A, iterations=iterations)
+
+    def invariants(self, A=None, compressible=True, **kwargs):
+        """:func:`flowstruct.invariants` of ``A`` (default: this Dataset's VGT, computed
+        with ``**kwargs`` passed to :func:`flowstruct.velocity_gradient`)."""
+        if A is None:
+            A = self.velocity_gradient(**kwargs)
+        return invariants(A, compressible=compressible)
+
+    def classify_flow(self, A=None, compressible=True, **kwargs):
+        """:func:`flowstruct.classify_flow` (Fig. 9's classes) of this Dataset's VGT."""
+        return classify_flow(self.invariants(A, compressible=compressible, **kwargs))
+
+    def classify_topology(self, A=None, **kwargs):
+        """:func:`flowstruct.classify_topology` (Table I / Fig. 1) of this Dataset's VGT."""
+        return classify_topology(self.invariants(A, **kwargs))

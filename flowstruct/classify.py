@@ -1,0 +1,145 @@
+"""Classify particles by the local flow topology, from the VGT invariants.
+
+:func:`classify_flow` gives Fig. 9's three classes; :func:`classify_topology` gives the
+finer sectors (Table I of the paper for compressible 3D, after Chong, Perry & Cantwell
+1990; Fig. 1's five 2D topologies). Both return integer CF flag variables (``flag_values``
+and ``flag_meanings`` attributes), with ``-1`` where the invariants are NaN (non-fluid
+particles, absent particles, zero tensors after normalisation).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import xarray as xr
+
+UNDEFINED = -1
+NEITHER = 0
+ROTATION = 1
+STRAIN = 2
+
+FLOW_CLASSES = {
+    UNDEFINED: "undefined",
+    NEITHER: "neither",
+    ROTATION: "rotation_dominated",
+    STRAIN: "strain_dominated",
+}
+
+#: Table I sectors (3D, compressible) by code; a letter pair per eigenvalue group:
+#: UF/SF unstable/stable focus, /S stretching, /C compressing; UN, SN, S unstable node,
+#: stable node, saddle.
+SECTORS_3D = {
+    1: "S1_UF/C", 2: "S2_UN/S/S", 3: "S3_SN/S/S", 4: "S4_SF/S",
+    5: "S5_SF/C", 6: "S6_SN/SN/SN", 7: "S7_UF/S", 8: "S8_UN/UN/UN",
+}
+SECTORS_2D = {
+    1: "unstable_focus", 2: "stable_focus", 3: "unstable_node", 4: "stable_node",
+    5: "saddle",
+}
+
+
+def _flag(codes, defined, meanings, long_name):
+    da = xr.where(defined, codes, UNDEFINED).astype(np.int8)
+    values = sorted(meanings)
+    da.attrs = {
+        "long_name": long_name,
+        "flag_values": np.array(values, dtype=np.int8),
+        # CF: flag_meanings is a blank-separated list of words, no blanks inside one.
+        "flag_meanings": " ".join(meanings[v].replace("/", "_") for v in values),
+    }
+    return da
+
+
+def _defined(inv):
+    ok = inv["P"].notnull() & inv["Q"].notnull() & inv["Delta"].notnull()
+    if "R" in inv:
+        ok = ok & inv["R"].notnull()
+    return ok
+
+
+def classify_flow(inv):
+    """Fig. 9's classes: rotation dominated, strain dominated, neither.
+
+    3D (eq. 21): rotation dominated where ``Q > P^2 / 3`` (which implies ``Delta > 0``, a
+    complex pair; the caption's ``Q > 0`` is the incompressible limit), strain dominated
+    (hyperbolic) where ``Delta < 0`` (three real eigenvalues), neither otherwise (a focus
+    with ``Q <= P^2/3``, or ``Delta = 0``).
+
+    2D: rotation dominated where the eigenvalues are complex, ``Delta_2D = P^2 - 4 Q < 0``
+    (eq. 8; the paper's sentence (9) has the sign reversed, see METHOD.md section 3);
+    strain dominated where they are real and distinct (``Delta_2D > 0``); neither only on
+    the degenerate boundary ``Delta_2D = 0``. (In 2D ``Q > P^2/4`` is the same as
+    ``Delta_2D < 0``: there is no gap between the two criteria as in 3D.)
+
+    Parameters
+    ----------
+    inv : xarray.Dataset
+        From :func:`flowstruct.invariants` (``dimension`` attribute, or ``R`` present for 3D).
+
+    Returns
+    -------
+    xarray.DataArray
+        ``flow_class`` (int8): 0 neither, 1 rotation dominated, 2 strain dominated, -1
+        undefined (NaN invariants); CF ``flag_values``/``flag_meanings`` attributes.
+    """
+    P, Q, delta = inv["P"], inv["Q"], inv["Delta"]
+    three_d = "R" in inv
+    if three_d:
+        rotation = Q > P * P / 3.0
+    else:
+        rotation = delta < 0.0
+    strain = (delta < 0.0) if three_d else (delta > 0.0)
+    codes = xr.where(rotation, ROTATION, xr.where(strain, STRAIN, NEITHER))
+    out = _flag(codes, _defined(inv), FLOW_CLASSES,
+                "flow class (Fig. 9): rotation or strain dominated")
+    return out.rename("flow_class")
+
+
+def classify_topology(inv):
+    """Topology sectors from the invariants: Table I (3D) or Fig. 1 (2D).
+
+    3D, compressible (Chong, Perry & Cantwell 1990), with ``P = -tr A``:
+
+    * ``Delta > 0`` (focus): unstable (complex pair with positive real part) where
+      ``R > P Q``, stable where ``R < P Q``; stretching (real eigenvalue > 0) where
+      ``R < 0``, compressing where ``R > 0``: S1 UF/C, S4 SF/S, S5 SF/C, S7 UF/S.
+    * ``Delta < 0`` (three real eigenvalues): S8 UN/UN/UN (all positive: ``P < 0``,
+      ``Q > 0``, ``R < 0``), S6 SN/SN/SN (all negative: ``P > 0``, ``Q > 0``, ``R > 0``),
+      otherwise S2 UN/S/S (two positive, ``R > 0``) or S3 SN/S/S (two negative, ``R < 0``).
+
+    2D (Fig. 1), with ``P = -tr A``, ``Q = det A``: saddle where ``Q < 0``; otherwise node
+    (``Delta_2D >= 0``) or focus (``Delta_2D < 0``), unstable where ``tr A > 0`` (``P < 0``)
+    and stable where ``tr A < 0`` (``P > 0``). Note the paper's wording "stable (P < 0)"
+    is reversed for its own ``P = -tr A`` (METHOD.md section 3).
+
+    Points on a boundary between sectors (a zero in the tests above) get code 0.
+
+    Returns
+    -------
+    xarray.DataArray
+        ``topology`` (int8), codes 1-8 (3D) or 1-5 (2D), 0 on a sector boundary, -1
+        undefined; CF ``flag_values``/``flag_meanings``.
+    """
+    P, Q, delta = inv["P"], inv["Q"], inv["Delta"]
+    if "R" in inv:
+        R = inv["R"]
+        rpq = R - P * Q
+        focus = xr.where(
+            rpq > 0,
+            xr.where(R > 0, 1, xr.where(R < 0, 7, 0)),   # unstable focus: /C, /S
+            xr.where(rpq < 0, xr.where(R < 0, 4, xr.where(R > 0, 5, 0)), 0),
+        )
+        all_positive = (P < 0) & (Q > 0) & (R < 0)
+        all_negative = (P > 0) & (Q > 0) & (R > 0)
+        real = xr.where(all_positive, 8, xr.where(all_negative, 6,
+                        xr.where(R > 0, 2, xr.where(R < 0, 3, 0))))
+        codes = xr.where(delta > 0, focus, xr.where(delta < 0, real, 0))
+        meanings, name = SECTORS_3D, "flow topology sector (Table I, 3D compressible)"
+    else:
+        stable = P > 0
+        unstable = P < 0
+        focus = xr.where(unstable, 1, xr.where(stable, 2, 0))
+        node = xr.where(unstable, 3, xr.where(stable, 4, 0))
+        codes = xr.where(Q < 0, 5, xr.where(delta < 0, focus, xr.where(Q > 0, node, 0)))
+        meanings, name = SECTORS_2D, "flow topology (Fig. 1, 2D)"
+    meanings = {UNDEFINED: "undefined", NEITHER: "sector_boundary", **meanings}
+    return _flag(codes, _defined(inv), meanings, name).rename("topology")

@@ -80,7 +80,8 @@ def _geometry(attrs, dimension):
         lower = np.atleast_1d(np.asarray(attrs["domain_lower"], dtype=np.float64))
         upper = np.atleast_1d(np.asarray(attrs["domain_upper"], dtype=np.float64))
     if periodic.any() and lower is None:
-        raise ValueError("a periodic Dataset needs the attributes 'domain_lower' and 'domain_upper'")
+        raise ValueError(
+            "a periodic Dataset needs the attributes 'domain_lower' and 'domain_upper'")
     return {
         "kernel": str(attrs["kernel"]),
         "h": float(attrs["smoothing_length"]),
@@ -91,16 +92,18 @@ def _geometry(attrs, dimension):
     }
 
 
-def _neighbours(position, kind, geometry):
+def _neighbours(position, kind, volume, geometry):
     """The solver's neighbour list for one frame (kernel support radius, no skin).
 
-    Returns ``(position, kind, nbr, count, grid)`` with ``position`` as float64 and wrapped
-    into the period on periodic axes, and ``kind`` with absent particles set to ``_ABSENT``.
+    Returns ``(position, kind, nbr, count, grid, kernel)`` with ``position`` as float64 and
+    wrapped into the period on periodic axes, and ``kind`` set to ``_ABSENT`` for particles
+    absent from the frame (NaN position or volume ``m/rho``), so that they are nobody's
+    neighbour.
     """
     k = KernelConstants(geometry["kernel"], geometry["h"], geometry["dimension"])
     position = np.array(position, dtype=np.float64)
     kind = np.array(kind, dtype=np.int8)
-    absent = ~np.all(np.isfinite(position), axis=1)
+    absent = ~np.all(np.isfinite(position), axis=1) | ~np.isfinite(volume)
     kind[absent] = _ABSENT
     periodic = geometry["periodic"]
     present = position[~absent]
@@ -220,9 +223,9 @@ def _smooth(tensor, position, volume, kind, nbr, count, periodic, length, kernel
 def _frame_vgt(position, velocity, density, mass, kind, *, geometry, method, include_boundary,
                max_condition, min_determinant):
     """VGT of one frame: ``(A (N, d, d), valid (N,))``."""
-    position, kind, nbr, count, grid, k = _neighbours(position, kind, geometry)
-    velocity = np.ascontiguousarray(velocity, dtype=np.float64)
     volume = np.ascontiguousarray(np.asarray(mass, dtype=np.float64) / density)
+    position, kind, nbr, count, grid, k = _neighbours(position, kind, volume, geometry)
+    velocity = np.ascontiguousarray(velocity, dtype=np.float64)
     sph, moment = _gradient_sums(
         position, velocity, volume, kind, nbr, count, grid.periodic, grid.length,
         k.kernel_id, k.h, k.dw_factor, bool(include_boundary))
@@ -234,7 +237,8 @@ def _frame_vgt(position, velocity, density, mass, kind, *, geometry, method, inc
         with np.errstate(all="ignore"):
             cond = np.linalg.cond(m)
             det = np.linalg.det(m)
-        valid[fluid] = np.isfinite(cond) & (cond <= max_condition) & (np.abs(det) >= min_determinant)
+        valid[fluid] = (np.isfinite(cond) & (cond <= max_condition)
+                        & (np.abs(det) >= min_determinant))
     result = sph
     if method == "corrected" and valid.any():
         # A M = A_sph  <=>  M^T A^T = A_sph^T: solve rather than invert, for round-off.
@@ -246,11 +250,11 @@ def _frame_vgt(position, velocity, density, mass, kind, *, geometry, method, inc
 
 
 def _frame_smooth(tensor, position, density, mass, kind, *, geometry, eps, iterations):
-    position, kind, nbr, count, grid, k = _neighbours(position, kind, geometry)
     volume = np.ascontiguousarray(np.asarray(mass, dtype=np.float64) / density)
-    return _smooth(np.ascontiguousarray(tensor, dtype=np.float64), position, volume, kind, nbr, count,
-                   grid.periodic, grid.length, k.kernel_id, k.h, k.w_factor, float(eps),
-                   int(iterations))
+    position, kind, nbr, count, grid, k = _neighbours(position, kind, volume, geometry)
+    tensor = np.ascontiguousarray(tensor, dtype=np.float64)
+    return _smooth(tensor, position, volume, kind, nbr, count, grid.periodic, grid.length,
+                   k.kernel_id, k.h, k.w_factor, float(eps), int(iterations))
 
 
 # -- xarray front ends ---------------------------------------------------------------------

@@ -191,6 +191,26 @@ def test_ill_conditioned_falls_back_and_flags():
     assert np.abs(A.values[-1]).max() == 0.0  # no neighbours: a zero estimate, flagged
 
 
+def test_absent_particles_are_ignored():
+    """Particles absent from a frame (NaN position and density) get NaN and are nobody's
+    neighbour."""
+    x = lattice(2, jitter=0.2, seed=8)
+    G = np.asarray(linear_fields(2)["shear"], dtype=float)
+    ds = dataset(x, x @ G.T).isel(time=0)
+    ref = velocity_gradient(ds).values
+    gone = [5, 210]
+    ds["position"][gone] = np.nan
+    ds["velocity"][gone] = np.nan
+    ds["density"][gone] = np.nan
+    A = velocity_gradient(ds)
+    assert np.isnan(A.values[gone]).all() and not A.vgt_valid.values[gone].any()
+    keep = np.setdiff1d(np.arange(len(x)), gone)
+    assert np.isfinite(A.values[keep]).all()
+    # Still exact: the correction does not need the missing neighbours.
+    assert np.abs(A.values[keep] - G).max() < EXACT * np.abs(G).max()
+    assert not np.array_equal(A.values[keep], ref[keep])  # ... which did change the sums
+
+
 def test_periodic_domain():
     """With the periodic attributes, particles at the faces have full neighbourhoods."""
     n = 20

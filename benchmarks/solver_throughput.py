@@ -46,7 +46,7 @@ def one_run(spacing, steps, neighbours, threads, rebuild_every_step=False,
     import solver
     from solver.geometry import build_particles
     from solver.integrator import Stepper
-    from solver.sph.neighbours import count_neighbours
+    from solver.sph.neighbours import neighbour_list
 
     numba.set_num_threads(threads)
     scene = solver.load_scene("dam_break_3d", spacing=spacing, neighbours=neighbours,
@@ -67,12 +67,12 @@ def one_run(spacing, steps, neighbours, threads, rebuild_every_step=False,
     seconds = time.perf_counter() - t0
     builds = stepper.list_builds - builds0
 
-    g = stepper.grid
-    cell, order, start = stepper._cell, stepper._order, stepper._cell_start
-    counts = count_neighbours(stepper.position, cell, order, start, g.ncell, g.periodic,
-                              g.length, g.offsets, stepper.kernel.support)
+    # Neighbours of fluid particles within the support (self excluded), from a fresh list.
+    *_, count, _ = neighbour_list(stepper.position, stepper.kind, stepper.grid,
+                                  stepper.kernel.support)
     fluid = stepper.kind == 0
-    pairs_per_eval = float(np.sum(counts[fluid] - 1))  # neighbours of fluid particles
+    counts = count + 1  # self included, as the neighbour target counts
+    pairs_per_eval = float(np.sum(count[fluid]))
     n = stepper.ids.size
     stage = stepper.timers.seconds
     total_stage = sum(stage.values())

@@ -53,7 +53,7 @@ import xarray as xr
 
 from solver.sph import schema
 from solver.sph.kernels import KernelConstants, kernel_shape, kernel_shape_dq
-from solver.sph.neighbours import build_cells, build_neighbour_list, make_grid, minimum_image
+from solver.sph.neighbours import make_grid, minimum_image, neighbour_list
 
 #: Kind code given to particles absent from a frame, so that the neighbour search skips them
 #: (``build_neighbour_list`` lists nothing for, and never lists, kinds above 1).
@@ -127,15 +127,9 @@ def _neighbours(position, kind, volume, geometry):
     length = upper - lower
     position = np.where(periodic, lower + np.mod(position - lower, length), position)
     grid = make_grid(lower, upper, periodic, k.support)
-    cell, order, cell_start = build_cells(position, grid)
-    capacity = 64 if dim == 2 else 160
-    while True:
-        nbr, count, needed = build_neighbour_list(
-            position, kind, cell, order, cell_start, grid.ncell, grid.periodic, grid.length,
-            grid.offsets, k.support, capacity)
-        if needed <= capacity:
-            return position, kind, nbr, count, grid, k
-        capacity = int(needed) + 8
+    _, _, _, nbr, count, _ = neighbour_list(position, kind, grid, k.support,
+                                            64 if dim == 2 else 160)
+    return position, kind, nbr, count, grid, k
 
 
 # -- compiled pair loops -------------------------------------------------------------------

@@ -33,7 +33,7 @@ import numpy as np
 
 from .backends import cpu
 from .sph.kernels import KernelConstants, lattice_gradient_moment, lattice_volume
-from .sph.neighbours import build_cells, build_neighbour_list, make_grid
+from .sph.neighbours import build_cells, make_grid, neighbour_list
 from .sph.schema import KIND_BOUNDARY, KIND_FLUID
 
 
@@ -150,15 +150,9 @@ class Stepper:
         return self._nbr, self._count, self.grid.periodic, self.grid.length
 
     def _neighbours(self, x, v):
-        g = self.grid
-        self._cell, self._order, self._cell_start = build_cells(x, g)
-        while True:
-            self._nbr, self._count, needed = build_neighbour_list(
-                x, self.kind, self._cell, self._order, self._cell_start, g.ncell, g.periodic,
-                g.length, g.offsets, self.list_radius, self._capacity)
-            if needed <= self._capacity:
-                break
-            self._capacity = int(1.25 * needed) + 8  # clustered particles: grow and redo
+        (self._cell, self._order, self._cell_start, self._nbr, self._count,
+         self._capacity) = neighbour_list(x, self.kind, self.grid, self.list_radius,
+                                          self._capacity)
         self._list_origin = x.copy()
         self.list_builds += 1
 

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
+import signal
+import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -234,8 +237,29 @@ def _write(writer, stepper):
     t0 = time.perf_counter()
     stepper.refresh_density()
     x, v, rho, p = stepper.frame()
-    writer.write_frame(stepper.time, x, v, rho, p)
+    with _sigint_deferred():
+        writer.write_frame(stepper.time, x, v, rho, p)
     stepper.timers.add("output", time.perf_counter() - t0)
+
+
+@contextlib.contextmanager
+def _sigint_deferred():
+    """Hold Ctrl-C back while a frame is written, so a frame is on disk whole or not at all.
+
+    The interrupt is raised as soon as the frame is complete. Outside the main thread
+    (where signal handlers cannot be set) this does nothing.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught:
+        raise KeyboardInterrupt
 
 
 def _progress_bar(progress, scene, end_time):

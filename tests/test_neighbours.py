@@ -4,23 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from solver.sph.neighbours import build_cells, count_neighbours, make_grid
-
-
-@pytest.mark.parametrize("dim", [2, 3])
-@pytest.mark.parametrize("periodic", [False, True])
-def test_counts_match_kdtree(dim, periodic):
-    rng = np.random.default_rng(1)
-    lower, upper = np.zeros(dim), np.array([1.0, 0.8, 0.6][:dim])
-    x = rng.uniform(lower, upper, size=(3000 if dim == 3 else 1500, dim))
-    support = 0.13
-    grid = make_grid(lower, upper, [periodic] * dim, support)
-    cell, order, start = build_cells(x, grid)
-    counts = count_neighbours(x, cell, order, start, grid.ncell, grid.periodic, grid.length,
-                              grid.offsets, support)
-    tree = cKDTree(x, boxsize=(upper - lower) if periodic else None)
-    expected = np.array([len(v) for v in tree.query_ball_point(x, support - 1e-12)])
-    np.testing.assert_array_equal(counts, expected)
+from solver.sph.neighbours import build_cells, make_grid, neighbour_list
 
 
 def test_sorted_order_groups_cells():
@@ -53,13 +37,11 @@ def test_neighbour_list_matches_kdtree(dim, periodic):
     radius = 0.13
     grid = make_grid(lower, upper, [periodic] * dim, radius)
     cell, order, start = build_cells(x, grid)
-    nbr, count, needed = build_neighbour_list(x, kind, cell, order, start, grid.ncell,
-                                              grid.periodic, grid.length, grid.offsets,
-                                              radius, 8)  # too small on purpose
-    assert needed > 8
-    nbr, count, needed = build_neighbour_list(x, kind, cell, order, start, grid.ncell,
-                                              grid.periodic, grid.length, grid.offsets,
-                                              radius, needed)
+    _, _, needed = build_neighbour_list(x, kind, cell, order, start, grid.ncell,
+                                        grid.periodic, grid.length, radius, 8)
+    assert needed > 8  # too small on purpose: the list reports what it needs
+    *_, nbr, count, capacity = neighbour_list(x, kind, grid, radius, capacity=8)
+    assert capacity >= needed
     tree = cKDTree(x, boxsize=(upper - lower) if periodic else None)
     for a, expected in enumerate(tree.query_ball_point(x, radius - 1e-12)):
         expected = {b for b in expected if b != a and (kind[a] == 0 or kind[b] == 0)}

@@ -6,11 +6,11 @@ counting-sorted by cell: ``order[cell_start[c]:cell_start[c + 1]]`` are the part
 ``c``. The solver also permutes its particle arrays into that order once per step, so that
 neighbours are close in memory and the pair loops stream through it.
 
-Periodic axes wrap: the neighbour cell across the boundary is found by wrapping its index,
-and :func:`neighbour_cell` returns the image offset to add to that cell's positions, so pair
-loops never need a minimum-image rounding.
+Periodic axes wrap: the neighbour cell across the boundary is found by wrapping its index
+and its particles are shifted by the period; pair loops over the resulting Verlet list use
+:func:`minimum_image`.
 
-A 2D grid is a 3D grid of one cell in z, visited with the 9 in-plane offsets only.
+A 2D grid is a 3D grid of one cell in z.
 """
 
 from __future__ import annotations
@@ -34,7 +34,6 @@ class CellGrid:
     ncell: np.ndarray  # (3,) int64, cells per axis (1 in z for 2D)
     periodic: np.ndarray  # (3,) bool
     length: np.ndarray  # (3,) float64, domain length (the period on periodic axes)
-    offsets: np.ndarray  # (3^d, 3) int64, the neighbour cell offsets
 
     @property
     def total_cells(self) -> int:
@@ -74,10 +73,7 @@ def make_grid(lower, upper, periodic, support: float) -> CellGrid:
     lo[:dim] = lower
     ln = np.ones(3)
     ln[:dim] = length
-    ranges = [range(-1, 2) if k < dim else range(1) for k in range(3)]
-    offsets = np.array([(i, j, m) for m in ranges[2] for j in ranges[1] for i in ranges[0]],
-                       dtype=np.int64)
-    return CellGrid(dim, lo, cell_size, ncell, per, ln, offsets)
+    return CellGrid(dim, lo, cell_size, ncell, per, ln)
 
 
 @numba.njit(cache=True)
@@ -133,56 +129,6 @@ def build_cells(position: np.ndarray, grid: CellGrid):
 
 
 @sph_function
-def neighbour_cell(c, k, ncell, periodic, length, offsets):
-    """The ``k``-th neighbour cell of cell ``c`` and the image offset of its particles.
-
-    Returns ``(cell, ox, oy, oz)``: ``cell = -1`` when the neighbour lies outside a
-    non-periodic boundary; otherwise ``x_b + (ox, oy, oz)`` is the image of a particle ``b``
-    of that cell nearest to cell ``c``.
-    """
-    nx = ncell[0]
-    ny = ncell[1]
-    nz = ncell[2]
-    ix = c % nx
-    iy = (c // nx) % ny
-    iz = c // (nx * ny)
-    jx = ix + offsets[k, 0]
-    jy = iy + offsets[k, 1]
-    jz = iz + offsets[k, 2]
-    ox = 0.0
-    oy = 0.0
-    oz = 0.0
-    if jx < 0 or jx >= nx:
-        if not periodic[0]:
-            return -1, ox, oy, oz
-        if jx < 0:
-            jx += nx
-            ox = -length[0]
-        else:
-            jx -= nx
-            ox = length[0]
-    if jy < 0 or jy >= ny:
-        if not periodic[1]:
-            return -1, ox, oy, oz
-        if jy < 0:
-            jy += ny
-            oy = -length[1]
-        else:
-            jy -= ny
-            oy = length[1]
-    if jz < 0 or jz >= nz:
-        if not periodic[2]:
-            return -1, ox, oy, oz
-        if jz < 0:
-            jz += nz
-            oz = -length[2]
-        else:
-            jz -= nz
-            oz = length[2]
-    return jx + nx * (jy + ny * jz), ox, oy, oz
-
-
-@sph_function
 def minimum_image(d, periodic, length):
     """The periodic image of a separation ``d`` along one axis nearest to zero."""
     if periodic:
@@ -196,7 +142,7 @@ def _row_cells(c, oy, oz, ncell, periodic, length):
     oz_shift, split)``. Cells ``first..last`` (x = ix-1..ix+1, clipped) are consecutive in
     the sorted order, so their particles form one run. ``first = -1``: the row lies outside
     a non-periodic boundary. ``split``: x is periodic and the row wraps, so it must be
-    visited cell by cell (see :func:`neighbour_cell`).
+    visited cell by cell.
     """
     nx = ncell[0]
     ny = ncell[1]
@@ -236,7 +182,7 @@ def _row_cells(c, oy, oz, ncell, periodic, length):
 
 @numba.njit(cache=True, parallel=True)
 def build_neighbour_list(position, kind, cell, order, cell_start, ncell, periodic, length,
-                         offsets, radius, capacity):
+                         radius, capacity):
     """Verlet list: the neighbours of each particle within ``radius``, self excluded.
 
     Fluid particles (kind 0) list fluid and boundary neighbours; boundary particles (kind 1)
@@ -321,34 +267,18 @@ def build_neighbour_list(position, kind, cell, order, cell_start, ncell, periodi
     return nbr, count, needed
 
 
-@numba.njit(cache=True, parallel=True)
-def count_neighbours(position, cell, order, cell_start, ncell, periodic, length, offsets,
-                     support):
-    """Number of particles within ``support`` of each particle (self included).
+def neighbour_list(position, kind, grid: CellGrid, radius: float, capacity: int = 64):
+    """Bin, sort and build the Verlet list of ``position``, growing the capacity as needed.
 
-    Used by benchmarks (pair interactions per second) and tests; not in the step loop.
+    Returns ``(cell, order, cell_start, nbr, count, capacity)``: the cell list of
+    :func:`build_cells`, the list of :func:`build_neighbour_list` and the capacity it
+    needed (pass it back next time to avoid regrowing).
     """
-    n, dim = position.shape
-    counts = np.zeros(n, dtype=np.int64)
-    s2 = support * support
-    for a in numba.prange(n):
-        xa0 = position[a, 0]
-        xa1 = position[a, 1]
-        xa2 = position[a, 2] if dim == 3 else 0.0
-        m = 0
-        for k in range(offsets.shape[0]):
-            nc, ox, oy, oz = neighbour_cell(cell[a], k, ncell, periodic, length, offsets)
-            if nc < 0:
-                continue
-            for j in range(cell_start[nc], cell_start[nc + 1]):
-                b = order[j]
-                d0 = xa0 - position[b, 0] - ox
-                d1 = xa1 - position[b, 1] - oy
-                r2 = d0 * d0 + d1 * d1
-                if dim == 3:
-                    d2 = xa2 - position[b, 2] - oz
-                    r2 += d2 * d2
-                if r2 < s2:
-                    m += 1
-        counts[a] = m
-    return counts
+    cell, order, cell_start = build_cells(position, grid)
+    while True:
+        nbr, count, needed = build_neighbour_list(position, kind, cell, order, cell_start,
+                                                  grid.ncell, grid.periodic, grid.length,
+                                                  radius, capacity)
+        if needed <= capacity:
+            return cell, order, cell_start, nbr, count, capacity
+        capacity = int(1.25 * needed) + 8  # clustered particles: grow and redo

@@ -7,15 +7,14 @@ Each tolerance is stated next to its assertion with the reason for its size.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import REFERENCE
 
 import solver
 from flowstruct import open_history
 
-REFERENCE = Path(__file__).resolve().parents[1].parent / "shared" / "reference"
 G = 9.81
 
 

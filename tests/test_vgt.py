@@ -2,9 +2,7 @@
 .classify): exactness on linear fields, invariants against eigenvalues, the constructed
 topology cases in shared/reference, and lazy (dask) against eager evaluation."""
 
-import os
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -34,7 +32,7 @@ EXACT = 1e-10
 #: of the kernel gradient (solver.sph.kernels.lattice_gradient_moment) with V = dx^d.
 SPH_LATTICE = 0.02
 
-REFERENCE = Path(os.environ.get("FLOWSTRUCT_REFERENCE", "/work/shared/reference"))
+from conftest import REFERENCE
 
 
 def lattice(dim, jitter=0.0, seed=0):

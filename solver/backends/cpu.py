@@ -294,17 +294,21 @@ def apply_shifting(position, grad_c, kind, coefficient, h, vmax, dt):
             position[a, k] -= d * grad_c[a, k]
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True)
 def add_gravity(acceleration, kind, gravity):
-    """``dv/dt += g`` for fluid particles; only called when the scene declares gravity."""
+    """``dv/dt += g`` for fluid particles; only called when the scene declares gravity.
+
+    This and the integration updates are serial: they stream through memory once, and
+    a parallel launch costs more than the loop itself below ~10^5 particles.
+    """
     n, dim = acceleration.shape
-    for a in numba.prange(n):
+    for a in range(n):
         if kind[a] == FLUID:
             for k in range(dim):
                 acceleration[a, k] += gravity[k]
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True)
 def advance(x0, v0, acceleration, xsph, kind, dt, x_out, v_out):
     """``v = v0 + dt a``, ``x = x0 + dt (v + xsph)`` for fluid particles; others stay.
 
@@ -312,7 +316,7 @@ def advance(x0, v0, acceleration, xsph, kind, dt, x_out, v_out):
     ``dt/2``; the corrector's velocity enters the position update, as in Monaghan (1989).
     """
     n, dim = x0.shape
-    for a in numba.prange(n):
+    for a in range(n):
         if kind[a] != FLUID:
             for k in range(dim):
                 x_out[a, k] = x0[a, k]
@@ -324,11 +328,11 @@ def advance(x0, v0, acceleration, xsph, kind, dt, x_out, v_out):
             x_out[a, k] = x0[a, k] + dt * (v + xsph[a, k])
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True)
 def extrapolate(x0, v0, x_half, v_half, kind, x_out, v_out):
     """The corrector's last stage: ``x = 2 x_half - x0``, ``v = 2 v_half - v0`` (fluid)."""
     n, dim = x0.shape
-    for a in numba.prange(n):
+    for a in range(n):
         if kind[a] != FLUID:
             continue
         for k in range(dim):

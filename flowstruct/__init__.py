@@ -8,12 +8,18 @@ in-memory arrays.
 Analysis: :func:`velocity_gradient` (the VGT, eq. 27 or its first-order-consistent
 correction), :func:`smooth_vgt` (eq. 28), :func:`normalise_vgt` (eq. 29),
 :func:`invariants` (P, Q, R and Delta, eqs. 3-20), :func:`classify_flow` (Fig. 9) and
-:func:`classify_topology` (Table I, Fig. 1). Importing the package also registers the
+:func:`classify_topology` (Table I, Fig. 1); vortex criteria :func:`vorticity`,
+:func:`q_criterion`, :func:`lambda2`, :func:`swirling_strength` and :func:`okubo_weiss`
+(:mod:`flowstruct.criteria`); :func:`velocity_gradient_at`, the velocity and VGT
+interpolated at arbitrary points such as passive tracers (:mod:`flowstruct.interpolate`).
+Importing the package also registers the
 ``ds.flowstruct`` accessor (:mod:`flowstruct.accessor`).
 """
 
 from . import accessor  # noqa: F401  (registers ds.flowstruct)
 from .classify import classify_flow, classify_topology
+from .criteria import lambda2, okubo_weiss, q_criterion, swirling_strength, vorticity
+from .interpolate import velocity_gradient_at
 from .invariants import invariants
 from .io import HistoryFormatError, from_arrays, open_history
 from .vgt import normalise_vgt, smooth_vgt, velocity_gradient
@@ -24,8 +30,14 @@ __all__ = [
     "classify_topology",
     "from_arrays",
     "invariants",
+    "lambda2",
     "normalise_vgt",
+    "okubo_weiss",
     "open_history",
+    "q_criterion",
     "smooth_vgt",
+    "swirling_strength",
     "velocity_gradient",
+    "velocity_gradient_at",
+    "vorticity",
 ]

@@ -6,13 +6,17 @@ Importing :mod:`flowstruct` registers it, so that::
     A = ds.flowstruct.smooth_vgt(A, eps_A=0.5)
     inv = ds.flowstruct.invariants()                 # VGT, then eq. 17-20 invariants
     cls = ds.flowstruct.classify_flow()
+    q = ds.flowstruct.q_criterion()                  # VGT, then Hunt et al.'s Q
+    at = ds.isel(time=-1).flowstruct.velocity_gradient_at(points)   # passive tracers
 """
 
 from __future__ import annotations
 
 import xarray as xr
 
+from . import criteria
 from .classify import classify_flow, classify_topology
+from .interpolate import velocity_gradient_at
 from .invariants import invariants
 from .vgt import smooth_vgt, velocity_gradient
 
@@ -47,3 +51,36 @@ class FlowstructAccessor:
     def classify_topology(self, A=None, **kwargs):
         """:func:`flowstruct.classify_topology` (Table I / Fig. 1) of this Dataset's VGT."""
         return classify_topology(self.invariants(A, **kwargs))
+
+    # -- vortex criteria (flowstruct.criteria): A given, or this Dataset's VGT -----------
+
+    def _vgt(self, A, kwargs):
+        return self.velocity_gradient(**kwargs) if A is None else A
+
+    def vorticity(self, A=None, **kwargs):
+        """:func:`flowstruct.vorticity` of ``A`` (default: this Dataset's VGT, computed
+        with ``**kwargs`` passed to :func:`flowstruct.velocity_gradient`)."""
+        return criteria.vorticity(self._vgt(A, kwargs))
+
+    def q_criterion(self, A=None, **kwargs):
+        """:func:`flowstruct.q_criterion` (Hunt et al. 1988) of this Dataset's VGT."""
+        return criteria.q_criterion(self._vgt(A, kwargs))
+
+    def lambda2(self, A=None, **kwargs):
+        """:func:`flowstruct.lambda2` (Jeong & Hussain 1995) of this Dataset's VGT."""
+        return criteria.lambda2(self._vgt(A, kwargs))
+
+    def swirling_strength(self, A=None, **kwargs):
+        """:func:`flowstruct.swirling_strength` (Zhou et al. 1999) of this Dataset's VGT."""
+        return criteria.swirling_strength(self._vgt(A, kwargs))
+
+    def okubo_weiss(self, A=None, **kwargs):
+        """:func:`flowstruct.okubo_weiss` (2D) of this Dataset's VGT."""
+        return criteria.okubo_weiss(self._vgt(A, kwargs))
+
+    # -- interpolation at arbitrary points (flowstruct.interpolate) ----------------------
+
+    def velocity_gradient_at(self, points, method="corrected", **kwargs):
+        """:func:`flowstruct.velocity_gradient_at` of ``points`` in this (one-frame)
+        Dataset."""
+        return velocity_gradient_at(points, self._ds, method=method, **kwargs)

@@ -41,11 +41,31 @@ sums do; without them the kernel is truncated at the wall and the near-wall grad
 a one-sided estimate that misses the wall's shear. The VGT is computed for fluid
 particles only (kind 0); boundary particles, tracers and particles absent from a frame
 (NaN position) get NaN.
+
+Degenerate input, decided here and tested in tests/test_vgt_extremes.py:
+
+* A particle with no neighbours (isolated) gets ``A = 0`` from eq. 27 and, its moment
+  matrix being zero, ``vgt_valid = False`` with either method (never a division by zero);
+  :func:`normalise_vgt` then flags it too. Coincident particles (same position) skip each
+  other in the gradient sums (``x_ab = 0`` has no direction and ``grad W`` vanishes there),
+  so they get finite values (at each of the pair, what it would get without its twin).
+* A NaN velocity (finite position and volume: a corrupt value, not an absent particle)
+  makes the VGT NaN, with ``vgt_valid = False``, at that particle and at every fluid
+  particle within its kernel support (their sums include ``v_b - v_a``), and nowhere
+  else; :func:`smooth_vgt` skips NaN tensors, so smoothing does not spread it further.
+  It is deliberately not treated as absent: silently dropping the particle would change
+  its neighbours' estimates without a trace, whereas the NaN neighbourhood shows where the
+  data are bad.
+* Scale: ``A`` is invariant under ``x -> s x, v -> s v`` (and scales as ``s_v / s_x``)
+  up to round-off, for ``s`` from 1e-6 to 1e6: the kernel works in ``q = r/h`` and the
+  conditioning test on the dimensionless ``M``.
+* Inputs of any float type are computed in float64.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 
 import numba
 import numpy as np
@@ -175,6 +195,18 @@ def _gradient_sums(position, velocity, volume, kind, nbr, count, periodic, lengt
     return sph, moment
 
 
+@numba.njit(cache=True)
+def _finite_tensor(tensor, a):
+    """Every component of ``tensor[a]`` is finite (a NaN in any component, not only the
+    first, keeps the particle out of eq. 28)."""
+    dim = tensor.shape[1]
+    for i in range(dim):
+        for j in range(dim):
+            if not np.isfinite(tensor[a, i, j]):
+                return False
+    return True
+
+
 @numba.njit(cache=True, parallel=True)
 def _smooth(tensor, position, volume, kind, nbr, count, periodic, length, kernel_id, h,
             w_factor, eps, iterations):
@@ -186,13 +218,14 @@ def _smooth(tensor, position, volume, kind, nbr, count, periodic, length, kernel
     for _ in range(iterations):
         new = old.copy()
         for a in numba.prange(n):
-            if kind[a] != 0 or not np.isfinite(old[a, 0, 0]):
+            if kind[a] != 0 or not _finite_tensor(old, a):
                 continue
             acc = np.zeros((dim, dim))
             for m in range(count[a]):
                 b = nbr[a, m]
-                # Only fluid neighbours carry a VGT (walls and tracers have NaN).
-                if kind[b] != 0 or not np.isfinite(old[b, 0, 0]):
+                # Only fluid neighbours carry a VGT (walls and tracers have NaN); a NaN
+                # tensor (e.g. from a NaN velocity) must not leak into its neighbours.
+                if kind[b] != 0 or not _finite_tensor(old, b):
                     continue
                 r2 = 0.0
                 for k in range(dim):
@@ -211,13 +244,43 @@ def _smooth(tensor, position, volume, kind, nbr, count, periodic, length, kernel
     return old
 
 
+@numba.njit(cache=True, parallel=True)
+def _off_diagonal_weights(tensor, position, volume, kind, nbr, count, periodic, length,
+                          kernel_id, h, w_factor):
+    """``D_a = sum_{b != a} m_b/rho_b W_ab`` over the neighbours eq. 28 uses (fluid, finite
+    tensor; coincident particles count, the particle itself does not); NaN where eq. 28
+    leaves the particle alone."""
+    n, dim = position.shape
+    out = np.full(n, np.nan)
+    support2 = 4.0 * h * h
+    inv_h = 1.0 / h
+    for a in numba.prange(n):
+        if kind[a] != 0 or not _finite_tensor(tensor, a):
+            continue
+        acc = 0.0
+        for m in range(count[a]):
+            b = nbr[a, m]
+            if b == a or kind[b] != 0 or not _finite_tensor(tensor, b):
+                continue
+            r2 = 0.0
+            for k in range(dim):
+                dk = minimum_image(position[a, k] - position[b, k], periodic[k], length[k])
+                r2 += dk * dk
+            if r2 >= support2:
+                continue
+            acc += volume[b] * w_factor * kernel_shape(kernel_id, math.sqrt(r2) * inv_h)
+        out[a] = acc
+    return out
+
+
 # -- one frame, numpy in and out -----------------------------------------------------------
 
 
 def _frame_vgt(position, velocity, density, mass, kind, *, geometry, method, include_boundary,
                max_condition, min_determinant):
     """VGT of one frame: ``(A (N, d, d), valid (N,))``."""
-    volume = np.ascontiguousarray(np.asarray(mass, dtype=np.float64) / density)
+    volume = np.ascontiguousarray(np.asarray(mass, dtype=np.float64)
+                                  / np.asarray(density, dtype=np.float64))
     position, kind, nbr, count, grid, k = _neighbours(position, kind, volume, geometry)
     velocity = np.ascontiguousarray(velocity, dtype=np.float64)
     sph, moment = _gradient_sums(
@@ -243,12 +306,46 @@ def _frame_vgt(position, velocity, density, mass, kind, *, geometry, method, inc
     return result, valid
 
 
-def _frame_smooth(tensor, position, density, mass, kind, *, geometry, eps, iterations):
-    volume = np.ascontiguousarray(np.asarray(mass, dtype=np.float64) / density)
+def _frame_smooth(tensor, position, density, mass, kind, *, geometry, eps, iterations,
+                  warn_here=False):
+    """Eq. 28 on one frame: ``(smoothed tensor, 1 / max_a D_a)`` (see :func:`smooth_vgt`)."""
+    volume = np.ascontiguousarray(np.asarray(mass, dtype=np.float64)
+                                  / np.asarray(density, dtype=np.float64))
     position, kind, nbr, count, grid, k = _neighbours(position, kind, volume, geometry)
     tensor = np.ascontiguousarray(tensor, dtype=np.float64)
-    return _smooth(tensor, position, volume, kind, nbr, count, grid.periodic, grid.length,
-                   k.kernel_id, k.h, k.w_factor, float(eps), int(iterations))
+    weights = _off_diagonal_weights(tensor, position, volume, kind, nbr, count, grid.periodic,
+                                    grid.length, k.kernel_id, k.h, k.w_factor)
+    top = np.nanmax(weights) if np.isfinite(weights).any() else 0.0
+    bound = 1.0 / top if top > 0 else math.inf
+    if warn_here and iterations > 0:
+        _warn_unstable(eps, bound, geometry["dimension"])
+    out = _smooth(tensor, position, volume, kind, nbr, count, grid.periodic, grid.length,
+                  k.kernel_id, k.h, k.w_factor, float(eps), int(iterations))
+    return out, bound
+
+
+#: The stable limit of eq. 28 on a periodic square/cubic lattice (Wendland C2, default
+#: h/dx): the analytic ``2 / max_k S(k)`` of the lattice's highest mode (the checkerboard,
+#: k = pi/dx along every axis), 2.054 (2D) and 2.025 (3D); 50 iterations of a checkerboard
+#: shrink at 0.98 and grow at 1.02 times it (tests/test_vgt_extremes.py).
+LATTICE_STABLE_EPS_A = {2: 2.05, 3: 2.03}
+
+
+def _warn_unstable(eps, bound, dimension):
+    """Warn when ``eps_A > 1/max_a D_a`` (``bound``); say so when it is certainly unstable
+    (``eps_A > 2/max_a D_a``, see :func:`smooth_vgt`)."""
+    if eps > bound:
+        certain = eps > 2.0 * bound
+        warnings.warn(
+            f"smooth_vgt: eps_A={eps:g} exceeds 1/max_a D_a = {bound:.4g} for these particles "
+            f"(D_a = sum_(b!=a) m_b/rho_b W_ab), the limit below which eq. 28 is a convex "
+            f"average and cannot amplify anything; "
+            + (f"it also exceeds 2/max_a D_a = {2 * bound:.4g}, so repeated iterations blow up"
+               if certain else
+               f"repeated iterations blow up somewhere in ({bound:.4g}, {2 * bound:.4g}] "
+               f"(on a regular {dimension}D lattice above eps_A ~ "
+               f"{LATTICE_STABLE_EPS_A[dimension]})"),
+            UserWarning, stacklevel=3)
 
 
 # -- xarray front ends ---------------------------------------------------------------------
@@ -337,15 +434,39 @@ def smooth_vgt(A, ds, eps_A, iterations=1):
     """The paper's VGT smoothing (eq. 28), applied ``iterations`` times.
 
     ``A_a <- A_a + eps_A sum_b m_b/rho_b (A_b - A_a) W_ab`` over fluid neighbours ``b``
-    (walls carry no VGT), every particle updated from the previous iterate (Jacobi style),
-    so the result does not depend on the particle order.
+    with a finite tensor (walls carry no VGT; a NaN tensor is skipped, so it does not spread),
+    every particle updated from the previous iterate (Jacobi style), so the result does not
+    depend on the particle order. ``eps_A = 0`` returns ``A`` unchanged, bit for bit.
 
-    It is one explicit diffusion step (METHOD.md section 2): the weight of ``A_a`` itself
-    is ``1 - eps_A sum_{b != a} m_b/rho_b W_ab``, about ``1 - eps_A (1 - W(0) m / rho)``,
-    which turns negative (the step overshoots) once ``eps_A`` exceeds about
-    ``1 / (1 - W(0) m / rho)`` (about 1.4 in 2D and 3D for the default neighbour
-    counts); particle-scale oscillations can be amplified already below that, so the
-    stable range of a given run must be measured, not assumed from this bound.
+    **Stability.** With ``V_b = m_b/rho_b`` and ``D_a = sum_{b != a} V_b W_ab`` (over the
+    neighbours eq. 28 uses; a coincident particle counts, ``a`` itself does not), one step
+    is ``A <- (I - eps_A L) A`` with ``L_aa = D_a``, ``L_ab = -V_b W_ab``:
+
+    * ``A_a <- (1 - eps_A D_a) A_a + eps_A sum_{b != a} V_b W_ab A_b``: the weights sum to
+      one and are all non-negative exactly when ``eps_A D_a <= 1``. So for
+      ``eps_A <= 1 / max_a D_a`` every step is a convex average, no component can exceed
+      the previous maximum, and any number of iterations is stable, whatever the particle
+      arrangement (Gershgorin: every eigenvalue of ``I - eps_A L`` lies in
+      ``[1 - 2 eps_A max_a D_a, 1]``, inside ``[-1, 1]`` while ``eps_A max_a 2 D_a <= 2``).
+    * ``L`` is similar to the symmetric ``V^-1/2 G V^-1/2`` (``G`` the graph Laplacian with
+      weights ``V_a V_b W_ab``), so its eigenvalues are real, ``>= 0``, and the largest,
+      ``lambda_max``, is at least the largest diagonal entry ``max_a D_a`` (Rayleigh
+      quotient) and at most ``2 max_a D_a``. The mode of ``lambda_max`` is multiplied by
+      ``1 - eps_A lambda_max`` per step, so iterations blow up exactly when
+      ``eps_A > 2 / lambda_max``: certainly for ``eps_A > 2 / max_a D_a``.
+
+    The stable limit ``2 / lambda_max`` therefore lies in ``[1, 2] / max_a D_a``. This
+    function computes ``max_a D_a`` from the particles' own kernel sums (one pass, cheap)
+    and emits a ``UserWarning`` naming ``eps_A`` and the bounds when
+    ``eps_A > 1 / max_a D_a`` (once per call; for dask-backed data once per affected frame,
+    when the frames are computed). On a regular lattice the highest mode is the
+    checkerboard (``k = pi/dx`` along every axis): ``lambda_max = max_k sum_b V_b W_ab
+    (1 - cos k.x_ab)``, and the limit ``2 / lambda_max`` is 2.05 in 2D (24 neighbours;
+    ``1 / max_a D_a = 1.40``) and 2.03 in 3D (55; 1.31), as measured by iterating a
+    checkerboard and white noise (:data:`LATTICE_STABLE_EPS_A`,
+    tests/test_vgt_extremes.py). Disordered particles give lower limits: 1.64 (2D) and
+    1.61 (3D) with summation densities, 0.93 and 0.87 with uniform random positions
+    and ``m/rho = dx^d`` (clumps of particles with unchanged volumes).
 
     Parameters
     ----------
@@ -354,7 +475,8 @@ def smooth_vgt(A, ds, eps_A, iterations=1):
     ds : xarray.Dataset
         The history it was computed from (positions, densities, masses, kinds).
     eps_A : float
-        Smoothing coefficient of eq. 28.
+        Smoothing coefficient of eq. 28, ``>= 0`` (a negative coefficient is anti-diffusion,
+        unstable at every step: refused with a ``ValueError``).
     iterations : int, default 1
 
     Returns
@@ -362,25 +484,38 @@ def smooth_vgt(A, ds, eps_A, iterations=1):
     xarray.DataArray
         Same dims, coordinates (including ``vgt_valid``) and attributes as ``A``, with
         ``smoothing_eps_A`` and ``smoothing_iterations`` recorded in the attributes.
+
+    Warns
+    -----
+    UserWarning
+        If ``eps_A > 1 / max_a D_a`` (see *Stability*) and ``iterations > 0``.
     """
+    eps = float(eps_A)
+    if not (eps >= 0.0 and math.isfinite(eps)):
+        raise ValueError(f"eps_A must be a finite number >= 0, got eps_A={eps_A!r}")
     if int(iterations) < 0:
         raise ValueError(f"iterations must be >= 0, got {iterations!r}")
     dim = A.sizes["i"]
     geometry = _geometry(ds.attrs, dim)
     p, s = schema.PARTICLE_DIM, schema.SPACE_DIM
     arrays = _whole_core_dims(A, ds.position, ds.density, ds.mass, ds.kind)
-    out = xr.apply_ufunc(
+    lazy = any(a.chunks is not None for a in arrays)
+    out, bound = xr.apply_ufunc(
         _frame_smooth, *arrays,
         input_core_dims=[[p, "i", "j"], [p, s], [p], [p], [p]],
-        output_core_dims=[[p, "i", "j"]],
+        output_core_dims=[[p, "i", "j"], []],
         vectorize=True,
         dask="parallelized",
-        output_dtypes=[np.float64],
-        kwargs={"geometry": geometry, "eps": float(eps_A), "iterations": int(iterations)},
+        output_dtypes=[np.float64, np.float64],
+        kwargs={"geometry": geometry, "eps": eps, "iterations": int(iterations),
+                "warn_here": lazy},
     )
+    if not lazy and int(iterations) > 0:
+        # One warning per call, with the tightest bound over the frames.
+        _warn_unstable(eps, float(np.min(bound.values)) if bound.size else math.inf, dim)
     out = out.transpose(*A.dims).assign_coords(A.coords)
     out.name = A.name
-    out.attrs = dict(A.attrs, smoothing_eps_A=float(eps_A), smoothing_iterations=int(iterations))
+    out.attrs = dict(A.attrs, smoothing_eps_A=eps, smoothing_iterations=int(iterations))
     return out
 
 

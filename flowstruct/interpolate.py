@@ -69,7 +69,7 @@ import xarray as xr
 
 from solver.sph import schema
 from solver.sph.kernels import KernelConstants, kernel_shape, kernel_shape_dq
-from solver.sph.neighbours import build_cells, make_grid, minimum_image
+from solver.sph.neighbours import REACH, build_cells, make_grid, minimum_image
 
 from .vgt import _geometry, _labels
 
@@ -94,7 +94,8 @@ def _point_sums(points, point_cell, position, velocity, volume, order, cell_star
     support2 = 4.0 * h * h
     inv_h = 1.0 / h
     nx, ny, nz = ncell[0], ncell[1], ncell[2]
-    z_offsets = 3 if dim == 3 else 1
+    width = 2 * REACH + 1  # cells visited along an axis (the grid's cells are support/REACH)
+    z_offsets = width if dim == 3 else 1
     for p in numba.prange(n):
         c = point_cell[p]
         ix = c % nx
@@ -104,19 +105,19 @@ def _point_sums(points, point_cell, position, velocity, volume, order, cell_star
         row = np.zeros(dim + 1)  # (1, (x_b - x) / h)
         d = np.zeros(dim)
         for oz in range(z_offsets):
-            jz = iz + oz - 1 if dim == 3 else 0
+            jz = iz + oz - REACH if dim == 3 else 0
             if jz < 0 or jz >= nz:
                 if not periodic[2]:
                     continue
                 jz %= nz
-            for oy in range(3):
-                jy = iy + oy - 1
+            for oy in range(width):
+                jy = iy + oy - REACH
                 if jy < 0 or jy >= ny:
                     if not periodic[1]:
                         continue
                     jy %= ny
-                for ox in range(3):
-                    jx = ix + ox - 1
+                for ox in range(width):
+                    jx = ix + ox - REACH
                     if jx < 0 or jx >= nx:
                         if not periodic[0]:
                             continue

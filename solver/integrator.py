@@ -33,7 +33,7 @@ import numpy as np
 
 from .backends import cpu
 from .sph.kernels import KernelConstants, lattice_gradient_moment, lattice_volume
-from .sph.neighbours import build_cells, make_grid, neighbour_list
+from .sph.neighbours import VERLET_SKIN, build_cells, make_grid, neighbour_list
 from .sph.schema import KIND_BOUNDARY, KIND_FLUID
 
 
@@ -81,8 +81,7 @@ class Stepper:
         self.gradient_moment = lattice_gradient_moment(scene.kernel, self.kernel.h,
                                                        scene.spacing, dim)
         self.dw_factor = self.kernel.dw_factor / self.gradient_moment
-        self.grid = make_grid(scene.domain.lower, scene.domain.upper, scene.domain.periodic,
-                              self.kernel.support)
+
         self.lower = np.asarray(scene.domain.lower, dtype=np.float64)
         self.upper = np.asarray(scene.domain.upper, dtype=np.float64)
         self.periodic = np.asarray(scene.domain.periodic, dtype=np.bool_)
@@ -119,8 +118,11 @@ class Stepper:
         # until some particle has moved half the skin (two particles closing in): it is then
         # rebuilt, after re-sorting the particles by cell. A particle moves about
         # dt |v| ~ cfl h |v| / c_s per step, so a 0.25 h skin lasts several steps.
-        self.skin = 0.25 * self.kernel.h
+        self.skin = VERLET_SKIN * self.kernel.h
         self.list_radius = self.kernel.support + self.skin
+        # Cells fit the list radius (kernel support + skin), not the support alone.
+        self.grid = make_grid(scene.domain.lower, scene.domain.upper, scene.domain.periodic,
+                              self.list_radius)
         grow = (self.list_radius / self.kernel.support) ** dim
         self._capacity = int(1.5 * scene.neighbours * grow) + 8
         self.list_builds = 0

@@ -78,6 +78,7 @@ from pathlib import Path
 from typing import Any
 
 from solver.sph.kernels import DEFAULT_NEIGHBOURS, KERNEL_IDS, SUPPORT, smoothing_length
+from solver.sph.neighbours import VERLET_SKIN
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -692,14 +693,16 @@ def _check_periodic(scene: Scene, ctx: _Context) -> None:
         if not dom.periodic[d]:
             continue
         length = dom.upper[d] - dom.lower[d]
-        # The cell list needs at least three cells of the support radius along a periodic
-        # axis, or a particle would meet the same neighbour twice (through both images).
-        need = 3 * SUPPORT * scene.smoothing_length
+        # The cell list needs at least three cells of the neighbour-list radius (the
+        # support 2h plus the Verlet skin) along a periodic axis, or a particle would meet
+        # the same neighbour twice (through both images).
+        need = 3 * (SUPPORT + VERLET_SKIN) * scene.smoothing_length
         if length < need:
             raise ctx.problem(
                 "domain.periodic",
-                f"periodic axis {ax} has length {length:.6g} < 3 x kernel support 2h = "
-                f"{need:.6g}: expected a longer domain or a smaller spacing",
+                f"periodic axis {ax} has length {length:.6g} < 3 x (kernel support 2h + "
+                f"skin {VERLET_SKIN:g}h) = {need:.6g}: expected a longer domain or a smaller "
+                f"spacing",
             )
         # A block that fills the periodic axis must meet itself across the seam one spacing
         # apart, as everywhere else: the spacing must divide the length.

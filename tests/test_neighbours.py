@@ -20,7 +20,7 @@ def test_sorted_order_groups_cells():
 
 def test_short_periodic_axis_is_refused():
     with pytest.raises(ValueError, match="periodic axis x"):
-        make_grid([0, 0], [0.25, 1], [True, False], 0.1)
+        make_grid([0, 0], [0.2, 1], [True, False], 0.1)
 
 
 @pytest.mark.parametrize("dim", [2, 3])

@@ -273,7 +273,7 @@ BAD_VALUES = [
     ("dam_break_2d", {"wall.0.faces": ["-z"]}, ["'wall.0.faces'"]),
     ("dam_break_2d", {"wall.0.upper": [5.0, -1.0]}, ["'wall.0.upper'"]),
     ("dam_break_2d", {"block": {"lower": [0, 0]}}, ["'block'", "[[block]]"]),
-    ("taylor_green_2d", {"spacing": 0.3}, ["'domain.periodic'", "3 x kernel support"]),
+    ("taylor_green_2d", {"spacing": 0.3}, ["'domain.periodic'", "3 x (kernel support 2h + skin"]),
     ("taylor_green_2d", {"spacing": 0.03}, ["'spacing'", "periodic"]),
     ("taylor_green_2d", {"fluid.c_s": 1.0}, ["'fluid.c_s'", "Taylor-Green"]),
     ("taylor_green_2d", {"block.0.velocity_field": "uniform"}, ["'block.0.pressure'"]),

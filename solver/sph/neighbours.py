@@ -23,6 +23,15 @@ import numpy as np
 
 from .jit import sph_function
 
+#: Cells per search radius: neighbours lie within REACH cells along each axis. 1 (3^d
+#: cells of one radius) measured faster than 2 (5^d half-radius cells): the extra rows
+#: cost more than the 42% fewer candidates save (3D dam break, 80 neighbours:
+#: 8.4e5 against 7.2e5 particle-steps/s with the list rebuilt every step).
+REACH = 1
+
+#: The solver's Verlet skin in units of h: its lists reach 2h + VERLET_SKIN h.
+VERLET_SKIN = 0.25
+
 
 @dataclass(frozen=True)
 class CellGrid:
@@ -40,17 +49,20 @@ class CellGrid:
         return int(np.prod(self.ncell))
 
 
-def make_grid(lower, upper, periodic, support: float) -> CellGrid:
-    """Cells of edge >= ``support`` covering the box ``[lower, upper]``.
+def make_grid(lower, upper, periodic, radius: float) -> CellGrid:
+    """Cells of edge >= ``radius / REACH`` covering the box ``[lower, upper]``.
 
-    On a periodic axis the cell count divides the period exactly and must be at least 3,
-    so that the 3 cells visited along that axis are distinct.
+    A particle's neighbours within ``radius`` then lie within ``REACH`` cells of its own
+    along every axis (see ``REACH`` for why it is 1). On a periodic
+    axis the cell count divides the period exactly and must be at least ``2 REACH + 1``,
+    so that the cells visited along that axis are distinct.
     """
     lower = np.asarray(lower, dtype=np.float64)
     upper = np.asarray(upper, dtype=np.float64)
     dim = lower.size
-    if not support > 0:
-        raise ValueError(f"kernel support must be > 0, got {support!r}")
+    if not radius > 0:
+        raise ValueError(f"search radius must be > 0, got {radius!r}")
+    edge = radius / REACH
     length = upper - lower
     ncell = np.ones(3, dtype=np.int64)
     cell_size = np.ones(3, dtype=np.float64)
@@ -58,16 +70,17 @@ def make_grid(lower, upper, periodic, support: float) -> CellGrid:
     per[:dim] = np.asarray(periodic, dtype=bool)
     for k in range(dim):
         if per[k]:
-            n = math.floor(length[k] / support)
-            if n < 3:
+            n = math.floor(length[k] / edge)
+            if n < 2 * REACH + 1:
                 raise ValueError(
-                    f"periodic axis {'xyz'[k]} is {length[k]:g} m long, shorter than 3 kernel "
-                    f"supports (3 x {support:g} m): enlarge the domain or reduce spacing/neighbours"
+                    f"periodic axis {'xyz'[k]} is {length[k]:g} m long, shorter than "
+                    f"{(2 * REACH + 1) / REACH:g} search radii ({radius:g} m): enlarge the "
+                    f"domain or reduce spacing/neighbours"
                 )
             cell_size[k] = length[k] / n
         else:
-            n = max(1, math.ceil(length[k] / support))
-            cell_size[k] = support
+            n = max(1, math.ceil(length[k] / edge))
+            cell_size[k] = edge
         ncell[k] = n
     lo = np.zeros(3)
     lo[:dim] = lower
@@ -137,12 +150,12 @@ def minimum_image(d, periodic, length):
 
 
 @sph_function
-def _row_cells(c, oy, oz, ncell, periodic, length):
+def _row_cells(c, oy, oz, reach, ncell, periodic, length):
     """The row of cells at offset (., oy, oz) from cell ``c``: ``(first, last, oy_shift,
-    oz_shift, split)``. Cells ``first..last`` (x = ix-1..ix+1, clipped) are consecutive in
-    the sorted order, so their particles form one run. ``first = -1``: the row lies outside
-    a non-periodic boundary. ``split``: x is periodic and the row wraps, so it must be
-    visited cell by cell.
+    oz_shift, split)``. Cells ``first..last`` (x = ix-reach..ix+reach, clipped) are
+    consecutive in the sorted order, so their particles form one run. ``first = -1``: the
+    row lies outside a non-periodic boundary. ``split``: x is periodic and the row wraps,
+    so it must be visited cell by cell (``first`` is then the row's x = 0 cell).
     """
     nx = ncell[0]
     ny = ncell[1]
@@ -173,10 +186,10 @@ def _row_cells(c, oy, oz, ncell, periodic, length):
             jz -= nz
             sz = length[2]
     base = nx * (jy + ny * jz)
-    if periodic[0] and (ix == 0 or ix == nx - 1):
+    if periodic[0] and (ix < reach or ix >= nx - reach):
         return base, base, sy, sz, True
-    lo = ix - 1 if ix > 0 else 0
-    hi = ix + 1 if ix < nx - 1 else nx - 1
+    lo = max(ix - reach, 0)
+    hi = min(ix + reach, nx - 1)
     return base + lo, base + hi, sy, sz, False
 
 
@@ -191,8 +204,9 @@ def build_neighbour_list(position, kind, cell, order, cell_start, ncell, periodi
     particle has moved half the skin, so the cell search (which tests ~6 candidates per
     neighbour in 3D) runs once every few steps instead of once per pass.
 
-    The 3^d neighbour cells are visited as 3^(d-1) rows of three x-consecutive cells, each
-    one contiguous run of the cell-sorted order.
+    The (2 REACH + 1)^d neighbour cells are visited as (2 REACH + 1)^(d-1) rows of
+    x-consecutive cells, each one contiguous run of the cell-sorted order. The grid must
+    have been made for (at least) ``radius``.
 
     Returns ``(neighbours (N, capacity) int32, count (N,) int32, needed)``; ``needed`` is the
     largest neighbour count found: when it exceeds ``capacity`` the list is incomplete and
@@ -211,7 +225,9 @@ def build_neighbour_list(position, kind, cell, order, cell_start, ncell, periodi
             fluid_in_cell[cell[a] + 1] += 1
     for c in range(ncells):  # prefix sums: fluid in cells first..last in O(1)
         fluid_in_cell[c + 1] += fluid_in_cell[c]
-    nz_rows = 3 if dim == 3 else 1
+    reach = REACH
+    width = 2 * reach + 1
+    nz_rows = width if dim == 3 else 1
     for a in numba.prange(n):
         ka = kind[a]
         if ka > 1:
@@ -220,17 +236,18 @@ def build_neighbour_list(position, kind, cell, order, cell_start, ncell, periodi
         xa1 = position[a, 1]
         xa2 = position[a, 2] if dim == 3 else 0.0
         m = 0
-        for row in range(3 * nz_rows):
-            oy = row % 3 - 1
-            oz = row // 3 - 1 if dim == 3 else 0
-            first, last, sy, sz, split = _row_cells(cell[a], oy, oz, ncell, periodic, length)
+        for row in range(width * nz_rows):
+            oy = row % width - reach
+            oz = row // width - reach if dim == 3 else 0
+            first, last, sy, sz, split = _row_cells(cell[a], oy, oz, reach, ncell, periodic,
+                                                    length)
             if first < 0:
                 continue
-            for part in range(3 if split else 1):
+            for part in range(width if split else 1):
                 sx = 0.0
                 if split:
-                    # x wraps: visit the row's three cells one by one with their shifts.
-                    ix = cell[a] % ncell[0] + part - 1
+                    # x wraps: visit the row's cells one by one with their shifts.
+                    ix = cell[a] % ncell[0] + part - reach
                     if ix < 0:
                         ix += ncell[0]
                         sx = -length[0]

@@ -17,7 +17,7 @@ Importing the package also registers the
 """
 
 from . import accessor  # noqa: F401  (registers ds.flowstruct)
-from .classify import classify_flow, classify_topology
+from .classify import classify_flow, classify_topology, trapping_region
 from .criteria import lambda2, okubo_weiss, q_criterion, swirling_strength, vorticity
 from .interpolate import velocity_gradient_at
 from .invariants import invariants
@@ -37,6 +37,7 @@ __all__ = [
     "q_criterion",
     "smooth_vgt",
     "swirling_strength",
+    "trapping_region",
     "velocity_gradient",
     "velocity_gradient_at",
     "vorticity",

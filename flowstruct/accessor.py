@@ -15,7 +15,7 @@ from __future__ import annotations
 import xarray as xr
 
 from . import criteria
-from .classify import classify_flow, classify_topology
+from .classify import classify_flow, classify_topology, trapping_region
 from .interpolate import velocity_gradient_at
 from .invariants import invariants
 from .vgt import smooth_vgt, velocity_gradient
@@ -51,6 +51,10 @@ class FlowstructAccessor:
     def classify_topology(self, A=None, **kwargs):
         """:func:`flowstruct.classify_topology` (Table I / Fig. 1) of this Dataset's VGT."""
         return classify_topology(self.invariants(A, **kwargs))
+
+    def trapping_region(self, A=None, **kwargs):
+        """:func:`flowstruct.trapping_region` (Okubo, eq. 10) of this Dataset's VGT."""
+        return trapping_region(self.invariants(A, **kwargs))
 
     # -- vortex criteria (flowstruct.criteria): A given, or this Dataset's VGT -----------
 

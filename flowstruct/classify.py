@@ -147,3 +147,34 @@ def classify_topology(inv):
         meanings, name = SECTORS_2D, "flow topology (Fig. 1, 2D)"
     meanings = {UNDEFINED: "undefined", NEITHER: "sector_boundary", **meanings}
     return _flag(codes, _defined(inv), meanings, name).rename("topology")
+
+
+def trapping_region(inv):
+    """Okubo's trapping region (eq. 10): where every eigenvalue of A has a negative real part.
+
+    There nearby floaters converge (Okubo 1970). With this package's sign convention
+    ``P = -tr A`` (see :func:`flowstruct.invariants`):
+
+    - 2D, ``l^2 + P l + Q = 0``: both roots have negative real parts exactly when
+      ``P > 0`` and ``Q > 0`` (``tr A < 0``, ``det A > 0``). The paper's words "stable
+      (P < 0)" are reversed for its own P (METHOD.md §3).
+    - 3D, ``l^3 + P l^2 + Q l + R = 0``: by the Routh-Hurwitz criterion, exactly when
+      ``P > 0``, ``R > 0`` and ``P Q - R > 0`` (the 3D generalisation; Okubo's region is
+      defined in 2D).
+
+    Returns a boolean DataArray ``trapping_region``, False where the invariants are
+    undefined (NaN), with a ``long_name`` and the convention in its attributes.
+    """
+    P, Q = inv["P"], inv["Q"]
+    if "R" in inv:
+        R = inv["R"]
+        region = (P > 0) & (R > 0) & (P * Q - R > 0)
+        rule = "P > 0, R > 0, PQ - R > 0 (Routh-Hurwitz), P = -tr A"
+    else:
+        region = (P > 0) & (Q > 0)
+        rule = "P > 0 and Q = det A > 0, P = -tr A"
+    region = region & _defined(inv)
+    region.name = "trapping_region"
+    region.attrs = {"long_name": "Okubo trapping region (all eigenvalues of A with negative "
+                                 "real part)", "rule": rule}
+    return region

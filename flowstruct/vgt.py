@@ -20,7 +20,7 @@ Two estimates (``method``):
     ``M_a^kj = sum_b m_b/rho_b (x_b - x_a)^k d_j W_ab``, eq. 27 applied to a linear field
     ``v = v0 + G x`` gives exactly ``A_sph = G M`` (whatever the particle arrangement), so
     ``A = A_sph M^-1`` recovers ``G`` to round-off. ``M`` is the identity in the continuum;
-    where it is ill-conditioned (too few or one-sided neighbours: condition number above
+    where it is ill-conditioned (too few or one-sided neighbours: Frobenius-norm condition number above
     ``max_condition`` or ``|det M|`` below ``min_determinant``) the particle falls back to
     eq. 27 and is flagged.
 
@@ -64,6 +64,8 @@ Degenerate input, decided here and tested in tests/test_vgt_extremes.py:
 
 from __future__ import annotations
 
+import collections
+import hashlib
 import math
 import warnings
 
@@ -112,18 +114,45 @@ def _geometry(attrs, dimension):
     }
 
 
+#: The last few neighbour lists, keyed by a digest of the frame: velocity_gradient and then
+#: smooth_vgt on the same frame (the paper's chain) search the neighbours once.
+_NEIGHBOUR_CACHE: collections.OrderedDict = collections.OrderedDict()
+_NEIGHBOUR_CACHE_SIZE = 2
+
+
 def _neighbours(position, kind, volume, geometry):
     """The solver's neighbour list for one frame (kernel support radius, no skin).
 
     Returns ``(position, kind, nbr, count, grid, kernel)`` with ``position`` as float64 and
     wrapped into the period on periodic axes, and ``kind`` set to ``_ABSENT`` for particles
     absent from the frame (NaN position or volume ``m/rho``), so that they are nobody's
-    neighbour.
+    neighbour. The result is memoised on the frame's content (a BLAKE2 digest of the
+    positions, kinds and absent mask, plus the geometry): hashing costs ~1% of a search.
+    The returned arrays are shared with the cache and must not be modified.
     """
-    k = KernelConstants(geometry["kernel"], geometry["h"], geometry["dimension"])
-    position = np.array(position, dtype=np.float64)
-    kind = np.array(kind, dtype=np.int8)
+    position = np.ascontiguousarray(position, dtype=np.float64)
+    kind = np.ascontiguousarray(kind, dtype=np.int8)
     absent = ~np.all(np.isfinite(position), axis=1) | ~np.isfinite(volume)
+    digest = hashlib.blake2b(digest_size=16)
+    for arr in (position, kind, absent):
+        digest.update(arr.tobytes())
+    key = (digest.hexdigest(), geometry["kernel"], geometry["h"], geometry["dimension"],
+           geometry["periodic"].tobytes(),
+           None if geometry["lower"] is None else geometry["lower"].tobytes(),
+           None if geometry["upper"] is None else geometry["upper"].tobytes())
+    if key in _NEIGHBOUR_CACHE:
+        _NEIGHBOUR_CACHE.move_to_end(key)
+        return _NEIGHBOUR_CACHE[key]
+    result = _search(position.copy(), kind.copy(), absent, geometry)
+    _NEIGHBOUR_CACHE[key] = result
+    while len(_NEIGHBOUR_CACHE) > _NEIGHBOUR_CACHE_SIZE:
+        _NEIGHBOUR_CACHE.popitem(last=False)
+    return result
+
+
+def _search(position, kind, absent, geometry):
+    """The uncached body of :func:`_neighbours`."""
+    k = KernelConstants(geometry["kernel"], geometry["h"], geometry["dimension"])
     kind[absent] = _ABSENT
     periodic = geometry["periodic"]
     present = position[~absent]
@@ -147,8 +176,10 @@ def _neighbours(position, kind, volume, geometry):
     length = upper - lower
     position = np.where(periodic, lower + np.mod(position - lower, length), position)
     grid = make_grid(lower, upper, periodic, k.support)
+    # Start the list at ~1.6x the typical neighbour count (it grows if a particle has
+    # more): an oversized list costs memory traffic, 0.6 GB for 1M particles at 160.
     _, _, _, nbr, count, _ = neighbour_list(position, kind, grid, k.support,
-                                            64 if dim == 2 else 160)
+                                            48 if dim == 2 else 96)
     return position, kind, nbr, count, grid, k
 
 
@@ -289,20 +320,25 @@ def _frame_vgt(position, velocity, density, mass, kind, *, geometry, method, inc
     fluid = (kind == schema.KIND_FLUID) & np.all(np.isfinite(sph), axis=(1, 2)) \
         & np.all(np.isfinite(moment), axis=(1, 2))
     valid = fluid.copy()
+    inverse = None
     if fluid.any():
         m = moment[fluid]
         with np.errstate(all="ignore"):
-            cond = np.linalg.cond(m)
             det = np.linalg.det(m)
-        valid[fluid] = (np.isfinite(cond) & (cond <= max_condition)
-                        & (np.abs(det) >= min_determinant))
+        ok = np.isfinite(det) & (np.abs(det) >= min_determinant)
+        # Condition number in the Frobenius norm, ||M|| ||M^-1|| (at most d times the
+        # 2-norm one): a batched inverse is ten times cheaper than the SVD of np.linalg.cond,
+        # and the inverse is needed for the correction anyway.
+        inverse = np.full_like(m, np.nan)
+        inverse[ok] = np.linalg.inv(m[ok])
+        with np.errstate(all="ignore"):
+            cond = np.linalg.norm(m, axis=(1, 2)) * np.linalg.norm(inverse, axis=(1, 2))
+        valid[fluid] = ok & np.isfinite(cond) & (cond <= max_condition)
     result = sph
     if method == "corrected" and valid.any():
-        # A M = A_sph  <=>  M^T A^T = A_sph^T: solve rather than invert, for round-off.
-        mt = np.swapaxes(moment[valid], -1, -2)
-        at = np.swapaxes(sph[valid], -1, -2)
+        # A M = A_sph  =>  A = A_sph M^-1 (M well conditioned here).
         result = sph.copy()
-        result[valid] = np.swapaxes(np.linalg.solve(mt, at), -1, -2)
+        result[valid] = np.matmul(sph[valid], inverse[valid[fluid]])
     return result, valid
 
 
@@ -386,7 +422,7 @@ def velocity_gradient(ds, method="corrected", include_boundary=True, *, max_cond
         Use boundary (wall) particles as neighbours. They carry the wall's no-slip
         velocity, so the wall shear enters the gradient of the fluid next to it.
     max_condition, min_determinant : float
-        A particle is valid (``vgt_valid``) when its moment matrix ``M`` has a 2-norm
+        A particle is valid (``vgt_valid``) when its moment matrix ``M`` has a Frobenius-norm
         condition number at most ``max_condition`` and ``|det M| >= min_determinant``
         (``M`` is dimensionless, the identity for a full kernel support).
 

@@ -85,16 +85,19 @@ def test_ctrl_c_closes_the_file_cleanly(tmp_path):
     nc = tmp_path / "interrupted.nc"
     proc = subprocess.Popen([sys.executable, "-m", "solver", "run", "dam_break_2d", "--out",
                              str(nc), "--set", "spacing=0.05", "--set", "output_interval=0.005",
+                             "--set", "end_time=5.0",
                              "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     deadline = time.time() + 120
     while not nc.exists() and time.time() < deadline:
         time.sleep(0.2)
-    time.sleep(3.0)  # let it write a few frames
+    # Let it compile (a cold numba cache takes a few seconds) and write several frames.
+    time.sleep(8.0)
+    assert proc.poll() is None, "the run ended before it could be interrupted"
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
-    assert "interrupted at step" in err
+    assert proc.returncode == 130, f"exit code {proc.returncode}; stderr:\n{err}"
+    assert "interrupted at step" in err, err
     ds = open_history(nc)
     assert ds.sizes["time"] >= 1
     assert (ds.time.diff("time") > 0).all()

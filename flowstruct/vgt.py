@@ -191,7 +191,8 @@ def _gradient_sums(position, velocity, volume, kind, nbr, count, periodic, lengt
                    h, dw_factor, use_boundary):
     """Eq. 27 ``A_a = sum_b V_b (v_b - v_a) (x) grad_a W_ab`` and the moment matrix
     ``M_a = sum_b V_b (x_b - x_a) (x) grad_a W_ab`` of every fluid particle (NaN otherwise),
-    ``V_b = m_b / rho_b``."""
+    ``V_b = m_b / rho_b``. Sums go straight into the outputs: a small array allocated per
+    particle inside the parallel loop cost a third of the time."""
     n, dim = position.shape
     sph = np.full((n, dim, dim), np.nan)
     moment = np.full((n, dim, dim), np.nan)
@@ -200,30 +201,97 @@ def _gradient_sums(position, velocity, volume, kind, nbr, count, periodic, lengt
     for a in numba.prange(n):
         if kind[a] != 0:
             continue
-        acc = np.zeros((dim, dim))
-        mom = np.zeros((dim, dim))
-        d = np.zeros(dim)
+        for i in range(dim):
+            for j in range(dim):
+                sph[a, i, j] = 0.0
+                moment[a, i, j] = 0.0
         for m in range(count[a]):
             b = nbr[a, m]
             if kind[b] == 1 and not use_boundary:
                 continue
-            r2 = 0.0
-            for k in range(dim):
-                d[k] = minimum_image(position[a, k] - position[b, k], periodic[k], length[k])
-                r2 += d[k] * d[k]
+            d0 = minimum_image(position[a, 0] - position[b, 0], periodic[0], length[0])
+            d1 = minimum_image(position[a, 1] - position[b, 1], periodic[1], length[1])
+            d2 = 0.0
+            if dim == 3:
+                d2 = minimum_image(position[a, 2] - position[b, 2], periodic[2], length[2])
+            r2 = d0 * d0 + d1 * d1 + d2 * d2
             if r2 >= support2 or r2 == 0.0:
                 continue  # outside the support, or coincident (zero gradient anyway)
             r = math.sqrt(r2)
             # grad_a W_ab = dW/dr (x_a - x_b) / r; weight it by the neighbour's volume.
             g = volume[b] * dw_factor * kernel_shape_dq(kernel_id, r * inv_h) / r
+            d = (d0, d1, d2)
             for i in range(dim):
                 dv = velocity[b, i] - velocity[a, i]
+                di = d[i]
                 for j in range(dim):
-                    acc[i, j] += dv * g * d[j]
-                    mom[i, j] -= d[i] * g * d[j]
-        sph[a] = acc
-        moment[a] = mom
+                    gj = g * d[j]
+                    sph[a, i, j] += dv * gj
+                    moment[a, i, j] -= di * gj
     return sph, moment
+
+
+@numba.njit(cache=True, parallel=True)
+def _correct(sph, moment, kind, corrected, max_condition, min_determinant):
+    """Validity and (``corrected``) the first-order correction ``A = A_sph M^-1``.
+
+    A fluid particle is valid when ``sph`` and ``M`` are finite, ``|det M| >=
+    min_determinant`` and the Frobenius-norm condition number ``|M| |M^-1|`` (at most d
+    times the 2-norm one) is at most ``max_condition``; ``M^-1`` is the closed-form
+    adjugate over the determinant (2x2, 3x3). Invalid particles keep eq. 27.
+    Returns ``(A, valid)``.
+    """
+    n, dim = sph.shape[0], sph.shape[1]
+    result = sph.copy()
+    valid = np.zeros(n, dtype=np.bool_)
+    inverse = np.empty((n, dim, dim))
+    for a in numba.prange(n):
+        if kind[a] != 0 or not (_finite_tensor(sph, a) and _finite_tensor(moment, a)):
+            continue
+        m = moment[a]
+        inv = inverse[a]
+        if dim == 2:
+            det = m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]
+            if not (abs(det) >= min_determinant):
+                continue
+            inv[0, 0] = m[1, 1] / det
+            inv[0, 1] = -m[0, 1] / det
+            inv[1, 0] = -m[1, 0] / det
+            inv[1, 1] = m[0, 0] / det
+        else:
+            c00 = m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]
+            c01 = m[1, 2] * m[2, 0] - m[1, 0] * m[2, 2]
+            c02 = m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]
+            det = m[0, 0] * c00 + m[0, 1] * c01 + m[0, 2] * c02
+            if not (abs(det) >= min_determinant):
+                continue
+            inv[0, 0] = c00 / det
+            inv[1, 0] = c01 / det
+            inv[2, 0] = c02 / det
+            inv[0, 1] = (m[0, 2] * m[2, 1] - m[0, 1] * m[2, 2]) / det
+            inv[1, 1] = (m[0, 0] * m[2, 2] - m[0, 2] * m[2, 0]) / det
+            inv[2, 1] = (m[0, 1] * m[2, 0] - m[0, 0] * m[2, 1]) / det
+            inv[0, 2] = (m[0, 1] * m[1, 2] - m[0, 2] * m[1, 1]) / det
+            inv[1, 2] = (m[0, 2] * m[1, 0] - m[0, 0] * m[1, 2]) / det
+            inv[2, 2] = (m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]) / det
+        norm_m = 0.0
+        norm_inv = 0.0
+        for i in range(dim):
+            for j in range(dim):
+                norm_m += m[i, j] * m[i, j]
+                norm_inv += inv[i, j] * inv[i, j]
+        cond = math.sqrt(norm_m * norm_inv)
+        if not (cond <= max_condition):
+            continue
+        valid[a] = True
+        if corrected:
+            for i in range(dim):
+                for j in range(dim):
+                    acc = 0.0
+                    for k in range(dim):
+                        acc += sph[a, i, k] * inv[k, j]
+                    result[a, i, j] = acc
+    return result, valid
 
 
 @numba.njit(cache=True)
@@ -251,7 +319,8 @@ def _smooth(tensor, position, volume, kind, nbr, count, periodic, length, kernel
         for a in numba.prange(n):
             if kind[a] != 0 or not _finite_tensor(old, a):
                 continue
-            acc = np.zeros((dim, dim))
+            # new[a] holds old[a] (the copy above); add eps * the sum straight into it
+            # (no per-particle temporary inside the parallel loop).
             for m in range(count[a]):
                 b = nbr[a, m]
                 # Only fluid neighbours carry a VGT (walls and tracers have NaN); a NaN
@@ -264,13 +333,10 @@ def _smooth(tensor, position, volume, kind, nbr, count, periodic, length, kernel
                     r2 += dk * dk
                 if r2 >= support2:
                     continue
-                w = volume[b] * w_factor * kernel_shape(kernel_id, math.sqrt(r2) * inv_h)
+                w = eps * volume[b] * w_factor * kernel_shape(kernel_id, math.sqrt(r2) * inv_h)
                 for i in range(dim):
                     for j in range(dim):
-                        acc[i, j] += w * (old[b, i, j] - old[a, i, j])
-            for i in range(dim):
-                for j in range(dim):
-                    new[a, i, j] = old[a, i, j] + eps * acc[i, j]
+                        new[a, i, j] += w * (old[b, i, j] - old[a, i, j])
         old = new
     return old
 
@@ -317,29 +383,8 @@ def _frame_vgt(position, velocity, density, mass, kind, *, geometry, method, inc
     sph, moment = _gradient_sums(
         position, velocity, volume, kind, nbr, count, grid.periodic, grid.length,
         k.kernel_id, k.h, k.dw_factor, bool(include_boundary))
-    fluid = (kind == schema.KIND_FLUID) & np.all(np.isfinite(sph), axis=(1, 2)) \
-        & np.all(np.isfinite(moment), axis=(1, 2))
-    valid = fluid.copy()
-    inverse = None
-    if fluid.any():
-        m = moment[fluid]
-        with np.errstate(all="ignore"):
-            det = np.linalg.det(m)
-        ok = np.isfinite(det) & (np.abs(det) >= min_determinant)
-        # Condition number in the Frobenius norm, ||M|| ||M^-1|| (at most d times the
-        # 2-norm one): a batched inverse is ten times cheaper than the SVD of np.linalg.cond,
-        # and the inverse is needed for the correction anyway.
-        inverse = np.full_like(m, np.nan)
-        inverse[ok] = np.linalg.inv(m[ok])
-        with np.errstate(all="ignore"):
-            cond = np.linalg.norm(m, axis=(1, 2)) * np.linalg.norm(inverse, axis=(1, 2))
-        valid[fluid] = ok & np.isfinite(cond) & (cond <= max_condition)
-    result = sph
-    if method == "corrected" and valid.any():
-        # A M = A_sph  =>  A = A_sph M^-1 (M well conditioned here).
-        result = sph.copy()
-        result[valid] = np.matmul(sph[valid], inverse[valid[fluid]])
-    return result, valid
+    return _correct(sph, moment, kind, method == "corrected", float(max_condition),
+                    float(min_determinant))
 
 
 def _frame_smooth(tensor, position, density, mass, kind, *, geometry, eps, iterations,

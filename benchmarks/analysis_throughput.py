@@ -7,7 +7,7 @@ Run by hand (not a test)::
 
 Each size runs in its own process (peak memory is that run's own) on one 3D frame of
 randomly jittered lattice particles (jitter 0.2 dx, about 55 neighbours) carrying a Burgers
-vortex. Every stage is run twice and the second time is reported, so numba's compilation
+vortex, stored in random order (as a solver history is, by id, once the flow has mixed). Every stage is run twice and the second time is reported, so numba's compilation
 (or cache load) is not counted. The VGT times include the frame's neighbour search; the
 smoothing reuses it (flowstruct memoises the last frames' neighbour lists), as it does
 in the chain VGT -> smooth on one frame. Pair interactions per second count the neighbours of each
@@ -38,7 +38,8 @@ def one_run(n_target, threads):
     axis = (np.arange(m) + 0.5) * dx
     grid = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)
     rng = np.random.default_rng(0)
-    x = grid + rng.uniform(-0.2, 0.2, grid.shape) * dx
+    # Stored in random order, as an evolved solver history (kept by particle id) is.
+    x = (grid + rng.uniform(-0.2, 0.2, grid.shape) * dx)[rng.permutation(len(grid))]
     c = x - 0.5 * m * dx
     r2 = c[:, 0] ** 2 + c[:, 1] ** 2
     a, gamma, nu = 1.0, 1.0, 1e-3

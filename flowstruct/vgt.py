@@ -75,7 +75,7 @@ import xarray as xr
 
 from solver.sph import schema
 from solver.sph.kernels import KernelConstants, kernel_shape, kernel_shape_dq
-from solver.sph.neighbours import make_grid, minimum_image, neighbour_list
+from solver.sph.neighbours import build_cells, make_grid, minimum_image, neighbour_list
 
 #: Kind code given to particles absent from a frame, so that the neighbour search skips them
 #: (``build_neighbour_list`` lists nothing for, and never lists, kinds above 1).
@@ -123,10 +123,12 @@ _NEIGHBOUR_CACHE_SIZE = 2
 def _neighbours(position, kind, volume, geometry):
     """The solver's neighbour list for one frame (kernel support radius, no skin).
 
-    Returns ``(position, kind, nbr, count, grid, kernel)`` with ``position`` as float64 and
-    wrapped into the period on periodic axes, and ``kind`` set to ``_ABSENT`` for particles
-    absent from the frame (NaN position or volume ``m/rho``), so that they are nobody's
-    neighbour. The result is memoised on the frame's content (a BLAKE2 digest of the
+    Returns ``(position, kind, nbr, count, grid, kernel, order)``: ``position`` (float64,
+    wrapped into the period on periodic axes) and ``kind`` (``_ABSENT`` for particles absent
+    from the frame: NaN position or volume ``m/rho``, so that they are nobody's neighbour)
+    are in cell order, ``position[i]`` being particle ``order[i]``; the list indexes that
+    order. Callers permute their per-particle inputs with ``order`` and scatter results
+    back (:func:`_to_cells`, :func:`_from_cells`). The result is memoised on the frame's content (a BLAKE2 digest of the
     positions, kinds and absent mask, plus the geometry): hashing costs ~1% of a search.
     The returned arrays are shared with the cache and must not be modified.
     """
@@ -148,6 +150,18 @@ def _neighbours(position, kind, volume, geometry):
     while len(_NEIGHBOUR_CACHE) > _NEIGHBOUR_CACHE_SIZE:
         _NEIGHBOUR_CACHE.popitem(last=False)
     return result
+
+
+def _to_cells(array, order):
+    """A per-particle input in the cell order of :func:`_neighbours`."""
+    return np.ascontiguousarray(np.asarray(array, dtype=np.float64)[order])
+
+
+def _from_cells(array, order):
+    """A per-particle result in cell order, back in the caller's particle order."""
+    out = np.empty_like(array)
+    out[order] = array
+    return out
 
 
 def _search(position, kind, absent, geometry):
@@ -176,11 +190,17 @@ def _search(position, kind, absent, geometry):
     length = upper - lower
     position = np.where(periodic, lower + np.mod(position - lower, length), position)
     grid = make_grid(lower, upper, periodic, k.support)
+    # Work in cell order: a solver history is stored by particle id, which scatters in
+    # space as the flow evolves, and gathers from scattered neighbours are what the pair
+    # loops wait on (measured: smoothing 7x, the VGT 2.3x slower on shuffled particles).
+    _, order, _ = build_cells(position, grid)
+    position = np.ascontiguousarray(position[order])
+    kind = np.ascontiguousarray(kind[order])
     # Start the list at ~1.6x the typical neighbour count (it grows if a particle has
     # more): an oversized list costs memory traffic, 0.6 GB for 1M particles at 160.
     _, _, _, nbr, count, _ = neighbour_list(position, kind, grid, k.support,
                                             48 if dim == 2 else 96)
-    return position, kind, nbr, count, grid, k
+    return position, kind, nbr, count, grid, k, order
 
 
 # -- compiled pair loops -------------------------------------------------------------------
@@ -378,13 +398,14 @@ def _frame_vgt(position, velocity, density, mass, kind, *, geometry, method, inc
     """VGT of one frame: ``(A (N, d, d), valid (N,))``."""
     volume = np.ascontiguousarray(np.asarray(mass, dtype=np.float64)
                                   / np.asarray(density, dtype=np.float64))
-    position, kind, nbr, count, grid, k = _neighbours(position, kind, volume, geometry)
-    velocity = np.ascontiguousarray(velocity, dtype=np.float64)
+    position, kind, nbr, count, grid, k, order = _neighbours(position, kind, volume,
+                                                             geometry)
     sph, moment = _gradient_sums(
-        position, velocity, volume, kind, nbr, count, grid.periodic, grid.length,
-        k.kernel_id, k.h, k.dw_factor, bool(include_boundary))
-    return _correct(sph, moment, kind, method == "corrected", float(max_condition),
-                    float(min_determinant))
+        position, _to_cells(velocity, order), _to_cells(volume, order), kind, nbr, count,
+        grid.periodic, grid.length, k.kernel_id, k.h, k.dw_factor, bool(include_boundary))
+    result, valid = _correct(sph, moment, kind, method == "corrected", float(max_condition),
+                             float(min_determinant))
+    return _from_cells(result, order), _from_cells(valid, order)
 
 
 def _frame_smooth(tensor, position, density, mass, kind, *, geometry, eps, iterations,
@@ -392,8 +413,10 @@ def _frame_smooth(tensor, position, density, mass, kind, *, geometry, eps, itera
     """Eq. 28 on one frame: ``(smoothed tensor, 1 / max_a D_a)`` (see :func:`smooth_vgt`)."""
     volume = np.ascontiguousarray(np.asarray(mass, dtype=np.float64)
                                   / np.asarray(density, dtype=np.float64))
-    position, kind, nbr, count, grid, k = _neighbours(position, kind, volume, geometry)
-    tensor = np.ascontiguousarray(tensor, dtype=np.float64)
+    position, kind, nbr, count, grid, k, order = _neighbours(position, kind, volume,
+                                                             geometry)
+    tensor = _to_cells(tensor, order)
+    volume = _to_cells(volume, order)
     weights = _off_diagonal_weights(tensor, position, volume, kind, nbr, count, grid.periodic,
                                     grid.length, k.kernel_id, k.h, k.w_factor)
     top = np.nanmax(weights) if np.isfinite(weights).any() else 0.0
@@ -402,7 +425,7 @@ def _frame_smooth(tensor, position, density, mass, kind, *, geometry, eps, itera
         _warn_unstable(eps, bound, geometry["dimension"])
     out = _smooth(tensor, position, volume, kind, nbr, count, grid.periodic, grid.length,
                   k.kernel_id, k.h, k.w_factor, float(eps), int(iterations))
-    return out, bound
+    return _from_cells(out, order), bound
 
 
 #: The stable limit of eq. 28 on a periodic square/cubic lattice (Wendland C2, default

@@ -22,12 +22,14 @@ from .criteria import lambda2, okubo_weiss, q_criterion, swirling_strength, vort
 from .interpolate import velocity_gradient_at
 from .invariants import invariants
 from .io import HistoryFormatError, from_arrays, open_history
+from .pdf import delta_zero_curve, qr_moments, qr_pdf
 from .vgt import normalise_vgt, smooth_vgt, velocity_gradient
 
 __all__ = [
     "HistoryFormatError",
     "classify_flow",
     "classify_topology",
+    "delta_zero_curve",
     "from_arrays",
     "invariants",
     "lambda2",
@@ -35,6 +37,8 @@ __all__ = [
     "okubo_weiss",
     "open_history",
     "q_criterion",
+    "qr_moments",
+    "qr_pdf",
     "smooth_vgt",
     "swirling_strength",
     "trapping_region",

@@ -6,6 +6,7 @@ Importing :mod:`flowstruct` registers it, so that::
     A = ds.flowstruct.smooth_vgt(A, eps_A=0.5)
     inv = ds.flowstruct.invariants()                 # VGT, then eq. 17-20 invariants
     cls = ds.flowstruct.classify_flow()
+    pdf = ds.flowstruct.qr_pdf(bins=100)             # Q-R PDF of the normalised VGT
     q = ds.flowstruct.q_criterion()                  # VGT, then Hunt et al.'s Q
     at = ds.isel(time=-1).flowstruct.velocity_gradient_at(points)   # passive tracers
 """
@@ -18,6 +19,7 @@ from . import criteria
 from .classify import classify_flow, classify_topology, trapping_region
 from .interpolate import velocity_gradient_at
 from .invariants import invariants
+from .pdf import qr_moments, qr_pdf
 from .vgt import smooth_vgt, velocity_gradient
 
 
@@ -88,3 +90,16 @@ class FlowstructAccessor:
         """:func:`flowstruct.velocity_gradient_at` of ``points`` in this (one-frame)
         Dataset."""
         return velocity_gradient_at(points, self._ds, method=method, **kwargs)
+
+    # -- Q-R joint PDFs and moments (flowstruct.pdf) --------------------------------------
+
+    def qr_pdf(self, A=None, bins=100, dims=("particle",), range=None, density=True,
+               **kwargs):
+        """:func:`flowstruct.qr_pdf` of ``A`` (default: this Dataset's VGT, computed with
+        ``**kwargs`` passed to :func:`flowstruct.velocity_gradient`; normalised first)."""
+        return qr_pdf(self._vgt(A, kwargs), bins=bins, dims=dims, range=range,
+                      density=density)
+
+    def qr_moments(self, A=None, dims=("particle",), **kwargs):
+        """:func:`flowstruct.qr_moments` (Fig. 7) of ``A`` (default: this Dataset's VGT)."""
+        return qr_moments(self._vgt(A, kwargs), dims=dims)

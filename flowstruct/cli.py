@@ -1,7 +1,8 @@
 """The ``flowstruct`` console script.
 
 ``flowstruct run ...`` and ``flowstruct scenes`` are the solver's commands (see
-``python -m solver --help``); analysis commands join them here as they are written.
+``python -m solver --help``); ``flowstruct analyse HISTORY --out-dir DIR`` runs the
+Eulerian chain on a history (:func:`flowstruct.analyse.analyse_history`).
 """
 
 from __future__ import annotations
@@ -21,7 +22,38 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.set_defaults(func=solver_cli.run_command)
     p_sc = sub.add_parser("scenes", help="list the bundled scenes")
     p_sc.set_defaults(func=solver_cli.scenes_command)
+    p_an = sub.add_parser(
+        "analyse", help="classify a history's flow; write invariants, classes, the Q-R PDF "
+                        "(3D) and figures")
+    p_an.add_argument("history", help="a particle history (netCDF, data_schema.md)")
+    p_an.add_argument("--out-dir", required=True, metavar="DIR")
+    p_an.add_argument("--eps-A", type=float, default=0.5, dest="eps_A",
+                      help="VGT smoothing coefficient of eq. 28 (default 0.5)")
+    p_an.add_argument("--method", choices=["corrected", "sph"], default="corrected",
+                      help="VGT estimate (default: corrected)")
+    p_an.add_argument("--frame", type=int, default=-1,
+                      help="frame shown in the class figure (default: the last)")
+    p_an.add_argument("--no-figures", action="store_true")
+    p_an.set_defaults(func=analyse_command)
     return parser
+
+
+def analyse_command(args) -> int:
+    import sys
+
+    from .analyse import analyse_history
+    from .io import HistoryFormatError
+
+    try:
+        outputs = analyse_history(args.history, args.out_dir, eps_A=args.eps_A,
+                                  method=args.method, frame=args.frame,
+                                  figures=not args.no_figures)
+    except (HistoryFormatError, FileNotFoundError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    for name, path in outputs.items():
+        print(f"{name:18s} {path}")
+    return 0
 
 
 def main(argv=None) -> int:

@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from flowstruct import open_history
@@ -101,3 +102,39 @@ def test_ctrl_c_closes_the_file_cleanly(tmp_path):
     ds = open_history(nc)
     assert ds.sizes["time"] >= 1
     assert (ds.time.diff("time") > 0).all()
+
+
+def test_analyse_writes_classes_pdf_and_figures(tmp_path):
+    # The README's main job: simulate a 3D scene, then the whole Eulerian chain on it.
+    nc = tmp_path / "db3.nc"
+    out = _solver("run", "dam_break_3d", "--out", str(nc), "--set", "spacing=0.15",
+                  "--set", "end_time=0.03", "--set", "output_interval=0.01", "--no-progress")
+    assert out.returncode == 0, out.stderr
+    from flowstruct.cli import main
+
+    assert main(["analyse", str(nc), "--out-dir", str(tmp_path / "an")]) == 0
+    import xarray as xr
+
+    classes = xr.open_dataset(tmp_path / "an" / "db3_classes.nc")
+    assert set(classes.data_vars) >= {"P", "Q", "R", "Delta", "flow_class"}
+    assert classes.flow_class.sizes["time"] == 4
+    fluid = open_history(nc).kind.values == 0
+    codes = classes.flow_class.values
+    # At rest (frame 0) A = 0: nothing to classify, every particle undefined (-1). Once the
+    # column moves, fluid particles are classed and walls stay undefined.
+    assert np.all(codes[0] == -1)
+    assert np.mean(np.isin(codes[-1, fluid], [0, 1, 2])) > 0.9
+    assert np.all(codes[:, ~fluid] == -1)
+    pdf = xr.open_dataset(tmp_path / "an" / "db3_qr_pdf.nc")
+    area = np.diff(pdf.Q_edges.values)[:, None] * np.diff(pdf.R_edges.values)[None, :]
+    assert float((pdf.qr_pdf * area).sum()) == pytest.approx(1.0, rel=1e-9)
+    for png in ("db3_qr_pdf.png", "db3_flow_classes.png"):
+        assert (tmp_path / "an" / png).stat().st_size > 1000
+
+
+def test_analyse_refuses_a_file_that_is_not_a_history(tmp_path):
+    bad = tmp_path / "bad.nc"
+    bad.write_bytes(b"not netcdf")
+    from flowstruct.cli import main
+
+    assert main(["analyse", str(bad), "--out-dir", str(tmp_path / "an")]) == 2

@@ -1,0 +1,97 @@
+"""The whole Eulerian chain on one history, as the ``flowstruct analyse`` command runs it.
+
+    open_history -> velocity_gradient -> smooth_vgt -> normalise_vgt -> invariants
+                 -> classify_flow -> qr_pdf (3D) -> figures
+
+Everything is computed frame by frame on the dask-backed history, so a history larger than
+memory is fine; the outputs are small.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from .classify import classify_flow
+from .invariants import invariants
+from .io import open_history
+from .pdf import qr_moments, qr_pdf
+from .vgt import normalise_vgt, smooth_vgt, velocity_gradient
+
+
+def analyse_history(path, out_dir, *, eps_A=0.5, method="corrected", frame=-1,
+                    figures=True):
+    """Classify a history's flow and write its invariants, classes, Q-R PDF and figures.
+
+    Parameters
+    ----------
+    path : path
+        A particle history (``data_schema.md``).
+    out_dir : path
+        Where the outputs go (created if needed).
+    eps_A : float
+        The smoothing coefficient of eq. 28 (one pass).
+    method : {"corrected", "sph"}
+        The VGT estimate (:func:`flowstruct.velocity_gradient`).
+    frame : int
+        The frame shown in the class figure (default: the last).
+    figures : bool
+        Also write PNG figures (matplotlib, Agg backend).
+
+    Returns
+    -------
+    dict
+        Output name -> path: ``classes`` (netCDF: P, Q[, R], Delta and ``flow_class`` per
+        frame and particle), and for 3D histories ``qr_pdf`` (netCDF: the Q-R PDF over
+        all frames, with its moments), plus ``qr_pdf_png`` and ``flow_classes_png``.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stem = Path(path).stem
+    ds = open_history(path, chunks={"time": 1})
+    A = velocity_gradient(ds, method=method)
+    A = normalise_vgt(smooth_vgt(A, ds, eps_A))
+    inv = invariants(A)
+    classes = classify_flow(inv)
+    result = inv.assign(flow_class=classes)
+    result.attrs = {"source_history": str(path), "eps_A": eps_A, "vgt_method": method,
+                    "Conventions": "CF-1.11"}
+    # Coordinates that are flags of the tensor are not needed beside the classes.
+    result = result.drop_vars([c for c in ("vgt_valid", "vgt_normalised") if c in result.coords])
+    outputs = {"classes": out_dir / f"{stem}_classes.nc"}
+    result.to_netcdf(outputs["classes"])
+
+    dimension = int(ds.attrs["dimension"])
+    pdf = None
+    if dimension == 3:
+        pdf = qr_pdf(inv, dims=("time", "particle")).compute()
+        moments = qr_moments(inv, dims=("time", "particle")).compute()
+        pdf_ds = xr.merge([pdf.to_dataset(), moments])
+        pdf_ds.attrs = {k: v for k, v in pdf.attrs.items() if not isinstance(v, np.ndarray)}
+        pdf_ds["Q_edges"] = ("Q_edge", np.asarray(pdf.attrs["Q_edges"]))
+        pdf_ds["R_edges"] = ("R_edge", np.asarray(pdf.attrs["R_edges"]))
+        outputs["qr_pdf"] = out_dir / f"{stem}_qr_pdf.nc"
+        pdf_ds.to_netcdf(outputs["qr_pdf"])
+
+    if figures:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from . import plot
+
+        if pdf is not None:
+            fig = plot.plot_qr_pdf(pdf, colorbar=True)
+            fig.axes[0].set_title(f"{stem}: Q-R PDF of the normalised VGT, all frames "
+                                  f"(eps_A = {eps_A:g})")
+            outputs["qr_pdf_png"] = out_dir / f"{stem}_qr_pdf.png"
+            fig.savefig(outputs["qr_pdf_png"], dpi=120, bbox_inches="tight")
+        frame_ds = ds.isel(time=frame).load()
+        frame_classes = classes.isel(time=frame).load()
+        fig = plot.plot_flow_classes(frame_ds, frame_classes,
+                                     axis="y" if dimension == 3 else "z")
+        fig.axes[0].set_title(f"{stem}: flow classes at t = {float(frame_ds.time):.3g} s")
+        outputs["flow_classes_png"] = out_dir / f"{stem}_flow_classes.png"
+        fig.savefig(outputs["flow_classes_png"], dpi=120, bbox_inches="tight")
+    return outputs

@@ -126,6 +126,7 @@ class Stepper:
         grow = (self.list_radius / self.kernel.support) ** dim
         self._capacity = int(1.5 * scene.neighbours * grow) + 8
         self.list_builds = 0
+        self._list_origin = None  # positions the current list was built at (None: no list)
 
         self.shifting = scene.numerics.shifting > 0.0
         if self.shifting:
@@ -185,7 +186,7 @@ class Stepper:
 
     def _list_stale(self, x) -> bool:
         """Whether some particle moved half the skin since the neighbour list was built."""
-        if getattr(self, "_list_origin", None) is None:
+        if self._list_origin is None:
             return True
         moved = cpu.max_displacement(self._list_origin, x, self.kind, self.grid.periodic,
                                      self.grid.length)

@@ -305,8 +305,6 @@ class Stepper:
 
         t0 = time.perf_counter()
         cpu.advance(x, v, self.acceleration, self.xsph, self.kind, 0.5 * dt, xh, vh)
-        x1[...] = x
-        v1[...] = v
         cpu.extrapolate(x, v, xh, vh, self.kind, x1, v1)
         if self.shifting:
             cpu.apply_shifting(x1, self._grad_c, self.kind, self.scene.numerics.shifting,

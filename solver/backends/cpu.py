@@ -330,10 +330,15 @@ def advance(x0, v0, acceleration, xsph, kind, dt, x_out, v_out):
 
 @numba.njit(cache=True)
 def extrapolate(x0, v0, x_half, v_half, kind, x_out, v_out):
-    """The corrector's last stage: ``x = 2 x_half - x0``, ``v = 2 v_half - v0`` (fluid)."""
+    """The corrector's last stage: ``x = 2 x_half - x0``, ``v = 2 v_half - v0`` for fluid
+    particles; the others keep ``x0, v0`` (every row of the outputs is written, so the
+    caller needs no copy of the state first)."""
     n, dim = x0.shape
     for a in range(n):
         if kind[a] != FLUID:
+            for k in range(dim):
+                x_out[a, k] = x0[a, k]
+                v_out[a, k] = v0[a, k]
             continue
         for k in range(dim):
             x_out[a, k] = 2.0 * x_half[a, k] - x0[a, k]

@@ -174,7 +174,7 @@ def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None
                            attrs=history_attributes(scene, stepper),
                            title=f"SPH particle history of scene {scene.name}")
     try:
-        with writer:
+        with writer, _sigint_latch() as interrupted:
             _write(writer, stepper)
             last_written_step = 0
             for t_next in frame_times[1:]:
@@ -187,6 +187,7 @@ def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None
                             _write(writer, stepper)  # the last good state
                         raise
                     dt_min, dt_max = min(dt_min, dt), max(dt_max, dt)
+                    interrupted.check()
                     if bar is not None:
                         bar.update(dt)
                         if stepper.step_count % 20 == 0:
@@ -197,6 +198,7 @@ def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None
                                 refresh=False)
                 _write(writer, stepper)
                 last_written_step = stepper.step_count
+                interrupted.check()
                 if scene.numerics.max_steps is not None and \
                         stepper.step_count >= scene.numerics.max_steps:
                     message = f"stopped at numerics.max_steps = {scene.numerics.max_steps}"
@@ -237,29 +239,44 @@ def _write(writer, stepper):
     t0 = time.perf_counter()
     stepper.refresh_density()
     x, v, rho, p = stepper.frame()
-    with _sigint_deferred():
-        writer.write_frame(stepper.time, x, v, rho, p)
+    writer.write_frame(stepper.time, x, v, rho, p)
     stepper.timers.add("output", time.perf_counter() - t0)
 
 
-@contextlib.contextmanager
-def _sigint_deferred():
-    """Hold Ctrl-C back while a frame is written, so a frame is on disk whole or not at all.
+class _SigintLatch:
+    """Ctrl-C recorded by a signal handler and raised between steps by :meth:`check`."""
 
-    The interrupt is raised as soon as the frame is complete. Outside the main thread
-    (where signal handlers cannot be set) this does nothing.
+    def __init__(self):
+        self.caught = False
+
+    def __call__(self, signum, frame):
+        self.caught = True
+
+    def check(self):
+        if self.caught:
+            raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def _sigint_latch():
+    """Hold Ctrl-C back for the whole step loop; the loop raises it between steps.
+
+    An interrupt that lands inside numba-compiled code (which can call back into Python,
+    e.g. to unpickle a constant) surfaces as a SystemError rather than a KeyboardInterrupt,
+    and one inside a frame write would leave half a frame. Latching it and raising it from
+    :meth:`_SigintLatch.check` after a step or a frame makes every Ctrl-C clean; it costs at
+    most one step of latency. Outside the main thread (where signal handlers cannot be set)
+    the latch never fires and Ctrl-C behaves as usual.
     """
+    latch = _SigintLatch()
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield latch
         return
-    caught = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    previous = signal.signal(signal.SIGINT, latch)
     try:
-        yield
+        yield latch
     finally:
         signal.signal(signal.SIGINT, previous)
-    if caught:
-        raise KeyboardInterrupt
 
 
 def _progress_bar(progress, scene, end_time):

@@ -162,7 +162,7 @@ class Stepper:
     def _neighbours(self, x, v):
         (self._cell, self._order, self._cell_start, self._nbr, self._count,
          self._capacity) = neighbour_list(x, self.kind, self.grid, self.list_radius,
-                                          self._capacity)
+                                          self._capacity, out=getattr(self, "_nbr", None))
         self._list_origin = x.copy()
         self.list_builds += 1
 

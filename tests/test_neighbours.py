@@ -37,8 +37,9 @@ def test_neighbour_list_matches_kdtree(dim, periodic):
     radius = 0.13
     grid = make_grid(lower, upper, [periodic] * dim, radius)
     cell, order, start = build_cells(x, grid)
-    _, _, needed = build_neighbour_list(x, kind, cell, order, start, grid.ncell,
-                                        grid.periodic, grid.length, radius, 8)
+    _, needed = build_neighbour_list(x, kind, cell, order, start, grid.ncell,
+                                     grid.periodic, grid.length, radius,
+                                     np.empty((n, 9), np.int32))
     assert needed > 8  # too small on purpose: the list reports what it needs
     *_, nbr, count, capacity = neighbour_list(x, kind, grid, radius, capacity=8)
     assert capacity >= needed
@@ -46,3 +47,32 @@ def test_neighbour_list_matches_kdtree(dim, periodic):
     for a, expected in enumerate(tree.query_ball_point(x, radius - 1e-12)):
         expected = {b for b in expected if b != a and (kind[a] == 0 or kind[b] == 0)}
         assert set(nbr[a, :count[a]].tolist()) == expected
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_list_of_particles_in_cell_order_and_exactly_full(dim):
+    # Particles already stored in cell order take the search's no-indirection path; and a
+    # capacity equal to the largest count fills every row's last real slot, next to the
+    # scratch column the branch-free candidate test writes into.
+    rng = np.random.default_rng(4)
+    upper = np.array([1.0, 0.8, 0.6][:dim])
+    x = rng.uniform(0, upper, size=(2000, dim))
+    kind = (rng.uniform(size=x.shape[0]) < 0.2).astype(np.int8)
+    radius = 0.12
+    grid = make_grid(np.zeros(dim), upper, [False] * dim, radius)
+    _, order, _ = build_cells(x, grid)
+    x, kind = x[order], kind[order]
+    _, order2, _, nbr, count, capacity = neighbour_list(x, kind, grid, radius,
+                                                        capacity=int(count_max(x, kind, radius)))
+    assert np.array_equal(order2, np.arange(x.shape[0]))
+    assert capacity == count.max() == count_max(x, kind, radius)
+    tree = cKDTree(x)
+    for a, expected in enumerate(tree.query_ball_point(x, radius - 1e-12)):
+        expected = {b for b in expected if b != a and (kind[a] == 0 or kind[b] == 0)}
+        assert set(nbr[a, :count[a]].tolist()) == expected
+
+
+def count_max(x, kind, radius):
+    tree = cKDTree(x)
+    return max(sum(1 for b in hits if b != a and (kind[a] == 0 or kind[b] == 0))
+               for a, hits in enumerate(tree.query_ball_point(x, radius - 1e-12)))

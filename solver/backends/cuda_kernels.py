@@ -41,6 +41,7 @@ kernel_shape = _dev["kernel_shape"]
 kernel_shape_dq = _dev["kernel_shape_dq"]
 minimum_image = _dev["minimum_image"]
 _row_cells = _dev["_row_cells"]
+cell_coordinates = _dev["cell_coordinates"]
 cell_index = _dev["cell_index"]
 tait_pressure = _dev["tait_pressure"]
 tait_density = _dev["tait_density"]
@@ -232,25 +233,26 @@ def build_neighbour_list(position, kind, cell, order, cell_start, fluid_in_cell,
     xa0 = position[a, 0]
     xa1 = position[a, 1]
     xa2 = position[a, 2] if dim == 3 else 0.0
-    ca = cell[a]
+    ix, iy, iz = cell_coordinates(cell[a], ncell)
     m = 0
     for row in range(width * nz_rows):
         oy = row % width - reach
         oz = row // width - reach if dim == 3 else 0
-        first, last, sy, sz, split = _row_cells(ca, oy, oz, reach, ncell, periodic, length)
+        first, last, sy, sz, split = _row_cells(ix, iy, iz, oy, oz, reach, ncell, periodic,
+                                                length)
         if first < 0:
             continue
         for part in range(width if split else 1):
             sx = 0.0
             if split:
-                ix = ca % ncell[0] + part - reach
-                if ix < 0:
-                    ix += ncell[0]
+                jx = ix + part - reach
+                if jx < 0:
+                    jx += ncell[0]
                     sx = -length[0]
-                elif ix >= ncell[0]:
-                    ix -= ncell[0]
+                elif jx >= ncell[0]:
+                    jx -= ncell[0]
                     sx = length[0]
-                c0 = first + ix
+                c0 = first + jx
                 c1 = c0
             else:
                 c0 = first

@@ -15,10 +15,18 @@ import numba
 REGISTRY: dict[str, object] = {}
 
 
-def sph_function(fn):
-    """Compile a scalar SPH primitive for the CPU and register its Python source."""
+def sph_function(fn=None, *, inline=False):
+    """Compile a scalar SPH primitive for the CPU and register its Python source.
+
+    ``@sph_function(inline=True)`` has numba inline the function into its CPU callers (at
+    the numba IR level): for small helpers called once per row of cells or per pair,
+    whose call overhead is measured to matter (the neighbour search's row bounds: 0.73 ->
+    0.66 s for 1M particles). The CUDA compiler inlines device functions anyway.
+    """
+    if fn is None:
+        return lambda f: sph_function(f, inline=inline)
     REGISTRY[fn.__qualname__] = fn
-    return numba.njit(cache=True, nogil=True)(fn)
+    return numba.njit(cache=True, nogil=True, inline="always" if inline else "never")(fn)
 
 
 def cuda_device_functions() -> dict:

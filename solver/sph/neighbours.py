@@ -23,11 +23,13 @@ import numpy as np
 
 from .jit import sph_function
 
-#: Cells per search radius: neighbours lie within REACH cells along each axis. 1 (3^d
-#: cells of one radius) measured faster than 2 (5^d half-radius cells): the extra rows
-#: cost more than the 42% fewer candidates save (3D dam break, 80 neighbours:
-#: 8.4e5 against 7.2e5 particle-steps/s with the list rebuilt every step).
-REACH = 1
+#: Cells per search radius: neighbours lie within REACH cells along each axis. 2 (5^d
+#: half-radius cells) tests 42% fewer candidates than 1 (3^d cells of one radius); with the
+#: branch-free candidate test of :func:`build_neighbour_list` that is what the search costs
+#: (1M particles, 55 neighbours, 2 threads: 0.40 s against 0.51 s; the 3D dam break's
+#: step is timed in benchmarks/solver_throughput.py). 3 (7^d cells) is slower again: the
+#: 49 rows' set-up outweighs the candidates saved.
+REACH = 2
 
 #: The solver's Verlet skin in units of h: its lists reach 2h + VERLET_SKIN h.
 VERLET_SKIN = 0.25
@@ -157,10 +159,19 @@ def minimum_image(d, periodic, length):
     return d
 
 
-@sph_function
-def _row_cells(c, oy, oz, reach, ncell, periodic, length):
-    """The row of cells at offset (., oy, oz) from cell ``c``: ``(first, last, oy_shift,
-    oz_shift, split)``. Cells ``first..last`` (x = ix-reach..ix+reach, clipped) are
+@sph_function(inline=True)
+def cell_coordinates(c, ncell):
+    """The ``(ix, iy, iz)`` of flat cell index ``c`` (x fastest). Computed once per
+    particle: three 64-bit divisions per row of cells made the 3D search 2x slower."""
+    nx = ncell[0]
+    ny = ncell[1]
+    return c % nx, (c // nx) % ny, c // (nx * ny)
+
+
+@sph_function(inline=True)
+def _row_cells(ix, iy, iz, oy, oz, reach, ncell, periodic, length):
+    """The row of cells at offset (., oy, oz) from cell ``(ix, iy, iz)``: ``(first, last,
+    oy_shift, oz_shift, split)``. Cells ``first..last`` (x = ix-reach..ix+reach, clipped) are
     consecutive in the sorted order, so their particles form one run. ``first = -1``: the
     row lies outside a non-periodic boundary. ``split``: x is periodic and the row wraps,
     so it must be visited cell by cell (``first`` is then the row's x = 0 cell).
@@ -168,9 +179,6 @@ def _row_cells(c, oy, oz, reach, ncell, periodic, length):
     nx = ncell[0]
     ny = ncell[1]
     nz = ncell[2]
-    ix = c % nx
-    iy = (c // nx) % ny
-    iz = c // (nx * ny)
     jy = iy + oy
     jz = iz + oz
     sy = 0.0
@@ -203,7 +211,7 @@ def _row_cells(c, oy, oz, reach, ncell, periodic, length):
 
 @numba.njit(cache=True, parallel=True)
 def build_neighbour_list(position, kind, cell, order, cell_start, ncell, periodic, length,
-                         radius, capacity):
+                         radius, nbr):
     """Verlet list: the neighbours of each particle within ``radius``, self excluded.
 
     Fluid particles (kind 0) list fluid, boundary and inlet neighbours; boundary (1) and
@@ -211,19 +219,36 @@ def build_neighbour_list(position, kind, cell, order, cell_start, ncell, periodi
     need); inlet particles (3, moving with the nozzle) list none. Tracers are nobody's
     neighbours, so they cannot act on the flow. The list
     is built with ``radius`` = kernel support plus a skin and serves every pass until a
-    particle has moved half the skin, so the cell search (which tests ~6 candidates per
+    particle has moved half the skin, so the cell search (which tests ~3.7 candidates per
     neighbour in 3D) runs once every few steps instead of once per pass.
 
     The (2 REACH + 1)^d neighbour cells are visited as (2 REACH + 1)^(d-1) rows of
     x-consecutive cells, each one contiguous run of the cell-sorted order. The grid must
     have been made for (at least) ``radius``.
 
-    Returns ``(neighbours (N, capacity) int32, count (N,) int32, needed)``; ``needed`` is the
-    largest neighbour count found: when it exceeds ``capacity`` the list is incomplete and
-    the caller must rebuild with a larger capacity.
+    The candidate test is branch free: every candidate's index is written to the next
+    free slot and the count advances only where it is a neighbour. A branch on ``r < radius``
+    is taken for ~40% of the candidates in no predictable pattern, and its mispredictions
+    cost more than the whole distance test (measured: 0.79 s against 0.48 s for 1M
+    particles). The list therefore has one scratch column beyond ``capacity``.
+
+    ``order=None`` says the particles are already stored in cell order (the solver and
+    flowstruct permute them so), which saves reading ``order`` for every candidate
+    (compiled separately: numba removes the test; 0.06 s for 1M particles).
+
+    The list is written into ``nbr``, an ``(N, capacity + 1)`` int32 array allocated by the
+    caller (:func:`neighbour_list`): numpy backs large arrays with huge pages where the
+    system allows, so first touching them costs far fewer page faults than an array
+    allocated here (measured 0.09 s for 1M particles), and a solver can reuse its list's
+    memory from one build to the next.
+
+    Returns ``(count (N,) int32, needed)``: particle ``a``'s neighbours are
+    ``nbr[a, :count[a]]`` (``count <= capacity``; the rest of the row is scratch);
+    ``needed`` is the largest neighbour count found: when it exceeds ``capacity`` the list
+    is incomplete and the caller must rebuild with a larger capacity.
     """
     n, dim = position.shape
-    nbr = np.empty((n, capacity), dtype=np.int32)
+    capacity = nbr.shape[1] - 1
     count = np.zeros(n, dtype=np.int32)
     r2max = radius * radius
     # Fluid particles per cell: a wall or tracer particle skips cells without fluid, so the
@@ -242,70 +267,81 @@ def build_neighbour_list(position, kind, cell, order, cell_start, ncell, periodi
         ka = kind[a]
         if ka == 3:
             continue
+        fluid_a = ka == 0
         xa0 = position[a, 0]
         xa1 = position[a, 1]
         xa2 = position[a, 2] if dim == 3 else 0.0
+        ix, iy, iz = cell_coordinates(cell[a], ncell)
         m = 0
         for row in range(width * nz_rows):
             oy = row % width - reach
             oz = row // width - reach if dim == 3 else 0
-            first, last, sy, sz, split = _row_cells(cell[a], oy, oz, reach, ncell, periodic,
-                                                    length)
+            first, last, sy, sz, split = _row_cells(ix, iy, iz, oy, oz, reach, ncell,
+                                                    periodic, length)
             if first < 0:
                 continue
             for part in range(width if split else 1):
                 sx = 0.0
                 if split:
                     # x wraps: visit the row's cells one by one with their shifts.
-                    ix = cell[a] % ncell[0] + part - reach
-                    if ix < 0:
-                        ix += ncell[0]
+                    jx = ix + part - reach
+                    if jx < 0:
+                        jx += ncell[0]
                         sx = -length[0]
-                    elif ix >= ncell[0]:
-                        ix -= ncell[0]
+                    elif jx >= ncell[0]:
+                        jx -= ncell[0]
                         sx = length[0]
-                    c0 = first + ix
+                    c0 = first + jx
                     c1 = c0
                 else:
                     c0 = first
                     c1 = last
-                if ka != 0 and fluid_in_cell[c1 + 1] == fluid_in_cell[c0]:
+                if not fluid_a and fluid_in_cell[c1 + 1] == fluid_in_cell[c0]:
                     continue
                 for j in range(cell_start[c0], cell_start[c1 + 1]):
-                    b = order[j]
+                    b = j if order is None else order[j]
                     kb = kind[b]
-                    if b == a or kb == 2 or (ka != 0 and kb != 0):
-                        continue
                     d0 = xa0 - position[b, 0] - sx
                     d1 = xa1 - position[b, 1] - sy
                     r2 = d0 * d0 + d1 * d1
                     if dim == 3:
                         d2 = xa2 - position[b, 2] - sz
                         r2 += d2 * d2
-                    if r2 < r2max:
-                        if m < capacity:
-                            nbr[a, m] = b
-                        m += 1
+                    # Written always, kept by advancing m: slot ``capacity`` is scratch.
+                    nbr[a, min(m, capacity)] = b
+                    m += ((r2 < r2max) & (b != a) & (kb != 2)
+                          & (fluid_a | (kb == 0)))
         count[a] = m
     needed = 0
     for a in range(n):
         needed = max(needed, count[a])
         count[a] = min(count[a], capacity)
-    return nbr, count, needed
+    return count, needed
 
 
-def neighbour_list(position, kind, grid: CellGrid, radius: float, capacity: int = 64):
+def neighbour_list(position, kind, grid: CellGrid, radius: float, capacity: int = 64,
+                   out=None):
     """Bin, sort and build the Verlet list of ``position``, growing the capacity as needed.
 
+    ``out``: a list array from an earlier call (``(N, capacity + 1)`` int32) to build into
+    when its shape still fits, instead of allocating a new one.
+
     Returns ``(cell, order, cell_start, nbr, count, capacity)``: the cell list of
-    :func:`build_cells`, the list of :func:`build_neighbour_list` and the capacity it
-    needed (pass it back next time to avoid regrowing).
+    :func:`build_cells`, the list of :func:`build_neighbour_list` (``nbr[a, :count[a]]``)
+    and the capacity it needed (pass it back next time to avoid regrowing).
     """
     cell, order, cell_start = build_cells(position, grid)
+    n = position.shape[0]
+    in_cell_order = n == 0 or bool(np.all(order[1:] > order[:-1]))  # stable sort: identity
     while True:
-        nbr, count, needed = build_neighbour_list(position, kind, cell, order, cell_start,
-                                                  grid.ncell, grid.periodic, grid.length,
-                                                  radius, capacity)
+        if out is not None and out.shape == (n, capacity + 1) and out.dtype == np.int32:
+            nbr = out
+        else:
+            nbr = np.empty((n, capacity + 1), dtype=np.int32)
+        count, needed = build_neighbour_list(position, kind, cell,
+                                             None if in_cell_order else order, cell_start,
+                                             grid.ncell, grid.periodic, grid.length, radius,
+                                             nbr)
         if needed <= capacity:
             return cell, order, cell_start, nbr, count, capacity
         capacity = int(1.25 * needed) + 8  # clustered particles: grow and redo

@@ -7,8 +7,10 @@ Run by hand (not a test)::
 
 Each size runs in its own process (peak memory is that run's own) on one 3D frame of
 randomly jittered lattice particles (jitter 0.2 dx, about 55 neighbours) carrying a Burgers
-vortex, stored in random order (as a solver history is, by id, once the flow has mixed). Every stage is run twice and the second time is reported, so numba's compilation
-(or cache load) is not counted. The VGT times include the frame's neighbour search; the
+vortex, stored in random order (as a solver history is, by id, once the flow has mixed).
+Every stage is run once to compile (or load numba's cache), then ``--repeat`` times (default
+3), and the fastest time is reported: on a shared 2-core machine the spread between runs is
+10-30%, and the minimum is the least disturbed. The VGT times include the frame's neighbour search; the
 smoothing reuses it (flowstruct memoises the last frames' neighbour lists), as it does
 in the chain VGT -> smooth on one frame. Pair interactions per second count the neighbours of each
 particle within the kernel support, once per pass over them.
@@ -25,7 +27,7 @@ import sys
 import time
 
 
-def one_run(n_target, threads):
+def one_run(n_target, threads, repeat):
     import numba
     import numpy as np
 
@@ -54,17 +56,21 @@ def one_run(n_target, threads):
 
     def timed(fn, fresh=False):
         fn()  # compile or load the cache
-        if fresh:  # a new frame: its neighbour search is part of the cost
-            vgt._NEIGHBOUR_CACHE.clear()
-        t0 = time.perf_counter()
-        out = fn()
-        if hasattr(out, "compute"):
-            out = out.compute()
-        return out, time.perf_counter() - t0
+        best = float("inf")
+        for _ in range(repeat):
+            if fresh:  # a new frame: its neighbour search is part of the cost
+                vgt._NEIGHBOUR_CACHE.clear()
+            t0 = time.perf_counter()
+            out = fn()
+            if hasattr(out, "compute"):
+                out = out.compute()
+            best = min(best, time.perf_counter() - t0)
+        return out, best
 
     _A_sph, t_sph = timed(lambda: flowstruct.velocity_gradient(ds, method="sph"), fresh=True)
     A, t_corr = timed(lambda: flowstruct.velocity_gradient(ds, method="corrected"),
                       fresh=True)
+    # The smoothing reuses the last VGT's search, as in the chain on one frame.
     As, t_smooth = timed(lambda: flowstruct.smooth_vgt(A, ds, 0.5))
     An, t_norm = timed(lambda: flowstruct.normalise_vgt(As))
     inv, t_inv = timed(lambda: flowstruct.invariants(An))
@@ -93,15 +99,18 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=float, nargs="+", default=[200_000, 1_000_000])
     parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
+    parser.add_argument("--repeat", type=int, default=3,
+                        help="timed runs per stage; the fastest is reported")
+    parser.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        one_run(float(args.child[0]), int(args.child[1]))
+        one_run(float(args.child[0]), int(args.child[1]), int(args.child[2]))
         return
-    print(f"# analysis throughput, 3D, jittered lattice, {args.threads} threads, "
-          f"load average {os.getloadavg()[0]:.2f}")
+    print(f"# analysis throughput, 3D, jittered lattice, {args.threads} threads, best of "
+          f"{args.repeat}, load average {os.getloadavg()[0]:.2f}")
     for size in args.sizes:
-        out = subprocess.run([sys.executable, __file__, "--child", str(size), str(args.threads)],
+        out = subprocess.run([sys.executable, __file__, "--child", str(size), str(args.threads),
+                              str(args.repeat)],
                              capture_output=True, text=True, check=True).stdout
         r = json.loads(out.strip().splitlines()[-1])
         s, p = r["seconds"], r["pair_interactions_per_second"]

@@ -11,56 +11,100 @@ Sign conventions: ``P`` is minus the trace (the divergence), so ``P > 0`` is a c
 (converging) flow; ``Delta > 0`` in 3D means a complex pair (focus), but in 2D a complex pair
 is ``Delta < 0`` (see :func:`invariants`).
 
-Everything here is xarray arithmetic on the ``i``/``j`` components, so it works unchanged on
-numpy- and dask-backed tensors and keeps the other coordinates (e.g. ``vgt_valid``).
+The invariants are formed in one compiled pass over the tensors, applied with
+``xr.apply_ufunc(..., dask="parallelized")``: it works unchanged on numpy- and dask-backed
+tensors (chunk by chunk, lazily) and keeps the other coordinates (e.g. ``vgt_valid``).
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import xarray as xr
 
 
-def _component(A, i, j):
-    return A.isel(i=i, j=j, drop=True)
+@numba.njit(cache=True, inline="always")
+def _from_contractions(trace, trace_square, det, dim, compressible, like):
+    """``(P, Q, R, Delta)`` from ``tr A``, ``tr(A A)`` and ``det A`` (the formulas of
+    :func:`invariants`; ``R`` is NaN in 2D), in the precision of the array ``like`` (its
+    constants are made in that type: a float64 literal would promote float32 input).
+    Shared by the CPU pass and the CUDA path, whose device kernel forms the contractions."""
+    f = like.dtype.type
+    P = -trace if compressible else f(0.0)
+    if dim == 2:
+        Q = det
+        return P, Q, f(np.nan), P * P - f(4.0) * Q
+    R = -det
+    if compressible:
+        Q = f(0.5) * (P * P - trace_square)
+        delta = ((Q / f(3.0) - P * P / f(9.0)) ** 3
+                 + (P * Q / f(6.0) - P ** 3 / f(27.0) - R / f(2.0)) ** 2)
+    else:
+        Q = f(-0.5) * trace_square
+        delta = (Q / f(3.0)) ** 3 + (R / f(2.0)) ** 2
+    return P, Q, R, delta
 
 
-def _trace(A, d):
-    return sum(_component(A, k, k) for k in range(d))
+@numba.njit(cache=True, parallel=True)
+def _invariant_fields(tensor, compressible):
+    """P, Q, R and Delta of every ``(d, d)`` tensor of an ``(N, d, d)`` array, in one pass
+    (xarray arithmetic on the nine components took 0.27 s for 1M tensors; this, ~0.02 s).
+    The contractions are the CUDA kernel's (solver.backends.cuda_analysis.invariant_inputs),
+    operation for operation."""
+    n, dim = tensor.shape[0], tensor.shape[1]
+    out = np.empty((4, n), dtype=tensor.dtype)
+    zero = tensor.dtype.type(0.0)
+    for a in numba.prange(n):
+        t = zero
+        t2 = zero
+        for i in range(dim):
+            t += tensor[a, i, i]
+            for j in range(dim):
+                t2 += tensor[a, i, j] * tensor[a, j, i]
+        if dim == 2:
+            det = tensor[a, 0, 0] * tensor[a, 1, 1] - tensor[a, 0, 1] * tensor[a, 1, 0]
+        else:
+            det = (tensor[a, 0, 0] * (tensor[a, 1, 1] * tensor[a, 2, 2]
+                                      - tensor[a, 1, 2] * tensor[a, 2, 1])
+                   - tensor[a, 0, 1] * (tensor[a, 1, 0] * tensor[a, 2, 2]
+                                        - tensor[a, 1, 2] * tensor[a, 2, 0])
+                   + tensor[a, 0, 2] * (tensor[a, 1, 0] * tensor[a, 2, 1]
+                                        - tensor[a, 1, 1] * tensor[a, 2, 0]))
+        out[0, a], out[1, a], out[2, a], out[3, a] = _from_contractions(t, t2, det, dim,
+                                                                        compressible, out)
+    return out
 
 
-def _trace_square(A, d):
-    """``tr(A A) = A^ij A^ji``."""
-    return sum(_component(A, i, j) * _component(A, j, i) for i in range(d) for j in range(d))
+@numba.njit(cache=True, parallel=True)
+def _invariants_from_contractions(trace, trace_square, det, dim, compressible):
+    """:func:`_invariant_fields` from contractions formed elsewhere (on the GPU)."""
+    n = trace.size
+    out = np.empty((4, n), dtype=trace.dtype)
+    for a in numba.prange(n):
+        out[0, a], out[1, a], out[2, a], out[3, a] = _from_contractions(
+            trace[a], trace_square[a], det[a], dim, compressible, out)
+    return out
 
 
-def _determinant(A, d):
-    a = [[_component(A, i, j) for j in range(d)] for i in range(d)]
-    if d == 2:
-        return a[0][0] * a[1][1] - a[0][1] * a[1][0]
-    return (a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
-            - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
-            + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0]))
+def _fields(values, compressible, backend):
+    """``(P, Q, R, Delta)`` arrays of shape ``values.shape[:-2]`` (numpy in, numpy out)."""
+    d = values.shape[-1]
+    dtype = values.dtype if values.dtype in (np.float32, np.float64) else np.float64
+    flat = np.ascontiguousarray(np.reshape(values, (-1, d, d)), dtype=dtype)
+    if backend == "cuda":
+        from solver.backends import cuda_analysis
+
+        trace, trace_square, det = cuda_analysis.tensor_invariant_inputs(flat)
+        out = _invariants_from_contractions(trace, trace_square, det, d, bool(compressible))
+    else:
+        out = _invariant_fields(flat, bool(compressible))
+    return tuple(np.reshape(x, values.shape[:-2]) for x in out)
 
 
 def _named(da, name, long_name, units):
     da = da.rename(name)
     da.attrs = {"long_name": long_name, "units": units}
     return da
-
-
-def _contractions_on_device(A, d):
-    """``(tr A, tr(A A), det A)`` with the contractions on the GPU (numpy or dask A)."""
-    from solver.backends import cuda_analysis
-
-    def contract(values):
-        flat = np.reshape(values, (-1, d, d))
-        return tuple(np.reshape(x, values.shape[:-2])
-                     for x in cuda_analysis.tensor_invariant_inputs(flat))
-
-    return xr.apply_ufunc(contract, A, input_core_dims=[["i", "j"]],
-                          output_core_dims=[[], [], []], dask="parallelized",
-                          output_dtypes=[np.float64] * 3)
 
 
 def invariants(A, compressible=True, backend="cpu"):
@@ -96,8 +140,9 @@ def invariants(A, compressible=True, backend="cpu"):
     compressible : bool, default True
     backend : {"cpu", "cuda"}, default "cpu"
         ``"cuda"`` forms the tensor contractions (``tr A``, ``tr(A A)``, ``det A``) on the GPU
-        (one kernel per chunk of tensors); the elementwise formulas above are the same
-        expressions, evaluated on the host. Raises ``RuntimeError`` at once without a GPU.
+        (one kernel per chunk of tensors); the formulas above are then evaluated on the
+        host by the same compiled function as the CPU pass's. Raises ``RuntimeError`` at
+        once without a GPU.
 
     Returns
     -------
@@ -115,10 +160,13 @@ def invariants(A, compressible=True, backend="cpu"):
         from solver.backends.cuda import require_cuda
 
         require_cuda()
-        trace, trace_square, det = _contractions_on_device(A, d)
-    else:
-        trace = _trace(A, d)
-        trace_square = det = None
+    if A.chunks is not None:
+        A = A.chunk({"i": -1, "j": -1})
+    P, Q, R, delta = xr.apply_ufunc(
+        _fields, A, input_core_dims=[["i", "j"]], output_core_dims=[[], [], [], []],
+        dask="parallelized",
+        output_dtypes=[A.dtype if A.dtype in (np.float32, np.float64) else np.float64] * 4,
+        kwargs={"compressible": compressible, "backend": backend})
     unit = A.attrs.get("units", "s-1")
     per_second = unit == "s-1"
 
@@ -127,10 +175,7 @@ def invariants(A, compressible=True, backend="cpu"):
             return "1" if unit == "1" else f"({unit})^{power}"
         return f"s-{power}"
 
-    P = -trace if compressible else xr.zeros_like(trace)
     if d == 2:
-        Q = _determinant(A, 2) if det is None else det
-        delta = P * P - 4.0 * Q
         out = {
             "P": _named(P, "P", "first invariant of the VGT, P = -tr A (eq. 3)", units(1)),
             "Q": _named(Q, "Q", "second invariant of the VGT, Q = det A (eq. 3)", units(2)),
@@ -139,17 +184,9 @@ def invariants(A, compressible=True, backend="cpu"):
                             units(2)),
         }
     else:
-        if det is None:
-            trace_square = _trace_square(A, 3)
-            det = _determinant(A, 3)
-        R = -det
         if compressible:
-            Q = 0.5 * (P * P - trace_square)
-            delta = (Q / 3.0 - P * P / 9.0) ** 3 + (P * Q / 6.0 - P ** 3 / 27.0 - R / 2.0) ** 2
             q_text, d_text = "(P^2 - tr(A A))/2 (eq. 18)", "eq. 20"
         else:
-            Q = -0.5 * trace_square
-            delta = (Q / 3.0) ** 3 + (R / 2.0) ** 2
             q_text, d_text = "-tr(A A)/2 (eq. 14)", "eq. 14"
         out = {
             "P": _named(P, "P", "first invariant of the VGT, P = -tr A (eq. 17)"

@@ -138,14 +138,16 @@ _NEIGHBOUR_CACHE_SIZE = 2
 def _neighbours(position, kind, volume, geometry):
     """The solver's neighbour list for one frame (kernel support radius, no skin).
 
-    Returns ``(position, kind, nbr, count, grid, kernel, order)``: ``position`` (float64,
-    wrapped into the period on periodic axes) and ``kind`` (``_ABSENT`` for particles absent
-    from the frame: NaN position or volume ``m/rho``, so that they are nobody's neighbour)
-    are in cell order, ``position[i]`` being particle ``order[i]``; the list indexes that
-    order. Callers permute their per-particle inputs with ``order`` and scatter results
-    back (:func:`_to_cells`, :func:`_from_cells`). The result is memoised on the frame's content (a BLAKE2 digest of the
-    positions, kinds and absent mask, plus the geometry): hashing costs ~1% of a search.
-    The returned arrays are shared with the cache and must not be modified.
+    Returns ``(position, kind, nbr, count, grid, kernel, order, inverse)``: ``position``
+    (float64, wrapped into the period on periodic axes) and ``kind`` (``_ABSENT`` for
+    particles absent from the frame: NaN position or volume ``m/rho``, so that they are
+    nobody's neighbour) are in cell order, ``position[i]`` being particle ``order[i]``; the
+    list indexes that order. Callers permute their per-particle inputs with ``order`` and
+    their results back with the inverse permutation (``inverse[order[i]] = i``; see
+    :func:`_to_cells`, :func:`_from_cells`). The result is memoised on the frame's content
+    (a BLAKE2 digest of the positions, kinds and absent mask, plus the geometry): hashing
+    costs ~5% of a search. The returned arrays are shared with the cache and must not be
+    modified.
     """
     position = np.ascontiguousarray(position, dtype=np.float64)
     kind = np.ascontiguousarray(kind, dtype=np.int8)
@@ -167,16 +169,39 @@ def _neighbours(position, kind, volume, geometry):
     return result
 
 
-def _to_cells(array, order):
-    """A per-particle input in the cell order of :func:`_neighbours`."""
-    return np.ascontiguousarray(np.asarray(array, dtype=np.float64)[order])
+def _to_cells(array, order, dtype=np.float64):
+    """A per-particle input in the cell order of :func:`_neighbours`: ``array[order]``, as a
+    new C-contiguous ``dtype`` array."""
+    array = np.asarray(array, dtype=dtype)
+    rows = array.reshape(array.shape[0], -1)
+    out = np.empty((order.size, rows.shape[1]), dtype=array.dtype)
+    _gather_rows(rows, order, out)
+    return out.reshape((order.size,) + array.shape[1:])
 
 
-def _from_cells(array, order):
-    """A per-particle result in cell order, back in the caller's particle order."""
-    out = np.empty_like(array)
-    out[order] = array
-    return out
+def _from_cells(array, inverse):
+    """A per-particle result in cell order, back in the caller's particle order:
+    ``array[inverse]``, a gather (scattered writes, ``out[order] = array``, took 1.5-2x
+    longer)."""
+    return _to_cells(array, inverse, array.dtype)
+
+
+@numba.njit(cache=True, parallel=True)
+def _gather_rows(source, order, out):
+    """``out = source[order]`` for (N, k) arrays, in parallel: numpy's fancy indexing of rows
+    takes 4-6x longer (1M x 3 float64: 55 against ~10 ms), and a frame is permuted into
+    cell order and back several times in the chain."""
+    for i in numba.prange(order.size):
+        for k in range(source.shape[1]):
+            out[i, k] = source[order[i], k]
+
+
+@numba.njit(cache=True)
+def _inverse_permutation(order):
+    inverse = np.empty_like(order)
+    for i in range(order.size):
+        inverse[order[i]] = i
+    return inverse
 
 
 def _search(position, kind, absent, geometry):
@@ -184,38 +209,40 @@ def _search(position, kind, absent, geometry):
     k = KernelConstants(geometry["kernel"], geometry["h"], geometry["dimension"])
     kind[absent] = _ABSENT
     periodic = geometry["periodic"]
-    present = position[~absent]
+    present = position[~absent] if absent.any() else position
     dim = geometry["dimension"]
+    if present.size:
+        lo, hi = present.min(axis=0), present.max(axis=0)
     if geometry["lower"] is not None:
         lower = geometry["lower"].copy()
         upper = geometry["upper"].copy()
     elif present.size:
-        lower, upper = present.min(axis=0), present.max(axis=0)
+        lower, upper = lo, hi
     else:
         lower, upper = np.zeros(dim), np.ones(dim)
     # Non-periodic axes: the grid must cover every particle (a particle clamped into an
     # edge cell from far outside would miss neighbours), so take the union with the data.
     if present.size:
-        lo, hi = present.min(axis=0), present.max(axis=0)
         lower = np.where(periodic, lower, np.minimum(lower, lo))
         upper = np.where(periodic, upper, np.maximum(upper, hi))
     upper = np.where(upper > lower, upper, lower + k.support)
     position[absent] = lower  # anywhere inside the grid; they take part in nothing
     # Periodic axes: the cell search assumes positions inside the period.
     length = upper - lower
-    position = np.where(periodic, lower + np.mod(position - lower, length), position)
+    if periodic.any():
+        position = np.where(periodic, lower + np.mod(position - lower, length), position)
     grid = make_grid(lower, upper, periodic, k.support)
     # Work in cell order: a solver history is stored by particle id, which scatters in
     # space as the flow evolves, and gathers from scattered neighbours are what the pair
     # loops wait on (measured: smoothing 7x, the VGT 2.3x slower on shuffled particles).
     _, order, _ = build_cells(position, grid)
-    position = np.ascontiguousarray(position[order])
-    kind = np.ascontiguousarray(kind[order])
+    position = _to_cells(position, order)
+    kind = _to_cells(kind, order, np.int8)
     # Start the list at ~1.6x the typical neighbour count (it grows if a particle has
     # more): an oversized list costs memory traffic, 0.6 GB for 1M particles at 160.
     _, _, _, nbr, count, _ = neighbour_list(position, kind, grid, k.support,
                                             48 if dim == 2 else 96)
-    return position, kind, nbr, count, grid, k, order
+    return position, kind, nbr, count, grid, k, order, _inverse_permutation(order)
 
 
 # -- compiled pair loops -------------------------------------------------------------------
@@ -223,15 +250,21 @@ def _search(position, kind, absent, geometry):
 
 @numba.njit(cache=True, parallel=True)
 def _gradient_sums(position, velocity, volume, kind, nbr, count, periodic, length, kernel_id,
-                   h, dw_factor, use_boundary):
+                   h, dw_factor, use_boundary, corrected, max_condition, min_determinant):
     """Eq. 27 ``A_a = sum_b V_b (v_b - v_a) (x) grad_a W_ab`` and the moment matrix
     ``M_a = sum_b V_b (x_b - x_a) (x) grad_a W_ab`` of every fluid particle (NaN otherwise),
-    ``V_b = m_b / rho_b``. In 3D the sums are accumulated in registers and written once
-    per particle (:func:`_gradient_sums_3d`); in 2D they go straight into the outputs. A
-    small array allocated per particle inside the parallel loop cost a third of the time."""
+    ``V_b = m_b / rho_b``, each particle then checked and (``corrected``) corrected by
+    :func:`_correct_particle` while its sums are still in cache (a separate pass over the
+    arrays cost 0.08 s for 1M particles). In 3D the sums are accumulated in registers and
+    written once per particle (:func:`_gradient_sums_3d`); in 2D they go straight into the
+    outputs. A small array allocated per particle inside the parallel loop cost a third of
+    the time.
+
+    Returns ``(A, valid)``: ``A`` is eq. 27 where the particle is not valid."""
     n, dim = position.shape
     sph = np.full((n, dim, dim), np.nan)
     moment = np.full((n, dim, dim), np.nan)
+    valid = np.zeros(n, dtype=np.bool_)
     support2 = 4.0 * h * h
     inv_h = 1.0 / h
     for a in numba.prange(n):
@@ -241,6 +274,8 @@ def _gradient_sums(position, velocity, volume, kind, nbr, count, periodic, lengt
             _gradient_sums_3d(a, position, velocity, volume, kind, nbr, count, periodic,
                               length, kernel_id, inv_h, support2, dw_factor, use_boundary,
                               sph, moment)
+            valid[a] = _correct_particle(a, sph, moment, corrected, max_condition,
+                                         min_determinant)
             continue
         for i in range(dim):
             for j in range(dim):
@@ -269,7 +304,9 @@ def _gradient_sums(position, velocity, volume, kind, nbr, count, periodic, lengt
                     gj = g * d[j]
                     sph[a, i, j] += dv * gj
                     moment[a, i, j] -= di * gj
-    return sph, moment
+        valid[a] = _correct_particle(a, sph, moment, corrected, max_condition,
+                                     min_determinant)
+    return sph, valid
 
 
 @numba.njit(cache=True, inline="always")
@@ -323,65 +360,79 @@ def _gradient_sums_3d(a, position, velocity, volume, kind, nbr, count, periodic,
 
 @numba.njit(cache=True, parallel=True)
 def _correct(sph, moment, kind, corrected, max_condition, min_determinant):
-    """Validity and (``corrected``) the first-order correction ``A = A_sph M^-1``.
-
-    A fluid particle is valid when ``sph`` and ``M`` are finite, ``|det M| >=
-    min_determinant`` and the Frobenius-norm condition number ``|M| |M^-1|`` (at most d
-    times the 2-norm one) is at most ``max_condition``; ``M^-1`` is the closed-form
-    adjugate over the determinant (2x2, 3x3). Invalid particles keep eq. 27.
-    Returns ``(A, valid)``.
-    """
-    n, dim = sph.shape[0], sph.shape[1]
+    """:func:`_correct_particle` for every fluid particle, on sums formed elsewhere (the
+    CUDA backend's): ``(A, valid)``, ``A`` a corrected copy of ``sph``."""
+    n = sph.shape[0]
     result = sph.copy()
     valid = np.zeros(n, dtype=np.bool_)
-    inverse = np.empty((n, dim, dim))
     for a in numba.prange(n):
-        if kind[a] != 0 or not (_finite_tensor(sph, a) and _finite_tensor(moment, a)):
-            continue
-        m = moment[a]
-        inv = inverse[a]
-        if dim == 2:
-            det = m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]
-            if not (abs(det) >= min_determinant):
-                continue
-            inv[0, 0] = m[1, 1] / det
-            inv[0, 1] = -m[0, 1] / det
-            inv[1, 0] = -m[1, 0] / det
-            inv[1, 1] = m[0, 0] / det
-        else:
-            c00 = m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]
-            c01 = m[1, 2] * m[2, 0] - m[1, 0] * m[2, 2]
-            c02 = m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]
-            det = m[0, 0] * c00 + m[0, 1] * c01 + m[0, 2] * c02
-            if not (abs(det) >= min_determinant):
-                continue
-            inv[0, 0] = c00 / det
-            inv[1, 0] = c01 / det
-            inv[2, 0] = c02 / det
-            inv[0, 1] = (m[0, 2] * m[2, 1] - m[0, 1] * m[2, 2]) / det
-            inv[1, 1] = (m[0, 0] * m[2, 2] - m[0, 2] * m[2, 0]) / det
-            inv[2, 1] = (m[0, 1] * m[2, 0] - m[0, 0] * m[2, 1]) / det
-            inv[0, 2] = (m[0, 1] * m[1, 2] - m[0, 2] * m[1, 1]) / det
-            inv[1, 2] = (m[0, 2] * m[1, 0] - m[0, 0] * m[1, 2]) / det
-            inv[2, 2] = (m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]) / det
-        norm_m = 0.0
-        norm_inv = 0.0
-        for i in range(dim):
-            for j in range(dim):
-                norm_m += m[i, j] * m[i, j]
-                norm_inv += inv[i, j] * inv[i, j]
-        cond = math.sqrt(norm_m * norm_inv)
-        if not (cond <= max_condition):
-            continue
-        valid[a] = True
-        if corrected:
-            for i in range(dim):
-                for j in range(dim):
-                    acc = 0.0
-                    for k in range(dim):
-                        acc += sph[a, i, k] * inv[k, j]
-                    result[a, i, j] = acc
+        if kind[a] == 0:
+            valid[a] = _correct_particle(a, result, moment, corrected, max_condition,
+                                         min_determinant)
     return result, valid
+
+
+@numba.njit(cache=True, inline="always")
+def _correct_particle(a, sph, moment, corrected, max_condition, min_determinant):
+    """Validity and (``corrected``) the first-order correction ``A = A_sph M^-1`` of
+    particle ``a``, in place in ``sph[a]``; returns whether the particle is valid.
+
+    A particle is valid when ``sph[a]`` and ``M`` are finite, ``|det M| >=
+    min_determinant`` and the Frobenius-norm condition number ``|M| |M^-1|`` (at most d
+    times the 2-norm one) is at most ``max_condition``; ``M^-1`` is the closed-form
+    adjugate over the determinant (2x2, 3x3). An invalid particle keeps eq. 27.
+    """
+    dim = sph.shape[1]
+    if not (_finite_tensor(sph, a) and _finite_tensor(moment, a)):
+        return False
+    m = moment[a]
+    i01 = i02 = i10 = i12 = i20 = i21 = i22 = 0.0
+    if dim == 2:
+        det = m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]
+        if not (abs(det) >= min_determinant):
+            return False
+        i00 = m[1, 1] / det
+        i01 = -m[0, 1] / det
+        i10 = -m[1, 0] / det
+        i11 = m[0, 0] / det
+        norm_inv = i00 * i00 + i01 * i01 + i10 * i10 + i11 * i11
+    else:
+        c00 = m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]
+        c01 = m[1, 2] * m[2, 0] - m[1, 0] * m[2, 2]
+        c02 = m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]
+        det = m[0, 0] * c00 + m[0, 1] * c01 + m[0, 2] * c02
+        if not (abs(det) >= min_determinant):
+            return False
+        i00 = c00 / det
+        i10 = c01 / det
+        i20 = c02 / det
+        i01 = (m[0, 2] * m[2, 1] - m[0, 1] * m[2, 2]) / det
+        i11 = (m[0, 0] * m[2, 2] - m[0, 2] * m[2, 0]) / det
+        i21 = (m[0, 1] * m[2, 0] - m[0, 0] * m[2, 1]) / det
+        i02 = (m[0, 1] * m[1, 2] - m[0, 2] * m[1, 1]) / det
+        i12 = (m[0, 2] * m[1, 0] - m[0, 0] * m[1, 2]) / det
+        i22 = (m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]) / det
+        norm_inv = (i00 * i00 + i01 * i01 + i02 * i02 + i10 * i10 + i11 * i11
+                    + i12 * i12 + i20 * i20 + i21 * i21 + i22 * i22)
+    norm_m = 0.0
+    for i in range(dim):
+        for j in range(dim):
+            norm_m += m[i, j] * m[i, j]
+    if not (math.sqrt(norm_m * norm_inv) <= max_condition):
+        return False
+    if corrected:
+        for i in range(dim):  # row i of A_sph M^-1, from row i of A_sph
+            s0 = sph[a, i, 0]
+            s1 = sph[a, i, 1]
+            if dim == 2:
+                sph[a, i, 0] = s0 * i00 + s1 * i10
+                sph[a, i, 1] = s0 * i01 + s1 * i11
+            else:
+                s2 = sph[a, i, 2]
+                sph[a, i, 0] = s0 * i00 + s1 * i10 + s2 * i20
+                sph[a, i, 1] = s0 * i01 + s1 * i11 + s2 * i21
+                sph[a, i, 2] = s0 * i02 + s1 * i12 + s2 * i22
+    return True
 
 
 @numba.njit(cache=True)
@@ -406,21 +457,30 @@ def _smooth(tensor, position, volume, kind, nbr, count, periodic, length, kernel
     of the weights are accumulated in registers (nine scalars in 3D), and which tensors may
     take part (a fluid particle with every component finite) is decided once per particle,
     not once per pair.
+
+    Returns ``(smoothed, D)``: ``D_a = w_factor W_a = sum_{b != a} m_b/rho_b W_ab`` from the
+    first iteration, the stability bound's sums (see :func:`smooth_vgt`), computed on the
+    way rather than in a pass of their own (a third of the smoothing's time); NaN where
+    eq. 28 leaves the particle alone, and everywhere for ``iterations = 0``.
     """
     n, dim = position.shape
-    old = tensor.copy()
+    old = tensor  # read only: every iteration writes a new array
+    weights = np.full(n, np.nan)
     support2 = 4.0 * h * h
     inv_h = 1.0 / h
-    for _ in range(iterations):
+    for it in range(iterations):
         # Only fluid tensors with every component finite smooth or are smoothed: walls and
         # tracers have NaN, and a NaN tensor (e.g. from a NaN velocity) must not leak into
         # its neighbours.
         usable = np.zeros(n, dtype=np.bool_)
         for a in numba.prange(n):
             usable[a] = kind[a] == 0 and _finite_tensor(old, a)
-        new = old.copy()
+        new = np.empty_like(old)
         for a in numba.prange(n):
             if not usable[a]:
+                for i in range(dim):
+                    for j in range(dim):
+                        new[a, i, j] = old[a, i, j]
                 continue
             wsum = 0.0
             s00 = s01 = s02 = s10 = s11 = s12 = s20 = s21 = s22 = 0.0
@@ -446,6 +506,8 @@ def _smooth(tensor, position, volume, kind, nbr, count, periodic, length, kernel
                     s20 += w * old[b, 2, 0]
                     s21 += w * old[b, 2, 1]
                     s22 += w * old[b, 2, 2]
+            if it == 0:
+                weights[a] = w_factor * wsum
             c = eps * w_factor
             keep = 1.0 - c * wsum
             new[a, 0, 0] = keep * old[a, 0, 0] + c * s00
@@ -459,36 +521,9 @@ def _smooth(tensor, position, volume, kind, nbr, count, periodic, length, kernel
                 new[a, 2, 1] = keep * old[a, 2, 1] + c * s21
                 new[a, 2, 2] = keep * old[a, 2, 2] + c * s22
         old = new
-    return old
-
-
-@numba.njit(cache=True, parallel=True)
-def _off_diagonal_weights(tensor, position, volume, kind, nbr, count, periodic, length,
-                          kernel_id, h, w_factor):
-    """``D_a = sum_{b != a} m_b/rho_b W_ab`` over the neighbours eq. 28 uses (fluid, finite
-    tensor; coincident particles count, the particle itself does not); NaN where eq. 28
-    leaves the particle alone."""
-    n, dim = position.shape
-    out = np.full(n, np.nan)
-    support2 = 4.0 * h * h
-    inv_h = 1.0 / h
-    for a in numba.prange(n):
-        if kind[a] != 0 or not _finite_tensor(tensor, a):
-            continue
-        acc = 0.0
-        for m in range(count[a]):
-            b = nbr[a, m]
-            if b == a or kind[b] != 0 or not _finite_tensor(tensor, b):
-                continue
-            r2 = 0.0
-            for k in range(dim):
-                dk = minimum_image(position[a, k] - position[b, k], periodic[k], length[k])
-                r2 += dk * dk
-            if r2 >= support2:
-                continue
-            acc += volume[b] * w_factor * kernel_shape(kernel_id, math.sqrt(r2) * inv_h)
-        out[a] = acc
-    return out
+    if iterations == 0:
+        old = tensor.copy()
+    return old, weights
 
 
 # -- one frame, numpy in and out -----------------------------------------------------------
@@ -500,20 +535,19 @@ def _frame_vgt(position, velocity, density, mass, kind, *, geometry, method, inc
     sums run on the GPU; the neighbour search and the per-particle correction stay here."""
     volume = np.ascontiguousarray(np.asarray(mass, dtype=np.float64)
                                   / np.asarray(density, dtype=np.float64))
-    position, kind, nbr, count, grid, k, order = _neighbours(position, kind, volume,
-                                                             geometry)
+    position, kind, nbr, count, grid, k, order, inverse = _neighbours(position, kind,
+                                                                      volume, geometry)
+    args = (position, _to_cells(velocity, order), _to_cells(volume, order), kind, nbr, count,
+            grid.periodic, grid.length, k.kernel_id, k.h, k.dw_factor, bool(include_boundary))
+    correction = (method == "corrected", float(max_condition), float(min_determinant))
     if backend == "cuda":
         from solver.backends import cuda_analysis
 
-        sums = cuda_analysis.vgt_sums
+        sph, moment = cuda_analysis.vgt_sums(*args)
+        result, valid = _correct(sph, moment, kind, *correction)
     else:
-        sums = _gradient_sums
-    sph, moment = sums(
-        position, _to_cells(velocity, order), _to_cells(volume, order), kind, nbr, count,
-        grid.periodic, grid.length, k.kernel_id, k.h, k.dw_factor, bool(include_boundary))
-    result, valid = _correct(sph, moment, kind, method == "corrected", float(max_condition),
-                             float(min_determinant))
-    return _from_cells(result, order), _from_cells(valid, order)
+        result, valid = _gradient_sums(*args, *correction)
+    return _from_cells(result, inverse), _from_cells(valid, inverse)
 
 
 def _frame_smooth(tensor, position, density, mass, kind, *, geometry, eps, iterations,
@@ -522,8 +556,8 @@ def _frame_smooth(tensor, position, density, mass, kind, *, geometry, eps, itera
     With ``backend="cuda"`` the kernel sums and the iterations run on the GPU."""
     volume = np.ascontiguousarray(np.asarray(mass, dtype=np.float64)
                                   / np.asarray(density, dtype=np.float64))
-    position, kind, nbr, count, grid, k, order = _neighbours(position, kind, volume,
-                                                             geometry)
+    position, kind, nbr, count, grid, k, order, inverse = _neighbours(position, kind,
+                                                                      volume, geometry)
     tensor = _to_cells(tensor, order)
     volume = _to_cells(volume, order)
     args = (position, volume, kind, nbr, count, grid.periodic, grid.length, k.kernel_id,
@@ -533,15 +567,12 @@ def _frame_smooth(tensor, position, density, mass, kind, *, geometry, eps, itera
 
         out, weights = cuda_analysis.smooth(tensor, *args, float(eps), int(iterations))
     else:
-        weights = _off_diagonal_weights(tensor, *args)
-        out = None
+        out, weights = _smooth(tensor, *args, float(eps), int(iterations))
     top = np.nanmax(weights) if np.isfinite(weights).any() else 0.0
     bound = 1.0 / top if top > 0 else math.inf
     if warn_here and iterations > 0:
         _warn_unstable(eps, bound, geometry["dimension"])
-    if out is None:
-        out = _smooth(tensor, *args, float(eps), int(iterations))
-    return _from_cells(out, order), bound
+    return _from_cells(out, inverse), bound
 
 
 #: The stable limit of eq. 28 on a periodic square/cubic lattice (Wendland C2, default
@@ -569,6 +600,33 @@ def _warn_unstable(eps, bound, dimension):
 
 
 # -- xarray front ends ---------------------------------------------------------------------
+
+
+def _per_frame(frame_fn, core_ndims):
+    """``frame_fn`` (one frame's numpy arrays in, a tuple of arrays out) looped over the
+    leading (time, ...) dims that ``xr.apply_ufunc`` passes, as ``vectorize=True`` would,
+    but calling ``frame_fn`` directly on a single frame: numpy's vectorize copies every
+    input and result once more (0.16 s of a 1M-particle chain). ``core_ndims``: the number
+    of core dims of each input."""
+
+    def looped(*arrays, **kwargs):
+        leads = [a.shape[:a.ndim - k] for a, k in zip(arrays, core_ndims)]
+        lead = np.broadcast_shapes(*leads)
+        if lead == ():
+            return frame_fn(*arrays, **kwargs)
+        arrays = [np.broadcast_to(a, lead + a.shape[a.ndim - k:])
+                  for a, k in zip(arrays, core_ndims)]
+        results = None
+        for index in np.ndindex(*lead):
+            frame = frame_fn(*(a[index] for a in arrays), **kwargs)
+            if results is None:
+                results = [np.empty(lead + np.shape(x), dtype=np.asarray(x).dtype)
+                           for x in frame]
+            for out, x in zip(results, frame):
+                out[index] = x
+        return tuple(results)
+
+    return looped
 
 
 _CORE_DIMS = (schema.PARTICLE_DIM, schema.SPACE_DIM, "i", "j")
@@ -631,10 +689,9 @@ def velocity_gradient(ds, method="corrected", include_boundary=True, *, max_cond
     p, s = schema.PARTICLE_DIM, schema.SPACE_DIM
     arrays = _whole_core_dims(ds.position, ds.velocity, ds.density, ds.mass, ds.kind)
     tensor, valid = xr.apply_ufunc(
-        _frame_vgt, *arrays,
+        _per_frame(_frame_vgt, (2, 2, 1, 1, 1)), *arrays,
         input_core_dims=[[p, s], [p, s], [p], [p], [p]],
         output_core_dims=[[p, "i", "j"], [p]],
-        vectorize=True,
         dask="parallelized",
         output_dtypes=[np.float64, bool],
         dask_gufunc_kwargs={"output_sizes": {"i": dim, "j": dim}},
@@ -730,10 +787,9 @@ def smooth_vgt(A, ds, eps_A, iterations=1, backend="cpu"):
     arrays = _whole_core_dims(A, ds.position, ds.density, ds.mass, ds.kind)
     lazy = any(a.chunks is not None for a in arrays)
     out, bound = xr.apply_ufunc(
-        _frame_smooth, *arrays,
+        _per_frame(_frame_smooth, (3, 2, 1, 1, 1)), *arrays,
         input_core_dims=[[p, "i", "j"], [p, s], [p], [p], [p]],
         output_core_dims=[[p, "i", "j"], []],
-        vectorize=True,
         dask="parallelized",
         output_dtypes=[np.float64, np.float64],
         kwargs={"geometry": geometry, "eps": eps, "iterations": int(iterations),
@@ -746,6 +802,39 @@ def smooth_vgt(A, ds, eps_A, iterations=1, backend="cpu"):
     out.name = A.name
     out.attrs = dict(A.attrs, smoothing_eps_A=eps, smoothing_iterations=int(iterations))
     return out
+
+
+def _normalise_tensors(values, tolerance):
+    """numpy front end of :func:`_normalise_rows`: ``(..., d, d)`` in, ``(normalised,
+    ok)`` out."""
+    d = values.shape[-1]
+    dtype = values.dtype if values.dtype in (np.float32, np.float64) else np.float64
+    flat = np.ascontiguousarray(np.reshape(values, (-1, d * d)), dtype=dtype)
+    out, ok = _normalise_rows(flat, tolerance)
+    return np.reshape(out, values.shape), np.reshape(ok, values.shape[:-2])
+
+
+@numba.njit(cache=True, parallel=True)
+def _normalise_rows(flat, tolerance):
+    """Eq. 29 row by row in one pass, in the input's precision: ``row / |row|`` where the
+    norm exceeds ``tolerance`` (False for NaN too), else NaN and ``ok = False``."""
+    n, k = flat.shape
+    out = np.empty_like(flat)
+    ok = np.zeros(n, dtype=np.bool_)
+    zero = flat.dtype.type(0.0)
+    for a in numba.prange(n):
+        s = zero
+        for c in range(k):
+            s += flat[a, c] * flat[a, c]
+        norm = np.sqrt(s)
+        if norm > tolerance:
+            ok[a] = True
+            for c in range(k):
+                out[a, c] = flat[a, c] / norm
+        else:
+            for c in range(k):
+                out[a, c] = np.nan
+    return out, ok
 
 
 def normalise_vgt(A, tolerance=0.0):
@@ -769,11 +858,14 @@ def normalise_vgt(A, tolerance=0.0):
     xarray.DataArray
         Dimensionless tensor, components in [-1, 1], with the coordinate ``vgt_normalised``.
     """
-    norm = np.sqrt((A * A).sum(("i", "j"), skipna=False))
-    ok = norm > tolerance  # False for NaN too
-    out = A / norm.where(ok, 1.0)
-    out = out.where(ok)
-    out = out.assign_coords(vgt_normalised=ok)
+    dtype = A.dtype if A.dtype in (np.float32, np.float64) else np.float64
+    if A.chunks is not None:
+        A = A.chunk({"i": -1, "j": -1})
+    out, ok = xr.apply_ufunc(
+        _normalise_tensors, A, input_core_dims=[["i", "j"]],
+        output_core_dims=[["i", "j"], []], dask="parallelized",
+        output_dtypes=[dtype, bool], kwargs={"tolerance": float(tolerance)})
+    out = out.transpose(*A.dims).assign_coords(vgt_normalised=ok)
     out.coords["vgt_normalised"].attrs = {
         "long_name": "VGT has a nonzero norm and could be normalised (eq. 29)",
     }

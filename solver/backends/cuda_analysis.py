@@ -93,9 +93,11 @@ def usable_tensors(tensor, kind, usable):
 
 @cuda.jit(cache=True)
 def smooth_step(old, new, usable, position, volume, kind, nbr, count, periodic, length,
-                kernel_id, h, w_factor, eps):
+                kernel_id, h, w_factor, eps, weights, record):
     """One Jacobi iteration of ``flowstruct.vgt._smooth`` (eq. 28): ``new`` from ``old``,
-    ``new_a = old_a (1 - eps W_a) + eps sum_b w_ab old_b``, in the CPU's operation order."""
+    ``new_a = old_a (1 - eps W_a) + eps sum_b w_ab old_b``, in the CPU's operation order.
+    With ``record`` (the first iteration) it also writes ``D_a = w_factor W_a`` into
+    ``weights`` (NaN-filled on arrival) for the stability bound."""
     a = cuda.grid(1)
     n, dim = position.shape
     if a >= n:
@@ -131,6 +133,8 @@ def smooth_step(old, new, usable, position, volume, kind, nbr, count, periodic, 
             s20 += w * old[b, 2, 0]
             s21 += w * old[b, 2, 1]
             s22 += w * old[b, 2, 2]
+    if record:
+        weights[a] = w_factor * wsum
     c = eps * w_factor
     keep = 1.0 - c * wsum
     new[a, 0, 0] = keep * old[a, 0, 0] + c * s00
@@ -143,32 +147,6 @@ def smooth_step(old, new, usable, position, volume, kind, nbr, count, periodic, 
         new[a, 2, 0] = keep * old[a, 2, 0] + c * s20
         new[a, 2, 1] = keep * old[a, 2, 1] + c * s21
         new[a, 2, 2] = keep * old[a, 2, 2] + c * s22
-
-
-@cuda.jit(cache=True)
-def off_diagonal_weights(tensor, position, volume, kind, nbr, count, periodic, length,
-                         kernel_id, h, w_factor, out):
-    """``flowstruct.vgt._off_diagonal_weights``: ``D_a = sum_{b != a} V_b W_ab``; ``out``
-    arrives NaN-filled."""
-    a = cuda.grid(1)
-    n, dim = position.shape
-    if a >= n or kind[a] != 0 or not _finite_tensor(tensor, a):
-        return
-    support2 = 4.0 * h * h
-    inv_h = 1.0 / h
-    acc = 0.0
-    for m in range(count[a]):
-        b = nbr[m, a]
-        if b == a or kind[b] != 0 or not _finite_tensor(tensor, b):
-            continue
-        r2 = 0.0
-        for k in range(dim):
-            dk = minimum_image(position[a, k] - position[b, k], periodic[k], length[k])
-            r2 += dk * dk
-        if r2 >= support2:
-            continue
-        acc += volume[b] * w_factor * kernel_shape(kernel_id, math.sqrt(r2) * inv_h)
-    out[a] = acc
 
 
 # ---- host wrappers: numpy in, numpy out ------------------------------------------------------
@@ -196,7 +174,9 @@ def vgt_sums(position, velocity, volume, kind, nbr, count, periodic, length, ker
 def smooth(tensor, position, volume, kind, nbr, count, periodic, length, kernel_id, h,
            w_factor, eps, iterations):
     """``(smoothed tensor, D)``: ``iterations`` Jacobi steps of eq. 28 and the off-diagonal
-    kernel sums of the input tensor, the list and arrays copied to the device once."""
+    kernel sums ``D`` of the input tensor (from the first step; NaN where eq. 28 leaves the
+    particle alone, all NaN for no iterations), the list and arrays copied to the device
+    once."""
     n = position.shape[0]
     d_nbr, d_count = _device_list(nbr, count)
     args = (cuda.to_device(position), cuda.to_device(volume), cuda.to_device(kind), d_nbr,
@@ -204,13 +184,12 @@ def smooth(tensor, position, volume, kind, nbr, count, periodic, length, kernel_
             float(h), float(w_factor))
     old = cuda.to_device(np.ascontiguousarray(tensor, dtype=np.float64))
     weights = cuda.to_device(np.full(n, np.nan))
-    launch(off_diagonal_weights, n, old, *args, weights)
     new = cuda.device_array_like(old)
     usable = cuda.device_array(n, dtype=np.bool_)
     d_kind = args[2]
-    for _ in range(int(iterations)):
+    for it in range(int(iterations)):
         launch(usable_tensors, n, old, d_kind, usable)
-        launch(smooth_step, n, old, new, usable, *args, float(eps))
+        launch(smooth_step, n, old, new, usable, *args, float(eps), weights, it == 0)
         old, new = new, old
     return old.copy_to_host(), weights.copy_to_host()
 

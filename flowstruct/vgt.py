@@ -67,6 +67,7 @@ from __future__ import annotations
 import collections
 import hashlib
 import math
+import sys
 import warnings
 
 import numba
@@ -74,7 +75,7 @@ import numpy as np
 import xarray as xr
 
 from solver.sph import schema
-from solver.sph.kernels import KernelConstants, kernel_shape, kernel_shape_dq
+from solver.sph.kernels import KernelConstants, kernel_shape, kernel_shape_dq_over_q
 from solver.sph.neighbours import build_cells, make_grid, minimum_image, neighbour_list
 
 #: Kind code given to particles absent from a frame, so that no particle lists them as a
@@ -134,6 +135,11 @@ def _geometry(attrs, dimension):
 _NEIGHBOUR_CACHE: collections.OrderedDict = collections.OrderedDict()
 _NEIGHBOUR_CACHE_SIZE = 2
 
+#: List arrays of frames evicted from the cache that no caller still holds, for the next
+#: frame's search to fill instead of allocating: first touching the fresh 0.4 GB of a
+#: 1M-particle list costs 0.05-0.6 s (page faults), a fifth of the chain or more.
+_SPARE_LISTS: list = []
+
 
 def _neighbours(position, kind, volume, geometry):
     """The solver's neighbour list for one frame (kernel support radius, no skin).
@@ -154,7 +160,7 @@ def _neighbours(position, kind, volume, geometry):
     absent = ~np.all(np.isfinite(position), axis=1) | ~np.isfinite(volume)
     digest = hashlib.blake2b(digest_size=16)
     for arr in (position, kind, absent):
-        digest.update(arr.tobytes())
+        digest.update(memoryview(arr).cast("B"))  # no copy of the frame
     key = (digest.hexdigest(), geometry["kernel"], geometry["h"], geometry["dimension"],
            geometry["periodic"].tobytes(),
            None if geometry["lower"] is None else geometry["lower"].tobytes(),
@@ -165,8 +171,24 @@ def _neighbours(position, kind, volume, geometry):
     result = _search(position.copy(), kind.copy(), absent, geometry)
     _NEIGHBOUR_CACHE[key] = result
     while len(_NEIGHBOUR_CACHE) > _NEIGHBOUR_CACHE_SIZE:
-        _NEIGHBOUR_CACHE.popitem(last=False)
+        _, evicted = _NEIGHBOUR_CACHE.popitem(last=False)
+        nbr = evicted[2]
+        del evicted
+        # Held only here (and by getrefcount's argument): no caller, in any thread, can
+        # still read it, and none can get it again. Otherwise it is left to them.
+        if sys.getrefcount(nbr) == 2:
+            _SPARE_LISTS[:] = [nbr]
+        del nbr
     return result
+
+
+def _spare_list(shape):
+    """A recycled list array of ``shape`` (see ``_SPARE_LISTS``), or None."""
+    try:
+        spare = _SPARE_LISTS.pop()
+    except IndexError:
+        return None
+    return spare if spare.shape == shape else None
 
 
 def _to_cells(array, order, dtype=np.float64):
@@ -240,8 +262,9 @@ def _search(position, kind, absent, geometry):
     kind = _to_cells(kind, order, np.int8)
     # Start the list at ~1.6x the typical neighbour count (it grows if a particle has
     # more): an oversized list costs memory traffic, 0.6 GB for 1M particles at 160.
-    _, _, _, nbr, count, _ = neighbour_list(position, kind, grid, k.support,
-                                            48 if dim == 2 else 96)
+    capacity = 48 if dim == 2 else 96
+    _, _, _, nbr, count, _ = neighbour_list(position, kind, grid, k.support, capacity,
+                                            out=_spare_list((position.shape[0], capacity + 1)))
     return position, kind, nbr, count, grid, k, order, _inverse_permutation(order)
 
 
@@ -263,18 +286,20 @@ def _gradient_sums(position, velocity, volume, kind, nbr, count, periodic, lengt
     Returns ``(A, valid)``: ``A`` is eq. 27 where the particle is not valid."""
     n, dim = position.shape
     sph = np.full((n, dim, dim), np.nan)
-    moment = np.full((n, dim, dim), np.nan)
+    # 3D keeps each particle's moment matrix in registers; 2D sums into this array.
+    moment = np.full((n if dim == 2 else 0, dim, dim), np.nan)
     valid = np.zeros(n, dtype=np.bool_)
     support2 = 4.0 * h * h
     inv_h = 1.0 / h
+    dw_over_h = dw_factor * inv_h
     for a in numba.prange(n):
         if kind[a] != 0:
             continue
         if dim == 3:
-            _gradient_sums_3d(a, position, velocity, volume, kind, nbr, count, periodic,
-                              length, kernel_id, inv_h, support2, dw_factor, use_boundary,
-                              sph, moment)
-            valid[a] = _correct_particle(a, sph, moment, corrected, max_condition,
+            m = _gradient_sums_3d(a, position, velocity, volume, kind, nbr, count, periodic,
+                                  length, kernel_id, inv_h, support2, dw_over_h,
+                                  use_boundary, sph)
+            valid[a] = _correct_particle(a, sph, m, corrected, max_condition,
                                          min_determinant)
             continue
         for i in range(dim):
@@ -293,9 +318,10 @@ def _gradient_sums(position, velocity, volume, kind, nbr, count, periodic, lengt
             r2 = d0 * d0 + d1 * d1 + d2 * d2
             if r2 >= support2 or r2 == 0.0:
                 continue  # outside the support, or coincident (zero gradient anyway)
-            r = math.sqrt(r2)
-            # grad_a W_ab = dW/dr (x_a - x_b) / r; weight it by the neighbour's volume.
-            g = volume[b] * dw_factor * kernel_shape_dq(kernel_id, r * inv_h) / r
+            # grad_a W_ab = dW/dr (x_a - x_b) / r = dw_factor/h f'(q)/q (x_a - x_b), no
+            # division per pair; weight it by the neighbour's volume.
+            g = volume[b] * dw_over_h * kernel_shape_dq_over_q(kernel_id,
+                                                                math.sqrt(r2) * inv_h)
             d = (d0, d1, d2)
             for i in range(dim):
                 dv = velocity[b, i] - velocity[a, i]
@@ -304,16 +330,17 @@ def _gradient_sums(position, velocity, volume, kind, nbr, count, periodic, lengt
                     gj = g * d[j]
                     sph[a, i, j] += dv * gj
                     moment[a, i, j] -= di * gj
-        valid[a] = _correct_particle(a, sph, moment, corrected, max_condition,
-                                     min_determinant)
+        valid[a] = _correct_particle(a, sph, _moment_tuple(moment, a), corrected,
+                                     max_condition, min_determinant)
     return sph, valid
 
 
 @numba.njit(cache=True, inline="always")
 def _gradient_sums_3d(a, position, velocity, volume, kind, nbr, count, periodic, length,
-                      kernel_id, inv_h, support2, dw_factor, use_boundary, sph, moment):
+                      kernel_id, inv_h, support2, dw_over_h, use_boundary, sph):
     """:func:`_gradient_sums` of particle ``a`` in 3D, its 18 sums in registers (the same
-    operations in the same order as the general loop, so the same numbers)."""
+    operations in the same order as the general loop, so the same numbers): eq. 27 is
+    written to ``sph[a]``, the moment matrix returned as a row-major 9-tuple."""
     s00 = s01 = s02 = s10 = s11 = s12 = s20 = s21 = s22 = 0.0
     m00 = m01 = m02 = m10 = m11 = m12 = m20 = m21 = m22 = 0.0
     xa0, xa1, xa2 = position[a, 0], position[a, 1], position[a, 2]
@@ -328,8 +355,7 @@ def _gradient_sums_3d(a, position, velocity, volume, kind, nbr, count, periodic,
         r2 = d0 * d0 + d1 * d1 + d2 * d2
         if r2 >= support2 or r2 == 0.0:
             continue
-        r = math.sqrt(r2)
-        g = volume[b] * dw_factor * kernel_shape_dq(kernel_id, r * inv_h) / r
+        g = volume[b] * dw_over_h * kernel_shape_dq_over_q(kernel_id, math.sqrt(r2) * inv_h)
         g0, g1, g2 = g * d0, g * d1, g * d2
         dv0, dv1, dv2 = velocity[b, 0] - va0, velocity[b, 1] - va1, velocity[b, 2] - va2
         s00 += dv0 * g0
@@ -353,9 +379,19 @@ def _gradient_sums_3d(a, position, velocity, volume, kind, nbr, count, periodic,
     sph[a, 0, 0], sph[a, 0, 1], sph[a, 0, 2] = s00, s01, s02
     sph[a, 1, 0], sph[a, 1, 1], sph[a, 1, 2] = s10, s11, s12
     sph[a, 2, 0], sph[a, 2, 1], sph[a, 2, 2] = s20, s21, s22
-    moment[a, 0, 0], moment[a, 0, 1], moment[a, 0, 2] = m00, m01, m02
-    moment[a, 1, 0], moment[a, 1, 1], moment[a, 1, 2] = m10, m11, m12
-    moment[a, 2, 0], moment[a, 2, 1], moment[a, 2, 2] = m20, m21, m22
+    return (m00, m01, m02, m10, m11, m12, m20, m21, m22)
+
+
+@numba.njit(cache=True, inline="always")
+def _moment_tuple(moment, a):
+    """``moment[a]`` as the row-major 9-tuple :func:`_correct_particle` takes (2D: the
+    2x2 in the upper-left corner, zeros elsewhere)."""
+    if moment.shape[1] == 2:
+        return (moment[a, 0, 0], moment[a, 0, 1], 0.0, moment[a, 1, 0], moment[a, 1, 1], 0.0,
+                0.0, 0.0, 0.0)
+    return (moment[a, 0, 0], moment[a, 0, 1], moment[a, 0, 2], moment[a, 1, 0],
+            moment[a, 1, 1], moment[a, 1, 2], moment[a, 2, 0], moment[a, 2, 1],
+            moment[a, 2, 2])
 
 
 @numba.njit(cache=True, parallel=True)
@@ -367,15 +403,16 @@ def _correct(sph, moment, kind, corrected, max_condition, min_determinant):
     valid = np.zeros(n, dtype=np.bool_)
     for a in numba.prange(n):
         if kind[a] == 0:
-            valid[a] = _correct_particle(a, result, moment, corrected, max_condition,
-                                         min_determinant)
+            valid[a] = _correct_particle(a, result, _moment_tuple(moment, a), corrected,
+                                         max_condition, min_determinant)
     return result, valid
 
 
 @numba.njit(cache=True, inline="always")
-def _correct_particle(a, sph, moment, corrected, max_condition, min_determinant):
+def _correct_particle(a, sph, m, corrected, max_condition, min_determinant):
     """Validity and (``corrected``) the first-order correction ``A = A_sph M^-1`` of
-    particle ``a``, in place in ``sph[a]``; returns whether the particle is valid.
+    particle ``a``, in place in ``sph[a]``; returns whether the particle is valid. ``m`` is
+    the moment matrix ``M`` as a row-major 9-tuple (2D: its upper-left 2x2 used).
 
     A particle is valid when ``sph[a]`` and ``M`` are finite, ``|det M| >=
     min_determinant`` and the Frobenius-norm condition number ``|M| |M^-1|`` (at most d
@@ -383,41 +420,43 @@ def _correct_particle(a, sph, moment, corrected, max_condition, min_determinant)
     adjugate over the determinant (2x2, 3x3). An invalid particle keeps eq. 27.
     """
     dim = sph.shape[1]
-    if not (_finite_tensor(sph, a) and _finite_tensor(moment, a)):
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
+    if not _finite_tensor(sph, a):
         return False
-    m = moment[a]
+    norm_m = 0.0
+    for i in range(dim):
+        for j in range(dim):
+            if not math.isfinite(m[3 * i + j]):
+                return False
+            norm_m += m[3 * i + j] * m[3 * i + j]
     i01 = i02 = i10 = i12 = i20 = i21 = i22 = 0.0
     if dim == 2:
-        det = m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]
+        det = m00 * m11 - m01 * m10
         if not (abs(det) >= min_determinant):
             return False
-        i00 = m[1, 1] / det
-        i01 = -m[0, 1] / det
-        i10 = -m[1, 0] / det
-        i11 = m[0, 0] / det
+        i00 = m11 / det
+        i01 = -m01 / det
+        i10 = -m10 / det
+        i11 = m00 / det
         norm_inv = i00 * i00 + i01 * i01 + i10 * i10 + i11 * i11
     else:
-        c00 = m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]
-        c01 = m[1, 2] * m[2, 0] - m[1, 0] * m[2, 2]
-        c02 = m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]
-        det = m[0, 0] * c00 + m[0, 1] * c01 + m[0, 2] * c02
+        c00 = m11 * m22 - m12 * m21
+        c01 = m12 * m20 - m10 * m22
+        c02 = m10 * m21 - m11 * m20
+        det = m00 * c00 + m01 * c01 + m02 * c02
         if not (abs(det) >= min_determinant):
             return False
         i00 = c00 / det
         i10 = c01 / det
         i20 = c02 / det
-        i01 = (m[0, 2] * m[2, 1] - m[0, 1] * m[2, 2]) / det
-        i11 = (m[0, 0] * m[2, 2] - m[0, 2] * m[2, 0]) / det
-        i21 = (m[0, 1] * m[2, 0] - m[0, 0] * m[2, 1]) / det
-        i02 = (m[0, 1] * m[1, 2] - m[0, 2] * m[1, 1]) / det
-        i12 = (m[0, 2] * m[1, 0] - m[0, 0] * m[1, 2]) / det
-        i22 = (m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]) / det
+        i01 = (m02 * m21 - m01 * m22) / det
+        i11 = (m00 * m22 - m02 * m20) / det
+        i21 = (m01 * m20 - m00 * m21) / det
+        i02 = (m01 * m12 - m02 * m11) / det
+        i12 = (m02 * m10 - m00 * m12) / det
+        i22 = (m00 * m11 - m01 * m10) / det
         norm_inv = (i00 * i00 + i01 * i01 + i02 * i02 + i10 * i10 + i11 * i11
                     + i12 * i12 + i20 * i20 + i21 * i21 + i22 * i22)
-    norm_m = 0.0
-    for i in range(dim):
-        for j in range(dim):
-            norm_m += m[i, j] * m[i, j]
     if not (math.sqrt(norm_m * norm_inv) <= max_condition):
         return False
     if corrected:

@@ -59,3 +59,20 @@ def test_bad_kernel_and_h():
         KernelConstants("gaussian", 1.0, 3)
     with pytest.raises(ValueError, match="smoothing length"):
         KernelConstants("wendland_c2", 0.0, 3)
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_gradient_over_q_matches_gradient(kernel):
+    # f'(q)/q (the VGT sums' division-free form) equals f'(q) divided by q to round-off on
+    # (0, 2], vanishes outside the support, and is finite at q = 0 (its limit there).
+    from solver.sph.kernels import kernel_shape_dq, kernel_shape_dq_over_q
+
+    kid = KERNEL_IDS[kernel]
+    q = np.linspace(1e-6, 2.5, 5001)
+    over_q = np.array([kernel_shape_dq_over_q(kid, x) for x in q])
+    expected = np.array([kernel_shape_dq(kid, x) / x for x in q])
+    assert np.allclose(over_q, expected, rtol=1e-12, atol=1e-12)
+    assert np.all(over_q[q >= 2.0] == 0.0)
+    at_zero = kernel_shape_dq_over_q(kid, 0.0)
+    assert math.isfinite(at_zero)
+    assert at_zero == pytest.approx(expected[0], rel=1e-5)

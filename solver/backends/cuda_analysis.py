@@ -4,7 +4,7 @@
 Used by ``flowstruct.velocity_gradient``, ``smooth_vgt`` and ``invariants`` with
 ``backend="cuda"``. Each pair loop transcribes its CPU namesake in :mod:`flowstruct.vgt`
 (same neighbour order, same operations), and the per-pair maths (``kernel_shape``,
-``kernel_shape_dq``, ``minimum_image``) is the solver's registered source compiled with
+``kernel_shape_dq_over_q``, ``minimum_image``) is the solver's registered source compiled with
 ``numba.cuda.jit(device=True)`` (:func:`solver.sph.jit.cuda_device_functions`). The
 neighbour list comes from the host (flowstruct's memoised search), transposed to
 ``nbr[m, a]`` for coalesced reads. Per-particle work without pairs (the moment-matrix
@@ -25,7 +25,7 @@ from .cuda_kernels import BLOCK, blocks
 
 _dev = cuda_device_functions()
 kernel_shape = _dev["kernel_shape"]
-kernel_shape_dq = _dev["kernel_shape_dq"]
+kernel_shape_dq_over_q = _dev["kernel_shape_dq_over_q"]
 minimum_image = _dev["minimum_image"]
 
 
@@ -58,6 +58,7 @@ def gradient_sums(position, velocity, volume, kind, nbr, count, periodic, length
             moment[a, i, j] = 0.0
     support2 = 4.0 * h * h
     inv_h = 1.0 / h
+    dw_over_h = dw_factor * inv_h
     for m in range(count[a]):
         b = nbr[m, a]
         if kind[b] == 1 and not use_boundary:
@@ -70,8 +71,7 @@ def gradient_sums(position, velocity, volume, kind, nbr, count, periodic, length
         r2 = d0 * d0 + d1 * d1 + d2 * d2
         if r2 >= support2 or r2 == 0.0:
             continue
-        r = math.sqrt(r2)
-        g = volume[b] * dw_factor * kernel_shape_dq(kernel_id, r * inv_h) / r
+        g = volume[b] * dw_over_h * kernel_shape_dq_over_q(kernel_id, math.sqrt(r2) * inv_h)
         for i in range(dim):
             dv = velocity[b, i] - velocity[a, i]
             di = d0 if i == 0 else (d1 if i == 1 else d2)

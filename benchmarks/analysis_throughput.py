@@ -49,17 +49,42 @@ def one_run(n_target, threads, repeat):
     v = np.stack([-a * c[:, 0] / 2 - vt * c[:, 1], -a * c[:, 1] / 2 + vt * c[:, 0],
                   a * c[:, 2]], -1)
     n = x.shape[0]
-    ds = flowstruct.from_arrays(x, v, np.full(n, 1000 * dx**3), np.full(n, 1000.0),
-                                smoothing_length(dx, 55, 3))
+    h = smoothing_length(dx, 55, 3)
 
-    from flowstruct import vgt
+    def frame(shift):
+        return flowstruct.from_arrays(x + shift, v, np.full(n, 1000 * dx**3),
+                                      np.full(n, 1000.0), h)
 
-    def timed(fn, fresh=False):
+    # Three frames that differ by a 1e-9 m shift: each VGT run gets a frame whose
+    # neighbours were not searched yet (flowstruct memoises the last two searches), as in
+    # a history processed frame after frame.
+    frames = [frame(k * 1e-9) for k in range(3)]
+    turn = [0]
+
+    def next_frame():
+        turn[0] += 1
+        return frames[turn[0] % 3]
+
+
+    # The first 1M-particle chain of a fresh process, after compiling on a tiny frame: its
+    # arrays land in memory the process has never touched (page faults).
+    tiny = flowstruct.from_arrays(x[:2000], v[:2000], np.full(2000, 1000 * dx**3),
+                                  np.full(2000, 1000.0), h)
+
+    def chain(ds):
+        A = flowstruct.velocity_gradient(ds)
+        inv = flowstruct.invariants(flowstruct.normalise_vgt(flowstruct.smooth_vgt(A, ds, 0.5)))
+        return flowstruct.classify_flow(inv)
+
+    chain(tiny)
+    t0 = time.perf_counter()
+    chain(next_frame())
+    t_first = time.perf_counter() - t0
+
+    def timed(fn):
         fn()  # compile or load the cache
         best = float("inf")
         for _ in range(repeat):
-            if fresh:  # a new frame: its neighbour search is part of the cost
-                vgt._NEIGHBOUR_CACHE.clear()
             t0 = time.perf_counter()
             out = fn()
             if hasattr(out, "compute"):
@@ -67,9 +92,9 @@ def one_run(n_target, threads, repeat):
             best = min(best, time.perf_counter() - t0)
         return out, best
 
-    _A_sph, t_sph = timed(lambda: flowstruct.velocity_gradient(ds, method="sph"), fresh=True)
-    A, t_corr = timed(lambda: flowstruct.velocity_gradient(ds, method="corrected"),
-                      fresh=True)
+    _A_sph, t_sph = timed(lambda: flowstruct.velocity_gradient(next_frame(), method="sph"))
+    A, t_corr = timed(lambda: flowstruct.velocity_gradient(next_frame(), method="corrected"))
+    ds = frames[turn[0] % 3]
     # The smoothing reuses the last VGT's search, as in the chain on one frame.
     As, t_smooth = timed(lambda: flowstruct.smooth_vgt(A, ds, 0.5))
     An, t_norm = timed(lambda: flowstruct.normalise_vgt(As))
@@ -78,16 +103,15 @@ def one_run(n_target, threads, repeat):
 
     from solver.sph.neighbours import make_grid, neighbour_list
 
-    h = smoothing_length(dx, 55, 3)
     g = make_grid(x.min(axis=0) - 1e-9, x.max(axis=0) + 1e-9, [False] * 3, 2 * h)
     *_, count, _ = neighbour_list(x, np.zeros(n, np.int8), g, 2 * h, 128)
     pairs = float(count.sum())
-    chain = t_corr + t_smooth + t_norm + t_inv + t_cls
+    t_chain = t_corr + t_smooth + t_norm + t_inv + t_cls
     print(json.dumps({
         "particles": n, "threads": threads, "mean_neighbours": pairs / n + 1,
         "seconds": {"vgt_sph": t_sph, "vgt_corrected": t_corr, "smooth": t_smooth,
                     "normalise": t_norm, "invariants": t_inv, "classify": t_cls,
-                    "chain": chain},
+                    "chain": t_chain, "first_chain": t_first},
         "pair_interactions_per_second": {"vgt_sph": pairs / t_sph,
                                          "vgt_corrected": pairs / t_corr,
                                          "smooth": pairs / t_smooth},
@@ -122,7 +146,8 @@ def main():
               f"{s['normalise']:.2f} s, invariants {s['invariants']:.2f} s, classes "
               f"{s['classify']:.2f} s")
         print(f"   whole chain (corrected -> smooth -> normalise -> invariants -> classes): "
-              f"{s['chain']:.2f} s")
+              f"{s['chain']:.2f} s; the first frame of a fresh process: "
+              f"{s['first_chain']:.2f} s")
 
 
 if __name__ == "__main__":

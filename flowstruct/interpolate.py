@@ -39,8 +39,8 @@ line of particles) velocity and gradient are set to NaN explicitly, without divi
 a vanishing sum, and ``valid`` is False. The ``"sph"`` method is flagged by the same test.
 
 Neighbour search: the fluid particles are binned into the solver's cell grid (cells at
-least one support wide) and a compiled loop visits the ``3^d`` cells around each point's
-cell. This reuses the solver's grid, including its periodic wrapping (distances by
+least ``1 / REACH`` of a support wide) and a compiled loop visits the ``(2 REACH + 1)^d``
+cells around each point's cell. This reuses the solver's grid, including its periodic wrapping (distances by
 :func:`solver.sph.neighbours.minimum_image`), rather than adding a second search structure:
 :class:`scipy.spatial.cKDTree` would handle periodicity only on all axes at once
 (``boxsize``), not on the mixed periodic/walled domains the solver runs. Periodic axes

@@ -234,6 +234,32 @@ def test_periodic_domain():
 # -- smoothing (eq. 28) and normalisation (eq. 29) -----------------------------------------
 
 
+def test_recycled_neighbour_lists_give_the_same_results():
+    # Frames evicted from the neighbour cache hand their list memory to the next search;
+    # the results must not depend on that, and a list a caller still holds is never
+    # handed on (it would be overwritten under the caller).
+    from flowstruct import vgt
+
+    rng = np.random.default_rng(5)
+    x = lattice(3, jitter=0.25)
+    v = rng.normal(size=x.shape)
+    frames = [dataset(x + k * 1e-9, v).isel(time=0) for k in range(3)]
+    vgt._NEIGHBOUR_CACHE.clear()
+    vgt._SPARE_LISTS.clear()
+    first = velocity_gradient(frames[0]).values
+    held = vgt._NEIGHBOUR_CACHE[next(iter(vgt._NEIGHBOUR_CACHE))][2]
+    held_copy = held.copy()
+    for ds in frames[1:] * 2:  # frame 0 is evicted while its list is held, then others
+        velocity_gradient(ds)
+    assert not any(spare is held for spare in vgt._SPARE_LISTS)
+    np.testing.assert_array_equal(held, held_copy)  # not overwritten by later searches
+    del held
+    for ds in frames * 2:  # every search a miss that evicts an unheld list
+        velocity_gradient(ds)
+    assert vgt._SPARE_LISTS  # recycling did happen
+    np.testing.assert_array_equal(velocity_gradient(frames[0]).values, first)
+
+
 def test_smooth_vgt_linear_field_and_jacobi_order():
     x = lattice(2, jitter=0.2, seed=1)
     G = np.asarray(linear_fields(2)["strain"], dtype=float)

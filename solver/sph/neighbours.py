@@ -1,7 +1,8 @@
 """Cell-linked-list neighbour search, O(N) per build.
 
-The domain is cut into cells at least one kernel support (2 h) wide, so every neighbour of a
-particle lies in its own cell or one of the 3^d cells around it. Particles are binned and
+The domain is cut into cells at least half a search radius wide (``REACH = 2`` cells per
+radius), so every neighbour of a particle lies within 2 cells of its own along every axis:
+in the (2 REACH + 1)^d = 5^d cells around it. Particles are binned and
 counting-sorted by cell: ``order[cell_start[c]:cell_start[c + 1]]`` are the particles of cell
 ``c``. The solver also permutes its particle arrays into that order once per step, so that
 neighbours are close in memory and the pair loops stream through it.

@@ -237,11 +237,9 @@ def build_neighbour_list(position, kind, cell, order, cell_start, ncell, periodi
     flowstruct permute them so), which saves reading ``order`` for every candidate
     (compiled separately: numba removes the test; 0.06 s for 1M particles).
 
-    The list is written into ``nbr``, an ``(N, capacity + 1)`` int32 array allocated by the
-    caller (:func:`neighbour_list`): numpy backs large arrays with huge pages where the
-    system allows, so first touching them costs far fewer page faults than an array
-    allocated here (measured 0.09 s for 1M particles), and a solver can reuse its list's
-    memory from one build to the next.
+    The list is written into ``nbr``, an ``(N, capacity + 1)`` int32 array from the caller,
+    so that a solver can reuse its list's memory from one build to the next and the caller
+    chooses how it is allocated (see :func:`neighbour_list`).
 
     Returns ``(count (N,) int32, needed)``: particle ``a``'s neighbours are
     ``nbr[a, :count[a]]`` (``count <= capacity``; the rest of the row is scratch);
@@ -320,12 +318,21 @@ def build_neighbour_list(position, kind, cell, order, cell_start, ncell, periodi
     return count, needed
 
 
+@numba.njit(cache=True)
+def _empty_list(n, columns):
+    return np.empty((n, columns), dtype=np.int32)
+
+
 def neighbour_list(position, kind, grid: CellGrid, radius: float, capacity: int = 64,
                    out=None):
     """Bin, sort and build the Verlet list of ``position``, growing the capacity as needed.
 
-    ``out``: a list array from an earlier call (``(N, capacity + 1)`` int32) to build into
-    when its shape still fits, instead of allocating a new one.
+    ``out``: a list array (``(N, capacity + 1)`` int32, e.g. from an earlier call) to build
+    into when its shape fits. A new one is allocated by numba, in ordinary 4 KB pages: rows
+    of wall particles far from the water are never written and then cost no memory, where
+    numpy's huge pages would back them (+20% peak memory for the 3D dam break). A caller
+    whose every row is filled may pass numpy memory instead, which is first touched faster
+    (flowstruct does).
 
     Returns ``(cell, order, cell_start, nbr, count, capacity)``: the cell list of
     :func:`build_cells`, the list of :func:`build_neighbour_list` (``nbr[a, :count[a]]``)
@@ -338,7 +345,7 @@ def neighbour_list(position, kind, grid: CellGrid, radius: float, capacity: int 
         if out is not None and out.shape == (n, capacity + 1) and out.dtype == np.int32:
             nbr = out
         else:
-            nbr = np.empty((n, capacity + 1), dtype=np.int32)
+            nbr = _empty_list(n, capacity + 1)
         count, needed = build_neighbour_list(position, kind, cell,
                                              None if in_cell_order else order, cell_start,
                                              grid.ncell, grid.periodic, grid.length, radius,

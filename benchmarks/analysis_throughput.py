@@ -4,6 +4,7 @@ Run by hand (not a test)::
 
     python benchmarks/analysis_throughput.py                 # 200k and 1M particles, 3D
     python benchmarks/analysis_throughput.py --sizes 200000 --threads 2
+    python benchmarks/analysis_throughput.py --pynbody .baselines/pynbody-venv/bin/python
 
 Each size runs in its own process (peak memory is that run's own) on one 3D frame of
 randomly jittered lattice particles (jitter 0.2 dx, about 55 neighbours) carrying a Burgers
@@ -14,6 +15,18 @@ Every stage is run once to compile (or load numba's cache), then ``--repeat`` ti
 smoothing reuses it (flowstruct memoises the last frames' neighbour lists), as it does
 in the chain VGT -> smooth on one frame. Pair interactions per second count the neighbours of each
 particle within the kernel support, once per pass over them.
+
+With ``--pynbody PYTHON`` (the python of a pynbody 2.8 venv, see .notes/pynbody.md) each
+size is then run through benchmarks/pynbody_vgt.py in that python, on the same particles
+with the same kernel (Wendland C2) and thread count: pynbody has no VGT of its own, so
+eq. 27 and the correction's moment matrix are summed with its pair API
+(``KDTree.pair_reduce`` in gather mode, a numba pair kernel, as its documentation advises),
+after its tree build and smoothing-length search (``populate('hsm')``, 55 neighbours
+within 2 h_a), which are counted in its times as our neighbour search is in ours. Printed:
+pynbody's stage times and our speed-up on eq. 27 (ours "sph" vs its search + VGT pass) and
+on the corrected VGT (ours "corrected" vs its search + VGT pass + moment-matrix pass +
+solve), best of ``--repeat`` on both sides. pynbody's h is adaptive (exactly 55 particles
+within 2 h_a), ours one fixed h (55 on average), so the pair counts agree to 2% (printed).
 """
 
 from __future__ import annotations
@@ -119,12 +132,28 @@ def one_run(n_target, threads, repeat):
     }))
 
 
+def pynbody_run(python, size, threads, repeat):
+    """benchmarks/pynbody_vgt.py in a pynbody venv's python: its JSON line, as a dict."""
+    script = os.path.join(os.path.dirname(os.path.abspath(__file__)), "pynbody_vgt.py")
+    out = subprocess.run([python, script, "--particles", str(size), "--threads", str(threads),
+                          "--repeat", str(repeat)],
+                         capture_output=True, text=True, check=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def speed_up(base_seconds, our_seconds):
+    ratio = base_seconds / our_seconds
+    return f"ours {ratio:.1f}x faster" if ratio >= 1 else f"ours {1 / ratio:.1f}x slower"
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=float, nargs="+", default=[200_000, 1_000_000])
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--repeat", type=int, default=3,
                         help="timed runs per stage; the fastest is reported")
+    parser.add_argument("--pynbody", metavar="PYTHON",
+                        help="python of a pynbody 2.8 venv, to time its VGT side by side")
     parser.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
@@ -148,6 +177,24 @@ def main():
         print(f"   whole chain (corrected -> smooth -> normalise -> invariants -> classes): "
               f"{s['chain']:.2f} s; the first frame of a fresh process: "
               f"{s['first_chain']:.2f} s")
+        if args.pynbody:
+            b = pynbody_run(args.pynbody, size, args.threads, args.repeat)
+            bs, nb = b["seconds"], b["seconds"]["numba"]
+            base_sph = bs["search"] + nb["vgt"]
+            base_corr = base_sph + nb["correction"]
+            base_pairs = (b["mean_neighbours"] - 1) * b["particles"]
+            print(f"   pynbody {b['pynbody']} (pair_reduce, gather, numba pair kernel, Wendland "
+                  f"C2, h from {b['nsmooth']} neighbours, {b['mean_neighbours']:.1f} "
+                  f"neighbours): tree + h search {bs['search']:.2f} s, VGT "
+                  f"{nb['vgt']:.2f} s ({base_pairs / nb['vgt']:.3g} pairs/s), correction "
+                  f"{nb['correction']:.2f} s (moment matrix "
+                  f"{nb['moment_matrix']:.2f} s + solve {nb['solve']:.2f} s); its C++ "
+                  f"div + curl {bs['builtin_div_curl']:.2f} s; peak RSS "
+                  f"{b['peak_rss_mib']:.0f} MiB")
+            print(f"   ours vs pynbody, both incl. the neighbour search: eq. 27 VGT "
+                  f"{s['vgt_sph']:.2f} s vs {base_sph:.2f} s ({speed_up(base_sph, s['vgt_sph'])}"
+                  f"); corrected VGT {s['vgt_corrected']:.2f} s vs {base_corr:.2f} s "
+                  f"({speed_up(base_corr, s['vgt_corrected'])})")
 
 
 if __name__ == "__main__":

@@ -11,12 +11,14 @@ randomly jittered lattice particles (jitter 0.2 dx, about 55 neighbours) carryin
 vortex, stored in random order (as a solver history is, by id, once the flow has mixed).
 Every stage is run once to compile (or load numba's cache), then ``--repeat`` times (default
 3), and the fastest time is reported: on a shared 2-core machine the spread between runs is
-10-30%, and the minimum is the least disturbed. The VGT times include the frame's neighbour search; the
-smoothing reuses it (flowstruct memoises the last frames' neighbour lists), as it does
-in the chain VGT -> smooth on one frame. Pair interactions per second count the neighbours of each
-particle within the kernel support, once per pass over them.
+10-30%, and the minimum is the least disturbed. The VGT times include the frame's
+neighbour search (each run gets a new frame); the smoothing reuses it (flowstruct memoises
+the last frames' neighbour lists), as in the chain VGT -> smooth on one frame. Also timed:
+the first frame's whole chain in a fresh process (its arrays land in memory the process
+has never touched). Pair interactions per second count the neighbours of each particle
+within the kernel support, once per pass over them.
 
-With ``--pynbody PYTHON`` (the python of a pynbody 2.8 venv, see .notes/pynbody.md) each
+With ``--pynbody PYTHON`` (the python of a pynbody 2.8 venv, see the README) each
 size is then run through benchmarks/pynbody_vgt.py in that python, on the same particles
 with the same kernel (Wendland C2) and thread count: pynbody has no VGT of its own, so
 eq. 27 and the correction's moment matrix are summed with its pair API
@@ -78,7 +80,6 @@ def one_run(n_target, threads, repeat):
         turn[0] += 1
         return frames[turn[0] % 3]
 
-
     # The first 1M-particle chain of a fresh process, after compiling on a tiny frame: its
     # arrays land in memory the process has never touched (page faults).
     tiny = flowstruct.from_arrays(x[:2000], v[:2000], np.full(2000, 1000 * dx**3),
@@ -90,9 +91,11 @@ def one_run(n_target, threads, repeat):
         return flowstruct.classify_flow(inv)
 
     chain(tiny)
+    rss_input = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     t0 = time.perf_counter()
     chain(next_frame())
     t_first = time.perf_counter() - t0
+    rss_first = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
     def timed(fn):
         fn()  # compile or load the cache
@@ -114,10 +117,10 @@ def one_run(n_target, threads, repeat):
     inv, t_inv = timed(lambda: flowstruct.invariants(An))
     _cls, t_cls = timed(lambda: flowstruct.classify_flow(inv))
 
-    from solver.sph.neighbours import make_grid, neighbour_list
+    from flowstruct import vgt
 
-    g = make_grid(x.min(axis=0) - 1e-9, x.max(axis=0) + 1e-9, [False] * 3, 2 * h)
-    *_, count, _ = neighbour_list(x, np.zeros(n, np.int8), g, 2 * h, 128)
+    # The neighbour counts of the last search (the frames differ by 1e-9 m: the same).
+    count = next(reversed(vgt._NEIGHBOUR_CACHE.values()))[3]
     pairs = float(count.sum())
     t_chain = t_corr + t_smooth + t_norm + t_inv + t_cls
     print(json.dumps({
@@ -129,6 +132,7 @@ def one_run(n_target, threads, repeat):
                                          "vgt_corrected": pairs / t_corr,
                                          "smooth": pairs / t_smooth},
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "rss_input_mib": rss_input, "rss_first_chain_mib": rss_first,
     }))
 
 
@@ -168,7 +172,10 @@ def main():
         r = json.loads(out.strip().splitlines()[-1])
         s, p = r["seconds"], r["pair_interactions_per_second"]
         print(f"{r['particles']:>9,d} particles, {r['mean_neighbours']:.1f} neighbours, "
-              f"peak RSS {r['peak_rss_mib']:.0f} MiB")
+              f"peak RSS {r['rss_first_chain_mib']:.0f} MiB after one frame's chain "
+              f"({r['rss_input_mib']:.0f} MiB before it: the interpreter and the three "
+              f"frames), {r['peak_rss_mib']:.0f} MiB at the end (two frames' neighbour "
+              f"lists memoised, one recycled)")
         print(f"   VGT sph {s['vgt_sph']:.2f} s ({p['vgt_sph']:.3g} pairs/s), corrected "
               f"{s['vgt_corrected']:.2f} s ({p['vgt_corrected']:.3g} pairs/s), smoothing "
               f"{s['smooth']:.2f} s ({p['smooth']:.3g} pairs/s), normalise "

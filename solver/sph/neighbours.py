@@ -162,8 +162,9 @@ def minimum_image(d, periodic, length):
 
 @sph_function(inline=True)
 def cell_coordinates(c, ncell):
-    """The ``(ix, iy, iz)`` of flat cell index ``c`` (x fastest). Computed once per
-    particle: three 64-bit divisions per row of cells made the 3D search 2x slower."""
+    """The ``(ix, iy, iz)`` of flat cell index ``c`` (x fastest). The search computes it
+    once per particle rather than once per row of cells (25 rows in 3D), sparing three
+    64-bit integer divisions per row."""
     nx = ncell[0]
     ny = ncell[1]
     return c % nx, (c // nx) % ny, c // (nx * ny)

@@ -1,8 +1,8 @@
 """Baseline for benchmarks/analysis_throughput.py: a VGT and its correction with pynbody 2.8.
 
-Run with the python of a throwaway pynbody venv (not the project's; see
-``.notes/pynbody.md`` or the README for the install), usually through
-``analysis_throughput.py --pynbody PYTHON``::
+Run with the python of a throwaway pynbody venv (not the project's; the README's
+"Numbers" section has the install), usually through ``analysis_throughput.py --pynbody
+PYTHON``::
 
     .baselines/pynbody-venv/bin/python benchmarks/pynbody_vgt.py --particles 200000
     .baselines/pynbody-venv/bin/python benchmarks/pynbody_vgt.py --check

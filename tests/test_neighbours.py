@@ -76,3 +76,23 @@ def count_max(x, kind, radius):
     tree = cKDTree(x)
     return max(sum(1 for b in hits if b != a and (kind[a] == 0 or kind[b] == 0))
                for a, hits in enumerate(tree.query_ball_point(x, radius - 1e-12)))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_shortest_periodic_axis_allowed(dim):
+    # The shortest periodic axis make_grid accepts has 2 REACH + 1 cells: every cell of the
+    # row around a particle is then visited once, with its own periodic shift.
+    from solver.sph.neighbours import REACH
+
+    radius = 0.1
+    length = (2 * REACH + 1) * radius / REACH + 0.01
+    upper = np.array([length, 0.7, 0.6][:dim])
+    grid = make_grid(np.zeros(dim), upper, [True] * dim, radius)
+    assert grid.ncell[0] == 2 * REACH + 1
+    rng = np.random.default_rng(6)
+    x = rng.uniform(0, upper, size=(1500, dim))
+    kind = np.zeros(x.shape[0], np.int8)
+    *_, nbr, count, _ = neighbour_list(x, kind, grid, radius, capacity=16)
+    tree = cKDTree(x, boxsize=upper)
+    for a, expected in enumerate(tree.query_ball_point(x, radius - 1e-12)):
+        assert set(nbr[a, :count[a]].tolist()) == set(expected) - {a}

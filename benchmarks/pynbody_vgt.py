@@ -1,7 +1,7 @@
 """Baseline for benchmarks/analysis_throughput.py: a VGT and its correction with pynbody 2.8.
 
-Run with the python of a throwaway pynbody venv (not the project's; the README's
-"Numbers" section has the install), usually through ``analysis_throughput.py --pynbody
+Run with the python of a throwaway pynbody venv (not the project's;
+``bash benchmarks/baselines/pynbody_setup.sh`` makes it), usually through ``analysis_throughput.py --pynbody
 PYTHON``::
 
     .baselines/pynbody-venv/bin/python benchmarks/pynbody_vgt.py --particles 200000

@@ -15,7 +15,7 @@ fluid particle (self excluded) visited by one density pass plus one force pass, 
 evaluations per step.
 
 With ``--pysph PYTHON`` it also times PySPH's own 3D dam break in the same session
-(``pysph.examples.dam_break_3d --openmp --dx 0.03``, see shared/baselines/README.md) and
+(``pysph.examples.dam_break_3d --openmp --dx 0.03``, installed by benchmarks/baselines/pysph_setup.sh) and
 prints our rate as a ratio of PySPH's.
 """
 

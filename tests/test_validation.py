@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import REFERENCE
+from conftest import read_reference_csv
 
 import solver
 from flowstruct import open_history
@@ -24,11 +24,6 @@ def _run(tmp_path, name, **overrides):
     summary = solver.run(scene, out, progress=False)
     assert summary.status == "completed"
     return scene, open_history(out), summary
-
-
-def _reference_csv(name):
-    lines = [line for line in (REFERENCE / name).read_text().splitlines() if not line.startswith("#")]
-    return np.genfromtxt(lines, delimiter=",", names=True, dtype=None, encoding=None)
 
 
 # ---- still water ------------------------------------------------------------------------
@@ -100,7 +95,7 @@ def test_dam_break_front_against_martin_moyce(tmp_path):
     scene, ds, _ = _run(tmp_path, "dam_break_2d", spacing=0.04, end_time=0.77,
                         output_interval=0.01)
     T, Z = _surge_front(scene, ds)
-    ref = _reference_csv("martin_moyce_1952_n2_2_front_table2.csv")
+    ref = read_reference_csv("martin_moyce_1952_n2_2_front_table2.csv")
     simulated = np.interp(ref["T"], T, Z)
     # Within 0.25 a of the measured front over the whole table (T = 0.41 .. 3.33), with no
     # gate-release time shift. Measured here: up to 0.2 a ahead early on (at a/dx = 25 and

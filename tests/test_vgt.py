@@ -1,6 +1,6 @@
 """Velocity gradient tensor, invariants and flow classes (flowstruct.vgt, .invariants,
 .classify): exactness on linear fields, invariants against eigenvalues, the constructed
-topology cases in shared/reference, and lazy (dask) against eager evaluation."""
+topology cases in tests/data/reference, and lazy (dask) against eager evaluation."""
 
 import warnings
 
@@ -32,7 +32,7 @@ EXACT = 1e-10
 #: of the kernel gradient (solver.sph.kernels.lattice_gradient_moment) with V = dx^d.
 SPH_LATTICE = 0.02
 
-from conftest import REFERENCE
+from conftest import read_reference_csv
 
 
 def lattice(dim, jitter=0.0, seed=0):
@@ -440,15 +440,6 @@ def test_topology_sectors_against_eigenvalues(dim):
     assert set(np.unique(topo)) == set(range(1, 9 if dim == 3 else 6))
 
 
-def read_reference(name):
-    path = REFERENCE / name
-    if not path.exists():
-        pytest.skip(f"{path} not available")
-    with open(path) as f:
-        lines = [line for line in f if not line.startswith("#")]
-    return np.genfromtxt(lines, delimiter=",", names=True, dtype=None, encoding=None)
-
-
 def parse_eigenvalues(text):
     """'-0.5+-2.0i; 1.0' -> [-0.5+2j, -0.5-2j, 1.0]."""
     out = []
@@ -465,7 +456,7 @@ def parse_eigenvalues(text):
 def test_reference_topology_cases():
     import xarray as xr
 
-    d = read_reference("vgt_topology_cases.csv")
+    d = read_reference_csv("vgt_topology_cases.csv")
     a = np.stack([[[row[f"A{i}{j}"] for j in (1, 2, 3)] for i in (1, 2, 3)] for row in d])
     A = xr.DataArray(a, dims=("case", "i", "j"),
                      coords={"i": ["x", "y", "z"], "j": ["x", "y", "z"]})

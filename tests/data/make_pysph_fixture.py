@@ -2,7 +2,7 @@
 
 Run with a Python that has PySPH 1.0b2 (not the project's venv), from the project root:
 
-    bash /work/shared/baselines/pysph_setup.sh          # once: .baselines/pysph-venv
+    bash benchmarks/baselines/pysph_setup.sh            # once: .baselines/pysph-venv
     .baselines/pysph-venv/bin/python tests/data/make_pysph_fixture.py
 
 It runs, very coarse and short, PySPH's own dam-break examples through
@@ -23,7 +23,8 @@ writes, ``<name>_NNNNN.hdf5`` or ``.npz`` one per output time, with the ``.info`
 * ``pysph_kernels.json``: PySPH's WendlandQuintic and CubicSpline values W(q, h=1) in 2D
   and 3D, so the tests can check that the mapping onto flowstruct's kernels is exact.
 
-The line of the ``.log`` that names the host and its address is dropped.
+The line of the ``.log`` that names the host and its address is dropped, and absolute paths
+become relative to the project root.
 """
 
 import glob
@@ -63,7 +64,8 @@ def _keep(work, name, target):
             open(os.path.join(dest, f"{name}.log"), "w") as out:
         for line in src:
             if "Running on" not in line:
-                out.write(line.replace(work, "."))
+                # No absolute path of the machine that made them.
+                out.write(line.replace(work, ".").replace(os.getcwd() + os.sep, ""))
     print(target, [os.path.basename(p) for p in outputs])
 
 

@@ -47,7 +47,7 @@ def one_run(n_target, threads, repeat):
     import numpy as np
 
     import flowstruct
-    from solver.sph.kernels import smoothing_length
+    from solver.core.kernels import smoothing_length
 
     numba.set_num_threads(threads)
     dx = 0.01

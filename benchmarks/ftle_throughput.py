@@ -97,7 +97,7 @@ def run_3d(threads, n_target=1_000_000):
 
     import flowstruct
     from flowstruct import ftle as F
-    from solver.sph.kernels import smoothing_length
+    from solver.core.kernels import smoothing_length
 
     numba.set_num_threads(threads)
     dx = 0.01

@@ -88,7 +88,7 @@ def parity(names, steps=None) -> bool:
 
 
 def _memory_used(cuda):
-    from solver.backends.cuda import simulator_enabled
+    from solver.core.cuda_target import simulator_enabled
 
     if simulator_enabled():
         return None
@@ -148,7 +148,7 @@ def throughput(scene, steps, warmup, backend="cuda"):
     if backend == "cuda":
         pairs = stepper.pair_count()
     else:
-        from solver.sph.neighbours import neighbour_list
+        from solver.core.neighbours import neighbour_list
 
         *_, count, _ = neighbour_list(stepper.position, stepper.kind, stepper.grid,
                                       stepper.kernel.support)
@@ -212,7 +212,7 @@ def main(argv=None) -> int:
 
     import solver
     from solver.backends import cuda_parity
-    from solver.backends.cuda import require_cuda, simulator_enabled
+    from solver.core.cuda_target import require_cuda, simulator_enabled
 
     cuda = require_cuda()
     if simulator_enabled():

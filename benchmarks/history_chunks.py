@@ -26,7 +26,7 @@ import netCDF4
 import numpy as np
 
 from flowstruct import open_history
-from solver.history import HistoryWriter
+from solver.core.history import HistoryWriter
 
 FRAME_VARIABLES = ("time", "x", "y", "z", "vx", "vy", "vz", "density", "pressure")
 

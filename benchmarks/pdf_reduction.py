@@ -50,8 +50,8 @@ def peak_rss():
 def write_history(path, n_frames, n_particles, seed=0):
     import numpy as np
 
-    from solver.history import HistoryWriter
-    from solver.sph.kernels import smoothing_length
+    from solver.core.history import HistoryWriter
+    from solver.core.kernels import smoothing_length
 
     m = max(2, round(n_particles ** (1 / 3)))
     dx = 1.0 / m

@@ -46,7 +46,7 @@ def one_run(spacing, steps, neighbours, threads, rebuild_every_step=False,
     import solver
     from solver.geometry import build_particles
     from solver.integrator import Stepper
-    from solver.sph.neighbours import neighbour_list
+    from solver.core.neighbours import neighbour_list
 
     numba.set_num_threads(threads)
     scene = solver.load_scene("dam_break_3d", spacing=spacing, neighbours=neighbours,

@@ -26,6 +26,7 @@ files must then be readable at the same path on the workers).
 from __future__ import annotations
 
 import datetime
+import importlib.metadata
 import os
 import sys
 from pathlib import Path
@@ -112,7 +113,7 @@ def _read_frame(path, frame):
     import netCDF4
     from xarray.backends.netCDF4_ import NETCDF4_PYTHON_LOCK
 
-    from solver.sph import schema
+    from solver.core import schema
 
     from .io import from_arrays
 
@@ -475,8 +476,8 @@ def _assemble(infos, results, eps, q_edges, r_edges, method, iterations, frames,
         },
     )
     try:
-        from solver import __version__ as version
-    except ImportError:  # pragma: no cover
+        version = importlib.metadata.version("flowstruct")
+    except importlib.metadata.PackageNotFoundError:  # a source tree that is not installed
         version = "unknown"
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
     ds.attrs = {

@@ -8,8 +8,12 @@ Eulerian chain on a history (:func:`flowstruct.analyse.analyse_history`).
 from __future__ import annotations
 
 import argparse
+import sys
 
-from solver import cli as solver_cli
+#: Commands that are the solver's own (``python -m solver``), reached through its public
+#: entry point :func:`solver.main`.
+SOLVER_COMMANDS = {"run": "simulate a scene and write its particle history",
+                   "scenes": "list the bundled scenes"}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -17,11 +21,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="flowstruct",
         description="Flow-structure detection in SPH: simulate scenes and analyse histories.")
     sub = parser.add_subparsers(dest="command", required=True)
-    p_run = sub.add_parser("run", help="simulate a scene and write its particle history")
-    solver_cli.add_run_arguments(p_run)
-    p_run.set_defaults(func=solver_cli.run_command)
-    p_sc = sub.add_parser("scenes", help="list the bundled scenes")
-    p_sc.set_defaults(func=solver_cli.scenes_command)
+    for name, help_text in SOLVER_COMMANDS.items():  # listed here, parsed by solver.main
+        sub.add_parser(name, help=help_text, add_help=False)
     p_an = sub.add_parser(
         "analyse", help="classify a history's flow; write invariants, classes, the Q-R PDF "
                         "(3D) and figures")
@@ -75,6 +76,11 @@ def analyse_command(args) -> int:
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] in SOLVER_COMMANDS:
+        import solver
+
+        return solver.main(argv, prog="flowstruct")
     args = build_parser().parse_args(argv)
     return args.func(args)
 

@@ -69,7 +69,7 @@ import numpy as np
 import xarray as xr
 from scipy.spatial import cKDTree
 
-from solver.sph import schema
+from solver.core import schema
 
 #: Particles per neighbour query block: bounds the memory of the (block, k) index arrays.
 _BLOCK = 200_000

@@ -2,9 +2,9 @@
 
 :func:`velocity_gradient_at` evaluates, at any positions, the velocity and the VGT
 ``A^ij = d v^i / d x^j`` carried by the fluid particles of one frame, with the solver's own
-kernels (:mod:`solver.sph.kernels`, parameters from the Dataset's ``kernel``,
-``smoothing_length`` attributes) and its cell grid (:func:`solver.sph.neighbours.make_grid`,
-:func:`solver.sph.neighbours.build_cells`): the points see the same interpolation the
+kernels (:mod:`solver.core.kernels`, parameters from the Dataset's ``kernel``,
+``smoothing_length`` attributes) and its cell grid (:func:`solver.core.neighbours.make_grid`,
+:func:`solver.core.neighbours.build_cells`): the points see the same interpolation the
 solver and :func:`flowstruct.velocity_gradient` use.
 
 With ``x`` the point, ``x_b`` the fluid particles, ``V_b = m_b / rho_b`` their volumes,
@@ -41,7 +41,7 @@ a vanishing sum, and ``valid`` is False. The ``"sph"`` method is flagged by the 
 Neighbour search: the fluid particles are binned into the solver's cell grid (cells at
 least ``1 / REACH`` of a support wide) and a compiled loop visits the ``(2 REACH + 1)^d``
 cells around each point's cell. This reuses the solver's grid, including its periodic wrapping (distances by
-:func:`solver.sph.neighbours.minimum_image`), rather than adding a second search structure:
+:func:`solver.core.neighbours.minimum_image`), rather than adding a second search structure:
 :class:`scipy.spatial.cKDTree` would handle periodicity only on all axes at once
 (``boxsize``), not on the mixed periodic/walled domains the solver runs. Periodic axes
 (attributes ``periodic``, ``domain_lower``, ``domain_upper``) are respected: points and
@@ -67,9 +67,9 @@ import numba
 import numpy as np
 import xarray as xr
 
-from solver.sph import schema
-from solver.sph.kernels import KernelConstants, kernel_shape, kernel_shape_dq
-from solver.sph.neighbours import REACH, build_cells, make_grid, minimum_image
+from solver.core import schema
+from solver.core.kernels import KernelConstants, kernel_shape, kernel_shape_dq
+from solver.core.neighbours import REACH, build_cells, make_grid, minimum_image
 
 from .vgt import _geometry, _labels
 

@@ -49,7 +49,7 @@ def _from_contractions(trace, trace_square, det, dim, compressible, like):
 def _invariant_fields(tensor, compressible):
     """P, Q, R and Delta of every ``(d, d)`` tensor of an ``(N, d, d)`` array, in one pass
     (xarray arithmetic on the nine components took 0.27 s for 1M tensors; this, ~0.02 s).
-    The contractions are the CUDA kernel's (solver.backends.cuda_analysis.invariant_inputs),
+    The contractions are the CUDA kernel's (flowstruct.cuda_kernels.invariant_inputs),
     operation for operation."""
     n, dim = tensor.shape[0], tensor.shape[1]
     out = np.empty((4, n), dtype=tensor.dtype)
@@ -92,7 +92,7 @@ def _fields(values, compressible, backend):
     dtype = values.dtype if values.dtype in (np.float32, np.float64) else np.float64
     flat = np.ascontiguousarray(np.reshape(values, (-1, d, d)), dtype=dtype)
     if backend == "cuda":
-        from solver.backends import cuda_analysis
+        from flowstruct import cuda_kernels as cuda_analysis
 
         trace, trace_square, det = cuda_analysis.tensor_invariant_inputs(flat)
         out = _invariants_from_contractions(trace, trace_square, det, d, bool(compressible))
@@ -157,7 +157,7 @@ def invariants(A, compressible=True, backend="cpu"):
     if backend not in ("cpu", "cuda"):
         raise ValueError(f"backend must be 'cpu' or 'cuda', got {backend!r}")
     if backend == "cuda":
-        from solver.backends.cuda import require_cuda
+        from solver.core.cuda_target import require_cuda
 
         require_cuda()
     if A.chunks is not None:

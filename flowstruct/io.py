@@ -1,7 +1,7 @@
 """Read particle histories into xarray, or build the same Dataset from arrays.
 
 :func:`open_history` reads the CF-1.11 trajectory file that the solver writes
-(layout in ``data_schema.md``, table in :mod:`solver.sph.schema`) and presents it
+(layout in ``data_schema.md``, table in :mod:`solver.core.schema`) and presents it
 as an :class:`xarray.Dataset` with dimensions ``time``, ``particle`` and ``space``.
 :func:`from_arrays` builds the same structure from in-memory arrays, so analysis
 code can run on data that did not come from the solver.
@@ -13,7 +13,7 @@ import warnings
 import numpy as np
 import xarray as xr
 
-from solver.sph import schema
+from solver.core import schema
 
 
 class HistoryFormatError(ValueError):
@@ -29,7 +29,7 @@ def open_history(path, chunks=None):
     Parameters
     ----------
     path : str or os.PathLike
-        A file written by :class:`solver.history.HistoryWriter`.
+        A file written by :class:`solver.core.history.HistoryWriter`.
     chunks : dict, int, str or None, optional
         None (default): read everything into memory (numpy-backed) and close the file.
         Otherwise the Dataset is lazy and dask-backed, with these chunks, given with

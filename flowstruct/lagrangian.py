@@ -40,7 +40,7 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-from solver.sph import schema
+from solver.core import schema
 
 from .ftle import _neighbour_tree
 from .interpolate import velocity_gradient_at

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from solver.sph import schema
+from solver.core import schema
 
 #: The paper's colours: trajectories (Figs. 10, 13) and couples (Figs. 11, 15).
 GROUP_COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:purple")

@@ -32,7 +32,7 @@ import dask
 import dask.array as da
 import numpy as np
 
-from solver.sph import schema
+from solver.core import schema
 
 from .io import HistoryFormatError, _assemble
 

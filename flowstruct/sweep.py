@@ -70,7 +70,7 @@ def parse_param(text):
 
     Each value is read as TOML, as ``--set`` does (commas inside ``[...]`` do not split).
     """
-    from solver.scene import parse_override
+    from solver import parse_override
 
     key, sep, raw = str(text).partition("=")
     key = key.strip()
@@ -100,7 +100,7 @@ def _coordinate(values):
 
 def _base_scene(scene, overrides):
     import solver
-    from solver.scene import Scene, scene_from_toml
+    from solver import Scene, scene_from_toml
 
     if isinstance(scene, Scene):
         if overrides:
@@ -173,7 +173,7 @@ def run_sweep(scene, params, out_dir, *, overrides=None, client=None, scheduler_
     solver.SceneError
         Before any run, for a bad key or value (every combination is checked first).
     """
-    from solver.scene import scene_from_toml
+    from solver import scene_from_toml
 
     if not isinstance(params, Mapping) or not params:
         raise ValueError("params must map dotted scene keys to lists of values, e.g. "
@@ -443,7 +443,7 @@ def add_arguments(parser) -> None:
 
 
 def command(args) -> int:
-    from solver.scene import SceneError, parse_override
+    from solver import SceneError, parse_override
 
     try:
         params = dict(parse_param(p) for p in args.param)

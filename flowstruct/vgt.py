@@ -1,8 +1,8 @@
 """The velocity gradient tensor (VGT) of SPH particles, its smoothing and normalisation.
 
 ``A^ij = d v^i / d x^j`` (eq. 1 of the seed paper) is estimated at every fluid particle
-from its neighbours, with the solver's own kernels (:mod:`solver.sph.kernels`) and
-neighbour list (:func:`solver.sph.neighbours.build_neighbour_list`): the analysis sees
+from its neighbours, with the solver's own kernels (:mod:`solver.core.kernels`) and
+neighbour list (:func:`solver.core.neighbours.build_neighbour_list`): the analysis sees
 exactly the interpolation the solver used, and there is one implementation of both.
 
 Two estimates (``method``):
@@ -11,7 +11,7 @@ Two estimates (``method``):
     Eq. 27 exactly: ``A_a^ij = sum_b m_b/rho_b (v_b - v_a)^i d_j W_ab``, with
     ``d_j W_ab = dW_ab/dx_a^j`` the plain kernel gradient. Zeroth-order consistent only: on a
     regular lattice a linear field's gradient comes out scaled by the lattice moment (a few
-    per cent low for Wendland C2, see ``solver.sph.kernels.lattice_gradient_moment``; the
+    per cent low for Wendland C2, see ``solver.core.kernels.lattice_gradient_moment``; the
     solver divides its own pressure gradients by that moment, eq. 27 here does not), and
     near free surfaces and walls, where the kernel is truncated, much worse.
 ``"corrected"`` (default)
@@ -74,9 +74,9 @@ import numba
 import numpy as np
 import xarray as xr
 
-from solver.sph import schema
-from solver.sph.kernels import KernelConstants, kernel_shape, kernel_shape_dq_over_q
-from solver.sph.neighbours import build_cells, make_grid, minimum_image, neighbour_list
+from solver.core import schema
+from solver.core.kernels import KernelConstants, kernel_shape, kernel_shape_dq_over_q
+from solver.core.neighbours import build_cells, make_grid, minimum_image, neighbour_list
 
 #: Kind code given to particles absent from a frame, so that no particle lists them as a
 #: neighbour: the tracer code, which ``build_neighbour_list`` never lists (kind 3, the
@@ -86,7 +86,7 @@ _ABSENT = schema.KIND_TRACER
 METHODS = ("corrected", "sph")
 
 #: Where the pair loops run: "cpu" (numba, default) or "cuda" (numba.cuda, the same
-#: per-pair kernel maths compiled for the GPU; see solver.backends.cuda_analysis).
+#: per-pair kernel maths compiled for the GPU; see flowstruct.cuda_kernels).
 BACKENDS = ("cpu", "cuda")
 
 
@@ -95,7 +95,7 @@ def _check_backend(backend):
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     if backend == "cuda":
-        from solver.backends.cuda import require_cuda
+        from solver.core.cuda_target import require_cuda
 
         require_cuda()
 
@@ -585,7 +585,7 @@ def _frame_vgt(position, velocity, density, mass, kind, *, geometry, method, inc
             grid.periodic, grid.length, k.kernel_id, k.h, k.dw_factor, bool(include_boundary))
     correction = (method == "corrected", float(max_condition), float(min_determinant))
     if backend == "cuda":
-        from solver.backends import cuda_analysis
+        from flowstruct import cuda_kernels as cuda_analysis
 
         sph, moment = cuda_analysis.vgt_sums(*args)
         result, valid = _correct(sph, moment, kind, *correction)
@@ -607,7 +607,7 @@ def _frame_smooth(tensor, position, density, mass, kind, *, geometry, eps, itera
     args = (position, volume, kind, nbr, count, grid.periodic, grid.length, k.kernel_id,
             k.h, k.w_factor)
     if backend == "cuda":
-        from solver.backends import cuda_analysis
+        from flowstruct import cuda_kernels as cuda_analysis
 
         out, weights = cuda_analysis.smooth(tensor, *args, float(eps), int(iterations))
     else:

@@ -19,10 +19,12 @@ except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.1.0+unknown"
 
 # The public names load on first use (PEP 562), so that importing a light submodule such
-# as ``solver.sph.schema`` (flowstruct's reader does) does not import the whole solver.
+# as ``solver.core.schema`` (flowstruct's reader does) does not import the whole solver.
 _LAZY = {
     "load_scene": "scene", "list_scenes": "scene", "Scene": "scene", "SceneError": "scene",
+    "scene_from_toml": "scene", "parse_override": "scene",
     "run": "runner", "RunSummary": "runner", "SimulationError": "integrator",
+    "main": "cli",
 }
 
 
@@ -42,5 +44,8 @@ __all__ = [
     "__version__",
     "list_scenes",
     "load_scene",
+    "main",
+    "parse_override",
     "run",
+    "scene_from_toml",
 ]

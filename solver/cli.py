@@ -78,6 +78,7 @@ def build_parser(prog: str = "python -m solver") -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+def main(argv=None, prog: str = "python -m solver") -> int:
+    """The solver's command line (``run``, ``scenes``); ``prog`` names it in messages."""
+    args = build_parser(prog).parse_args(argv)
     return args.func(args)

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from solver.scene import Block, Scene, Wall, lattice_count
-from solver.sph.kernels import lattice_volume
-from solver.sph.schema import KIND_BOUNDARY, KIND_FLUID, KIND_NAMES
+from solver.core.kernels import lattice_volume
+from solver.core.schema import KIND_BOUNDARY, KIND_FLUID, KIND_NAMES
 
 __all__ = ["ParticleSet", "build_particles", "density_from_pressure"]
 
@@ -39,7 +39,7 @@ class ParticleSet:
     mass : ndarray, shape (N,)
         [kg] (per unit length in 2D: ``rho dx^2``).
     kind : ndarray of int8, shape (N,)
-        ``solver.sph.schema.KIND_*``.
+        ``solver.core.schema.KIND_*``.
     id : ndarray of int64, shape (N,)
         ``arange(N)``.
     """
@@ -204,7 +204,7 @@ def build_particles(scene: Scene) -> ParticleSet:
         Fluid mass is ``rho_initial V`` with ``rho_initial`` the inverse Tait density
         (:func:`density_from_pressure`) of the block's initial pressure; wall mass is
         ``rho0 V`` and wall velocity zero. ``V`` is the lattice volume of
-        :func:`solver.sph.kernels.lattice_volume` (about ``dx^dim``), so that summation
+        :func:`solver.core.kernels.lattice_volume` (about ``dx^dim``), so that summation
         density gives exactly ``rho_initial`` on the initial lattice.
     """
     dim, dx = scene.dimension, scene.spacing

@@ -7,7 +7,7 @@ one is a moving buffer, as inlet buffer zones are in DualSPHysics and PySPH:
 
 - The nozzle holds ``buffer_layers`` layers of particles upstream of the exit plane, a lattice
   of spacing ``dx`` clipped to the disc (or slot). They move rigidly at the jet velocity
-  (kind :data:`~solver.sph.schema.KIND_INLET`): the fluid sees them as neighbours, so the
+  (kind :data:`~solver.core.schema.KIND_INLET`): the fluid sees them as neighbours, so the
   jet leaves the nozzle with a full kernel support behind it, but no force acts on them.
   ``buffer_layers`` covers the kernel support, ``ceil(2 h / dx)``.
 - A particle that crosses the exit plane becomes free fluid.
@@ -33,8 +33,8 @@ import math
 
 import numpy as np
 
-from .sph.kernels import lattice_volume
-from .sph.schema import KIND_FLUID, KIND_INLET
+from .core.kernels import lattice_volume
+from .core.schema import KIND_FLUID, KIND_INLET
 
 #: Relative tolerance on the layer schedule (``speed t`` against multiples of ``dx``).
 _SCHEDULE_TOL = 1e-9

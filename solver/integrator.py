@@ -36,9 +36,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .backends import cpu
-from .sph.kernels import KernelConstants, lattice_gradient_moment, lattice_volume
-from .sph.neighbours import VERLET_SKIN, build_cells, make_grid, neighbour_list
-from .sph.schema import KIND_BOUNDARY, KIND_FLUID, KIND_INLET, KIND_TRACER
+from .core.kernels import KernelConstants, lattice_gradient_moment, lattice_volume
+from .core.neighbours import VERLET_SKIN, build_cells, make_grid, neighbour_list
+from .core.schema import KIND_BOUNDARY, KIND_FLUID, KIND_INLET, KIND_TRACER
 
 
 class SimulationError(RuntimeError):

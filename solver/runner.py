@@ -16,10 +16,10 @@ import numpy as np
 
 from . import __version__, tracers
 from .geometry import build_particles
-from .history import HistoryWriter
+from .core.history import HistoryWriter
 from .inlet import Inlet
 from .integrator import SimulationError, Stepper
-from .sph.schema import KIND_FLUID, KIND_TRACER, NO_PARENT
+from .core.schema import KIND_FLUID, KIND_TRACER, NO_PARENT
 
 BACKENDS = ("cpu", "cuda")
 
@@ -405,7 +405,7 @@ def _copy_frames(path, writer):
     extra ones missing), one frame at a time."""
     import netCDF4
 
-    from .sph import schema
+    from .core import schema
 
     dim = writer.dimension
     with netCDF4.Dataset(path) as src:

@@ -91,8 +91,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from solver.sph.kernels import DEFAULT_NEIGHBOURS, KERNEL_IDS, SUPPORT, smoothing_length
-from solver.sph.neighbours import VERLET_SKIN
+from solver.core.kernels import DEFAULT_NEIGHBOURS, KERNEL_IDS, SUPPORT, smoothing_length
+from solver.core.neighbours import VERLET_SKIN
 
 if sys.version_info >= (3, 11):
     import tomllib

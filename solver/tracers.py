@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .sph.schema import KIND_FLUID, KIND_TRACER
+from .core.schema import KIND_FLUID, KIND_TRACER
 
 
 def select_parents(scene, stepper):

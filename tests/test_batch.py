@@ -24,7 +24,7 @@ import xarray as xr
 import flowstruct
 from flowstruct import batch
 from flowstruct.batch import reduce_histories
-from solver.history import HistoryWriter
+from solver.core.history import HistoryWriter
 
 FLOWSTRUCT = Path(sys.executable).with_name("flowstruct")
 
@@ -47,7 +47,7 @@ def history_attrs(dx, h, **extra):
 def write_synthetic_history(path, n_frames, m, seed=0, dtype="float64", **attrs):
     """``m^3`` jittered-lattice fluid particles in a unit cube carrying an ABC flow whose
     phase changes from frame to frame (a smooth, genuinely 3D velocity gradient)."""
-    from solver.sph.kernels import smoothing_length
+    from solver.core.kernels import smoothing_length
 
     dx = 1.0 / m
     h = smoothing_length(dx, 55, 3)

@@ -33,6 +33,7 @@ import pytest
 
 import solver
 from solver.backends import cuda_parity
+from solver.core import cuda_target
 from solver.integrator import Stepper
 
 REPO = Path(__file__).resolve().parents[1]
@@ -156,7 +157,7 @@ def test_no_gpu_fails_at_construction(monkeypatch):
     from solver.backends import cuda as backend
     from solver.geometry import build_particles
 
-    monkeypatch.setattr(backend, "simulator_enabled", lambda: False)
+    monkeypatch.setattr(cuda_target, "simulator_enabled", lambda: False)
     monkeypatch.setattr(cuda, "is_available", lambda: False)
     scene = _tiny_scene()
     with pytest.raises(RuntimeError, match="needs an NVIDIA GPU") as err:
@@ -182,7 +183,7 @@ def test_run_with_cuda_fails_before_writing(monkeypatch, tmp_path):
 
     from solver.backends import cuda as backend
 
-    monkeypatch.setattr(backend, "simulator_enabled", lambda: False)
+    monkeypatch.setattr(cuda_target, "simulator_enabled", lambda: False)
     monkeypatch.setattr(cuda, "is_available", lambda: False)
     out = tmp_path / "never.nc"
     with pytest.raises(RuntimeError, match="backend 'cuda'"):
@@ -329,7 +330,7 @@ def test_flowstruct_cuda_backend_fails_fast(monkeypatch):
     import flowstruct
     from solver.backends import cuda as backend
 
-    monkeypatch.setattr(backend, "simulator_enabled", lambda: False)
+    monkeypatch.setattr(cuda_target, "simulator_enabled", lambda: False)
     monkeypatch.setattr(cuda, "is_available", lambda: False)
     ds = flowstruct.from_arrays(np.zeros((3, 2)), np.zeros((3, 2)), 1.0, np.ones(3), 0.1)
     with pytest.raises(RuntimeError, match="needs an NVIDIA GPU"):

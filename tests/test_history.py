@@ -12,8 +12,8 @@ import pytest
 import xarray as xr
 
 from flowstruct import HistoryFormatError, from_arrays, open_history
-from solver.history import HistoryWriter
-from solver.sph import schema
+from solver.core.history import HistoryWriter
+from solver.core import schema
 
 REPO = Path(__file__).resolve().parents[1]
 N_PARTICLES = 12
@@ -231,7 +231,7 @@ def test_interrupted_writer_leaves_readable_file(tmp_path):
         sys.path.insert(0, {str(Path(__file__).parent)!r})
         import numpy as np
         from test_history import example_attrs, example_frames
-        from solver.history import HistoryWriter
+        from solver.core.history import HistoryWriter
 
         writer = HistoryWriter(
             {str(path)!r}, particle_id=np.arange(12), mass=np.ones(12),

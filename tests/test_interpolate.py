@@ -7,7 +7,7 @@ import xarray as xr
 
 import flowstruct
 from flowstruct import velocity_gradient_at
-from solver.sph.kernels import smoothing_length
+from solver.core.kernels import smoothing_length
 
 RHO0 = 1000.0
 DX = 0.1

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from solver.sph.kernels import KERNEL_IDS, KernelConstants, smoothing_length
+from solver.core.kernels import KERNEL_IDS, KernelConstants, smoothing_length
 
 KERNELS = sorted(KERNEL_IDS)
 
@@ -65,7 +65,7 @@ def test_bad_kernel_and_h():
 def test_gradient_over_q_matches_gradient(kernel):
     # f'(q)/q (the VGT sums' division-free form) equals f'(q) divided by q to round-off on
     # (0, 2], vanishes outside the support, and is finite at q = 0 (its limit there).
-    from solver.sph.kernels import kernel_shape_dq, kernel_shape_dq_over_q
+    from solver.core.kernels import kernel_shape_dq, kernel_shape_dq_over_q
 
     kid = KERNEL_IDS[kernel]
     q = np.linspace(1e-6, 2.5, 5001)

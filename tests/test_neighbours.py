@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from solver.sph.neighbours import build_cells, make_grid, neighbour_list
+from solver.core.neighbours import build_cells, make_grid, neighbour_list
 
 
 def test_sorted_order_groups_cells():
@@ -27,7 +27,7 @@ def test_short_periodic_axis_is_refused():
 @pytest.mark.parametrize("periodic", [False, True])
 def test_neighbour_list_matches_kdtree(dim, periodic):
     # Fluid (kind 0) lists every fluid and boundary neighbour; boundary (kind 1) only fluid.
-    from solver.sph.neighbours import build_neighbour_list
+    from solver.core.neighbours import build_neighbour_list
 
     rng = np.random.default_rng(3)
     lower, upper = np.zeros(dim), np.array([1.0, 0.8, 0.6][:dim])
@@ -82,7 +82,7 @@ def count_max(x, kind, radius):
 def test_shortest_periodic_axis_allowed(dim):
     # The shortest periodic axis make_grid accepts has 2 REACH + 1 cells: every cell of the
     # row around a particle is then visited once, with its own periodic shift.
-    from solver.sph.neighbours import REACH
+    from solver.core.neighbours import REACH
 
     radius = 0.1
     length = (2 * REACH + 1) * radius / REACH + 0.01

@@ -23,7 +23,7 @@ import flowstruct
 from flowstruct import readers
 from flowstruct.io import HistoryFormatError
 from flowstruct.readers import IncompleteOutputError, open_dualsphysics, open_pysph
-from solver.sph.kernels import KernelConstants
+from solver.core.kernels import KernelConstants
 
 DATA = Path(__file__).parent / "data"
 sys.path.insert(0, str(DATA))

@@ -18,8 +18,8 @@ from solver.scene import (
     parse_override,
     scene_from_toml,
 )
-from solver.sph.kernels import lattice_volume
-from solver.sph.schema import KIND_BOUNDARY, KIND_FLUID
+from solver.core.kernels import lattice_volume
+from solver.core.schema import KIND_BOUNDARY, KIND_FLUID
 
 BUNDLED = ["dam_break_2d", "dam_break_3d", "still_water_2d", "still_water_3d", "taylor_green_2d",
            "test_case_1", "test_case_2_3"]

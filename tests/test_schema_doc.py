@@ -1,4 +1,4 @@
-"""data_schema.md, solver.sph.schema and the files written must agree."""
+"""data_schema.md, solver.core.schema and the files written must agree."""
 
 import re
 from pathlib import Path
@@ -9,7 +9,7 @@ import pytest
 from test_history import write_example
 
 from flowstruct import open_history
-from solver.sph import schema
+from solver.core import schema
 
 DOC = Path(__file__).resolve().parents[1] / "data_schema.md"
 

@@ -17,7 +17,7 @@ from flowstruct import (
     velocity_gradient,
 )
 from flowstruct.classify import ROTATION, STRAIN
-from solver.sph.kernels import smoothing_length
+from solver.core.kernels import smoothing_length
 
 RHO0 = 1000.0
 DX = 0.1
@@ -29,7 +29,7 @@ SIDE = {2: 20, 3: 11}
 EXACT = 1e-10
 #: Relative error allowed for plain eq. 27 on the regular-lattice interior. Measured:
 #: 1.2% (2D, h = 1.38 dx) and 1.1% (3D, h = 1.18 dx) for Wendland C2, the lattice moment
-#: of the kernel gradient (solver.sph.kernels.lattice_gradient_moment) with V = dx^d.
+#: of the kernel gradient (solver.core.kernels.lattice_gradient_moment) with V = dx^d.
 SPH_LATTICE = 0.02
 
 from conftest import read_reference_csv
@@ -122,7 +122,7 @@ def test_sph_estimate_on_regular_lattice(dim, field):
 
 def test_sph_is_eq27_by_hand():
     """A brute-force O(N^2) evaluation of eq. 27 agrees with the neighbour-list loops."""
-    from solver.sph.kernels import KernelConstants
+    from solver.core.kernels import KernelConstants
 
     x = lattice(2, jitter=0.3, seed=3)
     rng = np.random.default_rng(4)
@@ -281,7 +281,7 @@ def test_smooth_vgt_linear_field_and_jacobi_order():
     S3 = smooth_vgt(velocity_gradient(ds3), ds3, eps_A=0.7, iterations=2)
     np.testing.assert_allclose(S3.values, S2.values[perm], rtol=1e-12, atol=1e-12)
     # One step by hand at one particle.
-    from solver.sph.kernels import KernelConstants
+    from solver.core.kernels import KernelConstants
 
     k = KernelConstants("wendland_c2", ds2.attrs["smoothing_length"], 2)
     S1 = smooth_vgt(A2, ds2, eps_A=0.7).values

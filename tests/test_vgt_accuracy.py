@@ -61,7 +61,7 @@ import pytest
 
 import flowstruct
 from flowstruct import smooth_vgt, velocity_gradient
-from solver.sph.kernels import smoothing_length
+from solver.core.kernels import smoothing_length
 
 RHO0 = 1000.0
 NEIGHBOURS = {2: 24.0, 3: 55.0}

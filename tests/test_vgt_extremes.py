@@ -37,7 +37,7 @@ from flowstruct import (
 )
 from flowstruct.classify import NEITHER, UNDEFINED
 from flowstruct.vgt import LATTICE_STABLE_EPS_A
-from solver.sph.kernels import KernelConstants, smoothing_length
+from solver.core.kernels import KernelConstants, smoothing_length
 
 RHO0 = 1000.0
 DX = 0.1

@@ -18,7 +18,7 @@ import pytest
 import flowstruct
 from flowstruct import vtk
 from flowstruct.readers import open_dualsphysics, open_pysph
-from solver.history import HistoryWriter
+from solver.core.history import HistoryWriter
 
 DATA = Path(__file__).parent / "data"
 FLOWSTRUCT = Path(sys.executable).with_name("flowstruct")

@@ -2,11 +2,11 @@
 
 Each loop visits one particle ``a`` per iteration (``numba.prange``, so threads never write
 to the same particle) and gathers from its neighbours ``b`` through the per-step Verlet
-list of :func:`solver.sph.neighbours.build_neighbour_list` (``nbr[a, :count[a]]``). The physics of a pair is not written here: it comes from
-:mod:`solver.physics` and :mod:`solver.sph.kernels`, the same functions the CUDA backend
+list of :func:`solver.core.neighbours.build_neighbour_list` (``nbr[a, :count[a]]``). The physics of a pair is not written here: it comes from
+:mod:`solver.core.physics` and :mod:`solver.core.kernels`, the same functions the CUDA backend
 compiles. Loops write into preallocated arrays, so a step allocates nothing.
 
-Particle kinds (see :mod:`solver.sph.schema`): 0 fluid, 1 boundary (fixed), 2 passive
+Particle kinds (see :mod:`solver.core.schema`): 0 fluid, 1 boundary (fixed), 2 passive
 tracer (moved by the interpolated fluid velocity, nobody's neighbour), 3 inlet (fluid inside
 a nozzle, moving with the jet's prescribed velocity; a neighbour of the fluid without forces
 of its own). A scene without tracers or an inlet has no rows of kinds 2 or 3, and the loops
@@ -24,7 +24,7 @@ import math
 import numba
 import numpy as np
 
-from ..physics import (
+from ..core.physics import (
     artificial_viscosity_pair,
     interpolation_weight,
     laminar_viscosity_pair,
@@ -34,8 +34,8 @@ from ..physics import (
     tait_pressure,
     xsph_pair,
 )
-from ..sph.kernels import kernel_shape, kernel_shape_dq
-from ..sph.neighbours import minimum_image
+from ..core.kernels import kernel_shape, kernel_shape_dq
+from ..core.neighbours import minimum_image
 
 FLUID = 0
 BOUNDARY = 1

@@ -4,8 +4,8 @@
 It inherits everything that is host logic (the stage list chosen from the scene, the time
 step choice and its CFL check, the neighbour-list staleness rule, the error messages, the
 Verlet skin and cell grid) and replaces only what touches particle arrays with launches of
-:mod:`solver.backends.cuda_kernels`, whose pair maths is :mod:`solver.physics` and
-:mod:`solver.sph.kernels` compiled with ``numba.cuda.jit(device=True)``.
+:mod:`solver.backends.cuda_kernels`, whose pair maths is :mod:`solver.core.physics` and
+:mod:`solver.core.kernels` compiled with ``numba.cuda.jit(device=True)``.
 
 Particles stay on the device between steps. Per step the host copies back a few scalars:
 the largest displacement since the list was built (list staleness), after the predictor the
@@ -30,49 +30,8 @@ from types import SimpleNamespace
 import numpy as np
 
 from ..integrator import Stepper
-from ..sph.schema import KIND_TRACER
-
-INSTALL_HINT = ('install the CUDA target with `pip install ".[cuda]"` (numba-cuda), and an '
-                'NVIDIA driver; or run without a GPU under the CUDA simulator by setting '
-                'NUMBA_ENABLE_CUDASIM=1 before Python starts (slow: tests only)')
-
-
-def simulator_enabled() -> bool:
-    """Whether numba runs CUDA kernels in its pure-Python simulator."""
-    from numba.core import config
-
-    return bool(config.ENABLE_CUDASIM)
-
-
-def require_cuda():
-    """``numba.cuda`` if kernels can run here (a GPU, or the simulator); else RuntimeError.
-
-    The message names what is missing: the numba CUDA target, a GPU or its driver.
-    """
-    try:
-        from numba import cuda
-    except ImportError as exc:  # numba without its CUDA target (removed from numba core)
-        raise RuntimeError(
-            f"backend 'cuda' needs numba's CUDA target, which is not installed ({exc}); "
-            f"{INSTALL_HINT}") from exc
-    if simulator_enabled():
-        return cuda
-    try:
-        available = cuda.is_available()
-    except Exception as exc:  # a broken driver or toolkit raises instead of answering
-        raise RuntimeError(
-            f"backend 'cuda': numba.cuda could not query the GPU ({type(exc).__name__}: "
-            f"{exc}); check the NVIDIA driver and CUDA toolkit, or {INSTALL_HINT}") from exc
-    if not available:
-        visible = os.environ.get("CUDA_VISIBLE_DEVICES")
-        extra = f" (CUDA_VISIBLE_DEVICES={visible!r})" if visible is not None else ""
-        raise RuntimeError(
-            "backend 'cuda' needs an NVIDIA GPU with a working driver, and numba.cuda finds "
-            f"none{extra}: no CUDA-capable device, no driver (libcuda), or the CUDA "
-            f"toolkit libraries (NVVM) are missing; use backend 'cpu' here, or "
-            f"{INSTALL_HINT}")
-    return cuda
-
+from ..core.cuda_target import require_cuda, simulator_enabled  # noqa: F401  (re-exported)
+from ..core.schema import KIND_TRACER
 
 class CudaStepper(Stepper):
     """:class:`~solver.integrator.Stepper` on a CUDA device (same interface, same results

@@ -2,8 +2,8 @@
 
 Import this module only after :func:`solver.backends.cuda.require_cuda` has passed: it
 imports ``numba.cuda`` and compiles (lazily) the shared SPH primitives as CUDA device
-functions (:func:`solver.sph.jit.cuda_device_functions`). The per-pair physics is therefore
-the very source of :mod:`solver.physics` and :mod:`solver.sph.kernels`; only the loops
+functions (:func:`solver.core.jit.cuda_device_functions`). The per-pair physics is therefore
+the very source of :mod:`solver.core.physics` and :mod:`solver.core.kernels`; only the loops
 around it are written here, each a transcription of its namesake in
 :mod:`solver.backends.cpu` (same order of neighbours, same branches), so that CPU and GPU
 results differ only by floating-point rounding (see tests/test_cuda_backend.py).
@@ -31,10 +31,11 @@ import math
 
 import numpy as np
 from numba import cuda, float64
-from numba.core import config
 
-from ..sph.jit import cuda_device_functions
-from ..sph.neighbours import REACH
+from ..core.cuda_target import BLOCK, blocks, launch  # noqa: F401
+from ..core import kernels, physics  # noqa: F401  (register their primitives)
+from ..core.jit import cuda_device_functions
+from ..core.neighbours import REACH
 
 _dev = cuda_device_functions()
 kernel_shape = _dev["kernel_shape"]
@@ -50,7 +51,7 @@ pressure_pair = _dev["pressure_pair"]
 artificial_viscosity_pair = _dev["artificial_viscosity_pair"]
 laminar_viscosity_pair = _dev["laminar_viscosity_pair"]
 xsph_pair = _dev["xsph_pair"]
-# Registered by the tracer support (solver.physics); absent from older sources.
+# Registered by the tracer support (solver.core.physics); absent from older sources.
 interpolation_weight = _dev.get("interpolation_weight")
 
 FLUID = 0
@@ -61,20 +62,11 @@ INLET = 3
 #: Threads per block. A power of two (the block reductions halve it). 128 keeps many
 #: blocks resident per SM for the register-heavy force loop. The simulator runs every
 #: thread of a launch as a Python thread, so there 32 wastes fewer on the last block.
-BLOCK = 32 if config.ENABLE_CUDASIM else 128
-
 #: Slots of the reduction result array (float64): see :func:`result_reset`.
 R_VMAX2, R_AMAX2, R_NONFINITE, R_ESCAPED, R_DISP2, R_NEEDED, R_PAIRS = range(7)
 RESULT_SLOTS = 7
 
 
-def blocks(n: int) -> int:
-    return max(1, (n + BLOCK - 1) // BLOCK)
-
-
-def launch(kernel, n, *args):
-    """Launch ``kernel`` with one thread per item of ``n``."""
-    kernel[blocks(n), BLOCK](*args)
 
 
 # ---- cell sort ------------------------------------------------------------------------------
@@ -82,7 +74,7 @@ def launch(kernel, n, *args):
 
 @cuda.jit(cache=True)
 def bin_and_count(position, lower, cell_size, ncell, kind, cell, counts, fluid_counts):
-    """The cell of each particle (:func:`solver.sph.neighbours.cell_index`, the CPU's own
+    """The cell of each particle (:func:`solver.core.neighbours.cell_index`, the CPU's own
     source), and per-cell counts at ``counts[c + 1]`` (fluid only in ``fluid_counts``), by
     atomics."""
     a = cuda.grid(1)
@@ -209,7 +201,7 @@ def gather_rows_2d(order, source, target):
 @cuda.jit(cache=True)
 def build_neighbour_list(position, kind, cell, order, cell_start, fluid_in_cell, ncell,
                          periodic, length, radius, nbr, count, result):
-    """:func:`solver.sph.neighbours.build_neighbour_list` on the device, into ``nbr[j, a]``.
+    """:func:`solver.core.neighbours.build_neighbour_list` on the device, into ``nbr[j, a]``.
 
     Fluid lists fluid, boundary and inlet neighbours; boundary and tracer particles list
     fluid only; inlet particles list none (tracers are nobody's neighbours). Same rows of cells in the same order, so each particle's list is the CPU's list.

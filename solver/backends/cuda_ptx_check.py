@@ -91,7 +91,7 @@ def main(argv=None) -> int:
     cuda_kernels.Scan(1000)(cuda.to_device(np.zeros(1000, np.int32)))  # multi-level scan
 
     # flowstruct's analysis kernels (backend="cuda"), through their host wrappers.
-    from solver.backends import cuda_analysis
+    from flowstruct import cuda_kernels as cuda_analysis
 
     cuda.device_array_like = lambda a: np.zeros_like(a).view(_HostArray)
     cuda_analysis.launch = compile_launch

@@ -1,6 +1,6 @@
 """Write particle histories: a CF-1.11 trajectory netCDF file, one frame at a time.
 
-The layout (variable names, dimensions, units) comes from :mod:`solver.sph.schema`
+The layout (variable names, dimensions, units) comes from :mod:`solver.core.schema`
 and is documented in ``data_schema.md``; :func:`flowstruct.open_history` reads it.
 
 Every frame is synced to disk as soon as it is written, so a run that is killed
@@ -19,7 +19,7 @@ import datetime
 import netCDF4
 import numpy as np
 
-from solver.sph import schema
+from . import schema
 
 #: Frames per chunk along ``obs``. A few frames: reading one frame reads this many
 #: times the data it needs, and reading one particle's history touches
@@ -155,7 +155,7 @@ class HistoryWriter:
         if missing:
             raise ValueError(
                 f"{self.path}: attrs is missing required attribute(s) {', '.join(missing)} "
-                "(see solver.sph.schema.REQUIRED_ATTRIBUTES)"
+                "(see solver.core.schema.REQUIRED_ATTRIBUTES)"
             )
 
         mass = self._per_particle("mass", mass, self.dtype)
@@ -233,7 +233,7 @@ class HistoryWriter:
         ds.setncattr("featureType", schema.FEATURE_TYPE)
         ds.setncattr("title", title if title is not None else f"SPH particle history: {scene}")
         ds.setncattr("source", f"flowstruct weakly compressible SPH solver {code_version}")
-        ds.setncattr("history", f"{stamp} created by solver.history.HistoryWriter")
+        ds.setncattr("history", f"{stamp} created by solver.core.history.HistoryWriter")
         for key, value in attrs.items():
             if value is None:
                 continue

@@ -36,15 +36,12 @@ def cuda_device_functions() -> dict:
     itself, re-bound so that the other primitives it calls (``kernel_shape`` calls
     ``wendland_c2``, ...) resolve to their CUDA versions rather than to the CPU
     dispatchers its module holds. Device functions compile lazily, at the first launch of
-    a kernel that calls them. Imports the modules that register primitives, so the
-    dictionary is complete.
+    a kernel that calls them. The dictionary holds the primitives of every module imported
+    so far: a caller imports the modules whose primitives it uses first.
     """
     import types
 
     from numba import cuda
-
-    from .. import physics  # noqa: F401  (registers the pair formulas)
-    from . import kernels, neighbours  # noqa: F401
 
     compiled: dict = {}
 

@@ -5,12 +5,12 @@ Used by ``flowstruct.velocity_gradient``, ``smooth_vgt`` and ``invariants`` with
 ``backend="cuda"``. Each pair loop transcribes its CPU namesake in :mod:`flowstruct.vgt`
 (same neighbour order, same operations), and the per-pair maths (``kernel_shape``,
 ``kernel_shape_dq_over_q``, ``minimum_image``) is the solver's registered source compiled with
-``numba.cuda.jit(device=True)`` (:func:`solver.sph.jit.cuda_device_functions`). The
+``numba.cuda.jit(device=True)`` (:func:`solver.core.jit.cuda_device_functions`). The
 neighbour list comes from the host (flowstruct's memoised search), transposed to
 ``nbr[m, a]`` for coalesced reads. Per-particle work without pairs (the moment-matrix
 inversion and conditioning of the corrected VGT) stays on the host.
 
-Import after :func:`solver.backends.cuda.require_cuda` has passed.
+Import after :func:`solver.core.cuda_target.require_cuda` has passed.
 """
 
 from __future__ import annotations
@@ -20,17 +20,14 @@ import math
 import numpy as np
 from numba import cuda
 
-from ..sph.jit import cuda_device_functions
-from .cuda_kernels import BLOCK, blocks
+from solver.core import kernels, neighbours  # noqa: F401  (registers their primitives)
+from solver.core.cuda_target import launch
+from solver.core.jit import cuda_device_functions
 
 _dev = cuda_device_functions()
 kernel_shape = _dev["kernel_shape"]
 kernel_shape_dq_over_q = _dev["kernel_shape_dq_over_q"]
 minimum_image = _dev["minimum_image"]
-
-
-def launch(kernel, n, *args):
-    kernel[blocks(n), BLOCK](*args)
 
 
 @cuda.jit(device=True)

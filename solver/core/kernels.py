@@ -9,7 +9,7 @@ Every kernel here has compact support of radius ``2 h`` and is written in terms 
 so that a pair loop computes ``f`` and ``f'`` and multiplies by a per-run constant. The
 functions take only scalars and call only ``math``, which lets the same source be compiled
 by ``numba.njit`` for the CPU loops and by ``numba.cuda.jit(device=True)`` for the GPU
-kernels (see :mod:`solver.sph.jit`).
+kernels (see :mod:`solver.core.jit`).
 
 Kernels are identified in compiled code by a small integer (``KERNEL_IDS``), because a
 branch on an integer costs nothing next to a pair's arithmetic and keeps the compiled

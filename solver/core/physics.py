@@ -5,14 +5,14 @@ Equation numbers refer to the seed paper (``shared/seed_paper.txt``) as restated
 ``x_ab = x_a - x_b``, ``v_ab = v_a - v_b``, ``r = |x_ab|``, and
 ``grad_a W_ab = x_ab / r * dW/dr``. Each function returns a scalar that the pair loop
 multiplies by a vector (``x_ab`` or ``v_ab``), so the same source serves 2D and 3D and
-compiles for both numba targets (see :mod:`solver.sph.jit`).
+compiles for both numba targets (see :mod:`solver.core.jit`).
 """
 
 from __future__ import annotations
 
 import math
 
-from .sph.jit import sph_function
+from .jit import sph_function
 
 
 @sph_function

@@ -1,6 +1,6 @@
 """The particle-history file format: one table used by the writer and the reader.
 
-The solver writes its output with :class:`solver.history.HistoryWriter` and the
+The solver writes its output with :class:`solver.core.history.HistoryWriter` and the
 analysis toolkit reads it with :func:`flowstruct.open_history`. Both take every
 name, dimension, dtype, unit and description from this module, and
 ``data_schema.md`` documents the same tables (a test checks that they agree).

@@ -44,9 +44,9 @@ def one_run(spacing, steps, neighbours, threads, rebuild_every_step=False,
     import numpy as np
 
     import solver
+    from solver.core.neighbours import neighbour_list
     from solver.geometry import build_particles
     from solver.integrator import Stepper
-    from solver.core.neighbours import neighbour_list
 
     numba.set_num_threads(threads)
     scene = solver.load_scene("dam_break_3d", spacing=spacing, neighbours=neighbours,

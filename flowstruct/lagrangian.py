@@ -45,6 +45,8 @@ from solver.core import schema
 from .ftle import _neighbour_tree
 from .interpolate import velocity_gradient_at
 from .invariants import invariants
+from .periodic import minimum_image as _minimum_image
+from .periodic import periodic_box
 from .vgt import normalise_vgt, smooth_vgt, velocity_gradient
 
 COUPLES = ("nearest", "parent")
@@ -77,26 +79,7 @@ def _ids(ds, particles, name="particles"):
 
 def _period(ds, d):
     """Per-axis period (0: not periodic) from the Dataset's attributes."""
-    if "periodic" not in ds.attrs:
-        return np.zeros(d)
-    periodic = np.atleast_1d(np.asarray(ds.attrs["periodic"])).astype(bool)
-    if not periodic.any():
-        return np.zeros(d)
-    try:
-        length = (np.asarray(ds.attrs["domain_upper"], dtype=np.float64)
-                  - np.asarray(ds.attrs["domain_lower"], dtype=np.float64))
-    except KeyError as error:
-        raise ValueError("a periodic Dataset needs the attributes 'domain_lower' and "
-                         "'domain_upper'") from error
-    return np.where(periodic, length, 0.0)
-
-
-def _minimum_image(delta, period):
-    wrap = period > 0
-    if not wrap.any():
-        return delta
-    p = np.where(wrap, period, 1.0)
-    return np.where(wrap, delta - p * np.floor(delta / p + 0.5), delta)
+    return periodic_box(ds.attrs, d).period
 
 
 def _reference_frame(ds, ids, time):

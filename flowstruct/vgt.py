@@ -78,6 +78,8 @@ from solver.core import schema
 from solver.core.kernels import KernelConstants, kernel_shape, kernel_shape_dq_over_q
 from solver.core.neighbours import build_cells, make_grid, minimum_image, neighbour_list
 
+from .periodic import periodic_box
+
 #: Kind code given to particles absent from a frame, so that no particle lists them as a
 #: neighbour: the tracer code, which ``build_neighbour_list`` never lists (kind 3, the
 #: solver's inlet fluid, is listed as a neighbour of the fluid).
@@ -108,25 +110,14 @@ def _geometry(attrs, dimension):
     for key in ("smoothing_length", "kernel"):
         if key not in attrs:
             raise ValueError(f"the Dataset needs the attribute {key!r} (see data_schema.md)")
-    periodic = np.zeros(dimension, dtype=bool)
-    if "periodic" in attrs:
-        periodic = np.atleast_1d(np.asarray(attrs["periodic"])).astype(bool)
-        if periodic.size != dimension:
-            raise ValueError(f"attribute 'periodic' must have {dimension} entries, got {periodic}")
-    lower = upper = None
-    if "domain_lower" in attrs and "domain_upper" in attrs:
-        lower = np.atleast_1d(np.asarray(attrs["domain_lower"], dtype=np.float64))
-        upper = np.atleast_1d(np.asarray(attrs["domain_upper"], dtype=np.float64))
-    if periodic.any() and lower is None:
-        raise ValueError(
-            "a periodic Dataset needs the attributes 'domain_lower' and 'domain_upper'")
+    box = periodic_box(attrs, dimension)
     return {
         "kernel": str(attrs["kernel"]),
         "h": float(attrs["smoothing_length"]),
         "dimension": int(dimension),
-        "periodic": periodic,
-        "lower": lower,
-        "upper": upper,
+        "periodic": box.periodic,
+        "lower": box.lower,
+        "upper": box.upper,
     }
 
 

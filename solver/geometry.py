@@ -19,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from solver.scene import Block, Scene, Wall, lattice_count
 from solver.core.kernels import lattice_volume
 from solver.core.schema import KIND_BOUNDARY, KIND_FLUID, KIND_NAMES
+from solver.scene import Block, Scene, Wall, lattice_count
 
 __all__ = ["ParticleSet", "build_particles", "density_from_pressure"]
 

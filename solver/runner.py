@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__, tracers
-from .geometry import build_particles
 from .core.history import HistoryWriter
+from .core.schema import KIND_FLUID, KIND_TRACER, NO_PARENT
+from .geometry import build_particles
 from .inlet import Inlet
 from .integrator import SimulationError, Stepper
-from .core.schema import KIND_FLUID, KIND_TRACER, NO_PARENT
 
 BACKENDS = ("cpu", "cuda")
 

@@ -181,7 +181,6 @@ def test_no_numba_cuda_package_fails_with_install_hint(monkeypatch):
 def test_run_with_cuda_fails_before_writing(monkeypatch, tmp_path):
     from numba import cuda
 
-    from solver.backends import cuda as backend
 
     monkeypatch.setattr(cuda_target, "simulator_enabled", lambda: False)
     monkeypatch.setattr(cuda, "is_available", lambda: False)
@@ -328,7 +327,6 @@ def test_flowstruct_cuda_backend_fails_fast(monkeypatch):
     from numba import cuda
 
     import flowstruct
-    from solver.backends import cuda as backend
 
     monkeypatch.setattr(cuda_target, "simulator_enabled", lambda: False)
     monkeypatch.setattr(cuda, "is_available", lambda: False)

@@ -12,8 +12,8 @@ import pytest
 import xarray as xr
 
 from flowstruct import HistoryFormatError, from_arrays, open_history
-from solver.core.history import HistoryWriter
 from solver.core import schema
+from solver.core.history import HistoryWriter
 
 REPO = Path(__file__).resolve().parents[1]
 N_PARTICLES = 12

@@ -7,7 +7,6 @@ sources.
 
 import numpy as np
 import pytest
-
 from conftest import REFERENCE, read_reference_csv
 
 

@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
+from solver.core.kernels import lattice_volume
+from solver.core.schema import KIND_BOUNDARY, KIND_FLUID
 from solver.geometry import ParticleSet, build_particles, density_from_pressure
 from solver.scene import (
     Scene,
@@ -18,8 +20,6 @@ from solver.scene import (
     parse_override,
     scene_from_toml,
 )
-from solver.core.kernels import lattice_volume
-from solver.core.schema import KIND_BOUNDARY, KIND_FLUID
 
 BUNDLED = ["dam_break_2d", "dam_break_3d", "still_water_2d", "still_water_3d", "taylor_green_2d",
            "test_case_1", "test_case_2_3"]

@@ -24,6 +24,8 @@ import math
 import numba
 import numpy as np
 
+from ..core.kernels import kernel_shape, kernel_shape_dq
+from ..core.neighbours import minimum_image
 from ..core.physics import (
     artificial_viscosity_pair,
     interpolation_weight,
@@ -34,8 +36,6 @@ from ..core.physics import (
     tait_pressure,
     xsph_pair,
 )
-from ..core.kernels import kernel_shape, kernel_shape_dq
-from ..core.neighbours import minimum_image
 
 FLUID = 0
 BOUNDARY = 1

@@ -24,14 +24,14 @@ same code runs in pure Python on the CPU: slow, but it tests every kernel withou
 
 from __future__ import annotations
 
-import os
 from types import SimpleNamespace
 
 import numpy as np
 
-from ..integrator import Stepper
-from ..core.cuda_target import require_cuda, simulator_enabled  # noqa: F401  (re-exported)
+from ..core.cuda_target import require_cuda, simulator_enabled
 from ..core.schema import KIND_TRACER
+from ..integrator import Stepper
+
 
 class CudaStepper(Stepper):
     """:class:`~solver.integrator.Stepper` on a CUDA device (same interface, same results

@@ -32,8 +32,8 @@ import math
 import numpy as np
 from numba import cuda, float64
 
-from ..core.cuda_target import BLOCK, blocks, launch  # noqa: F401
 from ..core import kernels, physics  # noqa: F401  (register their primitives)
+from ..core.cuda_target import BLOCK, blocks, launch
 from ..core.jit import cuda_device_functions
 from ..core.neighbours import REACH
 

@@ -337,6 +337,57 @@ def test_scene_error_is_a_value_error():
     assert issubclass(SceneError, ValueError)
 
 
+# --------------------------------------------------------------------------- the key table
+
+
+def test_key_table_is_derived_from_the_dataclasses():
+    """Every scene key is stated once, on its dataclass field; the table follows them."""
+    from solver.scene import Block, Domain, Fluid, Inlet, Numerics, Tracers, Wall, keys
+
+    def names(cls):
+        return [f.name for f in dataclasses.fields(cls)]
+
+    tables = {"fluid": Fluid, "numerics": Numerics, "domain": Domain, "inlet": Inlet,
+              "tracers": Tracers}
+    for name, cls in tables.items():
+        assert list(keys.TABLES[name].keys) == names(cls)
+    assert list(keys.TABLES) == ["fluid", "numerics", "gravity", "domain", "inlet", "tracers"]
+    assert list(keys.TABLES["gravity"].keys) == ["g"]
+    assert list(keys.ARRAYS) == ["block", "wall"]
+    assert list(keys.ARRAYS["block"].keys) == names(Block)
+    assert list(keys.ARRAYS["wall"].keys) == names(Wall)
+    assert list(keys.TOP) == ["description", "dimension", "spacing", "neighbours", "kernel",
+                              "end_time", "output_interval"]
+    # Required exactly where the dataclass has no default (neighbours: by the dimension).
+    fluid = keys.TABLES["fluid"].keys
+    assert fluid["c_s"].required and not fluid["rho0"].required
+    assert keys.TOP["spacing"].required and not keys.TOP["neighbours"].required
+    assert keys.TABLES["fluid"].required and not keys.TABLES["numerics"].required
+    assert keys.ARRAYS["block"].required and not keys.ARRAYS["wall"].required
+    # Kinds from the annotations.
+    kinds = {k: fld.kind for k, fld in keys.ARRAYS["wall"].keys.items()}
+    assert kinds == {"lower": "vector", "upper": "vector", "layers": "int", "faces": "faces"}
+    assert keys.TABLES["numerics"].keys["precision"].kind == "choice"
+    assert keys.TABLES["numerics"].keys["dt"].kind == "number"
+    assert keys.TABLES["domain"].keys["periodic"].kind == "bools"
+
+
+def test_a_new_dataclass_field_is_a_key():
+    from solver.scene import keys, model
+
+    @dataclasses.dataclass(frozen=True, kw_only=True)
+    class Probe:
+        height: float = model.key("a number > 0 (probe height [m])", model.positive)
+        every: int | None = model.key("an integer >= 1", lambda v: v >= 1, default=None)
+        not_a_key: str = ""
+
+    table = keys.keys_of(Probe)
+    assert list(table) == ["height", "every"]
+    assert table["height"] == keys.Key("number", "a number > 0 (probe height [m])", True,
+                                       model.positive)
+    assert table["every"].kind == "int" and not table["every"].required
+
+
 # --------------------------------------------------------------------------- geometry
 
 

@@ -18,6 +18,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+import xarray as xr
 
 import flowstruct
 from flowstruct import readers
@@ -97,6 +98,86 @@ def test_pysph_npz_is_the_same_run_as_hdf5():
     np.testing.assert_array_equal(npz.time, hdf5.time)
 
 
+PYSPH_NPZ = DATA / "pysph_dam_break_2d_npz"
+
+
+class _Payload:
+    """Pickles as a call of exec that writes a marker file: what a hostile .npz can do."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (exec, (f"open({self.marker!r}, 'w').close()",))
+
+
+def _npz_with_payload(tmp_path, marker):
+    """A copy of the .npz run whose middle file's solver_data pickles a _Payload."""
+    d = copy_dir(PYSPH_NPZ, tmp_path)
+    target = d / "dam_break_2d_00187.npz"
+    with np.load(target, allow_pickle=True) as data:  # our own fixture: trusted
+        members = {name: data[name] for name in data.files}
+    solver_data = members["solver_data"].item()
+    solver_data["payload"] = _Payload(marker)
+    members["solver_data"] = np.array(solver_data, dtype=object)
+    np.savez(target, **members)
+    return d, target
+
+
+def test_pysph_npz_is_read_without_unpickling(monkeypatch):
+    """By default numpy never unpickles: PySPH's pickled dicts (particle arrays included)
+    go through the restricted unpickler, and nothing is lost."""
+    real_load = np.load
+    modes = []
+
+    def load(*args, **kwargs):
+        modes.append(kwargs.get("allow_pickle", False))
+        return real_load(*args, **kwargs)
+
+    monkeypatch.setattr(np, "load", load)
+    safe = open_pysph(str(PYSPH_NPZ / "*.npz")).load()
+    assert modes and not any(modes)
+    trusted = open_pysph(str(PYSPH_NPZ / "*.npz"), allow_pickle=True).load()
+    assert any(modes)
+    xr.testing.assert_identical(safe, trusted)
+
+
+def test_pysph_npz_needing_full_unpickling_is_refused_unless_allowed(tmp_path):
+    marker = tmp_path / "code_ran"
+    d, target = _npz_with_payload(tmp_path, marker)
+    with pytest.raises(readers.PickleRequiredError) as info:
+        open_pysph(str(d / "*.npz"))
+    message = str(info.value)
+    assert str(target) in message and "builtins.exec" in message
+    assert "allow_pickle=True" in message and "trust" in message
+    assert isinstance(info.value, HistoryFormatError)
+    assert not marker.exists()  # refused before anything was called
+    with pytest.raises(readers.PickleRequiredError):  # not a damaged file to skip
+        open_pysph(str(d / "*.npz"), allow_partial=True)
+    assert not marker.exists()
+    ds = open_pysph(str(d / "*.npz"), allow_pickle=True)  # the caller trusts it
+    assert marker.exists()  # ... and unpickling did run the file's code
+    reference = open_pysph(str(PYSPH_NPZ / "*.npz"))
+    np.testing.assert_array_equal(ds.position.values, reference.position.values)
+
+
+def test_pysph_npz_refused_in_a_frame_read_names_the_file(tmp_path):
+    """A particles member that needs unpickling, met only when its frame is computed."""
+    marker = tmp_path / "code_ran"
+    d = copy_dir(PYSPH_NPZ, tmp_path)
+    target = d / "dam_break_2d_00351.npz"
+    with np.load(target, allow_pickle=True) as data:
+        members = {name: data[name] for name in data.files}
+    particles = members["particles"].item()
+    particles["fluid"]["arrays"]["extra"] = _Payload(marker)
+    members["particles"] = np.array(particles, dtype=object)
+    np.savez(target, **members)
+    ds = open_pysph(str(d / "*.npz"))  # headers (solver_data) are fine
+    with pytest.raises(readers.PickleRequiredError, match="allow_pickle=True"):
+        ds.position.isel(time=-1).load()
+    assert not marker.exists()
+
+
 def test_pysph_3d_arrays_and_static_walls():
     ds = open_pysph(str(PYSPH_3D / "*.hdf5"))
     assert ds.attrs["dimension"] == 3 and ds.sizes["space"] == 3
@@ -123,13 +204,13 @@ def test_pysph_kernel_mapping_is_exact():
 
 def test_pysph_reads_nothing_until_computed(monkeypatch):
     calls = []
-    original = readers._read_pysph_frame_task
+    original = readers.pysph._read_pysph_frame_task
 
     def counting(args):
         calls.append(args[0])
         return original(args)
 
-    monkeypatch.setattr(readers, "_read_pysph_frame_task", counting)
+    monkeypatch.setattr(readers.pysph, "_read_pysph_frame_task", counting)
     ds = open_pysph(str(PYSPH_3D / "*.hdf5"))
     assert calls == []  # opening read headers and the first file's constants only
     ds.position.isel(time=1).load()
@@ -264,13 +345,13 @@ def test_dualsphysics_csv_2d_maps_xz_and_gives_the_exact_gradient():
 
 def test_dualsphysics_reads_nothing_but_the_first_part_until_computed(monkeypatch):
     calls = []
-    original = readers._read_dsph_frame_task
+    original = readers.dualsphysics._read_dsph_frame_task
 
     def counting(args):
         calls.append(args[0])
         return original(args)
 
-    monkeypatch.setattr(readers, "_read_dsph_frame_task", counting)
+    monkeypatch.setattr(readers.dualsphysics, "_read_dsph_frame_task", counting)
     ds = open_dsph_3d()
     assert calls == []
     ds.density.isel(time=2).load()

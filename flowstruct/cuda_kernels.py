@@ -1,192 +1,111 @@
 """CUDA kernels for flowstruct's particle analysis: the VGT sums (eq. 27), the smoothing
-(eq. 28) and the VGT invariants, one thread per particle.
+(eq. 28) and the VGT invariants, one thread per particle (``docs/method.md §2``).
 
 Used by ``flowstruct.velocity_gradient``, ``smooth_vgt`` and ``invariants`` with
-``backend="cuda"``. Each pair loop transcribes its CPU namesake in :mod:`flowstruct.vgt`
-(same neighbour order, same operations), and the per-pair maths (``kernel_shape``,
-``kernel_shape_dq_over_q``, ``minimum_image``) is the solver's registered source compiled with
-``numba.cuda.jit(device=True)`` (:func:`solver.core.jit.cuda_device_functions`). The
-neighbour list comes from the host (flowstruct's memoised search), transposed to
-``nbr[m, a]`` for coalesced reads. Per-particle work without pairs (the moment-matrix
-inversion and conditioning of the corrected VGT) stays on the host.
+``backend="cuda"``. The per-particle loop bodies are not transcribed here: they are the
+Python sources of :mod:`flowstruct.vgt_loops` (and the solver's ``kernel_shape``,
+``kernel_shape_dq_over_q``, ``minimum_image`` they call), recompiled with
+``numba.cuda.jit(device=True)`` by :func:`solver.core.jit.cuda_device_functions`; the CPU
+prange loops of :mod:`flowstruct.vgt` call the same bodies, so both do the same operations
+in the same order. The kernels below are only the grid shells. The neighbour list comes
+from the host (flowstruct's memoised search) as a Fortran-ordered copy, still read
+``index[a, m]`` but with ``m`` slowest, for coalesced reads. Per-particle work without
+pairs (the moment-matrix inversion and conditioning of the corrected VGT) stays on the host.
 
 Import after :func:`solver.core.cuda_target.require_cuda` has passed.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import cuda
 
-from solver.core import kernels, neighbours  # noqa: F401  (registers their primitives)
 from solver.core.cuda_target import launch
 from solver.core.jit import cuda_device_functions
 
-_dev = cuda_device_functions()
-kernel_shape = _dev["kernel_shape"]
-kernel_shape_dq_over_q = _dev["kernel_shape_dq_over_q"]
-minimum_image = _dev["minimum_image"]
+# Importing vgt_loops registers its loop bodies and the solver primitives they call.
+from .vgt_loops import Frame, NeighbourList, PairBox
 
-
-@cuda.jit(device=True)
-def _finite_tensor(tensor, a):
-    dim = tensor.shape[1]
-    for i in range(dim):
-        for j in range(dim):
-            if not math.isfinite(tensor[a, i, j]):
-                return False
-    return True
+_dev = cuda_device_functions()  # after the imports above: their primitives are registered
+_gradient_sums = _dev["vgt_gradient_sums"]
+_store_tensor = _dev["vgt_store_tensor"]
+_usable = _dev["vgt_usable"]
+_smooth_particle = _dev["vgt_smooth_particle"]
 
 
 @cuda.jit(cache=True)
-def gradient_sums(position, velocity, volume, kind, nbr, count, periodic, length, kernel_id,
-                  h, dw_factor, use_boundary, sph, moment):
-    """``flowstruct.vgt._gradient_sums`` (eq. 27 and the moment matrix); ``sph`` and
-    ``moment`` arrive NaN-filled and fluid rows are overwritten."""
+def gradient_sums(frame, velocity, neighbours, kernel, box, use_boundary, sph, moment):
+    """Eq. 27 and the moment matrix (:func:`flowstruct.vgt_loops.vgt_gradient_sums`) of
+    every fluid particle; ``sph`` and ``moment`` arrive NaN-filled and fluid rows are
+    overwritten."""
     a = cuda.grid(1)
-    n, dim = position.shape
-    if a >= n or kind[a] != 0:
+    if a >= frame.position.shape[0] or frame.kind[a] != 0:
         return
-    for i in range(dim):
-        for j in range(dim):
-            sph[a, i, j] = 0.0
-            moment[a, i, j] = 0.0
-    support2 = 4.0 * h * h
-    inv_h = 1.0 / h
-    dw_over_h = dw_factor * inv_h
-    for m in range(count[a]):
-        b = nbr[m, a]
-        if kind[b] == 1 and not use_boundary:
-            continue
-        d0 = minimum_image(position[a, 0] - position[b, 0], periodic[0], length[0])
-        d1 = minimum_image(position[a, 1] - position[b, 1], periodic[1], length[1])
-        d2 = 0.0
-        if dim == 3:
-            d2 = minimum_image(position[a, 2] - position[b, 2], periodic[2], length[2])
-        r2 = d0 * d0 + d1 * d1 + d2 * d2
-        if r2 >= support2 or r2 == 0.0:
-            continue
-        g = volume[b] * dw_over_h * kernel_shape_dq_over_q(kernel_id, math.sqrt(r2) * inv_h)
-        for i in range(dim):
-            dv = velocity[b, i] - velocity[a, i]
-            di = d0 if i == 0 else (d1 if i == 1 else d2)
-            for j in range(dim):
-                dj = d0 if j == 0 else (d1 if j == 1 else d2)
-                gj = g * dj
-                sph[a, i, j] += dv * gj
-                moment[a, i, j] -= di * gj
+    _store_tensor(moment, a, _gradient_sums(a, frame, velocity, neighbours, kernel, box,
+                                            use_boundary, sph))
 
 
 @cuda.jit(cache=True)
 def usable_tensors(tensor, kind, usable):
-    """Which tensors take part in eq. 28: fluid, every component finite
-    (``flowstruct.vgt._smooth``)."""
+    """Which tensors take part in eq. 28 (:func:`flowstruct.vgt_loops.vgt_usable`)."""
     a = cuda.grid(1)
     if a < tensor.shape[0]:
-        usable[a] = kind[a] == 0 and _finite_tensor(tensor, a)
+        usable[a] = _usable(tensor, kind, a)
 
 
 @cuda.jit(cache=True)
-def smooth_step(old, new, usable, position, volume, kind, nbr, count, periodic, length,
-                kernel_id, h, w_factor, eps, weights, record):
-    """One Jacobi iteration of ``flowstruct.vgt._smooth`` (eq. 28): ``new`` from ``old``,
-    ``new_a = old_a (1 - eps W_a) + eps sum_b w_ab old_b``, in the CPU's operation order.
-    With ``record`` (the first iteration) it also writes ``D_a = w_factor W_a`` into
-    ``weights`` (NaN-filled on arrival) for the stability bound."""
+def smooth_step(old, new, usable, frame, neighbours, kernel, box, eps, weights, record):
+    """One Jacobi iteration of eq. 28 (:func:`flowstruct.vgt_loops.vgt_smooth_particle`):
+    ``new`` from ``old``. With ``record`` (the first iteration) it also writes ``D_a``
+    into ``weights`` (NaN-filled on arrival) for the stability bound."""
     a = cuda.grid(1)
-    n, dim = position.shape
-    if a >= n:
+    if a >= old.shape[0]:
         return
-    for i in range(dim):
-        for j in range(dim):
-            new[a, i, j] = old[a, i, j]
-    if not usable[a]:
-        return
-    support2 = 4.0 * h * h
-    inv_h = 1.0 / h
-    wsum = 0.0
-    s00 = s01 = s02 = s10 = s11 = s12 = s20 = s21 = s22 = 0.0
-    for m in range(count[a]):
-        b = nbr[m, a]
-        if not usable[b]:
-            continue
-        r2 = 0.0
-        for k in range(dim):
-            dk = minimum_image(position[a, k] - position[b, k], periodic[k], length[k])
-            r2 += dk * dk
-        if r2 >= support2:
-            continue
-        w = volume[b] * kernel_shape(kernel_id, math.sqrt(r2) * inv_h)
-        wsum += w
-        s00 += w * old[b, 0, 0]
-        s01 += w * old[b, 0, 1]
-        s10 += w * old[b, 1, 0]
-        s11 += w * old[b, 1, 1]
-        if dim == 3:
-            s02 += w * old[b, 0, 2]
-            s12 += w * old[b, 1, 2]
-            s20 += w * old[b, 2, 0]
-            s21 += w * old[b, 2, 1]
-            s22 += w * old[b, 2, 2]
+    d = _smooth_particle(a, old, new, usable, frame, neighbours, kernel, box, eps)
     if record:
-        weights[a] = w_factor * wsum
-    c = eps * w_factor
-    keep = 1.0 - c * wsum
-    new[a, 0, 0] = keep * old[a, 0, 0] + c * s00
-    new[a, 0, 1] = keep * old[a, 0, 1] + c * s01
-    new[a, 1, 0] = keep * old[a, 1, 0] + c * s10
-    new[a, 1, 1] = keep * old[a, 1, 1] + c * s11
-    if dim == 3:
-        new[a, 0, 2] = keep * old[a, 0, 2] + c * s02
-        new[a, 1, 2] = keep * old[a, 1, 2] + c * s12
-        new[a, 2, 0] = keep * old[a, 2, 0] + c * s20
-        new[a, 2, 1] = keep * old[a, 2, 1] + c * s21
-        new[a, 2, 2] = keep * old[a, 2, 2] + c * s22
+        weights[a] = d
 
 
-# ---- host wrappers: numpy in, numpy out ------------------------------------------------------
+# ---- host wrappers: numpy (records of numpy arrays) in, numpy out ---------------------------
 
 
-def _device_list(nbr, count):
-    return (cuda.to_device(np.ascontiguousarray(np.asarray(nbr, dtype=np.int32).T)),
-            cuda.to_device(np.ascontiguousarray(count, dtype=np.int32)))
+def _device_records(frame, neighbours, box):
+    """The records with their arrays copied to the device; the list Fortran-ordered
+    (``index[a, m]`` at ``a + N m``: a warp's threads read adjacent words)."""
+    index = np.asfortranarray(np.asarray(neighbours.index, dtype=np.int32))
+    return (Frame(*(cuda.to_device(x) for x in frame)),
+            NeighbourList(cuda.to_device(index),
+                          cuda.to_device(np.ascontiguousarray(neighbours.count,
+                                                              dtype=np.int32))),
+            PairBox(*(cuda.to_device(x) for x in box)))
 
 
-def vgt_sums(position, velocity, volume, kind, nbr, count, periodic, length, kernel_id, h,
-             dw_factor, use_boundary):
-    """``(sph, moment)`` of :func:`gradient_sums` for host arrays (cell order)."""
-    n, dim = position.shape
-    d_nbr, d_count = _device_list(nbr, count)
+def vgt_sums(frame, velocity, neighbours, kernel, box, use_boundary):
+    """``(sph, moment)`` of :func:`gradient_sums` for host records (cell order)."""
+    n, dim = frame.position.shape
+    d_frame, d_neighbours, d_box = _device_records(frame, neighbours, box)
     sph = cuda.to_device(np.full((n, dim, dim), np.nan))
     moment = cuda.to_device(np.full((n, dim, dim), np.nan))
-    launch(gradient_sums, n, cuda.to_device(position), cuda.to_device(velocity),
-           cuda.to_device(volume), cuda.to_device(kind), d_nbr, d_count,
-           cuda.to_device(periodic), cuda.to_device(length), int(kernel_id), float(h),
-           float(dw_factor), bool(use_boundary), sph, moment)
+    launch(gradient_sums, n, d_frame, cuda.to_device(velocity), d_neighbours, kernel, d_box,
+           bool(use_boundary), sph, moment)
     return sph.copy_to_host(), moment.copy_to_host()
 
 
-def smooth(tensor, position, volume, kind, nbr, count, periodic, length, kernel_id, h,
-           w_factor, eps, iterations):
+def smooth(tensor, frame, neighbours, kernel, box, eps, iterations):
     """``(smoothed tensor, D)``: ``iterations`` Jacobi steps of eq. 28 and the off-diagonal
     kernel sums ``D`` of the input tensor (from the first step; NaN where eq. 28 leaves the
     particle alone, all NaN for no iterations), the list and arrays copied to the device
     once."""
-    n = position.shape[0]
-    d_nbr, d_count = _device_list(nbr, count)
-    args = (cuda.to_device(position), cuda.to_device(volume), cuda.to_device(kind), d_nbr,
-            d_count, cuda.to_device(periodic), cuda.to_device(length), int(kernel_id),
-            float(h), float(w_factor))
+    n = frame.position.shape[0]
+    d_frame, d_neighbours, d_box = _device_records(frame, neighbours, box)
     old = cuda.to_device(np.ascontiguousarray(tensor, dtype=np.float64))
     weights = cuda.to_device(np.full(n, np.nan))
     new = cuda.device_array_like(old)
     usable = cuda.device_array(n, dtype=np.bool_)
-    d_kind = args[2]
     for it in range(int(iterations)):
-        launch(usable_tensors, n, old, d_kind, usable)
-        launch(smooth_step, n, old, new, usable, *args, float(eps), weights, it == 0)
+        launch(usable_tensors, n, old, d_frame.kind, usable)
+        launch(smooth_step, n, old, new, usable, d_frame, d_neighbours, kernel, d_box,
+               float(eps), weights, it == 0)
         old, new = new, old
     return old.copy_to_host(), weights.copy_to_host()
 

@@ -64,21 +64,31 @@ Degenerate input, decided here and tested in tests/test_vgt_extremes.py:
 
 from __future__ import annotations
 
-import collections
 import hashlib
 import math
-import sys
 import warnings
+from typing import NamedTuple
 
 import numba
 import numpy as np
 import xarray as xr
 
 from solver.core import schema
-from solver.core.kernels import KernelConstants, kernel_shape, kernel_shape_dq_over_q
-from solver.core.neighbours import build_cells, make_grid, minimum_image, neighbour_list
+from solver.core.kernels import KernelConstants
+from solver.core.neighbours import CellGrid, build_cells, make_grid, neighbour_list
 
+from .neighbour_cache import NeighbourCache
 from .periodic import periodic_box
+from .vgt_loops import (
+    Frame,
+    NeighbourList,
+    PairBox,
+    pair_kernel,
+    vgt_finite_tensor,
+    vgt_gradient_sums,
+    vgt_smooth_particle,
+    vgt_usable,
+)
 
 #: Kind code given to particles absent from a frame, so that no particle lists them as a
 #: neighbour: the tracer code, which ``build_neighbour_list`` never lists (kind 3, the
@@ -121,65 +131,66 @@ def _geometry(attrs, dimension):
     }
 
 
-#: The last few neighbour lists, keyed by a digest of the frame: velocity_gradient and then
-#: smooth_vgt on the same frame (the paper's chain) search the neighbours once.
-_NEIGHBOUR_CACHE: collections.OrderedDict = collections.OrderedDict()
-_NEIGHBOUR_CACHE_SIZE = 2
-
-#: List arrays of frames evicted from the cache that no caller still holds, for the next
-#: frame's search to fill instead of allocating: first touching the fresh 0.4 GB of a
-#: 1M-particle list costs 0.05-0.6 s (page faults), a fifth of the chain or more.
-_SPARE_LISTS: list = []
+#: Memoised neighbour searches, keyed by a digest of the frame: velocity_gradient and then
+#: smooth_vgt on the same frame (the paper's chain) search the neighbours once. The state
+#: (entries, lock, recycled list memory) lives in the object; see flowstruct.neighbour_cache.
+NEIGHBOUR_CACHE = NeighbourCache(size=2)
+#: The old private name, until every caller (flowstruct.batch) uses NEIGHBOUR_CACHE.
+_NEIGHBOUR_CACHE = NEIGHBOUR_CACHE
 
 
-def _neighbours(position, kind, volume, geometry):
-    """The solver's neighbour list for one frame (kernel support radius, no skin).
+class FrameSearch(NamedTuple):
+    """A frame's neighbour search (:func:`_neighbours`), in cell order."""
 
-    Returns ``(position, kind, nbr, count, grid, kernel, order, inverse)``: ``position``
-    (float64, wrapped into the period on periodic axes) and ``kind`` (``_ABSENT`` for
-    particles absent from the frame: NaN position or volume ``m/rho``, so that they are
-    nobody's neighbour) are in cell order, ``position[i]`` being particle ``order[i]``; the
-    list indexes that order. Callers permute their per-particle inputs with ``order`` and
-    their results back with the inverse permutation (``inverse[order[i]] = i``; see
-    :func:`_to_cells`, :func:`_from_cells`). The result is memoised on the frame's content
-    (a BLAKE2 digest of the positions, kinds and absent mask, plus the geometry): hashing
-    costs ~5% of a search. The returned arrays are shared with the cache and must not be
-    modified.
+    position: np.ndarray  # (N, d) float64, wrapped into the period on periodic axes
+    kind: np.ndarray  # (N,) int8, _ABSENT for particles absent from the frame
+    nbr: np.ndarray  # (N, capacity + 1) int32: nbr[a, :count[a]]
+    count: np.ndarray
+    grid: CellGrid
+    kernel: KernelConstants
+    order: np.ndarray  # position[i] is the caller's particle order[i]
+    inverse: np.ndarray  # inverse[order[i]] = i
+
+    def records(self, volume):
+        """The pair loops' records (:mod:`flowstruct.vgt_loops`): ``(Frame,
+        NeighbourList, PairKernel, PairBox)``, ``volume`` already in cell order."""
+        return (Frame(self.position, volume, self.kind), NeighbourList(self.nbr, self.count),
+                pair_kernel(self.kernel), PairBox(self.grid.periodic, self.grid.length))
+
+
+def _frame_key(position, kind, absent, geometry):
+    """The cache key of a frame: a BLAKE2 digest of its positions, kinds and absent mask
+    (no copy of the frame; ~5% of a search), plus the geometry."""
+    digest = hashlib.blake2b(digest_size=16)
+    for arr in (position, kind, absent):
+        digest.update(memoryview(arr).cast("B"))
+    return (digest.hexdigest(), geometry["kernel"], geometry["h"], geometry["dimension"],
+            geometry["periodic"].tobytes(),
+            None if geometry["lower"] is None else geometry["lower"].tobytes(),
+            None if geometry["upper"] is None else geometry["upper"].tobytes())
+
+
+def _neighbours(position, kind, volume, geometry, cache=None):
+    """The solver's neighbour list for one frame (kernel support radius, no skin), as a
+    :class:`FrameSearch`.
+
+    Particles absent from the frame (NaN position or volume ``m/rho``) get kind
+    ``_ABSENT``, so that they are nobody's neighbour. Everything is in cell order: callers
+    permute their per-particle inputs with ``order`` and their results back with
+    ``inverse`` (:func:`_to_cells`, :func:`_from_cells`). Memoised in ``cache`` (default
+    :data:`NEIGHBOUR_CACHE`) on the frame's content; the arrays are shared with the cache
+    and must not be modified.
     """
     position = np.ascontiguousarray(position, dtype=np.float64)
     kind = np.ascontiguousarray(kind, dtype=np.int8)
     absent = ~np.all(np.isfinite(position), axis=1) | ~np.isfinite(volume)
-    digest = hashlib.blake2b(digest_size=16)
-    for arr in (position, kind, absent):
-        digest.update(memoryview(arr).cast("B"))  # no copy of the frame
-    key = (digest.hexdigest(), geometry["kernel"], geometry["h"], geometry["dimension"],
-           geometry["periodic"].tobytes(),
-           None if geometry["lower"] is None else geometry["lower"].tobytes(),
-           None if geometry["upper"] is None else geometry["upper"].tobytes())
-    if key in _NEIGHBOUR_CACHE:
-        _NEIGHBOUR_CACHE.move_to_end(key)
-        return _NEIGHBOUR_CACHE[key]
-    result = _search(position.copy(), kind.copy(), absent, geometry)
-    _NEIGHBOUR_CACHE[key] = result
-    while len(_NEIGHBOUR_CACHE) > _NEIGHBOUR_CACHE_SIZE:
-        _, evicted = _NEIGHBOUR_CACHE.popitem(last=False)
-        nbr = evicted[2]
-        del evicted
-        # Held only here (and by getrefcount's argument): no caller, in any thread, can
-        # still read it, and none can get it again. Otherwise it is left to them.
-        if sys.getrefcount(nbr) == 2:
-            _SPARE_LISTS[:] = [nbr]
-        del nbr
-    return result
+    key = _frame_key(position, kind, absent, geometry)
 
+    def build(spare):
+        found = _search(position.copy(), kind.copy(), absent, geometry, spare)
+        return found, found.nbr
 
-def _spare_list(shape):
-    """A recycled list array of ``shape`` (see ``_SPARE_LISTS``), or None."""
-    try:
-        spare = _SPARE_LISTS.pop()
-    except IndexError:
-        return None
-    return spare if spare.shape == shape else None
+    return (NEIGHBOUR_CACHE if cache is None else cache).get_or_build(key, build)
 
 
 def _to_cells(array, order, dtype=np.float64):
@@ -217,34 +228,43 @@ def _inverse_permutation(order):
     return inverse
 
 
-def _search(position, kind, absent, geometry):
-    """The uncached body of :func:`_neighbours`."""
-    k = KernelConstants(geometry["kernel"], geometry["h"], geometry["dimension"])
-    kind[absent] = _ABSENT
-    periodic = geometry["periodic"]
-    present = position[~absent] if absent.any() else position
-    dim = geometry["dimension"]
-    if present.size:
-        lo, hi = present.min(axis=0), present.max(axis=0)
+def grid_bounds(position, geometry, support):
+    """``(lower, upper)`` of the cell grid over the present particles ``position``: the
+    history's domain where it gives one, else the particles' bounding box (the unit box
+    without particles). Non-periodic axes take the union with the data, since the grid
+    must cover every particle (one clamped into an edge cell from far outside would miss
+    neighbours); an empty extent gets one support."""
+    periodic, dim = geometry["periodic"], geometry["dimension"]
     if geometry["lower"] is not None:
-        lower = geometry["lower"].copy()
-        upper = geometry["upper"].copy()
-    elif present.size:
-        lower, upper = lo, hi
+        lower, upper = geometry["lower"].copy(), geometry["upper"].copy()
+    elif position.size:
+        lower, upper = position.min(axis=0), position.max(axis=0)
     else:
         lower, upper = np.zeros(dim), np.ones(dim)
-    # Non-periodic axes: the grid must cover every particle (a particle clamped into an
-    # edge cell from far outside would miss neighbours), so take the union with the data.
-    if present.size:
-        lower = np.where(periodic, lower, np.minimum(lower, lo))
-        upper = np.where(periodic, upper, np.maximum(upper, hi))
-    upper = np.where(upper > lower, upper, lower + k.support)
+    if position.size:
+        lower = np.where(periodic, lower, np.minimum(lower, position.min(axis=0)))
+        upper = np.where(periodic, upper, np.maximum(upper, position.max(axis=0)))
+    return lower, np.where(upper > lower, upper, lower + support)
+
+
+def wrap_into_period(position, lower, length, periodic):
+    """Positions wrapped into ``[lower, lower + length)`` on the periodic axes (the cell
+    search assumes positions inside the period)."""
+    if not np.any(periodic):
+        return position
+    return np.where(periodic, lower + np.mod(position - lower, length), position)
+
+
+def _search(position, kind, absent, geometry, spare=None):
+    """The uncached body of :func:`_neighbours`; ``spare``: a recycled list array to fill
+    if its shape fits (see :mod:`flowstruct.neighbour_cache`)."""
+    k = KernelConstants(geometry["kernel"], geometry["h"], geometry["dimension"])
+    kind[absent] = _ABSENT
+    present = position[~absent] if absent.any() else position
+    lower, upper = grid_bounds(present, geometry, k.support)
     position[absent] = lower  # anywhere inside the grid; they take part in nothing
-    # Periodic axes: the cell search assumes positions inside the period.
-    length = upper - lower
-    if periodic.any():
-        position = np.where(periodic, lower + np.mod(position - lower, length), position)
-    grid = make_grid(lower, upper, periodic, k.support)
+    position = wrap_into_period(position, lower, upper - lower, geometry["periodic"])
+    grid = make_grid(lower, upper, geometry["periodic"], k.support)
     # Work in cell order: a solver history is stored by particle id, which scatters in
     # space as the flow evolves, and gathers from scattered neighbours are what the pair
     # loops wait on (measured: smoothing 7x, the VGT 2.3x slower on shuffled particles).
@@ -253,129 +273,43 @@ def _search(position, kind, absent, geometry):
     kind = _to_cells(kind, order, np.int8)
     # Start the list at ~1.6x the typical neighbour count (it grows if a particle has
     # more): an oversized list costs memory traffic, 0.6 GB for 1M particles at 160.
-    capacity = 48 if dim == 2 else 96
+    capacity = 48 if geometry["dimension"] == 2 else 96
     shape = (position.shape[0], capacity + 1)
     # numpy memory (huge pages where the system allows): every row is filled, and first
     # touching it costs fewer page faults than numba's (measured 0.09 s for 1M particles).
-    out = _spare_list(shape)
-    if out is None:
-        out = np.empty(shape, dtype=np.int32)
+    out = spare if spare is not None and spare.shape == shape else np.empty(shape, np.int32)
     _, _, _, nbr, count, _ = neighbour_list(position, kind, grid, k.support, capacity, out=out)
-    return position, kind, nbr, count, grid, k, order, _inverse_permutation(order)
+    return FrameSearch(position, kind, nbr, count, grid, k, order, _inverse_permutation(order))
 
 
-# -- compiled pair loops -------------------------------------------------------------------
+# -- compiled pair loops: thin shells around flowstruct.vgt_loops ---------------------------
+
+
+class Correction(NamedTuple):
+    """The corrected estimate's switches: correct at all, and the validity thresholds."""
+
+    corrected: bool
+    max_condition: float
+    min_determinant: float
 
 
 @numba.njit(cache=True, parallel=True)
-def _gradient_sums(position, velocity, volume, kind, nbr, count, periodic, length, kernel_id,
-                   h, dw_factor, use_boundary, corrected, max_condition, min_determinant):
-    """Eq. 27 ``A_a = sum_b V_b (v_b - v_a) (x) grad_a W_ab`` and the moment matrix
-    ``M_a = sum_b V_b (x_b - x_a) (x) grad_a W_ab`` of every fluid particle (NaN otherwise),
-    ``V_b = m_b / rho_b``, each particle then checked and (``corrected``) corrected by
-    :func:`_correct_particle` while its sums are still in cache (a separate pass over the
-    arrays cost 0.08 s for 1M particles). In 3D the sums are accumulated in registers and
-    written once per particle (:func:`_gradient_sums_3d`); in 2D they go straight into the
-    outputs. A small array allocated per particle inside the parallel loop cost a third of
-    the time.
+def _gradient_sums(frame, velocity, neighbours, kernel, box, use_boundary, correction):
+    """Eq. 27 and the moment matrix of every fluid particle (NaN otherwise; the loop body
+    is :func:`flowstruct.vgt_loops.vgt_gradient_sums`), each particle then checked and
+    corrected by :func:`_correct_particle` while its sums are still in registers (a
+    separate pass over the arrays cost 0.08 s for 1M particles).
 
     Returns ``(A, valid)``: ``A`` is eq. 27 where the particle is not valid."""
-    n, dim = position.shape
+    n, dim = frame.position.shape
     sph = np.full((n, dim, dim), np.nan)
-    # 3D keeps each particle's moment matrix in registers; 2D sums into this array.
-    moment = np.full((n if dim == 2 else 0, dim, dim), np.nan)
     valid = np.zeros(n, dtype=np.bool_)
-    support2 = 4.0 * h * h
-    inv_h = 1.0 / h
-    dw_over_h = dw_factor * inv_h
     for a in numba.prange(n):
-        if kind[a] != 0:
+        if frame.kind[a] != 0:
             continue
-        if dim == 3:
-            m = _gradient_sums_3d(a, position, velocity, volume, kind, nbr, count, periodic,
-                                  length, kernel_id, inv_h, support2, dw_over_h,
-                                  use_boundary, sph)
-            valid[a] = _correct_particle(a, sph, m, corrected, max_condition,
-                                         min_determinant)
-            continue
-        for i in range(dim):
-            for j in range(dim):
-                sph[a, i, j] = 0.0
-                moment[a, i, j] = 0.0
-        for m in range(count[a]):
-            b = nbr[a, m]
-            if kind[b] == 1 and not use_boundary:
-                continue
-            d0 = minimum_image(position[a, 0] - position[b, 0], periodic[0], length[0])
-            d1 = minimum_image(position[a, 1] - position[b, 1], periodic[1], length[1])
-            d2 = 0.0
-            if dim == 3:
-                d2 = minimum_image(position[a, 2] - position[b, 2], periodic[2], length[2])
-            r2 = d0 * d0 + d1 * d1 + d2 * d2
-            if r2 >= support2 or r2 == 0.0:
-                continue  # outside the support, or coincident (zero gradient anyway)
-            # grad_a W_ab = dW/dr (x_a - x_b) / r = dw_factor/h f'(q)/q (x_a - x_b), no
-            # division per pair; weight it by the neighbour's volume.
-            g = volume[b] * dw_over_h * kernel_shape_dq_over_q(kernel_id,
-                                                                math.sqrt(r2) * inv_h)
-            d = (d0, d1, d2)
-            for i in range(dim):
-                dv = velocity[b, i] - velocity[a, i]
-                di = d[i]
-                for j in range(dim):
-                    gj = g * d[j]
-                    sph[a, i, j] += dv * gj
-                    moment[a, i, j] -= di * gj
-        valid[a] = _correct_particle(a, sph, _moment_tuple(moment, a), corrected,
-                                     max_condition, min_determinant)
+        m = vgt_gradient_sums(a, frame, velocity, neighbours, kernel, box, use_boundary, sph)
+        valid[a] = _correct_particle(a, sph, m, correction)
     return sph, valid
-
-
-@numba.njit(cache=True, inline="always")
-def _gradient_sums_3d(a, position, velocity, volume, kind, nbr, count, periodic, length,
-                      kernel_id, inv_h, support2, dw_over_h, use_boundary, sph):
-    """:func:`_gradient_sums` of particle ``a`` in 3D, its 18 sums in registers (the same
-    operations in the same order as the general loop, so the same numbers): eq. 27 is
-    written to ``sph[a]``, the moment matrix returned as a row-major 9-tuple."""
-    s00 = s01 = s02 = s10 = s11 = s12 = s20 = s21 = s22 = 0.0
-    m00 = m01 = m02 = m10 = m11 = m12 = m20 = m21 = m22 = 0.0
-    xa0, xa1, xa2 = position[a, 0], position[a, 1], position[a, 2]
-    va0, va1, va2 = velocity[a, 0], velocity[a, 1], velocity[a, 2]
-    for m in range(count[a]):
-        b = nbr[a, m]
-        if kind[b] == 1 and not use_boundary:
-            continue
-        d0 = minimum_image(xa0 - position[b, 0], periodic[0], length[0])
-        d1 = minimum_image(xa1 - position[b, 1], periodic[1], length[1])
-        d2 = minimum_image(xa2 - position[b, 2], periodic[2], length[2])
-        r2 = d0 * d0 + d1 * d1 + d2 * d2
-        if r2 >= support2 or r2 == 0.0:
-            continue
-        g = volume[b] * dw_over_h * kernel_shape_dq_over_q(kernel_id, math.sqrt(r2) * inv_h)
-        g0, g1, g2 = g * d0, g * d1, g * d2
-        dv0, dv1, dv2 = velocity[b, 0] - va0, velocity[b, 1] - va1, velocity[b, 2] - va2
-        s00 += dv0 * g0
-        s01 += dv0 * g1
-        s02 += dv0 * g2
-        s10 += dv1 * g0
-        s11 += dv1 * g1
-        s12 += dv1 * g2
-        s20 += dv2 * g0
-        s21 += dv2 * g1
-        s22 += dv2 * g2
-        m00 -= d0 * g0
-        m01 -= d0 * g1
-        m02 -= d0 * g2
-        m10 -= d1 * g0
-        m11 -= d1 * g1
-        m12 -= d1 * g2
-        m20 -= d2 * g0
-        m21 -= d2 * g1
-        m22 -= d2 * g2
-    sph[a, 0, 0], sph[a, 0, 1], sph[a, 0, 2] = s00, s01, s02
-    sph[a, 1, 0], sph[a, 1, 1], sph[a, 1, 2] = s10, s11, s12
-    sph[a, 2, 0], sph[a, 2, 1], sph[a, 2, 2] = s20, s21, s22
-    return (m00, m01, m02, m10, m11, m12, m20, m21, m22)
 
 
 @numba.njit(cache=True, inline="always")
@@ -391,7 +325,7 @@ def _moment_tuple(moment, a):
 
 
 @numba.njit(cache=True, parallel=True)
-def _correct(sph, moment, kind, corrected, max_condition, min_determinant):
+def _correct(sph, moment, kind, correction):
     """:func:`_correct_particle` for every fluid particle, on sums formed elsewhere (the
     CUDA backend's): ``(A, valid)``, ``A`` a corrected copy of ``sph``."""
     n = sph.shape[0]
@@ -399,16 +333,65 @@ def _correct(sph, moment, kind, corrected, max_condition, min_determinant):
     valid = np.zeros(n, dtype=np.bool_)
     for a in numba.prange(n):
         if kind[a] == 0:
-            valid[a] = _correct_particle(a, result, _moment_tuple(moment, a), corrected,
-                                         max_condition, min_determinant)
+            valid[a] = _correct_particle(a, result, _moment_tuple(moment, a), correction)
     return result, valid
 
 
 @numba.njit(cache=True, inline="always")
-def _correct_particle(a, sph, m, corrected, max_condition, min_determinant):
-    """Validity and (``corrected``) the first-order correction ``A = A_sph M^-1`` of
-    particle ``a``, in place in ``sph[a]``; returns whether the particle is valid. ``m`` is
-    the moment matrix ``M`` as a row-major 9-tuple (2D: its upper-left 2x2 used).
+def _determinant(m, dim):
+    """``det M`` of the row-major 9-tuple ``m`` (2D: its upper-left 2x2)."""
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
+    if dim == 2:
+        return m00 * m11 - m01 * m10
+    return (m00 * (m11 * m22 - m12 * m21) + m01 * (m12 * m20 - m10 * m22)
+            + m02 * (m10 * m21 - m11 * m20))
+
+
+@numba.njit(cache=True, inline="always")
+def _inverse(m, det, dim):
+    """``(M^-1, |M^-1|_F^2)``: the closed-form adjugate over ``det`` (nonzero), as a
+    row-major 9-tuple (2D: upper-left 2x2, zeros elsewhere)."""
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
+    if dim == 2:
+        i00 = m11 / det
+        i01 = -m01 / det
+        i10 = -m10 / det
+        i11 = m00 / det
+        return ((i00, i01, 0.0, i10, i11, 0.0, 0.0, 0.0, 0.0),
+                i00 * i00 + i01 * i01 + i10 * i10 + i11 * i11)
+    inv = ((m11 * m22 - m12 * m21) / det, (m02 * m21 - m01 * m22) / det,
+           (m01 * m12 - m02 * m11) / det, (m12 * m20 - m10 * m22) / det,
+           (m00 * m22 - m02 * m20) / det, (m02 * m10 - m00 * m12) / det,
+           (m10 * m21 - m11 * m20) / det, (m01 * m20 - m00 * m21) / det,
+           (m00 * m11 - m01 * m10) / det)
+    norm_inv = inv[0] * inv[0]
+    for e in range(1, 9):
+        norm_inv += inv[e] * inv[e]
+    return inv, norm_inv
+
+
+@numba.njit(cache=True, inline="always")
+def _right_multiply(sph, a, inv):
+    """``sph[a] <- sph[a] M^-1`` (row ``i`` of ``A_sph M^-1`` from row ``i`` of ``A_sph``)."""
+    dim = sph.shape[1]
+    for i in range(dim):
+        s0 = sph[a, i, 0]
+        s1 = sph[a, i, 1]
+        if dim == 2:
+            sph[a, i, 0] = s0 * inv[0] + s1 * inv[3]
+            sph[a, i, 1] = s0 * inv[1] + s1 * inv[4]
+        else:
+            s2 = sph[a, i, 2]
+            sph[a, i, 0] = s0 * inv[0] + s1 * inv[3] + s2 * inv[6]
+            sph[a, i, 1] = s0 * inv[1] + s1 * inv[4] + s2 * inv[7]
+            sph[a, i, 2] = s0 * inv[2] + s1 * inv[5] + s2 * inv[8]
+
+
+@numba.njit(cache=True, inline="always")
+def _correct_particle(a, sph, m, correction):
+    """Validity and (``correction.corrected``) the first-order correction ``A = A_sph
+    M^-1`` of particle ``a``, in place in ``sph[a]``; returns whether the particle is
+    valid. ``m`` is the moment matrix ``M`` as a row-major 9-tuple (2D: its upper-left 2x2).
 
     A particle is valid when ``sph[a]`` and ``M`` are finite, ``|det M| >=
     min_determinant`` and the Frobenius-norm condition number ``|M| |M^-1|`` (at most d
@@ -416,8 +399,7 @@ def _correct_particle(a, sph, m, corrected, max_condition, min_determinant):
     adjugate over the determinant (2x2, 3x3). An invalid particle keeps eq. 27.
     """
     dim = sph.shape[1]
-    m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
-    if not _finite_tensor(sph, a):
+    if not vgt_finite_tensor(sph, a):
         return False
     norm_m = 0.0
     for i in range(dim):
@@ -425,136 +407,41 @@ def _correct_particle(a, sph, m, corrected, max_condition, min_determinant):
             if not math.isfinite(m[3 * i + j]):
                 return False
             norm_m += m[3 * i + j] * m[3 * i + j]
-    i01 = i02 = i10 = i12 = i20 = i21 = i22 = 0.0
-    if dim == 2:
-        det = m00 * m11 - m01 * m10
-        if not (abs(det) >= min_determinant):
-            return False
-        i00 = m11 / det
-        i01 = -m01 / det
-        i10 = -m10 / det
-        i11 = m00 / det
-        norm_inv = i00 * i00 + i01 * i01 + i10 * i10 + i11 * i11
-    else:
-        c00 = m11 * m22 - m12 * m21
-        c01 = m12 * m20 - m10 * m22
-        c02 = m10 * m21 - m11 * m20
-        det = m00 * c00 + m01 * c01 + m02 * c02
-        if not (abs(det) >= min_determinant):
-            return False
-        i00 = c00 / det
-        i10 = c01 / det
-        i20 = c02 / det
-        i01 = (m02 * m21 - m01 * m22) / det
-        i11 = (m00 * m22 - m02 * m20) / det
-        i21 = (m01 * m20 - m00 * m21) / det
-        i02 = (m01 * m12 - m02 * m11) / det
-        i12 = (m02 * m10 - m00 * m12) / det
-        i22 = (m00 * m11 - m01 * m10) / det
-        norm_inv = (i00 * i00 + i01 * i01 + i02 * i02 + i10 * i10 + i11 * i11
-                    + i12 * i12 + i20 * i20 + i21 * i21 + i22 * i22)
-    if not (math.sqrt(norm_m * norm_inv) <= max_condition):
+    det = _determinant(m, dim)
+    if not (abs(det) >= correction.min_determinant):
+        return False  # also before any division by a vanishing determinant
+    inv, norm_inv = _inverse(m, det, dim)
+    if not (math.sqrt(norm_m * norm_inv) <= correction.max_condition):
         return False
-    if corrected:
-        for i in range(dim):  # row i of A_sph M^-1, from row i of A_sph
-            s0 = sph[a, i, 0]
-            s1 = sph[a, i, 1]
-            if dim == 2:
-                sph[a, i, 0] = s0 * i00 + s1 * i10
-                sph[a, i, 1] = s0 * i01 + s1 * i11
-            else:
-                s2 = sph[a, i, 2]
-                sph[a, i, 0] = s0 * i00 + s1 * i10 + s2 * i20
-                sph[a, i, 1] = s0 * i01 + s1 * i11 + s2 * i21
-                sph[a, i, 2] = s0 * i02 + s1 * i12 + s2 * i22
-    return True
-
-
-@numba.njit(cache=True)
-def _finite_tensor(tensor, a):
-    """Every component of ``tensor[a]`` is finite (a NaN in any component, not only the
-    first, keeps the particle out of eq. 28)."""
-    dim = tensor.shape[1]
-    for i in range(dim):
-        for j in range(dim):
-            if not np.isfinite(tensor[a, i, j]):
-                return False
+    if correction.corrected:
+        _right_multiply(sph, a, inv)
     return True
 
 
 @numba.njit(cache=True, parallel=True)
-def _smooth(tensor, position, volume, kind, nbr, count, periodic, length, kernel_id, h,
-            w_factor, eps, iterations):
-    """Eq. 28, Jacobi style: every particle is updated from the previous iterate.
-
-    ``new_a = old_a + eps sum_b w_ab (old_b - old_a) = old_a (1 - eps W_a) + eps sum_b w_ab
-    old_b`` with ``W_a = sum_b w_ab``: the weighted sum of the neighbours' tensors and the sum
-    of the weights are accumulated in registers (nine scalars in 3D), and which tensors may
-    take part (a fluid particle with every component finite) is decided once per particle,
-    not once per pair.
+def _smooth(tensor, frame, neighbours, kernel, box, eps, iterations):
+    """Eq. 28, Jacobi style: every particle is updated from the previous iterate (the
+    loop body is :func:`flowstruct.vgt_loops.vgt_smooth_particle`; which tensors take part,
+    a fluid particle's with every component finite, is decided once per particle and
+    iteration, not once per pair).
 
     Returns ``(smoothed, D)``: ``D_a = w_factor W_a = sum_{b != a} m_b/rho_b W_ab`` from the
     first iteration, the stability bound's sums (see :func:`smooth_vgt`), computed on the
     way rather than in a pass of their own (a third of the smoothing's time); NaN where
     eq. 28 leaves the particle alone, and everywhere for ``iterations = 0``.
     """
-    n, dim = position.shape
+    n = tensor.shape[0]
     old = tensor  # read only: every iteration writes a new array
     weights = np.full(n, np.nan)
-    support2 = 4.0 * h * h
-    inv_h = 1.0 / h
     for it in range(iterations):
-        # Only fluid tensors with every component finite smooth or are smoothed: walls and
-        # tracers have NaN, and a NaN tensor (e.g. from a NaN velocity) must not leak into
-        # its neighbours.
         usable = np.zeros(n, dtype=np.bool_)
         for a in numba.prange(n):
-            usable[a] = kind[a] == 0 and _finite_tensor(old, a)
+            usable[a] = vgt_usable(old, frame.kind, a)
         new = np.empty_like(old)
         for a in numba.prange(n):
-            if not usable[a]:
-                for i in range(dim):
-                    for j in range(dim):
-                        new[a, i, j] = old[a, i, j]
-                continue
-            wsum = 0.0
-            s00 = s01 = s02 = s10 = s11 = s12 = s20 = s21 = s22 = 0.0
-            for m in range(count[a]):
-                b = nbr[a, m]
-                if not usable[b]:
-                    continue
-                r2 = 0.0
-                for k in range(dim):
-                    dk = minimum_image(position[a, k] - position[b, k], periodic[k], length[k])
-                    r2 += dk * dk
-                if r2 >= support2:
-                    continue
-                w = volume[b] * kernel_shape(kernel_id, math.sqrt(r2) * inv_h)
-                wsum += w
-                s00 += w * old[b, 0, 0]
-                s01 += w * old[b, 0, 1]
-                s10 += w * old[b, 1, 0]
-                s11 += w * old[b, 1, 1]
-                if dim == 3:
-                    s02 += w * old[b, 0, 2]
-                    s12 += w * old[b, 1, 2]
-                    s20 += w * old[b, 2, 0]
-                    s21 += w * old[b, 2, 1]
-                    s22 += w * old[b, 2, 2]
+            d = vgt_smooth_particle(a, old, new, usable, frame, neighbours, kernel, box, eps)
             if it == 0:
-                weights[a] = w_factor * wsum
-            c = eps * w_factor
-            keep = 1.0 - c * wsum
-            new[a, 0, 0] = keep * old[a, 0, 0] + c * s00
-            new[a, 0, 1] = keep * old[a, 0, 1] + c * s01
-            new[a, 1, 0] = keep * old[a, 1, 0] + c * s10
-            new[a, 1, 1] = keep * old[a, 1, 1] + c * s11
-            if dim == 3:
-                new[a, 0, 2] = keep * old[a, 0, 2] + c * s02
-                new[a, 1, 2] = keep * old[a, 1, 2] + c * s12
-                new[a, 2, 0] = keep * old[a, 2, 0] + c * s20
-                new[a, 2, 1] = keep * old[a, 2, 1] + c * s21
-                new[a, 2, 2] = keep * old[a, 2, 2] + c * s22
+                weights[a] = d
         old = new
     if iterations == 0:
         old = tensor.copy()
@@ -564,50 +451,52 @@ def _smooth(tensor, position, volume, kind, nbr, count, periodic, length, kernel
 # -- one frame, numpy in and out -----------------------------------------------------------
 
 
+def _volume(mass, density):
+    return np.ascontiguousarray(np.asarray(mass, dtype=np.float64)
+                                / np.asarray(density, dtype=np.float64))
+
+
 def _frame_vgt(position, velocity, density, mass, kind, *, geometry, method, include_boundary,
                max_condition, min_determinant, backend="cpu"):
     """VGT of one frame: ``(A (N, d, d), valid (N,))``. With ``backend="cuda"`` the pair
     sums run on the GPU; the neighbour search and the per-particle correction stay here."""
-    volume = np.ascontiguousarray(np.asarray(mass, dtype=np.float64)
-                                  / np.asarray(density, dtype=np.float64))
-    position, kind, nbr, count, grid, k, order, inverse = _neighbours(position, kind,
-                                                                      volume, geometry)
-    args = (position, _to_cells(velocity, order), _to_cells(volume, order), kind, nbr, count,
-            grid.periodic, grid.length, k.kernel_id, k.h, k.dw_factor, bool(include_boundary))
-    correction = (method == "corrected", float(max_condition), float(min_determinant))
+    volume = _volume(mass, density)
+    found = _neighbours(position, kind, volume, geometry)
+    frame, neighbours, kernel, box = found.records(_to_cells(volume, found.order))
+    velocity = _to_cells(velocity, found.order)
+    correction = Correction(method == "corrected", float(max_condition),
+                            float(min_determinant))
     if backend == "cuda":
         from flowstruct import cuda_kernels as cuda_analysis
 
-        sph, moment = cuda_analysis.vgt_sums(*args)
-        result, valid = _correct(sph, moment, kind, *correction)
+        sph, moment = cuda_analysis.vgt_sums(frame, velocity, neighbours, kernel, box,
+                                             bool(include_boundary))
+        result, valid = _correct(sph, moment, frame.kind, correction)
     else:
-        result, valid = _gradient_sums(*args, *correction)
-    return _from_cells(result, inverse), _from_cells(valid, inverse)
+        result, valid = _gradient_sums(frame, velocity, neighbours, kernel, box,
+                                       bool(include_boundary), correction)
+    return _from_cells(result, found.inverse), _from_cells(valid, found.inverse)
 
 
 def _frame_smooth(tensor, position, density, mass, kind, *, geometry, eps, iterations,
                   warn_here=False, backend="cpu"):
     """Eq. 28 on one frame: ``(smoothed tensor, 1 / max_a D_a)`` (see :func:`smooth_vgt`).
     With ``backend="cuda"`` the kernel sums and the iterations run on the GPU."""
-    volume = np.ascontiguousarray(np.asarray(mass, dtype=np.float64)
-                                  / np.asarray(density, dtype=np.float64))
-    position, kind, nbr, count, grid, k, order, inverse = _neighbours(position, kind,
-                                                                      volume, geometry)
-    tensor = _to_cells(tensor, order)
-    volume = _to_cells(volume, order)
-    args = (position, volume, kind, nbr, count, grid.periodic, grid.length, k.kernel_id,
-            k.h, k.w_factor)
+    volume = _volume(mass, density)
+    found = _neighbours(position, kind, volume, geometry)
+    records = found.records(_to_cells(volume, found.order))
+    tensor = _to_cells(tensor, found.order)
     if backend == "cuda":
         from flowstruct import cuda_kernels as cuda_analysis
 
-        out, weights = cuda_analysis.smooth(tensor, *args, float(eps), int(iterations))
+        out, weights = cuda_analysis.smooth(tensor, *records, float(eps), int(iterations))
     else:
-        out, weights = _smooth(tensor, *args, float(eps), int(iterations))
+        out, weights = _smooth(tensor, *records, float(eps), int(iterations))
     top = np.nanmax(weights) if np.isfinite(weights).any() else 0.0
     bound = 1.0 / top if top > 0 else math.inf
     if warn_here and iterations > 0:
         _warn_unstable(eps, bound, geometry["dimension"])
-    return _from_cells(out, inverse), bound
+    return _from_cells(out, found.inverse), bound
 
 
 #: The stable limit of eq. 28 on a periodic square/cubic lattice (Wendland C2, default

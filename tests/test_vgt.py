@@ -244,19 +244,27 @@ def test_recycled_neighbour_lists_give_the_same_results():
     x = lattice(3, jitter=0.25)
     v = rng.normal(size=x.shape)
     frames = [dataset(x + k * 1e-9, v).isel(time=0) for k in range(3)]
-    vgt._NEIGHBOUR_CACHE.clear()
-    vgt._SPARE_LISTS.clear()
+    vgt.NEIGHBOUR_CACHE.clear()
     first = velocity_gradient(frames[0]).values
-    held = vgt._NEIGHBOUR_CACHE[next(iter(vgt._NEIGHBOUR_CACHE))][2]
+    held = vgt.NEIGHBOUR_CACHE.newest().nbr
     held_copy = held.copy()
     for ds in frames[1:] * 2:  # frame 0 is evicted while its list is held, then others
         velocity_gradient(ds)
-    assert not any(spare is held for spare in vgt._SPARE_LISTS)
+        assert vgt.NEIGHBOUR_CACHE.spare() is not held
     np.testing.assert_array_equal(held, held_copy)  # not overwritten by later searches
     del held
+    # A view of a list keeps it as reachable as the list itself: frame 2's (the newest).
+    view = vgt.NEIGHBOUR_CACHE.newest().nbr[::2]
+    view_copy = view.copy()
+    velocity_gradient(frames[0])  # evicts frame 1's list, unheld: the spare
+    velocity_gradient(frames[1])  # fills that spare; evicts frame 2's, held by the view
+    assert vgt.NEIGHBOUR_CACHE.spare() is not view.base
+    velocity_gradient(frames[2])  # a miss, with no spare to overwrite the view's list
+    np.testing.assert_array_equal(view, view_copy)
+    del view
     for ds in frames * 2:  # every search a miss that evicts an unheld list
         velocity_gradient(ds)
-    assert vgt._SPARE_LISTS  # recycling did happen
+    assert vgt.NEIGHBOUR_CACHE.spare() is not None  # recycling did happen
     np.testing.assert_array_equal(velocity_gradient(frames[0]).values, first)
 
 

@@ -323,80 +323,26 @@ def from_arrays(
         Same variables, coordinates and attribute names as :func:`open_history`;
         attrs ``kernel``, ``dimension``, ``smoothing_length`` and ``precision`` are set.
     """
-    position = np.asarray(position)
-    if position.ndim not in (2, 3):
-        raise ValueError(
-            "position must have shape (particle, space) or (time, particle, space), "
-            f"got {position.shape}"
-        )
-    single_frame = position.ndim == 2
-    if single_frame:
-        position = position[np.newaxis]
+    position, single_frame = _frames_of(position)
     n_time, n_particle, dimension = position.shape
-    if dimension not in (2, 3):
-        raise ValueError(f"position: the last axis (space) must have length 2 or 3, got {dimension}")
     dtype = position.dtype if position.dtype.name in schema.PRECISIONS else np.dtype(np.float64)
-
-    def per_frame(name, values, shape):
-        array = np.asarray(values, dtype=dtype)
-        if single_frame:
-            array = array[np.newaxis]
-        if array.shape != shape:
-            expected = shape[1:] if single_frame else shape
-            actual = array.shape[1:] if single_frame else array.shape
-            raise ValueError(f"{name} must have shape {expected} like position, got {actual}")
-        return array
-
     position = position.astype(dtype, copy=False)
-    velocity = per_frame("velocity", velocity, (n_time, n_particle, dimension))
-    density = per_frame("density", density, (n_time, n_particle))
+    frames = {"dtype": dtype, "single_frame": single_frame}
+    velocity = _per_frame("velocity", velocity, (n_time, n_particle, dimension), **frames)
+    density = _per_frame("density", density, (n_time, n_particle), **frames)
     if pressure is None:
         pressure = np.full((n_time, n_particle), np.nan, dtype=dtype)
     else:
-        pressure = per_frame("pressure", pressure, (n_time, n_particle))
-
-    mass = np.asarray(mass, dtype=dtype)
-    if mass.ndim == 0:
-        mass = np.full(n_particle, mass, dtype=dtype)
-    if mass.shape != (n_particle,):
-        raise ValueError(f"mass must be a scalar or have shape ({n_particle},), got {mass.shape}")
-
-    if time is None:
-        time = np.arange(n_time, dtype=np.float64)
-    time = np.atleast_1d(np.asarray(time, dtype=np.float64))
-    if time.shape != (n_time,):
-        raise ValueError(f"time must have shape ({n_time},) (one per frame), got {time.shape}")
-
-    if kind is None:
-        kind = np.full(n_particle, schema.KIND_FLUID, dtype=np.int8)
-    kind = np.asarray(kind, dtype=np.int8)
-    if kind.shape != (n_particle,):
-        raise ValueError(f"kind must have shape ({n_particle},), got {kind.shape}")
-    unknown = sorted(set(np.unique(kind).tolist()) - set(schema.KIND_VALUES))
-    if unknown:
-        raise ValueError(f"kind has unknown code(s) {unknown}; valid codes are {schema.KIND_VALUES}")
-
-    if particle is None:
-        particle = np.arange(n_particle, dtype=np.int64)
-    particle = np.asarray(particle, dtype=np.int64)
-    if particle.shape != (n_particle,) or np.unique(particle).size != n_particle:
-        raise ValueError(f"particle must be {n_particle} unique ids, got shape {particle.shape}")
-
-    if parent is not None:
-        parent = np.asarray(parent)
-        if parent.shape != (n_particle,) or not np.issubdtype(parent.dtype, np.integer):
-            raise ValueError(f"parent must be {n_particle} integer ids (-1 for none), got "
-                             f"shape {parent.shape} and dtype {parent.dtype}")
-        parent = parent.astype(np.int64)
-        unknown = np.setdiff1d(parent[parent != schema.NO_PARENT], particle)
-        if unknown.size:
-            raise ValueError(f"parent: id(s) {unknown[:10].tolist()} are not particle ids "
-                             "(use -1 for no parent)")
-
+        pressure = _per_frame("pressure", pressure, (n_time, n_particle), **frames)
+    # Checked in this order (as before the split): with several problems, the same first one.
+    mass = _masses(mass, n_particle, dtype)
+    time = _frame_times_given(time, n_time)
+    kind = _kinds(kind, n_particle)
+    particle = _particle_ids(particle, n_particle)
+    parent = None if parent is None else _parents(parent, particle)
     smoothing_length = np.asarray(smoothing_length, dtype=np.float64)
     if smoothing_length.ndim != 0 or not smoothing_length > 0:
         raise ValueError(f"smoothing_length must be one positive number, got {smoothing_length}")
-
     if "dimension" in attrs and int(attrs["dimension"]) != dimension:
         raise ValueError(
             f"dimension={attrs['dimension']!r} contradicts position, which has {dimension} components"
@@ -421,3 +367,90 @@ def from_arrays(
         dimension=dimension,
         attrs=all_attrs,
     )
+
+
+def _frames_of(position):
+    """``position`` as (time, particle, space), and whether it was given as one frame."""
+    position = np.asarray(position)
+    if position.ndim not in (2, 3):
+        raise ValueError(
+            "position must have shape (particle, space) or (time, particle, space), "
+            f"got {position.shape}"
+        )
+    single_frame = position.ndim == 2
+    if single_frame:
+        position = position[np.newaxis]
+    dimension = position.shape[-1]
+    if dimension not in (2, 3):
+        raise ValueError(f"position: the last axis (space) must have length 2 or 3, got {dimension}")
+    return position, single_frame
+
+
+def _per_frame(name, values, shape, *, dtype, single_frame):
+    """A per-frame array shaped like ``position`` (one frame given as one frame)."""
+    array = np.asarray(values, dtype=dtype)
+    if single_frame:
+        array = array[np.newaxis]
+    if array.shape != shape:
+        expected = shape[1:] if single_frame else shape
+        actual = array.shape[1:] if single_frame else array.shape
+        raise ValueError(f"{name} must have shape {expected} like position, got {actual}")
+    return array
+
+
+def _masses(mass, n_particle, dtype):
+    """One mass per particle (a scalar is every particle's)."""
+    mass = np.asarray(mass, dtype=dtype)
+    if mass.ndim == 0:
+        mass = np.full(n_particle, mass, dtype=dtype)
+    if mass.shape != (n_particle,):
+        raise ValueError(f"mass must be a scalar or have shape ({n_particle},), got {mass.shape}")
+    return mass
+
+
+def _frame_times_given(time, n_time):
+    """One time per frame; default 0, 1, 2, ..."""
+    if time is None:
+        time = np.arange(n_time, dtype=np.float64)
+    time = np.atleast_1d(np.asarray(time, dtype=np.float64))
+    if time.shape != (n_time,):
+        raise ValueError(f"time must have shape ({n_time},) (one per frame), got {time.shape}")
+    return time
+
+
+def _kinds(kind, n_particle):
+    """One kind code of the schema per particle; default all fluid."""
+    if kind is None:
+        kind = np.full(n_particle, schema.KIND_FLUID, dtype=np.int8)
+    kind = np.asarray(kind, dtype=np.int8)
+    if kind.shape != (n_particle,):
+        raise ValueError(f"kind must have shape ({n_particle},), got {kind.shape}")
+    unknown = sorted(set(np.unique(kind).tolist()) - set(schema.KIND_VALUES))
+    if unknown:
+        raise ValueError(f"kind has unknown code(s) {unknown}; valid codes are {schema.KIND_VALUES}")
+    return kind
+
+
+def _particle_ids(particle, n_particle):
+    """``n_particle`` unique int64 ids; default 0 .. n-1."""
+    if particle is None:
+        particle = np.arange(n_particle, dtype=np.int64)
+    particle = np.asarray(particle, dtype=np.int64)
+    if particle.shape != (n_particle,) or np.unique(particle).size != n_particle:
+        raise ValueError(f"particle must be {n_particle} unique ids, got shape {particle.shape}")
+    return particle
+
+
+def _parents(parent, particle):
+    """Each particle's parent id (``schema.NO_PARENT``, -1, for none), among ``particle``."""
+    n_particle = particle.size
+    parent = np.asarray(parent)
+    if parent.shape != (n_particle,) or not np.issubdtype(parent.dtype, np.integer):
+        raise ValueError(f"parent must be {n_particle} integer ids (-1 for none), got "
+                         f"shape {parent.shape} and dtype {parent.dtype}")
+    parent = parent.astype(np.int64)
+    unknown = np.setdiff1d(parent[parent != schema.NO_PARENT], particle)
+    if unknown.size:
+        raise ValueError(f"parent: id(s) {unknown[:10].tolist()} are not particle ids "
+                         "(use -1 for no parent)")
+    return parent

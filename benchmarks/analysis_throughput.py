@@ -120,7 +120,7 @@ def one_run(n_target, threads, repeat):
     from flowstruct import vgt
 
     # The neighbour counts of the last search (the frames differ by 1e-9 m: the same).
-    count = next(reversed(vgt._NEIGHBOUR_CACHE.values()))[3]
+    count = vgt.NEIGHBOUR_CACHE.newest().count
     pairs = float(count.sum())
     t_chain = t_corr + t_smooth + t_norm + t_inv + t_cls
     print(json.dumps({

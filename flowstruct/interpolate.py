@@ -62,6 +62,7 @@ Particle Hydrodynamic formulations. Comput. Methods Appl. Mech. Eng. 180, 97-115
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -71,16 +72,99 @@ from solver.core import schema
 from solver.core.kernels import KernelConstants, kernel_shape, kernel_shape_dq
 from solver.core.neighbours import REACH, build_cells, make_grid, minimum_image
 
-from .vgt import _geometry, _labels
+from .vgt import _geometry, _labels, grid_bounds, wrap_into_period
+from .vgt_loops import PairBox
 
 METHODS = ("corrected", "sph")
 
 
+class Particles(NamedTuple):
+    """The interpolating particles: positions (wrapped into the period), velocities and
+    volumes ``m/rho``."""
+
+    position: np.ndarray
+    velocity: np.ndarray
+    volume: np.ndarray
+
+
+class CellList(NamedTuple):
+    """The particles binned into the grid: ``order[start[c]:start[c + 1]]`` are cell
+    ``c``'s, and ``ncell`` the cells per axis (3 entries)."""
+
+    order: np.ndarray
+    start: np.ndarray
+    ncell: np.ndarray
+
+
+class PointKernel(NamedTuple):
+    """Kernel constants of the point sums (support ``2 h``)."""
+
+    kernel_id: int
+    h: float
+    inv_h: float
+    support2: float
+    w_factor: float
+    dw_factor: float
+
+
+def _point_kernel(k: KernelConstants) -> PointKernel:
+    return PointKernel(int(k.kernel_id), k.h, 1.0 / k.h, 4.0 * k.h * k.h, k.w_factor,
+                       k.dw_factor)
+
+
+@numba.njit(cache=True, inline="always")
+def _wrapped_cell(j, n, periodic):
+    """Cell index ``j`` along an axis of ``n`` cells, wrapped on a periodic axis; -1 where
+    it lies outside a non-periodic one."""
+    if 0 <= j < n:
+        return j
+    if not periodic:
+        return -1
+    return j % n
+
+
+@numba.njit(cache=True, inline="always")
+def _add_particle(p, b, points, particles, kernel, box, sums, scratch):
+    """Add particle ``b``'s terms to point ``p``'s CSPM sums ``sums = (L, B)``; returns 1 if
+    ``b`` is within the support, else 0. ``scratch = (phi, row, d)``: the point's work
+    arrays, ``phi = (W, h d_1 W, ..., h d_d W)`` of ``b`` times its volume, ``row = (1,
+    (x_b - x) / h)`` and ``d = x_b - x``."""
+    big_l, rhs = sums
+    phi, row, d = scratch
+    dim = points.shape[1]
+    r2 = 0.0
+    for k in range(dim):
+        d[k] = minimum_image(particles.position[b, k] - points[p, k], box.periodic[k],
+                             box.length[k])
+        r2 += d[k] * d[k]
+    if r2 >= kernel.support2:
+        return 0
+    r = math.sqrt(r2)
+    q = r * kernel.inv_h
+    vb = particles.volume[b]
+    phi[0] = vb * kernel.w_factor * kernel_shape(kernel.kernel_id, q)
+    # d W(x - x_b) / d x_k = dW/dr (x - x_b)_k / r = -dW/dr d_k / r
+    g = 0.0
+    if r > 0.0:
+        g = -vb * kernel.dw_factor * kernel_shape_dq(kernel.kernel_id, q) * kernel.h / r
+    row[0] = 1.0
+    for k in range(dim):
+        phi[1 + k] = g * d[k]
+        row[1 + k] = d[k] * kernel.inv_h
+    for e in range(dim + 1):
+        for u in range(dim + 1):
+            big_l[p, e, u] += phi[e] * row[u]
+        for i in range(dim):
+            rhs[p, e, i] += phi[e] * particles.velocity[b, i]
+    return 1
+
+
 @numba.njit(cache=True, parallel=True)
-def _point_sums(points, point_cell, position, velocity, volume, order, cell_start, ncell,
-                periodic, length, kernel_id, h, w_factor, dw_factor):
+def _point_sums(points, point_cell, particles, cells, kernel, box):
     """Per point: the CSPM matrix ``L`` ((d+1) x (d+1)), right-hand side ``B``
-    ((d+1) x d) and the number of particles within the support.
+    ((d+1) x d) and the number of particles within the support, over the
+    ``(2 REACH + 1)^d`` cells around the point's cell (the grid's cells are
+    support/REACH wide).
 
     Row 0 is the Shepard (``W``) equation, rows ``1 + k`` the ``d_k W`` equations; column
     0 multiplies ``c``, columns ``1 + j`` multiply ``G[:, j]``. Lengths are in units of
@@ -88,69 +172,31 @@ def _point_sums(points, point_cell, position, velocity, volume, order, cell_star
     support) and its condition number means something.
     """
     n, dim = points.shape
-    big_l = np.zeros((n, dim + 1, dim + 1))
-    rhs = np.zeros((n, dim + 1, dim))
+    sums = (np.zeros((n, dim + 1, dim + 1)), np.zeros((n, dim + 1, dim)))
     count = np.zeros(n, dtype=np.int64)
-    support2 = 4.0 * h * h
-    inv_h = 1.0 / h
-    nx, ny, nz = ncell[0], ncell[1], ncell[2]
-    width = 2 * REACH + 1  # cells visited along an axis (the grid's cells are support/REACH)
-    z_offsets = width if dim == 3 else 1
+    nx, ny, nz = cells.ncell[0], cells.ncell[1], cells.ncell[2]
+    width = 2 * REACH + 1
     for p in numba.prange(n):
         c = point_cell[p]
-        ix = c % nx
-        iy = (c // nx) % ny
-        iz = c // (nx * ny)
-        phi = np.zeros(dim + 1)  # (W, h d_1 W, ..., h d_d W) of one particle
-        row = np.zeros(dim + 1)  # (1, (x_b - x) / h)
-        d = np.zeros(dim)
-        for oz in range(z_offsets):
-            jz = iz + oz - REACH if dim == 3 else 0
-            if jz < 0 or jz >= nz:
-                if not periodic[2]:
-                    continue
-                jz %= nz
+        ix, iy, iz = c % nx, (c // nx) % ny, c // (nx * ny)
+        scratch = (np.zeros(dim + 1), np.zeros(dim + 1), np.zeros(dim))
+        for oz in range(width if dim == 3 else 1):
+            jz = _wrapped_cell(iz + oz - REACH if dim == 3 else 0, nz, box.periodic[2])
+            if jz < 0:
+                continue
             for oy in range(width):
-                jy = iy + oy - REACH
-                if jy < 0 or jy >= ny:
-                    if not periodic[1]:
-                        continue
-                    jy %= ny
+                jy = _wrapped_cell(iy + oy - REACH, ny, box.periodic[1])
+                if jy < 0:
+                    continue
                 for ox in range(width):
-                    jx = ix + ox - REACH
-                    if jx < 0 or jx >= nx:
-                        if not periodic[0]:
-                            continue
-                        jx %= nx
+                    jx = _wrapped_cell(ix + ox - REACH, nx, box.periodic[0])
+                    if jx < 0:
+                        continue
                     cell = jx + nx * (jy + ny * jz)
-                    for s in range(cell_start[cell], cell_start[cell + 1]):
-                        b = order[s]
-                        r2 = 0.0
-                        for k in range(dim):
-                            d[k] = minimum_image(position[b, k] - points[p, k], periodic[k],
-                                                 length[k])
-                            r2 += d[k] * d[k]
-                        if r2 >= support2:
-                            continue
-                        r = math.sqrt(r2)
-                        q = r * inv_h
-                        vb = volume[b]
-                        phi[0] = vb * w_factor * kernel_shape(kernel_id, q)
-                        # d W(x - x_b) / d x_k = dW/dr (x - x_b)_k / r = -dW/dr d_k / r
-                        g = 0.0
-                        if r > 0.0:
-                            g = -vb * dw_factor * kernel_shape_dq(kernel_id, q) * h / r
-                        row[0] = 1.0
-                        for k in range(dim):
-                            phi[1 + k] = g * d[k]
-                            row[1 + k] = d[k] * inv_h
-                        for e in range(dim + 1):
-                            for u in range(dim + 1):
-                                big_l[p, e, u] += phi[e] * row[u]
-                            for i in range(dim):
-                                rhs[p, e, i] += phi[e] * velocity[b, i]
-                        count[p] += 1
-    return big_l, rhs, count
+                    for s in range(cells.start[cell], cells.start[cell + 1]):
+                        count[p] += _add_particle(p, cells.order[s], points, particles,
+                                                  kernel, box, sums, scratch)
+    return sums[0], sums[1], count
 
 
 def _frame(ds):
@@ -233,8 +279,26 @@ def velocity_gradient_at(points, ds_frame, method="corrected", *, include_bounda
     xp, coord = _points(points, dim, labels)
     if min_neighbours is None:
         min_neighbours = dim + 1
+    k = KernelConstants(geometry["kernel"], geometry["h"], dim)
+    big_l, rhs, count, finite_point = _sums_at(xp, _interpolating(ds, include_boundary),
+                                              geometry, k)
+    valid = finite_point & (count >= min_neighbours)
+    if valid.any():
+        with np.errstate(all="ignore"):
+            cond = np.linalg.cond(big_l[valid])
+        valid[valid] = np.isfinite(cond) & (cond <= max_condition)
+    vel, grad = _solve(big_l, rhs, valid, method, k.h)
+    out = _result(xp, coord, labels, vel, grad, valid, count, method)
+    out.attrs = {"method": method, "include_boundary": int(bool(include_boundary)),
+                 "min_neighbours": int(min_neighbours), "max_condition": float(max_condition)}
+    if "time" in ds.coords and ds["time"].size == 1:
+        out = out.assign_coords(time=ds["time"].values.reshape(()))
+    return out
 
-    # The particles that interpolate: fluid (and walls if asked), present in the frame.
+
+def _interpolating(ds, include_boundary):
+    """The particles that interpolate: fluid (and walls if asked), present in the frame
+    (finite position, velocity and volume)."""
     position = np.asarray(ds.position.values, dtype=np.float64)
     velocity = np.asarray(ds.velocity.values, dtype=np.float64)
     kind = np.asarray(ds.kind.values)
@@ -246,62 +310,60 @@ def velocity_gradient_at(points, ds_frame, method="corrected", *, include_bounda
         use |= kind == schema.KIND_BOUNDARY
     use &= np.all(np.isfinite(position), axis=1) & np.all(np.isfinite(velocity), axis=1)
     use &= np.isfinite(volume)
-    position = np.ascontiguousarray(position[use])
-    velocity = np.ascontiguousarray(velocity[use])
-    volume = np.ascontiguousarray(volume[use])
+    return Particles(np.ascontiguousarray(position[use]), np.ascontiguousarray(velocity[use]),
+                     np.ascontiguousarray(volume[use]))
 
-    k = KernelConstants(geometry["kernel"], geometry["h"], dim)
+
+def _sums_at(xp, particles, geometry, k):
+    """``(L, B, count, finite_point)`` of :func:`_point_sums` at the points ``xp``: the
+    particles binned into the solver's cell grid (the domain of :func:`flowstruct.vgt.grid_bounds`;
+    points outside it are clamped into an edge cell, which is harmless: those beyond one
+    support from the edge cells have no neighbours anyway), points and particles wrapped
+    into the period on periodic axes. NaN points are put anywhere and flagged."""
     periodic = geometry["periodic"]
     finite_point = np.all(np.isfinite(xp), axis=1)
-    if geometry["lower"] is not None:
-        lower, upper = geometry["lower"].copy(), geometry["upper"].copy()
-    elif position.size:
-        lower, upper = position.min(axis=0), position.max(axis=0)
-    else:
-        lower, upper = np.zeros(dim), np.ones(dim)
-    if position.size:
-        # Non-periodic axes: the grid must cover every particle (points outside it are
-        # clamped into an edge cell, which is harmless: those beyond one support from
-        # the edge cells have no neighbours anyway).
-        lower = np.where(periodic, lower, np.minimum(lower, position.min(axis=0)))
-        upper = np.where(periodic, upper, np.maximum(upper, position.max(axis=0)))
-    upper = np.where(upper > lower, upper, lower + k.support)
+    lower, upper = grid_bounds(particles.position, geometry, k.support)
     length = upper - lower
-    # Periodic axes: the cell search assumes positions inside the period.
-    position = np.where(periodic, lower + np.mod(position - lower, length), position)
-    xq = np.where(finite_point[:, None], xp, lower)  # NaN points: anywhere, flagged below
-    xq = np.ascontiguousarray(np.where(periodic, lower + np.mod(xq - lower, length), xq))
-
+    position = np.ascontiguousarray(
+        wrap_into_period(particles.position, lower, length, periodic))
+    xq = np.where(finite_point[:, None], xp, lower)
+    xq = np.ascontiguousarray(wrap_into_period(xq, lower, length, periodic))
     grid = make_grid(lower, upper, periodic, k.support)
-    _, order, cell_start = build_cells(np.ascontiguousarray(position), grid)
+    _, order, cell_start = build_cells(position, grid)
     point_cell, _, _ = build_cells(xq, grid)
     big_l, rhs, count = _point_sums(
-        xq, point_cell, np.ascontiguousarray(position), velocity, volume, order, cell_start,
-        grid.ncell, grid.periodic, grid.length, k.kernel_id, k.h, k.w_factor, k.dw_factor)
+        xq, point_cell, particles._replace(position=position),
+        CellList(order, cell_start, grid.ncell), _point_kernel(k),
+        PairBox(grid.periodic, grid.length))
+    return big_l, rhs, count, finite_point
 
-    valid = finite_point & (count >= min_neighbours)
-    if valid.any():
-        with np.errstate(all="ignore"):
-            cond = np.linalg.cond(big_l[valid])
-        valid[valid] = np.isfinite(cond) & (cond <= max_condition)
 
-    vel = np.full((len(xp), dim), np.nan)
-    grad = np.full((len(xp), dim, dim), np.nan)
-    if valid.any():
-        lv, rv = big_l[valid], rhs[valid]
-        if method == "corrected":
-            solution = np.linalg.solve(lv, rv)  # (n, d+1, d): row 0 = c, rows 1+j = G^T
-            vel[valid] = solution[:, 0, :]
-            grad[valid] = np.swapaxes(solution[:, 1:, :], -1, -2) / k.h
-        else:
-            shepard = rv[:, 0, :] / lv[:, 0, 0][:, None]
-            vel[valid] = shepard
-            # eq. 27: sum V (v_b - v) d_j W = rhs[1 + j] - v * L[1 + j, 0], per component i
-            a_sph = rv[:, 1:, :] - lv[:, 1:, 0][:, :, None] * shepard[:, None, :]
-            grad[valid] = np.swapaxes(a_sph, -1, -2) / k.h
+def _solve(big_l, rhs, valid, method, h):
+    """Velocity and gradient at the valid points (NaN elsewhere): the CSPM solve
+    (``"corrected"``) or the Shepard velocity and eq. 27 at the point (``"sph"``)."""
+    n, dim = rhs.shape[0], rhs.shape[2]
+    vel = np.full((n, dim), np.nan)
+    grad = np.full((n, dim, dim), np.nan)
+    if not valid.any():
+        return vel, grad
+    lv, rv = big_l[valid], rhs[valid]
+    if method == "corrected":
+        solution = np.linalg.solve(lv, rv)  # (n, d+1, d): row 0 = c, rows 1+j = G^T
+        vel[valid] = solution[:, 0, :]
+        grad[valid] = np.swapaxes(solution[:, 1:, :], -1, -2) / h
+    else:
+        shepard = rv[:, 0, :] / lv[:, 0, 0][:, None]
+        vel[valid] = shepard
+        # eq. 27: sum V (v_b - v) d_j W = rhs[1 + j] - v * L[1 + j, 0], per component i
+        a_sph = rv[:, 1:, :] - lv[:, 1:, 0][:, :, None] * shepard[:, None, :]
+        grad[valid] = np.swapaxes(a_sph, -1, -2) / h
+    return vel, grad
 
+
+def _result(xp, coord, labels, vel, grad, valid, count, method):
+    """The Dataset :func:`velocity_gradient_at` returns (without its attributes)."""
     p, s = "point", schema.SPACE_DIM
-    out = xr.Dataset(
+    return xr.Dataset(
         {
             "velocity": ((p, s), vel, {"units": "m s-1",
                                        "long_name": "velocity interpolated at the points"}),
@@ -316,9 +378,4 @@ def velocity_gradient_at(points, ds_frame, method="corrected", *, include_bounda
         },
         coords={p: coord, s: labels, "i": labels, "j": labels,
                 "position": ((p, s), xp, {"units": "m", "long_name": "point position"})},
-        attrs={"method": method, "include_boundary": int(bool(include_boundary)),
-               "min_neighbours": int(min_neighbours), "max_condition": float(max_condition)},
     )
-    if "time" in ds.coords and ds["time"].size == 1:
-        out = out.assign_coords(time=ds["time"].values.reshape(()))
-    return out

@@ -63,7 +63,7 @@ class ParticleSet:
 
 
 def density_from_pressure(pressure, rho0: float, c_s: float, gamma: float) -> np.ndarray:
-    """Invert the Tait equation of state (METHOD.md §1, eq. 25).
+    """Invert the Tait equation of state (eq. 25; docs/method.md §1).
 
     ``p = c_s^2 rho0 / gamma ((rho/rho0)^gamma - 1)``  gives
     ``rho = rho0 (1 + gamma p / (c_s^2 rho0))^(1/gamma)``.

@@ -2,7 +2,7 @@
 
 The scene's ``[inlet]`` declares a circular nozzle (3D) or a slot (2D): its exit plane
 through ``centre`` normal to the jet ``direction``, its ``diameter`` and the jet ``speed``
-(:class:`solver.scene.Inlet`). The paper leaves the inlet open (METHOD.md section 6); this
+(:class:`solver.scene.Inlet`). The paper leaves the inlet open (docs/method.md §6); this
 one is a moving buffer, as inlet buffer zones are in DualSPHysics and PySPH:
 
 - The nozzle holds ``buffer_layers`` layers of particles upstream of the exit plane, a lattice
@@ -213,3 +213,41 @@ class Inlet:
                  else "the end of the run")
         return (f"inlet: {self.per_layer} particles per layer, {self.layers} layers "
                 f"({self.capacity} particles), {spec.speed:g} m/s, closes at {close}")
+
+
+class InletStage:
+    """The inlet as a stage of the run loop (:func:`solver.runner.run`; docs/method.md §6).
+
+    Before the first evaluation it reserves the inlet's particles in the history (all of
+    them, born or not: the schedule fixes how many) and fills the nozzle; after every step
+    it releases, injects and closes (:meth:`Inlet.update`); a ``close_time`` is a time the
+    run's steps land on. At the end it says what it injected and when it closed.
+    """
+
+    provisional_output = False
+
+    def __init__(self, inlet: Inlet):
+        self.inlet = inlet
+
+    @property
+    def stop_times(self) -> tuple[float, ...]:
+        close_time = self.inlet.spec.close_time
+        return () if close_time is None else (close_time,)
+
+    def prepare(self, stepper, table) -> None:
+        inlet = self.inlet
+        table.extend(inlet.first_id + np.arange(inlet.capacity),
+                     np.full(inlet.capacity, inlet.particle_mass), KIND_FLUID)
+        inlet.start(stepper)
+
+    def at_stop(self, t: float, stepper, output) -> None:
+        """Nothing: the inlet acts after every step."""
+
+    def after_step(self, stepper) -> None:
+        self.inlet.update(stepper)
+
+    def report(self, output) -> str:
+        inlet = self.inlet
+        closed = (f"; closed at t = {inlet.closed_at:.6g} s" if inlet.closed_at is not None
+                  else "; still open")
+        return inlet.describe() + closed

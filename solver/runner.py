@@ -1,4 +1,10 @@
-"""Run a scene: build its particles, step them, write the history, report a summary."""
+"""Run a scene: build its particles, step them, write the history, report a summary.
+
+A run is a sequence of stages, like the step itself: the stepper's (density, forces,
+integration, ...), and around them the stages the scene declares (:func:`run_stages`: the
+inlet's injection and closing, tracer seeding), which the loop calls at fixed points
+(before the first evaluation, after each step, at each stop time, at the end).
+"""
 
 from __future__ import annotations
 
@@ -14,12 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, tracers
+from . import __version__
 from .core.history import HistoryWriter
 from .core.schema import KIND_FLUID, KIND_TRACER, NO_PARENT
 from .geometry import build_particles
-from .inlet import Inlet
+from .inlet import Inlet, InletStage
 from .integrator import SimulationError, Stepper
+from .tracers import TracerSeeding
 
 BACKENDS = ("cpu", "cuda")
 
@@ -120,6 +127,10 @@ def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None
         summary_json=None) -> RunSummary:
     """Simulate ``scene`` and write its particle history to ``out`` (netCDF, CF-1.11).
 
+    The run is the step (the stepper's stages) plus the stages the scene declares
+    (:func:`run_stages`: an inlet, tracer seeding); a scene without them runs none of
+    their code.
+
     Parameters
     ----------
     scene : solver.scene.Scene or str
@@ -158,118 +169,152 @@ def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None
     particles = build_particles(scene)
     stepper = make_stepper(scene, particles, backend)
     table = _ParticleTable(particles)
-    inlet = None
-    if scene.inlet is not None:
-        inlet = Inlet(scene, first_id=table.size,
-                      initial_fluid_mass=float(np.sum(particles.mass[particles.kind == 0])))
-        table.extend(inlet.first_id + np.arange(inlet.capacity),
-                     np.full(inlet.capacity, inlet.particle_mass), KIND_FLUID)
-        inlet.start(stepper)
-    tracers_at = scene.tracers.start if scene.tracers is not None else None
-    if tracers_at is not None:
-        table.has_parent = True
+    stages = run_stages(scene, particles, table)
+    for stage in stages:
+        stage.prepare(stepper, table)
     stepper.initialise()
     compile_seconds = time.perf_counter() - wall0
 
-    end_time = scene.end_time
-    interval = scene.output_interval
-    n_frames = math.floor(end_time / interval * (1 + 1e-12)) + 1
-    frame_times = [k * interval for k in range(n_frames)]
-    if end_time - frame_times[-1] > 1e-9 * end_time:
-        frame_times.append(end_time)
-    # Steps land exactly on every frame time and on the times of the scene's events.
-    events = {}
-    if tracers_at is not None:
-        events.setdefault(tracers_at, []).append("tracers")
-    if inlet is not None and scene.inlet.close_time is not None:
-        events.setdefault(scene.inlet.close_time, []).append("inlet")
-    stops = sorted(set(frame_times[1:]) | {t for t in events if t > 0.0})
-    frame_set = set(frame_times)
-
-    status, message, failure = "completed", "", None
-    dt_min, dt_max = math.inf, 0.0
-    bar = _progress_bar(progress, scene, end_time)
-    t_step0 = time.perf_counter()
-    attrs = history_attributes(scene, stepper)
-    title = f"SPH particle history of scene {scene.name}"
-    output = _Output(out, table, scene.dimension, attrs, title,
-                     provisional=tracers_at is not None and tracers_at > 0.0)
-    particle_steps = 0
+    loop = _StepLoop(scene, stepper, stages, progress)
+    output = _Output(out, table, scene.dimension, history_attributes(scene, stepper),
+                     f"SPH particle history of scene {scene.name}",
+                     provisional=any(stage.provisional_output for stage in stages))
+    failure = None
     try:
         with output, _sigint_latch() as interrupted:
-            if tracers_at == 0.0:
-                output.add_tracers(*tracers.seed(scene, stepper, table.size))
-            output.write(stepper)
-            last_written_step = 0
-            for t_next in stops:
-                while stepper.time < t_next - 1e-12 * max(1.0, t_next):
-                    try:
-                        dt = stepper.step(t_next)
-                    except SimulationError as err:
-                        status, message = "unstable", str(err)
-                        if stepper.step_count != last_written_step:
-                            output.write(stepper)  # the last good state
-                        raise
-                    particle_steps += stepper.ids.size
-                    if inlet is not None:
-                        inlet.update(stepper)
-                    dt_min, dt_max = min(dt_min, dt), max(dt_max, dt)
-                    interrupted.check()
-                    if bar is not None:
-                        bar.update(dt)
-                        if stepper.step_count % 20 == 0:
-                            elapsed = time.perf_counter() - t_step0
-                            bar.set_postfix_str(
-                                f"dt={dt:.2e} s, "
-                                f"{particle_steps / max(elapsed, 1e-9):.3g} p-steps/s",
-                                refresh=False)
-                if "tracers" in events.get(t_next, ()):
-                    output.add_tracers(*tracers.seed(scene, stepper, table.size))
-                if t_next in frame_set:
-                    output.write(stepper)
-                    last_written_step = stepper.step_count
-                interrupted.check()
-                if scene.numerics.max_steps is not None and \
-                        stepper.step_count >= scene.numerics.max_steps:
-                    message = f"stopped at numerics.max_steps = {scene.numerics.max_steps}"
-                    break
-            if inlet is not None:
-                message = _join(message, inlet.describe()
-                                + (f"; closed at t = {inlet.closed_at:.6g} s"
-                                   if inlet.closed_at is not None else "; still open"))
-            if output.provisional:
-                message = _join(message, "tracers were never seeded (the run ended before "
-                                         f"tracers.start = {tracers_at:g} s)")
+            loop.run(output, interrupted)
     except KeyboardInterrupt as exc:
-        status = "interrupted"
-        message = (f"interrupted at step {stepper.step_count}, t = {stepper.time:.6g} s; "
-                   f"{output.frames_written} frames in {out}")
+        loop.status = "interrupted"
+        loop.message = (f"interrupted at step {stepper.step_count}, t = {stepper.time:.6g} s; "
+                        f"{output.frames_written} frames in {out}")
         failure = exc
         raise
     except SimulationError as exc:
         failure = exc
         raise
     finally:
-        if bar is not None:
-            bar.close()
-        stepping = time.perf_counter() - t_step0
-        summary = RunSummary(
-            scene=scene.name, out=str(out), backend=backend, status=status,
-            particles=stepper.counts(), steps=stepper.step_count,
-            frames=output.frames_written, simulated_time=stepper.time,
-            wall_seconds=time.perf_counter() - wall0, compile_seconds=compile_seconds,
-            stepping_seconds=stepping,
-            particle_steps_per_second=particle_steps / max(stepping, 1e-12),
-            dt_min=dt_min if dt_min < math.inf else 0.0, dt_max=dt_max,
-            smoothing_length=stepper.kernel.h, threads=nthreads,
-            neighbour_list_builds=stepper.list_builds,
-            stage_seconds={k: round(v, 6) for k, v in stepper.timers.seconds.items()},
-            message=message)
+        loop.close()
+        summary = loop.summary(out, backend, output.frames_written, wall0, compile_seconds,
+                               nthreads)
         if summary_json is not None:
             summary.to_json(summary_json)
         if failure is not None:
             failure.summary = summary  # so a caller (the CLI) can still report the run
     return summary
+
+
+def run_stages(scene, particles, table) -> list:
+    """The stages of a run besides the step, from what the scene declares, in this order:
+    the inlet (:class:`~solver.inlet.InletStage`) and tracer seeding
+    (:class:`~solver.tracers.TracerSeeding`). None for a scene without them.
+
+    A stage has ``stop_times`` (times the steps land on), ``provisional_output`` (the
+    history's particle count is not known at the start), ``prepare(stepper, table)``
+    (before the first evaluation), ``at_stop(t, stepper, output)`` (at t = 0 before the
+    first frame and at every stop, before its frame), ``after_step(stepper)`` and
+    ``report(output)`` (its part of the summary's message; "" for none).
+    """
+    stages = []
+    if scene.inlet is not None:
+        fluid_mass = float(np.sum(particles.mass[particles.kind == KIND_FLUID]))
+        stages.append(InletStage(Inlet(scene, first_id=table.size,
+                                       initial_fluid_mass=fluid_mass)))
+    if scene.tracers is not None:
+        stages.append(TracerSeeding(scene))
+    return stages
+
+
+def _schedule(scene, stages) -> tuple[list[float], set[float]]:
+    """(stops, frame times): steps land exactly on every frame time and stage stop time."""
+    end_time, interval = scene.end_time, scene.output_interval
+    n_frames = math.floor(end_time / interval * (1 + 1e-12)) + 1
+    frame_times = [k * interval for k in range(n_frames)]
+    if end_time - frame_times[-1] > 1e-9 * end_time:
+        frame_times.append(end_time)
+    stage_times = {t for stage in stages for t in stage.stop_times if t > 0.0}
+    return sorted(set(frame_times[1:]) | stage_times), set(frame_times)
+
+
+class _StepLoop:
+    """The loop of a run: step to each stop, run the stages, write the frames, and keep
+    what the summary reports (status, message, dt range, particle-steps, progress bar)."""
+
+    def __init__(self, scene, stepper, stages, progress):
+        self.scene, self.stepper, self.stages = scene, stepper, stages
+        self.stops, self.frame_times = _schedule(scene, stages)
+        self.status, self.message = "completed", ""
+        self.dt_min, self.dt_max = math.inf, 0.0
+        self.particle_steps = 0
+        self.last_written_step = 0
+        self.bar = _progress_bar(progress, scene, scene.end_time)
+        self.t_step0 = time.perf_counter()
+        self.stepping_seconds = 0.0
+
+    def run(self, output, interrupted) -> None:
+        stepper, max_steps = self.stepper, self.scene.numerics.max_steps
+        for stage in self.stages:
+            stage.at_stop(0.0, stepper, output)
+        output.write(stepper)
+        for t_next in self.stops:
+            self._step_to(t_next, output, interrupted)
+            for stage in self.stages:
+                stage.at_stop(t_next, stepper, output)
+            if t_next in self.frame_times:
+                output.write(stepper)
+                self.last_written_step = stepper.step_count
+            interrupted.check()
+            if max_steps is not None and stepper.step_count >= max_steps:
+                self.message = f"stopped at numerics.max_steps = {max_steps}"
+                break
+        for stage in self.stages:
+            self.message = _join(self.message, stage.report(output))
+
+    def _step_to(self, t_next, output, interrupted) -> None:
+        stepper = self.stepper
+        while stepper.time < t_next - 1e-12 * max(1.0, t_next):
+            try:
+                dt = stepper.step(t_next)
+            except SimulationError as err:
+                self.status, self.message = "unstable", str(err)
+                if stepper.step_count != self.last_written_step:
+                    output.write(stepper)  # the last good state
+                raise
+            self.particle_steps += stepper.ids.size
+            for stage in self.stages:
+                stage.after_step(stepper)
+            self.dt_min, self.dt_max = min(self.dt_min, dt), max(self.dt_max, dt)
+            interrupted.check()
+            self._show_progress(dt)
+
+    def _show_progress(self, dt) -> None:
+        if self.bar is None:
+            return
+        self.bar.update(dt)
+        if self.stepper.step_count % 20 == 0:
+            elapsed = time.perf_counter() - self.t_step0
+            self.bar.set_postfix_str(
+                f"dt={dt:.2e} s, {self.particle_steps / max(elapsed, 1e-9):.3g} p-steps/s",
+                refresh=False)
+
+    def close(self) -> None:
+        """Close the progress bar and stop the stepping clock."""
+        if self.bar is not None:
+            self.bar.close()
+        self.stepping_seconds = time.perf_counter() - self.t_step0
+
+    def summary(self, out, backend, frames, wall0, compile_seconds, threads) -> RunSummary:
+        stepper, stepping = self.stepper, self.stepping_seconds
+        return RunSummary(
+            scene=self.scene.name, out=str(out), backend=backend, status=self.status,
+            particles=stepper.counts(), steps=stepper.step_count, frames=frames,
+            simulated_time=stepper.time, wall_seconds=time.perf_counter() - wall0,
+            compile_seconds=compile_seconds, stepping_seconds=stepping,
+            particle_steps_per_second=self.particle_steps / max(stepping, 1e-12),
+            dt_min=self.dt_min if self.dt_min < math.inf else 0.0, dt_max=self.dt_max,
+            smoothing_length=stepper.kernel.h, threads=threads,
+            neighbour_list_builds=stepper.list_builds,
+            stage_seconds={k: round(v, 6) for k, v in stepper.timers.seconds.items()},
+            message=self.message)
 
 
 def make_stepper(scene, particles, backend: str = "cpu"):
@@ -289,6 +334,8 @@ def make_stepper(scene, particles, backend: str = "cpu"):
 
 
 def _join(message: str, more: str) -> str:
+    if not more:
+        return message
     return f"{message}; {more}" if message else more
 
 

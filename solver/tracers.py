@@ -2,13 +2,13 @@
 
 The scene's ``[tracers]`` declares a core (a point, or a particle id) and a radius
 (:class:`solver.scene.Tracers`). At time ``start`` every fluid particle within ``radius`` of
-the core is marked and gets one tracer child at its own position (METHOD.md section 5).
+the core is marked and gets one tracer child at its own position (docs/method.md §6).
 From then on a tracer moves with the Shepard-normalised SPH interpolation of the fluid
 velocity at its position (:func:`solver.backends.cpu.tracer_velocity_pass`), integrated by
 the same predictor-corrector as the fluid (its midpoint rule for ``dx/dt = u(x, t)``).
 Tracers are nobody's neighbours: they change neither the flow nor each other.
 
-In the history, tracers have kind 2, mass 0 (they carry none) and ``parent`` = the marked
+In the history, tracers have kind ``KIND_TRACER`` (2), mass 0 (they carry none) and ``parent`` = the marked
 particle's id; the other particles have ``parent`` = -1.
 
 The paper picks its core particles from the Eulerian classification of a developed flow
@@ -69,3 +69,42 @@ def seed(scene, stepper, first_id: int):
     stepper.add_particles(tracer_ids, position, np.zeros_like(position), np.zeros(n),
                           np.full(n, KIND_TRACER, dtype=np.int8))
     return tracer_ids, parents
+
+
+class TracerSeeding:
+    """Seeding the scene's tracers as a stage of the run loop (:func:`solver.runner.run`;
+    docs/method.md §6).
+
+    The history gets a ``parent`` variable; at ``tracers.start`` (a time the run's steps
+    land on; at t = 0 before the first frame) the tracers are seeded and join the history.
+    Seeded after t = 0, their number is unknown until then, so the history is provisional
+    until they are (``solver.runner._Output``); if the run ends first it says so.
+    """
+
+    def __init__(self, scene):
+        self.scene = scene
+        self.start = scene.tracers.start
+
+    @property
+    def stop_times(self) -> tuple[float, ...]:
+        return (self.start,)
+
+    @property
+    def provisional_output(self) -> bool:
+        return self.start > 0.0
+
+    def prepare(self, stepper, table) -> None:
+        table.has_parent = True
+
+    def at_stop(self, t: float, stepper, output) -> None:
+        if t == self.start:
+            output.add_tracers(*seed(self.scene, stepper, output.table.size))
+
+    def after_step(self, stepper) -> None:
+        """Nothing: tracers move with the step itself (the integrator's tracer stage)."""
+
+    def report(self, output) -> str:
+        if not output.provisional:
+            return ""
+        return ("tracers were never seeded (the run ended before "
+                f"tracers.start = {self.start:g} s)")

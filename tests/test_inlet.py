@@ -179,6 +179,7 @@ def test_scene_without_inlet_runs_no_inlet_code(tmp_path, monkeypatch):
         raise AssertionError("inlet code ran in a scene without an inlet")
 
     monkeypatch.setattr(solver.runner, "Inlet", refuse)
+    monkeypatch.setattr(solver.runner, "InletStage", refuse)
     scene = solver.load_scene("still_water_2d",
                               overrides={"spacing": 0.1, "end_time": 0.02,
                                          "output_interval": 0.01})
@@ -198,3 +199,41 @@ def test_open_inlet_runs_to_the_end(tmp_path):
     born = _inlet_ids(ds, scene)
     assert born.sum() == inlet.capacity
     assert np.isfinite(ds.isel(time=-1).position.values[born]).all()
+
+
+def test_run_stages_are_what_the_scene_declares(tmp_path):
+    from solver.inlet import InletStage
+    from solver.runner import _ParticleTable, run_stages
+    from solver.tracers import TracerSeeding
+
+    def stages(scene):
+        particles = build_particles(scene)
+        return run_stages(scene, particles, _ParticleTable(particles))
+
+    assert stages(solver.load_scene("still_water_2d", spacing=0.1)) == []
+    level = stages(_scene(tmp_path))
+    assert [type(s) for s in level] == [InletStage]
+    assert level[0].stop_times == () and not level[0].provisional_output
+    timed = stages(_scene(tmp_path, close="close_time = 0.3", name="timed"))
+    assert timed[0].stop_times == (0.3,)
+    path = tmp_path / "both.toml"
+    path.write_text(TANK.format(close="", end_time=0.2)
+                    + "\n[tracers]\nradius = 0.1\nstart = 0.1\ncore = [0.5, 0.05]\n")
+    both = stages(solver.load_scene(path))
+    assert [type(s) for s in both] == [InletStage, TracerSeeding]
+
+
+def test_inlet_stage_reserves_every_particle_it_will_inject(tmp_path):
+    from solver.inlet import InletStage
+    from solver.runner import _ParticleTable, make_stepper
+
+    scene = _scene(tmp_path)
+    particles = build_particles(scene)
+    table = _ParticleTable(particles)
+    stage = InletStage(Inlet(scene, first_id=table.size, initial_fluid_mass=0.0))
+    stage.prepare(make_stepper(scene, particles), table)
+    inlet = stage.inlet
+    assert table.size == len(particles) + inlet.capacity
+    assert np.all(table.mass[len(particles):] == inlet.particle_mass)
+    assert inlet.created == min(inlet.buffer_layers, inlet.layers)
+    assert "still open" in stage.report(None)

@@ -143,3 +143,29 @@ def test_scene_without_tracers_has_no_tracer_stage():
     # ... and it appears once tracers are added.
     stepper.add_particles([10**6], [[0.5, 0.5]], [[0.0, 0.0]], [0.0], [2])
     assert "tracers" in [name for name, _ in stepper.stages]
+
+
+def test_scene_without_tracers_runs_no_tracer_code(tmp_path, monkeypatch):
+    import solver.runner
+    import solver.tracers
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("tracer code ran in a scene without tracers")
+
+    monkeypatch.setattr(solver.runner, "TracerSeeding", refuse)
+    monkeypatch.setattr(solver.tracers, "seed", refuse)
+    scene = solver.load_scene("still_water_2d", overrides={"spacing": 0.1, "end_time": 0.02,
+                                                           "output_interval": 0.01})
+    solver.run(scene, tmp_path / "still.nc", progress=False)
+    assert "parent" not in flowstruct.open_history(tmp_path / "still.nc")
+
+
+def test_tracer_seeding_stage_follows_tracers_start():
+    from solver.tracers import TracerSeeding
+
+    at_start = TracerSeeding(solver.load_scene("taylor_green_2d", overrides={
+        "tracers.radius": 0.1, "tracers.core": [0.5, 0.5]}))
+    assert at_start.stop_times == (0.0,) and not at_start.provisional_output
+    later = TracerSeeding(solver.load_scene("taylor_green_2d", overrides={
+        "tracers.radius": 0.1, "tracers.core": [0.5, 0.5], "tracers.start": 0.5}))
+    assert later.stop_times == (0.5,) and later.provisional_output

@@ -27,7 +27,7 @@ def test_short_periodic_axis_is_refused():
 @pytest.mark.parametrize("periodic", [False, True])
 def test_neighbour_list_matches_kdtree(dim, periodic):
     # Fluid (kind 0) lists every fluid and boundary neighbour; boundary (kind 1) only fluid.
-    from solver.core.neighbours import build_neighbour_list
+    from solver.core.neighbours import CellList, build_neighbour_list, fluid_prefix
 
     rng = np.random.default_rng(3)
     lower, upper = np.zeros(dim), np.array([1.0, 0.8, 0.6][:dim])
@@ -37,8 +37,9 @@ def test_neighbour_list_matches_kdtree(dim, periodic):
     radius = 0.13
     grid = make_grid(lower, upper, [periodic] * dim, radius)
     cell, order, start = build_cells(x, grid)
-    _, needed = build_neighbour_list(x, kind, cell, order, start, grid.ncell,
-                                     grid.periodic, grid.length, radius,
+    cells = CellList(cell, start, fluid_prefix(kind, cell, grid.total_cells), grid.ncell,
+                     grid.periodic, grid.length)
+    _, needed = build_neighbour_list(x, kind, order, cells, radius,
                                      np.empty((n, 9), np.int32))
     assert needed > 8  # too small on purpose: the list reports what it needs
     *_, nbr, count, capacity = neighbour_list(x, kind, grid, radius, capacity=8)

@@ -14,18 +14,30 @@ import numba
 #: name -> original Python function of every SPH primitive, for other targets.
 REGISTRY: dict[str, object] = {}
 
+#: name -> the CUDA source of a primitive whose CUDA version differs from its CPU one (a
+#: target-specific accessor such as :func:`solver.core.neighbours.neighbour`).
+CUDA_SOURCES: dict[str, object] = {}
 
-def sph_function(fn=None, *, inline=False):
+
+def sph_function(fn=None, *, inline=False, cuda=None):
     """Compile a scalar SPH primitive for the CPU and register its Python source.
 
     ``@sph_function(inline=True)`` has numba inline the function into its CPU callers (at
     the numba IR level): for small helpers called once per row of cells or per pair,
     whose call overhead is measured to matter (the neighbour search's row bounds: 0.73 ->
-    0.66 s for 1M particles). The CUDA compiler inlines device functions anyway.
+    0.66 s for 1M particles), and for the per-particle bodies of the pair loops. The CUDA
+    compiler inlines device functions anyway.
+
+    ``cuda``: another Python function, with the same signature, that
+    :func:`cuda_device_functions` compiles under this name instead of ``fn``: a primitive
+    that must differ between the targets (the neighbour list's axis order). Callers are
+    written once against the name.
     """
     if fn is None:
-        return lambda f: sph_function(f, inline=inline)
+        return lambda f: sph_function(f, inline=inline, cuda=cuda)
     REGISTRY[fn.__qualname__] = fn
+    if cuda is not None:
+        CUDA_SOURCES[fn.__qualname__] = cuda
     return numba.njit(cache=True, nogil=True, inline="always" if inline else "never")(fn)
 
 
@@ -33,7 +45,7 @@ def cuda_device_functions() -> dict:
     """Every registered primitive compiled with ``numba.cuda.jit(device=True)``.
 
     Returns ``{name: device function}``. Each function is the registered Python source
-    itself, re-bound so that the other primitives it calls (``kernel_shape`` calls
+    itself (or its ``cuda=`` variant, see :func:`sph_function`), re-bound so that the other primitives it calls (``kernel_shape`` calls
     ``wendland_c2``, ...) resolve to their CUDA versions rather than to the CPU
     dispatchers its module holds. Device functions compile lazily, at the first launch of
     a kernel that calls them. The dictionary holds the primitives of every module imported
@@ -47,7 +59,7 @@ def cuda_device_functions() -> dict:
 
     def build(name):
         if name not in compiled:
-            fn = REGISTRY[name]
+            fn = CUDA_SOURCES.get(name, REGISTRY[name])
             scope = dict(fn.__globals__)
             for dep in fn.__code__.co_names:
                 target = scope.get(dep)

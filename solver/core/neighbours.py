@@ -18,11 +18,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba
 import numpy as np
 
 from .jit import sph_function
+from .schema import KIND_FLUID, KIND_INLET, KIND_TRACER
 
 #: Cells per search radius: neighbours lie within REACH cells along each axis. 2 (5^d
 #: half-radius cells) tests 42% fewer candidates than 1 (3^d cells of one radius); with the
@@ -211,14 +213,150 @@ def _row_cells(ix, iy, iz, oy, oz, reach, ncell, periodic, length):
     return base + lo, base + hi, sy, sz, False
 
 
+def _neighbour_cuda(nbr, a, j):
+    return nbr[j, a]
+
+
+def _store_neighbour_cuda(nbr, a, j, b):
+    nbr[j, a] = b
+
+
+def _list_capacity_cuda(nbr):
+    return nbr.shape[0] - 1
+
+
+# The list's axis order is the one thing the targets lay out differently, so it is reached
+# only through these three accessors, each with a CUDA variant. The CPU keeps a
+# particle's neighbours in one row, ``nbr[a, j]``: one thread walks them in order, and the
+# search writes them there (the rows of walls far from the water are then never touched,
+# see neighbour_list). A warp of CUDA threads handles 32 consecutive particles at once, so
+# the device list is transposed, ``nbr[j, a]``: their j-th neighbours are then read from
+# consecutive addresses (coalesced), where rows would scatter every read of the warp.
+@sph_function(inline=True, cuda=_neighbour_cuda)
+def neighbour(nbr, a, j):
+    """The ``j``-th neighbour of particle ``a`` in list ``nbr`` (``nbr[a, j]``; on CUDA
+    ``nbr[j, a]``)."""
+    return nbr[a, j]
+
+
+@sph_function(inline=True, cuda=_store_neighbour_cuda)
+def store_neighbour(nbr, a, j, b):
+    """Write ``b`` as the ``j``-th neighbour of ``a`` (see :func:`neighbour`)."""
+    nbr[a, j] = b
+
+
+@sph_function(inline=True, cuda=_list_capacity_cuda)
+def list_capacity(nbr):
+    """Neighbours a list holds per particle; one more slot is the search's scratch."""
+    return nbr.shape[1] - 1
+
+
+class CellList(NamedTuple):
+    """The cell-sorted particles and their grid, as compiled code takes them.
+
+    ``cell`` (N,): each particle's cell; ``cell_start`` (cells + 1,): where each cell's run
+    starts in the sorted order; ``fluid_in_cell`` (cells + 1,): the inclusive prefix sum of
+    fluid particles per cell at ``c + 1``; ``ncell``, ``periodic``, ``length``: the
+    (3,) arrays of :class:`CellGrid`.
+    """
+
+    cell: object
+    cell_start: object
+    fluid_in_cell: object
+    ncell: object
+    periodic: object
+    length: object
+
+
+@sph_function
+def neighbours_of(a, position, kind, order, cells, radius, nbr):
+    """List the neighbours of particle ``a`` within ``radius`` into ``nbr`` (both targets).
+
+    Returns how many it found, which may exceed :func:`list_capacity` (the list is then
+    incomplete). ``order=None``: the particles are stored in cell order. See
+    :func:`build_neighbour_list` for which kinds list which, and why the candidate test is
+    branch free. Not inlined into the CPU loop: compiled on its own, numba removes the
+    ``order is None`` test for each type of ``order``; the call costs once per particle.
+    """
+    ka = kind[a]
+    if ka == KIND_INLET:
+        return 0
+    dim = position.shape[1]
+    capacity = list_capacity(nbr)
+    ncell, periodic, length = cells.ncell, cells.periodic, cells.length
+    cell_start, fluid_in_cell = cells.cell_start, cells.fluid_in_cell
+    r2max = radius * radius
+    fluid_a = ka == KIND_FLUID
+    reach = REACH
+    width = 2 * reach + 1
+    nz_rows = width if dim == 3 else 1
+    xa0 = position[a, 0]
+    xa1 = position[a, 1]
+    xa2 = position[a, 2] if dim == 3 else 0.0
+    ix, iy, iz = cell_coordinates(cells.cell[a], ncell)
+    m = 0
+    for row in range(width * nz_rows):
+        oy = row % width - reach
+        oz = row // width - reach if dim == 3 else 0
+        first, last, sy, sz, split = _row_cells(ix, iy, iz, oy, oz, reach, ncell,
+                                                periodic, length)
+        if first < 0:
+            continue
+        for part in range(width if split else 1):
+            sx = 0.0
+            if split:
+                # x wraps: visit the row's cells one by one with their shifts.
+                jx = ix + part - reach
+                if jx < 0:
+                    jx += ncell[0]
+                    sx = -length[0]
+                elif jx >= ncell[0]:
+                    jx -= ncell[0]
+                    sx = length[0]
+                c0 = first + jx
+                c1 = c0
+            else:
+                c0 = first
+                c1 = last
+            if not fluid_a and fluid_in_cell[c1 + 1] == fluid_in_cell[c0]:
+                continue
+            for j in range(cell_start[c0], cell_start[c1 + 1]):
+                b = j if order is None else order[j]
+                kb = kind[b]
+                d0 = xa0 - position[b, 0] - sx
+                d1 = xa1 - position[b, 1] - sy
+                r2 = d0 * d0 + d1 * d1
+                if dim == 3:
+                    d2 = xa2 - position[b, 2] - sz
+                    r2 += d2 * d2
+                # Written always, kept by advancing m: slot ``capacity`` is scratch.
+                store_neighbour(nbr, a, min(m, capacity), b)
+                m += ((r2 < r2max) & (b != a) & (kb != KIND_TRACER)
+                      & (fluid_a | (kb == KIND_FLUID)))
+    return m
+
+
+@numba.njit(cache=True)
+def fluid_prefix(kind, cell, total_cells):
+    """Fluid particles per cell as an inclusive prefix sum at ``c + 1`` (the
+    ``fluid_in_cell`` of :class:`CellList`): a wall or tracer particle skips cells without
+    fluid, so the thick wall layers far from the water cost almost nothing."""
+    fluid_in_cell = np.zeros(total_cells + 1, dtype=np.int32)
+    for a in range(kind.size):
+        if kind[a] == KIND_FLUID:
+            fluid_in_cell[cell[a] + 1] += 1
+    for c in range(total_cells):
+        fluid_in_cell[c + 1] += fluid_in_cell[c]
+    return fluid_in_cell
+
+
 @numba.njit(cache=True, parallel=True)
-def build_neighbour_list(position, kind, cell, order, cell_start, ncell, periodic, length,
-                         radius, nbr):
+def build_neighbour_list(position, kind, order, cells, radius, nbr):
     """Verlet list: the neighbours of each particle within ``radius``, self excluded.
 
-    Fluid particles (kind 0) list fluid, boundary and inlet neighbours; boundary (1) and
-    tracer (2) particles list their fluid neighbours only (all the wall and tracer stages
-    need); inlet particles (3, moving with the nozzle) list none. Tracers are nobody's
+    Fluid particles list fluid, boundary and inlet neighbours; boundary and tracer
+    particles list their fluid neighbours only (all the wall and tracer stages need);
+    inlet particles (moving with the nozzle) list none. Tracers are nobody's
     neighbours, so they cannot act on the flow. The list
     is built with ``radius`` = kernel support plus a skin and serves every pass until a
     particle has moved half the skin, so the cell search (which tests ~3.7 candidates per
@@ -226,7 +364,7 @@ def build_neighbour_list(position, kind, cell, order, cell_start, ncell, periodi
 
     The (2 REACH + 1)^d neighbour cells are visited as (2 REACH + 1)^(d-1) rows of
     x-consecutive cells, each one contiguous run of the cell-sorted order. The grid must
-    have been made for (at least) ``radius``.
+    have been made for (at least) ``radius``. ``cells`` is a :class:`CellList`.
 
     The candidate test is branch free: every candidate's index is written to the next
     free slot and the count advances only where it is a neighbour. A branch on ``r < radius``
@@ -240,78 +378,19 @@ def build_neighbour_list(position, kind, cell, order, cell_start, ncell, periodi
 
     The list is written into ``nbr``, an ``(N, capacity + 1)`` int32 array from the caller,
     so that a solver can reuse its list's memory from one build to the next and the caller
-    chooses how it is allocated (see :func:`neighbour_list`).
+    chooses how it is allocated (see :func:`neighbour_list`). The per-particle search is
+    :func:`neighbours_of`, which the CUDA backend runs one thread per particle.
 
     Returns ``(count (N,) int32, needed)``: particle ``a``'s neighbours are
     ``nbr[a, :count[a]]`` (``count <= capacity``; the rest of the row is scratch);
     ``needed`` is the largest neighbour count found: when it exceeds ``capacity`` the list
     is incomplete and the caller must rebuild with a larger capacity.
     """
-    n, dim = position.shape
-    capacity = nbr.shape[1] - 1
+    n = position.shape[0]
     count = np.zeros(n, dtype=np.int32)
-    r2max = radius * radius
-    # Fluid particles per cell: a wall or tracer particle skips cells without fluid, so the
-    # thick wall layers far from the water cost almost nothing.
-    ncells = cell_start.size - 1
-    fluid_in_cell = np.zeros(ncells + 1, dtype=np.int32)
-    for a in range(n):
-        if kind[a] == 0:
-            fluid_in_cell[cell[a] + 1] += 1
-    for c in range(ncells):  # prefix sums: fluid in cells first..last in O(1)
-        fluid_in_cell[c + 1] += fluid_in_cell[c]
-    reach = REACH
-    width = 2 * reach + 1
-    nz_rows = width if dim == 3 else 1
     for a in numba.prange(n):
-        ka = kind[a]
-        if ka == 3:
-            continue
-        fluid_a = ka == 0
-        xa0 = position[a, 0]
-        xa1 = position[a, 1]
-        xa2 = position[a, 2] if dim == 3 else 0.0
-        ix, iy, iz = cell_coordinates(cell[a], ncell)
-        m = 0
-        for row in range(width * nz_rows):
-            oy = row % width - reach
-            oz = row // width - reach if dim == 3 else 0
-            first, last, sy, sz, split = _row_cells(ix, iy, iz, oy, oz, reach, ncell,
-                                                    periodic, length)
-            if first < 0:
-                continue
-            for part in range(width if split else 1):
-                sx = 0.0
-                if split:
-                    # x wraps: visit the row's cells one by one with their shifts.
-                    jx = ix + part - reach
-                    if jx < 0:
-                        jx += ncell[0]
-                        sx = -length[0]
-                    elif jx >= ncell[0]:
-                        jx -= ncell[0]
-                        sx = length[0]
-                    c0 = first + jx
-                    c1 = c0
-                else:
-                    c0 = first
-                    c1 = last
-                if not fluid_a and fluid_in_cell[c1 + 1] == fluid_in_cell[c0]:
-                    continue
-                for j in range(cell_start[c0], cell_start[c1 + 1]):
-                    b = j if order is None else order[j]
-                    kb = kind[b]
-                    d0 = xa0 - position[b, 0] - sx
-                    d1 = xa1 - position[b, 1] - sy
-                    r2 = d0 * d0 + d1 * d1
-                    if dim == 3:
-                        d2 = xa2 - position[b, 2] - sz
-                        r2 += d2 * d2
-                    # Written always, kept by advancing m: slot ``capacity`` is scratch.
-                    nbr[a, min(m, capacity)] = b
-                    m += ((r2 < r2max) & (b != a) & (kb != 2)
-                          & (fluid_a | (kb == 0)))
-        count[a] = m
+        count[a] = neighbours_of(a, position, kind, order, cells, radius, nbr)
+    capacity = list_capacity(nbr)
     needed = 0
     for a in range(n):
         needed = max(needed, count[a])
@@ -342,15 +421,16 @@ def neighbour_list(position, kind, grid: CellGrid, radius: float, capacity: int 
     cell, order, cell_start = build_cells(position, grid)
     n = position.shape[0]
     in_cell_order = n == 0 or bool(np.all(order[1:] > order[:-1]))  # stable sort: identity
+    cells = CellList(cell, cell_start, fluid_prefix(kind, cell, grid.total_cells), grid.ncell,
+                     grid.periodic, grid.length)
     while True:
         if out is not None and out.shape == (n, capacity + 1) and out.dtype == np.int32:
             nbr = out
         else:
             nbr = _empty_list(n, capacity + 1)
-        count, needed = build_neighbour_list(position, kind, cell,
-                                             None if in_cell_order else order, cell_start,
-                                             grid.ncell, grid.periodic, grid.length, radius,
-                                             nbr)
+        count, needed = build_neighbour_list(position, kind,
+                                             None if in_cell_order else order, cells,
+                                             radius, nbr)
         if needed <= capacity:
             return cell, order, cell_start, nbr, count, capacity
         capacity = int(1.25 * needed) + 8  # clustered particles: grow and redo

@@ -275,6 +275,27 @@ def test_writer_refuses_bad_input(tmp_path):
         writer.write_frame(1.0, np.zeros((4, 2)), np.zeros((4, 2)), np.ones(4), np.ones(4))
 
 
+@pytest.mark.parametrize("change, message", [
+    ({"particle_id": [0, 1, 1, 2]}, "repeated ids"),
+    ({"particle_id": np.zeros((2, 2), dtype=int)}, "non-empty 1-D"),
+    ({"particle_id": np.arange(4.0)}, "must be integers"),
+    ({"mass": np.ones(3)}, r"mass must have shape \(4,\)"),
+    ({"kind": [0, 0, 9, 0]}, "unknown code"),
+    ({"parent": [-1, 0]}, r"parent must have shape \(4,\)"),
+    ({"dimension": 4}, "dimension must be 2 or 3"),
+    ({"dtype": "float16"}, "float32 or float64"),
+])
+def test_writer_checks_everything_before_creating_the_file(tmp_path, change, message):
+    path = tmp_path / "never.nc"
+    arguments = {"particle_id": np.arange(4), "mass": np.ones(4), "kind": np.zeros(4, dtype=int),
+                 "dimension": 2, "attrs": example_attrs(2), **change}
+    if "dtype" in change:
+        arguments["attrs"] = {k: v for k, v in arguments["attrs"].items() if k != "precision"}
+    with pytest.raises(ValueError, match=message):
+        HistoryWriter(path, **arguments)
+    assert not path.exists()
+
+
 # -- refused files ------------------------------------------------------------------------
 
 

@@ -129,7 +129,25 @@ class HistoryWriter:
         if dimension not in (2, 3):
             raise ValueError(f"{self.path}: dimension must be 2 or 3, got {dimension!r}")
         self.dimension = int(dimension)
+        particle_id = self._check_particle_ids(particle_id)
+        self.n_particles = particle_id.size
+        attrs = self._complete_attrs(attrs, dtype)
+        mass = self._per_particle("mass", mass, self.dtype)
+        kind = self._check_kinds(self._per_particle("kind", kind, np.int8))
+        if parent is not None:
+            parent = self._per_particle("parent", parent, np.int64)
 
+        n = self.n_particles
+        chunk_frames = CHUNK_FRAMES if chunk_frames is None else int(chunk_frames)
+        chunk_particles = CHUNK_PARTICLES if chunk_particles is None else int(chunk_particles)
+        self._chunks = (max(1, chunk_frames), max(1, min(chunk_particles, n)))
+        self._create(attrs, title, compression, particle_id=particle_id, mass=mass, kind=kind,
+                     parent=parent)
+
+    # -- set-up -------------------------------------------------------------------------
+
+    def _check_particle_ids(self, particle_id):
+        """Non-empty, 1-D, integer and unique."""
         particle_id = np.asarray(particle_id)
         if particle_id.ndim != 1 or particle_id.size == 0:
             raise ValueError(
@@ -140,8 +158,11 @@ class HistoryWriter:
             raise ValueError(f"{self.path}: particle_id must be integers, got {particle_id.dtype}")
         if np.unique(particle_id).size != particle_id.size:
             raise ValueError(f"{self.path}: particle_id has repeated ids")
-        self.n_particles = particle_id.size
+        return particle_id
 
+    def _complete_attrs(self, attrs, dtype):
+        """A copy of ``attrs`` with ``dimension`` and ``precision`` filled in and checked, every
+        required attribute present; sets :attr:`dtype`."""
         attrs = dict(attrs)
         attrs.setdefault("dimension", self.dimension)
         if int(attrs["dimension"]) != self.dimension:
@@ -157,23 +178,20 @@ class HistoryWriter:
                 f"{self.path}: attrs is missing required attribute(s) {', '.join(missing)} "
                 "(see solver.core.schema.REQUIRED_ATTRIBUTES)"
             )
+        return attrs
 
-        mass = self._per_particle("mass", mass, self.dtype)
-        kind = self._per_particle("kind", kind, np.int8)
+    def _check_kinds(self, kind):
+        """Only the schema's kind codes."""
         unknown = sorted(set(np.unique(kind).tolist()) - set(schema.KIND_VALUES))
         if unknown:
             raise ValueError(
                 f"{self.path}: kind has unknown code(s) {unknown}; "
                 f"valid codes are {dict(zip(schema.KIND_VALUES, schema.KIND_NAMES))}"
             )
-        if parent is not None:
-            parent = self._per_particle("parent", parent, np.int64)
+        return kind
 
-        n = self.n_particles
-        chunk_frames = CHUNK_FRAMES if chunk_frames is None else int(chunk_frames)
-        chunk_particles = CHUNK_PARTICLES if chunk_particles is None else int(chunk_particles)
-        self._chunks = (max(1, chunk_frames), max(1, min(chunk_particles, n)))
-
+    def _create(self, attrs, title, compression, *, particle_id, mass, kind, parent):
+        """Create the file with its header and per-particle data; closed again on failure."""
         self._dataset = netCDF4.Dataset(self.path, "w", format="NETCDF4")
         try:
             self._define(attrs, title, parent is not None, compression)
@@ -188,8 +206,6 @@ class HistoryWriter:
             self._dataset.close()
             self._dataset = None
             raise
-
-    # -- set-up -------------------------------------------------------------------------
 
     def _choose_dtype(self, dtype, attrs):
         """Float type of the data: ``dtype`` if given, else ``attrs['precision']``."""

@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .backends import cpu
+from .backends.passes import FluidTerms, KernelTerms, NeighbourList, PairTerms, Particles
 from .core.kernels import KernelConstants, lattice_gradient_moment, lattice_volume
 from .core.neighbours import VERLET_SKIN, build_cells, make_grid, neighbour_list
 from .core.schema import KIND_BOUNDARY, KIND_FLUID, KIND_INLET, KIND_TRACER
@@ -143,6 +144,10 @@ class Stepper:
         self.amax = 0.0
         self.timers = StageTimers()
         self.stages = self._assemble_stages()
+        self._fluid = self._fluid_terms(self.gravity if self.gravity is not None
+                                        else np.zeros(3))
+        self._kernel_record = self._kernel_terms()
+        self._pair_record = self._pair_terms()
 
     # ---- the right-hand side, assembled from the scene ------------------------------------
     def _assemble_stages(self):
@@ -156,8 +161,27 @@ class Stepper:
             stages.append(("tracers", self._tracers))
         return stages
 
-    def _list_args(self):
-        return self._nbr, self._count, self.grid.periodic, self.grid.length
+    # Records of the compiled passes (solver.backends.passes): the constant ones are made
+    # once; the particle state and the list are rebuilt per call, because the stepper swaps
+    # its arrays between stages and steps.
+    def _fluid_terms(self, gravity):
+        fl = self.scene.fluid
+        return FluidTerms(fl.rho0, self.tait_b, fl.gamma, fl.background_pressure,
+                          bool(fl.clamp_negative_pressure), fl.c_s, self.volume, gravity)
+
+    def _kernel_terms(self):
+        k = self.kernel
+        return KernelTerms(k.kernel_id, k.h, k.w_factor, self.dw_factor)
+
+    def _pair_terms(self):
+        nm = self.scene.numerics
+        return PairTerms(nm.alpha, nm.beta, self.scene.fluid.viscosity, nm.xsph_eps)
+
+    def _particles(self, x, v):
+        return Particles(x, v, self.mass, self.density, self.pressure, self.sound, self.kind)
+
+    def _neighbour_record(self):
+        return NeighbourList(self._nbr, self._count, self.grid.periodic, self.grid.length)
 
     def _neighbours(self, x, v):
         (self._cell, self._order, self._cell_start, self._nbr, self._count,
@@ -167,26 +191,16 @@ class Stepper:
         self.list_builds += 1
 
     def _density(self, x, v):
-        k, fl = self.kernel, self.scene.fluid
-        cpu.density_pass(x, self.mass, self.kind, *self._list_args(), k.kernel_id, k.h,
-                         k.w_factor, fl.rho0, self.tait_b, fl.gamma, fl.background_pressure,
-                         fl.clamp_negative_pressure, fl.c_s, self.density, self.pressure,
-                         self.sound)
+        cpu.density_pass(self._particles(x, v), self._fluid, self._kernel_record,
+                         self._neighbour_record())
 
     def _walls(self, x, v):
-        k, fl = self.kernel, self.scene.fluid
-        g = self.gravity if self.gravity is not None else np.zeros(3)
-        cpu.wall_pass(x, self.density, self.pressure, self.kind, *self._list_args(),
-                      k.kernel_id, k.h, fl.rho0, self.tait_b, fl.gamma,
-                      fl.background_pressure, fl.clamp_negative_pressure, g, self.volume,
-                      fl.c_s, self.mass, self.sound)
+        cpu.wall_pass(self._particles(x, v), self._fluid, self._kernel_record,
+                      self._neighbour_record())
 
     def _forces(self, x, v):
-        k, fl, nm = self.kernel, self.scene.fluid, self.scene.numerics
-        cpu.force_pass(x, v, self.mass, self.density, self.pressure, self.sound, self.kind,
-                       *self._list_args(), k.kernel_id, k.h, k.w_factor, self.dw_factor,
-                       nm.alpha, nm.beta, fl.viscosity, nm.xsph_eps, self.acceleration,
-                       self.xsph)
+        cpu.force_pass(self._particles(x, v), self._kernel_record, self._pair_record,
+                       self._neighbour_record(), self.acceleration, self.xsph)
 
     def _gravity(self, x, v):
         cpu.add_gravity(self.acceleration, self.kind, self.gravity)
@@ -194,9 +208,8 @@ class Stepper:
     def _tracers(self, x, v):
         # The tracers' velocity goes to the transport array (self.xsph), which advance()
         # moves them with, and into v, which the history records.
-        k = self.kernel
-        cpu.tracer_velocity_pass(x, v, self.mass, self.density, self.kind, *self._list_args(),
-                                 k.kernel_id, k.h, self.xsph)
+        cpu.tracer_velocity_pass(self._particles(x, v), self._kernel_record,
+                                 self._neighbour_record(), self.xsph)
 
     def _list_stale(self, x) -> bool:
         """Whether some particle moved half the skin since the neighbour list was built."""
@@ -343,10 +356,8 @@ class Stepper:
 
     def _shifting_gradient(self):
         """The concentration gradient of the half-step state (particle shifting)."""
-        k = self.kernel
-        cpu.concentration_gradient(self._x_half, self.mass, self.density, self.kind,
-                                   *self._list_args(), k.kernel_id, k.h, self.dw_factor,
-                                   self._grad_c)
+        cpu.concentration_gradient(self._particles(self._x_half, self.velocity),
+                                   self._kernel_record, self._neighbour_record(), self._grad_c)
 
     def _correct(self, dt):
         """Corrector into ``(_x0, _v0)``, shifting, checks: ``(escaped row or -1, |v|max,

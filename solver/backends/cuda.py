@@ -29,8 +29,10 @@ from types import SimpleNamespace
 import numpy as np
 
 from ..core.cuda_target import require_cuda, simulator_enabled
+from ..core.neighbours import CellList
 from ..core.schema import KIND_TRACER
 from ..integrator import Stepper
+from .passes import NeighbourList, Particles
 
 
 class CudaStepper(Stepper):
@@ -103,7 +105,9 @@ class CudaStepper(Stepper):
                 base.copy_to_device(np.ascontiguousarray(initial[name], dtype=dt_))
             self._bases[name] = base
             setattr(self, name, base[:n])
-        self._nbr_base = cuda.device_array((self._capacity, n), dtype=np.int32)
+        # capacity + 1 rows: the last is the branch-free search's scratch (see
+        # solver.core.neighbours.build_neighbour_list).
+        self._nbr_base = cuda.device_array((self._capacity + 1, n), dtype=np.int32)
         self._nbr = self._nbr_base[:, :n]
 
         g = self.grid
@@ -122,6 +126,7 @@ class CudaStepper(Stepper):
         self._fill = cuda.device_array(cells, dtype=np.int32)
         self._zeros_cells = to(np.zeros(cells + 1, dtype=np.int32))
         self._scan = k.Scan(cells + 1)
+        self._fluid = self._fluid_terms(self._d_gravity)
         self._result = cuda.device_array(k.RESULT_SLOTS, dtype=np.float64)
         self._result_reset = k.result_reset()
 
@@ -181,23 +186,28 @@ class CudaStepper(Stepper):
         k.launch(k.sort_runs, g.total_cells, self._order, self._cell_start)
 
     # ---- stages (the base class's stage list calls these) --------------------------------------
-    def _list_args(self):
-        return self._nbr, self._count, self._g_periodic, self._g_length
+    def _neighbour_record(self):
+        return NeighbourList(self._nbr, self._count, self._g_periodic, self._g_length)
+
+    def _particles(self, x, v):
+        return Particles(x, v, self.mass, self.density, self.pressure, self.sound,
+                         self._d_kind)
 
     def _neighbours(self, x, v):
         k, cuda = self._k, self._cuda
         n = self._order.size
         self._bin_and_sort(x)
+        cells = CellList(self._cell, self._cell_start, self._fluid_in_cell, self._g_ncell,
+                         self._g_periodic, self._g_length)
         while True:
             res = self._reduce([lambda: k.launch(
-                k.build_neighbour_list, n, x, self._d_kind, self._cell, self._order,
-                self._cell_start, self._fluid_in_cell, self._g_ncell, self._g_periodic,
-                self._g_length, self.list_radius, self._nbr, self._count, self._result)])
+                k.build_neighbour_list, n, x, self._d_kind, self._order, cells,
+                self.list_radius, self._nbr, self._count, self._result)])
             needed = int(res[k.R_NEEDED])
             if needed <= self._capacity:
                 break
             self._capacity = int(1.25 * needed) + 8  # clustered particles: grow and redo
-            self._nbr_base = cuda.device_array((self._capacity, self._row_capacity),
+            self._nbr_base = cuda.device_array((self._capacity + 1, self._row_capacity),
                                                dtype=np.int32)
             self._nbr = self._nbr_base[:, :n]
         self._list_origin_d.copy_to_device(x)
@@ -205,27 +215,21 @@ class CudaStepper(Stepper):
         self.list_builds += 1
 
     def _density(self, x, v):
-        k, fl, kc = self._k, self.scene.fluid, self.kernel
-        k.launch(k.density_pass, x.shape[0], x, self.mass, self._d_kind, *self._list_args(),
-                 kc.kernel_id, kc.h, kc.w_factor, fl.rho0, self.tait_b, fl.gamma,
-                 fl.background_pressure, fl.clamp_negative_pressure, fl.c_s, self.density,
-                 self.pressure, self.sound)
+        k = self._k
+        k.launch(k.density_pass, x.shape[0], self._particles(x, v), self._fluid,
+                 self._kernel_record, self._neighbour_record())
         self._sync()
 
     def _walls(self, x, v):
-        k, fl, kc = self._k, self.scene.fluid, self.kernel
-        k.launch(k.wall_pass, x.shape[0], x, self.density, self.pressure, self._d_kind,
-                 *self._list_args(), kc.kernel_id, kc.h, fl.rho0, self.tait_b, fl.gamma,
-                 fl.background_pressure, fl.clamp_negative_pressure, self._d_gravity,
-                 self.volume, fl.c_s, self.mass, self.sound)
+        k = self._k
+        k.launch(k.wall_pass, x.shape[0], self._particles(x, v), self._fluid,
+                 self._kernel_record, self._neighbour_record())
         self._sync()
 
     def _forces(self, x, v):
-        k, fl, nm, kc = self._k, self.scene.fluid, self.scene.numerics, self.kernel
-        k.launch(k.force_pass, x.shape[0], x, v, self.mass, self.density, self.pressure,
-                 self.sound, self._d_kind, *self._list_args(), kc.kernel_id, kc.h,
-                 kc.w_factor, self.dw_factor, nm.alpha, nm.beta, fl.viscosity, nm.xsph_eps,
-                 self.acceleration, self.xsph)
+        k = self._k
+        k.launch(k.force_pass, x.shape[0], self._particles(x, v), self._kernel_record,
+                 self._pair_record, self._neighbour_record(), self.acceleration, self.xsph)
         self._sync()
 
     def _gravity(self, x, v):
@@ -279,10 +283,10 @@ class CudaStepper(Stepper):
         return int(res[k.R_ESCAPED]) if np.isfinite(res[k.R_ESCAPED]) else -1
 
     def _shifting_gradient(self):
-        k, kc = self._k, self.kernel
-        k.launch(k.concentration_gradient, self._x_half.shape[0], self._x_half, self.mass,
-                 self.density, self._d_kind, *self._list_args(), kc.kernel_id, kc.h,
-                 self.dw_factor, self._grad_c)
+        k = self._k
+        k.launch(k.concentration_gradient, self._x_half.shape[0],
+                 self._particles(self._x_half, self.velocity), self._kernel_record,
+                 self._neighbour_record(), self._grad_c)
         self._sync()
 
     def _correct(self, dt):
@@ -351,7 +355,7 @@ class CudaStepper(Stepper):
             base = cuda.device_array((capacity,) + tail, dtype=dt_)
             base[:n].copy_to_device(self._bases[name][:n])
             self._bases[name] = base
-        self._nbr_base = cuda.device_array((self._capacity, capacity), dtype=np.int32)
+        self._nbr_base = cuda.device_array((self._capacity + 1, capacity), dtype=np.int32)
         self._row_capacity = capacity
 
     def _reslice(self):
@@ -380,9 +384,9 @@ class CudaStepper(Stepper):
         self._list_origin = None
 
     def _tracers(self, x, v):
-        k, kc = self._k, self.kernel
-        k.launch(k.tracer_velocity_pass, x.shape[0], x, v, self.mass, self.density,
-                 self._d_kind, *self._list_args(), kc.kernel_id, kc.h, self.xsph)
+        k = self._k
+        k.launch(k.tracer_velocity_pass, x.shape[0], self._particles(x, v),
+                 self._kernel_record, self._neighbour_record(), self.xsph)
         self._sync()
 
     # ---- output ------------------------------------------------------------------------------

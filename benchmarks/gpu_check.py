@@ -8,7 +8,7 @@ One prepared script for a machine with an NVIDIA GPU (under five minutes on an H
     python benchmarks/gpu_check.py --neighbours 268   # DualSPHysics' neighbour count
     python benchmarks/gpu_check.py --json gpu_check.json   # figures for the record
 
-1. **Parity**: every case of :mod:`solver.backends.cuda_parity` (2D dam break with walls,
+1. **Parity**: every case of :mod:`cuda_tools.cuda_parity` (tests/cuda_tools/) (2D dam break with walls,
    periodic Taylor-Green in float64 and float32, tracers and an inlet-kind particle, 3D
    still water) stepped by both backends; positions and velocities must agree within
    ``cuda_parity.TOLERANCE`` (1e-9 h and 1e-9 c_s in float64: not bitwise, because the GPU
@@ -44,6 +44,9 @@ from pathlib import Path
 
 import numpy as np
 
+# The parity cases live with the tests (tests/cuda_tools), not in the installed package.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
 #: DualSPHysics 5.4, 3D dam break on an H100 (issue 6): particle-steps/s and neighbours.
 DUALSPHYSICS_PARTICLE_STEPS = 3.4e8
 DUALSPHYSICS_NEIGHBOURS = 268
@@ -68,7 +71,7 @@ def spacing_for(total: float) -> float:
 
 
 def parity(names, steps=None) -> bool:
-    from solver.backends import cuda_parity
+    from cuda_tools import cuda_parity
 
     ok = True
     print("== parity: CUDA backend vs CPU backend ==")
@@ -210,8 +213,9 @@ def main(argv=None) -> int:
                     help="toy sizes, for the CUDA simulator (tests)")
     args = ap.parse_args(argv)
 
+    from cuda_tools import cuda_parity
+
     import solver
-    from solver.backends import cuda_parity
     from solver.core.cuda_target import require_cuda, simulator_enabled
 
     cuda = require_cuda()

@@ -6,7 +6,7 @@ subprocess (all cases together, to pay its start-up once) that saves its results
 .npz; the CPU references run here. The simulator executes every CUDA thread as a Python
 thread, so the scenes are tiny (64-100 particles) and a few steps long.
 
-What is compared, and to what tolerance (``solver.backends.cuda_parity`` says why in full):
+What is compared, and to what tolerance (``tests/cuda_tools/cuda_parity.py`` says why in full):
 
 * float64 under the simulator: **exactly equal**. The device keeps the CPU's neighbour
   order (its cell sort is made stable) and the simulator performs the same IEEE operations
@@ -30,9 +30,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cuda_tools import cuda_parity
 
 import solver
-from solver.backends import cuda_parity
 from solver.core import cuda_target
 from solver.integrator import Stepper
 
@@ -74,7 +74,9 @@ def escape_message(backend):
 
 def simulator_env():
     env = dict(os.environ, NUMBA_ENABLE_CUDASIM="1")
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
+    # The repository (solver) and tests/ (cuda_tools, which the package does not install).
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), str(REPO / "tests"),
+                                         env.get("PYTHONPATH", "")])
     return env
 
 
@@ -87,7 +89,7 @@ def simulated(tmp_path_factory):
         import json, sys
         sys.path.insert(0, {str(Path(__file__).parent)!r})
         import solver
-        from solver.backends import cuda_parity
+        from cuda_tools import cuda_parity
         from test_cuda_backend import escape_message
         cuda_parity.main([{str(npz)!r}, *{STEPPER_CASES!r}])
         scene = solver.load_scene("taylor_green_2d", {RUN_OVERRIDES!r})
@@ -196,7 +198,7 @@ def test_run_with_cuda_fails_before_writing(monkeypatch, tmp_path):
 @pytest.mark.slow
 def test_parity_3d_with_walls(tmp_path):
     npz = tmp_path / "cuda3d.npz"
-    proc = subprocess.run([sys.executable, "-m", "solver.backends.cuda_parity", str(npz),
+    proc = subprocess.run([sys.executable, "-m", "cuda_tools.cuda_parity", str(npz),
                            "still_water_3d"], env=simulator_env(), cwd=REPO,
                           capture_output=True, text=True, timeout=600, check=False)
     assert proc.returncode == 0, proc.stderr

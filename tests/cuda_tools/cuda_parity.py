@@ -4,7 +4,7 @@ Used by tests/test_cuda_backend.py (the CUDA side under the simulator, in a subp
 because ``NUMBA_ENABLE_CUDASIM`` must be set before numba is imported) and by
 benchmarks/gpu_check.py (on a real device)::
 
-    NUMBA_ENABLE_CUDASIM=1 python -m solver.backends.cuda_parity OUT.npz [CASE ...]
+    NUMBA_ENABLE_CUDASIM=1 PYTHONPATH=tests python -m cuda_tools.cuda_parity OUT.npz [CASE ...]
 
 runs the named cases (default: all) on the CUDA backend and saves every result array as
 ``<case>/<field>`` in OUT.npz; :func:`run_case` with ``backend="cpu"`` gives the reference

@@ -10,7 +10,7 @@ float32 and float64, 2D and 3D). Kernels are compiled, not run: the state stays 
 Needs numba's CUDA target and NVVM, but no driver or device::
 
     pip install "numba-cuda[cu12]" nvidia-cuda-nvcc-cu12
-    python -m solver.backends.cuda_ptx_check          # prints each kernel and signature
+    PYTHONPATH=tests python -m cuda_tools.cuda_ptx_check   # prints each kernel and signature
 
 Exits 1 if any kernel fails to compile.
 """
@@ -38,8 +38,8 @@ def main(argv=None) -> int:
     import numba
     from numba import cuda
 
+    from cuda_tools import cuda_parity
     from solver.backends import cuda as backend
-    from solver.backends import cuda_parity
 
     cuda.device_array = lambda shape, dtype=np.float64: np.zeros(shape, dtype).view(_HostArray)
     cuda.to_device = lambda a: np.array(a).view(_HostArray)

@@ -8,8 +8,8 @@ velocity at its position (:func:`solver.backends.cpu.tracer_velocity_pass`), int
 the same predictor-corrector as the fluid (its midpoint rule for ``dx/dt = u(x, t)``).
 Tracers are nobody's neighbours: they change neither the flow nor each other.
 
-In the history, tracers have kind ``KIND_TRACER`` (2), mass 0 (they carry none) and ``parent`` = the marked
-particle's id; the other particles have ``parent`` = -1.
+In the history, tracers have kind ``KIND_TRACER`` (2), mass 0 (they carry none) and
+``parent`` = the marked particle's id; the other particles have ``parent`` = -1.
 
 The paper picks its core particles from the Eulerian classification of a developed flow
 (Test Cases II and III); ``flowstruct`` does that picking, and hands the chosen id to the
@@ -37,8 +37,8 @@ def select_parents(scene, stepper):
         if where.size == 0:
             raise ValueError(
                 f"tracers.core_particle = {spec.core_particle} is not a fluid particle at "
-                f"t = {stepper.time:.6g} s (the scene's fluid ids are those of kind 0 in its "
-                "history)")
+                f"t = {stepper.time:.6g} s (the scene's fluid ids are those of kind {KIND_FLUID} "
+                "in its history)")
         core = position[where[0]].astype(np.float64)
     else:
         core = np.asarray(spec.core, dtype=np.float64)

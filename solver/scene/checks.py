@@ -90,61 +90,73 @@ def _check_box(key: str, box: Domain | Block | Wall, ctx: Context) -> None:
 def _check_blocks(scene: Scene, ctx: Context) -> None:
     """Blocks inside the domain, not empty, not overlapping, with initial fields that the
     scene can support."""
-    dx, dom = scene.spacing, scene.domain
-    tol = TOL * dx
-    no_gravity = scene.gravity is None or not any(scene.gravity)
+    tol = TOL * scene.spacing
     for i, b in enumerate(scene.blocks):
         key = f"block.{i}"
         _check_box(key, b, ctx)
-        for d, ax in enumerate(AXES[: scene.dimension]):
-            for end, value, outside in (
-                ("lower", b.lower[d], b.lower[d] < dom.lower[d] - tol),
-                ("upper", b.upper[d], b.upper[d] > dom.upper[d] + tol),
-            ):
-                if outside:
-                    raise ctx.problem(
-                        f"{key}.{end}",
-                        f"{end}[{d}] = {value!r} lies outside the domain "
-                        f"[{dom.lower[d]!r}, {dom.upper[d]!r}] along {ax}: expected the block "
-                        "inside domain.lower/upper",
-                    )
-            if lattice_count(b.upper[d] - b.lower[d], dx) < 1:
-                raise ctx.problem(
-                    key,
-                    f"extent {b.upper[d] - b.lower[d]!r} along {ax} holds no particle at "
-                    f"spacing {dx!r}: expected an extent >= spacing",
-                )
+        _check_block_extent(scene, key, b, ctx)
         for j in range(i):
             if _overlap(b.lower, b.upper, scene.blocks[j].lower, scene.blocks[j].upper, tol):
                 raise ctx.problem(key, f"overlaps block.{j}: expected blocks that do not overlap")
-        if b.pressure == "hydrostatic" and no_gravity:
-            raise ctx.problem(
-                f"{key}.pressure",
-                "'hydrostatic' needs gravity: expected a [gravity] table with g != 0 "
-                "(or pressure = 'zero')",
-            )
-        if b.velocity_field == "taylor_green" and scene.dimension != 2:
-            raise ctx.problem(
-                f"{key}.velocity_field",
-                f"'taylor_green' is defined for dimension 2 only, not {scene.dimension}",
-            )
-        if b.pressure == "taylor_green":
-            if b.velocity_field != "taylor_green":
+        _check_block_fields(scene, key, b, ctx)
+
+
+def _check_block_extent(scene: Scene, key: str, b: Block, ctx: Context) -> None:
+    """Inside the domain along every axis, and at least one lattice site wide."""
+    dx, dom = scene.spacing, scene.domain
+    tol = TOL * dx
+    for d, ax in enumerate(AXES[: scene.dimension]):
+        for end, value, outside in (
+            ("lower", b.lower[d], b.lower[d] < dom.lower[d] - tol),
+            ("upper", b.upper[d], b.upper[d] > dom.upper[d] + tol),
+        ):
+            if outside:
                 raise ctx.problem(
-                    f"{key}.pressure",
-                    "'taylor_green' pressure belongs to the Taylor-Green velocity field: "
-                    "expected velocity_field = 'taylor_green'",
+                    f"{key}.{end}",
+                    f"{end}[{d}] = {value!r} lies outside the domain "
+                    f"[{dom.lower[d]!r}, {dom.upper[d]!r}] along {ax}: expected the block "
+                    "inside domain.lower/upper",
                 )
-            # The inverse Tait equation needs 1 + gamma p_min / (rho0 c_s^2) > 0 with the
-            # Taylor-Green minimum p_min = -rho0 U^2 / 2.
-            fl = scene.fluid
-            if 1.0 - fl.gamma * b.amplitude**2 / (2.0 * fl.c_s**2) <= 0.0:
-                raise ctx.problem(
-                    "fluid.c_s",
-                    f"c_s = {fl.c_s!r} is too small for the Taylor-Green pressure of "
-                    f"{key} (amplitude {b.amplitude!r}): expected c_s > "
-                    f"{math.sqrt(fl.gamma / 2.0) * abs(b.amplitude):.4g}",
-                )
+        if lattice_count(b.upper[d] - b.lower[d], dx) < 1:
+            raise ctx.problem(
+                key,
+                f"extent {b.upper[d] - b.lower[d]!r} along {ax} holds no particle at "
+                f"spacing {dx!r}: expected an extent >= spacing",
+            )
+
+
+def _check_block_fields(scene: Scene, key: str, b: Block, ctx: Context) -> None:
+    """Initial velocity and pressure fields the scene supports: a hydrostatic pressure needs
+    gravity, the Taylor-Green fields 2D, its pressure its velocity and a large enough c_s."""
+    if b.pressure == "hydrostatic" and (scene.gravity is None or not any(scene.gravity)):
+        raise ctx.problem(
+            f"{key}.pressure",
+            "'hydrostatic' needs gravity: expected a [gravity] table with g != 0 "
+            "(or pressure = 'zero')",
+        )
+    if b.velocity_field == "taylor_green" and scene.dimension != 2:
+        raise ctx.problem(
+            f"{key}.velocity_field",
+            f"'taylor_green' is defined for dimension 2 only, not {scene.dimension}",
+        )
+    if b.pressure != "taylor_green":
+        return
+    if b.velocity_field != "taylor_green":
+        raise ctx.problem(
+            f"{key}.pressure",
+            "'taylor_green' pressure belongs to the Taylor-Green velocity field: "
+            "expected velocity_field = 'taylor_green'",
+        )
+    # The inverse Tait equation needs 1 + gamma p_min / (rho0 c_s^2) > 0 with the
+    # Taylor-Green minimum p_min = -rho0 U^2 / 2.
+    fl = scene.fluid
+    if 1.0 - fl.gamma * b.amplitude**2 / (2.0 * fl.c_s**2) <= 0.0:
+        raise ctx.problem(
+            "fluid.c_s",
+            f"c_s = {fl.c_s!r} is too small for the Taylor-Green pressure of "
+            f"{key} (amplitude {b.amplitude!r}): expected c_s > "
+            f"{math.sqrt(fl.gamma / 2.0) * abs(b.amplitude):.4g}",
+        )
 
 
 def _check_walls(scene: Scene, ctx: Context) -> None:

@@ -1,0 +1,101 @@
+"""Figures of tracked flow structures (matplotlib; every function returns a Figure).
+
+:func:`plot_structure_tracks` is meant to be re-exported as
+``flowstruct.plot.plot_structure_tracks``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .structure_tracks import EVENTS
+
+_MARKERS = {"birth": ("o", "birth"), "death": ("x", "death"), "merge": ("*", "merge"),
+            "split": ("^", "split")}
+
+
+def _colour_values(properties, colour):
+    if colour is None:
+        colour = "circulation" if "circulation" in properties else "volume"
+    values = properties[colour]
+    if "space" in values.dims:  # a vector (3D mean vorticity): its last component
+        values = values.isel(space=-1)
+    return colour, values
+
+
+def _event_points(properties, tracks, plane):
+    """(kind, x, y) of each event, at the centroid of its track in its frame."""
+    out = []
+    track = tracks.track.values
+    times = properties["time"].values
+    centroid = properties.centroid.sel(space=list(plane)).values
+    for i in range(tracks.sizes.get("event", 0)):
+        t = int(np.argmin(np.abs(times - tracks.event_time.values[i])))
+        hit = np.flatnonzero(track[t] == tracks.event_track.values[i])
+        if hit.size:
+            out.append((EVENTS[int(tracks.event_kind.values[i])],) + tuple(centroid[t, hit[0]]))
+    return out
+
+
+def plot_structure_tracks(properties, tracks, *, colour=None, plane=None, ax=None,
+                          cmap="RdBu_r", max_jump=None):
+    """Tracks of structure centroids, coloured by circulation (or another property).
+
+    Parameters
+    ----------
+    properties : xarray.Dataset
+        :func:`flowstruct.structure_properties`.
+    tracks : xarray.Dataset
+        :func:`flowstruct.track_structures` of the same labels.
+    colour : str, optional
+        Variable of ``properties`` to colour by (default ``circulation`` in 2D, else
+        ``volume``; a vector's last component, e.g. ``mean_vorticity``'s z).
+    plane : pair of str, optional
+        The two ``space`` labels to draw (default the first two).
+    max_jump : float, optional
+        A track's step longer than this is not drawn (a jump across a periodic boundary);
+        default a quarter of the larger extent of the centroids.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Lines per track, points coloured by ``colour`` with a colour bar, and markers at
+        births, deaths, mergers and splits.
+    """
+    import matplotlib.pyplot as plt
+
+    plane = tuple(properties["space"].values[:2]) if plane is None else tuple(plane)
+    name, values = _colour_values(properties, colour)
+    fig = ax.figure if ax is not None else plt.figure(figsize=(6.4, 5.2))
+    ax = ax if ax is not None else fig.add_subplot()
+    xy = properties.centroid.sel(space=list(plane)).values  # (time, structure, 2)
+    track = tracks.track.values
+    value = values.values
+    finite = np.isfinite(xy).all(axis=-1)
+    extent = np.ptp(xy[finite], axis=0).max() if finite.any() else 1.0
+    max_jump = 0.25 * extent if max_jump is None else float(max_jump)
+    for tid in np.unique(track[track >= 0]):
+        t, s = np.nonzero(track == tid)
+        path = xy[t, s]
+        for k in range(len(path) - 1):
+            if np.linalg.norm(path[k + 1] - path[k]) <= max_jump:
+                ax.plot(*path[k:k + 2].T, color="0.6", lw=0.8, zorder=1)
+    limit = np.nanmax(np.abs(value)) if np.isfinite(value).any() else 1.0
+    diverging = np.nanmin(value) < 0 if np.isfinite(value).any() else False
+    points = ax.scatter(xy[..., 0][finite], xy[..., 1][finite], c=value[finite], s=12,
+                        cmap=cmap if diverging else "viridis", zorder=2,
+                        vmin=-limit if diverging else None, vmax=limit if diverging else None)
+    units = values.attrs.get("units", "")
+    fig.colorbar(points, ax=ax, label=f"{name} [{units}]" if units else name)
+    for kind, (marker, label) in _MARKERS.items():
+        at = [(x, y) for k, x, y in _event_points(properties, tracks, plane) if k == kind]
+        if at:
+            ax.scatter(*np.array(at).T, marker=marker, s=60, facecolors="none"
+                       if marker in "o^" else "k", edgecolors="k", label=label, zorder=3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="best", fontsize="small")
+    ax.set_xlabel(f"{plane[0]} [m]")
+    ax.set_ylabel(f"{plane[1]} [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title(f"{properties.attrs.get('kind', 'structure')} tracks")
+    return fig

@@ -1,0 +1,110 @@
+"""One call from a history to its structures on disk: labels, properties and tracks in one
+CF-style netCDF file, and a figure of the tracks (the logic of ``flowstruct structures``).
+"""
+
+from __future__ import annotations
+
+import datetime
+import os
+
+import numpy as np
+import xarray as xr
+
+from .structure_labels import _vgt, label_structures
+from .structure_properties import structure_properties
+from .structure_tracks import track_structures
+
+
+def _per_frame(ds, kind, options):
+    """Labels and properties frame by frame: each frame's VGT is estimated once and serves
+    the classification, the sense of rotation and the measurements."""
+    labels, props = [], []
+    for t in range(ds.sizes["time"]):
+        frame = ds.isel(time=[t]).load()
+        A = _vgt(frame, options["eps_A"], options["method"])
+        lab = label_structures(frame, kind, eps_A=options["eps_A"], method=options["method"],
+                               vgt=A, min_particles=options["min_particles"]).compute()
+        labels.append(lab)
+        props.append(structure_properties(frame, lab, vgt=A))
+    labels = xr.concat(labels, dim="time")
+    props = xr.concat(props, dim="time", join="outer", data_vars="all",
+                      combine_attrs="override")
+    props["n_particles"] = props.n_particles.fillna(0).astype(np.int64)
+    props["n_particles"].attrs = {"long_name": "number of particles in the structure",
+                                  "units": "1"}
+    return labels, props
+
+
+def write_structures(history, out, kind="rotation", *, eps_A=0.5, method="corrected",
+                     min_particles=None, threshold=0.5, figure=True):
+    """Label, measure and track the structures of a history; write them to ``out``.
+
+    Parameters
+    ----------
+    history : str, os.PathLike or xarray.Dataset
+        A particle history (opened lazily, one frame at a time) or a Dataset.
+    out : str or os.PathLike
+        The netCDF file to write (netCDF-4).
+    kind, eps_A, method, min_particles :
+        As :func:`flowstruct.label_structures`.
+    threshold :
+        As :func:`flowstruct.track_structures`.
+    figure : bool or path
+        Also draw :func:`flowstruct.plot_structures.plot_structure_tracks` to ``out`` with
+        the suffix ``.png`` (True) or to the path given.
+
+    Returns
+    -------
+    dict
+        ``{"structures": out, "figure": path or None}``. The file holds
+        ``structure_label (time, particle)``, every variable of
+        :func:`flowstruct.structure_properties` and of :func:`flowstruct.track_structures`,
+        and global attributes ``Conventions``, ``title``, ``source``, ``history`` and the
+        options used.
+    """
+    from .io import open_history
+
+    ds = history if isinstance(history, xr.Dataset) else open_history(history, chunks={"time": 1})
+    options = {"eps_A": eps_A, "method": method, "min_particles": min_particles}
+    labels, props = _per_frame(ds, kind, options)
+    tracks = track_structures(ds, labels, threshold=threshold)
+    result = xr.merge([props, tracks], combine_attrs="drop")
+    result["structure_label"] = labels.drop_vars(
+        [c for c in labels.coords if c not in ("time", "particle")])
+    result["structure_label"].attrs = labels.attrs
+    stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    source = ds.attrs.get("title", "") if isinstance(history, xr.Dataset) else os.fspath(history)
+    result.attrs = {
+        "Conventions": "CF-1.11",
+        "title": f"{labels.attrs['kind']} structures of {source}",
+        "source": "flowstruct.write_structures",
+        "history": f"{stamp} flowstruct.write_structures",
+        "kind": labels.attrs["kind"], "eps_A": float(eps_A), "method": method,
+        "min_particles": labels.attrs["min_particles"],
+        "link_radius": labels.attrs["link_radius"],
+        "overlap": tracks.attrs["overlap"], "overlap_threshold": float(threshold),
+    }
+    _clean_attrs(result)
+    result.to_netcdf(out)
+    path = None
+    if figure:
+        import matplotlib.pyplot as plt
+
+        from .plot_structures import plot_structure_tracks
+
+        path = os.fspath(figure) if not isinstance(figure, bool) else (
+            os.path.splitext(os.fspath(out))[0] + ".png")
+        fig = plot_structure_tracks(props, tracks)
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+    if not isinstance(history, xr.Dataset):
+        ds.close()
+    return {"structures": os.fspath(out), "figure": path}
+
+
+def _clean_attrs(ds):
+    """netCDF attributes must be numbers, strings or arrays of them: bools become ints."""
+    for var in list(ds.variables.values()) + [ds]:
+        for key, value in list(var.attrs.items()):
+            if isinstance(value, bool):
+                var.attrs[key] = int(value)

@@ -101,3 +101,15 @@ __all__ = [
     "vorticity",
     "write_xdmf",
 ]
+
+# -- flow structures as objects: labels, properties, tracks and LAVD eddies
+# (structure_labels.py, structure_properties.py, structure_tracks.py, lavd.py,
+# structure_output.py; plot_structures.py holds plot_structure_tracks)
+from .lavd import lavd, lavd_eddies
+from .structure_labels import label_structures
+from .structure_output import write_structures
+from .structure_properties import structure_properties
+from .structure_tracks import track_structures
+
+__all__ += ["label_structures", "lavd", "lavd_eddies", "structure_properties",
+            "track_structures", "write_structures"]

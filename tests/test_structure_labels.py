@@ -1,0 +1,123 @@
+"""Structure labels (flowstruct.label_structures) on flows whose structures are known."""
+
+import numpy as np
+import pytest
+import xarray as xr
+from _structure_flows import taylor_green, vortex_frames
+from scipy.sparse.csgraph import connected_components as csgraph_components
+from scipy.spatial import cKDTree
+
+import flowstruct
+from flowstruct.periodic import minimum_image, periodic_box
+from flowstruct.structure_labels import connected_components, kind_codes
+
+CENTRES = np.array([[0.0, 0.0], [0.5, 0.0], [0.0, 0.5], [0.5, 0.5]])
+SIGNS = np.array([1, -1, -1, 1])
+
+
+@pytest.fixture(scope="module")
+def tg():
+    ds = taylor_green(n=40, frames=4)
+    labels = flowstruct.label_structures(ds).compute()
+    return ds, labels, flowstruct.structure_properties(ds, labels)
+
+
+def _match(centroids):
+    """Index of the exact vortex centre nearest each centroid, and the distance."""
+    d = minimum_image(centroids[:, None, :] - CENTRES[None], np.array([1.0, 1.0]))
+    dist = np.linalg.norm(d, axis=-1)
+    return dist.argmin(axis=1), dist.min(axis=1)
+
+
+def test_taylor_green_four_vortices_at_the_exact_centres(tg):
+    """Four rotation structures per frame (the rotation dominated squares touch at their
+    corners: only the co-rotation rule keeps them apart), each centroid within h of its
+    vortex centre (the squares are symmetric about it: only the particles' disorder moves
+    the centroid), one per centre."""
+    ds, labels, props = tg
+    h = ds.attrs["smoothing_length"]
+    for t in range(ds.sizes["time"]):
+        assert int(labels.isel(time=t).max()) == 3
+        which, dist = _match(props.centroid.isel(time=t).values)
+        assert sorted(which) == [0, 1, 2, 3]
+        assert dist.max() < h
+
+
+def test_taylor_green_circulation_signs_and_values(tg):
+    """Each square |x - xc| + |y - yc| < 1/4 holds circulation exactly +-1 (signs + - - +).
+    Tolerance 5%: the region's edge, where |omega| reaches 2 pi, is resolved to about half
+    a spacing (1/80), i.e. ~ 4 x 0.35 x 2 pi x 1/160 = 5.5% at worst if every edge particle
+    erred one way; measured 1.5-2.5%."""
+    _, _, props = tg
+    for t in range(props.sizes["time"]):
+        which, _ = _match(props.centroid.isel(time=t).values)
+        circulation = props.circulation.isel(time=t).values
+        np.testing.assert_array_equal(np.sign(circulation), SIGNS[which])
+        np.testing.assert_allclose(circulation, SIGNS[which], rtol=0.05)
+
+
+def test_without_the_sense_rule_the_touching_cells_join(tg):
+    ds, _, _ = tg
+    joined = flowstruct.label_structures(ds.isel(time=[0]), same_sense=False).compute()
+    assert int(joined.max()) == 0  # the periodic lattice of cells is one component
+
+
+def test_labels_are_deterministic_and_by_size(tg):
+    ds, labels, props = tg
+    again = flowstruct.label_structures(ds).compute()
+    xr.testing.assert_equal(labels, again)
+    n = props.n_particles.values
+    assert (np.diff(n, axis=1) <= 0).all()
+    assert labels.attrs["units"] == "1" and "long_name" in labels.attrs
+
+
+def test_lazy_labels_frame_by_frame(tg):
+    ds, labels, _ = tg
+    lazy = flowstruct.label_structures(ds.chunk({"time": 1}))
+    assert lazy.chunks is not None
+    xr.testing.assert_equal(lazy.compute(), labels)
+
+
+def test_reuses_a_classification(tg):
+    ds, labels, _ = tg
+    A = flowstruct.smooth_vgt(flowstruct.velocity_gradient(ds), ds, 0.5)
+    classes = flowstruct.classify_flow(flowstruct.invariants(flowstruct.normalise_vgt(A)))
+    reused = flowstruct.label_structures(ds, classes=classes, vgt=A).compute()
+    xr.testing.assert_equal(reused, labels)
+    # Table I / Fig. 1 names: the TG centres are (numerically) foci or centres
+    strain = flowstruct.label_structures(ds.isel(time=[0]), "strain", vgt=A.isel(time=[0]))
+    assert int(strain.max()) >= 0
+
+
+def test_components_agree_with_scipy_on_random_points():
+    """The cell-list union-find gives the partition of cKDTree pairs + csgraph, periodic
+    box included."""
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0, 1, (3000, 3))
+    box = periodic_box({"periodic": [1, 0, 1], "domain_lower": [0, 0, 0],
+                        "domain_upper": [1, 1, 1]}, 3)
+    radius = 0.045
+    ours = connected_components(x, np.zeros((3000, 0)), box, radius, 1)
+    # cKDTree wraps every axis given a box: a box far longer than the data along y
+    # makes that axis effectively non-periodic.
+    tree = cKDTree(x, boxsize=[1.0, 1e9, 1.0])
+    pairs = tree.query_pairs(radius, output_type="ndarray")
+    from scipy.sparse import coo_matrix
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(3000, 3000))
+    _, theirs = csgraph_components(graph, directed=False)
+    # Same partition: a bijection between the two labellings.
+    assert len(set(zip(ours, theirs))) == len(set(ours)) == len(set(theirs))
+
+
+def test_kind_names():
+    assert kind_codes("rotation", 3) == ("flow", 1)
+    assert kind_codes("S1_UF_C", 3) == ("topology", 1)
+    assert kind_codes("saddle", 2) == ("topology", 5)
+    with pytest.raises(ValueError, match="one of"):
+        kind_codes("vortex", 2)
+
+
+def test_an_isolated_vortex_is_one_structure():
+    ds = vortex_frames([[(0.1, -0.2)]], n=50)
+    labels = flowstruct.label_structures(ds).compute()
+    assert int(labels.max()) == 0

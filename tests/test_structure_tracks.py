@@ -1,0 +1,104 @@
+"""Structure properties and tracks (flowstruct.structure_properties, track_structures)."""
+
+import numpy as np
+import pytest
+from _structure_flows import lamb_oseen_circulation, taylor_green, vortex_frames
+
+import flowstruct
+from flowstruct.structure_tracks import events_table, overlap_links
+
+
+def test_lamb_oseen_circulation_within_two_percent():
+    """One Lamb-Oseen vortex (core 0.2, circulation 1) on disordered particles (a lattice
+    jittered by up to 0.4 spacings): the structure's circulation, sum omega m/rho, matches
+    the exact circulation inside the circle of the same area, 1 - exp(-r^2/rc^2), within
+    2% (measured 0.9%). The region is a disk to within the particles' disorder, and both
+    sides integrate the same radial vorticity, so the difference is the VGT's and the
+    quadrature's error."""
+    ds = vortex_frames([[(0.0, 0.0)]], n=80)
+    labels = flowstruct.label_structures(ds)
+    props = flowstruct.structure_properties(ds, labels).isel(time=0, structure=0)
+    radius = np.sqrt(float(props.volume) / np.pi)
+    exact = lamb_oseen_circulation(radius, 1.0, 0.2)
+    assert float(props.circulation) == pytest.approx(exact, rel=0.02)
+    assert np.abs(props.centroid.values).max() < ds.attrs["smoothing_length"]
+    # A disk: equal axes to within the disorder, semi-axes ~ the equivalent radius.
+    np.testing.assert_allclose(props.axis_length.values, radius, rtol=0.05)
+    for name, var in props.data_vars.items():
+        assert "units" in var.attrs and "long_name" in var.attrs, name
+
+
+def test_taylor_green_four_tracks_without_events():
+    ds = taylor_green(n=40, frames=4)
+    labels = flowstruct.label_structures(ds)
+    tracks = flowstruct.track_structures(ds, labels)
+    track = tracks.track.values
+    assert track.shape == (4, 4)
+    for t in range(4):
+        assert sorted(track[t]) == [0, 1, 2, 3]
+    assert tracks.sizes["event"] == 0
+    np.testing.assert_array_equal(tracks.track_start.values, 0.0)
+    np.testing.assert_allclose(tracks.track_end.values, ds.time.values[-1])
+
+
+# Two co-rotating vortices approaching each other on fixed particles: two structures
+# while apart, one once their rotation dominated regions touch.
+SEPARATIONS = [0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1]
+
+
+@pytest.fixture(scope="module")
+def merging():
+    ds = vortex_frames([[(-d / 2, 0.0), (d / 2, 0.0)] for d in SEPARATIONS], n=60)
+    return ds, flowstruct.label_structures(ds).compute()
+
+
+def test_co_rotating_vortices_merge_once(merging):
+    ds, labels = merging
+    tracks = flowstruct.track_structures(ds, labels)
+    counts = (labels.max("particle") + 1).values
+    assert counts[0] == 2 and counts[-1] == 1 and (np.diff(counts) <= 0).all()
+    events = events_table(tracks)
+    assert [e["kind"] for e in events] == ["merge"]
+    merge = events[0]
+    first_single = int(np.argmax(counts == 1))
+    assert merge["time"] == ds.time.values[first_single]
+    assert merge["tracks"] == [0, 1] and merge["track"] in (0, 1)
+
+
+def test_reversed_in_time_the_merger_is_a_split(merging):
+    ds, labels = merging
+    backwards = labels.isel(time=slice(None, None, -1))
+    events = events_table(flowstruct.track_structures(ds, backwards))
+    assert [e["kind"] for e in events] == ["split"]
+
+
+def test_overlap_rule():
+    before = np.array([0, 0, 0, 0, 1, 1, -1, -1])
+    after = np.array([0, 0, 0, -1, 0, -1, 1, 1])
+    a, b, shared = overlap_links(before, after, 0.5)
+    # 0 -> 0: 3 shared of min(4, 4); 1 -> 0: 1 of min(2, 4) = 0.5; new structure 1: none.
+    assert list(zip(a, b, shared)) == [(0, 0, 3), (1, 0, 1)]
+    a, _, _ = overlap_links(before, after, 0.6)
+    assert list(a) == [0]
+
+
+def test_birth_and_death():
+    labels = np.array([[0, 0, 0, -1, -1, -1], [0, 0, 0, 1, 1, 1], [-1, -1, -1, 0, 0, 0]])
+    import xarray as xr
+
+    da = xr.DataArray(labels, dims=("time", "particle"), coords={"time": [0.0, 1.0, 2.0]})
+    events = events_table(flowstruct.track_structures(None, da))
+    assert [(e["kind"], e["time"], e["track"]) for e in events] == [
+        ("birth", 1.0, 1), ("death", 1.0, 0)]
+
+
+def test_write_structures(tmp_path, merging):
+    import xarray as xr
+
+    ds, _ = merging
+    paths = flowstruct.write_structures(ds, tmp_path / "s.nc")
+    out = xr.open_dataset(paths["structures"])
+    assert out.attrs["Conventions"] == "CF-1.11"
+    assert {"structure_label", "circulation", "track", "event_kind"} <= set(out.variables)
+    assert int(out.event_kind.size) == 1
+    assert (tmp_path / "s.png").stat().st_size > 0

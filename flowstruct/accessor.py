@@ -144,3 +144,26 @@ class FlowstructAccessor:
         """:func:`flowstruct.ftle_field`: FTLE of the particles' flow map from t0 to t1."""
         from .ftle import ftle_field
         return ftle_field(self._ds, t0, t1, **kwargs)
+
+    # -- flow structures as objects (flowstruct.structure_*, flowstruct.lavd) -------------
+
+    def label_structures(self, kind="rotation", **kwargs):
+        """:func:`flowstruct.label_structures`: connected structures of one flow class."""
+        from .structure_labels import label_structures
+        return label_structures(self._ds, kind, **kwargs)
+
+    def structure_properties(self, labels, **kwargs):
+        """:func:`flowstruct.structure_properties` of ``labels`` on this Dataset."""
+        from .structure_properties import structure_properties
+        return structure_properties(self._ds, labels, **kwargs)
+
+    def track_structures(self, labels, **kwargs):
+        """:func:`flowstruct.track_structures`: tracks and events of ``labels``."""
+        from .structure_tracks import track_structures
+        return track_structures(self._ds, labels, **kwargs)
+
+    def lavd(self, t0, t1, **kwargs):
+        """:func:`flowstruct.lavd`: LAVD of every particle over [t0, t1] (Haller et al.
+        2016)."""
+        from .lavd import lavd
+        return lavd(self._ds, t0, t1, **kwargs)

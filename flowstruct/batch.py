@@ -549,81 +549,7 @@ def close_client(client):
         cluster.close()
 
 
-# -- command line ---------------------------------------------------------------------------
-
-
-def add_cluster_arguments(parser) -> None:
-    """``--scheduler``, ``--workers``, ``--threads-per-worker``, ``--memory-limit``."""
-    parser.add_argument("--scheduler", metavar="ADDRESS",
-                        help="a dask.distributed scheduler address (tcp://host:8786); "
-                             "default: see --workers")
-    parser.add_argument("--workers", type=int, metavar="N",
-                        help="start a local dask.distributed cluster of N worker processes")
-    parser.add_argument("--threads-per-worker", type=int, default=1, metavar="N",
-                        help="threads (dask and numba) of each local worker (default 1)")
-    parser.add_argument("--memory-limit", default="auto", metavar="SIZE",
-                        help="memory limit of each local worker, e.g. 2GB (default: "
-                             "the machine's memory shared out)")
-
-
-def add_analysis_arguments(parser) -> None:
-    """The reduction's options, shared with ``flowstruct sweep``."""
-    parser.add_argument("--eps-A", dest="eps_A", type=float, nargs="+",
-                        default=[0.0, 0.25, 0.5], metavar="EPS",
-                        help="VGT smoothing coefficients of eq. 28 (default: 0 0.25 0.5)")
-    parser.add_argument("--method", choices=["corrected", "sph"], default="corrected",
-                        help="VGT estimate (default: corrected)")
-    parser.add_argument("--iterations", type=int, default=1,
-                        help="smoothing passes (default 1)")
-    parser.add_argument("--frames", metavar="SPEC",
-                        help="frames of each history: START:STOP[:STEP], K or K1,K2,... "
-                             "(default: all; negative from the end, written "
-                             "--frames=-10: when it starts with '-')")
-    parser.add_argument("--time-range", type=float, nargs=2, metavar=("T0", "T1"),
-                        help="only frames with T0 <= time <= T1 [s]")
-    parser.add_argument("--bins", type=int, nargs="+", default=[100], metavar="N",
-                        help="bins along Q and R: N, or NQ NR (default 100)")
-    parser.add_argument("--q-range", type=float, nargs=2, metavar=("LO", "HI"),
-                        help=f"Q range (default {Q_RANGE[0]:g} {Q_RANGE[1]:g})")
-    parser.add_argument("--r-range", type=float, nargs=2, metavar=("LO", "HI"),
-                        help=f"R range (default {R_RANGE[0]:g} {R_RANGE[1]:g})")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-
-def add_arguments(parser) -> None:
-    """The command-line arguments of ``flowstruct pdf``."""
-    parser.description = (
-        "Reduce particle histories to Q-R joint PDFs of the normalised VGT and their "
-        "moments (variance of R: Fig. 7), one per history and eps_A, frame by frame in "
-        "bounded memory.")
-    parser.add_argument("files", nargs="+", metavar="FILE",
-                        help="3D particle histories (netCDF, data_schema.md)")
-    parser.add_argument("--out", required=True, metavar="PDF.nc",
-                        help="the reduced Dataset to write (netCDF)")
-    add_analysis_arguments(parser)
-    add_cluster_arguments(parser)
-
-
-def analysis_options(args) -> dict:
-    """``reduce_histories`` keywords from the parsed ``add_analysis_arguments`` options."""
-    if len(args.bins) not in (1, 2):
-        raise ValueError(f"--bins takes N or NQ NR, got {args.bins}")
-    bins = args.bins[0] if len(args.bins) == 1 else tuple(args.bins)
-    rng = None
-    if args.q_range or args.r_range:
-        rng = (tuple(args.q_range or Q_RANGE), tuple(args.r_range or R_RANGE))
-    return {"eps_A": args.eps_A, "method": args.method, "iterations": args.iterations,
-            "frames": None if args.frames is None else parse_frames(args.frames),
-            "time_range": None if args.time_range is None else tuple(args.time_range),
-            "bins": bins, "range": rng, "progress": not args.no_progress}
-
-
-def client_from_args(args):
-    """A client for ``--scheduler`` / ``--workers``, or None (threaded scheduler)."""
-    if args.scheduler or args.workers:
-        return make_client(args.scheduler, args.workers, args.threads_per_worker,
-                           args.memory_limit)
-    return None
+# -- for people -------------------------------------------------------------------------
 
 
 def summary_table(ds, dims=("run",)) -> str:
@@ -636,30 +562,3 @@ def summary_table(ds, dims=("run",)) -> str:
         lines.append(f"{label:48s} samples {int(row['count']):>12,d}  "
                      f"R_var {float(row['R_var']):.4e}  Q_var {float(row['Q_var']):.4e}")
     return "\n".join(lines)
-
-
-def command(args) -> int:
-    try:
-        options = analysis_options(args)
-    except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    client = None
-    try:
-        client = client_from_args(args)
-        if client is not None:
-            options["numba_threads"] = args.threads_per_worker
-        ds = reduce_histories(args.files, client=client, **options)
-    except (FileNotFoundError, HistoryFormatError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    except RuntimeError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
-    finally:
-        if client is not None:
-            close_client(client)
-    write_netcdf(ds, args.out)
-    print(summary_table(ds))
-    print(f"wrote {args.out}")
-    return 0

@@ -30,17 +30,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .batch import (
-    FrameReductionError,
-    add_analysis_arguments,
-    add_cluster_arguments,
-    analysis_options,
-    close_client,
-    make_client,
-    reduce_histories,
-    summary_table,
-    write_netcdf,
-)
+from .batch import close_client, make_client, reduce_histories
 from .io import HistoryFormatError
 
 #: Run facts kept per sweep point (from :class:`solver.RunSummary`).
@@ -415,74 +405,3 @@ def sweep_figures(ds, out_dir, param=None, stem="sweep"):
     fig.savefig(paths["R_var"], dpi=110, bbox_inches="tight")
     plt.close(fig)
     return paths
-
-
-# -- command line ---------------------------------------------------------------------------
-
-
-def add_arguments(parser) -> None:
-    """The command-line arguments of ``flowstruct sweep``."""
-    parser.description = (
-        "Run a scene for every value of one or more scene parameters in parallel "
-        "(dask.distributed: a local cluster of processes, or --scheduler), then reduce the "
-        "histories to Q-R PDFs and moments over eps_A (Figs. 6-7). Writes the histories, "
-        "DIR/sweep.nc and the figures.")
-    parser.add_argument("scene", help="a bundled scene name or a path to a .toml")
-    parser.add_argument("--param", action="append", required=True, metavar="KEY=V1,V2,...",
-                        help="a scene parameter and its values, e.g. "
-                             "numerics.alpha=0.05,0.1,0.3 (repeatable: outer product)")
-    parser.add_argument("--out-dir", required=True, metavar="DIR")
-    parser.add_argument("--set", dest="overrides", action="append", default=[],
-                        metavar="KEY=VALUE", help="override a scene value for every run "
-                                                  "(repeatable), e.g. --set spacing=0.08")
-    parser.add_argument("--no-analysis", action="store_true",
-                        help="only run the scene (no sweep.nc, no figures)")
-    parser.add_argument("--no-figures", action="store_true")
-    add_analysis_arguments(parser)
-    add_cluster_arguments(parser)
-
-
-def command(args) -> int:
-    from solver import SceneError, parse_override
-
-    try:
-        params = dict(parse_param(p) for p in args.param)
-        overrides = dict(parse_override(item) for item in args.overrides)
-        options = analysis_options(args)
-    except (ValueError, SceneError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    progress = options["progress"]
-    client = None
-    try:
-        workers = args.workers
-        if not args.scheduler and workers is None:
-            n_points = int(np.prod([len(v) for v in params.values()]))
-            workers = max(1, min(n_points, (os.cpu_count() or 1) // args.threads_per_worker))
-        client = make_client(args.scheduler, workers, args.threads_per_worker,
-                             args.memory_limit)
-        runs = run_sweep(args.scene, params, args.out_dir, overrides=overrides, client=client,
-                         threads_per_worker=args.threads_per_worker, progress=progress)
-        for p in runs["history"].values.ravel():
-            print(f"history  {p}")
-        if args.no_analysis:
-            return 0
-        ds = analyse_sweep(runs, client=client, numba_threads=args.threads_per_worker,
-                           **options)
-    except (SceneError, FileNotFoundError, HistoryFormatError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    except (RuntimeError, FrameReductionError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
-    finally:
-        if client is not None:
-            close_client(client)
-    out = write_netcdf(ds, Path(args.out_dir) / "sweep.nc")
-    params_dims = [d for d in ds.R_var.dims if d != "eps_A"]
-    print(summary_table(ds, dims=params_dims))
-    print(f"sweep    {out}")
-    if not args.no_figures and len(params_dims) == 1:
-        for name, path in sweep_figures(ds, args.out_dir).items():
-            print(f"{name:8s} {path}")
-    return 0

@@ -125,7 +125,9 @@ def write_pvd(path, entries):
     Path(path).write_text("\n".join(lines))
 
 
-def _parse_fields(fields):
+def parse_fields(fields):
+    """The field names of ``fields`` (a list or comma-separated text), checked, in order,
+    without repeats; None gives :data:`DEFAULT_FIELDS`."""
     if fields is None:
         return list(DEFAULT_FIELDS)
     if isinstance(fields, str):
@@ -200,7 +202,7 @@ def export_vtk(ds, out_dir, *, fields=None, eps_A=0.5, method="corrected", stem=
     """
     from tqdm.auto import tqdm
 
-    fields = _parse_fields(fields)
+    fields = parse_fields(fields)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     derived = _derived(ds, fields, eps_A, method)
@@ -312,45 +314,3 @@ def write_xdmf(history, out=None):
             + "\n".join(grids) + "</Grid></Domain></Xdmf>\n")
     out.write_text(text)
     return out
-
-
-# -- command line ----------------------------------------------------------------------------
-
-
-def add_arguments(parser) -> None:
-    """The command-line arguments of ``flowstruct export-vtk``."""
-    parser.add_argument("history", help="a particle history (netCDF, data_schema.md)")
-    parser.add_argument("--out", required=True, metavar="DIR",
-                        help="output directory (gets <stem>_NNNN.vtu and <stem>.pvd)")
-    parser.add_argument("--fields", default=",".join(DEFAULT_FIELDS),
-                        help="comma-separated point data, from "
-                             f"{','.join(PLAIN_FIELDS + DERIVED_FIELDS)} "
-                             f"(default: {','.join(DEFAULT_FIELDS)})")
-    parser.add_argument("--eps-A", type=float, default=0.5, dest="eps_A",
-                        help="VGT smoothing coefficient of eq. 28 (default 0.5)")
-    parser.add_argument("--method", choices=["corrected", "sph"], default="corrected",
-                        help="VGT estimate (default: corrected)")
-    parser.add_argument("--xdmf", action="store_true",
-                        help="also write HISTORY.xdmf beside the history, for ParaView to "
-                             "open the netCDF file directly")
-    parser.add_argument("--no-progress", action="store_true")
-
-
-def command(args) -> int:
-    from .io import HistoryFormatError, open_history
-
-    try:
-        fields = _parse_fields(args.fields)
-        ds = open_history(args.history, chunks={"time": 1})
-    except (HistoryFormatError, FileNotFoundError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    try:
-        pvd = export_vtk(ds, args.out, fields=fields, eps_A=args.eps_A, method=args.method,
-                         stem=Path(args.history).stem, progress=not args.no_progress)
-    finally:
-        ds.close()
-    print(f"pvd                {pvd}")
-    if args.xdmf:
-        print(f"xdmf               {write_xdmf(args.history)}")
-    return 0

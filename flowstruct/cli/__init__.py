@@ -1,0 +1,68 @@
+"""The ``flowstruct`` console script.
+
+``flowstruct run ...`` and ``flowstruct scenes`` are the solver's commands (see
+``python -m solver --help``), handed to :func:`solver.main`; the analysis commands live
+one per module here, each with ``add_arguments(parser)`` and ``command(args) -> exit
+status``:
+
+- ``flowstruct analyse HISTORY --out-dir DIR`` (:mod:`.analyse`): the Eulerian chain on a
+  history (:func:`flowstruct.analyse.analyse_history`);
+- ``flowstruct pdf FILE... --out PDF.nc`` (:mod:`.pdf`): many histories to Q-R PDFs and
+  moments (:func:`flowstruct.batch.reduce_histories`);
+- ``flowstruct sweep SCENE --param KEY=V1,V2 --out-dir DIR`` (:mod:`.sweep`): solver runs
+  over parameters, analysed over eps_A (:mod:`flowstruct.sweep`);
+- ``flowstruct export-vtk HISTORY --out DIR`` (:mod:`.export_vtk`): VTU files and a
+  ``.pvd`` for ParaView (:mod:`flowstruct.vtk`).
+
+The options shared by ``pdf`` and ``sweep`` are in :mod:`.options`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from . import analyse, export_vtk, pdf, sweep
+
+#: Commands that are the solver's own (``python -m solver``), reached through its public
+#: entry point :func:`solver.main`.
+SOLVER_COMMANDS = {"run": "simulate a scene and write its particle history",
+                   "scenes": "list the bundled scenes"}
+
+#: The analysis commands: name, module (add_arguments, command), help line.
+ANALYSIS_COMMANDS = (
+    ("analyse", analyse, ("classify a history's flow; write invariants, classes, the Q-R "
+                          "PDF (3D) and figures")),
+    ("pdf", pdf, "reduce many histories to Q-R PDFs and moments over eps_A (netCDF)"),
+    ("sweep", sweep, ("run a scene over solver parameters in parallel (dask.distributed) "
+                      "and analyse the runs over eps_A")),
+    ("export-vtk", export_vtk, ("write a history as VTK point files and a .pvd time series "
+                                "for ParaView, with derived fields")),
+)
+
+#: ``flowstruct analyse``'s command, by its former name.
+analyse_command = analyse.command
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="flowstruct",
+        description="Flow-structure detection in SPH: simulate scenes and analyse histories.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, help_text in SOLVER_COMMANDS.items():  # listed here, parsed by solver.main
+        sub.add_parser(name, help=help_text, add_help=False)
+    for name, module, help_text in ANALYSIS_COMMANDS:
+        p = sub.add_parser(name, help=help_text)
+        module.add_arguments(p)
+        p.set_defaults(func=module.command)
+    return parser
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] in SOLVER_COMMANDS:
+        import solver
+
+        return solver.main(argv, prog="flowstruct")
+    args = build_parser().parse_args(argv)
+    return args.func(args)

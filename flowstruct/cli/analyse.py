@@ -1,0 +1,36 @@
+"""``flowstruct analyse HISTORY --out-dir DIR``: classify a history's flow
+(:func:`flowstruct.analyse.analyse_history`)."""
+
+from __future__ import annotations
+
+import sys
+
+
+def add_arguments(parser) -> None:
+    """The command-line arguments of ``flowstruct analyse``."""
+    parser.add_argument("history", help="a particle history (netCDF, data_schema.md)")
+    parser.add_argument("--out-dir", required=True, metavar="DIR")
+    parser.add_argument("--eps-A", type=float, default=0.5, dest="eps_A",
+                        help="VGT smoothing coefficient of eq. 28 (default 0.5)")
+    parser.add_argument("--method", choices=["corrected", "sph"], default="corrected",
+                        help="VGT estimate (default: corrected)")
+    parser.add_argument("--frame", type=int, default=-1,
+                        help="frame shown in the class figure (default: the last)")
+    parser.add_argument("--no-figures", action="store_true")
+
+
+def command(args) -> int:
+    """Run the chain; print each output's name and path. 2: a bad history or option."""
+    from ..analyse import analyse_history
+    from ..io import HistoryFormatError
+
+    try:
+        outputs = analyse_history(args.history, args.out_dir, eps_A=args.eps_A,
+                                  method=args.method, frame=args.frame,
+                                  figures=not args.no_figures)
+    except (HistoryFormatError, FileNotFoundError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    for name, path in outputs.items():
+        print(f"{name:18s} {path}")
+    return 0

@@ -1,0 +1,67 @@
+"""Options shared by ``flowstruct pdf`` and ``flowstruct sweep``: the reduction's
+(eps_A, VGT method, frames, bins) and the dask.distributed cluster's."""
+
+from __future__ import annotations
+
+from ..batch import make_client, parse_frames
+from ..pdf import Q_RANGE, R_RANGE
+
+
+def add_cluster_arguments(parser) -> None:
+    """``--scheduler``, ``--workers``, ``--threads-per-worker``, ``--memory-limit``."""
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="a dask.distributed scheduler address (tcp://host:8786); "
+                             "default: see --workers")
+    parser.add_argument("--workers", type=int, metavar="N",
+                        help="start a local dask.distributed cluster of N worker processes")
+    parser.add_argument("--threads-per-worker", type=int, default=1, metavar="N",
+                        help="threads (dask and numba) of each local worker (default 1)")
+    parser.add_argument("--memory-limit", default="auto", metavar="SIZE",
+                        help="memory limit of each local worker, e.g. 2GB (default: "
+                             "the machine's memory shared out)")
+
+
+def add_analysis_arguments(parser) -> None:
+    """The reduction's options (:func:`flowstruct.batch.reduce_histories`)."""
+    parser.add_argument("--eps-A", dest="eps_A", type=float, nargs="+",
+                        default=[0.0, 0.25, 0.5], metavar="EPS",
+                        help="VGT smoothing coefficients of eq. 28 (default: 0 0.25 0.5)")
+    parser.add_argument("--method", choices=["corrected", "sph"], default="corrected",
+                        help="VGT estimate (default: corrected)")
+    parser.add_argument("--iterations", type=int, default=1,
+                        help="smoothing passes (default 1)")
+    parser.add_argument("--frames", metavar="SPEC",
+                        help="frames of each history: START:STOP[:STEP], K or K1,K2,... "
+                             "(default: all; negative from the end, written "
+                             "--frames=-10: when it starts with '-')")
+    parser.add_argument("--time-range", type=float, nargs=2, metavar=("T0", "T1"),
+                        help="only frames with T0 <= time <= T1 [s]")
+    parser.add_argument("--bins", type=int, nargs="+", default=[100], metavar="N",
+                        help="bins along Q and R: N, or NQ NR (default 100)")
+    parser.add_argument("--q-range", type=float, nargs=2, metavar=("LO", "HI"),
+                        help=f"Q range (default {Q_RANGE[0]:g} {Q_RANGE[1]:g})")
+    parser.add_argument("--r-range", type=float, nargs=2, metavar=("LO", "HI"),
+                        help=f"R range (default {R_RANGE[0]:g} {R_RANGE[1]:g})")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def analysis_options(args) -> dict:
+    """``reduce_histories`` keywords from the parsed ``add_analysis_arguments`` options."""
+    if len(args.bins) not in (1, 2):
+        raise ValueError(f"--bins takes N or NQ NR, got {args.bins}")
+    bins = args.bins[0] if len(args.bins) == 1 else tuple(args.bins)
+    rng = None
+    if args.q_range or args.r_range:
+        rng = (tuple(args.q_range or Q_RANGE), tuple(args.r_range or R_RANGE))
+    return {"eps_A": args.eps_A, "method": args.method, "iterations": args.iterations,
+            "frames": None if args.frames is None else parse_frames(args.frames),
+            "time_range": None if args.time_range is None else tuple(args.time_range),
+            "bins": bins, "range": rng, "progress": not args.no_progress}
+
+
+def client_from_args(args):
+    """A client for ``--scheduler`` / ``--workers``, or None (threaded scheduler)."""
+    if args.scheduler or args.workers:
+        return make_client(args.scheduler, args.workers, args.threads_per_worker,
+                           args.memory_limit)
+    return None

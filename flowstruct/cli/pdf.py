@@ -1,0 +1,57 @@
+"""``flowstruct pdf FILE... --out PDF.nc``: many histories to Q-R joint PDFs and moments
+over eps_A, frame by frame in bounded memory (:func:`flowstruct.batch.reduce_histories`)."""
+
+from __future__ import annotations
+
+import sys
+
+from ..batch import close_client, reduce_histories, summary_table, write_netcdf
+from ..io import HistoryFormatError
+from .options import (
+    add_analysis_arguments,
+    add_cluster_arguments,
+    analysis_options,
+    client_from_args,
+)
+
+
+def add_arguments(parser) -> None:
+    """The command-line arguments of ``flowstruct pdf``."""
+    parser.description = (
+        "Reduce particle histories to Q-R joint PDFs of the normalised VGT and their "
+        "moments (variance of R: Fig. 7), one per history and eps_A, frame by frame in "
+        "bounded memory.")
+    parser.add_argument("files", nargs="+", metavar="FILE",
+                        help="3D particle histories (netCDF, data_schema.md)")
+    parser.add_argument("--out", required=True, metavar="PDF.nc",
+                        help="the reduced Dataset to write (netCDF)")
+    add_analysis_arguments(parser)
+    add_cluster_arguments(parser)
+
+
+def command(args) -> int:
+    """Reduce, write ``--out``, print the table. 2: bad input; 1: a frame failed."""
+    try:
+        options = analysis_options(args)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    client = None
+    try:
+        client = client_from_args(args)
+        if client is not None:
+            options["numba_threads"] = args.threads_per_worker
+        ds = reduce_histories(args.files, client=client, **options)
+    except (FileNotFoundError, HistoryFormatError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except RuntimeError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    finally:
+        if client is not None:
+            close_client(client)
+    write_netcdf(ds, args.out)
+    print(summary_table(ds))
+    print(f"wrote {args.out}")
+    return 0

@@ -31,7 +31,7 @@ import numba
 import numpy as np
 import xarray as xr
 
-from solver.core.neighbours import build_cells, make_grid, minimum_image
+from solver.core.neighbours import build_cells, make_grid
 
 from .classify import FLOW_CLASSES, SECTORS_2D, SECTORS_3D, classify_flow, classify_topology
 from .criteria import vorticity
@@ -87,69 +87,121 @@ def _find(parent, a):
     return root
 
 
-@numba.njit(cache=True)
-def _union_cells(position, sense, cell, cell_start, ncell, periodic, length, radius2,
-                 parent):
-    """Union-find over the pairs closer than ``sqrt(radius2)``; ``position`` in cell order.
-
-    Each unordered pair of cells within 2 cells (the half-radius cells of ``make_grid``) is
-    visited once, from the lexicographically smaller offset half of the 5^d stencil, so a
-    pair of particles is tested once. ``sense`` (n, k): with k > 0 a pair is linked only
-    where ``sense_a . sense_b > 0``.
-    """
-    n, dim = position.shape
+@numba.njit(cache=True, inline="always")
+def _link_run(a, ra, run, shift, points, radius2, parent, chunk, crossing):
+    """Union member ``a`` (root ``ra``) with the members ``b`` in ``range(*run)`` closer
+    than ``sqrt(radius2)`` (``b`` shifted by ``shift``, a periodic image) and, with a sense,
+    turning the same way. Only ``b`` inside ``range(*chunk)`` (``crossing`` False) or only
+    outside it (True). Returns ``a``'s root: the smaller index of two roots wins, so the
+    forest does not depend on the order of the unions."""
+    position, sense = points
+    dim = position.shape[1]
     k = sense.shape[1]
+    xa0 = position[a, 0] - shift[0]
+    xa1 = position[a, 1] - shift[1]
+    xa2 = position[a, dim - 1] - shift[2]
+    for b in range(run[0], run[1]):
+        if (chunk[0] <= b < chunk[1]) == crossing:
+            continue
+        d0 = xa0 - position[b, 0]
+        d1 = xa1 - position[b, 1]
+        r2 = d0 * d0 + d1 * d1
+        if dim == 3:
+            d2 = xa2 - position[b, 2]
+            r2 += d2 * d2
+        if r2 >= radius2:
+            continue
+        if k > 0:
+            dot = 0.0
+            for q in range(k):
+                dot += sense[a, q] * sense[b, q]
+            if not dot > 0.0:
+                continue
+        rb = _find(parent, b)
+        if rb < ra:
+            parent[ra] = rb
+            ra = rb
+        elif rb > ra:
+            parent[rb] = ra
+    return ra
+
+
+@numba.njit(cache=True, inline="always")
+def _wrap(j, n, periodic, length):
+    """Cell index ``j`` on an axis of ``n`` cells wrapped, with the shift of its image;
+    ``-1`` outside a non-periodic axis."""
+    if j < 0:
+        return (j + n, -length) if periodic else (-1, 0.0)
+    if j >= n:
+        return (j - n, length) if periodic else (-1, 0.0)
+    return j, 0.0
+
+
+@numba.njit(cache=True)
+def _link_particle(a, points, cells, radius2, parent, chunk, crossing):
+    """Every half-stencil pair of member ``a`` (cell order): the rows of cells at
+    ``(oy, oz)`` after ``(0, 0)`` whole, and in its own row the cells from its own on,
+    from ``a + 1`` (each pair of cells within 2 cells is then visited once)."""
+    cell, cell_start, ncell, periodic, length = cells
+    dim = points[0].shape[1]
     nx, ny, nz = ncell[0], ncell[1], ncell[2]
-    reach = 2
-    for a in range(n):
-        c = cell[a]
-        ix, iy, iz = c % nx, (c // nx) % ny, c // (nx * ny)
-        for oz in range(-reach if dim == 3 else 0, reach + 1 if dim == 3 else 1):
-            for oy in range(-reach, reach + 1):
-                for ox in range(-reach, reach + 1):
-                    # Half stencil: offsets after (0, 0, 0) in (z, y, x) order, and the
-                    # own cell with b > a.
-                    if oz < 0 or (oz == 0 and (oy < 0 or (oy == 0 and ox < 0))):
-                        continue
-                    jx, jy, jz = ix + ox, iy + oy, iz + oz
-                    if jx < 0 or jx >= nx:
-                        if not periodic[0]:
-                            continue
-                        jx %= nx
-                    if jy < 0 or jy >= ny:
-                        if not periodic[1]:
-                            continue
-                        jy %= ny
-                    if jz < 0 or jz >= nz:
-                        if not periodic[2]:
-                            continue
-                        jz %= nz
-                    cj = jx + nx * (jy + ny * jz)
-                    start = cell_start[cj]
-                    if cj == c:
-                        start = a + 1
-                    for b in range(start, cell_start[cj + 1]):
-                        r2 = 0.0
-                        for d in range(dim):
-                            s = minimum_image(position[a, d] - position[b, d], periodic[d],
-                                              length[d])
-                            r2 += s * s
-                        if r2 >= radius2:
-                            continue
-                        if k > 0:
-                            dot = 0.0
-                            for q in range(k):
-                                dot += sense[a, q] * sense[b, q]
-                            if not dot > 0.0:
-                                continue
-                        ra = _find(parent, a)
-                        rb = _find(parent, b)
-                        if ra != rb:
-                            # The smaller index becomes the root: deterministic trees.
-                            if ra < rb:
-                                parent[rb] = ra
-                            else:
-                                parent[ra] = rb
+    c = cell[a]
+    ix, iy, iz = c % nx, (c // nx) % ny, c // (nx * ny)
+    ra = _find(parent, a)
+    for oz in range(3 if dim == 3 else 1):
+        for oy in range(-2 if oz > 0 else 0, 3):
+            jy, sy = _wrap(iy + oy, ny, periodic[1], length[1])
+            jz, sz = _wrap(iz + oz, nz, periodic[2], length[2])
+            if jy < 0 or jz < 0:
+                continue
+            base = nx * (jy + ny * jz)
+            own_row = oy == 0 and oz == 0
+            first_x = 0 if own_row else -2
+            if periodic[0] and (ix + first_x < 0 or ix + 2 >= nx):
+                for ox in range(first_x, 3):  # the row wraps: cell by cell
+                    jx, sx = _wrap(ix + ox, nx, True, length[0])
+                    lo = a + 1 if own_row and ox == 0 else cell_start[base + jx]
+                    ra = _link_run(a, ra, (lo, cell_start[base + jx + 1]), (sx, sy, sz),
+                                   points, radius2, parent, chunk, crossing)
+                continue
+            lo = a + 1 if own_row else cell_start[base + max(ix - 2, 0)]
+            hi = cell_start[base + min(ix + 2, nx - 1) + 1]
+            ra = _link_run(a, ra, (lo, hi), (0.0, sy, sz), points, radius2, parent, chunk,
+                           crossing)
+
+
+@numba.njit(cache=True, parallel=True)
+def _union_pairs(points, cells, radius2, parent, bounds):
+    """Union-find over the member pairs closer than ``sqrt(radius2)``, ``points`` in cell
+    order. The cells are cut into slabs along the last axis (contiguous in cell order),
+    ``bounds`` their particle ranges: the pairs inside each slab are joined in parallel
+    (each slab's trees stay inside it), then those that cross two slabs serially, from the
+    particles of the 2 cell layers at the top of each slab (the half stencil reaches no
+    further)."""
+    cell, ncell = cells[0], cells[2]
+    layer = ncell[0] * ncell[1] if points[0].shape[1] == 3 else ncell[0]
+    for k in numba.prange(bounds.size - 1):
+        chunk = (bounds[k], bounds[k + 1])
+        for a in range(chunk[0], chunk[1]):
+            _link_particle(a, points, cells, radius2, parent, chunk, False)
+    for k in range(bounds.size - 1):
+        chunk = (bounds[k], bounds[k + 1])
+        if chunk[1] == chunk[0]:
+            continue
+        top = cell[chunk[1] - 1] // layer  # the slab's last layer of cells
+        for a in range(chunk[0], chunk[1]):
+            if cell[a] // layer >= top - 1:
+                _link_particle(a, points, cells, radius2, parent, chunk, True)
+
+
+def _slab_bounds(cell_start, ncell, dimension):
+    """Particle ranges of the slabs :func:`_union_pairs` works on in parallel: 2 per
+    thread, each at least 3 cell layers thick, or one slab."""
+    layers = int(ncell[dimension - 1])
+    layer = int(ncell[0] * ncell[1]) if dimension == 3 else int(ncell[0])
+    slabs = max(1, min(2 * numba.get_num_threads(), layers // 3))
+    edges = np.linspace(0, layers, slabs + 1).astype(np.int64)
+    return np.ascontiguousarray(cell_start[edges * layer])
 
 
 @numba.njit(cache=True)
@@ -177,7 +229,7 @@ def connected_components(position, sense, box, radius, min_particles):
     """Labels (int32, ``-1`` for none) of the points ``position`` (m, d) linked within
     ``radius``, ordered by size (see the module docstring). ``sense`` (m, k), k = 0 for no
     sense rule; ``box`` a :class:`~flowstruct.periodic.PeriodicBox`."""
-    m, _dim = position.shape
+    m, dim = position.shape
     labels = np.full(m, -1, dtype=np.int32)
     if m == 0:
         return labels
@@ -197,8 +249,10 @@ def connected_components(position, sense, box, radius, min_particles):
     in_cells = np.ascontiguousarray(position[order])
     sense_cells = np.ascontiguousarray(np.asarray(sense, dtype=np.float64)[order])
     parent = np.arange(m, dtype=np.int64)
-    _union_cells(in_cells, sense_cells, np.ascontiguousarray(cell[order]), cell_start,
-                 grid.ncell, grid.periodic, grid.length, radius * radius, parent)
+    cells = (np.ascontiguousarray(cell[order]), cell_start, grid.ncell, grid.periodic,
+             grid.length)
+    _union_pairs((in_cells, sense_cells), cells, radius * radius, parent,
+                 _slab_bounds(cell_start, grid.ncell, dim))
     comp, size, first = _component_ids(parent, order)
     kept = size >= min_particles
     rank = np.lexsort((first, -size))  # largest first, then lowest particle index
@@ -214,8 +268,13 @@ def connected_components(position, sense, box, radius, min_particles):
 
 def _label_block(position, member, sense, *, box, radius, min_particles):
     """apply_ufunc body: frames ``(..., particle, space)`` -> labels ``(..., particle)``."""
-    lead = member.shape[:-1]
+    # A classification of one frame may be given for a history of one frame, or the
+    # other way round: broadcast the leading (time) dims.
+    lead = np.broadcast_shapes(position.shape[:-2], member.shape[:-1], sense.shape[:-2])
     n = member.shape[-1]
+    position = np.broadcast_to(position, lead + position.shape[-2:])
+    member = np.broadcast_to(member, lead + member.shape[-1:])
+    sense = np.broadcast_to(sense, lead + sense.shape[-2:])
     frames = int(np.prod(lead))  # not -1 in reshape: ``sense`` may have no columns
     position = position.reshape((frames, n, position.shape[-1]))
     member = member.reshape((frames, n))

@@ -184,14 +184,20 @@ def structure_properties(ds, labels, *, vgt=None, eps_A=None, method=None):
     method = labels.attrs.get("method", "corrected") if method is None else method
     single = "time" not in labels.dims
     if single:
-        labels, ds = labels.expand_dims("time"), ds.expand_dims("time")
-        vgt = None if vgt is None else vgt.expand_dims("time")
+        labels = labels.expand_dims("time")
+        if vgt is not None and "time" not in vgt.dims:
+            vgt = vgt.expand_dims("time")
+    if "time" not in ds.dims:
+        ds = ds.expand_dims("time")
     dimension = int(ds.attrs.get("dimension", ds.sizes["space"]))
     box = periodic_box(ds.attrs, dimension)
     frames, inv = [], None
     for t in range(labels.sizes["time"]):
         frame = ds.isel(time=t).load()
-        A = (vgt.isel(time=t) if vgt is not None else _vgt(frame, eps_A, method)).values
+        if vgt is None:
+            A = _vgt(frame, eps_A, method).values
+        else:  # one frame's VGT serves a history of one frame
+            A = (vgt.isel(time=t) if "time" in vgt.dims else vgt).values
         values, inv = _frame_properties(frame, np.asarray(labels.isel(time=t).values), A,
                                         box)
         frames.append(values)

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import xarray as xr
 from _structure_flows import taylor_green, vortex_frames
+from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components as csgraph_components
 from scipy.spatial import cKDTree
 
@@ -89,22 +90,23 @@ def test_reuses_a_classification(tg):
     assert int(strain.max()) >= 0
 
 
-def test_components_agree_with_scipy_on_random_points():
-    """The cell-list union-find gives the partition of cKDTree pairs + csgraph, periodic
-    box included."""
-    rng = np.random.default_rng(3)
-    x = rng.uniform(0, 1, (3000, 3))
-    box = periodic_box({"periodic": [1, 0, 1], "domain_lower": [0, 0, 0],
-                        "domain_upper": [1, 1, 1]}, 3)
-    radius = 0.045
-    ours = connected_components(x, np.zeros((3000, 0)), box, radius, 1)
-    # cKDTree wraps every axis given a box: a box far longer than the data along y
-    # makes that axis effectively non-periodic.
-    tree = cKDTree(x, boxsize=[1.0, 1e9, 1.0])
+@pytest.mark.parametrize("dim, periodic, n, radius", [
+    (3, [1, 0, 1], 3000, 0.045), (3, [0, 0, 0], 3000, 0.045), (2, [1, 1], 4000, 0.012),
+    (2, [0, 1], 4000, 0.012)])
+def test_components_agree_with_scipy_on_random_points(dim, periodic, n, radius):
+    """The cell-list union-find (slabs in parallel, then the pairs across slabs) gives the
+    partition of cKDTree pairs + csgraph, periodic axes included."""
+    x = np.random.default_rng(3).uniform(0, 1, (n, dim))
+    box = periodic_box({"periodic": periodic, "domain_lower": [0] * dim,
+                        "domain_upper": [1] * dim}, dim)
+    ours = connected_components(x, np.zeros((n, 0)), box, radius, 1)
+    # cKDTree wraps every axis given a box: a box far longer than the data makes an axis
+    # effectively non-periodic.
+    tree = cKDTree(x, boxsize=[1.0 if p else 1e9 for p in periodic])
     pairs = tree.query_pairs(radius, output_type="ndarray")
-    from scipy.sparse import coo_matrix
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(3000, 3000))
-    _, theirs = csgraph_components(graph, directed=False)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    count, theirs = csgraph_components(graph, directed=False)
+    assert 1 < count < n  # neither trivial case
     # Same partition: a bijection between the two labellings.
     assert len(set(zip(ours, theirs))) == len(set(ours)) == len(set(theirs))
 

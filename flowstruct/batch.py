@@ -25,6 +25,7 @@ files must then be readable at the same path on the workers).
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import importlib.metadata
 import os
@@ -41,10 +42,32 @@ from .pdf import Q_RANGE, R_RANGE, _counts, _edges
 _MOMENT_FIELDS = ("n", "Q_mean", "Q_m2", "R_mean", "R_m2")
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class _Bins:
+    """The Q-R histogram's edges, and whether samples outside are clipped into the end
+    bins (:func:`flowstruct.pdf._edges`)."""
+
+    q_edges: np.ndarray
+    r_edges: np.ndarray
+    q_clip: bool
+    r_clip: bool
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class _Chain:
+    """What every frame task computes: the VGT chain over ``eps_A`` into ``bins``."""
+
+    eps_A: tuple
+    method: str
+    iterations: int
+    bins: _Bins
+    numba_threads: int | None = None
+
+
 # -- one frame ----------------------------------------------------------------------------
 
 
-def _frame_partial(path, frame, *args):
+def _frame_partial(path, frame, chain):
     """Counts and moment partials of one frame of one history, for every ``eps_A``.
 
     Runs inside a worker: reads frame ``frame`` of ``path`` and nothing else. A failure
@@ -53,7 +76,7 @@ def _frame_partial(path, frame, *args):
     from . import vgt
 
     try:
-        return _frame_partial_unchecked(path, frame, *args)
+        return _frame_partial_unchecked(path, frame, chain)
     except Exception as err:
         raise FrameReductionError(f"{path}, frame {frame}: {type(err).__name__}: {err}") \
             from err
@@ -67,30 +90,22 @@ class FrameReductionError(RuntimeError):
     """A frame of a history that could not be reduced (the message names both)."""
 
 
-def _frame_partial_unchecked(path, frame, eps_A, method, iterations, q_edges, r_edges,
-                             q_clip, r_clip, numba_threads=None):
-    from .invariants import invariants
-    from .vgt import normalise_vgt, smooth_vgt, velocity_gradient
+def _frame_partial_unchecked(path, frame, chain):
+    from .vgt import velocity_gradient
 
-    if numba_threads is not None:
+    if chain.numba_threads is not None:
         import numba
 
-        numba.set_num_threads(int(numba_threads))
+        numba.set_num_threads(int(chain.numba_threads))
     one = _read_frame(path, frame)
-    A = velocity_gradient(one, method=method)
-    nq, nr = len(q_edges) - 1, len(r_edges) - 1
-    counts = np.zeros((len(eps_A), nq, nr), dtype=np.int64)
-    moments = np.zeros((len(_MOMENT_FIELDS), len(eps_A)))
-    for k, eps in enumerate(eps_A):
-        # eps_A = 0 is the unsmoothed tensor (smooth_vgt returns it unchanged anyway).
-        smoothed = smooth_vgt(A, one, eps, iterations) if eps > 0 and iterations > 0 else A
-        # Without its coordinates (flags, ids): the same arithmetic, no index alignment
-        # (which cost as much as the VGT itself on frames of ~30k particles).
-        bare = xr.DataArray(smoothed.values, dims=smoothed.dims, attrs=smoothed.attrs)
-        inv = invariants(normalise_vgt(bare))
-        q = np.asarray(inv["Q"].values, dtype=np.float64).ravel()
-        r = np.asarray(inv["R"].values, dtype=np.float64).ravel()
-        counts[k] = _counts(q, r, q_edges, r_edges, q_clip, r_clip, 1)
+    A = velocity_gradient(one, method=chain.method)
+    bins = chain.bins
+    nq, nr = len(bins.q_edges) - 1, len(bins.r_edges) - 1
+    counts = np.zeros((len(chain.eps_A), nq, nr), dtype=np.int64)
+    moments = np.zeros((len(_MOMENT_FIELDS), len(chain.eps_A)))
+    for k, eps in enumerate(chain.eps_A):
+        q, r = _normalised_qr(A, one, eps, chain.iterations)
+        counts[k] = _counts(q, r, bins.q_edges, bins.r_edges, bins.q_clip, bins.r_clip, 1)
         ok = np.isfinite(q) & np.isfinite(r)  # zero tensors, walls, absent particles
         q, r = q[ok], r[ok]
         n = q.size
@@ -98,6 +113,23 @@ def _frame_partial_unchecked(path, frame, eps_A, method, iterations, q_edges, r_
             qm, rm = q.mean(), r.mean()
             moments[:, k] = (n, qm, ((q - qm) ** 2).sum(), rm, ((r - rm) ** 2).sum())
     return {"counts": counts, "moments": moments, "frames": 1}
+
+
+def _normalised_qr(A, one, eps, iterations):
+    """Q and R (flat float64) of the VGT ``A`` of the frame ``one``, smoothed (eq. 28)
+    with ``eps`` and normalised (eq. 29)."""
+    from .invariants import invariants
+    from .vgt import normalise_vgt, smooth_vgt
+
+    # eps_A = 0 is the unsmoothed tensor (smooth_vgt returns it unchanged anyway).
+    smoothed = smooth_vgt(A, one, eps, iterations) if eps > 0 and iterations > 0 else A
+    # Without its coordinates (flags, ids): the same arithmetic, no index alignment
+    # (which cost as much as the VGT itself on frames of ~30k particles).
+    bare = xr.DataArray(smoothed.values, dims=smoothed.dims, attrs=smoothed.attrs)
+    inv = invariants(normalise_vgt(bare))
+    q = np.asarray(inv["Q"].values, dtype=np.float64).ravel()
+    r = np.asarray(inv["R"].values, dtype=np.float64).ravel()
+    return q, r
 
 
 def _read_frame(path, frame):
@@ -257,7 +289,7 @@ def _bin_edges(bins, range):
     for name, e in (("Q", q_edges), ("R", r_edges)):
         if e.ndim != 1 or e.size < 2 or not np.all(np.diff(e) > 0):
             raise ValueError(f"bins for {name}: need increasing edges (at least 2), got {e}")
-    return q_edges, r_edges, q_clip, r_clip
+    return _Bins(q_edges, r_edges, q_clip, r_clip)
 
 
 # -- the reduction --------------------------------------------------------------------------
@@ -339,14 +371,13 @@ def reduce_histories(paths, eps_A=(0.0, 0.25, 0.5), *, method="corrected", frame
         raise ValueError(f"eps_A has repeated values: {eps}")
     if method not in ("corrected", "sph"):
         raise ValueError(f"method must be 'corrected' or 'sph', got {method!r}")
-    q_edges, r_edges, q_clip, r_clip = _bin_edges(bins, range)
+    chain = _Chain(eps, method, int(iterations), _bin_edges(bins, range), numba_threads)
     infos = [_inspect(p, frames, time_range) for p in paths]
 
-    args = (eps, method, int(iterations), q_edges, r_edges, q_clip, r_clip, numba_threads)
     task = dask.delayed(_frame_partial, pure=True)
     totals = []
     for r, info in enumerate(infos):
-        parts = [task(info["path"], k, *args, dask_key_name=f"qr-frame-{r}-{k}")
+        parts = [task(info["path"], k, chain, dask_key_name=f"qr-frame-{r}-{k}")
                  for k in info["frames"]]
         totals.append(_tree(parts))
     n_frames = sum(len(i["frames"]) for i in infos)
@@ -370,8 +401,7 @@ def reduce_histories(paths, eps_A=(0.0, 0.25, 0.5), *, method="corrected", frame
     except Exception as err:  # e.g. a worker lost: no single frame to blame
         raise RuntimeError(f"{', '.join(paths)}: the reduction failed: "
                            f"{type(err).__name__}: {err}") from err
-    return _assemble(infos, results, eps, q_edges, r_edges, method, iterations, frames,
-                     time_range)
+    return _assemble(infos, results, chain, frames, time_range)
 
 
 class _FrameBar:
@@ -405,7 +435,32 @@ class _FrameBar:
         return False
 
 
-def _assemble(infos, results, eps, q_edges, r_edges, method, iterations, frames, time_range):
+def _assemble(infos, results, chain, frames, time_range):
+    """The reduced Dataset (:func:`reduce_histories`' Returns) from the merged partials."""
+    bins = chain.bins
+    unit = {"units": "1"}
+    ds = xr.Dataset(
+        {**_reduced_variables(results, bins),
+         "Q_edges": ("Q_edge", bins.q_edges, {"long_name": "Q bin edges", **unit}),
+         "R_edges": ("R_edge", bins.r_edges, {"long_name": "R bin edges", **unit})},
+        coords={
+            **_run_coords(infos),
+            "eps_A": ("eps_A", np.asarray(chain.eps_A),
+                      {"long_name": "VGT smoothing coefficient eps_A (eq. 28)", **unit}),
+            "Q": ("Q", 0.5 * (bins.q_edges[1:] + bins.q_edges[:-1]),
+                  {"long_name": "second invariant Q of the normalised VGT (bin centre)",
+                   **unit}),
+            "R": ("R", 0.5 * (bins.r_edges[1:] + bins.r_edges[:-1]),
+                  {"long_name": "third invariant R of the normalised VGT (bin centre)",
+                   **unit}),
+        },
+    )
+    ds.attrs = _reduction_attrs(chain, frames, time_range)
+    return ds
+
+
+def _reduced_variables(results, bins):
+    """PDFs, counts and moments (run, eps_A[, Q, R]) from the runs' merged partials."""
     counts = np.stack([res["counts"] for res in results])  # (run, eps_A, Q, R)
     mom = np.stack([res["moments"] for res in results])  # (run, field, eps_A)
     n = mom[:, 0]
@@ -415,9 +470,29 @@ def _assemble(infos, results, eps, q_edges, r_edges, method, iterations, frames,
         r_mean = np.where(n > 0, mom[:, 3], np.nan)
         q_var, r_var = mom[:, 2] / n_nan, mom[:, 4] / n_nan
         n_in = counts.sum((2, 3))
-        area = np.outer(np.diff(q_edges), np.diff(r_edges))
+        area = np.outer(np.diff(bins.q_edges), np.diff(bins.r_edges))
         pdf = counts / (np.where(n_in > 0, n_in, np.nan)[..., None, None] * area)
+    dims4, dims2 = ("run", "eps_A", "Q", "R"), ("run", "eps_A")
+    unit = {"units": "1"}
+    edges = {"Q_edges": bins.q_edges, "R_edges": bins.r_edges}
+    return {
+        "qr_pdf": (dims4, pdf, {"long_name": "joint PDF of the normalised invariants Q, "
+                                "R over the frames (Figs. 4-6)", "units": "1",
+                                "reduced_dims": "time particle", **edges}),
+        "qr_counts": (dims4, counts, {"long_name": "joint histogram counts of the "
+                                      "normalised invariants Q, R"}),
+        "n_samples": (dims2, n_in, {"long_name": "particles in the histogram range"}),
+        "count": (dims2, n.astype(np.int64), {"long_name": "particles with finite Q and R"}),
+        "Q_mean": (dims2, q_mean, {"long_name": "mean of Q of the normalised VGT", **unit}),
+        "Q_var": (dims2, q_var, {"long_name": "variance of Q of the normalised VGT", **unit}),
+        "R_mean": (dims2, r_mean, {"long_name": "mean of R of the normalised VGT", **unit}),
+        "R_var": (dims2, r_var, {"long_name": "variance of R of the normalised VGT "
+                                 "(Fig. 7)", **unit}),
+    }
 
+
+def _run_coords(infos):
+    """The ``run`` coordinates: labels, files, frames reduced and the runs' attributes."""
     stems = [Path(i["path"]).stem for i in infos]
     labels = stems if len(set(stems)) == len(stems) else [i["path"] for i in infos]
     run_coords = {
@@ -439,53 +514,22 @@ def _assemble(infos, results, eps, q_edges, r_edges, method, iterations, frames,
             if key != "scene":
                 attrs["units"] = units
             run_coords[key] = ("run", [i[key] for i in infos], attrs)
-    dims4, dims2 = ("run", "eps_A", "Q", "R"), ("run", "eps_A")
-    unit = {"units": "1"}
-    edges = {"Q_edges": q_edges, "R_edges": r_edges}
-    ds = xr.Dataset(
-        {
-            "qr_pdf": (dims4, pdf, {"long_name": "joint PDF of the normalised invariants Q, "
-                                    "R over the frames (Figs. 4-6)", "units": "1",
-                                    "reduced_dims": "time particle", **edges}),
-            "qr_counts": (dims4, counts, {"long_name": "joint histogram counts of the "
-                                          "normalised invariants Q, R"}),
-            "n_samples": (dims2, n_in, {"long_name": "particles in the histogram range"}),
-            "count": (dims2, n.astype(np.int64),
-                      {"long_name": "particles with finite Q and R"}),
-            "Q_mean": (dims2, q_mean, {"long_name": "mean of Q of the normalised VGT",
-                                       **unit}),
-            "Q_var": (dims2, q_var, {"long_name": "variance of Q of the normalised VGT",
-                                     **unit}),
-            "R_mean": (dims2, r_mean, {"long_name": "mean of R of the normalised VGT",
-                                       **unit}),
-            "R_var": (dims2, r_var, {"long_name": "variance of R of the normalised VGT "
-                                     "(Fig. 7)", **unit}),
-            "Q_edges": ("Q_edge", q_edges, {"long_name": "Q bin edges", **unit}),
-            "R_edges": ("R_edge", r_edges, {"long_name": "R bin edges", **unit}),
-        },
-        coords={
-            **run_coords,
-            "eps_A": ("eps_A", np.asarray(eps),
-                      {"long_name": "VGT smoothing coefficient eps_A (eq. 28)", **unit}),
-            "Q": ("Q", 0.5 * (q_edges[1:] + q_edges[:-1]),
-                  {"long_name": "second invariant Q of the normalised VGT (bin centre)",
-                   **unit}),
-            "R": ("R", 0.5 * (r_edges[1:] + r_edges[:-1]),
-                  {"long_name": "third invariant R of the normalised VGT (bin centre)",
-                   **unit}),
-        },
-    )
+    return run_coords
+
+
+def _reduction_attrs(chain, frames, time_range):
+    """The reduced Dataset's global attributes: provenance and the chain's settings."""
     try:
         version = importlib.metadata.version("flowstruct")
     except importlib.metadata.PackageNotFoundError:  # a source tree that is not installed
         version = "unknown"
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
-    ds.attrs = {
+    return {
         "title": "Q-R joint PDFs and moments of the normalised VGT (flowstruct pdf)",
         "source": f"flowstruct {version}",
         "history": f"{stamp} flowstruct.batch.reduce_histories",
-        "vgt_method": method,
-        "smoothing_iterations": int(iterations),
+        "vgt_method": chain.method,
+        "smoothing_iterations": int(chain.iterations),
         "frames": "all" if frames is None else _frames_text(frames),
         "time_range": "all" if time_range is None else
                       " ".join("none" if t is None else f"{t:g}" for t in time_range),
@@ -493,7 +537,6 @@ def _assemble(infos, results, eps, q_edges, r_edges, method, iterations, frames,
         "moments": "population (ddof 0) over every finite sample of the selected frames; "
                    "the PDF over the samples in the bin range",
     }
-    return ds
 
 
 def _frames_text(frames):

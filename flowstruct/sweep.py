@@ -163,8 +163,37 @@ def run_sweep(scene, params, out_dir, *, overrides=None, client=None, scheduler_
     solver.SceneError
         Before any run, for a bad key or value (every combination is checked first).
     """
-    from solver import scene_from_toml
+    keys, values = _sweep_values(params)
+    dims = dim_names(keys)
+    base = _base_scene(scene, dict(overrides or {}))
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    jobs = _sweep_jobs(base, keys, values, dims, out_dir)
+    own = client is None
+    if own:
+        workers = n_workers or max(1, min(len(jobs), (os.cpu_count() or 1)
+                                          // max(1, int(threads_per_worker))))
+        client = make_client(scheduler_address, workers, threads_per_worker, memory_limit)
+    try:
+        results = _run_jobs(client, jobs, int(threads_per_worker), progress, base.name)
+    finally:
+        if own:
+            close_client(client)
+    runs = _runs_dataset(results, dims, keys, values)
+    runs.attrs = {"scene": base.name, "scene_source": base.source,
+                  "overrides": " ".join(f"{k}={v}" for k, v in (overrides or {}).items()),
+                  "sweep_parameters": " ".join(f"{d}={k}" for d, k in zip(dims, keys))}
+    unstable = [r["history"] for r in results if r["status"] != "completed"]
+    if unstable:
+        import warnings
 
+        warnings.warn(f"runs not completed (their histories end early): {unstable}",
+                      RuntimeWarning, stacklevel=2)
+    return runs
+
+
+def _sweep_values(params):
+    """The dotted keys of ``params`` and each key's list of values (none empty)."""
     if not isinstance(params, Mapping) or not params:
         raise ValueError("params must map dotted scene keys to lists of values, e.g. "
                          "{'numerics.alpha': [0.05, 0.1, 0.3]}")
@@ -174,60 +203,62 @@ def run_sweep(scene, params, out_dir, *, overrides=None, client=None, scheduler_
     for k, v in zip(keys, values):
         if not v:
             raise ValueError(f"params[{k!r}]: no values")
-    dims = dim_names(keys)
-    base = _base_scene(scene, dict(overrides or {}))
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    return keys, values
+
+
+def _sweep_jobs(base, keys, values, dims, out_dir):
+    """(scene, history path, {key: value}) of every point of the outer product, each
+    scene checked now, not in a worker half-way through the sweep."""
+    from solver import scene_from_toml
+
     jobs = []
     for combo in itertools.product(*values):
-        # Validate every point now, not in a worker half-way through the sweep.
         point = scene_from_toml(base.toml_text, name=base.name, source=base.source,
                                 overrides=dict(zip(keys, combo)))
         stem = "_".join([base.name] + [f"{d}_{_value_text(v)}" for d, v in zip(dims, combo)])
         jobs.append((point, out_dir / f"{stem}.nc", dict(zip(keys, combo))))
     if len({str(j[1]) for j in jobs}) != len(jobs):
         raise ValueError(f"parameter values give clashing file names: {[str(j[1]) for j in jobs]}")
+    return jobs
 
-    own = client is None
-    if own:
-        workers = n_workers or max(1, min(len(jobs), (os.cpu_count() or 1)
-                                          // max(1, int(threads_per_worker))))
-        client = make_client(scheduler_address, workers, threads_per_worker, memory_limit)
-    try:
-        from distributed import as_completed
 
-        futures = [client.submit(_run_one, point, str(out), int(threads_per_worker), labels,
-                                 key=f"sweep-run-{i}", pure=False)
-                   for i, (point, out, labels) in enumerate(jobs)]
-        bar = None
-        if progress:
-            from tqdm.auto import tqdm
+def _run_jobs(client, jobs, threads, progress, name):
+    """Every job's :func:`_run_one` result, in the jobs' order; the first failure cancels
+    the rest and is raised as a RuntimeError naming the point and its file."""
+    from distributed import as_completed
 
-            bar = tqdm(total=len(futures), unit="run", desc=f"sweep {base.name}",
-                       file=sys.stderr)
-        results = {}
-        for future in as_completed(futures):
-            i = futures.index(future)
-            try:
-                results[i] = future.result()
-            except Exception as err:
-                for f in futures:
-                    f.cancel()
-                raise RuntimeError(f"sweep run {jobs[i][2]} -> {jobs[i][1]}: "
-                                   f"{type(err).__name__}: {err}") from err
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix_str(f"{jobs[i][1].name}: {results[i]['status']}")
+    futures = [client.submit(_run_one, point, str(out), threads, labels,
+                             key=f"sweep-run-{i}", pure=False)
+               for i, (point, out, labels) in enumerate(jobs)]
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(futures), unit="run", desc=f"sweep {name}", file=sys.stderr)
+    results = {}
+    for future in as_completed(futures):
+        i = futures.index(future)
+        try:
+            results[i] = future.result()
+        except Exception as err:
+            for f in futures:
+                f.cancel()
+            raise RuntimeError(f"sweep run {jobs[i][2]} -> {jobs[i][1]}: "
+                               f"{type(err).__name__}: {err}") from err
         if bar is not None:
-            bar.close()
-    finally:
-        if own:
-            close_client(client)
+            bar.update(1)
+            bar.set_postfix_str(f"{jobs[i][1].name}: {results[i]['status']}")
+    if bar is not None:
+        bar.close()
+    return [results[i] for i in range(len(jobs))]
 
+
+def _runs_dataset(results, dims, keys, values):
+    """The runs' facts on the parameter dims (:func:`run_sweep`'s Returns, no attrs)."""
     shape = tuple(len(v) for v in values)
     data = {}
     for field in ("history", *_RUN_FIELDS):
-        flat = [results[i][field] for i in range(len(jobs))]
+        flat = [result[field] for result in results]
         data[field] = (dims, np.array(flat, dtype=object if isinstance(flat[0], str)
                                       else None).reshape(shape))
     runs = xr.Dataset(data, coords={
@@ -236,15 +267,6 @@ def run_sweep(scene, params, out_dir, *, overrides=None, client=None, scheduler_
     runs["history"].attrs = {"long_name": "particle-history file of the run"}
     runs["simulated_time"].attrs = {"units": "s", "long_name": "simulated time reached"}
     runs["wall_seconds"].attrs = {"units": "s", "long_name": "wall-clock time of the run"}
-    runs.attrs = {"scene": base.name, "scene_source": base.source,
-                  "overrides": " ".join(f"{k}={v}" for k, v in (overrides or {}).items()),
-                  "sweep_parameters": " ".join(f"{d}={k}" for d, k in zip(dims, keys))}
-    unstable = [results[i]["history"] for i in results if results[i]["status"] != "completed"]
-    if unstable:
-        import warnings
-
-        warnings.warn(f"runs not completed (their histories end early): {unstable}",
-                      RuntimeWarning, stacklevel=2)
     return runs
 
 

@@ -138,3 +138,44 @@ def test_analyse_refuses_a_file_that_is_not_a_history(tmp_path):
     from flowstruct.cli import main
 
     assert main(["analyse", str(bad), "--out-dir", str(tmp_path / "an")]) == 2
+
+
+def test_run_and_scenes_go_to_solver_main_unchanged(monkeypatch):
+    import solver
+    from flowstruct.cli import main
+
+    calls = []
+    monkeypatch.setattr(solver, "main", lambda argv, prog: calls.append((argv, prog)) or 7)
+    assert main(["run", "dam_break_2d", "--out", "x.nc", "--set", "spacing=0.1"]) == 7
+    assert main(["scenes"]) == 7
+    assert calls == [(["run", "dam_break_2d", "--out", "x.nc", "--set", "spacing=0.1"],
+                      "flowstruct"), (["scenes"], "flowstruct")]
+
+
+def test_python_m_flowstruct_cli_lists_every_command():
+    out = subprocess.run([sys.executable, "-m", "flowstruct.cli", "--help"], check=False,
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    for command in ("run", "scenes", "analyse", "pdf", "sweep", "export-vtk"):
+        assert command in out.stdout
+    bad = subprocess.run([sys.executable, "-m", "flowstruct.cli", "pdf"], check=False,
+                         capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2 and "--out" in bad.stderr  # argparse's usage error
+
+
+def test_the_library_modules_hold_no_command_line_code():
+    """argparse and the commands live in flowstruct.cli only."""
+    import ast
+
+    root = Path(__file__).resolve().parents[1] / "flowstruct"
+    for path in sorted(root.rglob("*.py")):
+        if path.is_relative_to(root / "cli"):
+            continue
+        tree = ast.parse(path.read_text(), filename=str(path))
+        imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import)
+                    for alias in node.names}
+        imported |= {node.module for node in ast.walk(tree)
+                     if isinstance(node, ast.ImportFrom) and node.module}
+        assert "argparse" not in imported, f"{path.name} imports argparse"
+        defined = {node.name for node in tree.body if isinstance(node, ast.FunctionDef)}
+        assert not defined & {"add_arguments", "command"}, f"{path.name} defines {defined}"

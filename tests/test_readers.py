@@ -447,3 +447,22 @@ def test_chain_2d_pysph():
     assert np.mean(classes.values[1:, fluid] >= 0) > 0.9
     assert np.isfinite(inv.Q.values[1:, fluid]).mean() > 0.9
     assert os.path.exists(PYSPH_2D / "dam_break_2d.log")
+
+
+def test_public_names_of_the_readers_package():
+    from flowstruct.readers import (  # noqa: F401  (importable from the package)
+        DSPH_TYPE_FLUID,
+        PYSPH_DEFAULT_KERNEL,
+        PYSPH_KERNELS,
+        PickleRequiredError,
+        read_legacy_vtk,
+    )
+
+    for name in readers.__all__:
+        assert getattr(readers, name) is not None
+    for name in ("open_pysph", "open_dualsphysics", "IncompleteOutputError"):
+        assert getattr(flowstruct, name) is getattr(readers, name)
+    assert issubclass(readers.PickleRequiredError, HistoryFormatError)
+    points, point_data = read_legacy_vtk(DSPH_3D / "PartFluid_0000.vtk")
+    assert points.shape[1] == 3
+    assert {"idp", "vel", "type"} <= {name.lower() for name in point_data}

@@ -7,7 +7,7 @@ frame of every history, for every smoothing coefficient ``eps_A`` of eq. 28::
           -> invariants (eqs. 17-19) -> histogram counts + moment sums
 
 and reduces the frames of each history to one Q-R joint PDF and its moments per ``eps_A``
-(METHOD.md section 4; the variance of ``R`` is Fig. 7's quantity).
+(docs/method.md §4; the variance of ``R`` is Fig. 7's quantity).
 
 Bounded memory. One task per (history, frame) opens the file itself, reads that frame,
 and returns only small partial results: the histogram counts ``(eps_A, Q, R)`` and, per
@@ -302,7 +302,7 @@ def reduce_histories(paths, eps_A=(0.0, 0.25, 0.5), *, method="corrected", frame
 
     For every history and every ``eps_A``: the joint PDF of the normalised (eq. 29)
     invariants ``Q`` and ``R`` (eqs. 17-19) of the smoothed (eq. 28) VGT over every fluid
-    particle of every selected frame (METHOD.md section 4, Figs. 4-6), and the mean and
+    particle of every selected frame (docs/method.md §4, Figs. 4-6), and the mean and
     variance of ``Q`` and ``R`` over the same samples (Fig. 7: ``R_var``). The same numbers
     as ``qr_pdf(inv, dims=("time", "particle"))`` and ``qr_moments(inv, dims=("time",
     "particle"))`` of the chain on the whole history (exact counts; moments to round-off),

@@ -1,7 +1,7 @@
 """Joint PDFs and moments of the normalised invariants in the Q-R plane (Figs. 4-7).
 
 :func:`qr_pdf` is the empirical joint PDF of the invariants ``Q`` and ``R`` of the
-normalised (eq. 29) velocity gradient tensor over particles (METHOD.md section 4), one per
+normalised (eq. 29) velocity gradient tensor over particles (docs/method.md §4), one per
 frame or one over a run; :func:`qr_moments` gives the mean and variance of ``Q`` and ``R``
 over the same reduction (the variance of ``R`` is Fig. 7's quantity); :func:`delta_zero_curve`
 is the ``Delta = 0`` curve drawn on Figs. 4-6 (``P = 0``: ``27 R^2 + 4 Q^3 = 0``).
@@ -112,7 +112,7 @@ def _counts(q, r, q_edges, r_edges, q_clip, r_clip, n_reduced):
 def qr_pdf(data, bins=100, dims=("particle",), range=None, density=True):
     """Empirical joint PDF of the normalised invariants in the Q-R plane (Figs. 4-6).
 
-    METHOD.md section 4: the PDF over particles of ``(R, Q)`` of the normalised (eq. 29)
+    docs/method.md §4: the PDF over particles of ``(R, Q)`` of the normalised (eq. 29)
     VGT, NaN particles excluded (zero tensors flagged by ``normalise_vgt``, non-fluid and
     absent particles). ``dims=("particle",)`` gives one PDF per frame, ``("time",
     "particle")`` one over the run; the other dims are kept. On dask-backed data each chunk

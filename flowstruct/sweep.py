@@ -1,7 +1,7 @@
 """Parameter sweeps: solver runs over scene parameters (alpha), analysis over eps_A (Figs. 6-7).
 
 :func:`run_sweep` runs one scene for every value of one or more scene parameters (dotted
-keys, e.g. ``numerics.alpha``, the artificial viscosity of METHOD.md section 1) in
+keys, e.g. ``numerics.alpha``, the artificial viscosity of docs/method.md §1) in
 parallel on a :mod:`distributed` cluster: a :class:`distributed.LocalCluster` of worker
 processes by default (each solver run in its own process, with ``threads_per_worker``
 numba threads), or the scheduler of a real cluster. Each run writes one history named

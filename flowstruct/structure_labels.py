@@ -103,6 +103,8 @@ def _link_run(a, ra, run, shift, points, radius2, parent, chunk, crossing):
     for b in range(run[0], run[1]):
         if (chunk[0] <= b < chunk[1]) == crossing:
             continue
+        if parent[b] == ra:
+            continue  # already joined: in a large structure most candidates are
         d0 = xa0 - position[b, 0]
         d1 = xa1 - position[b, 1]
         r2 = d0 * d0 + d1 * d1

@@ -19,11 +19,13 @@ Records: NamedTuples of arrays and scalars, which numba's CPU target and numba.c
 take as arguments (a CUDA launch flattens a tuple into its members). The arrays are NumPy
 arrays for the CPU and device arrays for CUDA.
 
-The bodies are not inlined at the numba IR level (``inline="always"``) into the CPU's
-prange loops: numba 0.68 then drops their writes through a record's arrays (a parfor with
-an inlined ``r.x[a] = ...`` writes nothing; shown by tests/test_cuda_backend.py's parity and
-every solver test). As calls, one per particle, they are compiled on their own and LLVM
-may still inline them.
+numba inlines the bodies into the CPU's prange loops (``inline="always"``): called
+instead, each call would take and release a reference to every array of its records, an
+atomic update of a counter both threads share, once per particle. Inside a prange loop
+numba drops writes made through a NamedTuple's attribute (``particles.density[a] = ...``
+writes nothing; numba issues 5872, 7135, 10338), while writes through a tuple index
+work, so the bodies read records by name and write the particle arrays they update by
+their index in :class:`Particles` (``particles[DENSITY][a] = ...``).
 """
 
 from __future__ import annotations
@@ -59,6 +61,10 @@ class Particles(NamedTuple):
     pressure: object
     sound: object
     kind: object
+
+
+#: Indices of the arrays in :class:`Particles` that passes write (see the module docstring).
+VELOCITY, MASS, DENSITY, PRESSURE, SOUND = 1, 2, 3, 4, 5
 
 
 class NeighbourList(NamedTuple):
@@ -122,7 +128,7 @@ def separation(position, a, b, periodic, length):
     return d0, d1, d2, r2
 
 
-@sph_function
+@sph_function(inline=True)
 def density_at(a, particles, fluid, kernel, neighbours):
     """Summation density (24), the Tait pressure (25) and the sound speed of fluid
     particle ``a``.
@@ -148,15 +154,15 @@ def density_at(a, particles, fluid, kernel, neighbours):
         if r2 < support2:
             rho += mass[b] * kernel_shape(kernel.kernel_id, math.sqrt(r2) * inv_h)
     rho *= kernel.w_factor
-    particles.density[a] = rho
+    particles[DENSITY][a] = rho
     p = tait_pressure(rho, fluid.rho0, fluid.tait_b, fluid.gamma, fluid.background)
     if fluid.clamp_negative and p < 0.0:
         p = 0.0
-    particles.pressure[a] = p
-    particles.sound[a] = sound_speed(rho, fluid.rho0, fluid.c_s, fluid.gamma)
+    particles[PRESSURE][a] = p
+    particles[SOUND][a] = sound_speed(rho, fluid.rho0, fluid.c_s, fluid.gamma)
 
 
-@sph_function
+@sph_function(inline=True)
 def wall_state_at(a, particles, fluid, kernel, neighbours):
     """Pressure, density, effective mass and sound speed of wall particle ``a``,
     extrapolated from the fluid (Adami, Hu & Adams 2012).
@@ -193,14 +199,14 @@ def wall_state_at(a, particles, fluid, kernel, neighbours):
     p = (psum + hydro) / wsum if wsum > 0.0 else fluid.background
     if fluid.clamp_negative and p < 0.0:
         p = 0.0
-    pressure[a] = p
+    particles[PRESSURE][a] = p
     rho = tait_density(p, fluid.rho0, fluid.tait_b, fluid.gamma, fluid.background)
-    density[a] = rho
-    particles.mass[a] = rho * fluid.volume
-    particles.sound[a] = sound_speed(rho, fluid.rho0, fluid.c_s, fluid.gamma)
+    particles[DENSITY][a] = rho
+    particles[MASS][a] = rho * fluid.volume
+    particles[SOUND][a] = sound_speed(rho, fluid.rho0, fluid.c_s, fluid.gamma)
 
 
-@sph_function
+@sph_function(inline=True)
 def forces_at(a, particles, kernel, terms, neighbours, acceleration, xsph):
     """Momentum equation and XSPH velocity correction (26) of fluid particle ``a``.
 
@@ -269,7 +275,7 @@ def forces_at(a, particles, kernel, terms, neighbours, acceleration, xsph):
         xsph[a, 2] = xsph_eps * s2
 
 
-@sph_function
+@sph_function(inline=True)
 def concentration_gradient_at(a, particles, kernel, neighbours, grad_c):
     """``grad C_a = sum_b m_b / rho_b grad_a W_ab`` of fluid particle ``a`` (particle
     shifting).
@@ -301,7 +307,7 @@ def concentration_gradient_at(a, particles, kernel, neighbours, grad_c):
         grad_c[a, 2] = c2
 
 
-@sph_function
+@sph_function(inline=True)
 def tracer_velocity_at(a, particles, kernel, neighbours, transport):
     """The velocity of passive tracer ``a``: the Shepard-normalised SPH interpolation
 
@@ -338,8 +344,8 @@ def tracer_velocity_at(a, particles, kernel, neighbours, transport):
     scale = 1.0 / wsum if wsum > 0.0 else 0.0
     transport[a, 0] = u0 * scale
     transport[a, 1] = u1 * scale
-    velocity[a, 0] = u0 * scale
-    velocity[a, 1] = u1 * scale
+    particles[VELOCITY][a, 0] = u0 * scale
+    particles[VELOCITY][a, 1] = u1 * scale
     if three_d:
         transport[a, 2] = u2 * scale
-        velocity[a, 2] = u2 * scale
+        particles[VELOCITY][a, 2] = u2 * scale

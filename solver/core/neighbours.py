@@ -231,7 +231,10 @@ def _list_capacity_cuda(nbr):
 # search writes them there (the rows of walls far from the water are then never touched,
 # see neighbour_list). A warp of CUDA threads handles 32 consecutive particles at once, so
 # the device list is transposed, ``nbr[j, a]``: their j-th neighbours are then read from
-# consecutive addresses (coalesced), where rows would scatter every read of the warp.
+# consecutive addresses (coalesced), where rows would scatter every read of the warp. One
+# layout for both was measured on the CPU and refused: with the transposed list the
+# density and force passes of the 3D dam break take about twice as long (a thread's
+# neighbours then lie a row of N apart).
 @sph_function(inline=True, cuda=_neighbour_cuda)
 def neighbour(nbr, a, j):
     """The ``j``-th neighbour of particle ``a`` in list ``nbr`` (``nbr[a, j]``; on CUDA
@@ -268,15 +271,17 @@ class CellList(NamedTuple):
     length: object
 
 
-@sph_function
+@sph_function(inline=True)
 def neighbours_of(a, position, kind, order, cells, radius, nbr):
     """List the neighbours of particle ``a`` within ``radius`` into ``nbr`` (both targets).
 
     Returns how many it found, which may exceed :func:`list_capacity` (the list is then
     incomplete). ``order=None``: the particles are stored in cell order. See
     :func:`build_neighbour_list` for which kinds list which, and why the candidate test is
-    branch free. Not inlined into the CPU loop: compiled on its own, numba removes the
-    ``order is None`` test for each type of ``order``; the call costs once per particle.
+    branch free. Inlined into the CPU's prange loop: as a call, each particle would take
+    and release a reference to every array it is given (atomic updates of counters both
+    threads share). It writes only ``nbr``, a plain argument (numba's prange loops drop
+    writes through a NamedTuple's arrays, see :mod:`solver.backends.passes`).
     """
     ka = kind[a]
     if ka == KIND_INLET:

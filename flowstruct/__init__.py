@@ -16,8 +16,9 @@ interpolated at arbitrary points such as passive tracers (:mod:`flowstruct.inter
 
 Lagrangian measures (section IV): :func:`make_pairs`, :func:`relative_dispersion`
 (eq. 30), :func:`pair_ftle` (eq. 31), :func:`group_invariants` (Figs. 12, 14) and FTLE fields
-from the particles' own flow map, :func:`ftle_field` (:mod:`flowstruct.ftle`, which also has
-:func:`advect` and the :func:`double_gyre`).
+from the particles' own flow map, :func:`ftle_field` (:mod:`flowstruct.ftle`), validated on
+the closed-form flows of :mod:`flowstruct.analytic_flows` (:func:`advect` through the
+:func:`double_gyre` or a :func:`linear_flow`).
 
 Batch and sweeps: :func:`reduce_histories` (many histories -> Q-R PDFs and moments over
 eps_A, frame by frame in bounded memory, dask or dask.distributed), :func:`run_sweep` /
@@ -33,14 +34,16 @@ Importing the package also registers the
 
 from . import (  # noqa: F401  (modules)
     accessor,
+    analytic_flows,
     ftle,
     lagrangian,
     plot_lagrangian,
 )
+from .analytic_flows import advect, double_gyre, linear_flow
 from .batch import reduce_histories
 from .classify import classify_flow, classify_topology, trapping_region
 from .criteria import lambda2, okubo_weiss, q_criterion, swirling_strength, vorticity
-from .ftle import advect, double_gyre, ftle_field, ftle_from_flow_map, linear_flow
+from .ftle import ftle_field, ftle_from_flow_map
 from .interpolate import velocity_gradient_at
 from .invariants import invariants
 from .io import HistoryFormatError, from_arrays, open_history

@@ -1,4 +1,4 @@
-"""Finite-time Lyapunov exponent (FTLE) fields from flow maps, and advection of seed points.
+"""Finite-time Lyapunov exponent (FTLE) fields from flow maps (eq. 31, ``docs/method.md`` §5).
 
 The FTLE of the flow map ``phi: x0 -> x1`` over the time ``T = t1 - t0`` is (Haller 2001;
 Shadden, Lekien & Marsden 2005, eq. 9)::
@@ -12,8 +12,8 @@ Shadden, Lekien & Marsden 2005, eq. 9)::
 ``x1 -> x0`` run backwards: :func:`ftle_from_flow_map` is given the positions at the start of
 the integration (``x0``, where the field lives) and at its end (``x1``), whatever the sign of
 ``T``. The seed paper (section IV, eq. 31) uses only the two-particle FTLE of
-:func:`flowstruct.lagrangian.pair_ftle`; this module adds the field version of METHOD.md
-section 5, which SPH gives directly because its particles are Lagrangian.
+:func:`flowstruct.lagrangian.pair_ftle`; this module adds the field version of
+``docs/method.md`` §5, which SPH gives directly because its particles are Lagrangian.
 
 Deformation gradient on scattered points
     For each particle ``a``, the ``k`` nearest particles ``b`` at the start (a
@@ -37,17 +37,10 @@ Degenerate neighbourhoods
     ``max_condition``: coplanar or collinear neighbours, e.g. one sheet of particles), or
     when any position involved is not finite (a particle absent from a frame).
 
-Advection
-    :func:`advect` integrates seed points through an analytic velocity with the classical
-    fourth-order Runge-Kutta method at a fixed step (``steps`` equal steps over ``T``).
-    :func:`double_gyre` and :func:`linear_flow` return compiled flows (the whole integration
-    runs in one parallel numba loop); any vectorised callable ``f(x, t) -> v`` on ``(n, d)``
-    arrays and any numba ``@njit`` point function ``f(x, t, out)`` work too.
-    For the double gyre (A = 0.1, eps = 0.25, omega = 2 pi / 10, T = 10) the default
-    step ``dt = 0.05`` (200 steps) gives final positions within 5e-8 (median) and 4e-5
-    (worst, seeds on the FTLE ridges, where errors grow like exp(FTLE T) ~ 200) of a half
-    step, and FTLEs within 1e-8 (median); ``dt = 0.1`` is 16x less accurate in position and
-    twice as fast (``tests/test_ftle.py``, ``benchmarks/ftle_throughput.py``).
+Analytic flows
+    The closed-form flows used to validate this module (:func:`double_gyre`,
+    :func:`linear_flow`) and the seed advection :func:`advect` live in
+    :mod:`flowstruct.analytic_flows`; they are re-exported here.
 
 References
 ----------
@@ -62,243 +55,29 @@ Physica D 212, 271-304.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections import namedtuple
 
 import numba
 import numpy as np
 import xarray as xr
-from scipy.spatial import cKDTree
 
 from solver.core import schema
+from solver.core.neighbours import minimum_image
+
+from .analytic_flows import AnalyticFlow, advect, double_gyre, linear_flow  # noqa: F401
+from .periodic import periodic_box, periodic_tree, periods
 
 #: Particles per neighbour query block: bounds the memory of the (block, k) index arrays.
 _BLOCK = 200_000
 
-# -- analytic flows ----------------------------------------------------------------------
-
-_DOUBLE_GYRE = 0
-_LINEAR = 1
-
-
-@numba.njit(cache=True)
-def _flow_time_factor(flow_id, params, t):
-    """The part of a built-in flow that depends on time only (the same for every point,
-    so computed once per stage rather than once per point and stage)."""
-    if flow_id == _DOUBLE_GYRE:
-        return params[1] * math.sin(params[2] * t)  # a(t) = epsilon sin(omega t)
-    return 0.0
-
-
-@numba.njit(cache=True)
-def _flow_velocity(flow_id, params, x, factor, out):
-    """Velocity of a built-in analytic flow at one point (``out`` is written); ``factor``
-    is :func:`_flow_time_factor` at the time wanted."""
-    if flow_id == _DOUBLE_GYRE:
-        amplitude = params[0]
-        a = factor
-        b = 1.0 - 2.0 * a
-        f = a * x[0] * x[0] + b * x[0]
-        dfdx = 2.0 * a * x[0] + b
-        out[0] = -math.pi * amplitude * math.sin(math.pi * f) * math.cos(math.pi * x[1])
-        out[1] = math.pi * amplitude * math.cos(math.pi * f) * math.sin(math.pi * x[1]) * dfdx
-    else:  # linear: v = G x, G stored row-major in params
-        d = x.shape[0]
-        for i in range(d):
-            s = 0.0
-            for j in range(d):
-                s += params[i * d + j] * x[j]
-            out[i] = s
-
-
-@numba.njit(cache=True, parallel=True)
-def _rk4_builtin(flow_id, params, x0, t0, dt, steps):
-    n, d = x0.shape
-    # Time factors at each step's start, midpoint and end. Times are t0 + s dt, not
-    # accumulated: no drift of the clock over many steps.
-    factors = np.empty((steps, 3))
-    for s in range(steps):
-        t = t0 + s * dt
-        factors[s, 0] = _flow_time_factor(flow_id, params, t)
-        factors[s, 1] = _flow_time_factor(flow_id, params, t + 0.5 * dt)
-        factors[s, 2] = _flow_time_factor(flow_id, params, t + dt)
-    x1 = np.empty_like(x0)
-    for p in numba.prange(n):
-        x = x0[p].copy()
-        y = np.empty(d)
-        k1 = np.empty(d)
-        k2 = np.empty(d)
-        k3 = np.empty(d)
-        k4 = np.empty(d)
-        for s in range(steps):
-            _flow_velocity(flow_id, params, x, factors[s, 0], k1)
-            for k in range(d):
-                y[k] = x[k] + 0.5 * dt * k1[k]
-            _flow_velocity(flow_id, params, y, factors[s, 1], k2)
-            for k in range(d):
-                y[k] = x[k] + 0.5 * dt * k2[k]
-            _flow_velocity(flow_id, params, y, factors[s, 1], k3)
-            for k in range(d):
-                y[k] = x[k] + dt * k3[k]
-            _flow_velocity(flow_id, params, y, factors[s, 2], k4)
-            for k in range(d):
-                x[k] += dt / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k])
-        x1[p] = x
-    return x1
-
-
-@numba.njit(parallel=True)
-def _rk4_point_function(f, x0, t0, dt, steps):
-    # No cache=True: numba cannot cache a function whose argument is another function
-    # (each session compiles it once per user function).
-    n, d = x0.shape
-    x1 = np.empty_like(x0)
-    for p in numba.prange(n):
-        x = x0[p].copy()
-        y = np.empty(d)
-        k1 = np.empty(d)
-        k2 = np.empty(d)
-        k3 = np.empty(d)
-        k4 = np.empty(d)
-        for s in range(steps):
-            t = t0 + s * dt
-            f(x, t, k1)
-            for k in range(d):
-                y[k] = x[k] + 0.5 * dt * k1[k]
-            f(y, t + 0.5 * dt, k2)
-            for k in range(d):
-                y[k] = x[k] + 0.5 * dt * k2[k]
-            f(y, t + 0.5 * dt, k3)
-            for k in range(d):
-                y[k] = x[k] + dt * k3[k]
-            f(y, t + dt, k4)
-            for k in range(d):
-                x[k] += dt / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k])
-        x1[p] = x
-    return x1
-
-
-@numba.njit(cache=True, parallel=True)
-def _evaluate_builtin(flow_id, params, x, t):
-    n, d = x.shape
-    v = np.empty_like(x)
-    factor = _flow_time_factor(flow_id, params, t)
-    for p in numba.prange(n):
-        out = np.empty(d)
-        _flow_velocity(flow_id, params, x[p], factor, out)
-        v[p] = out
-    return v
-
-
-@dataclass(frozen=True)
-class AnalyticFlow:
-    """A compiled analytic velocity field ``v(x, t)``, for :func:`advect`.
-
-    Calling it, ``flow(x, t)``, evaluates the velocity at the points ``x`` (shape ``(n, d)``).
-    Build one with :func:`double_gyre` or :func:`linear_flow`.
-    """
-
-    name: str
-    flow_id: int
-    params: tuple
-    dimension: int
-
-    def __call__(self, x, t):
-        x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=np.float64)))
-        if x.shape[1] != self.dimension:
-            raise ValueError(f"{self.name}: points must have shape (n, {self.dimension}), "
-                             f"got {x.shape}")
-        return _evaluate_builtin(self.flow_id, np.asarray(self.params, dtype=np.float64), x,
-                                 float(t))
-
-
-def double_gyre(A=0.1, epsilon=0.25, omega=2.0 * math.pi / 10.0):
-    """The time-periodic double gyre (Shadden, Lekien & Marsden 2005, eq. 39) on [0,2]x[0,1].
-
-    ``u = -pi A sin(pi f) cos(pi y)``, ``v = pi A cos(pi f) sin(pi y) df/dx`` with
-    ``f(x, t) = a x^2 + (1 - 2 a) x`` and ``a = epsilon sin(omega t)``. The defaults are the
-    paper's (and the FTLE literature's usual) parameters.
-    """
-    return AnalyticFlow("double_gyre", _DOUBLE_GYRE, (float(A), float(epsilon), float(omega)), 2)
-
-
-def linear_flow(gradient):
-    """The steady linear flow ``v = G x`` of a constant velocity gradient ``G`` (d x d).
-
-    ``G = [[s, 0], [0, -s]]`` is a pure strain (FTLE ``s``), ``[[0, -w], [w, 0]]`` a solid
-    rotation (FTLE 0), ``[[0, g], [0, 0]]`` a simple shear.
-    """
-    gradient = np.asarray(gradient, dtype=np.float64)
-    if gradient.ndim != 2 or gradient.shape[0] != gradient.shape[1] or gradient.shape[0] not in (
-            2, 3):
-        raise ValueError(f"linear_flow: gradient must be 2x2 or 3x3, got shape {gradient.shape}")
-    return AnalyticFlow("linear", _LINEAR, tuple(gradient.ravel()), gradient.shape[0])
-
-
-def _is_numba_dispatcher(obj):
-    return isinstance(obj, numba.core.registry.CPUDispatcher)
-
-
-def advect(velocity, x0, t0, T, *, steps=None, dt=None, method="rk4"):
-    """Positions of seed points advected through an analytic velocity field.
-
-    Parameters
-    ----------
-    velocity : AnalyticFlow, numba dispatcher or callable
-        * an :class:`AnalyticFlow` (:func:`double_gyre`, :func:`linear_flow`): integrated in
-          one compiled, parallel loop;
-        * a numba ``@njit`` point function ``f(x, t, out)`` writing the velocity at one point
-          ``x`` (1-D, length d) into ``out``: also compiled (once per session and function);
-        * any other callable ``f(x, t) -> v`` on ``(n, d)`` arrays (vectorised numpy):
-          stepped from Python, four calls per step.
-    x0 : array_like, shape (n, d)
-        Seed positions at ``t0``.
-    t0, T : float
-        Start time and integration time; ``T < 0`` integrates backwards.
-    steps, dt : int or float, optional
-        Number of equal steps over ``T``, or the largest step (``steps = ceil(|T| / dt)``);
-        default ``dt = 0.05``.
-    method : {"rk4"}
-        Classical fourth-order Runge-Kutta at a fixed step (global error ``O(dt^4)``).
-
-    Returns
-    -------
-    numpy.ndarray, shape (n, d)
-        Positions at ``t0 + T``.
-    """
-    if method != "rk4":
-        raise ValueError(f"advect: method must be 'rk4', got {method!r}")
-    x0 = np.ascontiguousarray(np.atleast_2d(np.asarray(x0, dtype=np.float64)))
-    if x0.ndim != 2 or x0.shape[1] not in (2, 3):
-        raise ValueError(f"advect: x0 must have shape (n, 2) or (n, 3), got {x0.shape}")
-    T = float(T)
-    if steps is None:
-        dt = 0.05 if dt is None else float(dt)
-        if not dt > 0:
-            raise ValueError(f"advect: dt must be positive, got {dt}")
-        steps = max(1, math.ceil(abs(T) / dt - 1e-9))
-    steps = int(steps)
-    if steps < 1:
-        raise ValueError(f"advect: steps must be at least 1, got {steps}")
-    h = T / steps  # signed
-    if isinstance(velocity, AnalyticFlow):
-        if x0.shape[1] != velocity.dimension:
-            raise ValueError(f"advect: {velocity.name} is {velocity.dimension}D but x0 has "
-                             f"{x0.shape[1]} components")
-        return _rk4_builtin(velocity.flow_id, np.asarray(velocity.params, dtype=np.float64),
-                            x0, float(t0), h, steps)
-    if _is_numba_dispatcher(velocity):
-        return _rk4_point_function(velocity, x0, float(t0), h, steps)
-    if not callable(velocity):
-        raise TypeError(f"advect: velocity must be callable, got {type(velocity).__name__}")
-    x = x0.copy()
-    for s in range(steps):
-        t = float(t0) + s * h
-        k1 = np.asarray(velocity(x, t))
-        k2 = np.asarray(velocity(x + 0.5 * h * k1, t + 0.5 * h))
-        k3 = np.asarray(velocity(x + 0.5 * h * k2, t + 0.5 * h))
-        k4 = np.asarray(velocity(x + h * k3, t + h))
-        x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return x
+#: The flow map as the compiled kernel reads it: positions at both ends (sorted, (n, d))
+#: and the per-axis period (0: not periodic).
+_FlowMap = namedtuple("_FlowMap", "x0 x1 period")
+#: When a neighbourhood determines F: ``abs_t`` = |T|, at least ``min_neighbours``
+#: neighbours and an eigenvalue ratio of M at most ``max_condition``.
+_FitLimits = namedtuple("_FitLimits", "abs_t min_neighbours max_condition")
+#: Per point results the kernel writes: FTLE, validity flag, neighbours used.
+_FtleResult = namedtuple("_FtleResult", "ftle valid count")
 
 
 # -- FTLE from a scattered flow map ---------------------------------------------------------
@@ -339,170 +118,176 @@ def _sym3_extremes(a00, a01, a02, a11, a12, a22):
     return smallest, largest
 
 
+@numba.njit(cache=True, inline="always")
+def _determined(count, m_extremes, limits):
+    """Whether the neighbourhood fixes F: enough neighbours, and M = sum dX dX^T not
+    near-singular (collinear or coplanar neighbours)."""
+    lo, hi = m_extremes
+    return count >= limits.min_neighbours and hi > 0.0 and not lo <= hi / limits.max_condition
+
+
+@numba.njit(cache=True, inline="always")
+def _offset_moments_2d(x0, x1, a, neighbours, r, period):
+    """Neighbours used, and the sums M = sum dX dX^T (m00, m01, m11) and B = sum dY dX^T
+    (b00, b01, b10, b11) over point ``a``'s neighbours ``neighbours[r]`` (minimum
+    image)."""
+    n_total = x0.shape[0]
+    p0, p1 = period[0], period[1]
+    m00 = m01 = m11 = 0.0
+    b00 = b01 = b10 = b11 = 0.0
+    count = 0
+    for s in range(neighbours.shape[1]):
+        b = neighbours[r, s]
+        if b >= n_total or b == a:
+            continue
+        dx0 = minimum_image(x0[b, 0] - x0[a, 0], p0 > 0.0, p0)
+        dx1 = minimum_image(x0[b, 1] - x0[a, 1], p1 > 0.0, p1)
+        dy0 = minimum_image(x1[b, 0] - x1[a, 0], p0 > 0.0, p0)
+        dy1 = minimum_image(x1[b, 1] - x1[a, 1], p1 > 0.0, p1)
+        count += 1
+        m00 += dx0 * dx0
+        m01 += dx0 * dx1
+        m11 += dx1 * dx1
+        b00 += dy0 * dx0
+        b01 += dy0 * dx1
+        b10 += dy1 * dx0
+        b11 += dy1 * dx1
+    return count, (m00, m01, m11), (b00, b01, b10, b11)
+
+
+@numba.njit(cache=True, inline="always")
+def _cauchy_green_2d(m, b):
+    """C = F^T F with F = B M^-1 (2D; M symmetric, given as m00, m01, m11)."""
+    m00, m01, m11 = m
+    b00, b01, b10, b11 = b
+    det = m00 * m11 - m01 * m01
+    i00, i01, i11 = m11 / det, -m01 / det, m00 / det
+    f00 = b00 * i00 + b01 * i01
+    f01 = b00 * i01 + b01 * i11
+    f10 = b10 * i00 + b11 * i01
+    f11 = b10 * i01 + b11 * i11
+    return f00 * f00 + f10 * f10, f00 * f01 + f10 * f11, f01 * f01 + f11 * f11
+
+
+@numba.njit(cache=True, inline="always")
+def _offset_moments_3d(x0, x1, a, neighbours, r, period):
+    """As :func:`_offset_moments_2d` in 3D: M as (m00, m01, m02, m11, m12, m22), B row-major."""
+    n_total = x0.shape[0]
+    p0, p1, p2 = period[0], period[1], period[2]
+    m00 = m01 = m02 = m11 = m12 = m22 = 0.0
+    b00 = b01 = b02 = b10 = b11 = b12 = b20 = b21 = b22 = 0.0
+    count = 0
+    for s in range(neighbours.shape[1]):
+        b = neighbours[r, s]
+        if b >= n_total or b == a:
+            continue
+        u0 = minimum_image(x0[b, 0] - x0[a, 0], p0 > 0.0, p0)
+        u1 = minimum_image(x0[b, 1] - x0[a, 1], p1 > 0.0, p1)
+        u2 = minimum_image(x0[b, 2] - x0[a, 2], p2 > 0.0, p2)
+        w0 = minimum_image(x1[b, 0] - x1[a, 0], p0 > 0.0, p0)
+        w1 = minimum_image(x1[b, 1] - x1[a, 1], p1 > 0.0, p1)
+        w2 = minimum_image(x1[b, 2] - x1[a, 2], p2 > 0.0, p2)
+        count += 1
+        m00 += u0 * u0
+        m01 += u0 * u1
+        m02 += u0 * u2
+        m11 += u1 * u1
+        m12 += u1 * u2
+        m22 += u2 * u2
+        b00 += w0 * u0
+        b01 += w0 * u1
+        b02 += w0 * u2
+        b10 += w1 * u0
+        b11 += w1 * u1
+        b12 += w1 * u2
+        b20 += w2 * u0
+        b21 += w2 * u1
+        b22 += w2 * u2
+    return count, (m00, m01, m02, m11, m12, m22), (b00, b01, b02, b10, b11, b12, b20, b21, b22)
+
+
+@numba.njit(cache=True, inline="always")
+def _cauchy_green_3d(m, b):
+    """C = F^T F with F = B M^-1 (3D; M^-1 by the adjugate of the symmetric M)."""
+    m00, m01, m02, m11, m12, m22 = m
+    b00, b01, b02, b10, b11, b12, b20, b21, b22 = b
+    c00 = m11 * m22 - m12 * m12
+    c01 = m02 * m12 - m01 * m22
+    c02 = m01 * m12 - m02 * m11
+    c11 = m00 * m22 - m02 * m02
+    c12 = m01 * m02 - m00 * m12
+    c22 = m00 * m11 - m01 * m01
+    det = m00 * c00 + m01 * c01 + m02 * c02
+    i00, i01, i02 = c00 / det, c01 / det, c02 / det
+    i11, i12, i22 = c11 / det, c12 / det, c22 / det
+    f00 = b00 * i00 + b01 * i01 + b02 * i02
+    f01 = b00 * i01 + b01 * i11 + b02 * i12
+    f02 = b00 * i02 + b01 * i12 + b02 * i22
+    f10 = b10 * i00 + b11 * i01 + b12 * i02
+    f11 = b10 * i01 + b11 * i11 + b12 * i12
+    f12 = b10 * i02 + b11 * i12 + b12 * i22
+    f20 = b20 * i00 + b21 * i01 + b22 * i02
+    f21 = b20 * i01 + b21 * i11 + b22 * i12
+    f22 = b20 * i02 + b21 * i12 + b22 * i22
+    return (f00 * f00 + f10 * f10 + f20 * f20, f00 * f01 + f10 * f11 + f20 * f21,
+            f00 * f02 + f10 * f12 + f20 * f22, f01 * f01 + f11 * f11 + f21 * f21,
+            f01 * f02 + f11 * f12 + f21 * f22, f02 * f02 + f12 * f12 + f22 * f22)
+
+
+# The 2D and 3D fits stay two sets of scalar functions (moments, then C) rather than one
+# loop over d: the sums live in registers, with no per-particle arrays, which is what makes
+# the kernel fast; everything around them (the particle loop, the validity rule, the
+# output) is the one _ftle_block below.
+@numba.njit(cache=True, inline="always")
+def _largest_stretch(flow_map, a, neighbours, r, limits):
+    """Neighbours used and lambda_max(C) of point ``a``, whose neighbours are
+    ``neighbours[r]`` (0 when F is not determined)."""
+    x0, x1, period = flow_map
+    if x0.shape[1] == 2:
+        count, m, b = _offset_moments_2d(x0, x1, a, neighbours, r, period)
+        if not _determined(count, _sym2_extremes(*m), limits):
+            return count, 0.0
+        return count, _sym2_extremes(*_cauchy_green_2d(m, b))[1]
+    count, m, b = _offset_moments_3d(x0, x1, a, neighbours, r, period)
+    if not _determined(count, _sym3_extremes(*m), limits):
+        return count, 0.0
+    return count, _sym3_extremes(*_cauchy_green_3d(m, b))[1]
+
+
+#: Row ranges the parallel loop hands out: enough for the threads to balance, few enough that
+#: the per-range call costs nothing.
+_ROW_RANGES = 256
+
+
 @numba.njit(cache=True)
-def _minimum_image(delta, period):
-    if period > 0.0:
-        return delta - period * math.floor(delta / period + 0.5)
-    return delta
+def _ftle_rows(flow_map, start, neighbours, limits, result, first, stop):
+    """FTLE of the rows ``first .. stop`` of a block (:func:`_ftle_block`)."""
+    ftle, valid, neighbours_used = result
+    for r in range(first, stop):
+        a = start + r
+        count, lam = _largest_stretch(flow_map, a, neighbours, r, limits)
+        neighbours_used[a] = count
+        if lam > 0.0:
+            ftle[a] = 0.5 * math.log(lam) / limits.abs_t
+            valid[a] = True
+        else:
+            ftle[a] = np.nan
+            valid[a] = False
 
 
 @numba.njit(cache=True, parallel=True)
-def _ftle_block_2d(x0, x1, start, nbr, period, abs_t, min_neighbours, max_condition, out,
-                   valid, count_out):
-    """FTLE of particles ``start .. start + len(nbr)`` in 2D; ``nbr`` their neighbour
-    indices (``len(x0)`` marks a missing neighbour). Scalar code: no allocation per
-    particle."""
-    n_total = x0.shape[0]
-    n_block, k = nbr.shape
-    px, py = period[0], period[1]
-    for r in numba.prange(n_block):
-        a = start + r
-        m00 = m01 = m11 = 0.0
-        b00 = b01 = b10 = b11 = 0.0
-        count = 0
-        for s in range(k):
-            b = nbr[r, s]
-            if b >= n_total or b == a:
-                continue
-            dx0 = _minimum_image(x0[b, 0] - x0[a, 0], px)
-            dx1 = _minimum_image(x0[b, 1] - x0[a, 1], py)
-            dy0 = _minimum_image(x1[b, 0] - x1[a, 0], px)
-            dy1 = _minimum_image(x1[b, 1] - x1[a, 1], py)
-            count += 1
-            m00 += dx0 * dx0
-            m01 += dx0 * dx1
-            m11 += dx1 * dx1
-            b00 += dy0 * dx0
-            b01 += dy0 * dx1
-            b10 += dy1 * dx0
-            b11 += dy1 * dx1
-        count_out[a] = count
-        out[a] = np.nan
-        valid[a] = False
-        if count < min_neighbours:
-            continue
-        lo, hi = _sym2_extremes(m00, m01, m11)
-        if not (hi > 0.0) or lo <= hi / max_condition:
-            continue  # collinear neighbours: F is not determined
-        det = m00 * m11 - m01 * m01
-        i00, i01, i11 = m11 / det, -m01 / det, m00 / det
-        f00 = b00 * i00 + b01 * i01
-        f01 = b00 * i01 + b01 * i11
-        f10 = b10 * i00 + b11 * i01
-        f11 = b10 * i01 + b11 * i11
-        c00 = f00 * f00 + f10 * f10
-        c01 = f00 * f01 + f10 * f11
-        c11 = f01 * f01 + f11 * f11
-        _, lam = _sym2_extremes(c00, c01, c11)
-        if lam > 0.0:
-            out[a] = 0.5 * math.log(lam) / abs_t
-            valid[a] = True
-
-
-@numba.njit(cache=True, parallel=True)
-def _ftle_block_3d(x0, x1, start, nbr, period, abs_t, min_neighbours, max_condition, out,
-                   valid, count_out):
-    """As :func:`_ftle_block_2d`, in 3D."""
-    n_total = x0.shape[0]
-    n_block, k = nbr.shape
-    px, py, pz = period[0], period[1], period[2]
-    for r in numba.prange(n_block):
-        a = start + r
-        m00 = m01 = m02 = m11 = m12 = m22 = 0.0
-        b00 = b01 = b02 = b10 = b11 = b12 = b20 = b21 = b22 = 0.0
-        count = 0
-        for s in range(k):
-            b = nbr[r, s]
-            if b >= n_total or b == a:
-                continue
-            u0 = _minimum_image(x0[b, 0] - x0[a, 0], px)
-            u1 = _minimum_image(x0[b, 1] - x0[a, 1], py)
-            u2 = _minimum_image(x0[b, 2] - x0[a, 2], pz)
-            w0 = _minimum_image(x1[b, 0] - x1[a, 0], px)
-            w1 = _minimum_image(x1[b, 1] - x1[a, 1], py)
-            w2 = _minimum_image(x1[b, 2] - x1[a, 2], pz)
-            count += 1
-            m00 += u0 * u0
-            m01 += u0 * u1
-            m02 += u0 * u2
-            m11 += u1 * u1
-            m12 += u1 * u2
-            m22 += u2 * u2
-            b00 += w0 * u0
-            b01 += w0 * u1
-            b02 += w0 * u2
-            b10 += w1 * u0
-            b11 += w1 * u1
-            b12 += w1 * u2
-            b20 += w2 * u0
-            b21 += w2 * u1
-            b22 += w2 * u2
-        count_out[a] = count
-        out[a] = np.nan
-        valid[a] = False
-        if count < min_neighbours:
-            continue
-        lo, hi = _sym3_extremes(m00, m01, m02, m11, m12, m22)
-        if not (hi > 0.0) or lo <= hi / max_condition:
-            continue  # coplanar or collinear neighbours: F is not determined
-        # Inverse of the symmetric M by its adjugate.
-        c00 = m11 * m22 - m12 * m12
-        c01 = m02 * m12 - m01 * m22
-        c02 = m01 * m12 - m02 * m11
-        c11 = m00 * m22 - m02 * m02
-        c12 = m01 * m02 - m00 * m12
-        c22 = m00 * m11 - m01 * m01
-        det = m00 * c00 + m01 * c01 + m02 * c02
-        i00, i01, i02 = c00 / det, c01 / det, c02 / det
-        i11, i12, i22 = c11 / det, c12 / det, c22 / det
-        # F = B M^-1
-        f00 = b00 * i00 + b01 * i01 + b02 * i02
-        f01 = b00 * i01 + b01 * i11 + b02 * i12
-        f02 = b00 * i02 + b01 * i12 + b02 * i22
-        f10 = b10 * i00 + b11 * i01 + b12 * i02
-        f11 = b10 * i01 + b11 * i11 + b12 * i12
-        f12 = b10 * i02 + b11 * i12 + b12 * i22
-        f20 = b20 * i00 + b21 * i01 + b22 * i02
-        f21 = b20 * i01 + b21 * i11 + b22 * i12
-        f22 = b20 * i02 + b21 * i12 + b22 * i22
-        # C = F^T F
-        s00 = f00 * f00 + f10 * f10 + f20 * f20
-        s01 = f00 * f01 + f10 * f11 + f20 * f21
-        s02 = f00 * f02 + f10 * f12 + f20 * f22
-        s11 = f01 * f01 + f11 * f11 + f21 * f21
-        s12 = f01 * f02 + f11 * f12 + f21 * f22
-        s22 = f02 * f02 + f12 * f12 + f22 * f22
-        _, lam = _sym3_extremes(s00, s01, s02, s11, s12, s22)
-        if lam > 0.0:
-            out[a] = 0.5 * math.log(lam) / abs_t
-            valid[a] = True
-
-
-def _periods(period, d):
-    if period is None:
-        return np.zeros(d)
-    period = np.asarray(period, dtype=np.float64).reshape(-1)
-    if period.size != d:
-        raise ValueError(f"period must have {d} entries (0 for a non-periodic axis), got {period}")
-    return np.where(np.isfinite(period) & (period > 0), period, 0.0)
-
-
-def _neighbour_tree(x0, period, finite=None):
-    """A cKDTree of the finite start positions, periodic on the axes with a period."""
-    if finite is None:
-        finite = np.all(np.isfinite(x0), axis=1)
-    index = np.flatnonzero(finite)
-    points = x0[finite]
-    if np.any(period > 0):
-        # cKDTree's boxsize wraps every axis: give non-periodic axes a box much larger than
-        # the data, so that they never wrap.
-        lower = points.min(axis=0) if points.size else np.zeros(x0.shape[1])
-        extent = (points.max(axis=0) - lower) if points.size else np.ones(x0.shape[1])
-        box = np.where(period > 0, period, 4.0 * extent + 1.0)
-        shifted = np.where(period > 0, np.mod(points - lower, np.where(period > 0, period, 1.0)),
-                           points - lower)
-        return cKDTree(shifted, boxsize=box), index, lower, box
-    return cKDTree(points), index, None, None
+def _ftle_block(flow_map, start, neighbours, limits, result):
+    """FTLE (eq. 31's field form) of points ``start .. start + len(neighbours)``;
+    ``neighbours`` their neighbour indices (``len(x0)`` marks a missing neighbour)."""
+    # The parallel loop runs over row ranges, each one call of the serial _ftle_rows, where
+    # the scalar helpers are inlined into one loop body: inlined into a prange body, the
+    # tuples they return fail numba's parfor array analysis (numba 0.68, "Dimension
+    # mismatch").
+    n_rows = neighbours.shape[0]
+    n_ranges = min(n_rows, _ROW_RANGES)
+    for c in numba.prange(n_ranges):
+        _ftle_rows(flow_map, start, neighbours, limits, result, c * n_rows // n_ranges,
+                   (c + 1) * n_rows // n_ranges)
 
 
 def ftle_from_flow_map(x0, x1, T, *, neighbours=None, radius=None, min_neighbours=None,
@@ -539,6 +324,37 @@ def ftle_from_flow_map(x0, x1, T, *, neighbours=None, radius=None, min_neighbour
     count : numpy.ndarray of int, shape (n,)
         Neighbours used.
     """
+    x0, x1, T = _checked_flow_map(x0, x1, T)
+    n, d = x0.shape
+    k = 3 ** d - 1 if neighbours is None else int(neighbours)
+    if k < d:
+        raise ValueError(f"neighbours must be at least the dimension {d}, got {k}")
+    limits = _FitLimits(abs(T), d if min_neighbours is None else int(min_neighbours),
+                        float(max_condition))
+    # Work in a spatially sorted order (points of one cell together): the tree query and
+    # the kernel then read neighbours that sit close in memory, which matters for large
+    # sets stored in random order (a history ordered by id after the flow has mixed).
+    order = _spatial_order(x0)
+    flow_map = _FlowMap(np.ascontiguousarray(x0[order]), np.ascontiguousarray(x1[order]),
+                        periods(period, d))
+    result = _FtleResult(np.full(n, np.nan), np.zeros(n, dtype=bool), np.zeros(n, dtype=np.int64))
+    # Points absent from either end are nobody's neighbour.
+    usable = (np.all(np.isfinite(flow_map.x0), axis=1)
+              & np.all(np.isfinite(flow_map.x1), axis=1))
+    tree = periodic_tree(flow_map.x0, flow_map.period, usable)
+    if tree.tree.n > 0:
+        bound = np.inf if radius is None else float(radius)
+        for start in range(0, n, _BLOCK):
+            block = slice(start, min(start + _BLOCK, n))
+            nbr = _nearest_neighbours(tree, flow_map.x0[block], usable[block], k + 1, bound,
+                                      workers, missing=n)
+            _ftle_block(flow_map, start, nbr, limits, result)
+    return tuple(_unsorted(values, order) for values in result)
+
+
+def _checked_flow_map(x0, x1, T):
+    """``x0``, ``x1`` as float arrays of one shape ``(n, 2 | 3)`` and ``T`` as a finite,
+    non-zero float, or ValueError."""
     x0 = np.asarray(x0, dtype=np.float64)
     x1 = np.asarray(x1, dtype=np.float64)
     if x0.ndim != 2 or x0.shape[1] not in (2, 3):
@@ -548,50 +364,29 @@ def ftle_from_flow_map(x0, x1, T, *, neighbours=None, radius=None, min_neighbour
     T = float(T)
     if not (math.isfinite(T) and T != 0.0):
         raise ValueError(f"T must be finite and non-zero, got {T}")
-    n, d = x0.shape
-    k = 3 ** d - 1 if neighbours is None else int(neighbours)
-    if k < d:
-        raise ValueError(f"neighbours must be at least the dimension {d}, got {k}")
-    min_neighbours = d if min_neighbours is None else int(min_neighbours)
-    periods = _periods(period, d)
-    # Work in a spatially sorted order (points of one cell together): the tree query and
-    # the kernel then read neighbours that sit close in memory, which matters for large
-    # sets stored in random order (a history ordered by id after the flow has mixed).
-    order = _spatial_order(x0)
-    x0 = np.ascontiguousarray(x0[order])
-    x1 = np.ascontiguousarray(x1[order])
-    out = np.full(n, np.nan)
-    valid = np.zeros(n, dtype=bool)
-    count = np.zeros(n, dtype=np.int64)
-    # Points absent from either end are nobody's neighbour.
-    usable = np.all(np.isfinite(x0), axis=1) & np.all(np.isfinite(x1), axis=1)
-    tree, index, lower, _box = _neighbour_tree(x0, periods, usable)
-    m = tree.n
-    kernel = _ftle_block_2d if d == 2 else _ftle_block_3d
-    if m > 0:
-        kq = min(k + 1, m)
-        bound = np.inf if radius is None else float(radius)
-        for start in range(0, n, _BLOCK):
-            stop = min(start + _BLOCK, n)
-            finite = usable[start:stop]
-            query = np.where(finite[:, None], x0[start:stop], 0.0)
-            if lower is not None:
-                query = np.where(periods > 0, np.mod(query - lower, np.where(
-                    periods > 0, periods, 1.0)), query - lower)
-            _, idx = tree.query(query, k=kq, distance_upper_bound=bound, workers=workers)
-            idx = np.asarray(idx).reshape(stop - start, kq)
-            # Tree indices -> point indices; "missing" (== tree.n) -> n.
-            nbr = np.where(idx < m, index[np.minimum(idx, m - 1)], n).astype(np.int64)
-            nbr[~finite] = n
-            kernel(x0, x1, start, nbr, periods, abs(T), min_neighbours, float(max_condition),
-                   out, valid, count)
-    result = np.empty_like(out)
-    result[order] = out
-    valid_out = np.empty_like(valid)
-    valid_out[order] = valid
-    count_out = np.empty_like(count)
-    count_out[order] = count
-    return result, valid_out, count_out
+    return x0, x1, T
+
+
+def _nearest_neighbours(tree, points, finite, k, bound, workers, *, missing):
+    """Indices (into the points the :class:`~flowstruct.periodic.PeriodicTree` was built
+    from) of the ``k`` nearest tree points of each of ``points`` within ``bound``, self
+    included; ``missing`` where there are fewer, and for the rows not ``finite``."""
+    m = tree.tree.n
+    kq = min(k, m)
+    query = tree.wrap(np.where(finite[:, None], points, 0.0))
+    _, idx = tree.tree.query(query, k=kq, distance_upper_bound=bound, workers=workers)
+    idx = np.asarray(idx).reshape(len(points), kq)
+    # Tree indices -> point indices; "missing" (== tree.n) -> missing.
+    nbr = np.where(idx < m, tree.index[np.minimum(idx, m - 1)], missing).astype(np.int64)
+    nbr[~finite] = missing
+    return nbr
+
+
+def _unsorted(values, order):
+    """``values`` given in the sorted order ``order``, back in the caller's order."""
+    out = np.empty_like(values)
+    out[order] = values
+    return out
 
 
 def _spatial_order(x):
@@ -617,12 +412,12 @@ def _spatial_order(x):
 # -- FTLE field of a particle history ----------------------------------------------------------
 
 
-def _nearest_frame(ds, t, name):
+def nearest_frame_index(ds, t):
+    """Index of the frame of ``ds`` whose time is nearest ``t`` (the first of equals)."""
     times = np.asarray(ds["time"].values, dtype=np.float64)
     if times.size == 0:
-        raise ValueError("ftle_field: the Dataset has no frames")
-    k = int(np.argmin(np.abs(times - float(t))))
-    return k
+        raise ValueError("the Dataset has no frames")
+    return int(np.argmin(np.abs(times - float(t))))
 
 
 def ftle_field(ds, t0, t1, *, kinds=(schema.KIND_FLUID,), neighbours=None, radius=None,
@@ -659,11 +454,7 @@ def ftle_field(ds, t0, t1, *, kinds=(schema.KIND_FLUID,), neighbours=None, radiu
     for name in ("position", "kind", "time"):
         if name not in ds.variables:
             raise ValueError(f"ftle_field: the Dataset has no {name!r} (see data_schema.md)")
-    k0 = _nearest_frame(ds, t0, "t0")
-    k1 = _nearest_frame(ds, t1, "t1")
-    if k0 == k1:
-        raise ValueError(f"ftle_field: t0={t0} and t1={t1} select the same frame "
-                         f"(time {float(ds['time'][k0])}); the FTLE needs two frames")
+    k0, k1 = _two_frames(ds, t0, t1)
     time0 = float(ds["time"].values[k0])
     time1 = float(ds["time"].values[k1])
     T = time1 - time0
@@ -673,17 +464,7 @@ def ftle_field(ds, t0, t1, *, kinds=(schema.KIND_FLUID,), neighbours=None, radiu
     use = np.isin(kind, np.asarray(kinds))
     use &= np.all(np.isfinite(p0), axis=1) & np.all(np.isfinite(p1), axis=1)
     d = p0.shape[1]
-    period = np.zeros(d)
-    if "periodic" in ds.attrs:
-        periodic = np.atleast_1d(np.asarray(ds.attrs["periodic"])).astype(bool)
-        if periodic.any():
-            try:
-                length = (np.asarray(ds.attrs["domain_upper"], dtype=np.float64)
-                          - np.asarray(ds.attrs["domain_lower"], dtype=np.float64))
-            except KeyError as error:
-                raise ValueError("ftle_field: a periodic Dataset needs the attributes "
-                                 "'domain_lower' and 'domain_upper'") from error
-            period = np.where(periodic, length, 0.0)
+    period = periodic_box(ds.attrs, d).period
     if radius is None and "smoothing_length" in ds.attrs:
         radius = 2.0 * float(ds.attrs["smoothing_length"])
     values = np.full(p0.shape[0], np.nan)
@@ -710,6 +491,18 @@ def ftle_field(ds, t0, t1, *, kinds=(schema.KIND_FLUID,), neighbours=None, radiu
                "neighbours": int(3 ** d - 1 if neighbours is None else neighbours),
                "radius": float("inf") if radius is None else float(radius)},
     )
+
+
+def _two_frames(ds, t0, t1):
+    """The frame indices nearest ``t0`` and ``t1``; ValueError when they are the same."""
+    try:
+        k0, k1 = nearest_frame_index(ds, t0), nearest_frame_index(ds, t1)
+    except ValueError as error:
+        raise ValueError(f"ftle_field: {error}") from error
+    if k0 == k1:
+        raise ValueError(f"ftle_field: t0={t0} and t1={t1} select the same frame "
+                         f"(time {float(ds['time'][k0])}); the FTLE needs two frames")
+    return k0, k1
 
 
 def grid_ftle(x1_grid, spacing, T):

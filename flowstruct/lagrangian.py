@@ -1,5 +1,5 @@
 """Lagrangian measures of a particle history: pairs, relative dispersion, pair FTLE, and the
-averaged invariants of a marked group (seed paper section IV, METHOD.md section 5).
+averaged invariants of a marked group (seed paper section IV, ``docs/method.md`` §5).
 
 * :func:`make_pairs` couples initially nearby particles, reproducibly (rule below), or each
   tracer with its parent;
@@ -23,7 +23,7 @@ What the paper leaves unclear (decided here)
     * Eq. 30 is printed ``D(t; t0, d0)^2 = 1/(N/2) sum_{a=1,3,5,...} |x_a - x_{a+1}|^2``
       while the sentence before it says "paired to form N couples": with the sum over every
       other particle, ``N`` is the number of *particles* and there are ``N/2`` couples
-      (METHOD.md section 5), so ``D^2`` is the mean square separation over the couples.
+      (``docs/method.md`` §5), so ``D^2`` is the mean square separation over the couples.
       It is the separation itself, not its change ``|d - d0|`` used by some authors; ``t0``
       and ``d0`` only say that the couples were formed at ``t0`` with separations ``d0``.
     * Eq. 31, ``Lambda(t) = log(d(t)/d0)/t``: ``log`` is the natural logarithm and ``t``
@@ -42,11 +42,11 @@ import xarray as xr
 
 from solver.core import schema
 
-from .ftle import _neighbour_tree
+from .ftle import nearest_frame_index
 from .interpolate import velocity_gradient_at
 from .invariants import invariants
 from .periodic import minimum_image as _minimum_image
-from .periodic import periodic_box
+from .periodic import periodic_box, periodic_tree
 from .vgt import normalise_vgt, smooth_vgt, velocity_gradient
 
 COUPLES = ("nearest", "parent")
@@ -84,9 +84,8 @@ def _period(ds, d):
 
 def _reference_frame(ds, ids, time):
     """Index of the reference frame: nearest to ``time``, else the first with all ``ids``."""
-    times = np.asarray(ds["time"].values, dtype=np.float64)
     if time is not None:
-        return int(np.argmin(np.abs(times - float(time))))
+        return nearest_frame_index(ds, time)
     pos = ds["position"].sel({schema.PARTICLE_DIM: ids})
     exists = np.isfinite(pos).all(schema.SPACE_DIM).all(schema.PARTICLE_DIM).values
     frames = np.flatnonzero(exists)
@@ -137,54 +136,14 @@ def make_pairs(ds, particles=None, *, couple="nearest", radius=None, time=None):
     for name in ("position", "kind"):
         if name not in ds.variables:
             raise ValueError(f"make_pairs: the Dataset has no {name!r} (see data_schema.md)")
-    pdim = schema.PARTICLE_DIM
-    kind_of = ds["kind"].to_series()
-    d = ds.sizes[schema.SPACE_DIM]
-    period = _period(ds, d)
-
+    period = _period(ds, ds.sizes[schema.SPACE_DIM])
     if couple == "parent":
-        if "parent" not in ds.variables:
-            raise ValueError("make_pairs(couple='parent'): the Dataset has no 'parent' "
-                             "variable (a history whose writer was given parents)")
-        parent_of = ds["parent"].to_series()
-        if particles is None:
-            children = np.asarray(parent_of.index[parent_of.values != schema.NO_PARENT])
-        else:
-            children = _ids(ds, particles)
-            children = children[parent_of.loc[children].values != schema.NO_PARENT]
-        parents = parent_of.loc[children].values.astype(np.int64)
-        unknown = np.setdiff1d(parents, np.asarray(ds[pdim].values))
-        if unknown.size:
-            raise ValueError(f"make_pairs: parent id(s) {unknown[:10].tolist()} of the "
-                             f"chosen tracers are not particles of the Dataset")
-        first, second = parents, np.asarray(children, dtype=np.int64)
-        if first.size == 0:
-            raise ValueError("make_pairs(couple='parent'): none of the chosen particles has "
-                             "a parent")
-        k = _reference_frame(ds, np.union1d(first, second), time)
-        labels = np.full(first.size, "parent-child", dtype=object)
-        rule = "each chosen particle with a parent, coupled with its parent (first = parent)"
+        first, second, k, labels, rule = _parent_couples(ds, particles, time)
     else:
-        ids = (np.asarray(kind_of.index[kind_of.values == schema.KIND_FLUID])
-               if particles is None else _ids(ds, particles))
-        if ids.size < 2:
-            raise ValueError(f"make_pairs: need at least 2 particles to pair, got {ids.size}")
-        k = _reference_frame(ds, ids, time)
-        x = np.asarray(ds["position"].isel(time=k).sel({pdim: ids}).values, dtype=np.float64)
-        present = np.all(np.isfinite(x), axis=1)
-        ids, x = ids[present], x[present]
-        first, second = _greedy_nearest(ids, x, period, radius)
-        kinds = np.sort(np.stack([kind_of.loc[first].values, kind_of.loc[second].values]),
-                        axis=0)  # (2, pair), smaller kind code first
-        low, high = _kind_names(kinds[0]), _kind_names(kinds[1])
-        labels = np.array([f"{a}-{b}" for a, b in zip(low, high)], dtype=object)
-        rule = ("ascending id; each unpaired particle coupled with its nearest unpaired "
-                "particle at the reference frame (minimum image; ties: smaller id)"
-                + ("" if radius is None else f" within {float(radius)} m"))
-
+        first, second, k, labels, rule = _nearest_couples(ds, particles, time, period, radius)
     frame = ds["position"].isel(time=k)
-    x1 = np.asarray(frame.sel({pdim: first}).values, dtype=np.float64)
-    x2 = np.asarray(frame.sel({pdim: second}).values, dtype=np.float64)
+    x1 = np.asarray(frame.sel({schema.PARTICLE_DIM: first}).values, dtype=np.float64)
+    x2 = np.asarray(frame.sel({schema.PARTICLE_DIM: second}).values, dtype=np.float64)
     d0 = np.sqrt((_minimum_image(x2 - x1, period) ** 2).sum(axis=1))
     t_ref = float(ds["time"].values[k])
     return xr.Dataset(
@@ -203,14 +162,63 @@ def make_pairs(ds, particles=None, *, couple="nearest", radius=None, time=None):
     )
 
 
+def _parent_couples(ds, particles, time):
+    """``couple="parent"``: (first = parents, second = children, reference frame, labels,
+    rule) of the chosen particles that have a parent."""
+    if "parent" not in ds.variables:
+        raise ValueError("make_pairs(couple='parent'): the Dataset has no 'parent' "
+                         "variable (a history whose writer was given parents)")
+    parent_of = ds["parent"].to_series()
+    if particles is None:
+        children = np.asarray(parent_of.index[parent_of.values != schema.NO_PARENT])
+    else:
+        children = _ids(ds, particles)
+        children = children[parent_of.loc[children].values != schema.NO_PARENT]
+    parents = parent_of.loc[children].values.astype(np.int64)
+    unknown = np.setdiff1d(parents, np.asarray(ds[schema.PARTICLE_DIM].values))
+    if unknown.size:
+        raise ValueError(f"make_pairs: parent id(s) {unknown[:10].tolist()} of the "
+                         f"chosen tracers are not particles of the Dataset")
+    first, second = parents, np.asarray(children, dtype=np.int64)
+    if first.size == 0:
+        raise ValueError("make_pairs(couple='parent'): none of the chosen particles has "
+                         "a parent")
+    k = _reference_frame(ds, np.union1d(first, second), time)
+    labels = np.full(first.size, "parent-child", dtype=object)
+    rule = "each chosen particle with a parent, coupled with its parent (first = parent)"
+    return first, second, k, labels, rule
+
+
+def _nearest_couples(ds, particles, time, period, radius):
+    """``couple="nearest"``: (first, second, reference frame, labels, rule) by the greedy
+    rule of the module docstring, labelled by the kinds of the two members."""
+    kind_of = ds["kind"].to_series()
+    ids = (np.asarray(kind_of.index[kind_of.values == schema.KIND_FLUID])
+           if particles is None else _ids(ds, particles))
+    if ids.size < 2:
+        raise ValueError(f"make_pairs: need at least 2 particles to pair, got {ids.size}")
+    k = _reference_frame(ds, ids, time)
+    x = np.asarray(ds["position"].isel(time=k).sel({schema.PARTICLE_DIM: ids}).values,
+                   dtype=np.float64)
+    present = np.all(np.isfinite(x), axis=1)
+    first, second = _greedy_nearest(ids[present], x[present], period, radius)
+    kinds = np.sort(np.stack([kind_of.loc[first].values, kind_of.loc[second].values]),
+                    axis=0)  # (2, pair), smaller kind code first
+    low, high = _kind_names(kinds[0]), _kind_names(kinds[1])
+    labels = np.array([f"{a}-{b}" for a, b in zip(low, high)], dtype=object)
+    rule = ("ascending id; each unpaired particle coupled with its nearest unpaired "
+            "particle at the reference frame (minimum image; ties: smaller id)"
+            + ("" if radius is None else f" within {float(radius)} m"))
+    return first, second, k, labels, rule
+
+
 def _greedy_nearest(ids, x, period, radius):
     """The pairing rule: ascending id, nearest unpaired partner (see the module docstring)."""
     order = np.argsort(ids, kind="stable")
     ids, x = ids[order], x[order]
     n = ids.size
-    tree, index, lower, _box = _neighbour_tree(x, period)
-    query = x if lower is None else np.where(period > 0, np.mod(
-        x - lower, np.where(period > 0, period, 1.0)), x - lower)
+    periodic = periodic_tree(x, period)
+    tree, index, query = periodic.tree, periodic.index, periodic.wrap(x)
     bound = np.inf if radius is None else float(radius)
     paired = np.zeros(n, dtype=bool)
     first, second = [], []

@@ -36,17 +36,19 @@ from __future__ import annotations
 
 import numpy as np
 import xarray as xr
-from scipy.spatial import cKDTree
+
+from solver.core import schema
 
 from .classify import ROTATION, STRAIN, classify_flow
 from .invariants import invariants
+from .periodic import minimum_image, periodic_box, periodic_tree
 from .vgt import normalise_vgt, smooth_vgt, velocity_gradient
 
 STRUCTURES = ("elliptic", "hyperbolic")
 
 
-def _local_mean(tree, points, values, radius):
-    """Mean of ``values`` over the points within ``radius`` of each point (itself included)."""
+def _local_mean(tree, values, radius):
+    """Mean of ``values`` over the tree's points within ``radius`` of each (itself included)."""
     pairs = tree.query_pairs(radius, output_type="ndarray")
     total = values.astype(np.float64).copy()
     count = np.ones(values.size)
@@ -63,7 +65,9 @@ def pick_core(ds, structure="elliptic", *, time=None, eps_A=0.5, upstream=0.0, m
     Parameters
     ----------
     ds : xarray.Dataset
-        A history (:func:`flowstruct.open_history`); one frame is used.
+        A history (:func:`flowstruct.open_history`); one frame is used. Periodic axes
+        (attributes ``periodic``, ``domain_lower``, ``domain_upper``) are wrapped by
+        minimum image in every distance.
     structure : {"elliptic", "hyperbolic"}
         Rotation dominated core (Test Case II) or strain dominated point (Test Case III).
     time : float, optional
@@ -87,61 +91,26 @@ def pick_core(ds, structure="elliptic", *, time=None, eps_A=0.5, upstream=0.0, m
     """
     if structure not in STRUCTURES:
         raise ValueError(f"structure must be one of {STRUCTURES}, got {structure!r}")
-    if "time" in ds.dims:
-        frame = ds.isel(time=-1) if time is None else ds.sel(time=time, method="nearest")
-    else:
-        frame = ds
-    frame = frame.load()
+    frame = _frame(ds, time)
     h = float(ds.attrs["smoothing_length"])
     margin = 2.0 * h if margin is None else float(margin)
     x = frame.position.values
     exists = np.isfinite(x).all(axis=1)
-    kind = frame.kind.values
-    fluid = exists & (kind == 0)
-    boundary = exists & (kind == 1)
-
+    fluid_rows = np.flatnonzero(exists & (frame.kind.values == schema.KIND_FLUID))
+    walls = x[exists & (frame.kind.values == schema.KIND_BOUNDARY)]
+    period = periodic_box(frame.attrs, x.shape[1]).period
+    fluid_x = x[fluid_rows]
+    velocity = frame.velocity.values[fluid_rows]
+    tree = periodic_tree(fluid_x, period)
+    interior = _interior(tree, fluid_x, walls, 2.0 * h, margin, surface_fraction)
     A = velocity_gradient(frame)
     if eps_A:
         A = smooth_vgt(A, frame, eps_A)
-    inv = invariants(normalise_vgt(A))
-    flow_class = classify_flow(inv).values
-
-    fluid_rows = np.flatnonzero(fluid)
-    tree = cKDTree(x[fluid_rows])
-    counts = np.array([len(n) for n in tree.query_ball_point(x[fluid_rows], 2.0 * h)])
-    surface = counts < surface_fraction * np.median(counts)
-    interior = np.ones(fluid_rows.size, dtype=bool)
-    excluded = [x[fluid_rows][surface]]
-    if boundary.any():
-        excluded.append(x[boundary])
-    excluded = np.concatenate(excluded)
-    if excluded.size:
-        distance, _ = cKDTree(excluded).query(x[fluid_rows])
-        interior = distance >= margin
-    on_wall = np.ones(fluid_rows.size, dtype=bool)
-    if boundary.any() and structure == "hyperbolic":
-        wall_x = x[boundary]
-        distance, nearest = cKDTree(wall_x).query(x[fluid_rows])
-        towards = (wall_x[nearest] - x[fluid_rows]) / np.maximum(distance, 1e-300)[:, None]
-        v = frame.velocity.values[fluid_rows]
-        impinging = np.einsum("ij,ij->i", v, towards) > 0.5 * np.linalg.norm(v, axis=1)
-        on_wall = (distance < 2.0 * margin) & impinging
-
-    P = inv["P"].values[fluid_rows]
-    Q = inv["Q"].values[fluid_rows]
-    if structure == "elliptic":
-        value = Q - P * P / 3.0
-        wanted = flow_class[fluid_rows] == ROTATION
-    else:
-        a = A.values[fluid_rows]
-        strain = np.sqrt(np.sum((0.5 * (a + np.swapaxes(a, -1, -2))) ** 2, axis=(-1, -2)))
-        speed = np.linalg.norm(frame.velocity.values[fluid_rows], axis=1)
-        v95 = np.percentile(speed, 95) if speed.size else 0.0
-        value = strain if boundary.any() else strain * h / (speed + 0.05 * v95 + 1e-300)
-        wanted = flow_class[fluid_rows] == STRAIN
-    value = np.where(np.isfinite(value), value, 0.0)
-    score = _local_mean(tree, x[fluid_rows], value, 2.0 * h)
-    candidates = interior & wanted & on_wall
+    value, wanted = _structure_value(structure, A, fluid_rows, velocity, h, walls.size > 0)
+    score = _local_mean(tree.tree, value, 2.0 * h)
+    candidates = interior & wanted
+    if structure == "hyperbolic" and walls.size:
+        candidates &= _impinging_near_wall(fluid_x, velocity, walls, period, 2.0 * margin)
     if not candidates.any():
         raise ValueError(
             f"pick_core: no interior fluid particle is {structure} "
@@ -152,31 +121,103 @@ def pick_core(ds, structure="elliptic", *, time=None, eps_A=0.5, upstream=0.0, m
     best = np.flatnonzero(candidates)[np.argmax(score[candidates])]
     core = best
     if upstream > 0.0:
-        v = frame.velocity.values[fluid_rows]
-        near = tree.query_ball_point(x[fluid_rows][best], 2.0 * h)
-        direction = v[near].mean(axis=0)
-        norm = np.linalg.norm(direction)
-        if norm > 0.0:
-            target = x[fluid_rows][best] - upstream * direction / norm
-            pool = np.flatnonzero(interior)
-            core = pool[np.argmin(np.linalg.norm(x[fluid_rows][pool] - target, axis=1))]
+        core = _upstream_of(best, tree, fluid_x, velocity, interior, upstream, 2.0 * h)
+    return _core_dataset(frame, fluid_rows, core, best, score[best], int(candidates.sum()),
+                         {"structure": structure, "eps_A": eps_A, "upstream": upstream,
+                          "margin": margin, "walls": walls.size > 0})
+
+
+def _frame(ds, time):
+    """The frame nearest ``time`` (default the last), loaded."""
+    if "time" in ds.dims:
+        frame = ds.isel(time=-1) if time is None else ds.sel(time=time, method="nearest")
+    else:
+        frame = ds
+    return frame.load()
+
+
+def _interior(tree, fluid_x, walls, support, margin, surface_fraction):
+    """Fluid particles at least ``margin`` from the free surface (fewer than
+    ``surface_fraction`` of the median neighbour count within ``support``) and the walls."""
+    counts = np.array([len(n) for n in tree.tree.query_ball_point(tree.wrap(fluid_x),
+                                                                  support)])
+    surface = counts < surface_fraction * np.median(counts)
+    excluded = np.concatenate([fluid_x[surface], walls])
+    if not excluded.size:
+        return np.ones(fluid_x.shape[0], dtype=bool)
+    near = periodic_tree(excluded, tree.period)
+    distance, _ = near.tree.query(near.wrap(fluid_x))
+    return distance >= margin
+
+
+def _impinging_near_wall(fluid_x, velocity, walls, period, reach):
+    """Fluid particles within ``reach`` of a wall whose velocity points at it (within 60
+    degrees of the direction to the nearest boundary particle)."""
+    near = periodic_tree(walls, period)
+    distance, nearest = near.tree.query(near.wrap(fluid_x))
+    towards = minimum_image(walls[near.index[nearest]] - fluid_x, period) / np.maximum(
+        distance, 1e-300)[:, None]
+    impinging = np.einsum("ij,ij->i", velocity, towards) > 0.5 * np.linalg.norm(velocity,
+                                                                               axis=1)
+    return (distance < reach) & impinging
+
+
+def _structure_value(structure, A, fluid_rows, velocity, h, walls):
+    """Per fluid particle: the quantity whose local mean scores it (module docstring, 3)
+    and whether its Fig. 9 class is the one the structure wants."""
+    inv = invariants(normalise_vgt(A))
+    flow_class = classify_flow(inv).values[fluid_rows]
+    if structure == "elliptic":
+        P = inv["P"].values[fluid_rows]
+        value = inv["Q"].values[fluid_rows] - P * P / 3.0
+        wanted = flow_class == ROTATION
+    else:
+        a = A.values[fluid_rows]
+        strain = np.sqrt(np.sum((0.5 * (a + np.swapaxes(a, -1, -2))) ** 2, axis=(-1, -2)))
+        speed = np.linalg.norm(velocity, axis=1)
+        v95 = np.percentile(speed, 95) if speed.size else 0.0
+        value = strain if walls else strain * h / (speed + 0.05 * v95 + 1e-300)
+        wanted = flow_class == STRAIN
+    return np.where(np.isfinite(value), value, 0.0), wanted
+
+
+def _upstream_of(best, tree, fluid_x, velocity, interior, upstream, support):
+    """The interior fluid particle nearest the point ``upstream`` metres from ``best``
+    against its neighbourhood's mean velocity (``best`` itself if that flow is still)."""
+    near = tree.index[tree.tree.query_ball_point(tree.wrap(fluid_x[best]), support)]
+    direction = velocity[near].mean(axis=0)
+    norm = np.linalg.norm(direction)
+    if not norm > 0.0:
+        return best
+    target = fluid_x[best] - upstream * direction / norm
+    pool = np.flatnonzero(interior)
+    offsets = minimum_image(fluid_x[pool] - target, tree.period)
+    return pool[np.argmin(np.linalg.norm(offsets, axis=1))]
+
+
+def _core_dataset(frame, fluid_rows, core, best, score, candidates, setting):
+    """:func:`pick_core`'s result (``setting``: its keywords, and whether there are walls)."""
+    x = frame.position.values[fluid_rows]
     ids = frame.particle.values[fluid_rows]
     space = frame.space.values if "space" in frame.coords else np.arange(x.shape[1])
+    if setting["structure"] == "elliptic":
+        ranked = "Q - P^2/3 (rotation dominated)"
+    elif setting["walls"]:
+        ranked = "|S| (strain dominated, flowing onto a wall)"
+    else:
+        ranked = "|S| h / (|v| + 0.05 v_95) (strain dominated)"
     return xr.Dataset(
         {
             "particle": ((), ids[core]),
-            "score": ((), score[best]),
-            "position": (("space",), x[fluid_rows][core]),
-            "structure_position": (("space",), x[fluid_rows][best]),
-            "candidates": ((), int(candidates.sum())),
+            "score": ((), score),
+            "position": (("space",), x[core]),
+            "structure_position": (("space",), x[best]),
+            "candidates": ((), candidates),
             "time": ((), float(frame.time) if "time" in frame.coords else np.nan),
         },
         coords={"space": space},
-        attrs={"structure": structure, "eps_A": eps_A, "upstream": upstream,
-               "margin": margin,
+        attrs={"structure": setting["structure"], "eps_A": setting["eps_A"],
+               "upstream": setting["upstream"], "margin": setting["margin"],
                "rule": "max over interior fluid particles of the 2h-local mean of "
-                       + ("Q - P^2/3 (rotation dominated)" if structure == "elliptic"
-                          else "|S| (strain dominated, flowing onto a wall)"
-                          if boundary.any() else "|S| h / (|v| + 0.05 v_95) (strain dominated)")
-                       + "; see flowstruct.structures"},
+                       + ranked + "; see flowstruct.structures"},
     )

@@ -42,10 +42,38 @@ Physica D 48, 273-294.
 
 from __future__ import annotations
 
+import inspect
+
 import numpy as np
 import xarray as xr
 
 from .invariants import invariants
+
+_SHARED_SECTIONS = """
+Parameters
+----------
+A : xarray.DataArray
+    {vgt}
+
+Returns
+-------
+xarray.DataArray
+    {returns}
+"""
+
+
+def _takes_vgt(returns, *, vgt="VGT with dims ``(..., i, j)``, ``i`` and ``j`` of size 2 or 3.",
+               raises=None):
+    """Give a criterion the numpydoc sections every criterion shares (its one argument, the
+    VGT ``A``, and its DataArray result), written here once."""
+    def document(criterion):
+        text = _SHARED_SECTIONS.format(vgt=vgt, returns=returns)
+        if raises:
+            text += f"\nRaises\n------\nValueError\n    {raises}\n"
+        if criterion.__doc__ is not None:  # None under python -OO
+            criterion.__doc__ = inspect.cleandoc(criterion.__doc__) + "\n" + text
+        return criterion
+    return document
 
 
 def _dimension(A):
@@ -76,6 +104,8 @@ def _named(da, name, long_name, units, **attrs):
     return da
 
 
+@_takes_vgt("``vorticity``; dims of ``A`` without ``i``, ``j`` (plus ``space`` in 3D); "
+            "units ``s-1`` for a VGT in ``s-1``.")
 def vorticity(A):
     """Vorticity ``omega = curl v`` from the VGT.
 
@@ -93,17 +123,6 @@ def vorticity(A):
     2D: the only nonzero component, the scalar ``omega_z = dv/dx - du/dy = A[y, x] - A[x, y]``
     (no ``space`` dim). Its sign is positive for counter-clockwise rotation: solid rotation at
     angular velocity ``w``, ``A = [[0, -w], [w, 0]]``, has ``omega_z = 2 w``.
-
-    Parameters
-    ----------
-    A : xarray.DataArray
-        VGT with dims ``(..., i, j)``, ``i`` and ``j`` of size 2 or 3.
-
-    Returns
-    -------
-    xarray.DataArray
-        ``vorticity``; dims of ``A`` without ``i``, ``j`` (plus ``space`` in 3D); units
-        ``s-1`` for a VGT in ``s-1``.
     """
     d = _dimension(A)
     if d == 2:
@@ -119,6 +138,7 @@ def vorticity(A):
     return _named(omega, "vorticity", "vorticity vector curl v", _units(A, 1))
 
 
+@_takes_vgt("``q_criterion`` in ``s-2`` (for ``A`` in ``s-1``).")
 def q_criterion(A):
     """Hunt, Wray & Moin's (1988) Q criterion, ``Q = (|W|^2 - |S|^2) / 2``.
 
@@ -133,16 +153,6 @@ def q_criterion(A):
     ``Q = (P^2 - tr(A A)) / 2`` (eq. 18) by ``P^2 / 2 = (tr A)^2 / 2``: Q as a vortex
     criterion is the kinematic balance of ``|W|`` and ``|S|`` (``S`` including its
     isotropic part), not the cubic's coefficient. Valid in 2D and 3D.
-
-    Parameters
-    ----------
-    A : xarray.DataArray
-        VGT with dims ``(..., i, j)``.
-
-    Returns
-    -------
-    xarray.DataArray
-        ``q_criterion`` in ``s-2`` (for ``A`` in ``s-1``).
     """
     d = _dimension(A)
     sym = 0.0
@@ -170,6 +180,7 @@ def _lambda2_kernel(a):
     return np.where(finite, out, np.nan)
 
 
+@_takes_vgt("``lambda2`` in ``s-2`` (for ``A`` in ``s-1``).")
 def lambda2(A):
     """Jeong & Hussain's (1995) lambda2: the middle eigenvalue of ``S^2 + W^2``.
 
@@ -187,16 +198,6 @@ def lambda2(A):
 
     Eigenvalues come from :func:`numpy.linalg.eigvalsh` (``S^2 + W^2`` is symmetric), via
     :func:`xarray.apply_ufunc` with ``dask="parallelized"``.
-
-    Parameters
-    ----------
-    A : xarray.DataArray
-        VGT with dims ``(..., i, j)``.
-
-    Returns
-    -------
-    xarray.DataArray
-        ``lambda2`` in ``s-2`` (for ``A`` in ``s-1``).
     """
     d = _dimension(A)
     if A.chunks is not None:
@@ -209,6 +210,7 @@ def lambda2(A):
                   _units(A, 2))
 
 
+@_takes_vgt("``swirling_strength`` (``>= 0``) in ``s-1`` (for ``A`` in ``s-1``).")
 def swirling_strength(A):
     """Swirling strength ``lambda_ci`` (Zhou et al. 1999).
 
@@ -232,16 +234,6 @@ def swirling_strength(A):
       no difference of nearly equal numbers is formed, whatever the sizes of p and q.
     * 2D: ``l^2 + P l + Q = 0`` (eq. 3) with discriminant ``Delta = P^2 - 4 Q`` (eq. 8), so
       ``lambda_ci = sqrt(-Delta) / 2`` where ``Delta < 0``.
-
-    Parameters
-    ----------
-    A : xarray.DataArray
-        VGT with dims ``(..., i, j)``.
-
-    Returns
-    -------
-    xarray.DataArray
-        ``swirling_strength`` (``>= 0``) in ``s-1`` (for ``A`` in ``s-1``).
     """
     d = _dimension(A)
     inv = invariants(A, compressible=True)
@@ -269,6 +261,9 @@ def swirling_strength(A):
                   "pair of A (Zhou et al. 1999)", _units(A, 1))
 
 
+@_takes_vgt("``okubo_weiss`` in ``s-2`` (for ``A`` in ``s-1``).",
+            vgt="2D VGT with dims ``(..., i, j)``, ``i`` and ``j`` of size 2.",
+            raises="If ``A`` is 3D.")
 def okubo_weiss(A):
     """The Okubo-Weiss parameter ``W = s_n^2 + s_s^2 - omega^2`` of a 2D flow.
 
@@ -284,21 +279,6 @@ def okubo_weiss(A):
     3D extensions are not unique, so a 3D tensor is refused rather than silently reduced.
     To apply it to a plane of a 3D field, select that plane's components explicitly, e.g.
     ``okubo_weiss(A.isel(i=[0, 1], j=[0, 1]))`` for the x-y plane.
-
-    Parameters
-    ----------
-    A : xarray.DataArray
-        2D VGT with dims ``(..., i, j)``, ``i`` and ``j`` of size 2.
-
-    Returns
-    -------
-    xarray.DataArray
-        ``okubo_weiss`` in ``s-2`` (for ``A`` in ``s-1``).
-
-    Raises
-    ------
-    ValueError
-        If ``A`` is 3D.
     """
     d = _dimension(A)
     if d != 2:

@@ -2,7 +2,12 @@
 
 import numpy as np
 import pytest
-from _structure_flows import lamb_oseen_circulation, taylor_green, vortex_frames
+from _structure_flows import (
+    lamb_oseen_circulation,
+    lamb_oseen_velocity,
+    taylor_green,
+    vortex_frames,
+)
 
 import flowstruct
 from flowstruct.structure_tracks import events_table, overlap_links
@@ -102,3 +107,30 @@ def test_write_structures(tmp_path, merging):
     assert {"structure_label", "circulation", "track", "event_kind"} <= set(out.variables)
     assert int(out.event_kind.size) == 1
     assert (tmp_path / "s.png").stat().st_size > 0
+
+
+def test_3d_vortex_tube_axis_and_core():
+    """A Lamb-Oseen tube along z, periodic in z: one structure through the period, its mean
+    vorticity along +z (the exact direction; tolerance 1e-3 rad for the disorder's
+    asymmetry), its longest principal axis along z, and its LAVD core (3D lavd_eddies) on
+    the tube's axis within h."""
+    rng = np.random.default_rng(4)
+    n, nz, w = 30, 12, 0.6
+    dx = 2 * w / n
+    g = -w + (np.arange(n) + 0.5) * dx
+    gz = (np.arange(nz) + 0.5) * dx
+    x = np.stack(np.meshgrid(g, g, gz, indexing="ij"), -1).reshape(-1, 3)
+    x += rng.uniform(-0.2, 0.2, x.shape) * dx
+    v = np.zeros_like(x)
+    v[:, :2] = lamb_oseen_velocity(x[:, :2], (0.0, 0.0), 1.0, 0.2)
+    ds = flowstruct.from_arrays(
+        np.stack([x, x]), np.stack([v, v]), 1000 * dx ** 3, np.full((2, len(x)), 1000.0),
+        1.3 * dx, time=[0.0, 1.0], periodic=np.array([0, 0, 1]),
+        domain_lower=np.array([-w, -w, 0.0]), domain_upper=np.array([w, w, nz * dx]))
+    labels = flowstruct.label_structures(ds)
+    props = flowstruct.structure_properties(ds, labels).isel(time=0, structure=0)
+    assert int(labels.isel(time=0).max()) == 0
+    np.testing.assert_allclose(props.vorticity_axis.values, [0, 0, 1], atol=1e-3)
+    assert abs(props.principal_axes.values[0, 2]) > 0.99
+    cores = flowstruct.lavd_eddies(ds, flowstruct.lavd(ds, 0.0, 1.0))
+    assert np.hypot(*cores.centre.values[0, :2]) < ds.attrs["smoothing_length"]

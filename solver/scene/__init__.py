@@ -34,7 +34,9 @@ The TOML layout (all quantities SI)::
     viscous_factor = 0.125
     dt = 1e-4                    # optional fixed time step [s]; absent: adaptive
     precision = "float64"        # "float64" | "float32"
-    max_steps = 100000           # optional cap on the number of steps
+    max_steps = 100000           # optional cap on the number of steps (without it, a run
+                                 # needing > 1e8 steps is refused: solver.preflight)
+    max_density_deviation = 0.1  # stop when rho/rho0 - 1 > this at a frame (0 or inf: off)
 
     [gravity]                    # optional; absent: no gravity
     g = [0.0, -9.81]             # [m/s^2], one component per dimension

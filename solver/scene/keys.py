@@ -45,6 +45,7 @@ class Key:
     required: bool = False
     check: Callable[[Any], bool] | None = None
     choices: tuple[str, ...] = ()
+    infinite: bool = False  # a number that may be inf
 
 
 @dataclass(frozen=True)
@@ -109,7 +110,7 @@ def keys_of(cls) -> dict[str, Key]:
             continue
         kind = "choice" if rule.choices and annotation is str else _KINDS[_without_none(annotation)]
         keys[rule.toml_name or f.name] = Key(kind, rule.expected, _required(f, rule), rule.check,
-                                             rule.choices)
+                                             rule.choices, rule.infinite)
     return keys
 
 

@@ -74,11 +74,13 @@ class KeyRule:
     table: type | None = None
     unwrap: str | None = None
     hint: str = ""
+    infinite: bool = False  # a number key that also accepts inf (every other one is finite)
 
 
-def key(expected: str, check=None, *, choices=(), required=None, **field_options) -> Any:
+def key(expected: str, check=None, *, choices=(), required=None, infinite=False,
+        **field_options) -> Any:
     """A dataclass field that is a scene value key (``field_options`` go to :func:`field`)."""
-    rule = KeyRule(expected, check, tuple(choices), required)
+    rule = KeyRule(expected, check, tuple(choices), required, infinite=infinite)
     return field(metadata={SCENE_KEY: rule}, **field_options)
 
 
@@ -125,7 +127,19 @@ class Fluid:
 
 @dataclass(frozen=True, kw_only=True)
 class Numerics:
-    """Artificial viscosity, XSPH (eq. 26), time-step control and precision."""
+    """Artificial viscosity, XSPH (eq. 26), time-step control, precision and the guards of a
+    run.
+
+    ``max_steps`` caps the number of steps (the run stops there, its history valid);
+    without it a run estimated to need more than
+    :data:`solver.preflight.MAX_STEPS_WITHOUT_CAP` steps is refused before it starts.
+    ``max_density_deviation`` stops the run (:class:`solver.SimulationError`, the history
+    ending at the last good frame) when, at an output frame, some fluid particle is
+    compressed beyond ``rho/rho0 - 1 > max_density_deviation`` (docs/method.md §1: weak
+    compressibility; only compression counts, because summation density drops at a free
+    surface without any error); 0 or ``inf`` switches the check off. A run also warns once
+    when ``|v|max > c_s / 10`` (Mach 0.1).
+    """
 
     alpha: float = key("a number >= 0 (artificial viscosity alpha)", non_negative, default=0.3)
     beta: float = key("a number >= 0 (artificial viscosity beta)", non_negative, default=0.0)
@@ -139,6 +153,9 @@ class Numerics:
     dt: float | None = key("a number > 0 (fixed time step [s])", positive, default=None)
     precision: str = choice(PRECISIONS, "a precision", "float64")
     max_steps: int | None = key("an integer >= 1 (step cap)", lambda v: v >= 1, default=None)
+    max_density_deviation: float = key(
+        "a number >= 0 (largest fluid compression rho/rho0 - 1; 0 or inf: no check)",
+        non_negative, default=0.1, infinite=True)
 
 
 @dataclass(frozen=True, kw_only=True)

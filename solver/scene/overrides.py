@@ -38,6 +38,9 @@ def parse_override(text: str) -> tuple[str, Any]:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw
+    except RecursionError:
+        raise SceneError(f"override '{key}=...': value nested too deeply: expected a TOML "
+                         "value such as 0.02 or [0, -9.81]") from None
     return key, value
 
 

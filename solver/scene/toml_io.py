@@ -42,11 +42,7 @@ def _read_source(name_or_path: str | Path) -> tuple[str, str, str, str]:
     )
     if is_path:
         path = Path(text_form)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as err:
-            raise SceneError(f"cannot read scene file {text_form}: {err.strerror}") from err
-        return text, path.stem, str(path), str(path)
+        return _read_file(path), path.stem, str(path), str(path)
     entry = _scenes_dir().joinpath(f"{text_form}.toml")
     if not entry.is_file():
         names = [n for n, _ in list_scenes()]
@@ -57,6 +53,19 @@ def _read_source(name_or_path: str | Path) -> tuple[str, str, str, str]:
             f"({', '.join(names)}) or a path to a .toml file"
         )
     return entry.read_text(encoding="utf-8"), text_form, f"bundled:{text_form}", entry.name
+
+
+def _read_file(path: Path) -> str:
+    """A scene file's text, or a SceneError naming the file (unreadable, a folder, not
+    UTF-8)."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        bad = err.object[err.start:err.start + 1].hex()
+        raise SceneError(f"{path}: not UTF-8 text (byte 0x{bad} at offset {err.start}): "
+                         "expected a TOML file in UTF-8") from None
+    except OSError as err:
+        raise SceneError(f"cannot read scene file {path}: {err.strerror or err}") from None
 
 
 def scene_from_toml(
@@ -79,6 +88,15 @@ def scene_from_toml(
         Dotted keys -> values, as for :func:`load_scene`.
     """
     where = where or source
+    try:
+        return _scene_from_text(text, name, source, where, overrides)
+    except RecursionError:
+        # tomllib, the overrides and the checks recurse into nested tables and arrays.
+        raise SceneError(f"{where}: tables or arrays nested too deeply (in the file or an "
+                         "override): expected a scene's few levels") from None
+
+
+def _scene_from_text(text, name, source, where, overrides) -> Scene:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:

@@ -48,7 +48,8 @@ def convert(key: str, value: Any, fld: Key, dimension: int, ctx: Context) -> Any
     bad = ctx.invalid(key, value, fld.expected)
     kind = fld.kind
     if kind == "number":
-        if not _is_number(value) or not math.isfinite(value):
+        if not _is_number(value) or math.isnan(value) or (
+                math.isinf(value) and not fld.infinite):
             raise bad
         out = float(value)
     elif kind == "int":

@@ -1,0 +1,232 @@
+"""Checks before a run allocates anything: its size against this machine, its step count,
+its threads and its summary file.
+
+A scene can be valid key by key and still be impossible here: a spacing that needs
+terabytes, an output interval that asks for billions of frames, a fixed ``numerics.dt`` that
+would step for centuries. These checks estimate the run from the scene alone (no particle is
+made) and refuse it with a :class:`~solver.scene.SceneError` naming the key to change.
+
+The limits (module constants, documented in the messages):
+
+* memory: particles x :func:`bytes_per_particle` + cells x :data:`BYTES_PER_CELL` must fit
+  in the memory available now (``psutil.virtual_memory().available``);
+* particles: below 2**31 (the neighbour list stores int32 rows);
+* frames: ``end_time / output_interval + 1`` at most :data:`MAX_FRAMES`, and the history
+  (frames x particles x values) must fit on the output's disk;
+* steps: ``end_time / dt`` (the fixed ``numerics.dt``, or the largest adaptive step
+  ``cfl h / c_s``) at most :data:`MAX_STEPS_WITHOUT_CAP` unless ``numerics.max_steps`` caps
+  the run.
+"""
+
+from __future__ import annotations
+
+import errno
+import math
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+from .core.kernels import SUPPORT
+from .core.neighbours import VERLET_SKIN
+from .scene import SceneError, lattice_count
+
+#: Most frames a history may hold.
+MAX_FRAMES = 1_000_000
+#: Most steps a run may need when ``numerics.max_steps`` does not cap it.
+MAX_STEPS_WITHOUT_CAP = 100_000_000
+#: The neighbour list stores particle rows as int32.
+MAX_PARTICLES = 2**31 - 1
+#: Memory of one cell of the cell list (start offsets and counts).
+BYTES_PER_CELL = 24
+
+
+@dataclass(frozen=True)
+class RunSize:
+    """What a scene will allocate, estimated from its keys (upper bounds)."""
+
+    particles: float  # floats: an absurd scene's counts may be inf
+    cells: float
+    frames: float
+    steps: float
+    memory_bytes: float
+    history_bytes: float
+
+
+def bytes_per_particle(scene) -> int:
+    """Memory per particle: the stepper's state (about 14 vectors and 8 scalars, including
+    the predictor-corrector's copies and an output frame) and its neighbour-list row."""
+    dim = scene.dimension
+    capacity = 1.5 * scene.neighbours * ((SUPPORT + VERLET_SKIN) / SUPPORT) ** dim + 8
+    return int(8 * (14 * dim + 8) + 4 * (capacity + 1))
+
+
+def estimate(scene) -> RunSize:
+    """The size of a run of ``scene``, without making a particle."""
+    fluid = float(_fluid_count(scene))
+    particles = fluid + float(_wall_count(scene)) + _inlet_count(scene)
+    if scene.tracers is not None:
+        particles += fluid  # at most one tracer per fluid particle
+    h = scene.smoothing_length
+    radius = (SUPPORT + VERLET_SKIN) * h
+    dom = scene.domain
+    cells = math.prod(max(1.0, (hi - lo) / radius + 1.0) for lo, hi in zip(dom.lower, dom.upper))
+    frames = scene.end_time / scene.output_interval + 1.0
+    dt = scene.numerics.dt or scene.numerics.cfl * h / scene.fluid.c_s
+    steps = scene.end_time / dt
+    memory = particles * bytes_per_particle(scene) + cells * BYTES_PER_CELL
+    item = 4 if scene.numerics.precision == "float32" else 8
+    history = frames * particles * (2 * scene.dimension + 3) * item
+    return RunSize(particles, cells, frames, steps, memory, history)
+
+
+def _fluid_count(scene) -> int:
+    dx = scene.spacing
+    return sum(math.prod(lattice_count(hi - lo, dx) for lo, hi in zip(b.lower, b.upper))
+               for b in scene.blocks)
+
+
+def _wall_count(scene) -> int:
+    """The layered box of each wall minus its inner box (overlaps counted twice)."""
+    dx, total = scene.spacing, 0
+    for w in scene.walls:
+        inner = [lattice_count(hi - lo, dx) for lo, hi in zip(w.lower, w.upper)]
+        outer = [n + w.layers * sum(f[1] == "xyz"[d] for f in w.faces)
+                 for d, n in enumerate(inner)]
+        total += math.prod(outer) - math.prod(inner)
+    return total
+
+
+def _inlet_count(scene) -> float:
+    """Layers x particles per layer of the inlet (:class:`solver.inlet.Inlet`), bounded."""
+    spec, dx = scene.inlet, scene.spacing
+    if spec is None:
+        return 0.0
+    per_layer = (spec.diameter / dx + 1.0) ** (scene.dimension - 1)
+    if spec.close_level is not None:
+        wall, dim = scene.walls[0], scene.dimension
+        volume = spec.close_level * math.prod(wall.upper[d] - wall.lower[d] for d in range(dim))
+        return per_layer * 8.0 + volume / dx**dim + 1.0
+    until = min(spec.close_time or math.inf, scene.end_time)
+    return per_layer * (9.0 + spec.speed * until / dx)
+
+
+def check_size(scene, out=None) -> RunSize:
+    """Refuse a run that cannot fit this machine or would never end (module docstring)."""
+    size = estimate(scene)
+    where = _where(scene)
+    _check_particles(scene, size, where)
+    _check_frames(scene, size, where, out)
+    _check_steps(scene, size, where)
+    return size
+
+
+def _where(scene) -> str:
+    """The scene as its error messages name it (:mod:`solver.scene.errors`)."""
+    if scene.source.startswith("bundled:"):
+        return f"{scene.source[len('bundled:'):]}.toml"
+    return scene.source or scene.name
+
+
+def _problem(where, key, message) -> SceneError:
+    return SceneError(f"{where}: '{key}': {message}")
+
+
+def _gib(n: float) -> str:
+    return f"{n / 2**30:.3g} GiB"
+
+
+def _check_particles(scene, size: RunSize, where) -> None:
+    available = _available_memory()
+    if size.particles > MAX_PARTICLES:
+        raise _problem(where, "spacing", f"{scene.spacing!r} gives about {size.particles:.3g} "
+                       f"particles, more than the solver's limit {MAX_PARTICLES:.3g}: "
+                       "expected a larger spacing")
+    if size.memory_bytes <= available:
+        return
+    particle_bytes = float(size.particles) * bytes_per_particle(scene)
+    if particle_bytes >= size.memory_bytes / 2:
+        raise _problem(where, "spacing", f"{scene.spacing!r} gives about {size.particles:.3g} "
+                       f"particles, needing about {_gib(size.memory_bytes)} of memory; "
+                       f"{_gib(available)} are available: expected a larger spacing")
+    raise _problem(where, "domain", f"the domain at spacing {scene.spacing!r} needs "
+                   f"{size.cells:.3g} neighbour-search cells, about {_gib(size.memory_bytes)} "
+                   f"of memory; {_gib(available)} are available: expected a smaller domain "
+                   "(domain.lower/upper) or a larger spacing")
+
+
+def _check_frames(scene, size: RunSize, where, out) -> None:
+    if size.frames > MAX_FRAMES:
+        raise _problem(where, "output_interval", f"{scene.output_interval!r} s to end_time "
+                       f"{scene.end_time!r} s asks for {size.frames:.3g} frames, more than "
+                       f"{MAX_FRAMES:,}: expected a larger output_interval (or a shorter "
+                       "end_time)")
+    if out is None:
+        return
+    free = shutil.disk_usage(_existing_folder(Path(out).parent)).free
+    if size.history_bytes > free:
+        raise _problem(where, "output_interval", f"{size.frames:.3g} frames of "
+                       f"{size.particles:,.0f} particles make a history of about "
+                       f"{_gib(size.history_bytes)}; {_gib(free)} are free for {out}: "
+                       "expected a larger output_interval (or a larger spacing)")
+
+
+def _check_steps(scene, size: RunSize, where) -> None:
+    nm = scene.numerics
+    if nm.max_steps is not None or size.steps <= MAX_STEPS_WITHOUT_CAP:
+        return
+    if nm.dt is not None:
+        what, key = f"the fixed numerics.dt = {nm.dt!r} s", "numerics.dt"
+        hint = "a larger numerics.dt (or none: adaptive steps)"
+    else:
+        what, key = "the largest stable step cfl h / c_s", "end_time"
+        hint = "a shorter end_time"
+    raise _problem(where, key, f"{what} needs about {size.steps:.3g} steps to end_time "
+                   f"{scene.end_time!r} s, more than {MAX_STEPS_WITHOUT_CAP:.0e} without a "
+                   f"cap: expected {hint}, or numerics.max_steps set to the steps you mean "
+                   "to run")
+
+
+def _available_memory() -> float:
+    try:
+        import psutil
+
+        return float(psutil.virtual_memory().available)
+    except Exception:  # noqa: BLE001 - no psutil: the physical memory
+        return float(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+
+
+def _existing_folder(folder: Path) -> Path:
+    folder = folder.absolute()
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    return folder
+
+
+def check_threads(threads) -> None:
+    """``threads``: None (numba's default) or an integer from 1 to numba's maximum."""
+    if threads is None:
+        return
+    import numba
+
+    top = numba.config.NUMBA_NUM_THREADS
+    if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= top:
+        raise ValueError(f"--threads {threads!r}: expected an integer from 1 to {top} "
+                         "(this machine's cores, or NUMBA_NUM_THREADS)")
+
+
+def check_summary_path(path) -> None:
+    """The summary JSON can be written: not a folder, in a writable folder."""
+    if path is None:
+        return
+    path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(errno.EISDIR, f"--summary-json {path} is a folder: expected "
+                                              "a file path such as summary.json")
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise FileNotFoundError(errno.ENOENT, f"--summary-json {path}: folder {folder} "
+                                              "does not exist")
+    target = path if path.exists() else folder
+    if not os.access(target, os.W_OK):
+        raise PermissionError(errno.EACCES, f"--summary-json {path}: {target} is not writable")

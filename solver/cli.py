@@ -25,44 +25,95 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--summary-json", metavar="FILE",
                         help="also write the run summary as JSON")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an existing FILE.nc (at the end of the run; without "
+                             "it an existing file is refused)")
+
+
+#: Failures that are the input's fault (exit 2), and those of a run that started (exit 1).
+INPUT_ERRORS = (OSError, MemoryError, UnicodeDecodeError, RecursionError, ValueError,
+                ArithmeticError)
+EXIT_INPUT, EXIT_RUN, EXIT_INTERRUPTED = 2, 1, 130
+
+
+def _fail(err: BaseException, code: int) -> int:
+    """One ``error: ...`` line on stderr (the message, never a traceback)."""
+    print(f"error: {_one_line(err)}", file=sys.stderr)
+    return code
+
+
+def _one_line(err: BaseException) -> str:
+    if isinstance(err, RecursionError):
+        return "input nested too deeply (Python's recursion limit)"
+    if isinstance(err, MemoryError):
+        return f"out of memory{': ' + str(err) if str(err) else ''}"
+    if isinstance(err, OSError) and err.strerror and not err.filename:
+        text = err.strerror  # ours: the message is the strerror, naming the path
+    else:
+        text = str(err) or type(err).__name__
+    # Undecodable command-line bytes arrive as surrogates, which no stream can print.
+    text = text.encode("utf-8", "backslashreplace").decode("utf-8")
+    return " ".join(text.split())
+
+
+def _load(args):
+    from .scene import load_scene, parse_override
+
+    overrides = dict(parse_override(item) for item in args.overrides)
+    return load_scene(args.scene, overrides=overrides)
 
 
 def run_command(args) -> int:
-    from .integrator import SimulationError
-    from .runner import run
-    from .scene import SceneError, load_scene, parse_override
+    from .runner import RunOptions, check_run, run
 
+    options = RunOptions(args.backend, not args.no_progress, args.threads, args.summary_json,
+                         args.overwrite)
     try:
-        overrides = dict(parse_override(item) for item in args.overrides)
-        scene = load_scene(args.scene, overrides=overrides)
-    except SceneError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        scene = _load(args)
+        check_run(scene, args.out, options)
+    except INPUT_ERRORS as err:
+        return _fail(err, EXIT_INPUT)
     try:
-        summary = run(scene, args.out, backend=args.backend, threads=args.threads,
-                      progress=not args.no_progress, summary_json=args.summary_json)
-    except SimulationError as err:
-        print(f"error: {err}", file=sys.stderr)
-        summary = getattr(err, "summary", None)
-        if summary is not None:
-            print(summary, file=sys.stderr)
-            print(f"the history up to the last good step is in {args.out}", file=sys.stderr)
-        return 1
-    except RuntimeError as err:  # e.g. --backend cuda without a usable GPU
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        summary = run(scene, args.out, backend=options.backend, threads=options.threads,
+                      progress=options.progress, summary_json=options.summary_json,
+                      overwrite=options.overwrite)
     except KeyboardInterrupt as err:
         summary = getattr(err, "summary", None)
         print(f"\n{summary.message if summary else 'interrupted'}", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except Exception as err:  # noqa: BLE001 - every failure of a run: one line, exit 1
+        return _run_failed(err, args.out)
     print(summary)
     return 0
+
+
+def _run_failed(err: Exception, out) -> int:
+    """A run that started and failed: its message, and its summary when it has one."""
+    from .integrator import SimulationError
+
+    if not isinstance(err, (SimulationError, *INPUT_ERRORS, RuntimeError)):
+        raise err  # a bug: keep its traceback
+    # A run that went wrong (unstable, disk full, memory) is 1; what the input or the
+    # machine could not do (a tracer region without fluid, no usable GPU) is 2.
+    failed = isinstance(err, (SimulationError, OSError, MemoryError))
+    code = EXIT_RUN if failed else EXIT_INPUT
+    _fail(err, code)
+    summary = getattr(err, "summary", None)
+    if summary is not None:
+        print(summary, file=sys.stderr)
+        if summary.frames:
+            print(f"the history up to the last good frame is in {out}", file=sys.stderr)
+    return code
 
 
 def scenes_command(args) -> int:
     from .scene import list_scenes
 
-    for name, description in list_scenes():
+    try:
+        scenes = list_scenes()
+    except INPUT_ERRORS as err:
+        return _fail(err, EXIT_INPUT)
+    for name, description in scenes:
         print(f"{name:18s} {description}")
     return 0
 
@@ -79,6 +130,15 @@ def build_parser(prog: str = "python -m solver") -> argparse.ArgumentParser:
 
 
 def main(argv=None, prog: str = "python -m solver") -> int:
-    """The solver's command line (``run``, ``scenes``); ``prog`` names it in messages."""
-    args = build_parser(prog).parse_args(argv)
-    return args.func(args)
+    """The solver's command line (``run``, ``scenes``); ``prog`` names it in messages.
+
+    Every failure is one ``error: ...`` line on stderr and a non-zero exit: 2 for bad input
+    (the scene, an override, the paths, a run too large), 1 for a run that failed; Ctrl-C at
+    any moment exits 130.
+    """
+    try:
+        args = build_parser(prog).parse_args(argv)
+        return args.func(args)
+    except KeyboardInterrupt:
+        print("\ninterrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED

@@ -15,6 +15,7 @@ import os
 import signal
 import threading
 import time
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -26,6 +27,8 @@ from .core.schema import KIND_FLUID, KIND_TRACER, NO_PARENT
 from .geometry import build_particles
 from .inlet import Inlet, InletStage
 from .integrator import SimulationError, Stepper
+from .output_file import Destination
+from .preflight import check_size, check_summary_path, check_threads
 from .tracers import TracerSeeding
 
 BACKENDS = ("cpu", "cuda")
@@ -123,8 +126,33 @@ def _threads(threads):
     return numba.get_num_threads()
 
 
+@dataclass(frozen=True)
+class RunOptions:
+    """How to run (not what: that is the scene): see :func:`run`."""
+
+    backend: str = "cpu"
+    progress: bool = True
+    threads: int | None = None
+    summary_json: str | os.PathLike | None = None
+    overwrite: bool = False
+
+
+def check_run(scene, out, options: RunOptions) -> Destination:
+    """Every check that needs no particle, before any work: the backend, the threads, the
+    summary path, the output (a folder? exists without ``overwrite``? being written by
+    another run?) and the run's size (:mod:`solver.preflight`). Returns the destination."""
+    if options.backend not in BACKENDS:
+        raise ValueError(f"unknown backend {options.backend!r}; available: "
+                         f"{', '.join(BACKENDS)}")
+    check_threads(options.threads)
+    check_summary_path(options.summary_json)
+    destination = Destination(out, overwrite=options.overwrite)
+    check_size(scene, destination.out)
+    return destination
+
+
 def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None,
-        summary_json=None) -> RunSummary:
+        summary_json=None, overwrite: bool = False) -> RunSummary:
     """Simulate ``scene`` and write its particle history to ``out`` (netCDF, CF-1.11).
 
     The run is the step (the stepper's stages) plus the stages the scene declares
@@ -136,7 +164,9 @@ def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None
     scene : solver.scene.Scene or str
         A scene object, a bundled scene name or a path to a scene TOML file.
     out : path
-        The history file to write (replaced if it exists).
+        The history file to write. It is written beside ``out`` and put in place when the
+        run ends, however it ends (:mod:`solver.output_file`); a run that ends before its
+        first frame leaves no file.
     backend : {"cpu", "cuda"}
         Where to compute. ``"cuda"`` needs an NVIDIA GPU and numba-cuda (or the CUDA
         simulator, ``NUMBA_ENABLE_CUDASIM=1``) and fails at once without them.
@@ -146,39 +176,46 @@ def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None
         numba threads for the CPU backend (default: numba's, i.e. all cores).
     summary_json : path, optional
         Also write the summary as JSON.
+    overwrite : bool
+        Replace an existing ``out`` (at the end of the run). Without it an existing ``out``
+        is refused (FileExistsError) before any work.
 
     Returns
     -------
     RunSummary
-        Raises :class:`solver.SimulationError` (with the summary as ``.summary``) if the run goes unstable, after writing the
-        last good state as a final frame; the file stays valid. On Ctrl-C the file is
+        Raises :class:`solver.SimulationError` (with the summary as ``.summary``) if the run
+        goes unstable or its density leaves ``numerics.max_density_deviation``, with the
+        last good state as its final frame; the file stays valid. On Ctrl-C the file is
         closed cleanly with every frame so far and ``KeyboardInterrupt`` propagates.
+        Refused before any work: an existing ``out`` without ``overwrite``
+        (FileExistsError), another live run writing ``out`` (OutputBusyError), ``out`` a
+        folder (IsADirectoryError), a run too large for this machine or needing too many
+        steps (SceneError, naming the key; :mod:`solver.preflight`), bad ``threads``
+        (ValueError).
     """
     from .scene import Scene, load_scene
 
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}; available: {', '.join(BACKENDS)}")
-    wall0 = time.perf_counter()
-    nthreads = _threads(threads)
-    out = Path(out)
-    if out.parent and not out.parent.exists():
-        out.parent.mkdir(parents=True, exist_ok=True)
+    options = RunOptions(backend, progress, threads, summary_json, overwrite)
+    destination = check_run(scene, out, options)
+    with destination:
+        return _run_to(scene, destination, options)
 
-    particles = build_particles(scene)
-    stepper = make_stepper(scene, particles, backend)
-    table = _ParticleTable(particles)
-    stages = run_stages(scene, particles, table)
-    for stage in stages:
-        stage.prepare(stepper, table)
-    stepper.initialise()
+
+def _run_to(scene, destination, options: RunOptions) -> RunSummary:
+    """The run itself, with the output locked (:func:`run`)."""
+    wall0 = time.perf_counter()
+    nthreads = _threads(options.threads)
+    stepper, table, stages = _start(scene, options.backend)
     compile_seconds = time.perf_counter() - wall0
 
-    loop = _StepLoop(scene, stepper, stages, progress)
-    output = _Output(out, table, scene.dimension, history_attributes(scene, stepper),
+    loop = _StepLoop(scene, stepper, stages, options.progress)
+    out = destination.out
+    output = _Output(destination, table, scene.dimension, history_attributes(scene, stepper),
                      f"SPH particle history of scene {scene.name}",
-                     provisional=any(stage.provisional_output for stage in stages))
+                     provisional=any(stage.provisional_output for stage in stages),
+                     density_check=_DensityCheck(scene))
     failure = None
     try:
         with output, _sigint_latch() as interrupted:
@@ -194,13 +231,32 @@ def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None
         raise
     finally:
         loop.close()
-        summary = loop.summary(out, backend, output.frames_written, wall0, compile_seconds,
-                               nthreads)
-        if summary_json is not None:
-            summary.to_json(summary_json)
+        summary = loop.summary(out, options.backend, output.frames_written, wall0,
+                               compile_seconds, nthreads)
+        if options.summary_json is not None:
+            summary.to_json(options.summary_json)
         if failure is not None:
             failure.summary = summary  # so a caller (the CLI) can still report the run
     return summary
+
+
+def _start(scene, backend):
+    """Particles, stepper, particle table and stages, and the first evaluation (where numba
+    compiles). A Ctrl-C inside compiled code surfaces as a SystemError: it is raised as
+    the KeyboardInterrupt it was."""
+    try:
+        particles = build_particles(scene)
+        stepper = make_stepper(scene, particles, backend)
+        table = _ParticleTable(particles)
+        stages = run_stages(scene, particles, table)
+        for stage in stages:
+            stage.prepare(stepper, table)
+        stepper.initialise()
+    except SystemError as err:
+        if isinstance(err.__context__ or err.__cause__, KeyboardInterrupt):
+            raise KeyboardInterrupt from err
+        raise
+    return stepper, table, stages
 
 
 def run_stages(scene, particles, table) -> list:
@@ -246,6 +302,7 @@ class _StepLoop:
         self.dt_min, self.dt_max = math.inf, 0.0
         self.particle_steps = 0
         self.last_written_step = 0
+        self.mach_warned = False
         self.bar = _progress_bar(progress, scene, scene.end_time)
         self.t_step0 = time.perf_counter()
         self.stepping_seconds = 0.0
@@ -254,20 +311,29 @@ class _StepLoop:
         stepper, max_steps = self.stepper, self.scene.numerics.max_steps
         for stage in self.stages:
             stage.at_stop(0.0, stepper, output)
-        output.write(stepper)
+        self._write(output)
         for t_next in self.stops:
             self._step_to(t_next, output, interrupted)
             for stage in self.stages:
                 stage.at_stop(t_next, stepper, output)
             if t_next in self.frame_times:
-                output.write(stepper)
+                self._write(output)
                 self.last_written_step = stepper.step_count
             interrupted.check()
             if max_steps is not None and stepper.step_count >= max_steps:
-                self.message = f"stopped at numerics.max_steps = {max_steps}"
+                self.message = _join(self.message, f"stopped at numerics.max_steps = {max_steps}")
                 break
         for stage in self.stages:
             self.message = _join(self.message, stage.report(output))
+
+    def _write(self, output) -> None:
+        """A frame, checked (:class:`_DensityCheck`): a failed check ends the run unstable,
+        its history ending at the last good frame."""
+        try:
+            output.write(self.stepper)
+        except SimulationError as err:
+            self.status, self.message = "unstable", _join(self.message, str(err))
+            raise
 
     def _step_to(self, t_next, output, interrupted) -> None:
         stepper = self.stepper
@@ -275,16 +341,30 @@ class _StepLoop:
             try:
                 dt = stepper.step(t_next)
             except SimulationError as err:
-                self.status, self.message = "unstable", str(err)
+                self.status, self.message = "unstable", _join(self.message, str(err))
                 if stepper.step_count != self.last_written_step:
-                    output.write(stepper)  # the last good state
+                    output.write(stepper, check=False)  # the last good state
                 raise
             self.particle_steps += stepper.ids.size
             for stage in self.stages:
                 stage.after_step(stepper)
             self.dt_min, self.dt_max = min(self.dt_min, dt), max(self.dt_max, dt)
+            self._watch_mach()
             interrupted.check()
             self._show_progress(dt)
+
+    def _watch_mach(self) -> None:
+        """Warn once when the flow passes Mach 0.1 (|v|max > c_s / 10): weakly compressible
+        SPH keeps density errors ~ Mach^2 small only below it (docs/method.md §1)."""
+        c_s, vmax = self.scene.fluid.c_s, self.stepper.vmax
+        if self.mach_warned or not vmax > 0.1 * c_s:
+            return
+        self.mach_warned = True
+        text = (f"|v|max = {vmax:.3g} m/s exceeds c_s / 10 = {0.1 * c_s:.3g} m/s "
+                f"(Mach {vmax / c_s:.2g}) at t = {self.stepper.time:.6g} s: density errors "
+                "grow as Mach^2; expected fluid.c_s >= 10 x the largest speed")
+        warnings.warn(text, RuntimeWarning, stacklevel=2)
+        self.message = _join(self.message, f"warning: {text}")
 
     def _show_progress(self, dt) -> None:
         if self.bar is None:
@@ -371,23 +451,31 @@ class _ParticleTable:
 class _Output:
     """The history file of a run, including particles born during it.
 
+    Frames go to the destination's temporary file (:class:`~solver.output_file.Destination`),
+    published at ``out`` after each frame when ``out`` is new and put in place at the end.
+
     A particle that does not exist yet (an inlet's future layers) is stored as NaN in a
     frame (``exists`` of :meth:`HistoryWriter.write_frame`). Tracers seeded after t = 0
     are a different case: how many there will be is only known when they are seeded, and a
     netCDF file's particle dimension is fixed. Until then frames go to a provisional file
-    ``<out>.part``; at seeding the history is created with every particle and those frames
-    are copied in (tracers as NaN). If the run stops before, the provisional file becomes
-    the history, valid and without tracers.
+    (the temporary file's name + ``.part``); at seeding the history is created with every
+    particle and those frames are copied in (tracers as NaN). If the run stops before, the
+    provisional file becomes the history, valid and without tracers.
+
+    Each frame is checked first (``density_check``): one that fails is not written.
     """
 
-    def __init__(self, out, table, dimension, attrs, title, provisional):
-        self.out = Path(out)
+    def __init__(self, destination, table, dimension, attrs, title, provisional,
+                 density_check=None):
+        self.destination = destination
+        self.path = destination.partial
         self.table = table
         self.dimension = dimension
         self.attrs = attrs
         self.title = title
         self.provisional = provisional
-        path = self.out.with_name(self.out.name + ".part") if provisional else self.out
+        self.density_check = density_check
+        path = self.path.with_name(self.path.name + ".part") if provisional else self.path
         self.writer = self._open(path)
 
     def _open(self, path):
@@ -400,10 +488,15 @@ class _Output:
     def frames_written(self) -> int:
         return self.writer.frames_written
 
-    def write(self, stepper):
+    def write(self, stepper, check: bool = True):
+        """Write the stepper's state as a frame; with ``check``, refuse (SimulationError,
+        nothing written) a state that fails the density check."""
         t0 = time.perf_counter()
         stepper.refresh_density()
         ids, x, v, rho, p = stepper.frame()
+        if check and self.density_check is not None:
+            kind = stepper.kind[np.argsort(stepper.ids, kind="stable")]
+            self.density_check(rho[kind == KIND_FLUID], stepper, self.frames_written)
         n, dim = self.writer.n_particles, self.dimension
         if ids.size == n:
             exists = None
@@ -413,6 +506,7 @@ class _Output:
             x, v = _scatter(ids, x, (n, dim)), _scatter(ids, v, (n, dim))
             rho, p = _scatter(ids, rho, (n,)), _scatter(ids, p, (n,))
         self.writer.write_frame(stepper.time, x, v, rho, p, exists=exists)
+        self.destination.publish(self.writer.path)
         stepper.timers.add("output", time.perf_counter() - t0)
 
     def add_tracers(self, tracer_ids, parents):
@@ -422,12 +516,14 @@ class _Output:
             if self.writer.frames_written:
                 raise RuntimeError("tracers seeded after the history was started")
             self.writer.close()
-            self.writer = self._open(self.out)
+            self.writer = self._open(self.path)
             return
         part = self.writer
         part.close()
-        self.writer = self._open(self.out)
+        self.writer = self._open(self.path)
         _copy_frames(part.path, self.writer)
+        if self.writer.frames_written:
+            self.destination.publish(self.writer.path)
         os.remove(part.path)
         self.provisional = False
 
@@ -436,9 +532,40 @@ class _Output:
 
     def __exit__(self, *exc):
         self.writer.close()
-        if self.provisional and os.path.exists(self.writer.path):
-            os.replace(self.writer.path, self.out)
+        self.destination.finish(self.writer.path, self.writer.frames_written)
         return False
+
+
+class _DensityCheck:
+    """Stop a run whose fluid is compressed beyond ``numerics.max_density_deviation``
+    (docs/method.md §1: weak compressibility holds while rho/rho0 - 1 stays small).
+
+    Only compression counts: summation density (eq. 24) drops at a free surface, where a
+    particle misses neighbours, by up to ~40% with no compressibility error at all, while a
+    too small c_s shows as compression (the Tait pressure pushes back only as rho grows).
+    """
+
+    def __init__(self, scene):
+        self.rho0 = scene.fluid.rho0
+        self.c_s = scene.fluid.c_s
+        bound = scene.numerics.max_density_deviation
+        self.bound = bound if bound and math.isfinite(bound) else None
+        self.largest = 0.0
+
+    def __call__(self, rho, stepper, frame) -> None:
+        if rho.size == 0:
+            return
+        deviation = float(np.max(rho)) / self.rho0 - 1.0
+        self.largest = max(self.largest, deviation)
+        if self.bound is None or not deviation > self.bound:
+            return
+        raise SimulationError(
+            f"fluid density rho/rho0 - 1 reached {deviation:.3g} at t = {stepper.time:.6g} s "
+            f"(frame {frame}), above numerics.max_density_deviation = {self.bound:g}: the "
+            f"flow is too fast for c_s = {self.c_s:g} m/s (|v|max = {stepper.vmax:.3g} m/s); "
+            "expected fluid.c_s at least 10 x the largest speed (or "
+            "numerics.max_density_deviation = 0 to switch this check off)",
+            stepper.step_count, stepper.time)
 
 
 def _scatter(ids, values, shape):

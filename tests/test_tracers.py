@@ -112,8 +112,8 @@ def test_tracers_seeded_mid_run_are_missing_before(tmp_path):
     x = ds.position.values[:, tracer, 0]
     assert np.isnan(x[times < 0.05 - 1e-9]).all()
     assert np.isfinite(x[times > 0.05 - 1e-9]).all()
-    # The provisional file is gone; the fluid's early frames were copied in.
-    assert not (tmp_path / "late.nc.part").exists()
+    # The provisional and temporary files are gone; the fluid's early frames were copied in.
+    assert sorted(p.name for p in tmp_path.iterdir() if "late.nc" in p.name) == ["late.nc"]
     assert np.isfinite(ds.position.values[:, ds.kind.values == 0]).all()
     k = int(np.argmin(np.abs(times - 0.06)))
     parents = ds.parent.values[tracer]

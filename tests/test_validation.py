@@ -166,7 +166,7 @@ def test_mass_exact_and_momentum_conserved_in_periodic_box(tmp_path):
         overrides={"block.0.velocity": [0.3, -0.2], "numerics.alpha": 0.1})
     for sc in (scene, scene_drift):
         out = tmp_path / "tg.nc"
-        solver.run(sc, out, progress=False)
+        solver.run(sc, out, progress=False, overwrite=True)  # the second replaces the first
         ds = open_history(out)
         m = ds.mass.values
         mom = np.einsum("p,tpk->tk", m, ds.velocity.values)

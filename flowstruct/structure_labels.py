@@ -88,11 +88,11 @@ def _find(parent, a):
 
 
 @numba.njit(cache=True, inline="always")
-def _link_run(a, ra, run, shift, points, radius2, parent, chunk, crossing):
+def _link_run(a, ra, run, shift, points, radius2, parent, window):
     """Union member ``a`` (root ``ra``) with the members ``b`` in ``range(*run)`` closer
     than ``sqrt(radius2)`` (``b`` shifted by ``shift``, a periodic image) and, with a sense,
-    turning the same way. Only ``b`` inside ``range(*chunk)`` (``crossing`` False) or only
-    outside it (True). Returns ``a``'s root: the smaller index of two roots wins, so the
+    turning the same way. ``window = (lo, hi, crossing)``: only ``b`` inside ``range(lo,
+    hi)`` (``crossing`` False) or only outside it (True). Returns ``a``'s root: the smaller index of two roots wins, so the
     forest does not depend on the order of the unions."""
     position, sense = points
     dim = position.shape[1]
@@ -100,8 +100,9 @@ def _link_run(a, ra, run, shift, points, radius2, parent, chunk, crossing):
     xa0 = position[a, 0] - shift[0]
     xa1 = position[a, 1] - shift[1]
     xa2 = position[a, dim - 1] - shift[2]
+    lo, hi, crossing = window
     for b in range(run[0], run[1]):
-        if (chunk[0] <= b < chunk[1]) == crossing:
+        if (lo <= b < hi) == crossing:
             continue
         if parent[b] == ra:
             continue  # already joined: in a large structure most candidates are
@@ -140,7 +141,7 @@ def _wrap(j, n, periodic, length):
 
 
 @numba.njit(cache=True)
-def _link_particle(a, points, cells, radius2, parent, chunk, crossing):
+def _link_particle(a, points, cells, radius2, parent, window):
     """Every half-stencil pair of member ``a`` (cell order): the rows of cells at
     ``(oy, oz)`` after ``(0, 0)`` whole, and in its own row the cells from its own on,
     from ``a + 1`` (each pair of cells within 2 cells is then visited once)."""
@@ -164,12 +165,11 @@ def _link_particle(a, points, cells, radius2, parent, chunk, crossing):
                     jx, sx = _wrap(ix + ox, nx, True, length[0])
                     lo = a + 1 if own_row and ox == 0 else cell_start[base + jx]
                     ra = _link_run(a, ra, (lo, cell_start[base + jx + 1]), (sx, sy, sz),
-                                   points, radius2, parent, chunk, crossing)
+                                   points, radius2, parent, window)
                 continue
             lo = a + 1 if own_row else cell_start[base + max(ix - 2, 0)]
             hi = cell_start[base + min(ix + 2, nx - 1) + 1]
-            ra = _link_run(a, ra, (lo, hi), (0.0, sy, sz), points, radius2, parent, chunk,
-                           crossing)
+            ra = _link_run(a, ra, (lo, hi), (0.0, sy, sz), points, radius2, parent, window)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -183,17 +183,16 @@ def _union_pairs(points, cells, radius2, parent, bounds):
     cell, ncell = cells[0], cells[2]
     layer = ncell[0] * ncell[1] if points[0].shape[1] == 3 else ncell[0]
     for k in numba.prange(bounds.size - 1):
-        chunk = (bounds[k], bounds[k + 1])
-        for a in range(chunk[0], chunk[1]):
-            _link_particle(a, points, cells, radius2, parent, chunk, False)
+        for a in range(bounds[k], bounds[k + 1]):
+            _link_particle(a, points, cells, radius2, parent, (bounds[k], bounds[k + 1], False))
     for k in range(bounds.size - 1):
-        chunk = (bounds[k], bounds[k + 1])
-        if chunk[1] == chunk[0]:
+        if bounds[k + 1] == bounds[k]:
             continue
-        top = cell[chunk[1] - 1] // layer  # the slab's last layer of cells
-        for a in range(chunk[0], chunk[1]):
+        top = cell[bounds[k + 1] - 1] // layer  # the slab's last layer of cells
+        for a in range(bounds[k], bounds[k + 1]):
             if cell[a] // layer >= top - 1:
-                _link_particle(a, points, cells, radius2, parent, chunk, True)
+                _link_particle(a, points, cells, radius2, parent,
+                               (bounds[k], bounds[k + 1], True))
 
 
 def _slab_bounds(cell_start, ncell, dimension):
@@ -370,8 +369,9 @@ def label_structures(ds, kind="rotation", *, eps_A=0.5, method="corrected", clas
         sense = sense.isel(sense=slice(0, 0))
     if position.chunks is not None:
         position = position.chunk({"particle": -1, "space": -1})
-        member = member.chunk(dict(zip(member.dims, position.chunks[:-1])))
-        sense = sense.chunk({**dict(zip(sense.dims[:-1], position.chunks[:-1])), "sense": -1})
+        chunks = dict(zip(position.dims, position.chunks))
+        member = member.chunk({d: chunks[d] for d in member.dims})
+        sense = sense.chunk({d: chunks.get(d, -1) for d in sense.dims})
     labels = xr.apply_ufunc(
         _label_block, position, member, sense,
         input_core_dims=[["particle", "space"], ["particle"], ["particle", "sense"]],

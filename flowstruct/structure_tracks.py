@@ -195,3 +195,29 @@ def events_table(tracks):
                      "track": int(tracks.event_track.values[i]),
                      "tracks": [int(m) for m in members if m >= 0]})
     return rows
+
+
+def particle_tracks(labels, tracks):
+    """The track of every particle in every frame, ``(time, particle)``, ``-1`` for none:
+    ``tracks.track[t, labels[t, p]]`` (e.g. the ``track`` field of a VTK export next to
+    the ``structure`` labels). Lazy labels stay lazy, frame by frame."""
+    table = tracks.track.values
+
+    def lookup(label, frame):
+        out = np.full(label.shape, -1, dtype=np.int64)
+        frame = np.broadcast_to(frame, label.shape[:-1])
+        for index in np.ndindex(label.shape[:-1]):
+            row, hit = table[frame[index]], label[index] >= 0
+            out[index][hit] = row[label[index][hit]]
+        return out
+
+    frame = xr.DataArray(np.arange(labels.sizes["time"]), dims=("time",))
+    if labels.chunks is not None:
+        frame = frame.chunk({"time": labels.chunks[labels.dims.index("time")]})
+    result = xr.apply_ufunc(lookup, labels, frame, input_core_dims=[["particle"], []],
+                            output_core_dims=[["particle"]], dask="parallelized",
+                            output_dtypes=[np.int64])
+    result.name = "track"
+    result.attrs = {"long_name": "track of the structure the particle is in (-1: none)",
+                    "units": "1"}
+    return result

@@ -134,3 +134,18 @@ def test_3d_vortex_tube_axis_and_core():
     assert abs(props.principal_axes.values[0, 2]) > 0.99
     cores = flowstruct.lavd_eddies(ds, flowstruct.lavd(ds, 0.0, 1.0))
     assert np.hypot(*cores.centre.values[0, :2]) < ds.attrs["smoothing_length"]
+
+
+def test_particle_tracks(merging):
+    from flowstruct.structure_tracks import particle_tracks
+
+    ds, labels = merging
+    tracks = flowstruct.track_structures(ds, labels)
+    per_particle = particle_tracks(labels, tracks).values
+    for t in (0, len(SEPARATIONS) - 1):
+        lab = labels.values[t]
+        np.testing.assert_array_equal(per_particle[t][lab < 0], -1)
+        np.testing.assert_array_equal(per_particle[t][lab >= 0],
+                                      tracks.track.values[t][lab[lab >= 0]])
+    lazy = particle_tracks(labels.chunk({"time": 1}), tracks)
+    np.testing.assert_array_equal(lazy.compute().values, per_particle)

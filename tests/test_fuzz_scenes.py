@@ -240,3 +240,34 @@ def test_scene_that_is_a_folder_is_refused(tmp_path, capsys, no_run):
     captured = capsys.readouterr()
     _assert_one_error_line(code, captured)
     assert "scene.toml" in captured.err
+
+
+# ---- sizes checked before allocating (solver.preflight) -----------------------------------
+
+@pytest.mark.parametrize("sets,available,key", [
+    (["spacing=0.005"], 2**20, "'spacing': 0.005 gives about"),
+    (["domain.upper=[100000.0, 100000.0]"], 2**34, "'domain': the domain at spacing"),
+    (["output_interval=1e-12"], 2**40, "'output_interval': 1e-12 s"),
+    (["end_time=1e308"], 2**40, "'output_interval'"),
+    (["end_time=1e308", "output_interval=1e307"], 2**40, "'end_time': the largest stable step"),
+    (["numerics.dt=1e-12"], 2**40, "'numerics.dt': the fixed numerics.dt = 1e-12 s needs"),
+])
+def test_sizes_are_checked_before_allocating(sets, available, key, tmp_path, capsys, no_run,
+                                             monkeypatch):
+    import solver.preflight
+
+    monkeypatch.setattr(solver.preflight, "_available_memory", lambda: float(available))
+    argv = ["run", "dam_break_2d", "--out", str(tmp_path / "o.nc"), "--no-progress"]
+    for item in sets:
+        argv += ["--set", item]
+    code = main(argv)
+    captured = capsys.readouterr()
+    _assert_one_error_line(code, captured)
+    assert code == 2 and f"error: dam_break_2d.toml: {key}" in captured.err
+
+
+def test_a_step_cap_allows_a_long_fixed_step_run(no_run, capsys, tmp_path):
+    # With numerics.max_steps the run stops at the cap, so it is not refused: it starts.
+    with pytest.raises(AssertionError, match="started a run"):
+        main(["run", "dam_break_2d", "--out", str(tmp_path / "o.nc"), "--no-progress",
+              "--set", "numerics.dt=1e-12", "--set", "numerics.max_steps=10"])

@@ -512,3 +512,25 @@ def test_closed_box_has_a_lid():
     parts = build_particles(scene)
     assert parts.counts()["boundary"] == 16 * 16 - 10 * 10
     _check_particles(scene, parts)
+
+
+def test_max_density_deviation_defaults_to_a_tenth_and_accepts_inf():
+    assert load_scene("dam_break_2d").numerics.max_density_deviation == 0.1
+    scene = load_scene("dam_break_2d", overrides={"numerics.max_density_deviation":
+                                                         float("inf")})
+    assert scene.numerics.max_density_deviation == float("inf")
+    with pytest.raises(SceneError, match="max_density_deviation"):
+        load_scene("dam_break_2d", overrides={"numerics.max_density_deviation": -1.0})
+    with pytest.raises(SceneError, match="'spacing'"):  # inf stays refused elsewhere
+        load_scene("dam_break_2d", spacing=float("inf"))
+
+
+def test_non_utf8_and_deeply_nested_files_name_the_file(tmp_path):
+    bad = tmp_path / "latin1.toml"
+    bad.write_bytes("description = 'caf\xe9'\n".encode("latin-1"))
+    with pytest.raises(SceneError, match=r"latin1.toml: not UTF-8 text \(byte 0xe9"):
+        load_scene(bad)
+    deep = tmp_path / "deep.toml"
+    deep.write_text("x = " + "[" * 20000 + "]" * 20000 + "\n")
+    with pytest.raises(SceneError, match="deep.toml: tables or arrays nested too deeply"):
+        load_scene(deep)

@@ -48,7 +48,9 @@ def test_taylor_green_circulation_signs_and_values(tg):
     """Each square |x - xc| + |y - yc| < 1/4 holds circulation exactly +-1 (signs + - - +).
     Tolerance 5%: the region's edge, where |omega| reaches 2 pi, is resolved to about half
     a spacing (1/80), i.e. ~ 4 x 0.35 x 2 pi x 1/160 = 5.5% at worst if every edge particle
-    erred one way; measured 1.5-2.5%."""
+    erred one way; measured 0.9-3.9% over the 4 frames, following the regions' areas (up to
+    3% off the exact 1/8: the boundary, not the vorticity, is the error; eps_A = 0 gives
+    the same spread)."""
     _, _, props = tg
     for t in range(props.sizes["time"]):
         which, _ = _match(props.centroid.isel(time=t).values)

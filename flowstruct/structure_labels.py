@@ -15,10 +15,12 @@ is what a merger is.
 
 The search is a cell list (:func:`solver.core.neighbours.make_grid`,
 :func:`~solver.core.neighbours.build_cells`, cells of half the link radius) over the member
-particles only, with a union-find over the pairs found, compiled with numba: for 1M
-particles it took a fraction of the time of ``scipy.spatial.cKDTree.query_pairs`` plus
-``scipy.sparse.csgraph.connected_components`` (``benchmarks/structures_throughput.py``
-times both). Periodic axes use the minimum image.
+particles only, with a union-find over the pairs found, compiled with numba (slabs of
+cells in parallel, then the pairs across slabs): on 0.24-0.5M members of a 1M-particle
+frame it took 7-12x less time than ``scipy.spatial.cKDTree.query_pairs`` plus
+``scipy.sparse.csgraph.connected_components``, with the same partition
+(``benchmarks/structures_throughput.py`` times both). Periodic axes use shifted images
+of the cells across the boundary.
 
 Labels are ordered by size, largest first (ties: the structure holding the lowest particle
 index first), so the same frame always gets the same labels; ``-1`` marks particles in no

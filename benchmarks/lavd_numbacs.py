@@ -2,7 +2,7 @@
 
 Seeds on a cell-centred grid of [0, 2] x [0, 1] are advected with :func:`flowstruct.advect`
 (RK4, dt 0.05) and stored every ``T / frames`` as a particle history. Three LAVD fields
-(Haller et al. 2016, eq. 2.7) of the same trajectories:
+(Haller et al. 2016) of the same trajectories:
 
 1. ``flowstruct.lavd``: vorticity from the particles' corrected SPH VGT, volume-weighted
    mean, trapezoid in time: what the toolkit does with an SPH history;

@@ -3,8 +3,9 @@
 Haller, G., Hadjighasem, A., Farazmand, M. & Huhn, F. (2016). Defining coherent vortices
 objectively from the vorticity. J. Fluid Mech. 795, 136-173.
 
-``LAVD_t0^t1(x0) = int_t0^t1 |omega(x(t), t) - <omega>(t)| dt`` (their eq. 2.7, without
-the 1 / (t1 - t0) some later papers put in front), along the trajectory ``x(t)`` of the
+``LAVD_t0^t1(x0) = int_t0^t1 |omega(x(t), t) - <omega>(t)| dt`` (their definition: the
+trajectory integral, without the 1 / (t1 - t0) some later codes put in front; numbacs has
+none either), along the trajectory ``x(t)`` of the
 particle at ``x0``; ``<omega>(t)`` is the spatial mean of the vorticity over the fluid at
 time t. SPH particles *are* the trajectories, so no advection is needed: each frame's
 vorticity comes from the particles' own VGT (:func:`flowstruct.velocity_gradient`), the
@@ -57,7 +58,7 @@ def _deviation(frame, method, eps_A):
 
 
 def lavd(ds, t0, t1, *, method="corrected", eps_A=0.0):
-    """The LAVD of every particle over ``[t0, t1]`` (Haller et al. 2016, eq. 2.7).
+    """The LAVD of every particle over ``[t0, t1]`` (Haller et al. 2016).
 
     Parameters
     ----------
@@ -87,7 +88,7 @@ def lavd(ds, t0, t1, *, method="corrected", eps_A=0.0):
         total, dims=("particle",), coords={"particle": ds["particle"].values}, name="lavd",
         attrs={"long_name": "Lagrangian-averaged vorticity deviation, int |omega - "
                             "<omega>| dt along the particle's trajectory (Haller et al. "
-                            "2016, eq. 2.7)",
+                            "2016)",
                "units": "1", "t0": float(times[frames[0]]), "t1": float(times[frames[-1]]),
                "method": method, "eps_A": float(eps_A),
                "comment": "<omega>: volume-weighted mean over the particles with a VGT; "

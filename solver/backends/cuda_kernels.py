@@ -270,7 +270,7 @@ def count_pairs(position, kind, nbr, count, periodic, length, h, result):
         cuda.atomic.add(result, R_PAIRS, tile[0])
 
 
-# ---- integration (the loops of solver.backends.cpu, one thread per particle) ----------------------------------------
+# ---- integration (the loops of solver.backends.cpu, one thread per particle) -------------
 
 
 @cuda.jit(cache=True)

@@ -4,10 +4,11 @@ Each function here computes what one particle ``a`` gathers from its neighbours 
 one pass and writes it into that particle's rows. It is a plain Python function of the
 particle index and a few records (below), registered with
 :func:`solver.core.jit.sph_function`: numba compiles it for the CPU, where
-:mod:`solver.backends.cpu` calls it from a ``numba.prange`` loop, and :func:`solver.core.jit.cuda_device_functions` compiles the same source as a
-CUDA device function, which :mod:`solver.backends.cuda_kernels` calls from one thread per
-particle. The two targets therefore run the same operations in the same order (bitwise
-equal under the CUDA simulator, tests/test_cuda_backend.py). The neighbours are read
+:mod:`solver.backends.cpu` calls it from a ``numba.prange`` loop, and
+:func:`solver.core.jit.cuda_device_functions` compiles the same source as a CUDA device
+function, which :mod:`solver.backends.cuda_kernels` calls from one thread per particle.
+The two targets therefore run the same operations in the same order (bitwise equal under
+the CUDA simulator, tests/test_cuda_backend.py). The neighbours are read
 through :func:`solver.core.neighbours.neighbour`, whose CUDA variant reads the device's
 transposed list.
 
@@ -20,8 +21,9 @@ take as arguments (a CUDA launch flattens a tuple into its members). The arrays 
 arrays for the CPU and device arrays for CUDA.
 
 numba inlines the bodies into the CPU's prange loops (``inline="always"``): called
-instead, each call would take and release a reference to every array of its records, an
-atomic update of a counter both threads share, once per particle. Inside a prange loop
+instead, once per particle, they ran the 3D dam break at less than half the throughput
+(likely because each call takes and releases a reference to every array of its records,
+atomic updates of counters both threads share). Inside a prange loop
 numba drops writes made through a NamedTuple's attribute (``particles.density[a] = ...``
 writes nothing; numba issues 5872, 7135, 10338), while writes through a tuple index
 work, so the bodies read records by name and write the particle arrays they update by

@@ -45,9 +45,9 @@ def cuda_device_functions() -> dict:
     """Every registered primitive compiled with ``numba.cuda.jit(device=True)``.
 
     Returns ``{name: device function}``. Each function is the registered Python source
-    itself (or its ``cuda=`` variant, see :func:`sph_function`), re-bound so that the other primitives it calls (``kernel_shape`` calls
-    ``wendland_c2``, ...) resolve to their CUDA versions rather than to the CPU
-    dispatchers its module holds. Device functions compile lazily, at the first launch of
+    itself (or its ``cuda=`` variant, see :func:`sph_function`), re-bound so that the
+    other primitives it calls (``kernel_shape`` calls ``wendland_c2``, ...) resolve to
+    their CUDA versions rather than to the CPU dispatchers its module holds. Device functions compile lazily, at the first launch of
     a kernel that calls them. The dictionary holds the primitives of every module imported
     so far: a caller imports the modules whose primitives it uses first.
     """

@@ -278,10 +278,9 @@ def neighbours_of(a, position, kind, order, cells, radius, nbr):
     Returns how many it found, which may exceed :func:`list_capacity` (the list is then
     incomplete). ``order=None``: the particles are stored in cell order. See
     :func:`build_neighbour_list` for which kinds list which, and why the candidate test is
-    branch free. Inlined into the CPU's prange loop: as a call, each particle would take
-    and release a reference to every array it is given (atomic updates of counters both
-    threads share). It writes only ``nbr``, a plain argument (numba's prange loops drop
-    writes through a NamedTuple's arrays, see :mod:`solver.backends.passes`).
+    branch free. Inlined into the CPU's prange loop, as the pass bodies are (see
+    :mod:`solver.backends.passes` for why). It writes only ``nbr``, a plain argument:
+    numba's prange loops drop writes through a NamedTuple's arrays.
     """
     ka = kind[a]
     if ka == KIND_INLET:

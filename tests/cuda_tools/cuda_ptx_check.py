@@ -95,15 +95,16 @@ def main(argv=None) -> int:
 
     cuda.device_array_like = lambda a: np.zeros_like(a).view(_HostArray)
     cuda_analysis.launch = compile_launch
+    from flowstruct.vgt_loops import Frame, NeighbourList, PairBox, PairKernel
+
+    kernel = PairKernel(0, 10.0, 0.04, 1.0, 1.0)
+    box = PairBox(np.zeros(3, bool), np.ones(3))
     for dim in (2, 3):
         n = 10
-        x, vel = np.zeros((n, dim)), np.zeros((n, dim))
-        vol, kind = np.ones(n), np.zeros(n, np.int8)
-        nbr, count = np.zeros((n, 4), np.int32), np.zeros(n, np.int32)
-        per, length = np.zeros(3, bool), np.ones(3)
-        cuda_analysis.vgt_sums(x, vel, vol, kind, nbr, count, per, length, 0, 0.1, 1.0, True)
-        cuda_analysis.smooth(np.zeros((n, dim, dim)), x, vol, kind, nbr, count, per, length,
-                             0, 0.1, 1.0, 0.5, 1)
+        frame = Frame(np.zeros((n, dim)), np.ones(n), np.zeros(n, np.int8))
+        neighbours = NeighbourList(np.zeros((n, 4), np.int32), np.zeros(n, np.int32))
+        cuda_analysis.vgt_sums(frame, np.zeros((n, dim)), neighbours, kernel, box, True)
+        cuda_analysis.smooth(np.zeros((n, dim, dim)), frame, neighbours, kernel, box, 0.5, 1)
         cuda_analysis.tensor_invariant_inputs(np.zeros((n, dim, dim)))
     print(f"{len(done)} kernel signatures compiled to PTX for sm_{cc[0]}{cc[1]}, "
           f"{len(failures)} failed")

@@ -68,7 +68,8 @@ def write_structures(history, out, kind="rotation", *, eps_A=0.5, method="correc
     options = {"eps_A": eps_A, "method": method, "min_particles": min_particles}
     labels, props = _per_frame(ds, kind, options)
     tracks = track_structures(ds, labels, threshold=threshold)
-    result = xr.merge([props, tracks], combine_attrs="drop")
+    # "override": each variable keeps its own attributes ("drop" would drop those too).
+    result = xr.merge([props, tracks], combine_attrs="override")
     result["structure_label"] = labels.drop_vars(
         [c for c in labels.coords if c not in ("time", "particle")])
     result["structure_label"].attrs = labels.attrs

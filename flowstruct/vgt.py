@@ -285,16 +285,42 @@ def _search(position, kind, absent, geometry, spare=None):
 # -- compiled pair loops: thin shells around flowstruct.vgt_loops ---------------------------
 
 
-class Correction(NamedTuple):
-    """The corrected estimate's switches: correct at all, and the validity thresholds."""
+class GradientSettings(NamedTuple):
+    """What :func:`_gradient_sums` sums and corrects: wall neighbours or not, and the
+    correction's switch and validity thresholds."""
 
+    use_boundary: bool
     corrected: bool
     max_condition: float
     min_determinant: float
 
 
+#: Particles per call of a loop body's block function. The prange shells run over blocks,
+#: each a plain compiled loop calling the inlined body: inlined straight into the prange
+#: loop, the same body (records of arrays for arguments) ran 1.6-1.9x slower in the
+#: parfor's gufunc (200k particles, one thread: smoothing 0.21 against 0.13 s).
+_BLOCK = 256
+
+
+@numba.njit(cache=True, inline="always")
+def _blocks(n):
+    return (n + _BLOCK - 1) // _BLOCK
+
+
+@numba.njit(cache=True)
+def _gradient_block(block, frame, velocity, neighbours, kernel, box, settings, sph, valid):
+    """:func:`_gradient_sums` for the fluid particles of one block."""
+    first = np.int64(block) * _BLOCK  # prange's index is unsigned: keep the body signed
+    for a in range(first, min(frame.position.shape[0], first + _BLOCK)):
+        if frame.kind[a] != 0:
+            continue
+        m = vgt_gradient_sums(a, frame, velocity, neighbours, kernel, box,
+                              settings.use_boundary, sph)
+        valid[a] = _correct_particle(a, sph, m, settings)
+
+
 @numba.njit(cache=True, parallel=True)
-def _gradient_sums(frame, velocity, neighbours, kernel, box, use_boundary, correction):
+def _gradient_sums(frame, velocity, neighbours, kernel, box, settings):
     """Eq. 27 and the moment matrix of every fluid particle (NaN otherwise; the loop body
     is :func:`flowstruct.vgt_loops.vgt_gradient_sums`), each particle then checked and
     corrected by :func:`_correct_particle` while its sums are still in registers (a
@@ -304,11 +330,8 @@ def _gradient_sums(frame, velocity, neighbours, kernel, box, use_boundary, corre
     n, dim = frame.position.shape
     sph = np.full((n, dim, dim), np.nan)
     valid = np.zeros(n, dtype=np.bool_)
-    for a in numba.prange(n):
-        if frame.kind[a] != 0:
-            continue
-        m = vgt_gradient_sums(a, frame, velocity, neighbours, kernel, box, use_boundary, sph)
-        valid[a] = _correct_particle(a, sph, m, correction)
+    for block in numba.prange(_blocks(n)):
+        _gradient_block(block, frame, velocity, neighbours, kernel, box, settings, sph, valid)
     return sph, valid
 
 
@@ -325,7 +348,7 @@ def _moment_tuple(moment, a):
 
 
 @numba.njit(cache=True, parallel=True)
-def _correct(sph, moment, kind, correction):
+def _correct(sph, moment, kind, settings):
     """:func:`_correct_particle` for every fluid particle, on sums formed elsewhere (the
     CUDA backend's): ``(A, valid)``, ``A`` a corrected copy of ``sph``."""
     n = sph.shape[0]
@@ -333,7 +356,7 @@ def _correct(sph, moment, kind, correction):
     valid = np.zeros(n, dtype=np.bool_)
     for a in numba.prange(n):
         if kind[a] == 0:
-            valid[a] = _correct_particle(a, result, _moment_tuple(moment, a), correction)
+            valid[a] = _correct_particle(a, result, _moment_tuple(moment, a), settings)
     return result, valid
 
 
@@ -388,8 +411,8 @@ def _right_multiply(sph, a, inv):
 
 
 @numba.njit(cache=True, inline="always")
-def _correct_particle(a, sph, m, correction):
-    """Validity and (``correction.corrected``) the first-order correction ``A = A_sph
+def _correct_particle(a, sph, m, settings):
+    """Validity and (``settings.corrected``) the first-order correction ``A = A_sph
     M^-1`` of particle ``a``, in place in ``sph[a]``; returns whether the particle is
     valid. ``m`` is the moment matrix ``M`` as a row-major 9-tuple (2D: its upper-left 2x2).
 
@@ -408,14 +431,25 @@ def _correct_particle(a, sph, m, correction):
                 return False
             norm_m += m[3 * i + j] * m[3 * i + j]
     det = _determinant(m, dim)
-    if not (abs(det) >= correction.min_determinant):
+    if not (abs(det) >= settings.min_determinant):
         return False  # also before any division by a vanishing determinant
     inv, norm_inv = _inverse(m, det, dim)
-    if not (math.sqrt(norm_m * norm_inv) <= correction.max_condition):
+    if not (math.sqrt(norm_m * norm_inv) <= settings.max_condition):
         return False
-    if correction.corrected:
+    if settings.corrected:
         _right_multiply(sph, a, inv)
     return True
+
+
+@numba.njit(cache=True)
+def _smooth_block(block, old, new, usable, frame, neighbours, kernel, box, eps, weights):
+    """One Jacobi step of eq. 28 for the particles of one block (see ``_BLOCK``); ten
+    arguments: the iterates and outputs stay separate arrays, since an array written
+    through a record confused the parfor's analysis (garbage results)."""
+    first = np.int64(block) * _BLOCK  # prange's index is unsigned: keep the body signed
+    for a in range(first, min(old.shape[0], first + _BLOCK)):
+        weights[a] = vgt_smooth_particle(a, old, new, usable, frame, neighbours, kernel, box,
+                                         eps)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -438,10 +472,10 @@ def _smooth(tensor, frame, neighbours, kernel, box, eps, iterations):
         for a in numba.prange(n):
             usable[a] = vgt_usable(old, frame.kind, a)
         new = np.empty_like(old)
-        for a in numba.prange(n):
-            d = vgt_smooth_particle(a, old, new, usable, frame, neighbours, kernel, box, eps)
-            if it == 0:
-                weights[a] = d
+        # D_a from the first iteration only; later ones write theirs into a scratch array.
+        record = weights if it == 0 else np.empty(n)
+        for block in numba.prange(_blocks(n)):
+            _smooth_block(block, old, new, usable, frame, neighbours, kernel, box, eps, record)
         old = new
     if iterations == 0:
         old = tensor.copy()
@@ -464,17 +498,16 @@ def _frame_vgt(position, velocity, density, mass, kind, *, geometry, method, inc
     found = _neighbours(position, kind, volume, geometry)
     frame, neighbours, kernel, box = found.records(_to_cells(volume, found.order))
     velocity = _to_cells(velocity, found.order)
-    correction = Correction(method == "corrected", float(max_condition),
-                            float(min_determinant))
+    settings = GradientSettings(bool(include_boundary), method == "corrected",
+                                float(max_condition), float(min_determinant))
     if backend == "cuda":
         from flowstruct import cuda_kernels as cuda_analysis
 
         sph, moment = cuda_analysis.vgt_sums(frame, velocity, neighbours, kernel, box,
                                              bool(include_boundary))
-        result, valid = _correct(sph, moment, frame.kind, correction)
+        result, valid = _correct(sph, moment, frame.kind, settings)
     else:
-        result, valid = _gradient_sums(frame, velocity, neighbours, kernel, box,
-                                       bool(include_boundary), correction)
+        result, valid = _gradient_sums(frame, velocity, neighbours, kernel, box, settings)
     return _from_cells(result, found.inverse), _from_cells(valid, found.inverse)
 
 

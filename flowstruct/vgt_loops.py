@@ -99,20 +99,6 @@ def vgt_store_tensor(out, a, t):
 
 
 @sph_function(inline=True)
-def vgt_separation(position, a, b, box):
-    """``(d0, d1, d2, r2)``: the minimum-image ``x_a - x_b`` (``d2 = 0`` in 2D) and its
-    squared length, summed in axis order (the same bits as a loop over the axes)."""
-    periodic = box.periodic
-    length = box.length
-    d0 = minimum_image(position[a, 0] - position[b, 0], periodic[0], length[0])
-    d1 = minimum_image(position[a, 1] - position[b, 1], periodic[1], length[1])
-    d2 = 0.0
-    if position.shape[1] == 3:
-        d2 = minimum_image(position[a, 2] - position[b, 2], periodic[2], length[2])
-    return d0, d1, d2, d0 * d0 + d1 * d1 + d2 * d2
-
-
-@sph_function(inline=True)
 def vgt_gradient_sums(a, frame, velocity, neighbours, kernel, box, use_boundary, sph):
     """Eq. 27 ``A_a = sum_b V_b (v_b - v_a) (x) grad_a W_ab``, written to ``sph[a]``, and
     the moment matrix ``M_a = sum_b V_b (x_b - x_a) (x) grad_a W_ab``, returned as a
@@ -124,11 +110,22 @@ def vgt_gradient_sums(a, frame, velocity, neighbours, kernel, box, use_boundary,
     branch the same for every pair); coincident particles (``r = 0``) and those outside
     the support are skipped, and wall particles unless ``use_boundary``.
     """
+    # Every field the pair loop reads is taken out of its record here, once per particle:
+    # read from the records inside the loop, the sums ran ~1.7x slower (see vgt._BLOCK).
     position = frame.position
     volume = frame.volume
     kind = frame.kind
     index = neighbours.index
+    periodic = box.periodic
+    length = box.length
+    kernel_id = kernel.kernel_id
+    inv_h = kernel.inv_h
+    support2 = kernel.support2
+    dw_over_h = kernel.dw_over_h
     three = position.shape[1] == 3
+    xa0 = position[a, 0]
+    xa1 = position[a, 1]
+    xa2 = position[a, 2] if three else 0.0
     s00 = s01 = s02 = s10 = s11 = s12 = s20 = s21 = s22 = 0.0
     m00 = m01 = m02 = m10 = m11 = m12 = m20 = m21 = m22 = 0.0
     va0 = velocity[a, 0]
@@ -138,13 +135,19 @@ def vgt_gradient_sums(a, frame, velocity, neighbours, kernel, box, use_boundary,
         b = index[a, m]
         if kind[b] == 1 and not use_boundary:
             continue
-        d0, d1, d2, r2 = vgt_separation(position, a, b, box)
-        if r2 >= kernel.support2 or r2 == 0.0:
+        # The minimum image written out here and in vgt_smoothing_sums rather than in a
+        # helper: an IR-inlined helper taking arrays, called per pair, ran 2x slower.
+        d0 = minimum_image(xa0 - position[b, 0], periodic[0], length[0])
+        d1 = minimum_image(xa1 - position[b, 1], periodic[1], length[1])
+        d2 = 0.0
+        if three:
+            d2 = minimum_image(xa2 - position[b, 2], periodic[2], length[2])
+        r2 = d0 * d0 + d1 * d1 + d2 * d2
+        if r2 >= support2 or r2 == 0.0:
             continue
         # grad_a W_ab = dW/dr (x_a - x_b) / r = dw_factor/h f'(q)/q (x_a - x_b): no division
         # per pair; weighted by the neighbour's volume.
-        g = volume[b] * kernel.dw_over_h * kernel_shape_dq_over_q(
-            kernel.kernel_id, math.sqrt(r2) * kernel.inv_h)
+        g = volume[b] * dw_over_h * kernel_shape_dq_over_q(kernel_id, math.sqrt(r2) * inv_h)
         g0 = g * d0
         g1 = g * d1
         dv0 = velocity[b, 0] - va0
@@ -189,20 +192,29 @@ def vgt_smoothing_sums(a, old, usable, frame, neighbours, kernel, box):
     ``sum_b V_b f(q_ab) old_b`` over its usable neighbours, in registers, as one flat
     10-tuple (a nested one trips numba's parfor array analysis, see
     :func:`vgt_gradient_sums`)."""
-    position = frame.position
+    position = frame.position  # once per particle, as in vgt_gradient_sums
     volume = frame.volume
     index = neighbours.index
-    three = position.shape[1] == 3
+    periodic = box.periodic
+    length = box.length
+    kernel_id = kernel.kernel_id
+    inv_h = kernel.inv_h
+    support2 = kernel.support2
+    dim = position.shape[1]
+    three = dim == 3
     wsum = 0.0
     s00 = s01 = s02 = s10 = s11 = s12 = s20 = s21 = s22 = 0.0
     for m in range(neighbours.count[a]):
         b = index[a, m]
         if not usable[b]:
             continue
-        _, _, _, r2 = vgt_separation(position, a, b, box)
-        if r2 >= kernel.support2:
+        r2 = 0.0
+        for k in range(dim):
+            dk = minimum_image(position[a, k] - position[b, k], periodic[k], length[k])
+            r2 += dk * dk
+        if r2 >= support2:
             continue
-        w = volume[b] * kernel_shape(kernel.kernel_id, math.sqrt(r2) * kernel.inv_h)
+        w = volume[b] * kernel_shape(kernel_id, math.sqrt(r2) * inv_h)
         wsum += w
         s00 += w * old[b, 0, 0]
         s01 += w * old[b, 0, 1]

@@ -86,7 +86,9 @@ def write_structures(history, out, kind="rotation", *, eps_A=0.5, method="correc
         "overlap": tracks.attrs["overlap"], "overlap_threshold": float(threshold),
     }
     _clean_attrs(result)
-    result.to_netcdf(out)
+    _describe_coordinates(result)
+    # Coordinates carry no fill value (CF 2.5.1); the data keep xarray's NaN fill.
+    result.to_netcdf(out, encoding={name: {"_FillValue": None} for name in result.coords})
     path = None
     if figure:
         import matplotlib.pyplot as plt
@@ -101,6 +103,22 @@ def write_structures(history, out, kind="rotation", *, eps_A=0.5, method="correc
     if not isinstance(history, xr.Dataset):
         ds.close()
     return {"structures": os.fspath(out), "figure": path}
+
+
+def _describe_coordinates(ds):
+    """CF attributes of the coordinates; time as the history writes it (data_schema.md)."""
+    ds["time"].attrs = {"standard_name": "time", "long_name": "simulated time of the frame",
+                        "units": "seconds since 1970-01-01 00:00:00", "calendar": "standard",
+                        "units_metadata": "leap_seconds: none", "axis": "T",
+                        "comment": "seconds since the start of the run"}
+    names = {"structure": "structure index in the frame (labels by decreasing size)",
+             "axis": "principal axis index (largest first)", "track_id": "track id",
+             "space": "spatial component", "particle": "particle id"}
+    for name, long_name in names.items():
+        if name in ds.coords:
+            ds[name].attrs = {"long_name": long_name}
+    if "particle" in ds.coords:
+        ds["particle"].attrs["cf_role"] = "trajectory_id"
 
 
 def _clean_attrs(ds):

@@ -11,8 +11,9 @@ compilation and the interpreter are not counted). Every stage is run once to com
 load numba's cache) and then timed.
 
 * ``gyre``: the 401 x 201 seeding of [0, 2] x [0, 1], T = 10, RK4 at dt = 0.05 (200 steps;
-  ``flowstruct.ftle.advect``), then ``ftle_from_flow_map`` on the flattened seeds with the
-  default 8 neighbours, and with the 4 axis neighbours (the central difference).
+  ``flowstruct.analytic_flows.advect``, re-exported as ``flowstruct.ftle.advect``), then
+  ``ftle_from_flow_map`` on the flattened seeds with the default 8 neighbours, and with the
+  4 axis neighbours (the central difference).
 * ``3d``: 1M particles (100^3, jittered lattice 0.2 dx, random storage order) and a smooth
   nonlinear flow map, through ``ftle_field`` on a two-frame history (26 nearest neighbours
   within the 2 h support).

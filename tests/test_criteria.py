@@ -197,3 +197,11 @@ def test_accessor_computes_the_vgt_first():
         xr.testing.assert_allclose(getattr(ds.flowstruct, name)(A), via_accessor)
     valid = A.vgt_valid.values
     np.testing.assert_allclose(ds.flowstruct.swirling_strength().values[valid], W, rtol=1e-9)
+
+
+@pytest.mark.parametrize("criterion", [vorticity, q_criterion, lambda2, swirling_strength,
+                                       okubo_weiss])
+def test_every_criterion_documents_its_argument_and_result(criterion):
+    doc = criterion.__doc__
+    assert "Parameters\n----------\nA : xarray.DataArray" in doc
+    assert f"Returns\n-------\nxarray.DataArray\n    ``{criterion.__name__}``" in doc

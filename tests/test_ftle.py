@@ -312,3 +312,18 @@ def test_nonlinear_map_on_jittered_3d_particles_converges():
         median = np.median(err)
     assert rms[20] / rms[40] > 1.8, rms
     assert median < 0.01
+
+
+def test_analytic_flows_keep_their_import_paths():
+    from flowstruct import analytic_flows
+
+    for name in ("AnalyticFlow", "advect", "double_gyre", "linear_flow"):
+        assert getattr(F, name) is getattr(analytic_flows, name)
+    for name in ("advect", "double_gyre", "linear_flow"):
+        assert getattr(flowstruct, name) is getattr(analytic_flows, name)
+
+
+def test_user_period_must_have_one_entry_per_axis():
+    x0 = np.random.default_rng(1).uniform(size=(50, 2))
+    with pytest.raises(ValueError, match="period must have 2 entries"):
+        F.ftle_from_flow_map(x0, x0, 1.0, period=[1.0, 1.0, 1.0])

@@ -107,3 +107,17 @@ def test_hyperbolic_point_is_where_the_jet_meets_the_wall():
     # ... and the core is upstream of it: above, in the jet.
     assert core.position.values[2] > at[2] + 0.05
     assert "flowing onto a wall" in core.attrs["rule"]
+
+
+def test_periodic_axis_has_no_free_surface_at_its_seam():
+    # The column is uniform along its 10 z layers. A strict surface_fraction makes the open
+    # top and bottom faces free surface (and their 2 h margin: 6 layers out); with z
+    # periodic those layers have full neighbourhoods (minimum image) and every layer
+    # competes alike.
+    ds, _, centre = _column_vortex()
+    open_core = pick_core(ds, "elliptic", eps_A=0.0, surface_fraction=0.95)
+    periodic = ds.assign_attrs(periodic=[False, False, True], domain_lower=[-1.2, -1.2, -0.3],
+                               domain_upper=[1.2, 1.2, 0.3])
+    core = pick_core(periodic, "elliptic", eps_A=0.0, surface_fraction=0.95)
+    assert int(core.candidates) == int(open_core.candidates) * 10 // 4
+    assert np.hypot(*(core.position.values[:2] - centre)) < 0.1

@@ -37,6 +37,42 @@ def _event_points(properties, tracks, plane):
     return out
 
 
+def _step_limit(properties, plane, max_jump):
+    """Per drawn axis, the longest step drawn (half the period on periodic axes)."""
+    if max_jump is not None:
+        return np.full(2, float(max_jump))
+    period = np.asarray(properties.attrs.get("period", np.zeros(properties.sizes["space"])))
+    axes = [list(properties["space"].values).index(p) for p in plane]
+    return np.where(period[axes] > 0, 0.5 * period[axes], np.inf)
+
+
+def _draw_steps(ax, path, limit, style):
+    for k in range(len(path) - 1):
+        if (np.abs(path[k + 1] - path[k]) <= limit).all():
+            ax.plot(*path[k:k + 2].T, style, color="0.6", lw=0.8, zorder=1)
+
+
+def _draw_links(ax, properties, tracks, plane):
+    """Dashed lines from a merger's predecessors to it, and from a split to its parts."""
+    track = tracks.track.values
+    times = properties["time"].values
+    xy = properties.centroid.sel(space=list(plane)).values
+    for i in range(tracks.sizes.get("event", 0)):
+        kind = EVENTS[int(tracks.event_kind.values[i])]
+        if kind not in ("merge", "split"):
+            continue
+        t = int(np.argmin(np.abs(times - tracks.event_time.values[i])))
+        if t == 0:
+            continue
+        ends = (t - 1, t) if kind == "merge" else (t, t - 1)
+        here = np.flatnonzero(track[ends[1]] == tracks.event_track.values[i])
+        for other in tracks.event_tracks.values[i]:
+            there = np.flatnonzero(track[ends[0]] == other)
+            if here.size and there.size:
+                ax.plot(*np.array([xy[ends[0], there[0]], xy[ends[1], here[0]]]).T, "--",
+                        color="0.4", lw=0.8, zorder=1)
+
+
 def plot_structure_tracks(properties, tracks, *, colour=None, plane=None, ax=None,
                           cmap="RdBu_r", max_jump=None):
     """Tracks of structure centroids, coloured by circulation (or another property).
@@ -53,8 +89,9 @@ def plot_structure_tracks(properties, tracks, *, colour=None, plane=None, ax=Non
     plane : pair of str, optional
         The two ``space`` labels to draw (default the first two).
     max_jump : float, optional
-        A track's step longer than this is not drawn (a jump across a periodic boundary);
-        default a quarter of the larger extent of the centroids.
+        A track's step longer than this is not drawn; default: steps across a periodic
+        boundary (longer than half the period, from ``properties.attrs["period"]``) are not
+        drawn, all others are.
 
     Returns
     -------
@@ -72,14 +109,10 @@ def plot_structure_tracks(properties, tracks, *, colour=None, plane=None, ax=Non
     track = tracks.track.values
     value = values.values
     finite = np.isfinite(xy).all(axis=-1)
-    extent = np.ptp(xy[finite], axis=0).max() if finite.any() else 1.0
-    max_jump = 0.25 * extent if max_jump is None else float(max_jump)
     for tid in np.unique(track[track >= 0]):
         t, s = np.nonzero(track == tid)
-        path = xy[t, s]
-        for k in range(len(path) - 1):
-            if np.linalg.norm(path[k + 1] - path[k]) <= max_jump:
-                ax.plot(*path[k:k + 2].T, color="0.6", lw=0.8, zorder=1)
+        _draw_steps(ax, xy[t, s], _step_limit(properties, plane, max_jump), "-")
+    _draw_links(ax, properties, tracks, plane)
     limit = np.nanmax(np.abs(value)) if np.isfinite(value).any() else 1.0
     diverging = np.nanmin(value) < 0 if np.isfinite(value).any() else False
     points = ax.scatter(xy[..., 0][finite], xy[..., 1][finite], c=value[finite], s=12,

@@ -184,3 +184,26 @@ def test_write_structures_from_a_history_file(tmp_path):
     assert int(out.structure_label.max()) >= 0
     for name, var in out.data_vars.items():
         assert "long_name" in var.attrs, name
+
+
+def test_structures_file_passes_cf_checker(tmp_path, merging):
+    """compliance-checker cf:1.11 finds no error in write_structures' file (its one
+    warning, the recommended order of dims, would put structure before time)."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    checker = Path(sys.executable).parent / "compliance-checker"
+    if not checker.exists():
+        pytest.skip("compliance-checker is not installed")
+    ds, _ = merging
+    path = flowstruct.write_structures(ds, tmp_path / "s.nc", figure=False)["structures"]
+    report = tmp_path / "cf.json"
+    # Its exit status reflects the warnings too: the report is what is checked.
+    subprocess.run([str(checker), "-t", "cf:1.11", "-f", "json_new", "-o", str(report),
+                    path], capture_output=True, text=True, check=False)
+    (entry,) = json.loads(report.read_text()).values()
+    errors = [(c["name"], c["msgs"]) for c in entry["cf:1.11"].get("high_priorities", [])
+              if c["value"][0] < c["value"][1] or c["msgs"]]
+    assert errors == []

@@ -25,6 +25,9 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--summary-json", metavar="FILE",
                         help="also write the run summary as JSON")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue FILE.nc from its last frame to end_time (e.g. with "
+                             "--set end_time=...); the same scene otherwise")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace an existing FILE.nc (at the end of the run; without "
                              "it an existing file is refused)")
@@ -67,7 +70,7 @@ def run_command(args) -> int:
     from .runner import RunOptions, check_run, run
 
     options = RunOptions(args.backend, not args.no_progress, args.threads, args.summary_json,
-                         args.overwrite)
+                         args.overwrite, args.resume)
     try:
         scene = _load(args)
         check_run(scene, args.out, options)
@@ -76,7 +79,7 @@ def run_command(args) -> int:
     try:
         summary = run(scene, args.out, backend=options.backend, threads=options.threads,
                       progress=options.progress, summary_json=options.summary_json,
-                      overwrite=options.overwrite)
+                      overwrite=options.overwrite, resume=options.resume)
     except KeyboardInterrupt as err:
         summary = getattr(err, "summary", None)
         print(f"\n{summary.message if summary else 'interrupted'}", file=sys.stderr)

@@ -12,6 +12,7 @@ import contextlib
 import json
 import math
 import os
+import shutil
 import signal
 import threading
 import time
@@ -29,6 +30,7 @@ from .inlet import Inlet, InletStage
 from .integrator import SimulationError, Stepper
 from .output_file import Destination
 from .preflight import check_size, check_summary_path, check_threads
+from .resume import check_resumable, read_last_frame, restore
 from .tracers import TracerSeeding
 
 BACKENDS = ("cpu", "cuda")
@@ -135,6 +137,7 @@ class RunOptions:
     threads: int | None = None
     summary_json: str | os.PathLike | None = None
     overwrite: bool = False
+    resume: bool = False
 
 
 def check_run(scene, out, options: RunOptions) -> Destination:
@@ -146,13 +149,15 @@ def check_run(scene, out, options: RunOptions) -> Destination:
                          f"{', '.join(BACKENDS)}")
     check_threads(options.threads)
     check_summary_path(options.summary_json)
-    destination = Destination(out, overwrite=options.overwrite)
+    if options.resume:
+        check_resumable(scene, out, options.backend)
+    destination = Destination(out, overwrite=options.overwrite or options.resume)
     check_size(scene, destination.out)
     return destination
 
 
 def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None,
-        summary_json=None, overwrite: bool = False) -> RunSummary:
+        summary_json=None, overwrite: bool = False, resume: bool = False) -> RunSummary:
     """Simulate ``scene`` and write its particle history to ``out`` (netCDF, CF-1.11).
 
     The run is the step (the stepper's stages) plus the stages the scene declares
@@ -179,6 +184,11 @@ def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None
     overwrite : bool
         Replace an existing ``out`` (at the end of the run). Without it an existing ``out``
         is refused (FileExistsError) before any work.
+    resume : bool
+        Continue the history ``out`` from its last frame to the scene's ``end_time``
+        (:mod:`solver.resume`: the scene must be the file's but for ``end_time`` and
+        ``numerics.max_steps``; no inlet; CPU). The extended history replaces ``out`` when
+        the run ends.
 
     Returns
     -------
@@ -197,7 +207,7 @@ def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None
 
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
-    options = RunOptions(backend, progress, threads, summary_json, overwrite)
+    options = RunOptions(backend, progress, threads, summary_json, overwrite, resume)
     destination = check_run(scene, out, options)
     with destination:
         return _run_to(scene, destination, options)
@@ -208,22 +218,34 @@ def _run_to(scene, destination, options: RunOptions) -> RunSummary:
     wall0 = time.perf_counter()
     nthreads = _threads(options.threads)
     stepper, table, stages = _start(scene, options.backend)
+    resumed_at = None
+    if options.resume:
+        frame = read_last_frame(destination.out)
+        restore(stepper, table, frame)
+        resumed_at = frame.time
     compile_seconds = time.perf_counter() - wall0
 
     loop = _StepLoop(scene, stepper, stages, options.progress)
+    if resumed_at is not None:
+        loop.message = f"resumed from t = {resumed_at:.6g} s (step {stepper.step_count})"
     out = destination.out
     output = _Output(destination, table, scene.dimension, history_attributes(scene, stepper),
                      f"SPH particle history of scene {scene.name}",
-                     provisional=any(stage.provisional_output for stage in stages),
-                     density_check=_DensityCheck(scene))
+                     provisional=_provisional(stages, resumed_at),
+                     density_check=_DensityCheck(scene),
+                     resume_from=out if options.resume else None)
     failure = None
     try:
-        with output, _sigint_latch() as interrupted:
-            loop.run(output, interrupted)
+        # The latch outlives the output, so a Ctrl-C cannot land between closing the
+        # temporary file and putting it in place.
+        with _sigint_latch() as interrupted, output:
+            loop.run(output, interrupted, resumed_at)
     except KeyboardInterrupt as exc:
         loop.status = "interrupted"
+        frames = output.frames_written
+        where = f"{frames} frames in {out}" if frames else f"no frame written, {out} untouched"
         loop.message = (f"interrupted at step {stepper.step_count}, t = {stepper.time:.6g} s; "
-                        f"{output.frames_written} frames in {out}")
+                        f"{where}")
         failure = exc
         raise
     except SimulationError as exc:
@@ -238,6 +260,12 @@ def _run_to(scene, destination, options: RunOptions) -> RunSummary:
         if failure is not None:
             failure.summary = summary  # so a caller (the CLI) can still report the run
     return summary
+
+
+def _provisional(stages, resumed_at) -> bool:
+    """Whether the history starts provisional: tracers seeded later, not yet seeded."""
+    return any(stage.provisional_output and (resumed_at is None or resumed_at < stage.start)
+               for stage in stages)
 
 
 def _start(scene, backend):
@@ -307,12 +335,19 @@ class _StepLoop:
         self.t_step0 = time.perf_counter()
         self.stepping_seconds = 0.0
 
-    def run(self, output, interrupted) -> None:
+    def run(self, output, interrupted, resumed_at=None) -> None:
+        """Step to every stop; ``resumed_at``: the time of the last frame a resumed run
+        continues from (its history holds the frames up to it)."""
         stepper, max_steps = self.stepper, self.scene.numerics.max_steps
-        for stage in self.stages:
-            stage.at_stop(0.0, stepper, output)
-        self._write(output)
-        for t_next in self.stops:
+        stops = self.stops
+        if resumed_at is None:
+            for stage in self.stages:
+                stage.at_stop(0.0, stepper, output)
+            self._write(output)
+        else:
+            self.last_written_step = stepper.step_count
+            stops = [t for t in stops if t > resumed_at + 1e-9 * max(1.0, resumed_at)]
+        for t_next in stops:
             self._step_to(t_next, output, interrupted)
             for stage in self.stages:
                 stage.at_stop(t_next, stepper, output)
@@ -354,10 +389,13 @@ class _StepLoop:
             self._show_progress(dt)
 
     def _watch_mach(self) -> None:
-        """Warn once when the flow passes Mach 0.1 (|v|max > c_s / 10): weakly compressible
-        SPH keeps density errors ~ Mach^2 small only below it (docs/method.md §1)."""
+        """Warn once when the flow passes Mach 0.1 (|v|max > c_s / 10, to 0.1%): weakly
+        compressible SPH keeps density errors ~ Mach^2 small only below it (docs/method.md
+        §1)."""
         c_s, vmax = self.scene.fluid.c_s, self.stepper.vmax
-        if self.mach_warned or not vmax > 0.1 * c_s:
+        # A scene designed at exactly c_s = 10 U (taylor_green_2d) must not warn for the
+        # round-off of its initial field.
+        if self.mach_warned or not vmax > 0.1 * c_s * (1.0 + 1e-3):
             return
         self.mach_warned = True
         text = (f"|v|max = {vmax:.3g} m/s exceeds c_s / 10 = {0.1 * c_s:.3g} m/s "
@@ -466,7 +504,7 @@ class _Output:
     """
 
     def __init__(self, destination, table, dimension, attrs, title, provisional,
-                 density_check=None):
+                 density_check=None, resume_from=None):
         self.destination = destination
         self.path = destination.partial
         self.table = table
@@ -476,7 +514,12 @@ class _Output:
         self.provisional = provisional
         self.density_check = density_check
         path = self.path.with_name(self.path.name + ".part") if provisional else self.path
-        self.writer = self._open(path)
+        if resume_from is None:
+            self.writer = self._open(path)
+        else:  # a copy of the history, extended (the original stays whole until the end)
+            shutil.copyfile(resume_from, path)
+            self.writer = HistoryWriter.reopen(path)
+            self.writer.set_attributes({"scene_toml": attrs["scene_toml"]})
 
     def _open(self, path):
         t = self.table
@@ -505,6 +548,9 @@ class _Output:
             exists[ids] = True
             x, v = _scatter(ids, x, (n, dim)), _scatter(ids, v, (n, dim))
             rho, p = _scatter(ids, rho, (n,)), _scatter(ids, p, (n,))
+        self.writer.set_attributes({"resume_step": stepper.step_count,
+                                    "resume_vmax": float(stepper.vmax),
+                                    "resume_amax": float(stepper.amax)})
         self.writer.write_frame(stepper.time, x, v, rho, p, exists=exists)
         self.destination.publish(self.writer.path)
         stepper.timers.add("output", time.perf_counter() - t0)

@@ -21,7 +21,7 @@ G = 9.81
 def _run(tmp_path, name, **overrides):
     scene = solver.load_scene(name, **overrides)
     out = tmp_path / f"{name}.nc"
-    summary = solver.run(scene, out, progress=False)
+    summary = solver.run(scene, out, progress=False, overwrite=True)  # a test may run twice
     assert summary.status == "completed"
     return scene, open_history(out), summary
 

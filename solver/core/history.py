@@ -282,6 +282,34 @@ class HistoryWriter:
             if spec.fill_nan and spec.name not in ("time",) + schema.COMPONENTS:
                 var.setncattr("coordinates", coordinates)
 
+    @classmethod
+    def reopen(cls, path):
+        """Open an existing history to append frames to it (a resumed run).
+
+        The particles, dimension and precision are the file's; :attr:`frames_written` counts
+        the frames already there, and a new frame must come after the last one.
+        """
+        self = cls.__new__(cls)
+        self.path = str(path)
+        self._dataset = netCDF4.Dataset(self.path, "a")
+        ds = self._dataset
+        self.dimension = int(ds.getncattr("dimension"))
+        self.n_particles = ds.dimensions[schema.TRAJECTORY_DIM].size
+        self.dtype = np.dtype(ds["x"].dtype)
+        self.frames_written = ds.dimensions[schema.OBS_DIM].size
+        self._last_time = None
+        if self.frames_written:
+            times = np.ma.filled(ds["time"][self.frames_written - 1, :].astype(np.float64),
+                                 np.nan)
+            self._last_time = float(np.nanmax(times))
+        return self
+
+    def set_attributes(self, attrs):
+        """Set (or replace) global attributes; on disk with the next frame's sync."""
+        for key, value in attrs.items():
+            if value is not None:
+                self._dataset.setncattr(key, _attribute_value(key, value))
+
     # -- writing ------------------------------------------------------------------------
 
     def write_frame(self, time, position, velocity, density, pressure, exists=None):

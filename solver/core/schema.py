@@ -368,6 +368,15 @@ PARAMETER_ATTRIBUTES = (
     ),
     AttributeSpec("code_version", "str", None, "Version of the solver that wrote the file."),
     AttributeSpec("scene_toml", "str", None, "Scene TOML text after overrides (provenance)."),
+    # The state a resumed run (python -m solver run --resume) continues from, besides the
+    # last frame: updated with every frame.
+    AttributeSpec("resume_step", "int", "1", "Steps taken up to the last frame (solver "
+                  "--resume).", required=False),
+    AttributeSpec("resume_vmax", "float", "m s-1", "Largest fluid speed of the step before "
+                  "the last frame, which chooses the next dt (solver --resume).", required=False),
+    AttributeSpec("resume_amax", "float", "m s-2", "Largest fluid acceleration of the step "
+                  "before the last frame, which chooses the next dt (solver --resume).",
+                  required=False),
 )
 
 ATTRIBUTES = CF_ATTRIBUTES + PARAMETER_ATTRIBUTES

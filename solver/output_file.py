@@ -111,6 +111,7 @@ class Destination:
         self.lock = _lock_path(self.out)
         self.partial = partial_path(self.out)
         self.early = False  # publish at the first frame (out did not exist)
+        self.finished = False
         self._locked = False
 
     def __enter__(self):
@@ -120,8 +121,17 @@ class Destination:
         return self
 
     def __exit__(self, *exc):
-        self._release()
+        try:
+            if not self.finished:  # the run stopped before its history was started
+                self._remove_temporary(os.getpid())
+        finally:
+            self._release()
         return False
+
+    def _remove_temporary(self, pid: int) -> None:
+        """The temporary files of run ``pid``: ``.NAME.partial-<pid>`` and its siblings."""
+        for path in self.out.parent.glob(f".{self.out.name}.partial-{pid}*"):
+            path.unlink(missing_ok=True)
 
     # ---- the lock -------------------------------------------------------------------------
     def _acquire(self) -> None:
@@ -144,8 +154,7 @@ class Destination:
         if pid is None or _pid_alive(pid):
             _refuse_live_lock(self.out)  # raises while its owner lives
             return
-        for path in self.out.parent.glob(f".{self.out.name}.partial-{pid}*"):
-            path.unlink(missing_ok=True)  # the dead run's temporary files
+        self._remove_temporary(pid)  # the dead run's
         self.lock.unlink(missing_ok=True)
 
     def _release(self) -> None:
@@ -171,6 +180,7 @@ class Destination:
     def finish(self, path, frames: int) -> None:
         """Put the closed history at ``path`` in place (``frames`` >= 1), or remove it and
         leave ``out`` as it was (no frame: nothing worth keeping)."""
+        self.finished = True
         path = Path(path)
         if not path.exists():
             return

@@ -157,8 +157,9 @@ def _check_particles(scene, size: RunSize, where) -> None:
 
 def _check_frames(scene, size: RunSize, where, out) -> None:
     if size.frames > MAX_FRAMES:
+        count = f"{size.frames:.3g}" if math.isfinite(size.frames) else "over 1e308"
         raise _problem(where, "output_interval", f"{scene.output_interval!r} s to end_time "
-                       f"{scene.end_time!r} s asks for {size.frames:.3g} frames, more than "
+                       f"{scene.end_time!r} s asks for {count} frames, more than "
                        f"{MAX_FRAMES:,}: expected a larger output_interval (or a shorter "
                        "end_time)")
     if out is None:

@@ -607,10 +607,11 @@ class _DensityCheck:
             return
         raise SimulationError(
             f"fluid density rho/rho0 - 1 reached {deviation:.3g} at t = {stepper.time:.6g} s "
-            f"(frame {frame}), above numerics.max_density_deviation = {self.bound:g}: the "
-            f"flow is too fast for c_s = {self.c_s:g} m/s (|v|max = {stepper.vmax:.3g} m/s); "
-            "expected fluid.c_s at least 10 x the largest speed (or "
-            "numerics.max_density_deviation = 0 to switch this check off)",
+            f"(frame {frame}), above numerics.max_density_deviation = {self.bound:g}: "
+            f"c_s = {self.c_s:g} m/s is too small for this flow's speeds (|v|max = "
+            f"{stepper.vmax:.3g} m/s) and pressures; expected fluid.c_s of at least 10 x the "
+            "largest speed (sqrt(2 g H) for a column of height H), or "
+            "numerics.max_density_deviation = 0 to switch this check off",
             stepper.step_count, stepper.time)
 
 

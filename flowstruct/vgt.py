@@ -442,6 +442,15 @@ def _correct_particle(a, sph, m, settings):
 
 
 @numba.njit(cache=True)
+def _usable_block(block, tensor, kind, usable):
+    """Which tensors of one block take part in eq. 28 (as a block for the reason of
+    ``_BLOCK``: inlined into the prange loop it cost 0.1 s per 1M particles)."""
+    first = np.int64(block) * _BLOCK
+    for a in range(first, min(tensor.shape[0], first + _BLOCK)):
+        usable[a] = vgt_usable(tensor, kind, a)
+
+
+@numba.njit(cache=True)
 def _smooth_block(block, old, new, usable, frame, neighbours, kernel, box, eps, weights):
     """One Jacobi step of eq. 28 for the particles of one block (see ``_BLOCK``); ten
     arguments: the iterates and outputs stay separate arrays, since an array written
@@ -469,8 +478,8 @@ def _smooth(tensor, frame, neighbours, kernel, box, eps, iterations):
     weights = np.full(n, np.nan)
     for it in range(iterations):
         usable = np.zeros(n, dtype=np.bool_)
-        for a in numba.prange(n):
-            usable[a] = vgt_usable(old, frame.kind, a)
+        for block in numba.prange(_blocks(n)):
+            _usable_block(block, old, frame.kind, usable)
         new = np.empty_like(old)
         # D_a from the first iteration only; later ones write theirs into a scratch array.
         record = weights if it == 0 else np.empty(n)

@@ -21,6 +21,9 @@ KERNEL_NAMES = tuple(KERNEL_IDS)
 VELOCITY_FIELDS = ("uniform", "taylor_green")
 PRESSURE_FIELDS = ("zero", "hydrostatic", "taylor_green")
 PRECISIONS = ("float64", "float32")
+#: Discretisations of numerics.scheme (solver.integrator: "paper" summation density + Monaghan
+#: viscosity + XSPH; "delta" continuity density with delta-SPH density diffusion).
+SCHEMES = ("paper", "delta")
 FACE_NAMES = ("-x", "+x", "-y", "+y", "-z", "+z")
 AXES = "xyz"
 
@@ -138,7 +141,9 @@ class Numerics:
     compressed beyond ``rho/rho0 - 1 > max_density_deviation`` (docs/method.md §1: weak
     compressibility; only compression counts, because summation density drops at a free
     surface without any error); 0 or ``inf`` switches the check off. A run also warns once
-    when ``|v|max > c_s / 10`` (Mach 0.1).
+    when ``|v|max > c_s / 10`` (Mach 0.1). ``scheme`` selects the discretisation
+    (:mod:`solver.integrator`): ``"paper"`` (summation density, docs/method.md §1) or
+    ``"delta"`` (continuity density with delta-SPH density diffusion).
     """
 
     alpha: float = key("a number >= 0 (artificial viscosity alpha)", non_negative, default=0.3)
@@ -152,6 +157,7 @@ class Numerics:
                                 default=0.125)
     dt: float | None = key("a number > 0 (fixed time step [s])", positive, default=None)
     precision: str = choice(PRECISIONS, "a precision", "float64")
+    scheme: str = choice(SCHEMES, "a scheme", "paper")
     max_steps: int | None = key("an integer >= 1 (step cap)", lambda v: v >= 1, default=None)
     max_density_deviation: float = key(
         "a number >= 0 (largest fluid compression rho/rho0 - 1; 0 or inf: no check)",

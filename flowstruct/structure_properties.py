@@ -1,11 +1,22 @@
 """Measurements of labelled flow structures (:func:`flowstruct.label_structures`).
 
-Every quantity is a sum over a structure's particles weighted by their volume
-``V_a = m_a / rho_a`` (the SPH quadrature, ``docs/method.md``): in 2D the volume is an area
-per unit depth (mass per unit depth over density), so ``sum omega V`` is the circulation
-(Stokes: the area integral of vorticity is the circulation round the boundary). The
-per-frame reductions are ``numpy.bincount`` over the labels, so a frame costs a few passes
-over its particles whatever the number of structures.
+Definitions and their reasons: ``docs/method.md §7``. Every quantity is a sum over a
+structure's particles weighted by their volume ``V_a = m_a / rho_a`` (the SPH quadrature):
+in 2D the volume is an area per unit depth (mass per unit depth over density), so
+``sum omega V`` is the circulation (Stokes: the area integral of vorticity is the
+circulation round the boundary).
+
+A frame costs two compiled passes over its particles whatever the number of structures
+(numba; per-structure sums over blocks of particles, then the blocks' sums added, which
+keeps the rounding of a large structure's sums small). The first pass forms, per particle
+and without temporaries, the vorticity, strain rate and invariants (``_from_contractions``,
+the formulas of :func:`flowstruct.invariants`) and adds them up; the second adds the second
+moments about the centroids the first gave. On a 1M-particle frame this took 0.13 CPU-s
+against 0.35 for the ``numpy.bincount`` reductions it replaced
+(``benchmarks/structures_throughput.py``), with values equal to theirs to rounding (5e-13
+relative: the additions come in another order). The passes are serial: run in parallel
+(``prange`` over the blocks) they took more CPU time on the loaded 2-core machine and
+compiled in 7.7 CPU-s instead of 2.7, which every fresh checkout (CI's notebooks) pays.
 
 Periodic axes: the centroid is the circular mean (the angle ``2 pi (x - lower) / L`` is
 averaged as a unit vector), which is right for a structure that straddles the boundary
@@ -15,48 +26,166 @@ separations.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import xarray as xr
 
-from .criteria import vorticity
-from .invariants import invariants
-from .periodic import minimum_image, periodic_box
+from .invariants import _from_contractions, invariants
+from .periodic import periodic_box
 from .structure_labels import _vgt
 
-
-def _sums(labels, weights, count):
-    return np.bincount(labels, weights=weights, minlength=count)[:count]
+# -- the compiled passes ---------------------------------------------------------------------
 
 
-def _centroid(x, label, volume, total, count, box):
+def _columns(dim):
+    """Column offsets of the first pass's per-structure sums: ``(position, velocity,
+    vorticity, strain, invariants, width)``; columns 0-2 hold the count, the volume and the
+    volume of the particles with a VGT."""
+    position = 3                      # V x, or V cos and V sin on a periodic axis: 2 each
+    velocity = position + 2 * dim
+    omega = velocity + dim
+    strain = omega + (1 if dim == 2 else 3)
+    inv = strain + 1
+    return position, velocity, omega, strain, inv, inv + (3 if dim == 2 else 4)
+
+
+@numba.njit(cache=True)
+def _first_pass(label, x, volume, v, a, lower, length, periodic, columns, bounds):
+    """Per block of particles (``bounds``), per structure: the volume-weighted sums of
+    position (circular on periodic axes), velocity, vorticity, strain rate and invariants.
+    A particle counts where its label is >= 0 and its volume and position are finite; its
+    VGT sums only where the whole tensor is finite (others weigh nothing in those means).
+    ``columns``: :func:`_columns` and the number of structures."""
+    dim = x.shape[1]
+    position, velocity, omega = columns[0], columns[1], columns[2]
+    strain, inv, width, count = columns[3], columns[4], columns[5], columns[6]
+    out = np.zeros((bounds.size - 1, count, width))
+    for block in range(bounds.size - 1):
+        acc = out[block]
+        for p in range(bounds[block], bounds[block + 1]):
+            s = label[p]
+            V = volume[p]
+            if s < 0 or not np.isfinite(V):
+                continue
+            finite = True
+            for k in range(dim):
+                finite &= np.isfinite(x[p, k])
+            if not finite:
+                continue
+            row = acc[s]
+            row[0] += 1.0
+            row[1] += V
+            for k in range(dim):
+                if periodic[k]:
+                    angle = 2.0 * np.pi * (x[p, k] - lower[k]) / length[k]
+                    row[position + 2 * k] += V * np.cos(angle)
+                    row[position + 2 * k + 1] += V * np.sin(angle)
+                else:
+                    row[position + 2 * k] += V * x[p, k]
+                row[velocity + k] += V * v[p, k]
+            for i in range(dim):
+                for j in range(dim):
+                    finite &= np.isfinite(a[p, i, j])
+            if not finite:
+                continue
+            row[2] += V
+            if dim == 2:
+                row[omega] += V * (a[p, 1, 0] - a[p, 0, 1])
+            else:
+                row[omega] += V * (a[p, 2, 1] - a[p, 1, 2])
+                row[omega + 1] += V * (a[p, 0, 2] - a[p, 2, 0])
+                row[omega + 2] += V * (a[p, 1, 0] - a[p, 0, 1])
+            norm2 = 0.0
+            trace = 0.0
+            trace_square = 0.0
+            for i in range(dim):
+                trace += a[p, i, i]
+                for j in range(dim):
+                    sym = 0.5 * (a[p, i, j] + a[p, j, i])
+                    norm2 += sym * sym
+                    trace_square += a[p, i, j] * a[p, j, i]
+            row[strain] += V * np.sqrt(norm2)
+            if dim == 2:
+                det = a[p, 0, 0] * a[p, 1, 1] - a[p, 0, 1] * a[p, 1, 0]
+            else:
+                det = (a[p, 0, 0] * (a[p, 1, 1] * a[p, 2, 2] - a[p, 1, 2] * a[p, 2, 1])
+                       - a[p, 0, 1] * (a[p, 1, 0] * a[p, 2, 2] - a[p, 1, 2] * a[p, 2, 0])
+                       + a[p, 0, 2] * (a[p, 1, 0] * a[p, 2, 1] - a[p, 1, 1] * a[p, 2, 0]))
+            P, Q, R, delta = _from_contractions(trace, trace_square, det, dim, True, volume)
+            row[inv] += V * P
+            row[inv + 1] += V * Q
+            if dim == 2:
+                row[inv + 2] += V * delta
+            else:
+                row[inv + 2] += V * R
+                row[inv + 3] += V * delta
+    return out
+
+
+@numba.njit(cache=True)
+def _moment_pass(label, x, volume, centre, period, bounds):
+    """Per block, per structure: ``sum V d_i d_j`` (i <= j, row by row) over the counted
+    particles, ``d`` the minimum-image separation from the structure's centroid."""
+    count, dim = centre.shape
+    out = np.zeros((bounds.size - 1, count, dim * (dim + 1) // 2))
+    d = np.empty((bounds.size - 1, dim))
+    for block in range(bounds.size - 1):
+        acc = out[block]
+        sep = d[block]
+        for p in range(bounds[block], bounds[block + 1]):
+            s = label[p]
+            V = volume[p]
+            if s < 0 or not np.isfinite(V):
+                continue
+            finite = True
+            for k in range(dim):
+                finite &= np.isfinite(x[p, k])
+                sep[k] = x[p, k] - centre[s, k]
+                if period[k] > 0:
+                    sep[k] -= period[k] * np.floor(sep[k] / period[k] + 0.5)
+            if not finite:
+                continue
+            c = 0
+            for i in range(dim):
+                for j in range(i, dim):
+                    acc[s, c] += V * sep[i] * sep[j]
+                    c += 1
+    return out
+
+
+def _blocks(n, count, width):
+    """Particle ranges of the compiled passes' blocks: as many as the per-block sums allow
+    in about 32 MB, at most 64, each of at least 4096 particles."""
+    blocks = min(64, max(1, n // 4096), max(1, (4 << 20) // max(1, count * width)))
+    return np.linspace(0, n, blocks + 1).astype(np.int64)
+
+
+def _centroid(first, total, count, box):
     """Volume-weighted centroid per structure, circular on periodic axes."""
-    d = x.shape[1]
+    d = box.periodic.size
     centre = np.empty((count, d))
     with np.errstate(invalid="ignore", divide="ignore"):
         for k in range(d):
             if box.periodic[k]:
                 length = box.upper[k] - box.lower[k]
-                angle = 2.0 * np.pi * (x[:, k] - box.lower[k]) / length
-                c = _sums(label, volume * np.cos(angle), count)
-                s = _sums(label, volume * np.sin(angle), count)
+                c, s = first[:, 3 + 2 * k], first[:, 4 + 2 * k]
                 mean = np.mod(np.arctan2(s, c), 2.0 * np.pi)
                 centre[:, k] = box.lower[k] + length * mean / (2.0 * np.pi)
             else:
-                centre[:, k] = _sums(label, volume * x[:, k], count) / total
+                centre[:, k] = first[:, 3 + 2 * k] / total
     return centre
 
 
-def _inertia(x, centre, label, volume, total, count, box):
+def _inertia(moment_sums, total, count, dim):
     """Principal axes (count, axis, space) and semi-axis lengths of the structures'
     second-moment tensors ``C = sum V d d^T / sum V`` (d: separation from the centroid)."""
-    dim = x.shape[1]
-    sep = minimum_image(x - centre[label], box.period)
     moment = np.empty((count, dim, dim))
+    c = 0
     with np.errstate(invalid="ignore", divide="ignore"):
         for i in range(dim):
             for j in range(i, dim):
-                moment[:, i, j] = moment[:, j, i] = _sums(
-                    label, volume * sep[:, i] * sep[:, j], count) / total
+                moment[:, i, j] = moment[:, j, i] = moment_sums[:, c] / total
+                c += 1
     eigval = np.full((count, dim), np.nan)
     axes = np.full((count, dim, dim), np.nan)
     ok = np.isfinite(moment).all(axis=(1, 2))
@@ -74,43 +203,55 @@ def _inertia(x, centre, label, volume, total, count, box):
     return axes, length
 
 
+def _invariant_attrs(dim):
+    """Names and attributes of :func:`flowstruct.invariants` for a ``dim``-D VGT in s-1."""
+    tensor = xr.DataArray(np.zeros((1, dim, dim)), dims=("particle", "i", "j"),
+                          attrs={"units": "s-1"})
+    inv = invariants(tensor)
+    return {name: dict(inv[name].attrs) for name in inv.data_vars}
+
+
 def _frame_properties(frame, label, A, box):
-    """The per-structure sums of one frame: a dict of name -> array (count, ...)."""
-    x = np.asarray(frame.position.values, dtype=np.float64)
-    volume = np.asarray(frame.mass.values / frame.density.values, dtype=np.float64)
-    rows = np.flatnonzero((label >= 0) & np.isfinite(volume) & np.isfinite(x).all(axis=1))
+    """The per-structure sums of one frame (two compiled passes over its particles): a dict
+    of name -> array (count, ...)."""
+    x = np.ascontiguousarray(frame.position.values, dtype=np.float64)
+    volume = np.ascontiguousarray(frame.mass.values / frame.density.values, dtype=np.float64)
+    label = np.ascontiguousarray(label, dtype=np.int64)
     count = int(label.max()) + 1 if label.size and label.max() >= 0 else 0
-    lab, x, volume = label[rows], x[rows], volume[rows]
-    a = np.asarray(A, dtype=np.float64)[rows]
-    fine = np.isfinite(a).all(axis=(1, 2))
-    wa = np.where(fine, volume, 0.0)  # particles without a VGT weigh nothing in its means
-    a = np.where(fine[:, None, None], a, 0.0)
-    total = _sums(lab, volume, count)
-    total_a = _sums(lab, wa, count)
-    out = {"n_particles": np.bincount(lab, minlength=count)[:count], "volume": total}
-    out["centroid"] = _centroid(x, lab, volume, total, count, box)
-    out["principal_axes"], out["axis_length"] = _inertia(x, out["centroid"], lab, volume,
-                                                         total, count, box)
-    v = np.asarray(frame.velocity.values, dtype=np.float64)[rows]
+    dim = x.shape[1]
+    v = np.ascontiguousarray(frame.velocity.values, dtype=np.float64)
+    a = np.ascontiguousarray(A, dtype=np.float64)
+    periodic = np.asarray(box.periodic, dtype=np.bool_)
+    if periodic.any():
+        lower = np.asarray(box.lower, dtype=np.float64)
+        length = np.where(periodic, np.asarray(box.upper, dtype=np.float64) - lower, 1.0)
+    else:  # a box without periodic axes may have no bounds
+        lower, length = np.zeros(dim), np.ones(dim)
+    bounds = _blocks(label.size, count, _columns(dim)[-1])
+    columns = np.array(_columns(dim) + (count,), dtype=np.int64)
+    first = _first_pass(label, x, volume, v, a, lower, length, periodic, columns,
+                        bounds).sum(axis=0)
+    _, velocity, omega, strain, inv, _ = _columns(dim)
+    total, total_a = first[:, 1], first[:, 2]
+    out = {"n_particles": np.rint(first[:, 0]).astype(np.int64), "volume": total}
+    out["centroid"] = _centroid(first, total, count, box)
+    moments = _moment_pass(label, x, volume, out["centroid"],
+                           np.asarray(box.period, dtype=np.float64), bounds).sum(axis=0)
+    out["principal_axes"], out["axis_length"] = _inertia(moments, total, count, dim)
     with np.errstate(invalid="ignore", divide="ignore"):
-        out["mean_velocity"] = np.stack(
-            [_sums(lab, volume * v[:, k], count) / total for k in range(v.shape[1])], -1)
-        tensor = xr.DataArray(a, dims=("particle", "i", "j"), attrs={"units": "s-1"})
-        omega = np.asarray(vorticity(tensor).values)
-        if omega.ndim == 1:
-            out["circulation"] = _sums(lab, wa * omega, count)
+        out["mean_velocity"] = first[:, velocity:velocity + dim] / total[:, None]
+        if dim == 2:
+            out["circulation"] = first[:, omega]
         else:
-            mean = np.stack([_sums(lab, wa * omega[:, k], count) / total_a
-                             for k in range(omega.shape[1])], -1)
+            mean = first[:, omega:omega + 3] / total_a[:, None]
             out["mean_vorticity"] = mean
             norm = np.linalg.norm(mean, axis=1, keepdims=True)
             out["vorticity_axis"] = mean / np.where(norm > 0, norm, np.nan)
-        strain = np.sqrt(np.sum((0.5 * (a + np.swapaxes(a, 1, 2))) ** 2, axis=(1, 2)))
-        out["mean_strain_rate"] = _sums(lab, wa * strain, count) / total_a
-        inv = invariants(tensor)
-        for name in inv.data_vars:
-            out[f"mean_{name}"] = _sums(lab, wa * inv[name].values, count) / total_a
-    return out, inv
+        out["mean_strain_rate"] = first[:, strain] / total_a
+        names = _invariant_attrs(dim)
+        for k, name in enumerate(names):
+            out[f"mean_{name}"] = first[:, inv + k] / total_a
+    return out, names
 
 
 _ATTRS = {
@@ -210,8 +351,8 @@ def structure_properties(ds, labels, *, vgt=None, eps_A=None, method=None):
     area = "m2" if dimension == 2 else "m3"
     for name, array in data.items():
         if name.startswith("mean_") and name[5:] in inv:
-            long_name = "volume-weighted mean of " + inv[name[5:]].attrs["long_name"]
-            units = inv[name[5:]].attrs["units"]
+            long_name = "volume-weighted mean of " + inv[name[5:]]["long_name"]
+            units = inv[name[5:]]["units"]
         else:
             long_name, units = _ATTRS[name]
         out[name] = (_dims(name, dimension), array,

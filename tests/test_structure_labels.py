@@ -125,3 +125,63 @@ def test_an_isolated_vortex_is_one_structure():
     ds = vortex_frames([[(0.1, -0.2)]], n=50)
     labels = flowstruct.label_structures(ds).compute()
     assert int(labels.max()) == 0
+
+
+def _bincount_reference(x, volume, v, A, label, box):
+    """The per-structure sums as numpy.bincount reductions (the implementation before the
+    compiled passes): the compiled ones must agree to rounding."""
+    count = int(label.max()) + 1
+    ok = (label >= 0) & np.isfinite(volume) & np.isfinite(x).all(axis=1)
+    lab, x, volume, v, A = label[ok], x[ok], volume[ok], v[ok], A[ok]
+    fine = np.isfinite(A).all(axis=(1, 2))
+    wa = np.where(fine, volume, 0.0)
+    A = np.where(fine[:, None, None], A, 0.0)
+
+    def sums(w):
+        return np.bincount(lab, weights=w, minlength=count)
+
+    total, total_a = sums(volume), sums(wa)
+    centre = np.empty((count, x.shape[1]))
+    for k in range(x.shape[1]):
+        if box.periodic[k]:
+            angle = 2 * np.pi * (x[:, k] - box.lower[k]) / (box.upper[k] - box.lower[k])
+            mean = np.mod(np.arctan2(sums(volume * np.sin(angle)),
+                                     sums(volume * np.cos(angle))), 2 * np.pi)
+            centre[:, k] = box.lower[k] + (box.upper[k] - box.lower[k]) * mean / (2 * np.pi)
+        else:
+            centre[:, k] = sums(volume * x[:, k]) / total
+    sep = minimum_image(x - centre[lab], box.period)
+    moment = np.array([[sums(volume * sep[:, i] * sep[:, j]) / total
+                        for j in range(x.shape[1])] for i in range(x.shape[1])])
+    inv = flowstruct.invariants(xr.DataArray(A, dims=("particle", "i", "j"),
+                                             attrs={"units": "s-1"}))
+    omega = A[:, 1, 0] - A[:, 0, 1]
+    strain = np.sqrt(((0.5 * (A + np.swapaxes(A, 1, 2))) ** 2).sum(axis=(1, 2)))
+    return {"n_particles": np.bincount(lab, minlength=count), "volume": total,
+            "centroid": centre, "eigenvalues": np.linalg.eigvalsh(moment.transpose(2, 0, 1)),
+            "mean_velocity": np.stack([sums(volume * v[:, k]) / total for k in range(2)], -1),
+            "circulation": sums(wa * omega), "mean_strain_rate": sums(wa * strain) / total_a,
+            **{f"mean_{n}": sums(wa * inv[n].values) / total_a for n in inv.data_vars}}
+
+
+def test_compiled_sums_equal_the_bincount_reference(tg):
+    """Periodic 2D frame with particles lacking a VGT or a position: every property as the
+    bincount reductions, to rounding."""
+    ds, labels, _ = tg
+    frame = ds.isel(time=0).load()
+    A = flowstruct.velocity_gradient(frame).values.copy()
+    A[::37] = np.nan
+    frame["position"].values[5] = np.nan
+    label = labels.isel(time=0).values
+    box = periodic_box(ds.attrs, 2)
+    props = flowstruct.structure_properties(frame, labels.isel(time=0),
+                                            vgt=xr.DataArray(A, dims=("particle", "i", "j")))
+    ref = _bincount_reference(frame.position.values, (frame.mass / frame.density).values,
+                              frame.velocity.values, A, label, box)
+    np.testing.assert_array_equal(props.n_particles.values, ref.pop("n_particles"))
+    length = props.axis_length.values
+    np.testing.assert_allclose(length[:, ::-1] ** 2 / 4, ref.pop("eigenvalues"), rtol=1e-10,
+                               atol=1e-16)
+    for name, value in ref.items():
+        np.testing.assert_allclose(props[name].values, value, rtol=1e-11, atol=1e-14,
+                                   err_msg=name)

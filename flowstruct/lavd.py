@@ -10,7 +10,7 @@ particle at ``x0``; ``<omega>(t)`` is the spatial mean of the vorticity over the
 time t. SPH particles *are* the trajectories, so no advection is needed: each frame's
 vorticity comes from the particles' own VGT (:func:`flowstruct.velocity_gradient`), the
 mean is weighted by the particles' volumes ``m / rho`` (the SPH quadrature), and the time
-integral is the trapezoid rule over the frames between t0 and t1 (``docs/method.md``).
+integral is the trapezoid rule over the frames between t0 and t1 (``docs/method.md §7``).
 In 3D ``|.|`` is the norm of the vector deviation.
 
 Rotationally coherent vortices (Haller et al. 2016, section 5): in 2D, a vortex boundary is

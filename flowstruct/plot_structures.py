@@ -1,4 +1,5 @@
-"""Figures of tracked flow structures (matplotlib; every function returns a Figure).
+"""Figures of tracked flow structures (matplotlib; every function returns a Figure);
+the structures, properties and tracks they draw: ``docs/method.md §7``.
 
 :func:`plot_structure_tracks` is meant to be re-exported as
 ``flowstruct.plot.plot_structure_tracks``.

@@ -4,7 +4,7 @@ A *structure* in a frame is a connected component of the SPH neighbour graph res
 the particles of one kind (a Fig. 9 class such as ``rotation_dominated``, or a Table I /
 Fig. 1 topology sector): two member particles are linked when they are closer than the
 kernel support ``2 h`` (the pairs the VGT itself is summed over, so a structure is a region
-the estimate sees as one; ``docs/method.md``).
+the estimate sees as one; the rules and their reasons: ``docs/method.md §7``).
 
 Rotation kinds (``"rotation"``, ``"rotation_dominated"`` and the focus sectors) link only
 particles that turn the same way, ``omega_a . omega_b > 0`` (2D: the same sign of

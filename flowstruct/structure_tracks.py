@@ -1,4 +1,4 @@
-"""Flow structures followed in time through the particles they share.
+"""Flow structures followed in time through the particles they share (``docs/method.md §7``).
 
 SPH particles are Lagrangian: particle ``p`` of frame ``k`` is particle ``p`` of frame
 ``k + 1``. Structure ``a`` of frame ``k`` and ``b`` of frame ``k + 1`` are linked when

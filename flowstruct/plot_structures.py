@@ -124,8 +124,10 @@ def plot_structure_tracks(properties, tracks, *, colour=None, plane=None, ax=Non
     for kind, (marker, label) in _MARKERS.items():
         at = [(x, y) for k, x, y in _event_points(properties, tracks, plane) if k == kind]
         if at:
-            ax.scatter(*np.array(at).T, marker=marker, s=60, facecolors="none"
-                       if marker in "o^" else "k", edgecolors="k", label=label, zorder=3)
+            # open markers drawn by their edge, line markers (x) by their colour
+            style = ({"facecolors": "none", "edgecolors": "k"} if marker in "o^"
+                     else {"c": "k"})
+            ax.scatter(*np.array(at).T, marker=marker, s=60, label=label, zorder=3, **style)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="best", fontsize="small")
     ax.set_xlabel(f"{plane[0]} [m]")

@@ -228,24 +228,30 @@ def _component_ids(parent, original_index):
     return comp, size[:ncomp], first[:ncomp]
 
 
-def connected_components(position, sense, box, radius, min_particles):
+def connected_components(position, sense, box, radius, min_particles, *, owned=False):
     """Labels (int32, ``-1`` for none) of the points ``position`` (m, d) linked within
     ``radius``, ordered by size (see the module docstring). ``sense`` (m, k), k = 0 for no
-    sense rule; ``box`` a :class:`~flowstruct.periodic.PeriodicBox`."""
+    sense rule; ``box`` a :class:`~flowstruct.periodic.PeriodicBox`. ``owned``: the caller
+    gives away ``position`` (float64), which is then wrapped in place (saves a copy)."""
     m, dim = position.shape
     labels = np.full(m, -1, dtype=np.int32)
     if m == 0:
         return labels
+    given = position
     position = np.asarray(position, dtype=np.float64)
-    periodic = box.periodic
-    lo, hi = position.min(axis=0), position.max(axis=0)
-    if periodic.any():
-        lower = np.where(periodic, box.lower, lo)
-        upper = np.where(periodic, box.upper, hi)
-        span = np.where(periodic, upper - lower, 1.0)
-        position = np.where(periodic, lower + np.mod(position - lower, span), position)
-    else:
-        lower, upper = lo, hi
+    periodic = np.asarray(box.periodic, dtype=bool)
+    lower = np.zeros(dim)
+    upper = np.zeros(dim)
+    for k in range(dim):  # column by column: the bounds, and periodic axes wrapped
+        if periodic[k]:
+            if position is given and not owned:
+                position = position.copy()  # the caller's array stays as it was
+            lower[k], upper[k] = box.lower[k], box.upper[k]
+            column = position[:, k]
+            np.mod(column - lower[k], upper[k] - lower[k], out=column)
+            column += lower[k]
+        else:
+            lower[k], upper[k] = position[:, k].min(), position[:, k].max()
     upper = np.where(upper > lower, upper, lower + radius)
     grid = make_grid(lower, upper, periodic, radius)
     cell, order, cell_start = build_cells(position, grid)
@@ -285,8 +291,9 @@ def _label_block(position, member, sense, *, box, radius, min_particles):
     out = np.full(member.shape, -1, dtype=np.int32)
     for f in range(member.shape[0]):
         rows = np.flatnonzero(member[f] & np.isfinite(position[f]).all(axis=1))
-        out[f, rows] = connected_components(position[f, rows], sense[f, rows], box, radius,
-                                            min_particles)
+        out[f, rows] = connected_components(
+            np.asarray(position[f, rows], dtype=np.float64), sense[f, rows], box, radius,
+            min_particles, owned=True)  # a fresh gather of the members: wrapped in place
     return out.reshape(lead + (n,))
 
 

@@ -15,6 +15,8 @@ import xarray as xr
 
 from solver.core import schema
 
+from . import checks
+
 
 class HistoryFormatError(ValueError):
     """A file that is not a particle history as documented in data_schema.md."""
@@ -53,36 +55,36 @@ def open_history(path, chunks=None):
     FileNotFoundError
         If ``path`` does not exist.
     HistoryFormatError
-        If the file is not netCDF or does not match the schema; the message names the
-        file and every missing or wrong item.
+        If the file is not netCDF, does not match the schema or holds values no run
+        can have; the message names the file, the variable or attribute and what was
+        expected (:mod:`flowstruct.checks`).
+
+    Notes
+    -----
+    What is checked, and when:
+
+    - before anything is read: no empty dimension (zero frames or particles), and no
+      variable (nor, eager, all of them) larger than the file can hold;
+    - fully at open (small): ``time`` (finite, strictly increasing), particle ids
+      (unique), ``kind`` (known codes), ``mass`` (finite, > 0; >= 0 for tracers),
+      ``dimension`` (2 or 3), ``kernel``, ``smoothing_length`` (finite, > 0, between
+      1e-12 of the domain's extent and the extent), ``domain_lower``/``domain_upper``;
+    - per-frame values (no inf; velocity, density, pressure within 1e30; positions
+      inside the declared domain, with a tolerance of half its extent, for the
+      solver's histories, else spanning at most 1e12 smoothing lengths): every frame
+      when eager; when lazy, the first and last frames at open and every other frame
+      when its chunk is read (the error names the frame);
+    - a chunk that cannot be read (a fletcher32 checksum mismatch, a truncated file) is
+      a HistoryFormatError naming the variable and frames, at open or when read.
     """
     path = os.fspath(path)
     if not os.path.exists(path):
         raise FileNotFoundError(f"{path}: no such particle-history file")
-    try:
-        with warnings.catch_warnings():
-            # Dask chunks of one frame split the disk chunks (4 frames); xarray warns,
-            # but HDF5's chunk cache serves the neighbouring frames and iterating over
-            # frames measured as fast as with aligned chunks (see data_schema.md).
-            warnings.filterwarnings("ignore", message="The specified chunks separate")
-            raw = xr.open_dataset(
-                path,
-                engine="netcdf4",
-                chunks=_disk_chunks(chunks),
-                # Times are simulated seconds, not dates: keep them as floats.
-                decode_times=False,
-                decode_timedelta=False,
-                # Take every variable by name; "coordinates" attributes are for CF tools.
-                decode_coords=False,
-            )
-    except (OSError, ValueError) as error:
-        raise HistoryFormatError(f"{path}: cannot be read as a netCDF file: {error}") from error
-
+    disk_chunks = _disk_chunks(chunks)
+    raw = _open_raw(path, eager=chunks is None)
     try:
         dimension, has_parent = _check_schema(raw, path)
-        if chunks is None:
-            raw.load()
-        ds = _present(raw, dimension, has_parent)
+        ds = _present(raw, dimension, has_parent, path, disk_chunks)
     except BaseException:
         raw.close()
         raise
@@ -91,6 +93,29 @@ def open_history(path, chunks=None):
     else:
         ds.set_close(raw.close)  # dask still reads from the file
     return ds
+
+
+def _open_raw(path, eager):
+    """The file as a raw Dataset, backed lazily by the file; its sizes checked against
+    the file's before xarray reads anything (it loads dimension coordinates)."""
+    import netCDF4
+
+    try:
+        with netCDF4.Dataset(path) as nc:
+            checks.check_sizes(nc, path, eager)
+        return xr.open_dataset(
+            path,
+            engine="netcdf4",
+            # Times are simulated seconds, not dates: keep them as floats.
+            decode_times=False,
+            decode_timedelta=False,
+            # Take every variable by name; "coordinates" attributes are for CF tools.
+            decode_coords=False,
+        )
+    except HistoryFormatError:
+        raise
+    except (OSError, ValueError, RuntimeError, UnicodeDecodeError) as error:
+        raise HistoryFormatError(f"{path}: cannot be read as a netCDF file: {error}") from error
 
 
 def _disk_chunks(chunks):
@@ -131,7 +156,7 @@ def _check_schema(raw, path):
     feature_type = raw.attrs.get("featureType")
     if feature_type is None:
         problems.append(f"missing global attribute featureType (expected {schema.FEATURE_TYPE!r})")
-    elif feature_type != schema.FEATURE_TYPE:
+    elif not isinstance(feature_type, str) or feature_type != schema.FEATURE_TYPE:
         problems.append(f"featureType is {feature_type!r}, expected {schema.FEATURE_TYPE!r}")
 
     missing_attrs = [
@@ -144,37 +169,44 @@ def _check_schema(raw, path):
 
     # The spatial dimension: from the attribute, else from whether z is there.
     inferred = 3 if "z" in raw.variables else 2
-    dimension = raw.attrs.get("dimension", inferred)
-    if dimension not in (2, 3):  # also catches strings and arrays
-        problems.append(f"global attribute dimension is {dimension!r}, expected 2 or 3")
-        dimension = inferred
-    dimension = int(dimension)
+    dimension = inferred
+    if "dimension" in raw.attrs:
+        try:
+            dimension = checks.check_dimension(raw.attrs, path)
+        except HistoryFormatError as error:
+            problems.append(str(error).removeprefix(f"{path}: "))
     if dimension == 2 and ("z" in raw.variables or "vz" in raw.variables):
         problems.append("dimension is 2 but the file has variable z or vz")
 
     has_parent = "parent" in raw.variables
     for spec in schema.variables_for(dimension, has_parent):
-        if spec.name not in raw.variables:
-            problems.append(f"missing variable {spec.name!r} with dims {spec.dims}")
-            continue
-        var = raw.variables[spec.name]
-        if var.dims != spec.dims:
-            problems.append(f"variable {spec.name!r} has dims {var.dims}, expected {spec.dims}")
-        if not _dtype_matches(var.dtype, spec.dtype):
-            expected = "float32 or float64" if spec.dtype == schema.PRECISION else spec.dtype
-            problems.append(f"variable {spec.name!r} has dtype {var.dtype}, expected {expected}")
-        units = spec.units_for(dimension)
-        if units is not None and var.attrs.get("units") != units:
-            problems.append(
-                f"variable {spec.name!r} has units {var.attrs.get('units')!r}, expected {units!r}"
-            )
+        problems.extend(_variable_problems(raw, spec, dimension))
 
     if problems:
         raise HistoryFormatError(
-            f"{path}: not a particle history as described in data_schema.md:\n  - "
-            + "\n  - ".join(problems)
+            f"{path}: not a particle history as described in data_schema.md: "
+            + "; ".join(problems)
         )
     return dimension, has_parent
+
+
+def _variable_problems(raw, spec, dimension):
+    """What is wrong with variable ``spec.name`` of ``raw`` (an empty list if nothing)."""
+    if spec.name not in raw.variables:
+        return [f"missing variable {spec.name!r} with dims {spec.dims}"]
+    var = raw.variables[spec.name]
+    problems = []
+    if var.dims != spec.dims:
+        problems.append(f"variable {spec.name!r} has dims {var.dims}, expected {spec.dims}")
+    if not _dtype_matches(var.dtype, spec.dtype):
+        expected = "float32 or float64" if spec.dtype == schema.PRECISION else spec.dtype
+        problems.append(f"variable {spec.name!r} has dtype {var.dtype}, expected {expected}")
+    units = spec.units_for(dimension)
+    if units is not None and var.attrs.get("units") != units:
+        problems.append(
+            f"variable {spec.name!r} has units {var.attrs.get('units')!r}, expected {units!r}"
+        )
+    return problems
 
 
 def _dtype_matches(dtype, expected):
@@ -183,46 +215,147 @@ def _dtype_matches(dtype, expected):
     return np.dtype(dtype) == np.dtype(expected)
 
 
-def _frame_times(time):
+# -- reading values, with their checks ---------------------------------------------------
+
+
+def _read(raw, name, path, key=()):
+    """``raw[name][key]`` as numpy; a chunk that cannot be read (a fletcher32 checksum
+    mismatch, a truncated file) is a HistoryFormatError naming variable and frames."""
+    try:
+        return np.asarray(raw.variables[name][key].values)
+    except (RuntimeError, OSError, ValueError) as error:
+        raise HistoryFormatError(f"{path}: variable {name!r}{_frames_text(key)}: cannot be "
+                                 f"read ({error}: a damaged chunk, a checksum (fletcher32) "
+                                 "mismatch or a truncated file)") from error
+
+
+def _frames_text(key):
+    if not key:
+        return ""
+    rows = key[0]
+    if isinstance(rows, slice):
+        return f", frames {rows.start or 0} to {rows.stop - 1}" if rows.stop else ""
+    return f", frame(s) {np.atleast_1d(rows).tolist()[:10]}"
+
+
+def _frame_times(raw, path):
     """The 1-D frame times from the 2-D ``time(obs, trajectory)`` variable.
 
     Every particle that exists in a frame has the frame's time; the others are NaN.
     Reading one particle's column and, only for the frames where it is NaN, the whole
     row keeps this cheap on a large lazy file (no full read of ``time``).
     """
-    times = np.array(time[:, 0].values, dtype=np.float64)
+    if raw.variables["time"].ndim == 1:  # time(obs): one value per frame
+        return np.array(_read(raw, "time", path), dtype=np.float64)
+    times = np.array(_read(raw, "time", path, (slice(None), 0)), dtype=np.float64)
     missing = np.flatnonzero(np.isnan(times))
     if missing.size:
-        rows = np.asarray(time[missing, :].values)
+        rows = _read(raw, "time", path, (missing, slice(None)))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # a frame with no particle
             times[missing] = np.nanmax(rows, axis=1)
     return times
 
 
-def _present(raw, dimension, has_parent):
-    """Build the presented Dataset from a checked raw one (numpy or dask, untouched)."""
-    position = xr.Variable.concat(
-        [raw.variables[name] for name in schema.POSITION_VARIABLES[dimension]],
-        dim=schema.SPACE_DIM,
-    ).transpose(schema.OBS_DIM, schema.TRAJECTORY_DIM, schema.SPACE_DIM)
-    velocity = xr.Variable.concat(
-        [raw.variables[name] for name in schema.VELOCITY_VARIABLES[dimension]],
-        dim=schema.SPACE_DIM,
-    ).transpose(schema.OBS_DIM, schema.TRAJECTORY_DIM, schema.SPACE_DIM)
+class _CheckedFrames:
+    """A per-frame variable read chunk by chunk (dask ``from_array``), each chunk checked
+    (:class:`flowstruct.checks.FrameBounds`) and its read errors named."""
+
+    def __init__(self, raw, name, path, bounds):
+        self.raw, self.name, self.path, self.bounds = raw, name, path, bounds
+        var = raw.variables[name]
+        self.shape, self.dtype, self.ndim = var.shape, var.dtype, var.ndim
+
+    def __dask_tokenize__(self):
+        stat = os.stat(self.path)
+        return (self.path, self.name, stat.st_mtime_ns, stat.st_size)
+
+    def __getitem__(self, key):
+        key = key if isinstance(key, tuple) else (key,)
+        values = _read(self.raw, self.name, self.path, key)
+        first = (key[0].start or 0) if isinstance(key[0], slice) else 0
+        self.bounds.check(self.name, values, first)
+        return values
+
+
+def _per_frame_data(raw, name, path, bounds, disk_chunks):
+    """The variable ``name`` as numpy (eager, every frame checked) or as a dask array
+    (lazy: the first and last frames checked now, the others when read)."""
+    if disk_chunks is None:
+        values = _read(raw, name, path)
+        bounds.check(name, values, 0)
+        return values
+    import dask.array as da
+
+    n_obs = raw.sizes[schema.OBS_DIM]
+    for k in sorted({0, n_obs - 1}):
+        bounds.check(name, _read(raw, name, path, (slice(k, k + 1),)), k)
+    source = _CheckedFrames(raw, name, path, bounds)
+    return da.from_array(source, chunks=_dask_chunks(raw, name, disk_chunks), lock=False,
+                         asarray=True, meta=np.empty((0, 0), dtype=source.dtype),
+                         name=f"{name}-{da.core.tokenize(source, disk_chunks)}")
+
+
+def _dask_chunks(raw, name, disk_chunks):
+    """dask chunks of variable ``name`` from the on-disk-named ``chunks``."""
+    var = raw.variables[name]
+    if isinstance(disk_chunks, dict):
+        if not disk_chunks:  # {}: the on-disk chunks
+            sizes = var.encoding.get("chunksizes")
+            return tuple(sizes) if sizes else -1
+        return tuple(disk_chunks.get(dim, -1) for dim in var.dims)
+    return disk_chunks  # "auto" or an int
+
+
+def _per_particle(raw, path, name, disk_chunks):
+    values = _read(raw, name, path)
+    if disk_chunks is None:
+        return values
+    import dask.array as da
+
+    return da.from_array(values, chunks=_dask_chunks(raw, name, disk_chunks))
+
+
+def _present(raw, dimension, has_parent, path, disk_chunks):
+    """Build the presented Dataset from a schema-checked raw one, checking its values."""
+    attrs = dict(raw.attrs)
+    h = checks.check_run_attrs(attrs, path, dimension)
+    times = _frame_times(raw, path)
+    checks.check_times(times, path)
+    ids = _read(raw, "trajectory", path)
+    kind, mass = _read(raw, "kind", path), _read(raw, "mass", path)
+    checks.check_particles(ids, kind, mass, path)
+    solver_made = str(attrs.get("source", "")).startswith(checks.SOLVER_SOURCE)
+    domain = checks.domain_of(attrs, dimension, path) if solver_made else None
+    bounds = checks.FrameBounds(path, h, domain)
+
+    def frames(names):
+        parts = [_per_frame_data(raw, n, path, bounds, disk_chunks) for n in names]
+        stack = np.stack if disk_chunks is None else _dask_stack
+        return stack(parts, axis=-1)
+
+    def particles(name):
+        return _per_particle(raw, path, name, disk_chunks)
+
     return _assemble(
-        time=_frame_times(raw.variables["time"]),
-        particle=np.asarray(raw.variables["trajectory"].values),
-        position=position.data,
-        velocity=velocity.data,
-        density=raw.variables["density"].data,
-        pressure=raw.variables["pressure"].data,
-        mass=raw.variables["mass"].data,
-        kind=raw.variables["kind"].data,
-        parent=raw.variables["parent"].data if has_parent else None,
+        time=times,
+        particle=ids,
+        position=frames(schema.POSITION_VARIABLES[dimension]),
+        velocity=frames(schema.VELOCITY_VARIABLES[dimension]),
+        density=frames(["density"])[..., 0],
+        pressure=frames(["pressure"])[..., 0],
+        mass=particles("mass"),
+        kind=particles("kind"),
+        parent=particles("parent") if has_parent else None,
         dimension=dimension,
-        attrs=dict(raw.attrs),
+        attrs=attrs,
     )
+
+
+def _dask_stack(parts, axis):
+    import dask.array as da
+
+    return da.stack(parts, axis=axis)
 
 
 def _variable_attrs(name, dimension):

@@ -1,0 +1,295 @@
+"""Checks shared by the reader and the analysis commands: values, parameters, paths.
+
+- History values (:func:`check_times`, :func:`check_particles`, :func:`check_run_attrs`,
+  :func:`check_frame_values`, :func:`check_sizes`): :func:`flowstruct.open_history` calls
+  them on every file, and ``flowstruct analyse``, ``pdf`` and ``export-vtk`` through it;
+  :func:`check_dataset` repeats the attribute checks for a Dataset from elsewhere (a
+  reader's, :func:`flowstruct.from_arrays`').
+- Analysis parameters (:func:`check_analysis`): eps_A, smoothing passes, VGT method.
+- Output paths (:func:`refuse_overwrite`, :func:`safe_name`, :func:`contained`): no
+  output over an input, no name that leaves its folder.
+
+Every history problem is a :class:`flowstruct.io.HistoryFormatError` (a ValueError) that
+names the file, the variable or attribute and what was expected.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+
+from solver.core import schema
+
+#: The start of the ``source`` attribute of the solver's own histories
+#: (``solver.core.history``): only those promise that particles stay inside the domain.
+SOLVER_SOURCE = "flowstruct weakly compressible SPH solver"
+#: Kernels the analysis knows (``solver.core.kernels.KERNEL_IDS``).
+KERNELS = ("cubic_spline", "wendland_c2")
+#: A smoothing length below this fraction of the domain's extent is refused as absurd.
+MIN_H_FRACTION = 1e-12
+#: Positions may lie this fraction of the domain's extent outside it (walls, inlet
+#: nozzles); beyond that a coordinate is corrupt (one flipped exponent bit: 1e308).
+DOMAIN_TOLERANCE = 0.5
+#: Velocity, density and pressure beyond this magnitude are refused as corrupt.
+MAX_MAGNITUDE = 1e30
+#: Without a declared domain, positions may span at most this many smoothing lengths.
+MAX_SPAN_IN_H = 1e12
+#: deflate's largest compression ratio: a compressed file holds at most this much data
+#: per byte, which bounds what a header may claim.
+DEFLATE_MAX_RATIO = 1032
+
+
+def _error(message):
+    from .io import HistoryFormatError
+
+    return HistoryFormatError(message)
+
+
+# -- sizes before anything is read ----------------------------------------------------------
+
+
+def check_sizes(nc, path, eager):
+    """Refuse empty dimensions, and sizes the file cannot hold, before any allocation.
+
+    ``nc`` is the open ``netCDF4.Dataset`` (only its header is used). Each variable's
+    nominal size (its dimensions times its item size) must fit in the file (times
+    deflate's largest ratio if compressed); when everything is to be loaded
+    (``eager``), so must their sum.
+    """
+    sizes = {name: len(dim) for name, dim in nc.dimensions.items()}
+    empty = [f"{dim!r} (no {what})" for dim, what in
+             ((schema.OBS_DIM, "frames"), (schema.TRAJECTORY_DIM, "particles"))
+             if sizes.get(dim, 1) == 0]
+    if empty:
+        raise _error(f"{path}: empty dimension {' and '.join(empty)}; a history needs at "
+                     "least one frame and one particle")
+    file_bytes = os.path.getsize(path)
+    compressed = any((v.filters() or {}).get("zlib") for v in nc.variables.values())
+    budget = file_bytes * (DEFLATE_MAX_RATIO if compressed else 1)
+    total = 0
+    for name, var in nc.variables.items():
+        itemsize = getattr(var.dtype, "itemsize", 8)  # str variables: a pointer each
+        nominal = int(np.prod([sizes[d] for d in var.dimensions], dtype=np.float64)) * itemsize
+        total += nominal
+        if nominal > budget:
+            dims = ", ".join(f"{d} = {sizes[d]}" for d in var.dimensions)
+            raise _error(f"{path}: variable {name!r} ({dims}) claims {nominal:.3g} bytes but "
+                         f"the file has {file_bytes} bytes (a corrupted or truncated header?)")
+    if eager and total > budget:
+        raise _error(f"{path}: the variables claim {total:.3g} bytes but the file has "
+                     f"{file_bytes} bytes (a corrupted or truncated header?)")
+
+
+# -- per-particle values, times, attributes --------------------------------------------------
+
+
+def check_times(times, path):
+    """Frame times: finite and strictly increasing (checked fully: one per frame)."""
+    bad = np.flatnonzero(~np.isfinite(times))
+    if bad.size:
+        raise _error(f"{path}: variable 'time': frame {bad[0]} has no finite time "
+                     f"({float(times[bad[0]])!r}); expected finite frame times")
+    back = np.flatnonzero(np.diff(times) <= 0)
+    if back.size:
+        k = back[0]
+        raise _error(f"{path}: variable 'time': frame {k + 1} (t = {float(times[k + 1])!r}) "
+                     f"does not follow frame {k} (t = {float(times[k])!r}); expected strictly "
+                     "increasing times")
+
+
+def check_particles(ids, kind, mass, path):
+    """Unique ids, known kind codes, finite masses: > 0, or >= 0 for tracers."""
+    unique, counts = np.unique(ids, return_counts=True)
+    if unique.size != ids.size:
+        raise _error(f"{path}: variable 'trajectory': particle id(s) "
+                     f"{unique[counts > 1][:10].tolist()} repeated; expected unique ids")
+    unknown = np.setdiff1d(np.unique(kind), schema.KIND_VALUES)
+    if unknown.size:
+        raise _error(f"{path}: variable 'kind': unknown code(s) {unknown[:10].tolist()}; "
+                     f"expected {list(schema.KIND_VALUES)} ({' '.join(schema.KIND_NAMES)})")
+    # Tracers carry no mass (data_schema.md); every other particle has some.
+    tracer = kind == schema.KIND_TRACER
+    bad = ~np.isfinite(mass) | (mass < 0) | ((mass == 0) & ~tracer)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise _error(f"{path}: variable 'mass': particle {ids[k]} has mass {float(mass[k])!r}; "
+                     "expected a finite mass > 0 (>= 0 for tracers)")
+
+
+def _attr_number(attrs, name, path):
+    value = np.asarray(attrs[name])
+    if value.ndim != 0 or value.dtype.kind not in "iuf":
+        raise _error(f"{path}: attribute {name!r} is {attrs[name]!r}; expected one number")
+    return float(value)
+
+
+def check_dimension(attrs, path):
+    """The ``dimension`` attribute: one integer, 2 or 3."""
+    value = np.asarray(attrs["dimension"])
+    if value.ndim != 0 or value.dtype.kind not in "iuf" or float(value) not in (2.0, 3.0):
+        raise _error(f"{path}: attribute 'dimension' is {attrs['dimension']!r}; "
+                     "expected 2 or 3")
+    return int(value)
+
+
+def domain_of(attrs, dimension, path):
+    """``(lower, upper)`` from ``domain_lower``/``domain_upper``, or None without them."""
+    if "domain_lower" not in attrs or "domain_upper" not in attrs:
+        return None
+    corners = []
+    for name in ("domain_lower", "domain_upper"):
+        value = np.atleast_1d(np.asarray(attrs[name]))
+        if value.shape != (dimension,) or value.dtype.kind not in "iuf" \
+                or not np.all(np.isfinite(value)):
+            raise _error(f"{path}: attribute {name!r} is {attrs[name]!r}; expected "
+                         f"{dimension} finite numbers")
+        corners.append(value.astype(np.float64))
+    lower, upper = corners
+    if not np.all(upper > lower):
+        raise _error(f"{path}: attributes 'domain_lower' {lower.tolist()} and 'domain_upper' "
+                     f"{upper.tolist()}: expected upper > lower on every axis")
+    return lower, upper
+
+
+def check_run_attrs(attrs, path, dimension):
+    """``kernel`` known, ``smoothing_length`` finite, positive and not absurd against
+    the domain (larger than its extent, or below ``MIN_H_FRACTION`` of it)."""
+    for name in ("kernel", "smoothing_length"):
+        if name not in attrs:
+            raise _error(f"{path}: missing attribute {name!r} (see data_schema.md)")
+    if str(attrs["kernel"]) not in KERNELS:
+        raise _error(f"{path}: attribute 'kernel' is {attrs['kernel']!r}; expected one of "
+                     f"{', '.join(KERNELS)}")
+    h = _attr_number(attrs, "smoothing_length", path)
+    if not (np.isfinite(h) and h > 0):
+        raise _error(f"{path}: attribute 'smoothing_length' is {h!r}; expected a finite "
+                     "length > 0 [m]")
+    domain = domain_of(attrs, dimension, path)
+    if domain is not None:
+        extent = float(np.max(domain[1] - domain[0]))
+        if not MIN_H_FRACTION * extent <= h <= extent:
+            raise _error(f"{path}: attribute 'smoothing_length' is {h!r} m against a domain "
+                         f"{extent!r} m wide; expected {MIN_H_FRACTION:g} x the domain's "
+                         "extent <= h <= its extent")
+    return h
+
+
+def check_dataset(ds, source="the Dataset"):
+    """The attribute checks of :func:`check_run_attrs` on any presented Dataset."""
+    if "dimension" not in ds.attrs:
+        raise _error(f"{source}: missing attribute 'dimension' (see data_schema.md)")
+    dimension = check_dimension(ds.attrs, source)
+    check_run_attrs(ds.attrs, source, dimension)
+    for dim in (schema.TIME_DIM, schema.PARTICLE_DIM):
+        if ds.sizes.get(dim, 0) == 0:
+            raise _error(f"{source}: dimension {dim!r} is empty")
+
+
+# -- per-frame values -----------------------------------------------------------------------
+
+
+class FrameBounds:
+    """What a frame's values must satisfy: each position component inside the domain
+    (solver histories) or spanning at most ``MAX_SPAN_IN_H`` smoothing lengths."""
+
+    def __init__(self, path, h, domain):
+        self.path, self.h, self.domain = path, h, domain
+
+    def check(self, name, values, first_frame):
+        """Raise if ``values`` of variable ``name`` (frames from ``first_frame``) are bad."""
+        values = np.asarray(values)
+        finite = np.isfinite(values)
+        if np.isinf(values).any():
+            self._refuse(name, values, np.isinf(values), first_frame, "NaN or finite values")
+        if name in schema.COMPONENTS:
+            self._check_position(name, values, finite, first_frame)
+        elif np.any(np.abs(values[finite]) > MAX_MAGNITUDE):
+            bad = finite & (np.abs(np.where(finite, values, 0)) > MAX_MAGNITUDE)
+            self._refuse(name, values, bad, first_frame, f"magnitudes <= {MAX_MAGNITUDE:g}")
+
+    def _check_position(self, name, values, finite, first_frame):
+        axis = schema.COMPONENTS.index(name)
+        if self.domain is not None:
+            lower, upper = self.domain[0][axis], self.domain[1][axis]
+            slack = DOMAIN_TOLERANCE * float(np.max(self.domain[1] - self.domain[0]))
+            inside = (values >= lower - slack) & (values <= upper + slack)
+            if not np.all(inside | ~finite):
+                self._refuse(name, values, finite & ~inside, first_frame,
+                             f"inside the domain [{lower:g}, {upper:g}] (+- {slack:g} m)")
+        elif finite.any():
+            span = float(np.max(values[finite])) - float(np.min(values[finite]))
+            if not span <= MAX_SPAN_IN_H * self.h:
+                self._refuse(name, values, finite, first_frame,
+                             f"a span of at most {MAX_SPAN_IN_H:g} smoothing lengths, "
+                             f"found {span:.3g} m")
+
+    def _refuse(self, name, values, bad, first_frame, expected):
+        values, bad = np.atleast_2d(values), np.atleast_2d(bad)  # (frames, particles)
+        row, col = np.argwhere(bad)[0]
+        raise _error(f"{self.path}: variable {name!r}, frame {first_frame + int(row)}: value "
+                     f"{float(values[row, col])!r}; expected {expected}")
+
+
+# -- analysis parameters --------------------------------------------------------------------
+
+
+def check_analysis(eps_A=(), iterations=1, method="corrected"):
+    """eps_A finite and >= 0 (no repeats), ``iterations`` an integer >= 0, a known method."""
+    eps = tuple(float(e) for e in np.atleast_1d(np.asarray(eps_A, dtype=float)))
+    for e in eps:
+        if not (np.isfinite(e) and e >= 0):
+            raise ValueError(f"eps_A must be finite and >= 0, got {e}")
+    if len(set(eps)) != len(eps):
+        raise ValueError(f"eps_A has repeated values: {eps}")
+    if isinstance(iterations, bool) or int(iterations) != iterations or iterations < 0:
+        raise ValueError(f"iterations must be an integer >= 0 (0: no smoothing), "
+                         f"got {iterations!r}")
+    if method not in ("corrected", "sph"):
+        raise ValueError(f"method must be 'corrected' or 'sph', got {method!r}")
+    return eps
+
+
+def no_usable_data(source):
+    """The error for a history without one fluid particle with a valid VGT."""
+    return _error(f"{source}: no usable data: no fluid particle has a valid velocity "
+                  "gradient in any frame (no fluid, or too few neighbours)")
+
+
+# -- output paths ---------------------------------------------------------------------------
+
+
+def _same_file(a, b):
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one does not exist (yet)
+        return os.path.realpath(a) == os.path.realpath(b)
+
+
+def refuse_overwrite(outputs, inputs):
+    """ValueError if an output path is, or resolves to, one of the inputs."""
+    for out in outputs:
+        for given in inputs:
+            if _same_file(out, given):
+                raise ValueError(f"{out}: is the input {given}; refusing to write over an "
+                                 "input (choose another output path)")
+
+
+_UNSAFE = re.compile(r"[^A-Za-z0-9._+-]+")
+
+
+def safe_name(name, default="frame"):
+    """``name`` as one plain file name: no separators, no ``..``, no leading dot."""
+    cleaned = _UNSAFE.sub("_", str(name)).replace("..", "_").lstrip(".")
+    return cleaned or default
+
+
+def contained(folder, name):
+    """``folder / name``, refused (ValueError) unless it lies inside ``folder``."""
+    folder = Path(folder).resolve()
+    target = (folder / name).resolve()
+    if target.parent != folder:
+        raise ValueError(f"{name!r}: output name leaves the folder {folder}")
+    return target

@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from .batch import write_netcdf
+from .checks import check_analysis, contained, no_usable_data, refuse_overwrite, safe_name
 from .classify import classify_flow
 from .invariants import invariants
 from .io import open_history
@@ -47,10 +49,40 @@ def analyse_history(path, out_dir, *, eps_A=0.5, method="corrected", frame=-1,
         frame and particle), and for 3D histories ``qr_pdf`` (netCDF: the Q-R PDF over
         all frames, with its moments), plus ``qr_pdf_png`` and ``flow_classes_png``.
     """
+    check_analysis([eps_A], 1, method)
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    stem = Path(path).stem
+    stem = safe_name(Path(path).stem, default="history")
+    names = {"classes": f"{stem}_classes.nc", "qr_pdf": f"{stem}_qr_pdf.nc",
+             "qr_pdf_png": f"{stem}_qr_pdf.png", "flow_classes_png": f"{stem}_flow_classes.png"}
+    refuse_overwrite([out_dir / n for n in names.values()], [path])
     ds = open_history(path, chunks={"time": 1})
+    try:
+        frame = _frame_index(frame, ds.sizes["time"])
+        out_dir.mkdir(parents=True, exist_ok=True)
+        paths = {key: contained(out_dir, n) for key, n in names.items()}
+        return _outputs(ds, path, paths, eps_A, method, frame, figures)
+    finally:
+        ds.close()
+
+
+def _frame_index(frame, n_time):
+    if not -n_time <= int(frame) < n_time:
+        raise ValueError(f"frame {frame} out of range: the history has {n_time} frames")
+    return int(frame)
+
+
+def _has_samples(source):
+    """The verify step of the classes file: at least one finite Q (a usable VGT)."""
+    def verify(tmp):
+        with xr.open_dataset(tmp, chunks={"time": 1}) as written:
+            if not bool(np.isfinite(written["Q"]).any()):
+                raise no_usable_data(source)
+    return verify
+
+
+def _outputs(ds, path, paths, eps_A, method, frame, figures):
+    """Compute and write the outputs of :func:`analyse_history` (netCDF atomically)."""
+    stem = Path(path).stem
     A = velocity_gradient(ds, method=method)
     A = normalise_vgt(smooth_vgt(A, ds, eps_A))
     inv = invariants(A)
@@ -60,8 +92,8 @@ def analyse_history(path, out_dir, *, eps_A=0.5, method="corrected", frame=-1,
                     "Conventions": "CF-1.11"}
     # Coordinates that are flags of the tensor are not needed beside the classes.
     result = result.drop_vars([c for c in ("vgt_valid", "vgt_normalised") if c in result.coords])
-    outputs = {"classes": out_dir / f"{stem}_classes.nc"}
-    result.to_netcdf(outputs["classes"])
+    outputs = {"classes": paths["classes"]}
+    write_netcdf(result, outputs["classes"], verify=_has_samples(path))
 
     dimension = int(ds.attrs["dimension"])
     pdf = None
@@ -72,8 +104,8 @@ def analyse_history(path, out_dir, *, eps_A=0.5, method="corrected", frame=-1,
         pdf_ds.attrs = {k: v for k, v in pdf.attrs.items() if not isinstance(v, np.ndarray)}
         pdf_ds["Q_edges"] = ("Q_edge", np.asarray(pdf.attrs["Q_edges"]))
         pdf_ds["R_edges"] = ("R_edge", np.asarray(pdf.attrs["R_edges"]))
-        outputs["qr_pdf"] = out_dir / f"{stem}_qr_pdf.nc"
-        pdf_ds.to_netcdf(outputs["qr_pdf"])
+        outputs["qr_pdf"] = paths["qr_pdf"]
+        write_netcdf(pdf_ds, outputs["qr_pdf"])
 
     if figures:
         import matplotlib
@@ -85,13 +117,13 @@ def analyse_history(path, out_dir, *, eps_A=0.5, method="corrected", frame=-1,
             fig = plot.plot_qr_pdf(pdf, colorbar=True)
             fig.axes[0].set_title(f"{stem}: Q-R PDF of the normalised VGT, all frames "
                                   f"(eps_A = {eps_A:g})")
-            outputs["qr_pdf_png"] = out_dir / f"{stem}_qr_pdf.png"
+            outputs["qr_pdf_png"] = paths["qr_pdf_png"]
             fig.savefig(outputs["qr_pdf_png"], dpi=120, bbox_inches="tight")
         frame_ds = ds.isel(time=frame).load()
         frame_classes = classes.isel(time=frame).load()
         fig = plot.plot_flow_classes(frame_ds, frame_classes,
                                      axis="y" if dimension == 3 else "z")
         fig.axes[0].set_title(f"{stem}: flow classes at t = {float(frame_ds.time):.3g} s")
-        outputs["flow_classes_png"] = out_dir / f"{stem}_flow_classes.png"
+        outputs["flow_classes_png"] = paths["flow_classes_png"]
         fig.savefig(outputs["flow_classes_png"], dpi=120, bbox_inches="tight")
     return outputs

@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from .checks import check_analysis
 from .io import HistoryFormatError, open_history
 from .pdf import Q_RANGE, R_RANGE, _counts, _edges
 
@@ -77,13 +78,15 @@ def _frame_partial(path, frame, chain):
 
     try:
         return _frame_partial_unchecked(path, frame, chain)
+    except HistoryFormatError:
+        raise  # a damaged frame: bad input, named already
     except Exception as err:
         raise FrameReductionError(f"{path}, frame {frame}: {type(err).__name__}: {err}") \
             from err
     finally:
         # Frames are not revisited: drop the memoised neighbour lists (the VGT and the
         # smoothing of this frame shared them), so a worker holds one frame, not three.
-        vgt._NEIGHBOUR_CACHE.clear()
+        vgt.NEIGHBOUR_CACHE.clear()
 
 
 class FrameReductionError(RuntimeError):
@@ -155,17 +158,47 @@ def _read_frame(path, frame):
         nc.set_auto_mask(False)
         attrs = {k: nc.getncattr(k) for k in nc.ncattrs()}
         dim = int(attrs["dimension"])
-        position = np.stack([nc[v][frame, :] for v in schema.POSITION_VARIABLES[dim]], -1)
-        velocity = np.stack([nc[v][frame, :] for v in schema.VELOCITY_VARIABLES[dim]], -1)
-        density = nc["density"][frame, :]
-        mass, kind, ids = nc["mass"][:], nc["kind"][:], nc["trajectory"][:]
-        t = nc["time"][frame, :]
+        bounds = _frame_bounds(path, attrs, dim)
+
+        def read(name, per_frame=True):
+            return _read_checked(nc, name, frame if per_frame else None, path, bounds)
+
+        position = np.stack([read(v) for v in schema.POSITION_VARIABLES[dim]], -1)
+        velocity = np.stack([read(v) for v in schema.VELOCITY_VARIABLES[dim]], -1)
+        density = read("density")
+        read("pressure")  # not used here, but checked like open_history checks it
+        mass, kind, ids = (read(v, per_frame=False) for v in ("mass", "kind", "trajectory"))
+        t = read("time")
     kernel = attrs.pop("kernel")
     h = attrs.pop("smoothing_length")
     with np.errstate(all="ignore"):
         t = float(np.nanmax(t)) if np.isfinite(t).any() else np.nan
     return from_arrays(position[None], velocity[None], mass, density[None], h, time=[t],
                        kind=kind, particle=ids, kernel=kernel, **attrs)
+
+
+def _frame_bounds(path, attrs, dimension):
+    """The per-frame value checks open_history applies (:class:`flowstruct.checks.FrameBounds`)."""
+    from . import checks
+
+    solver_made = str(attrs.get("source", "")).startswith(checks.SOLVER_SOURCE)
+    domain = checks.domain_of(attrs, dimension, path) if solver_made else None
+    return checks.FrameBounds(path, float(attrs["smoothing_length"]), domain)
+
+
+def _read_checked(nc, name, frame, path, bounds):
+    """Variable ``name`` (row ``frame``, or all of it for None), checked; a chunk that
+    cannot be read (fletcher32 mismatch, truncation) is a HistoryFormatError naming it."""
+    try:
+        values = nc[name][:] if frame is None else nc[name][frame, :]
+    except (RuntimeError, OSError) as error:
+        where = "" if frame is None else f", frame {frame}"
+        raise HistoryFormatError(f"{path}: variable {name!r}{where}: cannot be read "
+                                 f"({error}: a damaged chunk, a checksum (fletcher32) "
+                                 "mismatch or a truncated file)") from error
+    if frame is not None and name != "time":
+        bounds.check(name, values[np.newaxis], frame)
+    return values
 
 
 def _merge(a, b):
@@ -363,14 +396,7 @@ def reduce_histories(paths, eps_A=(0.0, 0.25, 0.5), *, method="corrected", frame
     paths = [os.fspath(p) for p in paths]
     if not paths:
         raise ValueError("no history given")
-    eps = tuple(float(e) for e in np.atleast_1d(np.asarray(eps_A, dtype=float)))
-    for e in eps:
-        if not (np.isfinite(e) and e >= 0):
-            raise ValueError(f"eps_A must be finite and >= 0, got {e}")
-    if len(set(eps)) != len(eps):
-        raise ValueError(f"eps_A has repeated values: {eps}")
-    if method not in ("corrected", "sph"):
-        raise ValueError(f"method must be 'corrected' or 'sph', got {method!r}")
+    eps = check_analysis(eps_A, iterations, method)
     chain = _Chain(eps, method, int(iterations), _bin_edges(bins, range), numba_threads)
     infos = [_inspect(p, frames, time_range) for p in paths]
 
@@ -396,7 +422,7 @@ def reduce_histories(paths, eps_A=(0.0, 0.25, 0.5), *, method="corrected", frame
                 kwargs["num_workers"] = int(num_workers)
             with _FrameBar(n_frames, progress):
                 results = dask.compute(*totals, **kwargs)
-    except FrameReductionError:
+    except (FrameReductionError, HistoryFormatError):
         raise
     except Exception as err:  # e.g. a worker lost: no single frame to blame
         raise RuntimeError(f"{', '.join(paths)}: the reduction failed: "
@@ -546,16 +572,20 @@ def _frames_text(frames):
     return ",".join(str(int(k)) for k in np.atleast_1d(frames))
 
 
-def write_netcdf(ds, out):
+def write_netcdf(ds, out, verify=None):
     """Write ``ds`` to ``out`` atomically: a temporary file beside it, then a rename.
 
     A failure (or Ctrl-C) leaves no half-written ``out`` (an older ``out`` stays).
+    ``verify(tmp_path)``, if given, runs on the written temporary file before the rename
+    (its exception leaves ``out`` untouched).
     """
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
     try:
         ds.to_netcdf(tmp)
+        if verify is not None:
+            verify(tmp)
         os.replace(tmp, out)
     except BaseException:
         tmp.unlink(missing_ok=True)

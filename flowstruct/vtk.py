@@ -23,7 +23,7 @@ from __future__ import annotations
 import os
 import sys
 from pathlib import Path
-from xml.sax.saxutils import quoteattr
+from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
 
@@ -178,6 +178,9 @@ def export_vtk(ds, out_dir, *, fields=None, eps_A=0.5, method="corrected", stem=
         ``chunks={"time": 1}``, or a reader's Dataset).
     out_dir : path
         Created if needed; gets ``<stem>_NNNN.vtu`` and ``<stem>.pvd``.
+    stem : str
+        File-name stem; made one plain name (characters other than letters, digits and
+        ``._+-`` become ``_``, no ``..``, no leading dot), so the files stay in ``out_dir``.
     fields : str or list of str, optional
         Point data to write (comma-separated or a list), from :data:`PLAIN_FIELDS`
         (velocity, density, pressure, mass, kind, particle: the id) and
@@ -202,9 +205,17 @@ def export_vtk(ds, out_dir, *, fields=None, eps_A=0.5, method="corrected", stem=
     """
     from tqdm.auto import tqdm
 
+    from .checks import check_analysis, check_dataset, contained, safe_name
+
     fields = parse_fields(fields)
+    check_analysis([eps_A], 1, method)
+    if any(f in DERIVED_FIELDS for f in fields):
+        check_dataset(ds)  # the kernel and h the VGT needs, as analyse checks them
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    # The stem often comes from a file name: one plain name, inside out_dir.
+    stem = safe_name(stem)
+    pvd = contained(out_dir, f"{stem}.pvd")
     derived = _derived(ds, fields, eps_A, method)
     n_time = ds.sizes["time"]
     indices = range(n_time) if frames is None else [int(k) % n_time for k in frames]
@@ -236,9 +247,8 @@ def export_vtk(ds, out_dir, *, fields=None, eps_A=0.5, method="corrected", stem=
                     values = values.astype(np.int8)
                 point_data[name] = values
         file_name = f"{stem}_{k:0{width}d}.vtu"
-        write_vtu(out_dir / file_name, position[exists], point_data)
+        write_vtu(contained(out_dir, file_name), position[exists], point_data)
         entries.append((float(ds.time.values[k]), file_name))
-    pvd = out_dir / f"{stem}.pvd"
     write_pvd(pvd, entries)
     return pvd
 
@@ -282,7 +292,8 @@ def write_xdmf(history, out=None):
         dtype = {4: "4", 8: "8"}[f["x"].dtype.itemsize]
         attributes = [name for name in ("density", "pressure") if name in f]
         vectors = ["vx", "vy", "vz"] if three_d else ["vx", "vy"]
-    ref = os.path.relpath(history, out.parent)
+    # The path is text of an XML element: escaped (a name may hold <, & or ").
+    ref = escape(os.path.relpath(history, out.parent))
 
     def slab(name, k):
         return (

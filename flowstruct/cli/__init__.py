@@ -58,11 +58,43 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Errors that mean bad input (exit 2); HistoryFormatError and UnicodeDecodeError are
+#: ValueErrors.
+BAD_INPUT = (ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError,
+             RecursionError)
+#: Other failures reported in one line (exit 1).
+FAILURES = (OSError, MemoryError, RuntimeError)
+
+
 def main(argv=None) -> int:
+    """Run one command: 0 done, 2 bad input, 1 a failure, 130 interrupted (Ctrl-C).
+
+    Every error of an analysis command is one ``error: ...`` line on stderr, never a
+    traceback; ``run`` and ``scenes`` are :func:`solver.main`'s own.
+    """
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv and argv[0] in SOLVER_COMMANDS:
         import solver
 
         return solver.main(argv, prog="flowstruct")
-    args = build_parser().parse_args(argv)
-    return args.func(args)
+    try:
+        args = build_parser().parse_args(argv)
+        return args.func(args)
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+    except BAD_INPUT as err:
+        print(f"error: {error_line(err)}", file=sys.stderr)
+        return 2
+    except FAILURES as err:
+        print(f"error: {error_line(err)}", file=sys.stderr)
+        return 1
+
+
+def error_line(err) -> str:
+    """``err`` as one line: its message (with its type unless it is a ValueError or a
+    missing file, whose messages say what was wrong), newlines folded."""
+    text = " ".join(str(err).split())
+    if isinstance(err, (ValueError, FileNotFoundError)) and text:
+        return text
+    return f"{type(err).__name__}: {text}" if text else type(err).__name__

@@ -3,8 +3,6 @@
 
 from __future__ import annotations
 
-import sys
-
 
 def add_arguments(parser) -> None:
     """The command-line arguments of ``flowstruct analyse``."""
@@ -20,17 +18,12 @@ def add_arguments(parser) -> None:
 
 
 def command(args) -> int:
-    """Run the chain; print each output's name and path. 2: a bad history or option."""
+    """Run the chain; print each output's name and path. Errors: :func:`flowstruct.cli.main`."""
     from ..analyse import analyse_history
-    from ..io import HistoryFormatError
 
-    try:
-        outputs = analyse_history(args.history, args.out_dir, eps_A=args.eps_A,
-                                  method=args.method, frame=args.frame,
-                                  figures=not args.no_figures)
-    except (HistoryFormatError, FileNotFoundError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    outputs = analyse_history(args.history, args.out_dir, eps_A=args.eps_A,
+                              method=args.method, frame=args.frame,
+                              figures=not args.no_figures)
     for name, path in outputs.items():
         print(f"{name:18s} {path}")
     return 0

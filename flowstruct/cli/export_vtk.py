@@ -3,7 +3,6 @@ for ParaView, with derived fields (:func:`flowstruct.vtk.export_vtk`)."""
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from ..vtk import DEFAULT_FIELDS, DERIVED_FIELDS, PLAIN_FIELDS, export_vtk, parse_fields, write_xdmf
@@ -29,21 +28,31 @@ def add_arguments(parser) -> None:
 
 
 def command(args) -> int:
-    """Export; print the .pvd (and .xdmf) path. 2: a bad history or field list."""
-    from ..io import HistoryFormatError, open_history
+    """Export; print the .pvd (and .xdmf) path. Errors: :func:`flowstruct.cli.main`."""
+    from ..checks import check_analysis, refuse_overwrite, safe_name
+    from ..io import open_history
 
+    fields = parse_fields(args.fields)
+    check_analysis([args.eps_A], 1, args.method)
+    stem = safe_name(Path(args.history).stem)
+    outputs = [Path(args.out), Path(args.out) / f"{stem}.pvd"]
+    if args.xdmf:
+        outputs.append(Path(args.history).with_suffix(".xdmf"))
+    refuse_overwrite(outputs, [args.history])
+    ds = open_history(args.history, chunks={"time": 1})
     try:
-        fields = parse_fields(args.fields)
-        ds = open_history(args.history, chunks={"time": 1})
-    except (HistoryFormatError, FileNotFoundError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    try:
+        refuse_overwrite(_vtu_paths(args.out, stem, ds.sizes["time"]), [args.history])
         pvd = export_vtk(ds, args.out, fields=fields, eps_A=args.eps_A, method=args.method,
-                         stem=Path(args.history).stem, progress=not args.no_progress)
+                         stem=stem, progress=not args.no_progress)
     finally:
         ds.close()
     print(f"pvd                {pvd}")
     if args.xdmf:
         print(f"xdmf               {write_xdmf(args.history)}")
     return 0
+
+
+def _vtu_paths(out, stem, n_time):
+    """The frame files export_vtk writes (names as in :func:`flowstruct.vtk.export_vtk`)."""
+    width = max(4, len(str(n_time - 1)))
+    return [Path(out) / f"{stem}_{k:0{width}d}.vtu" for k in range(n_time)]

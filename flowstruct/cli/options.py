@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from ..batch import make_client, parse_frames
+from ..checks import check_analysis
 from ..pdf import Q_RANGE, R_RANGE
 
 
@@ -46,7 +47,9 @@ def add_analysis_arguments(parser) -> None:
 
 
 def analysis_options(args) -> dict:
-    """``reduce_histories`` keywords from the parsed ``add_analysis_arguments`` options."""
+    """``reduce_histories`` keywords from the parsed ``add_analysis_arguments`` options,
+    checked (:func:`flowstruct.checks.check_analysis`: ``--iterations -1`` is refused)."""
+    check_analysis(args.eps_A, args.iterations, args.method)
     if len(args.bins) not in (1, 2):
         raise ValueError(f"--bins takes N or NQ NR, got {args.bins}")
     bins = args.bins[0] if len(args.bins) == 1 else tuple(args.bins)

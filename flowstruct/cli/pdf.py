@@ -3,10 +3,8 @@ over eps_A, frame by frame in bounded memory (:func:`flowstruct.batch.reduce_his
 
 from __future__ import annotations
 
-import sys
-
 from ..batch import close_client, reduce_histories, summary_table, write_netcdf
-from ..io import HistoryFormatError
+from ..checks import no_usable_data, refuse_overwrite
 from .options import (
     add_analysis_arguments,
     add_cluster_arguments,
@@ -30,28 +28,28 @@ def add_arguments(parser) -> None:
 
 
 def command(args) -> int:
-    """Reduce, write ``--out``, print the table. 2: bad input; 1: a frame failed."""
-    try:
-        options = analysis_options(args)
-    except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    """Reduce, write ``--out``, print the table. 2: bad input; 1: a frame failed (one
+    ``error:`` line, :func:`flowstruct.cli.main`)."""
+    options = analysis_options(args)
+    refuse_overwrite([args.out], args.files)
     client = None
     try:
         client = client_from_args(args)
         if client is not None:
             options["numba_threads"] = args.threads_per_worker
         ds = reduce_histories(args.files, client=client, **options)
-    except (FileNotFoundError, HistoryFormatError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    except RuntimeError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
     finally:
         if client is not None:
             close_client(client)
+    require_samples(ds)
     write_netcdf(ds, args.out)
     print(summary_table(ds))
     print(f"wrote {args.out}")
     return 0
+
+
+def require_samples(ds):
+    """A run without one finite (Q, R) sample for any eps_A is an error, not NaN moments."""
+    empty = ds["count"].sum("eps_A").values == 0
+    if empty.any():
+        raise no_usable_data(str(ds["history"].values[empty.argmax()]))

@@ -1,0 +1,105 @@
+"""Present a raw history Dataset (on-disk names) in one layout, whichever was written.
+
+:func:`flowstruct.open_history` calls :func:`normalise` on the Dataset that
+``xarray.open_dataset`` returns, before its schema checks. After it, every history looks
+the same (data_schema.md, *Layouts*):
+
+- ``time(obs)``, one float64 per frame; in a legacy file (``time(obs, trajectory)``,
+  NaN where a particle does not exist) it is the time of the particles of each frame;
+- every per-frame variable holds every particle's value in every frame: the static
+  particles' position and velocity, stored in frame 0 only (``static_kinds``), are
+  filled in lazily, frame by frame, from frame 0 (read once, at open).
+
+Nothing else is read at open: the per-frame variables stay lazy (dask, one chunk per
+frame), so a lazy ``open_history`` still reads a frame only when it is computed.
+A Dataset that is neither layout (no ``time``, ``kind`` or ``dimension`` as expected) is
+returned as it is, for the schema checks to report.
+"""
+
+import warnings
+
+import numpy as np
+import xarray as xr
+
+from solver.core import schema
+
+
+def normalise(raw):
+    """``raw`` in the current layout with the static values filled in (a new Dataset
+    backed by the same file; ``raw`` itself is not changed)."""
+    if "time" not in raw.variables:
+        return raw
+    if raw.variables["time"].ndim == 2:
+        return _from_legacy(raw)
+    return _with_static_filled(raw)
+
+
+def _from_legacy(raw):
+    """The legacy ``time(obs, trajectory)`` as one time per frame."""
+    time = raw.variables["time"]
+    if time.dims != (schema.OBS_DIM, schema.TRAJECTORY_DIM):
+        return raw
+    # Every particle that exists has the frame time: read one column, and whole rows only
+    # for the frames where that particle is missing (cheap on a large lazy file).
+    times = np.array(time[:, 0].values, dtype=np.float64)
+    missing = np.flatnonzero(np.isnan(times))
+    if missing.size:
+        rows = np.asarray(time[missing, :].values)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # a frame with no particle
+            times[missing] = np.nanmax(rows, axis=1)
+    attrs = {k: v for k, v in time.attrs.items() if k != "_FillValue"}
+    return raw.assign({"time": xr.Variable((schema.OBS_DIM,), times, attrs)})
+
+
+def _with_static_filled(raw):
+    """Position and velocity of the static particles taken from frame 0 in every frame."""
+    kinds = np.atleast_1d(raw.attrs.get("static_kinds", ())).astype(np.int64)
+    if kinds.size == 0 or "kind" not in raw.variables or raw.sizes.get(schema.OBS_DIM, 0) == 0:
+        return raw
+    static = np.isin(np.asarray(raw.variables["kind"].values), kinds)
+    if not static.any():
+        return raw
+    filled = {}
+    for name in schema.COMPONENTS + ("vx", "vy", "vz"):
+        var = raw.variables.get(name)
+        if var is None or var.dims != (schema.OBS_DIM, schema.TRAJECTORY_DIM):
+            continue  # missing or wrong: the schema checks report it
+        filled[name] = xr.Variable(var.dims, _filled_lazily(var, static), var.attrs,
+                                   var.encoding)
+    return raw.assign(filled)
+
+
+def _filled_lazily(var, static):
+    """A dask array of ``var`` (one chunk per frame) with the static columns of frame 0."""
+    import dask.array as da
+
+    source = _StaticFilled(var, static)
+    return da.from_array(source, chunks=(1, -1), lock=False, asarray=True,
+                         meta=np.empty((0, 0), dtype=source.dtype),
+                         name=f"static-filled-{da.core.tokenize(source)}")
+
+
+class _StaticFilled:
+    """``var[key]`` with the static particles' columns replaced by frame 0's values."""
+
+    def __init__(self, var, static):
+        self.var, self.static = var, static
+        self.shape, self.dtype, self.ndim = var.shape, var.dtype, var.ndim
+        self.first = np.asarray(var[0, :].values)  # one frame, read once
+
+    def __dask_tokenize__(self):
+        return (id(self.var), self.shape, str(self.dtype))
+
+    def __getitem__(self, key):
+        key = key if isinstance(key, tuple) else (key,)
+        values = np.array(self.var[key].values)
+        columns = key[1] if len(key) > 1 else slice(None)
+        static, first = self.static[columns], self.first[columns]
+        if values.ndim == 2:
+            values[:, static] = first[static]
+        elif values.ndim == 1 and np.ndim(static) == 1:  # one frame, several particles
+            values[static] = first[static]
+        elif values.ndim == 0 and static:
+            values = np.asarray(first, dtype=values.dtype)
+        return values

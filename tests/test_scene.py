@@ -342,16 +342,17 @@ def test_scene_error_is_a_value_error():
 
 def test_key_table_is_derived_from_the_dataclasses():
     """Every scene key is stated once, on its dataclass field; the table follows them."""
-    from solver.scene import Block, Domain, Fluid, Inlet, Numerics, Tracers, Wall, keys
+    from solver.scene import Block, Domain, Fluid, Inlet, Numerics, Output, Tracers, Wall, keys
 
     def names(cls):
         return [f.name for f in dataclasses.fields(cls)]
 
     tables = {"fluid": Fluid, "numerics": Numerics, "domain": Domain, "inlet": Inlet,
-              "tracers": Tracers}
+              "tracers": Tracers, "output": Output}
     for name, cls in tables.items():
         assert list(keys.TABLES[name].keys) == names(cls)
-    assert list(keys.TABLES) == ["fluid", "numerics", "gravity", "domain", "inlet", "tracers"]
+    assert list(keys.TABLES) == ["fluid", "numerics", "gravity", "domain", "inlet", "tracers",
+                                 "output"]
     assert list(keys.TABLES["gravity"].keys) == ["g"]
     assert list(keys.ARRAYS) == ["block", "wall"]
     assert list(keys.ARRAYS["block"].keys) == names(Block)

@@ -38,6 +38,10 @@ The TOML layout (all quantities SI)::
                                  # needing > 1e8 steps is refused: solver.preflight)
     max_density_deviation = 0.1  # stop when rho/rho0 - 1 > this at a frame (0 or inf: off)
 
+    [output]                     # optional: how the history stores its fields
+    precision = "float64"        # "float64" (the run's precision, no loss) | "float32"
+                                 # (velocity, density, pressure; positions keep the run's)
+
     [gravity]                    # optional; absent: no gravity
     g = [0.0, -9.81]             # [m/s^2], one component per dimension
 
@@ -99,6 +103,7 @@ from .model import (
     Gravity,
     Inlet,
     Numerics,
+    Output,
     Scene,
     SceneError,
     Tracers,
@@ -120,6 +125,7 @@ __all__ = [
     "Gravity",
     "Inlet",
     "Numerics",
+    "Output",
     "Scene",
     "SceneError",
     "Tracers",

@@ -165,6 +165,20 @@ class Numerics:
 
 
 @dataclass(frozen=True, kw_only=True)
+class Output:
+    """How the history stores its fields (data_schema.md, *Storage*).
+
+    ``precision = "float32"`` stores velocity, density and pressure as float32 (positions,
+    masses and times keep the run's precision: an absolute position in float32 would
+    round to about 1e-7 of the domain's extent, and ``--resume`` restarts from them);
+    ``"float64"``, the default, stores them at the run's precision (``numerics.precision``),
+    without loss.
+    """
+
+    precision: str = choice(PRECISIONS, "an output precision", "float64")
+
+
+@dataclass(frozen=True, kw_only=True)
 class Gravity:
     """The ``[gravity]`` table; the scene stores its ``g`` itself (:attr:`Scene.gravity`)."""
 
@@ -282,6 +296,7 @@ class Scene:
     walls: tuple[Wall, ...] = field(metadata=section(toml_name="wall"), default=())
     inlet: Inlet | None = field(metadata=section(), default=None)
     tracers: Tracers | None = field(metadata=section(), default=None)
+    output: Output = field(metadata=section(), default_factory=Output)
     source: str = ""
     toml_text: str = ""
 

@@ -16,14 +16,18 @@ was chosen against, and the two partitions are checked equal.
 Prints the load average before and after (the machine may be shared).
 
 Measured 2026-12-18 on the 2-core development machine shared with five other sessions
-(load average 9-12, so wall times are stretched several-fold), NUMBA_NUM_THREADS=2, best of
+(load average 11-13, so wall times are stretched several-fold), NUMBA_NUM_THREADS=2, best of
 3: Taylor-Green (50% of 1M particles rotation dominated, one percolating structure):
-labels 1.56 s wall / 0.53 CPU-s, properties 1.01 s / 0.35 CPU-s, total 2.57 s wall,
-0.88 CPU-s; ``--blobs`` (24%): total 1.36 s wall, 0.47 CPU-s. The CPU seconds, which the
-load stretches far less, put a frame at 0.44-0.88 s on 2 free cores (the union-find's slabs
-run in parallel, the properties' bincounts serially): within the 1 s target, but not shown
-in wall time on an idle machine yet. cKDTree.query_pairs + csgraph on the same members,
-without the co-rotation rule: 13.5 s / 5.9 s against our 1.15 s / 0.88 s, same partition.
+labels 1.09 s wall / 0.52 CPU-s, properties 0.28 s / 0.13 CPU-s, total 1.37 s wall,
+0.65 CPU-s; ``--blobs`` (24%): total 0.65 s wall, 0.31 CPU-s. Before the properties'
+compiled passes (the numpy.bincount reductions, load 9-12): properties 1.01 s / 0.35 CPU-s,
+total 2.57 s wall / 0.88 CPU-s (``--blobs`` 1.36 s / 0.47). The CPU seconds, which the
+load stretches far less, put a frame at 0.3-0.65 s on 2 free cores: the 1 s target is met
+in CPU time; the wall time on the loaded machine is still above it for the percolating
+case. What is left of the labels' 0.52 CPU-s: the union-find (~0.3), and gathering the
+members' positions and rotation senses into cell order (~0.1, random reads: a history
+stores particles in id order). cKDTree.query_pairs + csgraph on the same members, without
+the co-rotation rule: 9.6 s wall against our 1.19 s, same partition.
 """
 
 from __future__ import annotations

@@ -24,14 +24,29 @@ import xarray as xr
 from solver.core import schema
 
 
-def normalise(raw):
+def normalise(raw, path=""):
     """``raw`` in the current layout with the static values filled in (a new Dataset
-    backed by the same file; ``raw`` itself is not changed)."""
+    backed by the same file, closing it when closed; ``raw`` itself is not changed).
+
+    A value that cannot be read (a fletcher32 checksum mismatch, a truncated file) is a
+    :class:`flowstruct.HistoryFormatError` naming ``path`` and the variable.
+    """
     if "time" not in raw.variables:
         return raw
-    if raw.variables["time"].ndim == 2:
-        return _from_legacy(raw)
-    return _with_static_filled(raw)
+    try:
+        if raw.variables["time"].ndim == 2:
+            out = _from_legacy(raw)
+        else:
+            out = _with_static_filled(raw)
+    except (RuntimeError, OSError) as error:
+        from .io import HistoryFormatError
+
+        raise HistoryFormatError(f"{path}: frame 0 or the frame times cannot be read "
+                                 f"({error}: a damaged chunk, a checksum (fletcher32) "
+                                 "mismatch or a truncated file)") from error
+    if out is not raw:
+        out.set_close(raw.close)  # the new Dataset closes the file
+    return out
 
 
 def _from_legacy(raw):

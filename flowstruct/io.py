@@ -15,7 +15,7 @@ import xarray as xr
 
 from solver.core import schema
 
-from . import checks
+from . import checks, history_layout
 
 
 class HistoryFormatError(ValueError):
@@ -83,6 +83,9 @@ def open_history(path, chunks=None):
     disk_chunks = _disk_chunks(chunks)
     raw = _open_raw(path, eager=chunks is None)
     try:
+        # Either layout, legacy or current, as the current one with static values filled
+        # in (flowstruct.history_layout; data_schema.md, *Layouts*).
+        raw = history_layout.normalise(raw, path)
         dimension, has_parent = _check_schema(raw, path)
         ds = _present(raw, dimension, has_parent, path, disk_chunks)
     except BaseException:

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .core import schema
+from .core import layout, schema
 from .core.schema import KIND_BOUNDARY, KIND_TRACER
 
 #: Keys a resumed run may change.
@@ -61,16 +61,13 @@ def read_last_frame(path) -> LastFrame:
         if k < 0:
             raise ValueError(f"--resume: {path} has no frame")
         dim = int(ds.getncattr("dimension"))
-
-        def columns(names):
-            return np.stack([ds[n][k, :] for n in names], axis=-1).astype(np.float64)
-
+        last = layout.read_frame(ds, k, dim)  # either layout, static walls filled in
         return LastFrame(
-            time=float(np.nanmax(ds["time"][k, :])), step=int(ds.getncattr("resume_step")),
+            time=last.time, step=int(ds.getncattr("resume_step")),
             vmax=float(ds.getncattr("resume_vmax")), amax=float(ds.getncattr("resume_amax")),
-            position=columns(schema.POSITION_VARIABLES[dim]),
-            velocity=columns(schema.VELOCITY_VARIABLES[dim]),
-            density=np.asarray(ds["density"][k, :], dtype=np.float64),
+            position=last.position.astype(np.float64),
+            velocity=last.velocity.astype(np.float64),
+            density=last.density.astype(np.float64),
             kind=np.asarray(ds["kind"][:], dtype=np.int8),
             parent=np.asarray(ds["parent"][:], dtype=np.int64) if "parent" in ds.variables
             else None,

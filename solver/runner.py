@@ -24,7 +24,7 @@ import numpy as np
 
 from . import __version__
 from .core.history import HistoryWriter
-from .core.schema import KIND_FLUID, KIND_TRACER, NO_PARENT
+from .core.schema import KIND_FLUID, KIND_TRACER, NO_PARENT, STATIC_KINDS
 from .geometry import build_particles
 from .inlet import Inlet, InletStage
 from .integrator import SimulationError, Stepper
@@ -112,12 +112,20 @@ def history_attributes(scene, stepper) -> dict:
         "domain_lower": np.asarray(scene.domain.lower, dtype=np.float64),
         "domain_upper": np.asarray(scene.domain.upper, dtype=np.float64),
         "precision": nm.precision,
+        "output_precision": _output_precision(scene),
         "code_version": __version__,
         "scene_toml": scene.toml_text,
     }
     if scene.gravity is not None:
         attrs["gravity"] = np.asarray(scene.gravity, dtype=np.float64)
     return attrs
+
+
+def _output_precision(scene):
+    """The stored fields' precision: float32 if the run or ``output.precision`` is."""
+    if "float32" in (scene.numerics.precision, scene.output.precision):
+        return "float32"
+    return "float64"
 
 
 def _threads(threads):
@@ -525,7 +533,8 @@ class _Output:
         t = self.table
         return HistoryWriter(path, particle_id=np.arange(t.size), mass=t.mass, kind=t.kind,
                              dimension=self.dimension, attrs=self.attrs, title=self.title,
-                             parent=t.parent if t.has_parent else None)
+                             parent=t.parent if t.has_parent else None,
+                             static_kinds=STATIC_KINDS)
 
     @property
     def frames_written(self) -> int:
@@ -626,7 +635,7 @@ def _copy_frames(path, writer):
     extra ones missing), one frame at a time."""
     import netCDF4
 
-    from .core import schema
+    from .core import layout, schema
 
     dim = writer.dimension
     with netCDF4.Dataset(path) as src:
@@ -634,19 +643,15 @@ def _copy_frames(path, writer):
         n_old = src.dimensions[schema.TRAJECTORY_DIM].size
         n = writer.n_particles
         for k in range(src.dimensions[schema.OBS_DIM].size):
-            time_k = src["time"][k, :]
+            frame = layout.read_frame(src, k, dim)
             exists = np.zeros(n, dtype=bool)
-            exists[:n_old] = np.isfinite(time_k)
-
-            def column(names, k=k):
-                cols = [src[name][k, :] for name in names]
-                return _scatter(np.arange(n_old), np.stack(cols, axis=-1), (n, len(names)))
-
-            x = column(schema.POSITION_VARIABLES[dim])
-            v = column(schema.VELOCITY_VARIABLES[dim])
-            rho = column(["density"])[:, 0]
-            p = column(["pressure"])[:, 0]
-            writer.write_frame(float(np.nanmax(time_k)), x, v, rho, p, exists=exists)
+            exists[:n_old] = frame.exists
+            old = np.arange(n_old)
+            x = _scatter(old, frame.position, (n, dim))
+            v = _scatter(old, frame.velocity, (n, dim))
+            rho = _scatter(old, frame.density, (n,))
+            p = _scatter(old, frame.pressure, (n,))
+            writer.write_frame(frame.time, x, v, rho, p, exists=exists)
 
 
 class _SigintLatch:

@@ -21,7 +21,9 @@ N_FRAMES = 21
 BIRTH_FRAME = 5
 # Particle rows born at BIRTH_FRAME. Row 0 is among them on purpose: the reader takes
 # the frame times from the first particle and must fall back where it is NaN.
-BORN_LATE = np.array([0, 5, 9, 10])
+BORN_LATE = np.array([0, 5, 7, 8])
+# Rows 9 and 10 are walls (kind boundary): static, stored in frame 0 only.
+WALLS = np.array([9, 10])
 DEATH_FRAME = 14  # row 3 is gone from this frame on
 DIES = 3
 
@@ -47,6 +49,7 @@ def example_attrs(dimension, precision="float64", gravity=True):
 def example_frames(dimension, dtype=np.float64):
     """Deterministic frames: (time, position, velocity, density, pressure, exists) each."""
     rng = np.random.default_rng(dimension)
+    wall_position = rng.random((WALLS.size, dimension)).astype(dtype)
     frames = []
     for frame in range(N_FRAMES):
         exists = np.ones(N_PARTICLES, dtype=bool)
@@ -54,10 +57,13 @@ def example_frames(dimension, dtype=np.float64):
             exists[BORN_LATE] = False
         if frame >= DEATH_FRAME:
             exists[DIES] = False
+        position = rng.random((N_PARTICLES, dimension)).astype(dtype)
+        velocity = rng.standard_normal((N_PARTICLES, dimension)).astype(dtype)
+        position[WALLS], velocity[WALLS] = wall_position, 0.0
         frames.append((
             0.05 * frame,
-            rng.random((N_PARTICLES, dimension)).astype(dtype),
-            rng.standard_normal((N_PARTICLES, dimension)).astype(dtype),
+            position,
+            velocity,
             (1000.0 + rng.random(N_PARTICLES)).astype(dtype),
             rng.standard_normal(N_PARTICLES).astype(dtype),
             exists,
@@ -82,6 +88,7 @@ def write_example(path, dimension, precision="float64", parent=True, gravity=Tru
         dimension=dimension,
         attrs=example_attrs(dimension, precision, gravity),
         parent=parents if parent else None,
+        static_kinds=schema.STATIC_KINDS,
     ) as writer:
         for frame in frames:
             writer.write_frame(*frame[:5], exists=frame[5])
@@ -140,12 +147,20 @@ def test_round_trip_eager_lazy_and_netcdf4(tmp_path, dimension):
         assert nc.dimensions["obs"].isunlimited()
         assert len(nc.dimensions["obs"]) == N_FRAMES
         assert ("z" in nc.variables) == (dimension == 3)
-        np.testing.assert_array_equal(nc["x"][:], expected(frames, 1)[:, :, 0])
+        stored_x = expected(frames, 1)[:, :, 0]
+        stored_x[1:, WALLS] = np.nan  # static: frame 0 only
+        np.testing.assert_array_equal(nc["x"][:], stored_x)
         np.testing.assert_array_equal(nc["density"][:], expected(frames, 3))
         assert nc["trajectory"].cf_role == "trajectory_id"
-        time = nc["time"][:]
-        assert np.isnan(time[:BIRTH_FRAME, BORN_LATE]).all()
+        # One time per frame, whoever exists in it.
+        assert nc["time"].dimensions == ("obs",)
+        np.testing.assert_array_equal(nc["time"][:], [frame[0] for frame in frames])
         assert nc["kind"][:].tolist() == [0] * 9 + [1, 1, 2]
+        # Compressed, chunked by frame and checksummed by default.
+        for name in nc.variables:
+            filters = nc[name].filters()
+            assert filters["zlib"] and filters["shuffle"] and filters["fletcher32"], name
+        assert nc["density"].chunking() == [1, N_PARTICLES]
 
 
 def test_nan_fill_where_particle_does_not_exist(tmp_path):
@@ -164,7 +179,8 @@ def test_nan_fill_where_particle_does_not_exist(tmp_path):
     np.testing.assert_array_equal(np.isfinite(ds["pressure"].values), expected_present)
     with netCDF4.Dataset(path) as nc:
         nc.set_auto_mask(False)
-        np.testing.assert_array_equal(np.isfinite(nc["time"][:]), expected_present)
+        np.testing.assert_array_equal(np.isfinite(nc["density"][:]), expected_present)
+        assert np.isfinite(nc["time"][:]).all()
 
 
 def test_float32_is_stored_as_float32(tmp_path):
@@ -188,12 +204,12 @@ def test_compression_and_explicit_dtype(tmp_path):
     with HistoryWriter(
         path, particle_id=np.arange(N_PARTICLES), mass=np.ones(N_PARTICLES),
         kind=np.zeros(N_PARTICLES, dtype=np.int8), dimension=2, attrs=attrs,
-        dtype=np.float32, compression=True, chunk_frames=2, chunk_particles=5,
+        dtype=np.float32, compression="zstd", chunk_frames=2, chunk_particles=5,
     ) as writer:
         for frame in frames:
             writer.write_frame(*frame[:5], exists=frame[5])
     with netCDF4.Dataset(path) as nc:
-        assert nc["density"].filters()["zlib"]
+        assert nc["density"].filters()["zstd"]
         assert nc["density"].chunking() == [2, 5]
         assert nc["density"].dtype == np.float32
     ds = open_history(path)

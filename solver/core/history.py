@@ -19,19 +19,20 @@ import datetime
 import netCDF4
 import numpy as np
 
-from . import schema
+from . import layout, schema
 
-#: Frames per chunk along ``obs``. A few frames: reading one frame reads this many
-#: times the data it needs, and reading one particle's history touches
-#: n_frames / CHUNK_FRAMES chunks. See data_schema.md for the measurements.
-CHUNK_FRAMES = 4
-#: Particles per chunk along ``trajectory``: reading one particle's history reads
-#: this many particles' worth of data.
+#: Frames per chunk along ``obs``: one. Each frame is compressed once, when it is written
+#: (a chunk of several frames would be decompressed and compressed again at every frame,
+#: 2.6x the write time measured), and reading one frame reads nothing else.
+CHUNK_FRAMES = 1
+#: Particles per chunk along ``trajectory``: reading one particle's history decompresses
+#: this many particles' worth of data per frame.
 CHUNK_PARTICLES = 4096
-# Appending a frame rewrites the partly filled chunks of the current chunk row
-# (CHUNK_FRAMES frames x all particles). netCDF's default per-variable chunk cache
-# (64 MiB) holds that row up to about 2 million float64 particles, so the writer does
-# not read those chunks back from disk and leaves the cache alone.
+#: Frames per chunk of the 1-D ``time(obs)`` (a few bytes a frame).
+CHUNK_TIMES = 1024
+#: zlib level: 1 measured within 4% of level 4's size at two thirds of its time.
+COMPLEVEL = 1
+COMPRESSIONS = ("zlib", "zstd", None)
 
 
 def _attribute_value(key, value):
@@ -62,6 +63,33 @@ def _attribute_value(key, value):
     )
 
 
+def _compression(compression):
+    """The netCDF filter name (or None) from ``compression``: a name, or True/False."""
+    if compression is True:
+        return "zlib"
+    if compression is False:
+        return None
+    if compression not in COMPRESSIONS:
+        raise ValueError(f"compression must be one of {COMPRESSIONS}, got {compression!r}")
+    return compression
+
+
+def _set_attributes(var, spec, dimension):
+    """The variable's attributes from its schema entry."""
+    var.setncattr("long_name", spec.long_name)
+    units = spec.units_for(dimension)
+    if units is not None:
+        var.setncattr("units", units)
+    if spec.standard_name is not None:
+        var.setncattr("standard_name", spec.standard_name)
+    if spec.axis is not None:
+        var.setncattr("axis", spec.axis)
+    for key, value in spec.extra_attrs:
+        if key == "flag_values":
+            value = np.asarray(value, dtype=np.dtype(spec.dtype))  # the variable's type
+        var.setncattr(key, value)
+
+
 class HistoryWriter:
     """Write a particle history, one output frame at a time.
 
@@ -89,10 +117,19 @@ class HistoryWriter:
     title : str, optional
         The ``title`` attribute; a default naming the scene otherwise.
     dtype : str or numpy dtype, optional
-        Float type of the per-frame variables and ``mass``: float32 or float64.
+        Float type of the positions and ``mass``: float32 or float64.
         Default: ``attrs["precision"]``.
-    compression : bool, default False
-        zlib-compress the per-frame variables (smaller files, slower writes).
+    field_dtype : str or numpy dtype, optional
+        Float type of the stored fields (velocity, density, pressure), the
+        ``output_precision`` attribute. Default: ``attrs["output_precision"]``, else
+        ``dtype``.
+    static_kinds : tuple of int, default ()
+        Kinds whose particles never move (the solver's fixed walls,
+        ``schema.STATIC_KINDS``): their position and velocity are stored in frame 0 only
+        (the ``static_kinds`` attribute), and a later frame must give the same values.
+    compression : {"zlib", "zstd", None}, default "zlib"
+        Filter of every variable, with byte shuffle (None: none). ``True``/``False``
+        mean "zlib"/None. Every variable has fletcher32 checksums in any case.
     chunk_frames, chunk_particles : int, optional
         netCDF chunk shape of the per-frame variables; defaults :data:`CHUNK_FRAMES`
         and :data:`CHUNK_PARTICLES` (clipped to the number of particles).
@@ -117,7 +154,9 @@ class HistoryWriter:
         parent=None,
         title=None,
         dtype=None,
-        compression=False,
+        field_dtype=None,
+        static_kinds=(),
+        compression="zlib",
         chunk_frames=None,
         chunk_particles=None,
     ):
@@ -131,9 +170,14 @@ class HistoryWriter:
         self.dimension = int(dimension)
         particle_id = self._check_particle_ids(particle_id)
         self.n_particles = particle_id.size
-        attrs = self._complete_attrs(attrs, dtype)
+        attrs = self._complete_attrs(attrs, dtype, field_dtype)
+        compression = _compression(compression)
         mass = self._per_particle("mass", mass, self.dtype)
         kind = self._check_kinds(self._per_particle("kind", kind, np.int8))
+        self._legacy = False
+        self.static_kinds = tuple(int(k) for k in static_kinds)
+        self._static = np.isin(kind, self.static_kinds)
+        self._static_first = None  # frame 0's static positions and velocities
         if parent is not None:
             parent = self._per_particle("parent", parent, np.int64)
 
@@ -160,9 +204,10 @@ class HistoryWriter:
             raise ValueError(f"{self.path}: particle_id has repeated ids")
         return particle_id
 
-    def _complete_attrs(self, attrs, dtype):
-        """A copy of ``attrs`` with ``dimension`` and ``precision`` filled in and checked, every
-        required attribute present; sets :attr:`dtype`."""
+    def _complete_attrs(self, attrs, dtype, field_dtype):
+        """A copy of ``attrs`` with ``dimension``, ``precision`` and ``output_precision``
+        filled in and checked, every required attribute present; sets :attr:`dtype` and
+        :attr:`field_dtype`."""
         attrs = dict(attrs)
         attrs.setdefault("dimension", self.dimension)
         if int(attrs["dimension"]) != self.dimension:
@@ -172,6 +217,13 @@ class HistoryWriter:
             )
         self.dtype = self._choose_dtype(dtype, attrs)
         attrs.setdefault("precision", self.dtype.name)
+        if field_dtype is None:
+            field_dtype = attrs.get("output_precision") or self.dtype
+        self.field_dtype = np.dtype(field_dtype)
+        if self.field_dtype.name not in schema.PRECISIONS:
+            raise ValueError(f"{self.path}: field_dtype must be float32 or float64, "
+                             f"got {self.field_dtype.name}")
+        attrs["output_precision"] = self.field_dtype.name
         missing = [name for name in schema.REQUIRED_ATTRIBUTES if attrs.get(name) is None]
         if missing:
             raise ValueError(
@@ -250,6 +302,8 @@ class HistoryWriter:
         ds.setncattr("title", title if title is not None else f"SPH particle history: {scene}")
         ds.setncattr("source", f"flowstruct weakly compressible SPH solver {code_version}")
         ds.setncattr("history", f"{stamp} created by solver.core.history.HistoryWriter")
+        if self.static_kinds:
+            ds.setncattr("static_kinds", np.array(self.static_kinds, dtype=np.int32))
         for key, value in attrs.items():
             if value is None:
                 continue
@@ -257,37 +311,38 @@ class HistoryWriter:
 
         coordinates = " ".join(("time",) + schema.POSITION_VARIABLES[self.dimension])
         for spec in schema.variables_for(self.dimension, has_parent):
-            dtype = self.dtype if spec.dtype == schema.PRECISION else np.dtype(spec.dtype)
-            options = {}
-            if spec.fill_nan:
-                options["fill_value"] = dtype.type(np.nan)
-                options["chunksizes"] = self._chunks
-                if compression:
-                    options["compression"] = "zlib"
-                    options["complevel"] = 1
-                    options["shuffle"] = True
-            var = ds.createVariable(spec.name, dtype, spec.dims, **options)
-            var.setncattr("long_name", spec.long_name)
-            units = spec.units_for(self.dimension)
-            if units is not None:
-                var.setncattr("units", units)
-            if spec.standard_name is not None:
-                var.setncattr("standard_name", spec.standard_name)
-            if spec.axis is not None:
-                var.setncattr("axis", spec.axis)
-            for key, value in spec.extra_attrs:
-                if key == "flag_values":
-                    value = np.asarray(value, dtype=dtype)  # must match the variable type
-                var.setncattr(key, value)
-            if spec.fill_nan and spec.name not in ("time",) + schema.COMPONENTS:
+            var = self._create_variable(spec, compression)
+            _set_attributes(var, spec, self.dimension)
+            if spec.fill_nan and spec.name not in schema.COMPONENTS:
                 var.setncattr("coordinates", coordinates)
+
+    def _create_variable(self, spec, compression):
+        """One variable: its dtype, fill value, chunks, filter and fletcher32 checksums."""
+        dtype = self._dtype_of(spec)
+        # Checksums on every variable: a damaged chunk is an error when read, not data.
+        options = {"fletcher32": True}
+        if compression is not None:
+            options.update(compression=compression, complevel=COMPLEVEL, shuffle=True)
+        if spec.fill_nan:
+            options["fill_value"] = dtype.type(np.nan)
+        if spec.dims == (schema.OBS_DIM, schema.TRAJECTORY_DIM):
+            options["chunksizes"] = self._chunks  # by frame
+        elif spec.dims == (schema.OBS_DIM,):
+            options["chunksizes"] = (CHUNK_TIMES,)
+        return self._dataset.createVariable(spec.name, dtype, spec.dims, **options)
+
+    def _dtype_of(self, spec):
+        if spec.dtype != schema.PRECISION:
+            return np.dtype(spec.dtype)
+        return self.field_dtype if spec.name in schema.FIELD_VARIABLES else self.dtype
 
     @classmethod
     def reopen(cls, path):
         """Open an existing history to append frames to it (a resumed run).
 
-        The particles, dimension and precision are the file's; :attr:`frames_written` counts
-        the frames already there, and a new frame must come after the last one.
+        The particles, dimension, precisions and layout (legacy or current) are the
+        file's; :attr:`frames_written` counts the frames already there, and a new frame
+        must come after the last one.
         """
         self = cls.__new__(cls)
         self.path = str(path)
@@ -296,12 +351,17 @@ class HistoryWriter:
         self.dimension = int(ds.getncattr("dimension"))
         self.n_particles = ds.dimensions[schema.TRAJECTORY_DIM].size
         self.dtype = np.dtype(ds["x"].dtype)
+        self.field_dtype = np.dtype(ds["density"].dtype)
         self.frames_written = ds.dimensions[schema.OBS_DIM].size
+        self._legacy = layout.is_legacy(ds)
+        self.static_kinds = layout.static_kinds(ds)
+        self._static = layout.static_mask(ds)
+        self._static_first = None
         self._last_time = None
         if self.frames_written:
-            times = np.ma.filled(ds["time"][self.frames_written - 1, :].astype(np.float64),
-                                 np.nan)
-            self._last_time = float(np.nanmax(times))
+            self._last_time = float(layout.frame_times(ds)[-1])
+            first = layout.read_frame(ds, 0, self.dimension)
+            self._static_first = (first.position[self._static], first.velocity[self._static])
         return self
 
     def set_attributes(self, attrs):
@@ -337,27 +397,19 @@ class HistoryWriter:
                 f"{self.path}: frame times must increase: got {time} after {self._last_time}"
             )
         n, dim = self.n_particles, self.dimension
-        position = self._frame_array("position", position, (n, dim))
-        velocity = self._frame_array("velocity", velocity, (n, dim))
-        density = self._frame_array("density", density, (n,))
-        pressure = self._frame_array("pressure", pressure, (n,))
-        if exists is None:
-            exists = np.ones(n, dtype=bool)
-        else:
-            exists = np.asarray(exists)
-            if exists.shape != (n,) or exists.dtype != bool:
-                raise ValueError(
-                    f"{self.path}: exists must be a bool array of shape ({n},), "
-                    f"got {exists.dtype} {exists.shape}"
-                )
-            if not exists.any():
-                # The frame time is stored per particle: a frame with no particle
-                # would lose its time.
-                raise ValueError(f"{self.path}: at least one particle must exist in a frame")
+        position = self._frame_array("position", position, (n, dim), self.dtype)
+        velocity = self._frame_array("velocity", velocity, (n, dim), self.field_dtype)
+        density = self._frame_array("density", density, (n,), self.field_dtype)
+        pressure = self._frame_array("pressure", pressure, (n,), self.field_dtype)
+        exists = self._exists(exists)
+        position, velocity = self._without_static(position, velocity)
 
         frame = self.frames_written
         ds = self._dataset
-        ds["time"][frame, :] = np.where(exists, time, np.nan)
+        if self._legacy:  # a resumed legacy file keeps its layout
+            ds["time"][frame, :] = np.where(exists, time, np.nan)
+        else:
+            ds["time"][frame] = time
         columns = {
             **dict(zip(schema.POSITION_VARIABLES[dim], position.T)),
             **dict(zip(schema.VELOCITY_VARIABLES[dim], velocity.T)),
@@ -365,20 +417,58 @@ class HistoryWriter:
             "pressure": pressure,
         }
         for name, values in columns.items():
-            ds[name][frame, :] = np.where(exists, values, np.nan).astype(self.dtype, copy=False)
+            ds[name][frame, :] = np.where(exists, values, np.nan)
         # On disk now, so that a killed run keeps every frame written so far.
         ds.sync()
         self.frames_written += 1
         self._last_time = time
 
-    def _frame_array(self, name, values, shape):
+    def _exists(self, exists):
+        """``exists`` checked: bool (N,), some particle, every static particle."""
+        n = self.n_particles
+        if exists is None:
+            return np.ones(n, dtype=bool)
+        exists = np.asarray(exists)
+        if exists.shape != (n,) or exists.dtype != bool:
+            raise ValueError(
+                f"{self.path}: exists must be a bool array of shape ({n},), "
+                f"got {exists.dtype} {exists.shape}"
+            )
+        if not exists.any():
+            raise ValueError(f"{self.path}: at least one particle must exist in a frame")
+        if not self._legacy and not exists[self._static].all():
+            # Their position is frame 0's in every frame: they cannot come and go.
+            raise ValueError(f"{self.path}: static particles (kinds {self.static_kinds}) "
+                             "must exist in every frame")
+        return exists
+
+    def _without_static(self, position, velocity):
+        """Position and velocity to store: after frame 0, the fill value (NaN) for static
+        particles, which must not have moved (else their frames would be lost)."""
+        static = self._static
+        if self._legacy or not static.any():
+            return position, velocity
+        if self._static_first is None:
+            self._static_first = (position[static].copy(), velocity[static].copy())
+            return position, velocity
+        x0, v0 = self._static_first
+        if not (np.array_equal(position[static], x0) and np.array_equal(velocity[static], v0)):
+            raise ValueError(f"{self.path}: frame {self.frames_written}: a static particle "
+                             f"(kinds {self.static_kinds}) moved; their position and "
+                             "velocity are stored in frame 0 only")
+        position, velocity = position.copy(), velocity.copy()
+        position[static] = np.nan
+        velocity[static] = np.nan
+        return position, velocity
+
+    def _frame_array(self, name, values, shape, dtype):
         array = np.asarray(values)
         if array.shape != shape:
             raise ValueError(
                 f"{self.path}: frame {self.frames_written}: {name} must have shape {shape}, "
                 f"got {array.shape}"
             )
-        return array.astype(self.dtype, copy=False)
+        return array.astype(dtype, copy=False)
 
     def close(self):
         """Close the file (safe to call more than once)."""

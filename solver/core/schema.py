@@ -9,6 +9,11 @@ The file is a CF-1.11 discrete sampling geometry: ``featureType = "trajectory"``
 time-aligned incomplete multidimensional layout. Each particle is a trajectory;
 the ``obs`` dimension is the output frame index, the same for every particle, and
 a particle that does not exist in a frame (born later, or removed) is NaN there.
+``time(obs)`` is one value per frame (CF 9.3.1 / H.4: trajectories sharing their times).
+Static particles (the kinds of the ``static_kinds`` attribute; the solver's fixed walls,
+:data:`STATIC_KINDS`) have their position and velocity in frame 0 only: later frames hold the fill value there
+(:mod:`solver.core.layout` reads both this layout and the legacy one of files written
+before it, with ``time(obs, trajectory)`` and every value in every frame).
 
 This module is pure Python on purpose (no numpy, no netCDF) so that it can be
 imported anywhere, cheaply.
@@ -26,6 +31,11 @@ KIND_VALUES = (KIND_FLUID, KIND_BOUNDARY, KIND_TRACER)
 #: jet's prescribed velocity (a neighbour of the fluid, with no forces of its own). Files
 #: record these particles as KIND_FLUID: they become free fluid when they leave the nozzle.
 KIND_INLET = 3
+
+#: Kinds whose position and velocity never change in the solver (fixed walls): it writes
+#: them in frame 0 only, the fill value in every later frame (the ``static_kinds`` global
+#: attribute lists the kinds a file so stores; absent: none).
+STATIC_KINDS = (KIND_BOUNDARY,)
 
 #: Value of ``parent`` for a particle that has no parent (not born from another one).
 NO_PARENT = -1
@@ -141,38 +151,43 @@ VARIABLES = (
         presented_as="particle", extra_attrs=(("cf_role", "trajectory_id"),),
     ),
     VariableSpec(
-        "time", _FRAME, "float64", TIME_UNITS, "simulated time",
+        "time", (OBS_DIM,), "float64", TIME_UNITS, "simulated time",
         "Simulated time of the frame in seconds since the start of the run "
-        "(the run starts at the reference epoch). NaN where the particle does not exist.",
+        "(the run starts at the reference epoch), one per frame.",
         presented_as="time", standard_name="time", axis="T",
         extra_attrs=(("calendar", TIME_CALENDAR), ("units_metadata", TIME_UNITS_METADATA)),
-        fill_nan=True,
     ),
     VariableSpec(
         "x", _FRAME, PRECISION, "m", "particle position x",
-        "Position, x component.", presented_as="position", fill_nan=True,
+        "Position, x component; static particles: frame 0 only.", presented_as="position",
+        fill_nan=True,
     ),
     VariableSpec(
         "y", _FRAME, PRECISION, "m", "particle position y",
-        "Position, y component (the vertical in 2D scenes with gravity along -y).",
+        "Position, y component (the vertical in 2D scenes with gravity along -y); "
+        "static particles: frame 0 only.",
         presented_as="position", fill_nan=True,
     ),
     VariableSpec(
         "z", _FRAME, PRECISION, "m", "particle position z",
-        "Position, z component (3D files only).", presented_as="position", axis="Z",
+        "Position, z component (3D files only); static particles: frame 0 only.",
+        presented_as="position", axis="Z",
         when=ONLY_3D, extra_attrs=(("positive", "up"),), fill_nan=True,
     ),
     VariableSpec(
         "vx", _FRAME, PRECISION, "m s-1", "particle velocity x",
-        "Velocity, x component.", presented_as="velocity", fill_nan=True,
+        "Velocity, x component; static particles: frame 0 only.", presented_as="velocity",
+        fill_nan=True,
     ),
     VariableSpec(
         "vy", _FRAME, PRECISION, "m s-1", "particle velocity y",
-        "Velocity, y component.", presented_as="velocity", fill_nan=True,
+        "Velocity, y component; static particles: frame 0 only.", presented_as="velocity",
+        fill_nan=True,
     ),
     VariableSpec(
         "vz", _FRAME, PRECISION, "m s-1", "particle velocity z",
-        "Velocity, z component (3D files only).", presented_as="velocity",
+        "Velocity, z component (3D files only); static particles: frame 0 only.",
+        presented_as="velocity",
         when=ONLY_3D, fill_nan=True,
     ),
     VariableSpec(
@@ -208,6 +223,9 @@ VARIABLES_BY_NAME = {spec.name: spec for spec in VARIABLES}
 #: On-disk names of the per-frame position and velocity components, by dimension.
 POSITION_VARIABLES = {2: ("x", "y"), 3: ("x", "y", "z")}
 VELOCITY_VARIABLES = {2: ("vx", "vy"), 3: ("vx", "vy", "vz")}
+#: Per-frame variables of fields, stored at the output precision (``output_precision``);
+#: positions stay at the run's precision.
+FIELD_VARIABLES = ("vx", "vy", "vz", "density", "pressure")
 
 
 @dataclass(frozen=True)
@@ -322,6 +340,12 @@ CF_ATTRIBUTES = (
     AttributeSpec("title", "str", None, "Human-readable title."),
     AttributeSpec("source", "str", None, "The program that wrote the file, with its version."),
     AttributeSpec("history", "str", None, "Creation time stamp and program."),
+    AttributeSpec(
+        "static_kinds", "int array", None,
+        "Kinds whose position and velocity are stored in frame 0 only (the fill value in "
+        "later frames); absent: none (always absent in files of the legacy layout).",
+        required=False,
+    ),
 )
 
 # Physical and numerical parameters of the run, given to the writer in ``attrs``.
@@ -362,6 +386,11 @@ PARAMETER_ATTRIBUTES = (
     AttributeSpec("domain_lower", "float array", "m", "Lower corner of the domain."),
     AttributeSpec("domain_upper", "float array", "m", "Upper corner of the domain."),
     AttributeSpec("precision", "str", None, 'Floating-point precision: "float32" or "float64".'),
+    AttributeSpec(
+        "output_precision", "str", None,
+        'Precision of the stored fields (velocity, density, pressure): "float32" or '
+        '"float64"; absent: precision.', required=False,
+    ),
     AttributeSpec(
         "dt_mode", "str", None, 'Time-step mode ("fixed" or "adaptive"), when the solver gives it.',
         required=False,

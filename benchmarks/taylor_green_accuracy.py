@@ -4,11 +4,15 @@ Run by hand::
 
     python benchmarks/taylor_green_accuracy.py                  # nx = 25, 50, 100 to t = 1
     python benchmarks/taylor_green_accuracy.py --nx 50 --end-time 2 --shifting 0 10
+    python benchmarks/taylor_green_accuracy.py --end-time 2 --scheme paper delta
 
-For each resolution (and particle-shifting coefficient) it prints the error of the
-Taylor-Green mode amplitude against U exp(-8 pi^2 t / Re) (the maximum over the output
-frames), the decay rate fitted over t >= 0.3 against 8 pi^2 / Re, the max-speed error
-PySPH's example reports, and the wall time, so the cost of each digit is visible.
+For each scheme (numerics.scheme), resolution and particle-shifting coefficient it prints
+the error of the Taylor-Green mode amplitude against U exp(-8 pi^2 t / Re) (the maximum
+over the output frames), the decay rate fitted over t >= 0.3 against 8 pi^2 / Re, PySPH's
+two measures at the end time (pysph/examples/taylor_green.py, ``post_process``): the
+max-speed error ``|max|v| / (U exp(-8 pi^2 t / Re)) - 1|`` and the L1 error of the speed,
+``mean_a | |v_a| - |v_e(x_a)| | / mean_a |v_e(x_a)|`` with ``v_e`` the exact field at the
+particles' positions, and the wall time, so the cost of each digit is visible.
 """
 
 from __future__ import annotations
@@ -33,38 +37,54 @@ def mode_amplitude(ds):
     return (v * phi).sum(axis=(1, 2)) / (phi * phi).sum(axis=(1, 2))
 
 
+def speed_errors(ds, k):
+    """PySPH's max-speed and L1 speed errors of frame ``k`` (module docstring)."""
+    t = float(ds.time.values[k])
+    x, v = ds.position.values[k], ds.velocity.values[k]
+    decay = math.exp(-8 * math.pi**2 * t / 100.0)
+    w = 2 * math.pi
+    u_e = -decay * np.cos(w * x[:, 0]) * np.sin(w * x[:, 1])
+    v_e = decay * np.sin(w * x[:, 0]) * np.cos(w * x[:, 1])
+    speed, exact = np.linalg.norm(v, axis=-1), np.hypot(u_e, v_e)
+    max_speed = abs(speed.max() / decay - 1)
+    return max_speed, np.mean(np.abs(speed - exact)) / np.mean(exact)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--nx", type=int, nargs="+", default=[25, 50, 100])
     parser.add_argument("--end-time", type=float, default=1.0)
     parser.add_argument("--shifting", type=float, nargs="+", default=[10.0])
+    parser.add_argument("--scheme", nargs="+", default=["paper"])
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
     print(f"# Taylor-Green 2D, Re = 100, to t = {args.end_time:g}, {args.threads} threads, "
           f"load average {os.getloadavg()[0]:.2f}")
-    print(f"{'nx':>5} {'A':>5} {'particles':>9} {'steps':>7} {'amplitude err':>13} "
-          f"{'rate err':>9} {'max-speed err':>13} {'wall s':>8}")
+    print(f"{'scheme':>6} {'nx':>5} {'A':>5} {'particles':>9} {'steps':>7} "
+          f"{'amplitude err':>13} {'rate err':>9} {'max-speed err':>13} {'L1 err':>7} "
+          f"{'wall s':>8}")
     with tempfile.TemporaryDirectory() as tmp:
-        for shifting in args.shifting:
-            for nx in args.nx:
-                scene = solver.load_scene("taylor_green_2d", spacing=1.0 / nx,
-                                          end_time=args.end_time, output_interval=0.1,
-                                          **{"numerics.shifting": shifting})
-                out = os.path.join(tmp, f"tg_{nx}.nc")
-                t0 = time.perf_counter()
-                summary = solver.run(scene, out, progress=False, threads=args.threads)
-                wall = time.perf_counter() - t0
-                ds = open_history(out)
-                t = ds.time.values
-                exact = np.exp(-8 * math.pi**2 * t / 100.0)
-                amp = mode_amplitude(ds)
-                late = t >= 0.3 - 1e-9
-                rate = -np.polyfit(t[late], np.log(amp[late]), 1)[0]
-                vmax = np.linalg.norm(ds.velocity.values, axis=-1).max(axis=1)
-                print(f"{nx:>5} {shifting:>5g} {summary.particles['total']:>9,} "
-                      f"{summary.steps:>7,} {np.max(np.abs(amp / exact - 1)):>13.2%} "
-                      f"{rate / (8 * math.pi**2 / 100) - 1:>+9.2%} "
-                      f"{np.max(np.abs(vmax / exact - 1)):>13.2%} {wall:>8.1f}")
+        for scheme, shifting, nx in ((s, a, n) for s in args.scheme for a in args.shifting
+                                 for n in args.nx):
+            scene = solver.load_scene("taylor_green_2d", spacing=1.0 / nx,
+                                      end_time=args.end_time, output_interval=0.1,
+                                      **{"numerics.shifting": shifting,
+                                         "numerics.scheme": scheme})
+            out = os.path.join(tmp, f"tg_{scheme}_{shifting:g}_{nx}.nc")
+            t0 = time.perf_counter()
+            summary = solver.run(scene, out, progress=False, threads=args.threads)
+            wall = time.perf_counter() - t0
+            ds = open_history(out)
+            t = ds.time.values
+            exact = np.exp(-8 * math.pi**2 * t / 100.0)
+            amp = mode_amplitude(ds)
+            late = t >= 0.3 - 1e-9
+            rate = -np.polyfit(t[late], np.log(amp[late]), 1)[0]
+            max_speed, l1 = speed_errors(ds, -1)
+            print(f"{scheme:>6} {nx:>5} {shifting:>5g} {summary.particles['total']:>9,} "
+                  f"{summary.steps:>7,} {np.max(np.abs(amp / exact - 1)):>13.2%} "
+                  f"{rate / (8 * math.pi**2 / 100) - 1:>+9.2%} "
+                  f"{max_speed:>13.2%} {l1:>7.2%} {wall:>8.1f}", flush=True)
 
 
 if __name__ == "__main__":

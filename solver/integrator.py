@@ -19,8 +19,18 @@ Time stepping (Monaghan 1989, as in SPHysics): with ``a^n = a(x^n, v^n)``,
     corrector:  v' = v^n + dt/2 a(x*, v*),    x' = x^n + dt/2 (v' + xsph*)
                 v^{n+1} = 2 v' - v^n,         x^{n+1} = 2 x' - x^n
 
-two evaluations per step. Density is recomputed by summation at every evaluation, so only
-positions and velocities are integrated.
+two evaluations per step. The scene's ``numerics.scheme`` chooses how density is found:
+
+- ``"paper"`` (docs/method.md §1): density is recomputed by summation (24) at every
+  evaluation, so only positions and velocities are integrated;
+- ``"delta"``: density is carried and integrated by the same predictor-corrector,
+  ``rho* = rho^n + dt/2 drho^n``, ``rho^{n+1} = rho^n + dt drho*``, with ``drho/dt`` the
+  continuity equation plus delta-SPH density diffusion (Molteni & Colagrossi 2009;
+  Antuono et al. 2010; Fourtakas et al. 2019 for the hydrostatic part;
+  :func:`solver.backends.passes.continuity_at`); its density stage is the equation of
+  state alone, and a ``continuity`` stage follows the walls. It starts from the initial
+  density of the particles' masses (``m / V``, the density of the scene's initial
+  pressure). Viscosity, XSPH and shifting are the scene's keys in both schemes.
 
 The time step is ``min(cfl h / (c_s + |v|max), force_factor sqrt(h / |a|max),
 viscous_factor h^2 / nu)`` (Monaghan 1992; Morris et al. 1997), or the scene's fixed ``dt``,
@@ -40,6 +50,10 @@ from .backends.passes import FluidTerms, KernelTerms, NeighbourList, PairTerms, 
 from .core.kernels import KernelConstants, lattice_gradient_moment, lattice_volume
 from .core.neighbours import VERLET_SKIN, build_cells, make_grid, neighbour_list
 from .core.schema import KIND_BOUNDARY, KIND_FLUID, KIND_INLET, KIND_TRACER
+
+#: The delta-SPH diffusion coefficient (Molteni & Colagrossi 2009; Antuono et al. 2010
+#: recommend 0.1, which DualSPHysics also defaults to).
+DELTA = 0.1
 
 
 class SimulationError(RuntimeError):
@@ -137,6 +151,16 @@ class Stepper:
         self.shifting = scene.numerics.shifting > 0.0
         if self.shifting:
             self._grad_c = np.zeros_like(self.position)
+        # The scene's discretisation (module docstring); read with a default so that a
+        # scene object made before the key existed still runs the paper's scheme.
+        self.scheme = getattr(scene.numerics, "scheme", "paper")
+        self.continuity = self.scheme == "delta"
+        if self.continuity:
+            fluid_rows = self.kind == KIND_FLUID
+            self.density[fluid_rows] = self.mass[fluid_rows] / self.volume
+            self._drho = np.zeros_like(self.density)
+            self._rho_n = np.zeros_like(self.density)
+            self.diffusion = DELTA * self.kernel.h * fl.c_s
 
         self.time = 0.0
         self.step_count = 0
@@ -151,15 +175,21 @@ class Stepper:
 
     # ---- the right-hand side, assembled from the scene ------------------------------------
     def _assemble_stages(self):
-        stages = [("neighbours", self._neighbours), ("density", self._density)]
+        stages = [("neighbours", self._neighbours), ("density", self._density_stage())]
         if self.has_walls:
             stages.append(("walls", self._walls))
+        if self.continuity:
+            stages.append(("continuity", self._continuity))
         stages.append(("forces", self._forces))
         if self.gravity is not None:
             stages.append(("gravity", self._gravity))
         if self.has_tracers:
             stages.append(("tracers", self._tracers))
         return stages
+
+    def _density_stage(self):
+        """Summation density (paper) or the equation of state of the carried density."""
+        return self._equation_of_state if self.continuity else self._density
 
     # Records of the compiled passes (solver.backends.passes): the constant ones are made
     # once; the particle state and the list are rebuilt per call, because the stepper swaps
@@ -193,6 +223,13 @@ class Stepper:
     def _density(self, x, v):
         cpu.density_pass(self._particles(x, v), self._fluid, self._kernel_record,
                          self._neighbour_record())
+
+    def _equation_of_state(self, x, v):
+        cpu.equation_of_state_pass(self._particles(x, v), self._fluid)
+
+    def _continuity(self, x, v):
+        cpu.continuity_pass(self._particles(x, v), self._fluid, self._kernel_record,
+                            self.diffusion, self._neighbour_record(), self._drho)
 
     def _walls(self, x, v):
         cpu.wall_pass(self._particles(x, v), self._fluid, self._kernel_record,
@@ -242,9 +279,10 @@ class Stepper:
         """
         self.sort_by_cell()
         if self.has_walls:
+            density = self._density_stage()
             for _ in range(3):
                 self._neighbours(self.position, self.velocity)
-                self._density(self.position, self.velocity)
+                density(self.position, self.velocity)
                 self._walls(self.position, self.velocity)
         self.evaluate(self.position, self.velocity)
         self.vmax, self.amax, _ = self._limits(self.velocity)
@@ -319,7 +357,21 @@ class Stepper:
 
         t0 = time.perf_counter()
         escaped = self._predict(dt)
+        if self.continuity:
+            self._predict_density(dt)
         self.timers.add("integration", time.perf_counter() - t0)
+        try:
+            self._half_step(dt, escaped)
+        except SimulationError:
+            if self.continuity:
+                self._undo_density()  # the caller keeps the last good state
+            raise
+
+        return dt
+
+    def _half_step(self, dt, escaped):
+        """The rest of :meth:`step` after the predictor: the half-step evaluation, the
+        corrector, the checks and the accepted state."""
         if escaped >= 0:
             self._raise_escaped(escaped, self._x_half)
 
@@ -331,6 +383,8 @@ class Stepper:
 
         t0 = time.perf_counter()
         escaped, vmax, amax, finite = self._correct(dt)
+        if self.continuity:
+            self._correct_density(dt)
         self.timers.add("integration", time.perf_counter() - t0)
         if escaped >= 0:
             self._raise_escaped(escaped, self._x0)
@@ -344,7 +398,6 @@ class Stepper:
         self.vmax, self.amax = vmax, amax
         self.time += dt
         self.step_count += 1
-        return dt
 
     # ---- the array work of a step (overridden by other backends) ------------------------------
     def _predict(self, dt):
@@ -353,6 +406,21 @@ class Stepper:
                     0.5 * dt, self._x_half, self._v_half)
         return cpu.wrap_and_check(self._x_half, self.kind, self.lower, self.upper,
                                   self.periodic)
+
+    def _predict_density(self, dt):
+        """Predictor of the carried density ("delta" scheme): ``density`` becomes
+        ``rho^n + dt/2 drho^n``, ``_rho_n`` keeps ``rho^n``."""
+        self.density, self._rho_n = self._rho_n, self.density
+        cpu.advance_density(self._rho_n, self._drho, self.kind, 0.5 * dt, self.density)
+
+    def _correct_density(self, dt):
+        """Corrector: ``rho^{n+1} = rho^n + dt drho*`` (``2 rho' - rho^n`` with
+        ``rho' = rho^n + dt/2 drho*``, as for velocities)."""
+        cpu.advance_density(self._rho_n, self._drho, self.kind, dt, self.density)
+
+    def _undo_density(self):
+        """Back to ``rho^n`` after a failed step."""
+        self.density, self._rho_n = self._rho_n, self.density
 
     def _shifting_gradient(self):
         """The concentration gradient of the half-step state (particle shifting)."""
@@ -423,6 +491,9 @@ class Stepper:
             setattr(self, name, grow(getattr(self, name), zeros))
         if self.shifting:
             self._grad_c = grow(self._grad_c, zeros)
+        if self.continuity:
+            self._drho = grow(self._drho, np.zeros(n_new))
+            self._rho_n = grow(self._rho_n, np.zeros(n_new))
         self._list_origin = None  # new rows have no list yet
         if np.any(kind == KIND_TRACER) and not self.has_tracers:
             self.has_tracers = True
@@ -453,8 +524,9 @@ class Stepper:
             if (name == "walls" and not self.has_walls) or \
                     (name == "tracers" and not self.has_tracers):
                 continue
+            stage = self._density_stage() if name == "density" else getattr(self, "_" + name)
             t0 = time.perf_counter()
-            getattr(self, "_" + name)(self.position, self.velocity)
+            stage(self.position, self.velocity)
             self.timers.add(name, time.perf_counter() - t0)
 
     # ---- output ------------------------------------------------------------------------------

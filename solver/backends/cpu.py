@@ -23,7 +23,9 @@ from ..core.neighbours import minimum_image
 from ..core.schema import KIND_BOUNDARY, KIND_FLUID, KIND_INLET, KIND_TRACER
 from .passes import (
     concentration_gradient_at,
+    continuity_at,
     density_at,
+    equation_of_state_at,
     forces_at,
     tracer_velocity_at,
     wall_state_at,
@@ -38,6 +40,20 @@ def density_pass(particles, fluid, kernel, neighbours):
     """Summation density (24) and Tait pressure (25): :func:`passes.density_at`."""
     for a in numba.prange(particles.kind.shape[0]):
         density_at(a, particles, fluid, kernel, neighbours)
+
+
+@numba.njit(cache=True, parallel=True)
+def equation_of_state_pass(particles, fluid):
+    """Tait pressure (25) of the carried density: :func:`passes.equation_of_state_at`."""
+    for a in numba.prange(particles.kind.shape[0]):
+        equation_of_state_at(a, particles, fluid)
+
+
+@numba.njit(cache=True, parallel=True)
+def continuity_pass(particles, fluid, kernel, diffusion, neighbours, drho):
+    """Continuity and delta-SPH density diffusion: :func:`passes.continuity_at`."""
+    for a in numba.prange(particles.kind.shape[0]):
+        continuity_at(a, particles, fluid, kernel, diffusion, neighbours, drho)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -135,6 +151,17 @@ def advance(x0, v0, acceleration, xsph, kind, dt, x_out, v_out):
             for k in range(dim):
                 x_out[a, k] = x0[a, k]
                 v_out[a, k] = v0[a, k]
+
+
+@numba.njit(cache=True)
+def advance_density(rho0, drho, kind, dt, rho_out):
+    """``rho = rho0 + dt drho/dt`` for fluid; other rows keep ``rho0`` (walls' density is
+    the wall pass's, the others carry none). The "delta" scheme's density update."""
+    for a in range(rho0.shape[0]):
+        if kind[a] == KIND_FLUID:
+            rho_out[a] = rho0[a] + dt * drho[a]
+        else:
+            rho_out[a] = rho0[a]
 
 
 @numba.njit(cache=True)

@@ -98,6 +98,9 @@ class CudaStepper(Stepper):
                  "_scratch_ids": (sca, np.int64), "_scratch_kind": (sca, np.int8)}
         if self.shifting:
             specs["_grad_c"] = (vec, dtype)
+        if self.continuity:  # the "delta" scheme's rate and rho^n (solver.integrator)
+            specs["_drho"] = (sca, dtype)
+            specs["_rho_n"] = (sca, dtype)
         for name, (tail, dt_) in specs.items():
             self._row_specs[name] = (tail, np.dtype(dt_))
             base = cuda.device_array((n,) + tail, dtype=dt_)
@@ -220,6 +223,17 @@ class CudaStepper(Stepper):
                  self._kernel_record, self._neighbour_record())
         self._sync()
 
+    def _equation_of_state(self, x, v):
+        k = self._k
+        k.launch(k.equation_of_state_pass, x.shape[0], self._particles(x, v), self._fluid)
+        self._sync()
+
+    def _continuity(self, x, v):
+        k = self._k
+        k.launch(k.continuity_pass, x.shape[0], self._particles(x, v), self._fluid,
+                 self._kernel_record, self.diffusion, self._neighbour_record(), self._drho)
+        self._sync()
+
     def _walls(self, x, v):
         k = self._k
         k.launch(k.wall_pass, x.shape[0], self._particles(x, v), self._fluid,
@@ -281,6 +295,20 @@ class CudaStepper(Stepper):
                                              self._d_lower, self._d_upper, self._d_periodic,
                                              self._result)])
         return int(res[k.R_ESCAPED]) if np.isfinite(res[k.R_ESCAPED]) else -1
+
+    def _predict_density(self, dt):
+        k = self._k
+        self._swap("density", "_rho_n")
+        k.launch(k.advance_density, self._n, self._rho_n, self._drho, self._d_kind, 0.5 * dt,
+                 self.density)
+
+    def _correct_density(self, dt):
+        k = self._k
+        k.launch(k.advance_density, self._n, self._rho_n, self._drho, self._d_kind, dt,
+                 self.density)
+
+    def _undo_density(self):
+        self._swap("density", "_rho_n")
 
     def _shifting_gradient(self):
         k = self._k

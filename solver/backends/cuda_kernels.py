@@ -46,6 +46,8 @@ neighbour = _dev["neighbour"]
 neighbours_of = _dev["neighbours_of"]
 density_at = _dev["density_at"]
 wall_state_at = _dev["wall_state_at"]
+equation_of_state_at = _dev["equation_of_state_at"]
+continuity_at = _dev["continuity_at"]
 forces_at = _dev["forces_at"]
 concentration_gradient_at = _dev["concentration_gradient_at"]
 tracer_velocity_at = _dev["tracer_velocity_at"]
@@ -208,6 +210,22 @@ def density_pass(particles, fluid, kernel, neighbours):
 
 
 @cuda.jit(cache=True)
+def equation_of_state_pass(particles, fluid):
+    """Tait (25) of the carried density: :func:`solver.backends.passes.equation_of_state_at`."""
+    a = cuda.grid(1)
+    if a < particles.kind.shape[0]:
+        equation_of_state_at(a, particles, fluid)
+
+
+@cuda.jit(cache=True)
+def continuity_pass(particles, fluid, kernel, diffusion, neighbours, drho):
+    """Continuity and delta-SPH diffusion: :func:`solver.backends.passes.continuity_at`."""
+    a = cuda.grid(1)
+    if a < particles.kind.shape[0]:
+        continuity_at(a, particles, fluid, kernel, diffusion, neighbours, drho)
+
+
+@cuda.jit(cache=True)
 def wall_pass(particles, fluid, kernel, neighbours):
     """Wall pressure from the fluid: :func:`solver.backends.passes.wall_state_at`."""
     a = cuda.grid(1)
@@ -309,6 +327,18 @@ def advance(x0, v0, acceleration, xsph, kind, dt, x_out, v_out):
         for k in range(dim):
             x_out[a, k] = x0[a, k]
             v_out[a, k] = v0[a, k]
+
+
+@cuda.jit(cache=True)
+def advance_density(rho0, drho, kind, dt, rho_out):
+    """:func:`solver.backends.cpu.advance_density`, one thread per particle."""
+    a = cuda.grid(1)
+    if a >= rho0.shape[0]:
+        return
+    if kind[a] == KIND_FLUID:
+        rho_out[a] = rho0[a] + dt * drho[a]
+    else:
+        rho_out[a] = rho0[a]
 
 
 @cuda.jit(cache=True)

@@ -40,6 +40,8 @@ from ..core.kernels import kernel_shape, kernel_shape_dq
 from ..core.neighbours import minimum_image, neighbour
 from ..core.physics import (
     artificial_viscosity_pair,
+    continuity_pair,
+    density_diffusion_pair,
     interpolation_weight,
     laminar_viscosity_pair,
     pressure_pair,
@@ -162,6 +164,70 @@ def density_at(a, particles, fluid, kernel, neighbours):
         p = 0.0
     particles[PRESSURE][a] = p
     particles[SOUND][a] = sound_speed(rho, fluid.rho0, fluid.c_s, fluid.gamma)
+
+
+@sph_function(inline=True)
+def equation_of_state_at(a, particles, fluid):
+    """Tait pressure (25) and sound speed of fluid particle ``a`` from the density it
+    carries: the "delta" scheme's density stage (its density is integrated by
+    :func:`continuity_at`, not summed as in :func:`density_at`). Negative pressures are
+    clamped as in :func:`density_at`."""
+    if particles.kind[a] != KIND_FLUID:
+        return
+    rho = particles.density[a]
+    p = tait_pressure(rho, fluid.rho0, fluid.tait_b, fluid.gamma, fluid.background)
+    if fluid.clamp_negative and p < 0.0:
+        p = 0.0
+    particles[PRESSURE][a] = p
+    particles[SOUND][a] = sound_speed(rho, fluid.rho0, fluid.c_s, fluid.gamma)
+
+
+@sph_function(inline=True)
+def continuity_at(a, particles, fluid, kernel, diffusion, neighbours, drho):
+    """``drho_a/dt`` of fluid particle ``a``: the continuity equation with delta-SPH
+    density diffusion (the "delta" scheme; Molteni & Colagrossi 2009, Antuono et al.
+    2010, Fourtakas et al. 2019; docs/method.md §1):
+
+    ``drho_a/dt = sum_b m_b v_ab . grad_a W_ab
+    + delta h c_s sum_{b fluid} psi_ab . grad_a W_ab m_b / rho_b``
+
+    (:func:`solver.core.physics.continuity_pair`,
+    :func:`solver.core.physics.density_diffusion_pair`), with ``diffusion = delta h c_s``.
+    Walls enter the continuity sum with their effective mass and zero velocity, but not
+    the diffusion, whose hydrostatic correction ``rho_ba^H = -rho0 g . x_ab / c_s^2``
+    (Tait linearised, exact to O(g h / c_s^2)) needs a fluid on both sides.
+    """
+    kind = particles.kind
+    if kind[a] != KIND_FLUID:
+        return
+    position, velocity = particles.position, particles.velocity
+    mass, density = particles.mass, particles.density
+    nbr, count, periodic, length = neighbours
+    g = fluid.gravity
+    three_d = position.shape[1] == 3
+    support2 = 4.0 * kernel.h * kernel.h
+    inv_h = 1.0 / kernel.h
+    hydro_scale = -fluid.rho0 / (fluid.c_s * fluid.c_s)
+    rho_a = density[a]
+    rate = 0.0
+    for j in range(count[a]):
+        b = neighbour(nbr, a, j)
+        d0, d1, d2, r2 = separation(position, a, b, periodic, length)
+        if r2 >= support2 or r2 == 0.0:
+            continue
+        r = math.sqrt(r2)
+        dwdr = kernel.dw_factor * kernel_shape_dq(kernel.kernel_id, r * inv_h)
+        vdotx = ((velocity[a, 0] - velocity[b, 0]) * d0
+                 + (velocity[a, 1] - velocity[b, 1]) * d1)
+        gdotx = g[0] * d0 + g[1] * d1
+        if three_d:
+            vdotx += (velocity[a, 2] - velocity[b, 2]) * d2
+            gdotx += g[2] * d2
+        rate += continuity_pair(mass[b], vdotx, dwdr, r)
+        if kind[b] == KIND_FLUID:
+            rate += density_diffusion_pair(mass[b], rho_a, density[b], hydro_scale * gdotx,
+                                           dwdr, r, diffusion)
+    drho[a] = rate
 
 
 @sph_function(inline=True)

@@ -96,3 +96,30 @@ def interpolation_weight(m_b, rho_b, w):
     """Weight ``V_b W_ab = (m_b / rho_b) W_ab`` of neighbour ``b`` in an SPH interpolation
     (Shepard-normalised by the sum of these weights for passive tracers)."""
     return m_b / rho_b * w
+
+
+@sph_function
+def continuity_pair(m_b, vdotx, dwdr, r):
+    """Continuity equation, the term of neighbour ``b``:
+    ``drho_a/dt += m_b v_ab . grad_a W_ab = m_b (v_ab . x_ab) dW/dr / r``
+    (Monaghan 1992; the "delta" scheme integrates density with it instead of summing it)."""
+    return m_b * vdotx * dwdr / r
+
+
+@sph_function
+def density_diffusion_pair(m_b, rho_a, rho_b, hydrostatic_ba, dwdr, r, diffusion):
+    """delta-SPH density diffusion (Molteni & Colagrossi 2009; Antuono et al. 2010), the
+    term of fluid neighbour ``b``:
+
+    ``drho_a/dt += delta h c_s psi_ab . grad_a W_ab V_b``,
+    ``psi_ab = 2 (rho_ba - rho_ba^H) x_ba / r^2``, ``V_b = m_b / rho_b``,
+
+    with ``rho_ba = rho_b - rho_a`` and ``x_ba . grad_a W_ab = -r dW/dr``, so the term is
+    ``2 diffusion (rho_a - rho_b + rho_ba^H) dW/dr / r V_b`` (``diffusion = delta h c_s``).
+    ``hydrostatic_ba`` is the density difference the hydrostatic pressure alone gives
+    between ``b`` and ``a`` (Fourtakas et al. 2019, as DualSPHysics ships it): diffusing
+    only the dynamic part keeps a column at rest from drifting. It smooths the
+    high-frequency density noise of the continuity equation and is second order in ``h``
+    where the density is smooth (Antuono et al. 2010).
+    """
+    return 2.0 * diffusion * (rho_a - rho_b + hydrostatic_ba) * dwdr / r * m_b / rho_b

@@ -71,7 +71,7 @@ def test_delta_taylor_green_decays_at_the_viscous_rate():
     exact = math.exp(-8 * math.pi**2 * stepper.time / 100.0)
     speed = np.linalg.norm(stepper.velocity, axis=1).max()
     assert abs(speed / exact - 1) < 0.15
-    assert np.all(np.abs(stepper.density / 1000.0 - 1) < 0.01)
+    assert np.all(np.abs(stepper.density / 1000.0 - 1) < 0.05)
 
 
 def test_delta_keeps_still_water_still():

@@ -1,9 +1,9 @@
-"""Measure a history's size and write cost for each storage option.
+"""Measure a history's size and write cost for each layout and storage option.
 
 Runs ``dam_break_3d`` (default: the README's spacing 0.08 m, end_time 0.4 s, the scene's
 output interval) with the solver's defaults, or takes an existing history (``--history``,
 with its ``--summary-json`` for the step time). Then writes its frames again with each
-storage option and reports, per option:
+layout ("frames", "compact") and storage option and reports, per option:
 
 - bytes per particle-frame and per *fluid* particle-frame (the file size over frames x
   particles, and over frames x fluid particles);
@@ -12,8 +12,9 @@ storage option and reports, per option:
   summary): the **output cost**.
 
 The load average is printed too: the machine is shared, and both times move with it.
-``--legacy FILE`` adds the size of a history written by the previous layout (per-particle
-``time``, walls in every frame, no compression) for comparison.
+``--legacy FILE`` adds the size of a history written by the previous writer (per-particle
+``time``, walls in every frame, no compression) for comparison. Results: data_schema.md,
+*Storage*.
 
     python benchmarks/history_size.py [--spacing 0.08] [--end-time 0.4] [--out DIR]
     python benchmarks/history_size.py --history run.nc --summary-json run.json
@@ -35,11 +36,15 @@ from solver.core.history import HistoryWriter
 
 #: (label, HistoryWriter options). "default" is what the solver writes.
 OPTIONS = (
-    ("none (no compression, walls every frame)", {"compression": None, "static_kinds": ()}),
-    ("static walls, no compression", {"compression": None}),
-    ("static walls + zlib 1 + shuffle (default)", {}),
-    ("static walls + zstd + shuffle", {"compression": "zstd"}),
-    ("default + output.precision float32", {"field_dtype": "float32"}),
+    ("frames, no compression", {"compression": None}),
+    ("frames + zlib 1 + shuffle (default)", {}),
+    ("frames + zstd + shuffle", {"compression": "zstd"}),
+    ("frames + zlib, output.precision float32", {"field_dtype": "float32"}),
+    ("compact, no compression", {"layout": "compact", "compression": None}),
+    ("compact + zlib 1 + shuffle", {"layout": "compact"}),
+    ("compact + zstd + shuffle", {"layout": "compact", "compression": "zstd"}),
+    ("compact + zlib, output.precision float32", {"layout": "compact",
+                                                  "field_dtype": "float32"}),
 )
 
 
@@ -104,7 +109,7 @@ def report(history, summary_path, legacy, directory):
     between, step = seconds_between_frames(summary_path, n_frames)
     print(f"{n_frames} frames, {n} particles ({n_fluid} fluid); step {step * 1e3:.1f} ms, "
           f"{between:.2f} s of stepping between frames; load {os.getloadavg()[0]:.1f}")
-    print(f"{'option':45s} {'B/pf':>7s} {'B/fluid-pf':>11s} {'ms/frame':>9s} {'cost':>7s}")
+    print(f"{'layout and option':45s} {'B/pf':>7s} {'B/fluid-pf':>11s} {'ms/frame':>9s} {'cost':>7s}")
     if legacy is not None:
         size = os.path.getsize(legacy)
         print(f"{'legacy layout (' + Path(legacy).name + ')':45s} {size / (n_frames * n):7.1f} "
@@ -115,7 +120,7 @@ def report(history, summary_path, legacy, directory):
         size = os.path.getsize(path)
         print(f"{label:45s} {size / (n_frames * n):7.2f} {size / (n_frames * n_fluid):11.2f} "
               f"{per_frame * 1e3:9.1f} {100 * per_frame / between:6.2f}%")
-        if not options:  # the default: where its bytes go
+        if options in ({}, {"layout": "compact"}):  # where the bytes go
             print("    " + per_variable(path, n_frames * n_fluid))
         path.unlink()
 

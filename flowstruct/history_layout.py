@@ -2,21 +2,19 @@
 
 :func:`flowstruct.open_history` calls :func:`normalise` on the Dataset that
 ``xarray.open_dataset`` returns, before its schema checks. After it, every history looks
-the same (data_schema.md, *Layouts*):
+like the frames layout (data_schema.md, *Layouts*):
 
-- ``time(obs)``, one float64 per frame; in a legacy file (``time(obs, trajectory)``,
-  NaN where a particle does not exist) it is the time of the particles of each frame;
-- every per-frame variable holds every particle's value in every frame: the static
-  particles' position and velocity, stored in frame 0 only (``static_kinds``), are
-  filled in lazily, frame by frame, from frame 0 (read once, at open).
+- ``time(obs, trajectory)``; a compact file's ``time(obs)`` is broadcast to it lazily
+  (every particle of a frame has the frame's time);
+- every per-frame variable holds every particle's value in every frame: a compact file's
+  static particles' position and velocity, stored in frame 0 only (``static_kinds``),
+  are filled in lazily, frame by frame, from frame 0 (read once, at open).
 
 Nothing else is read at open: the per-frame variables stay lazy (dask, one chunk per
-frame), so a lazy ``open_history`` still reads a frame only when it is computed.
-A Dataset that is neither layout (no ``time``, ``kind`` or ``dimension`` as expected) is
-returned as it is, for the schema checks to report.
+frame), so a lazy ``open_history`` still reads a frame only when it is computed. A file
+of the frames layout, or one that is neither (for the schema checks to report), is
+returned as it is.
 """
-
-import warnings
 
 import numpy as np
 import xarray as xr
@@ -25,7 +23,7 @@ from solver.core import schema
 
 
 def normalise(raw, path=""):
-    """``raw`` in the current layout with the static values filled in (a new Dataset
+    """``raw`` as the frames layout, static values filled in (a new Dataset
     backed by the same file, closing it when closed; ``raw`` itself is not changed).
 
     A value that cannot be read (a fletcher32 checksum mismatch, a truncated file) is a
@@ -33,38 +31,32 @@ def normalise(raw, path=""):
     """
     if "time" not in raw.variables:
         return raw
+    if raw.variables["time"].dims != schema.COMPACT_TIME_DIMS:
+        return raw
     try:
-        if raw.variables["time"].ndim == 2:
-            out = _from_legacy(raw)
-        else:
-            out = _with_static_filled(raw)
+        out = _with_static_filled(raw)
     except (RuntimeError, OSError) as error:
         from .io import HistoryFormatError
 
-        raise HistoryFormatError(f"{path}: frame 0 or the frame times cannot be read "
-                                 f"({error}: a damaged chunk, a checksum (fletcher32) "
-                                 "mismatch or a truncated file)") from error
+        raise HistoryFormatError(f"{path}: frame 0 cannot be read ({error}: a damaged "
+                                 "chunk, a checksum (fletcher32) mismatch or a truncated "
+                                 "file)") from error
+    out = out.assign({"time": _time_per_particle(raw)})
     if out is not raw:
         out.set_close(raw.close)  # the new Dataset closes the file
     return out
 
 
-def _from_legacy(raw):
-    """The legacy ``time(obs, trajectory)`` as one time per frame."""
+def _time_per_particle(raw):
+    """``time(obs)`` as ``time(obs, trajectory)``, lazily (no fill: every frame has one)."""
+    import dask.array as da
+
     time = raw.variables["time"]
-    if time.dims != (schema.OBS_DIM, schema.TRAJECTORY_DIM):
-        return raw
-    # Every particle that exists has the frame time: read one column, and whole rows only
-    # for the frames where that particle is missing (cheap on a large lazy file).
-    times = np.array(time[:, 0].values, dtype=np.float64)
-    missing = np.flatnonzero(np.isnan(times))
-    if missing.size:
-        rows = np.asarray(time[missing, :].values)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)  # a frame with no particle
-            times[missing] = np.nanmax(rows, axis=1)
-    attrs = {k: v for k, v in time.attrs.items() if k != "_FillValue"}
-    return raw.assign({"time": xr.Variable((schema.OBS_DIM,), times, attrs)})
+    per_frame = time.chunk({schema.OBS_DIM: 1}).data
+    shape = (raw.sizes[schema.OBS_DIM], raw.sizes[schema.TRAJECTORY_DIM])
+    data = da.broadcast_to(per_frame[:, None], shape)  # chunks: one frame, every particle
+    return xr.Variable((schema.OBS_DIM, schema.TRAJECTORY_DIM), data, time.attrs,
+                       time.encoding)
 
 
 def _with_static_filled(raw):

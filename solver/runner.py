@@ -241,7 +241,7 @@ def _run_to(scene, destination, options: RunOptions) -> RunSummary:
                      f"SPH particle history of scene {scene.name}",
                      provisional=_provisional(stages, resumed_at),
                      density_check=_DensityCheck(scene),
-                     resume_from=out if options.resume else None)
+                     resume_from=out if options.resume else None, layout=scene.output.layout)
     failure = None
     try:
         # The latch outlives the output, so a Ctrl-C cannot land between closing the
@@ -512,8 +512,9 @@ class _Output:
     """
 
     def __init__(self, destination, table, dimension, attrs, title, provisional,
-                 density_check=None, resume_from=None):
+                 density_check=None, resume_from=None, layout=None):
         self.destination = destination
+        self.layout = layout  # of a new history; a resumed one keeps its own
         self.path = destination.partial
         self.table = table
         self.dimension = dimension
@@ -534,7 +535,7 @@ class _Output:
         return HistoryWriter(path, particle_id=np.arange(t.size), mass=t.mass, kind=t.kind,
                              dimension=self.dimension, attrs=self.attrs, title=self.title,
                              parent=t.parent if t.has_parent else None,
-                             static_kinds=STATIC_KINDS)
+                             layout=self.layout, static_kinds=STATIC_KINDS)
 
     @property
     def frames_written(self) -> int:

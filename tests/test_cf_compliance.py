@@ -48,13 +48,16 @@ def issues(cf_report):
 
 
 @pytest.mark.parametrize(
-    ("dimension", "precision"), [(2, "float64"), (3, "float64"), (3, "float32")]
+    ("dimension", "precision", "layout"),
+    [(2, "float64", "frames"), (3, "float64", "frames"), (3, "float32", "frames"),
+     (2, "float64", "compact"), (3, "float64", "compact")],
 )
-def test_history_passes_cf_checker(tmp_path, dimension, precision):
+def test_history_passes_cf_checker(tmp_path, dimension, precision, layout):
     # The example has particles born at frame 5 and one removed at frame 14, parents,
-    # all three particle kinds and gravity.
-    path = tmp_path / f"history_{dimension}d_{precision}.nc"
-    write_example(path, dimension, precision=precision, parent=True)
+    # all three particle kinds and gravity; compressed, checksummed, chunked by frame. The
+    # compact layout: time(obs), walls' position and velocity in frame 0 only.
+    path = tmp_path / f"history_{dimension}d_{precision}_{layout}.nc"
+    write_example(path, dimension, precision=precision, parent=True, layout=layout)
     report = check_cf(path, tmp_path / "report.json")
     assert not report.get("errors"), report["errors"]  # checks that crashed
     assert issues(report) == []

@@ -71,8 +71,10 @@ def example_frames(dimension, dtype=np.float64):
     return frames
 
 
-def write_example(path, dimension, precision="float64", parent=True, gravity=True):
-    """Write the example history; return the frames written."""
+def write_example(path, dimension, precision="float64", parent=True, gravity=True,
+                  layout=schema.LAYOUT_FRAMES):
+    """Write the example history (walls static in the compact layout); return the frames
+    written."""
     dtype = np.dtype(precision)
     frames = example_frames(dimension, dtype)
     parents = np.full(N_PARTICLES, schema.NO_PARENT)
@@ -88,7 +90,7 @@ def write_example(path, dimension, precision="float64", parent=True, gravity=Tru
         dimension=dimension,
         attrs=example_attrs(dimension, precision, gravity),
         parent=parents if parent else None,
-        static_kinds=schema.STATIC_KINDS,
+        layout=layout, static_kinds=schema.STATIC_KINDS,
     ) as writer:
         for frame in frames:
             writer.write_frame(*frame[:5], exists=frame[5])
@@ -106,10 +108,12 @@ def expected(frames, index):
     return np.stack(rows)
 
 
+@pytest.mark.parametrize("layout", schema.LAYOUTS)
 @pytest.mark.parametrize("dimension", [2, 3])
-def test_round_trip_eager_lazy_and_netcdf4(tmp_path, dimension):
+def test_round_trip_eager_lazy_and_netcdf4(tmp_path, dimension, layout):
     path = tmp_path / f"history_{dimension}d.nc"
-    frames = write_example(path, dimension)
+    frames = write_example(path, dimension, layout=layout)
+    compact = layout == schema.LAYOUT_COMPACT
 
     ds = open_history(path)
     assert dict(ds.sizes) == {"time": N_FRAMES, "particle": N_PARTICLES, "space": dimension}
@@ -148,13 +152,16 @@ def test_round_trip_eager_lazy_and_netcdf4(tmp_path, dimension):
         assert len(nc.dimensions["obs"]) == N_FRAMES
         assert ("z" in nc.variables) == (dimension == 3)
         stored_x = expected(frames, 1)[:, :, 0]
-        stored_x[1:, WALLS] = np.nan  # static: frame 0 only
+        if compact:
+            stored_x[1:, WALLS] = np.nan  # static: frame 0 only
         np.testing.assert_array_equal(nc["x"][:], stored_x)
         np.testing.assert_array_equal(nc["density"][:], expected(frames, 3))
         assert nc["trajectory"].cf_role == "trajectory_id"
-        # One time per frame, whoever exists in it.
-        assert nc["time"].dimensions == ("obs",)
-        np.testing.assert_array_equal(nc["time"][:], [frame[0] for frame in frames])
+        if compact:  # one time per frame, whoever exists in it
+            assert nc["time"].dimensions == ("obs",)
+            np.testing.assert_array_equal(nc["time"][:], [frame[0] for frame in frames])
+        else:
+            assert np.isnan(nc["time"][:][:BIRTH_FRAME, BORN_LATE]).all()
         assert nc["kind"][:].tolist() == [0] * 9 + [1, 1, 2]
         # Compressed, chunked by frame and checksummed by default.
         for name in nc.variables:
@@ -180,7 +187,7 @@ def test_nan_fill_where_particle_does_not_exist(tmp_path):
     with netCDF4.Dataset(path) as nc:
         nc.set_auto_mask(False)
         np.testing.assert_array_equal(np.isfinite(nc["density"][:]), expected_present)
-        assert np.isfinite(nc["time"][:]).all()
+        np.testing.assert_array_equal(np.isfinite(nc["time"][:]), expected_present)
 
 
 def test_float32_is_stored_as_float32(tmp_path):

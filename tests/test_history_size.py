@@ -24,10 +24,11 @@ LEGACY = DATA / "legacy_dam_break_2d.nc"
 TARGET_BYTES_PER_FLUID_PARTICLE_FRAME = 48.0
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="module", params=schema.LAYOUTS)
 def dam_break_3d(tmp_path_factory, request):
     """A small default-like dam_break_3d run (the scene's output interval and precision,
-    coarser spacing, 3 frames): its history and every frame the solver gave the writer."""
+    coarser spacing, 3 frames), in each layout: its history and every frame the solver
+    gave the writer."""
     given = []
     original = HistoryWriter.write_frame
 
@@ -40,7 +41,8 @@ def dam_break_3d(tmp_path_factory, request):
     request.addfinalizer(patch.undo)
     patch.setattr(HistoryWriter, "write_frame", recording)
     path = tmp_path_factory.mktemp("dam_break_3d") / "dam_break_3d.nc"
-    scene = load_scene("dam_break_3d", overrides={"spacing": 0.1, "end_time": 0.04})
+    scene = load_scene("dam_break_3d", overrides={"spacing": 0.1, "end_time": 0.04,
+                                                  "output.layout": request.param})
     solver.run(scene, path, progress=False)
     patch.undo()
     return path, given
@@ -74,6 +76,9 @@ def test_every_field_reads_back_as_the_solver_gave_it(dam_break_3d):
     walls = ds.kind.values == schema.KIND_BOUNDARY
     with netCDF4.Dataset(path) as nc:
         nc.set_auto_mask(False)
+        if nc["time"].ndim == 2:  # the frames layout: every value of every frame
+            assert np.isfinite(nc["x"][:, walls]).all()
+            return
         assert np.atleast_1d(nc.static_kinds).tolist() == [schema.KIND_BOUNDARY]
         assert nc["time"].dimensions == ("obs",)
         # Written once: frame 0 only.
@@ -142,7 +147,7 @@ def _damage_chunk(path, name, frame):
 @pytest.mark.parametrize("name", ["density", "x"])  # x: walls filled in from frame 0
 def test_lazy_open_reads_no_middle_frame(tmp_path, name):
     path = tmp_path / "damaged.nc"
-    frames = write_example(path, 3)
+    frames = write_example(path, 3, layout=schema.LAYOUT_COMPACT)
     damaged = N_FRAMES // 2
     _damage_chunk(path, name, damaged)
     # Opening lazily reads the first and last frames only: the damage is not seen yet.
@@ -164,7 +169,7 @@ def test_static_rule_refuses_moving_or_missing_walls(tmp_path):
                            mass=np.ones(position.shape[0]),
                            kind=np.isin(np.arange(position.shape[0]), WALLS).astype(np.int8),
                            dimension=2, attrs=example_attrs(2),
-                           static_kinds=schema.STATIC_KINDS)
+                           layout=schema.LAYOUT_COMPACT, static_kinds=schema.STATIC_KINDS)
     with writer:
         writer.write_frame(0.0, position, velocity, density, pressure)
         moved = position.copy()

@@ -140,6 +140,9 @@ def test_written_file_has_everything_documented(tables, tmp_path, dimension):
             assert getattr(var, "units", None) == units_of(row["Units"], dimension), name
             assert var.long_name, name
         for name in rows_by_name(tables, ATTRIBUTES):
+            if name == "static_kinds":  # the compact layout's (tests/test_history_size.py)
+                assert name not in nc.ncattrs()
+                continue
             assert name in nc.ncattrs(), f"global attribute {name} not written"
 
     ds = open_history(path)

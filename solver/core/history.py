@@ -33,6 +33,11 @@ CHUNK_TIMES = 1024
 #: zlib level: 1 measured within 4% of level 4's size at two thirds of its time.
 COMPLEVEL = 1
 COMPRESSIONS = ("zlib", "zstd", None)
+#: The layout written unless asked otherwise. "frames" while readers of the raw file
+#: (flowstruct.batch, flowstruct.vtk's XDMF) still index time(obs, trajectory) and take
+#: every particle's position from its own frame; "compact" once they read through
+#: solver.core.layout.
+DEFAULT_LAYOUT = schema.LAYOUT_FRAMES
 
 
 def _attribute_value(key, value):
@@ -123,10 +128,14 @@ class HistoryWriter:
         Float type of the stored fields (velocity, density, pressure), the
         ``output_precision`` attribute. Default: ``attrs["output_precision"]``, else
         ``dtype``.
+    layout : {"frames", "compact"}, optional
+        ``schema.LAYOUTS``; default :data:`DEFAULT_LAYOUT`. "frames": every value of every
+        frame, ``time(obs, trajectory)``; "compact": ``time(obs)`` and ``static_kinds``.
     static_kinds : tuple of int, default ()
-        Kinds whose particles never move (the solver's fixed walls,
+        Compact layout: kinds whose particles never move (the solver's fixed walls,
         ``schema.STATIC_KINDS``): their position and velocity are stored in frame 0 only
         (the ``static_kinds`` attribute), and a later frame must give the same values.
+        Ignored by the frames layout.
     compression : {"zlib", "zstd", None}, default "zlib"
         Filter of every variable, with byte shuffle (None: none). ``True``/``False``
         mean "zlib"/None. Every variable has fletcher32 checksums in any case.
@@ -155,6 +164,7 @@ class HistoryWriter:
         title=None,
         dtype=None,
         field_dtype=None,
+        layout=None,
         static_kinds=(),
         compression="zlib",
         chunk_frames=None,
@@ -174,8 +184,12 @@ class HistoryWriter:
         compression = _compression(compression)
         mass = self._per_particle("mass", mass, self.dtype)
         kind = self._check_kinds(self._per_particle("kind", kind, np.int8))
-        self._legacy = False
-        self.static_kinds = tuple(int(k) for k in static_kinds)
+        self.layout = DEFAULT_LAYOUT if layout is None else layout
+        if self.layout not in schema.LAYOUTS:
+            raise ValueError(f"{self.path}: layout must be one of {schema.LAYOUTS}, "
+                             f"got {layout!r}")
+        self._legacy = self.layout == schema.LAYOUT_FRAMES
+        self.static_kinds = () if self._legacy else tuple(int(k) for k in static_kinds)
         self._static = np.isin(kind, self.static_kinds)
         self._static_first = None  # frame 0's static positions and velocities
         if parent is not None:
@@ -313,7 +327,7 @@ class HistoryWriter:
         for spec in schema.variables_for(self.dimension, has_parent):
             var = self._create_variable(spec, compression)
             _set_attributes(var, spec, self.dimension)
-            if spec.fill_nan and spec.name not in schema.COMPONENTS:
+            if spec.fill_nan and spec.name not in ("time",) + schema.COMPONENTS:
                 var.setncattr("coordinates", coordinates)
 
     def _create_variable(self, spec, compression):
@@ -325,11 +339,15 @@ class HistoryWriter:
             options.update(compression=compression, complevel=COMPLEVEL, shuffle=True)
         if spec.fill_nan:
             options["fill_value"] = dtype.type(np.nan)
-        if spec.dims == (schema.OBS_DIM, schema.TRAJECTORY_DIM):
+        dims = spec.dims
+        if spec.name == "time" and not self._legacy:
+            dims = schema.COMPACT_TIME_DIMS  # one per frame, never missing: no fill
+            options.pop("fill_value")
+        if dims == (schema.OBS_DIM, schema.TRAJECTORY_DIM):
             options["chunksizes"] = self._chunks  # by frame
-        elif spec.dims == (schema.OBS_DIM,):
+        elif dims == (schema.OBS_DIM,):
             options["chunksizes"] = (CHUNK_TIMES,)
-        return self._dataset.createVariable(spec.name, dtype, spec.dims, **options)
+        return self._dataset.createVariable(spec.name, dtype, dims, **options)
 
     def _dtype_of(self, spec):
         if spec.dtype != schema.PRECISION:
@@ -354,6 +372,7 @@ class HistoryWriter:
         self.field_dtype = np.dtype(ds["density"].dtype)
         self.frames_written = ds.dimensions[schema.OBS_DIM].size
         self._legacy = layout.is_legacy(ds)
+        self.layout = schema.LAYOUT_FRAMES if self._legacy else schema.LAYOUT_COMPACT
         self.static_kinds = layout.static_kinds(ds)
         self._static = layout.static_mask(ds)
         self._static_first = None
@@ -406,7 +425,7 @@ class HistoryWriter:
 
         frame = self.frames_written
         ds = self._dataset
-        if self._legacy:  # a resumed legacy file keeps its layout
+        if self._legacy:  # the frames layout (a resumed file keeps its own)
             ds["time"][frame, :] = np.where(exists, time, np.nan)
         else:
             ds["time"][frame] = time

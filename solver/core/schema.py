@@ -9,11 +9,12 @@ The file is a CF-1.11 discrete sampling geometry: ``featureType = "trajectory"``
 time-aligned incomplete multidimensional layout. Each particle is a trajectory;
 the ``obs`` dimension is the output frame index, the same for every particle, and
 a particle that does not exist in a frame (born later, or removed) is NaN there.
-``time(obs)`` is one value per frame (CF 9.3.1 / H.4: trajectories sharing their times).
-Static particles (the kinds of the ``static_kinds`` attribute; the solver's fixed walls,
-:data:`STATIC_KINDS`) have their position and velocity in frame 0 only: later frames hold the fill value there
-(:mod:`solver.core.layout` reads both this layout and the legacy one of files written
-before it, with ``time(obs, trajectory)`` and every value in every frame).
+The table below is the default layout, ``"frames"``: every value of every frame, and
+``time(obs, trajectory)``. The ``"compact"`` layout (:data:`LAYOUTS`) differs in two
+ways: ``time(obs)``, one value per frame (CF 9.3.1 / H.4: trajectories sharing their
+times), and static particles (the kinds of the ``static_kinds`` attribute; the solver's
+fixed walls, :data:`STATIC_KINDS`) with their position and velocity in frame 0 only, the
+fill value in later frames. :mod:`solver.core.layout` reads both.
 
 This module is pure Python on purpose (no numpy, no netCDF) so that it can be
 imported anywhere, cheaply.
@@ -37,6 +38,12 @@ KIND_INLET = 3
 #: attribute lists the kinds a file so stores; absent: none).
 STATIC_KINDS = (KIND_BOUNDARY,)
 
+#: On-disk layouts: "frames" (the default: every value of every frame, time(obs,
+#: trajectory)) and "compact" (time(obs); static particles in frame 0 only).
+LAYOUT_FRAMES = "frames"
+LAYOUT_COMPACT = "compact"
+LAYOUTS = (LAYOUT_FRAMES, LAYOUT_COMPACT)
+
 #: Value of ``parent`` for a particle that has no parent (not born from another one).
 NO_PARENT = -1
 
@@ -59,6 +66,9 @@ TRAJECTORY_DIM = "trajectory"  # on disk: one per particle
 TIME_DIM = "time"  # as presented by open_history
 PARTICLE_DIM = "particle"  # as presented by open_history
 SPACE_DIM = "space"  # as presented by open_history: labels "x", "y"[, "z"]
+
+#: ``time`` of the compact layout.
+COMPACT_TIME_DIMS = (OBS_DIM,)
 
 #: Maps presented dimension names to on-disk ones (used to translate ``chunks``).
 PRESENTED_TO_DISK_DIMS = {TIME_DIM: OBS_DIM, PARTICLE_DIM: TRAJECTORY_DIM}
@@ -151,42 +161,44 @@ VARIABLES = (
         presented_as="particle", extra_attrs=(("cf_role", "trajectory_id"),),
     ),
     VariableSpec(
-        "time", (OBS_DIM,), "float64", TIME_UNITS, "simulated time",
+        "time", _FRAME, "float64", TIME_UNITS, "simulated time",
         "Simulated time of the frame in seconds since the start of the run "
-        "(the run starts at the reference epoch), one per frame.",
+        "(the run starts at the reference epoch). NaN where the particle does not exist. "
+        "Compact layout: time(obs), one per frame.",
         presented_as="time", standard_name="time", axis="T",
         extra_attrs=(("calendar", TIME_CALENDAR), ("units_metadata", TIME_UNITS_METADATA)),
+        fill_nan=True,
     ),
     VariableSpec(
         "x", _FRAME, PRECISION, "m", "particle position x",
-        "Position, x component; static particles: frame 0 only.", presented_as="position",
+        "Position, x component; see STATIC_KINDS.", presented_as="position",
         fill_nan=True,
     ),
     VariableSpec(
         "y", _FRAME, PRECISION, "m", "particle position y",
         "Position, y component (the vertical in 2D scenes with gravity along -y); "
-        "static particles: frame 0 only.",
+        "see STATIC_KINDS.",
         presented_as="position", fill_nan=True,
     ),
     VariableSpec(
         "z", _FRAME, PRECISION, "m", "particle position z",
-        "Position, z component (3D files only); static particles: frame 0 only.",
+        "Position, z component (3D files only); see STATIC_KINDS.",
         presented_as="position", axis="Z",
         when=ONLY_3D, extra_attrs=(("positive", "up"),), fill_nan=True,
     ),
     VariableSpec(
         "vx", _FRAME, PRECISION, "m s-1", "particle velocity x",
-        "Velocity, x component; static particles: frame 0 only.", presented_as="velocity",
+        "Velocity, x component; see STATIC_KINDS.", presented_as="velocity",
         fill_nan=True,
     ),
     VariableSpec(
         "vy", _FRAME, PRECISION, "m s-1", "particle velocity y",
-        "Velocity, y component; static particles: frame 0 only.", presented_as="velocity",
+        "Velocity, y component; see STATIC_KINDS.", presented_as="velocity",
         fill_nan=True,
     ),
     VariableSpec(
         "vz", _FRAME, PRECISION, "m s-1", "particle velocity z",
-        "Velocity, z component (3D files only); static particles: frame 0 only.",
+        "Velocity, z component (3D files only); see STATIC_KINDS.",
         presented_as="velocity",
         when=ONLY_3D, fill_nan=True,
     ),
@@ -342,8 +354,8 @@ CF_ATTRIBUTES = (
     AttributeSpec("history", "str", None, "Creation time stamp and program."),
     AttributeSpec(
         "static_kinds", "int array", None,
-        "Kinds whose position and velocity are stored in frame 0 only (the fill value in "
-        "later frames); absent: none (always absent in files of the legacy layout).",
+        "Compact layout: kinds whose position and velocity are stored in frame 0 only (the "
+        "fill value in later frames); absent: none (always absent in the frames layout).",
         required=False,
     ),
 )

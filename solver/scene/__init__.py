@@ -41,6 +41,8 @@ The TOML layout (all quantities SI)::
     [output]                     # optional: how the history stores its fields
     precision = "float64"        # "float64" (the run's precision, no loss) | "float32"
                                  # (velocity, density, pressure; positions keep the run's)
+    layout = "frames"            # "frames" (every value, every frame) | "compact" (time
+                                 # once per frame, walls' position/velocity in frame 0)
 
     [gravity]                    # optional; absent: no gravity
     g = [0.0, -9.81]             # [m/s^2], one component per dimension

@@ -21,6 +21,7 @@ KERNEL_NAMES = tuple(KERNEL_IDS)
 VELOCITY_FIELDS = ("uniform", "taylor_green")
 PRESSURE_FIELDS = ("zero", "hydrostatic", "taylor_green")
 PRECISIONS = ("float64", "float32")
+LAYOUTS = ("frames", "compact")  # solver.core.schema.LAYOUTS
 #: Discretisations of numerics.scheme (solver.integrator: "paper" summation density + Monaghan
 #: viscosity + XSPH; "delta" continuity density with delta-SPH density diffusion).
 SCHEMES = ("paper", "delta")
@@ -172,10 +173,13 @@ class Output:
     masses and times keep the run's precision: an absolute position in float32 would
     round to about 1e-7 of the domain's extent, and ``--resume`` restarts from them);
     ``"float64"``, the default, stores them at the run's precision (``numerics.precision``),
-    without loss.
+    without loss. ``layout = "compact"`` writes ``time(obs)`` once per frame and the walls'
+    position and velocity in frame 0 only; ``"frames"`` (the default, for the readers
+    that index the raw file) every value of every frame.
     """
 
     precision: str = choice(PRECISIONS, "an output precision", "float64")
+    layout: str = choice(LAYOUTS, "a history layout", "frames")
 
 
 @dataclass(frozen=True, kw_only=True)

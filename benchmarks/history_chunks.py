@@ -9,7 +9,9 @@ per-frame variables) with several chunk shapes (frames, particles) and times:
 - xarray frames: ``open_history(path, chunks={"time": 1})`` and loading ``position``
   frame after frame, all frames.
 
-Reads are the median over random frames / particles, best of two rounds. The OS page
+The files are written with the writer's defaults (the frames layout, zlib + shuffle,
+fletcher32) but for the chunk shape. Reads are the median over random frames /
+particles, best of two rounds. The OS page
 cache is warm (the file was just written): the numbers measure netCDF/HDF5 chunk
 handling, not the disk.
 
@@ -55,7 +57,10 @@ def write(path, n_frames, n_particles, chunks):
         chunk_frames=chunks[0], chunk_particles=chunks[1],
     ) as writer:
         for frame in range(n_frames):
-            writer.write_frame(0.01 * frame, position + frame, velocity, density, density)
+            # A small drift per frame: the positions stay inside the declared domain,
+            # which open_history checks.
+            writer.write_frame(0.01 * frame, position + 1e-3 * frame, velocity, density,
+                               density)
     return time.perf_counter() - start
 
 

@@ -44,7 +44,7 @@ COLUMNS = ["code", "case", "status", "mode", "nx", "spacing", "a_over_dx", "dept
            "scheme_applied", "cfl", "c_s", "eps_A", "vgt_method", "ftle_dt", "end_time",
            "threads", "backend", "error", "error_measure", "error2", "error2_measure",
            "error3", "error3_measure", "wall_seconds", "timed", "peak_mb", "particles",
-           "steps", "particle_steps_per_second", "fluid_particles", "cpu_seconds", "load_1min", "started_utc"]
+           "steps", "particle_steps_per_second", "fluid_particles", "cpu_seconds", "invocation", "load_1min", "started_utc"]
 
 
 def _peak_mb():
@@ -190,6 +190,7 @@ def run_plan(plan, out_dir, args):
     csv_path = out_dir / "speed_accuracy.csv"
     t_start = time.perf_counter()
     mode = "quick" if args.quick else "full"
+    invocation = " ".join(a for a in sys.argv[1:] if not a.startswith("/"))
 
     def on_row(row):
         rows.append(row)
@@ -199,7 +200,7 @@ def run_plan(plan, out_dir, args):
         write_csv(rows, csv_path)
 
     for k, (case, group) in enumerate(_groups(plan)):
-        group = [{**s, "mode": mode} for s in group]
+        group = [{**s, "mode": mode, "invocation": invocation} for s in group]
         if case == "test_case_1":
             for j, s in enumerate(group):
                 s["keep_dir"] = str(out_dir / f"tc1_{k}_{j}")
@@ -226,6 +227,8 @@ def main(argv=None):
     parser.add_argument("--cases", nargs="+", help="run only these cases")
     parser.add_argument("--schemes", nargs="+", default=["paper", "low_dissipation"],
                         help="numerics.scheme values (skipped while the key does not exist)")
+    parser.add_argument("--tg-nx", type=int, nargs="+",
+                        help="our Taylor-Green resolutions instead of the mode's")
     parser.add_argument("--run-timeout", type=float, default=3600.0)
     parser.add_argument("--figures", type=Path, help="figure directory (default: --out)")
     parser.add_argument("--figures-only", type=Path, metavar="CSV",

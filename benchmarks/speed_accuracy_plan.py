@@ -75,7 +75,8 @@ def _solver_case(case, scene, size_key, sizes, knob_sizes, fixed, sizes_mode, sc
 
 
 def _taylor_green(m, args):
-    yield from _solver_case("taylor_green", "taylor_green_2d", "nx", m["tg_nx"],
+    sizes = getattr(args, "tg_nx", None) or m["tg_nx"]  # --tg-nx: our ladder, by hand
+    yield from _solver_case("taylor_green", "taylor_green_2d", "nx", sizes,
                             m["tg_knob_nx"], {"end_time": m["tg_end_time"]}, m,
                             args.schemes, args.threads)
     small = m["tg_knob_nx"][0]

@@ -22,17 +22,19 @@ def read_rows(path):
         return list(csv.DictReader(f))
 
 
-def _ok(rows, case):
+def _ok(rows, case, which="error"):
+    """Finished runs of a case with a positive error ``which`` ("error", "error2")."""
     out = []
     for r in rows:
         if r["case"] != case or not str(r["status"]).startswith("ok"):
             continue
         try:
-            err, wall = float(r["error"]), float(r["wall_seconds"])
+            err, wall = float(r[which]), float(r["wall_seconds"])
         except (TypeError, ValueError):
             continue
         if err > 0 and wall > 0:
-            out.append({**r, "_err": err, "_wall": wall})
+            out.append({**r, "_err": err, "_wall": wall,
+                        "_measure": r[f"{which}_measure"]})
     return out
 
 
@@ -70,13 +72,13 @@ def size_of(r):
     return ""
 
 
-def figure(rows, case, path):
+def figure(rows, case, path, which="error"):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    points = _ok(rows, case)
+    points = _ok(rows, case, which)
     if not points:
         return None
     fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=90)
@@ -87,6 +89,9 @@ def figure(rows, case, path):
         marker = "s" if mine[0]["code"] == "pysph" else "o"
         ax.scatter([p["_wall"] for p in mine], [p["_err"] for p in mine], marker=marker,
                    s=28, color=colours(k % 10), label=g, alpha=0.85)
+    for p in points if len(points) <= 40 else []:  # the size of each run, beside it
+        ax.annotate(size_of(p).split()[-1], (p["_wall"], p["_err"]), fontsize=5,
+                    xytext=(2, 2), textcoords="offset points", alpha=0.7)
     for code, style in (("flowstruct", "k-"), ("pysph", "r--")):
         front = pareto([p for p in points if p["code"] == code])
         if front:
@@ -94,9 +99,12 @@ def figure(rows, case, path):
                     where="post", lw=1.2, label=f"Pareto front ({code})")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel(f"wall seconds ({points[0]['timed']})")
-    ax.set_ylabel(points[0]["error_measure"][:60])
-    ax.set_title(f"{case}: error against wall time", fontsize=10)
+    timed = "; ".join(sorted({p["timed"] for p in points}))
+    ax.set_xlabel(f"wall seconds ({timed})"[:90], fontsize=8)
+    ax.set_ylabel(points[0]["_measure"][:60])
+    threads = sorted({p["threads"] for p in points})
+    ax.set_title(f"{case}: error against wall time (threads {', '.join(threads)})",
+                 fontsize=10)
     ax.grid(True, which="both", lw=0.3, alpha=0.5)
     ax.legend(fontsize=6, loc="best", ncol=2 if len(groups) > 6 else 1)
     fig.tight_layout()
@@ -105,17 +113,17 @@ def figure(rows, case, path):
     return path
 
 
-def taylor_green_verdict(rows):
+def taylor_green_verdict(rows, which="error"):
     """PySPH's most accurate Taylor-Green run, and our cheapest run at least as accurate."""
-    points = _ok(rows, "taylor_green")
+    points = _ok(rows, "taylor_green", which)
     theirs = [p for p in points if p["code"] == "pysph"]
     ours = [p for p in points if p["code"] == "flowstruct"]
     if not theirs or not ours:
         return "Taylor-Green verdict: needs both codes' runs"
     best = min(theirs, key=lambda p: p["_err"])
     good = [p for p in ours if p["_err"] <= best["_err"]]
-    head = (f"PySPH's most accurate run: {best['scheme']} nx {best['nx']}, "
-            f"error {best['_err']:.3g} in {best['_wall']:.1f} s")
+    head = (f"{best['_measure']}: PySPH's most accurate run: {best['scheme']} nx {best['nx']}, "
+            f"error {best['_err']:.3g} in {best['_wall']:.1f} s ({best['cpu_seconds']} CPU s)")
     if not good:
         ours_best = min(ours, key=lambda p: p["_err"])
         return (f"{head}; NOT reached: our best is {ours_best['_err']:.3g} "
@@ -124,7 +132,8 @@ def taylor_green_verdict(rows):
     verdict = "reached in no more wall time" if fastest["_wall"] <= best["_wall"] else \
         "reached, but only in MORE wall time"
     return (f"{head}; ours: {fastest['_err']:.3g} in {fastest['_wall']:.1f} s "
-            f"({size_of(fastest)}, {group_of(fastest)}): {verdict}")
+            f"({fastest['cpu_seconds']} CPU s; {size_of(fastest)}, {group_of(fastest)}): "
+            f"{verdict}")
 
 
 def report(rows, fig_dir):
@@ -133,12 +142,15 @@ def report(rows, fig_dir):
     cases = sorted({r["case"] for r in rows if r["case"] != "dam_break_3d_throughput"})
     for case in cases:
         path = figure(rows, case, fig_dir / f"speed_accuracy_{case}.png")
+        if case == "taylor_green":  # PySPH's second measure, the max-speed error
+            figure(rows, case, fig_dir / f"speed_accuracy_{case}_linf.png", "error2")
         front = pareto(_ok(rows, case))
         print(f"## {case}: {path or 'no figure (no finished run)'}")
         for p in front:
             print(f"   front: {p['code']:10s} {size_of(p):18s} {group_of(p):32s} "
                   f"error {p['_err']:.3g}  wall {p['_wall']:.2f} s  peak {p['peak_mb']} MB")
     print(taylor_green_verdict(rows))
+    print(taylor_green_verdict(rows, "error2"))
     for r in rows:
         if r["case"] == "dam_break_3d_throughput":
             print(f"## throughput {r['code']}: {r['status']}, particles {r['particles']} "

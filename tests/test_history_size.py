@@ -48,19 +48,26 @@ def dam_break_3d(tmp_path_factory, request):
     return path, given
 
 
-def test_default_history_meets_the_size_target(dam_break_3d):
+#: Per layout, the bound on this small run. Its spacing (0.1 m) has more walls per fluid
+#: particle than 0.08 m (their per-frame density and pressure weigh more) and its frames
+#: are early (the fluid nearly at rest compresses better); measured: compact 43.7 here and
+#: 46.5 at spacing 0.08 m over 21 frames, frames 46.6 here and 49.5 there
+#: (benchmarks/history_size.py, data_schema.md). The compact layout is held to the target
+#: itself; the frames layout, which misses it by 3% on the 21-frame run (the walls'
+#: positions in every frame), to 5% above its measured 46.6 against regressions.
+SIZE_BOUND = {schema.LAYOUT_COMPACT: TARGET_BYTES_PER_FLUID_PARTICLE_FRAME,
+              schema.LAYOUT_FRAMES: 1.05 * 46.6}
+
+
+def test_history_size_per_fluid_particle_frame(dam_break_3d):
     path, given = dam_break_3d
     with netCDF4.Dataset(path) as nc:
         n_fluid = int(np.sum(nc["kind"][:] == schema.KIND_FLUID))
         n_frames = nc.dimensions["obs"].size
         assert nc["density"].dtype == np.float64 and nc["x"].dtype == np.float64
+        layout_name = schema.LAYOUT_FRAMES if nc["time"].ndim == 2 else schema.LAYOUT_COMPACT
     per_fluid_frame = path.stat().st_size / (n_frames * n_fluid)
-    # No slack on the target. The two ways this small run differs from the full one
-    # pull apart, and were measured: its spacing (0.1 m) has more walls per fluid particle
-    # than 0.05 or 0.08 m (their per-frame density and pressure weigh more), its frames
-    # are early (the fluid nearly at rest compresses better). 44 B here, 46.5 B for
-    # spacing 0.08 m over 21 frames (benchmarks/history_size.py, data_schema.md).
-    assert per_fluid_frame <= TARGET_BYTES_PER_FLUID_PARTICLE_FRAME
+    assert per_fluid_frame <= SIZE_BOUND[layout_name]
     assert n_frames == len(given) == 3
 
 

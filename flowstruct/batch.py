@@ -148,7 +148,7 @@ def _read_frame(path, frame):
     import netCDF4
     from xarray.backends.netCDF4_ import NETCDF4_PYTHON_LOCK
 
-    from solver.core import schema
+    from solver.core import layout
 
     from .io import from_arrays
 
@@ -158,47 +158,48 @@ def _read_frame(path, frame):
         nc.set_auto_mask(False)
         attrs = {k: nc.getncattr(k) for k in nc.ncattrs()}
         dim = int(attrs["dimension"])
-        bounds = _frame_bounds(path, attrs, dim)
-
-        def read(name, per_frame=True):
-            return _read_checked(nc, name, frame if per_frame else None, path, bounds)
-
-        position = np.stack([read(v) for v in schema.POSITION_VARIABLES[dim]], -1)
-        velocity = np.stack([read(v) for v in schema.VELOCITY_VARIABLES[dim]], -1)
-        density = read("density")
-        read("pressure")  # not used here, but checked like open_history checks it
-        mass, kind, ids = (read(v, per_frame=False) for v in ("mass", "kind", "trajectory"))
-        t = read("time")
+        try:  # either on-disk layout, static values filled in (solver.core.layout)
+            one = layout.read_frame(nc, frame, dim)
+            mass, kind, ids = (np.asarray(nc[v][:]) for v in ("mass", "kind", "trajectory"))
+        except (RuntimeError, OSError) as error:
+            raise _damaged(nc, path, frame, error) from error
+    _check_frame(one, path, frame, attrs, dim)
     kernel = attrs.pop("kernel")
     h = attrs.pop("smoothing_length")
-    with np.errstate(all="ignore"):
-        t = float(np.nanmax(t)) if np.isfinite(t).any() else np.nan
-    return from_arrays(position[None], velocity[None], mass, density[None], h, time=[t],
+    return from_arrays(one.position[None], one.velocity[None], mass, one.density[None], h,
+                       time=[one.time],
                        kind=kind, particle=ids, kernel=kernel, **attrs)
 
 
-def _frame_bounds(path, attrs, dimension):
+def _check_frame(one, path, frame, attrs, dimension):
     """The per-frame value checks open_history applies (:class:`flowstruct.checks.FrameBounds`)."""
+    from solver.core import schema
+
     from . import checks
 
     solver_made = str(attrs.get("source", "")).startswith(checks.SOLVER_SOURCE)
     domain = checks.domain_of(attrs, dimension, path) if solver_made else None
-    return checks.FrameBounds(path, float(attrs["smoothing_length"]), domain)
+    bounds = checks.FrameBounds(path, float(attrs["smoothing_length"]), domain)
+    columns = {**dict(zip(schema.POSITION_VARIABLES[dimension], one.position.T)),
+               **dict(zip(schema.VELOCITY_VARIABLES[dimension], one.velocity.T)),
+               "density": one.density, "pressure": one.pressure}
+    for name, values in columns.items():
+        bounds.check(name, np.asarray(values)[np.newaxis], frame)
 
 
-def _read_checked(nc, name, frame, path, bounds):
-    """Variable ``name`` (row ``frame``, or all of it for None), checked; a chunk that
-    cannot be read (fletcher32 mismatch, truncation) is a HistoryFormatError naming it."""
-    try:
-        values = nc[name][:] if frame is None else nc[name][frame, :]
-    except (RuntimeError, OSError) as error:
-        where = "" if frame is None else f", frame {frame}"
-        raise HistoryFormatError(f"{path}: variable {name!r}{where}: cannot be read "
-                                 f"({error}: a damaged chunk, a checksum (fletcher32) "
-                                 "mismatch or a truncated file)") from error
-    if frame is not None and name != "time":
-        bounds.check(name, values[np.newaxis], frame)
-    return values
+def _damaged(nc, path, frame, error):
+    """A HistoryFormatError naming the variable of frame ``frame`` that cannot be read."""
+    name = "?"
+    for candidate in nc.variables:
+        try:
+            var = nc[candidate]
+            var[frame, ...] if var.ndim == 2 else var[...]
+        except (RuntimeError, OSError):
+            name = candidate
+            break
+    return HistoryFormatError(f"{path}: variable {name!r}, frame {frame}: cannot be read "
+                              f"({error}: a damaged chunk, a checksum (fletcher32) mismatch "
+                              "or a truncated file)")
 
 
 def _merge(a, b):

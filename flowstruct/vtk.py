@@ -285,8 +285,9 @@ def write_xdmf(history, out=None):
             raise ValueError(f"{history}: not a particle history (no 'trajectory' or 'x')")
         n_obs, n_particle = f["x"].shape
         three_d = "z" in f
-        if "time" in f:
-            time = f["time"][:, 0]
+        if "time" in f:  # time(obs), or time(obs, trajectory) in legacy files
+            time = f["time"][:]
+            time = time[:, 0] if time.ndim == 2 else time
         else:
             time = np.arange(n_obs, dtype=float)
         dtype = {4: "4", 8: "8"}[f["x"].dtype.itemsize]

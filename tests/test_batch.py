@@ -44,7 +44,8 @@ def history_attrs(dx, h, **extra):
     return attrs
 
 
-def write_synthetic_history(path, n_frames, m, seed=0, dtype="float64", **attrs):
+def write_synthetic_history(path, n_frames, m, seed=0, dtype="float64", compression="zlib",
+                            **attrs):
     """``m^3`` jittered-lattice fluid particles in a unit cube carrying an ABC flow whose
     phase changes from frame to frame (a smooth, genuinely 3D velocity gradient)."""
     from solver.core.kernels import smoothing_length
@@ -57,7 +58,7 @@ def write_synthetic_history(path, n_frames, m, seed=0, dtype="float64", **attrs)
     n = lattice.shape[0]
     k = 2 * np.pi
     with HistoryWriter(path, particle_id=np.arange(n), mass=np.full(n, 1000 * dx ** 3),
-                       kind=np.zeros(n, np.int8), dimension=3,
+                       kind=np.zeros(n, np.int8), dimension=3, compression=compression,
                        attrs=history_attrs(dx, h, precision=dtype, **attrs)) as writer:
         for f in range(n_frames):
             x = lattice + rng.uniform(-0.15, 0.15, lattice.shape) * dx
@@ -193,12 +194,17 @@ def _peak_rss_bytes():
 #: imports ~215 MB, numba's compiled code ~70 MB, one frame of 27,000 particles and the
 #: VGT chain's temporaries ~45 MB).
 LIMIT = 450e6
+#: Particles per side of the big history's lattice.
+BIG_SIDE = 31
 
 
 @pytest.fixture(scope="module")
 def big_history(tmp_path_factory):
-    # 250 frames x 27,000 particles x 9 per-frame float64 variables: 490 MB on disk.
-    path = write_synthetic_history(tmp_path_factory.mktemp("big") / "big.nc", 250, 30)
+    # 250 frames x 29,791 particles x 8 per-frame float64 variables (time is one value
+    # per frame): 477 MB on disk, uncompressed: the history must be larger than the
+    # worker's memory limit.
+    path = write_synthetic_history(tmp_path_factory.mktemp("big") / "big.nc", 250, BIG_SIDE,
+                                   compression=None)
     assert os.path.getsize(path) > LIMIT * 1.05
     return path
 
@@ -232,7 +238,7 @@ def test_bounded_memory_on_a_limited_worker(big_history):
     print(f"worker peak {peak / 1e6:.0f} MB, limit {LIMIT / 1e6:.0f} MB, history "
           f"{os.path.getsize(big_history) / 1e6:.0f} MB")
     assert int(ds.n_frames[0]) == 25
-    assert (ds["count"] == 25 * 30 ** 3).all()
+    assert (ds["count"] == 25 * BIG_SIDE ** 3).all()
     ref = reduce_histories(big_history, eps_A=(0.0, 0.5), frames=frames, bins=20,
                            progress=False)
     np.testing.assert_array_equal(ds.qr_counts, ref.qr_counts)
@@ -246,7 +252,7 @@ def test_whole_history_on_a_limited_worker(big_history):
     (peak,) = peaks.values()
     assert peak < 0.8 * LIMIT, (peak, LIMIT)
     print(f"worker peak {peak / 1e6:.0f} MB, limit {LIMIT / 1e6:.0f} MB, every frame")
-    assert int(ds.n_frames[0]) == 250 and int(ds["count"][0, 0]) == 250 * 30 ** 3
+    assert int(ds.n_frames[0]) == 250 and int(ds["count"][0, 0]) == 250 * BIG_SIDE ** 3
 
 
 def _cli(*args):

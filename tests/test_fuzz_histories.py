@@ -158,7 +158,7 @@ def _time_rows(change):
 
 def _row(k, value):
     def change(t):
-        t[k, :] = value
+        t[k, ...] = value  # time(obs), or time(obs, trajectory) in legacy files
         return t
     return change
 

@@ -4,6 +4,7 @@ uninterrupted run, to 1e-9 of the spacing; what cannot be resumed is refused bef
 
 from __future__ import annotations
 
+import netCDF4
 import numpy as np
 import pytest
 
@@ -44,13 +45,18 @@ def _resume_in_two(scene_of, tmp_path, split, end):
     return full, resumed
 
 
-def test_resumed_dam_break_equals_the_uninterrupted_run(tmp_path):
-    # Walls: their effective masses are state the resumed run takes from the last frame.
+@pytest.mark.parametrize("layout", ["frames", "compact"])
+def test_resumed_dam_break_equals_the_uninterrupted_run(tmp_path, layout):
+    # Walls: their effective masses are state the resumed run takes from the last frame;
+    # in the compact layout their positions come from frame 0.
     def scene_of(end):
-        return solver.load_scene("dam_break_2d", end_time=end, **QUICK)
+        return solver.load_scene("dam_break_2d", end_time=end, output__layout=layout,
+                                 **QUICK)
 
     full, resumed = _resume_in_two(scene_of, tmp_path, 0.06, 0.1)
     _assert_same_frames(full, resumed, SPACING)
+    with netCDF4.Dataset(resumed) as nc:  # appended in its own layout
+        assert nc["time"].ndim == (2 if layout == "frames" else 1)
     assert open_history(resumed).attrs["resume_step"] == open_history(full).attrs["resume_step"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["full.nc", "resumed.nc"]
 

@@ -11,7 +11,9 @@ backend (Agg in the tests and on headless machines).
 * :func:`plot_variance`: a moment (e.g. ``qr_moments(...)["R_var"]``) against one
   parameter, one line per value of another (Fig. 7);
 * :func:`plot_flow_classes`: particles coloured by :func:`flowstruct.classify_flow` class
-  in a 2D frame or a slab of a 3D frame (Fig. 9).
+  in a 2D frame or a slab of a 3D frame (Fig. 9);
+* :func:`plot_structure_tracks`: the tracks of :func:`flowstruct.track_structures`, their
+  centroids coloured by circulation (from :mod:`flowstruct.plot_structures`).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from .pdf import delta_zero_curve
+from .plot_structures import plot_structure_tracks  # noqa: F401  (one door to the figures)
 
 #: Colours of Fig. 9's classes by flag meaning (undefined: walls, zero tensors).
 CLASS_COLOURS = {

@@ -29,7 +29,8 @@ import numpy as np
 
 #: Fields --fields can name. Plain fields come from the history; the others are derived.
 PLAIN_FIELDS = ("velocity", "density", "pressure", "mass", "kind", "particle")
-DERIVED_FIELDS = ("P", "Q", "R", "Delta", "class", "vorticity", "vgt_valid")
+DERIVED_FIELDS = ("P", "Q", "R", "Delta", "class", "vorticity", "vgt_valid", "structure",
+                  "track")
 DEFAULT_FIELDS = ("velocity", "density", "pressure", "kind", "particle", "P", "Q", "R",
                   "Delta", "class", "vorticity")
 
@@ -164,7 +165,27 @@ def _derived(ds, fields, eps_A, method):
                 out[name] = inv[name]
         if "class" in wanted:
             out["class"] = classify_flow(inv)
+    if "structure" in wanted or "track" in wanted:
+        out.update(_structure_fields(ds, A, wanted, eps_A, method))
     return out
+
+
+def _structure_fields(ds, A, wanted, eps_A, method):
+    """``structure`` (the rotation structure a particle is in, -1: none; lazy) and ``track``
+    (its track over the whole history, which needs every frame's labels first)."""
+    from .structure_labels import label_structures
+    from .structure_tracks import particle_tracks, track_structures
+
+    from .vgt import smooth_vgt
+
+    smoothed = smooth_vgt(A, ds, eps_A) if eps_A else A  # what label_structures classifies
+    labels = label_structures(ds, "rotation", eps_A=eps_A, method=method, vgt=smoothed)
+    out = {"structure": labels}
+    if "track" in wanted:
+        labels = labels.compute()
+        out = {"structure": labels,
+               "track": particle_tracks(labels, track_structures(ds, labels))}
+    return {name: value for name, value in out.items() if name in wanted}
 
 
 def export_vtk(ds, out_dir, *, fields=None, eps_A=0.5, method="corrected", stem="frame",
@@ -186,7 +207,9 @@ def export_vtk(ds, out_dir, *, fields=None, eps_A=0.5, method="corrected", stem=
         (velocity, density, pressure, mass, kind, particle: the id) and
         :data:`DERIVED_FIELDS` (P, Q, R (3D), Delta of the smoothed, normalised VGT as
         ``flowstruct analyse`` computes them; ``class``, the Fig. 9 flow class, -1 where
-        undefined; vorticity (a vector in 3D, omega_z in 2D); vgt_valid). Default
+        undefined; vorticity (a vector in 3D, omega_z in 2D); vgt_valid; ``structure``, the
+        rotation structure a particle is in, and ``track``, that structure's track, -1
+        for none, see :func:`flowstruct.label_structures`). Default
         :data:`DEFAULT_FIELDS`.
     eps_A : float
         Smoothing coefficient of eq. 28.

@@ -12,7 +12,9 @@ status``:
 - ``flowstruct sweep SCENE --param KEY=V1,V2 --out-dir DIR`` (:mod:`.sweep`): solver runs
   over parameters, analysed over eps_A (:mod:`flowstruct.sweep`);
 - ``flowstruct export-vtk HISTORY --out DIR`` (:mod:`.export_vtk`): VTU files and a
-  ``.pvd`` for ParaView (:mod:`flowstruct.vtk`).
+  ``.pvd`` for ParaView (:mod:`flowstruct.vtk`);
+- ``flowstruct structures HISTORY --out FILE.nc`` (:mod:`.structures`): labelled,
+  measured and tracked flow structures (:func:`flowstruct.write_structures`).
 
 The options shared by ``pdf`` and ``sweep`` are in :mod:`.options`.
 """
@@ -22,7 +24,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import analyse, export_vtk, pdf, sweep
+from . import analyse, export_vtk, pdf, structures, sweep
 
 #: Commands that are the solver's own (``python -m solver``), reached through its public
 #: entry point :func:`solver.main`.
@@ -38,6 +40,8 @@ ANALYSIS_COMMANDS = (
                       "and analyse the runs over eps_A")),
     ("export-vtk", export_vtk, ("write a history as VTK point files and a .pvd time series "
                                 "for ParaView, with derived fields")),
+    ("structures", structures, ("label, measure and track a history's flow structures "
+                                "(vortices, strain regions); write them with a figure")),
 )
 
 #: ``flowstruct analyse``'s command, by its former name.

@@ -1,0 +1,49 @@
+"""``flowstruct structures HISTORY --kind rotation --out structures.nc``: the flow structures
+of a history, labelled, measured and tracked (:func:`flowstruct.write_structures`;
+``docs/method.md`` §7)."""
+
+from __future__ import annotations
+
+
+def add_arguments(parser) -> None:
+    """The command-line arguments of ``flowstruct structures``."""
+    parser.add_argument("history", help="a particle history (netCDF, data_schema.md)")
+    parser.add_argument("--out", required=True, metavar="FILE.nc",
+                        help="the labels, properties and tracks to write (netCDF, CF-style); "
+                             "the figure goes beside it as FILE.png")
+    parser.add_argument("--kind", default="rotation",
+                        help="'rotation', 'strain', or a Fig. 9 / Table I class name "
+                             "(default: rotation)")
+    parser.add_argument("--eps-A", type=float, default=0.5, dest="eps_A",
+                        help="VGT smoothing coefficient of eq. 28 (default 0.5)")
+    parser.add_argument("--method", choices=["corrected", "sph"], default="corrected",
+                        help="VGT estimate (default: corrected)")
+    parser.add_argument("--min-particles", type=int, default=None,
+                        help="smallest structure kept (default: 8 in 2D, 27 in 3D)")
+    parser.add_argument("--threshold", type=float, default=0.5,
+                        help="overlap fraction that links structures of consecutive frames "
+                             "(shared / smaller; default 0.5)")
+    parser.add_argument("--no-figure", action="store_true")
+
+
+def command(args) -> int:
+    """Label, measure, track; print the outputs. Errors: :func:`flowstruct.cli.main`."""
+    from pathlib import Path
+
+    from ..checks import check_analysis, refuse_overwrite
+    from ..structure_output import write_structures
+
+    check_analysis([args.eps_A], 1, args.method)
+    if args.min_particles is not None and args.min_particles < 1:
+        raise ValueError(f"--min-particles must be at least 1, got {args.min_particles}")
+    if not 0.0 < args.threshold <= 1.0:
+        raise ValueError(f"--threshold must be in (0, 1], got {args.threshold}")
+    outputs = [Path(args.out)] + ([] if args.no_figure else [Path(args.out).with_suffix(".png")])
+    refuse_overwrite(outputs, [args.history])
+    written = write_structures(args.history, args.out, kind=args.kind, eps_A=args.eps_A,
+                               method=args.method, min_particles=args.min_particles,
+                               threshold=args.threshold, figure=not args.no_figure)
+    for name, path in written.items():
+        if path is not None:
+            print(f"{name:18s} {path}")
+    return 0

@@ -257,10 +257,10 @@ def main(argv=None):
         warm_pysph(args.pysph, sorted({s["scheme"] for c, s in plan
                                        if c == "pysph_taylor_green"}), args.threads)
         print(f"# PySPH warm-up (compile and cache, untimed): {time.perf_counter() - t0:.0f} s")
-    rows, seconds = run_plan(plan, args.out, args)
-    print(f"# {len(rows)} rows in {seconds:.0f} s -> {args.out / 'speed_accuracy.csv'}; "
+    _, seconds = run_plan(plan, args.out, args)
+    print(f"# {len(plan)} runs in {seconds:.0f} s -> {args.out / 'speed_accuracy.csv'}; "
           f"load now {os.getloadavg()[0]:.2f}")
-    plot.report(rows, args.figures or args.out)
+    plot.report(plot.read_rows(args.out / "speed_accuracy.csv"), args.figures or args.out)
     return 0
 
 

@@ -31,7 +31,7 @@ QUICK = {
     "vgt_eps_A": [0.0, 0.5],
     "ftle_nx": [101, 201], "ftle_neighbours": [4, 8, 12],
     "ftle_dt": [0.2, 0.1, 0.05],
-    "tc1_spacing": [0.2, 0.14, 0.1], "tc1_after": 0.2,
+    "tc1_spacing": [0.14, 0.12, 0.1], "tc1_after": 0.2,
     "throughput_steps": 10,
 }
 

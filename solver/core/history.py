@@ -37,7 +37,7 @@ COMPRESSIONS = ("zlib", "zstd", None)
 #: (flowstruct.batch, flowstruct.vtk's XDMF) still index time(obs, trajectory) and take
 #: every particle's position from its own frame; "compact" once they read through
 #: solver.core.layout.
-DEFAULT_LAYOUT = schema.LAYOUT_FRAMES
+DEFAULT_LAYOUT = schema.LAYOUT_COMPACT
 
 
 def _attribute_value(key, value):

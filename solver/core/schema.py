@@ -38,8 +38,8 @@ KIND_INLET = 3
 #: attribute lists the kinds a file so stores; absent: none).
 STATIC_KINDS = (KIND_BOUNDARY,)
 
-#: On-disk layouts: "frames" (the default: every value of every frame, time(obs,
-#: trajectory)) and "compact" (time(obs); static particles in frame 0 only).
+#: On-disk layouts: "compact" (the default: time(obs); static particles in frame 0 only)
+#: and "frames" (every value of every frame, time(obs, trajectory)).
 LAYOUT_FRAMES = "frames"
 LAYOUT_COMPACT = "compact"
 LAYOUTS = (LAYOUT_FRAMES, LAYOUT_COMPACT)

@@ -173,13 +173,13 @@ class Output:
     masses and times keep the run's precision: an absolute position in float32 would
     round to about 1e-7 of the domain's extent, and ``--resume`` restarts from them);
     ``"float64"``, the default, stores them at the run's precision (``numerics.precision``),
-    without loss. ``layout = "compact"`` writes ``time(obs)`` once per frame and the walls'
-    position and velocity in frame 0 only; ``"frames"`` (the default, for the readers
-    that index the raw file) every value of every frame.
+    without loss. ``layout = "compact"`` (the default) writes ``time(obs)`` once per frame
+    and the walls' position and velocity in frame 0 only; ``"frames"`` every value of every
+    frame (for tools that read the raw file, such as ParaView through an XDMF file).
     """
 
     precision: str = choice(PRECISIONS, "an output precision", "float64")
-    layout: str = choice(LAYOUTS, "a history layout", "frames")
+    layout: str = choice(LAYOUTS, "a history layout", "compact")
 
 
 @dataclass(frozen=True, kw_only=True)

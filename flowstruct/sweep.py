@@ -107,14 +107,16 @@ def _run_one(scene, out, threads, labels):
     import solver
 
     status, message = "completed", ""
-    try:
-        summary = solver.run(scene, out, progress=False, threads=threads)
+    try:  # a sweep's histories are its own: a rerun replaces them (run_sweep says so)
+        summary = solver.run(scene, out, progress=False, threads=threads, overwrite=True)
     except solver.SimulationError as err:  # the history holds the last good state
         summary = err.summary
         status, message = "unstable", str(err)
-    # Where the file came from, in the file: the sweep's parameter values.
-    with netCDF4.Dataset(out, "a") as nc:
-        nc.setncattr("sweep_parameters", " ".join(f"{k}={v}" for k, v in labels.items()))
+    # Where the file came from, in the file: the sweep's parameter values. A run that
+    # stopped before its first frame has no file.
+    if os.path.exists(out):
+        with netCDF4.Dataset(out, "a") as nc:
+            nc.setncattr("sweep_parameters", " ".join(f"{k}={v}" for k, v in labels.items()))
     result = {f: getattr(summary, f) for f in _RUN_FIELDS}
     result.update(status=status if status != "completed" else summary.status,
                   message=message or summary.message, history=str(out))

@@ -69,7 +69,7 @@ def classify_flow(inv):
     with ``Q <= P^2/3``, or ``Delta = 0``).
 
     2D: rotation dominated where the eigenvalues are complex, ``Delta_2D = P^2 - 4 Q < 0``
-    (eq. 8; the paper's sentence (9) has the sign reversed, see METHOD.md section 3);
+    (eq. 8; the paper's sentence (9) has the sign reversed, see docs/method.md §3);
     strain dominated where they are real and distinct (``Delta_2D > 0``); neither only on
     the degenerate boundary ``Delta_2D = 0``. (In 2D ``Q > P^2/4`` is the same as
     ``Delta_2D < 0``: there is no gap between the two criteria as in 3D.)
@@ -113,7 +113,7 @@ def classify_topology(inv):
     2D (Fig. 1), with ``P = -tr A``, ``Q = det A``: saddle where ``Q < 0``; otherwise node
     (``Delta_2D >= 0``) or focus (``Delta_2D < 0``), unstable where ``tr A > 0`` (``P < 0``)
     and stable where ``tr A < 0`` (``P > 0``). Note the paper's wording "stable (P < 0)"
-    is reversed for its own ``P = -tr A`` (METHOD.md section 3).
+    is reversed for its own ``P = -tr A`` (docs/method.md §3).
 
     Points on a boundary between sectors (a zero in the tests above) get code 0.
 
@@ -157,7 +157,7 @@ def trapping_region(inv):
 
     - 2D, ``l^2 + P l + Q = 0``: both roots have negative real parts exactly when
       ``P > 0`` and ``Q > 0`` (``tr A < 0``, ``det A > 0``). The paper's words "stable
-      (P < 0)" are reversed for its own P (METHOD.md §3).
+      (P < 0)" are reversed for its own P (docs/method.md §3).
     - 3D, ``l^3 + P l^2 + Q l + R = 0``: by the Routh-Hurwitz criterion, exactly when
       ``P > 0``, ``R > 0`` and ``P Q - R > 0`` (the 3D generalisation; Okubo's region is
       defined in 2D).

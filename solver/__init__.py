@@ -7,7 +7,7 @@ Public API::
     summary = solver.run(scene, out="dam_break_2d.nc")
 
 Scenes are TOML files (``python -m solver scenes`` lists the bundled ones); the physics is
-METHOD.md §1 (density summation, Tait EOS, artificial and laminar viscosity, XSPH,
+docs/method.md §1 (density summation, Tait EOS, artificial and laminar viscosity, XSPH,
 predictor-corrector); the history format is ``data_schema.md``.
 """
 

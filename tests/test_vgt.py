@@ -348,7 +348,7 @@ def test_invariants_are_characteristic_coefficients(dim):
     assert clear.mean() > 0.95
     if dim == 3:  # eq. 20: Delta > 0 exactly where a complex pair exists
         np.testing.assert_array_equal((delta > 0)[clear], complex_pair[clear])
-    else:  # eq. 8: a complex pair where Delta_2D < 0 (METHOD.md section 3)
+    else:  # eq. 8: a complex pair where Delta_2D < 0 (docs/method.md §3)
         np.testing.assert_array_equal((delta < 0)[clear], complex_pair[clear])
     # Both regimes are represented.
     assert 0.1 < complex_pair.mean() < 0.9
@@ -399,7 +399,7 @@ def test_rotation_and_strain_classes_from_particles(dim):
 
 
 def test_classes_2d_by_hand():
-    """Solid rotation and pure strain in 2D, and the paper's sign error (METHOD.md §3)."""
+    """Solid rotation and pure strain in 2D, and the paper's sign error (docs/method.md §3)."""
     import xarray as xr
 
     w, s = 2.0, 1.5

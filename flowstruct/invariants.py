@@ -128,8 +128,8 @@ def invariants(A, compressible=True, backend="cpu"):
     2D (eqs. 3 and 8): ``P = -tr A``, ``Q = det A``, ``Delta = P^2 - 4 Q`` (with
     ``compressible=False``: ``P = 0``, ``Delta = -4 Q``). **Sign:** the eigenvalues are a
     complex pair (focus, rotation) where ``Delta < 0`` and real where ``Delta > 0``; the
-    paper's sentence (9) says the opposite, which contradicts its own eq. (8) (METHOD.md
-    section 3). Solid rotation ``[[0, -w], [w, 0]]`` has ``P = 0``, ``Q = w^2``,
+    paper's sentence (9) says the opposite, which contradicts its own eq. (8) (docs/method.md
+    §3). Solid rotation ``[[0, -w], [w, 0]]`` has ``P = 0``, ``Q = w^2``,
     ``Delta = -4 w^2 < 0``.
 
     Parameters

@@ -14,16 +14,17 @@ max-speed error ``|max|v| / (U exp(-8 pi^2 t / Re)) - 1|`` and the L1 error of t
 ``mean_a | |v_a| - |v_e(x_a)| | / mean_a |v_e(x_a)|`` with ``v_e`` the exact field at the
 particles' positions, and the wall time, so the cost of each digit is visible.
 
-Measured (2026-12-18, 2 threads on a shared 2-core machine, load 5-12, so wall times are
-rough), t = 2, max-speed / L1 errors:
+Measured (2026-12-18, 2 threads on a shared 2-core machine), t = 2, max-speed / L1 errors,
+wall seconds (load average):
 
-    scheme  A   nx = 25           nx = 50           wall s (nx 25 / 50)
-    paper   10  10.75% / 8.94%    6.81% / 7.91%     114 / 218
-    delta   10  41.83% / 49.36%   41.99% / 50.59%   121 / 768 (load 12)
-    delta   30  24.46% / 35.29%   -                 400 (load 12)
+    scheme  A   nx = 25                 nx = 50                  nx = 100
+    paper   10  10.75% / 8.94%  3 (1.4)  6.81% / 7.91%  15 (1.4)  11.95% / 5.34%  228 (3.9)
+    delta   10  41.83% / 49.36%  3 (3.9) 41.99% / 50.59% 167 (4.0) -
+    delta   30  24.46% / 35.29%  400 (12)
 
 The "delta" scheme (continuity density + delta-SPH diffusion, delta = 0.1) as it stands
 is far more dissipative here than the paper scheme and does not converge: not a default.
+(Its wall time at nx = 50 is unexplained: the dam break costs 9 s against the paper's 7 s.)
 """
 
 from __future__ import annotations

@@ -10,7 +10,8 @@ of the file (kind tracer, with their parent); tracers not yet seeded are seeded 
 resumed run reaches ``tracers.start``.
 
 Not resumable (refused with a message): a scene with an ``[inlet]`` (its injection state is
-not in the file), the CUDA backend, a file without the ``resume_*`` attributes, and a scene
+not in the file), a scheme other than ``"paper"`` (its density is carried in time), the CUDA
+backend, a file without the ``resume_*`` attributes, and a scene
 that differs from the file's in anything but ``end_time`` and ``numerics.max_steps``.
 """
 
@@ -85,6 +86,11 @@ def check_resumable(scene, out, backend: str) -> None:
     if scene.inlet is not None:
         raise ValueError("--resume: a scene with an [inlet] cannot be resumed (its injection "
                          "state is not stored in the history)")
+    if scene.numerics.scheme != "paper":
+        # The delta scheme carries density in time; restarting it from the frame's stored
+        # density is exact only in float64 output and is not tested yet.
+        raise ValueError(f"--resume: numerics.scheme = {scene.numerics.scheme!r} cannot be "
+                         "resumed yet (its density is integrated, not summed); only 'paper'")
     frame = read_last_frame(out)
     _check_same_scene(scene, frame, out)
     if not frame.time < scene.end_time:

@@ -218,7 +218,7 @@ def test_a_compressed_fluid_stops_the_run_before_its_first_frame(tmp_path):
     out = tmp_path / "db.nc"
     out.write_bytes(b"an earlier history")
     scene = solver.load_scene("dam_break_2d", spacing=0.1, end_time=0.1, fluid__c_s=2.0)
-    with pytest.raises(solver.SimulationError, match="max_density_deviation = 0.1") as info:
+    with pytest.raises(solver.SimulationError, match="max_density_deviation = 0.25") as info:
         solver.run(scene, out, progress=False, overwrite=True)
     assert info.value.summary.status == "unstable" and info.value.summary.frames == 0
     assert out.read_bytes() == b"an earlier history"  # nothing good to replace it with

@@ -111,3 +111,14 @@ def test_a_scene_with_an_inlet_is_not_resumable(tmp_path):
     out.write_bytes(b"not used")
     with pytest.raises(ValueError, match=r"\[inlet\] cannot be resumed"):
         solver.run(scene, out, resume=True, progress=False)
+
+
+def test_the_delta_scheme_is_refused_with_a_message(tmp_path):
+    out = tmp_path / "tg.nc"
+    scene = solver.load_scene("taylor_green_2d", spacing=0.1, end_time=0.02,
+                              output_interval=0.01, numerics__scheme="delta")
+    solver.run(scene, out, progress=False)
+    longer = solver.load_scene("taylor_green_2d", spacing=0.1, end_time=0.04,
+                               output_interval=0.01, numerics__scheme="delta")
+    with pytest.raises(ValueError, match="scheme = 'delta' cannot be resumed"):
+        solver.run(longer, out, progress=False, resume=True)

@@ -515,8 +515,8 @@ def test_closed_box_has_a_lid():
     _check_particles(scene, parts)
 
 
-def test_max_density_deviation_defaults_to_a_tenth_and_accepts_inf():
-    assert load_scene("dam_break_2d").numerics.max_density_deviation == 0.1
+def test_max_density_deviation_defaults_to_a_quarter_and_accepts_inf():
+    assert load_scene("dam_break_2d").numerics.max_density_deviation == 0.25
     scene = load_scene("dam_break_2d", overrides={"numerics.max_density_deviation":
                                                          float("inf")})
     assert scene.numerics.max_density_deviation == float("inf")

@@ -36,7 +36,7 @@ The TOML layout (all quantities SI)::
     precision = "float64"        # "float64" | "float32"
     max_steps = 100000           # optional cap on the number of steps (without it, a run
                                  # needing > 1e8 steps is refused: solver.preflight)
-    max_density_deviation = 0.1  # stop when rho/rho0 - 1 > this at a frame (0 or inf: off)
+    max_density_deviation = 0.25  # stop when rho/rho0 - 1 > this at a frame (0 or inf: off)
 
     [output]                     # optional: how the history stores its fields
     precision = "float64"        # "float64" (the run's precision, no loss) | "float32"

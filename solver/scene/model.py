@@ -141,7 +141,10 @@ class Numerics:
     ending at the last good frame) when, at an output frame, some fluid particle is
     compressed beyond ``rho/rho0 - 1 > max_density_deviation`` (docs/method.md §1: weak
     compressibility; only compression counts, because summation density drops at a free
-    surface without any error); 0 or ``inf`` switches the check off. A run also warns once
+    surface without any error); 0 or ``inf`` switches the check off. The default, 0.25,
+    lets through the local spikes of an impact (15 % where the bundled dam break's surge
+    hits the far wall at c_s = 10 sqrt(2 g H)) and stops a c_s far too small (66 % at once
+    for the dam break at c_s = 2 m/s, Mach 7). A run also warns once
     when ``|v|max > c_s / 10`` (Mach 0.1). ``scheme`` selects the discretisation
     (:mod:`solver.integrator`): ``"paper"`` (summation density, docs/method.md §1) or
     ``"delta"`` (continuity density with delta-SPH density diffusion).
@@ -162,7 +165,7 @@ class Numerics:
     max_steps: int | None = key("an integer >= 1 (step cap)", lambda v: v >= 1, default=None)
     max_density_deviation: float = key(
         "a number >= 0 (largest fluid compression rho/rho0 - 1; 0 or inf: no check)",
-        non_negative, default=0.1, infinite=True)
+        non_negative, default=0.25, infinite=True)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -29,7 +29,7 @@ KERNEL_IDS = {"wendland_c2": 0, "cubic_spline": 1}
 SUPPORT = 2.0
 
 #: Default target neighbour counts (particles inside the support, self included, on a
-#: lattice). 55 in 3D follows the paper (METHOD.md §1, h ~ 1.18 dx). In 2D the same h/dx
+#: lattice). 55 in 3D follows the paper (docs/method.md §1, h ~ 1.18 dx). In 2D the same h/dx
 #: would give 18, but with so few neighbours still water develops a slowly growing
 #: layer-pairing mode at the free surface (measured: mean speed 4e-4 -> 7e-3 m/s over 1 s);
 #: 24 (h ~ 1.38 dx) settles instead, so 24 is the 2D default.

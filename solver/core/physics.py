@@ -1,7 +1,7 @@
 """The weakly compressible SPH equations, one scalar function per idea.
 
-Equation numbers refer to the seed paper (``shared/seed_paper.txt``) as restated in
-``shared/METHOD.md`` §1. Notation: ``a`` is the particle being updated, ``b`` a neighbour,
+Equation numbers refer to the paper the project grows from, as ``docs/method.md`` §1
+restates it. Notation: ``a`` is the particle being updated, ``b`` a neighbour,
 ``x_ab = x_a - x_b``, ``v_ab = v_a - v_b``, ``r = |x_ab|``, and
 ``grad_a W_ab = x_ab / r * dW/dr``. Each function returns a scalar that the pair loop
 multiplies by a vector (``x_ab`` or ``v_ab``), so the same source serves 2D and 3D and

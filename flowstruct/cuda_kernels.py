@@ -22,6 +22,7 @@ from numba import cuda
 
 from solver.core.cuda_target import launch
 from solver.core.jit import cuda_device_functions
+from solver.core.schema import KIND_FLUID
 
 # Importing vgt_loops registers its loop bodies and the solver primitives they call.
 from .vgt_loops import Frame, NeighbourList, PairBox
@@ -39,7 +40,7 @@ def gradient_sums(frame, velocity, neighbours, kernel, box, use_boundary, sph, m
     every fluid particle; ``sph`` and ``moment`` arrive NaN-filled and fluid rows are
     overwritten."""
     a = cuda.grid(1)
-    if a >= frame.position.shape[0] or frame.kind[a] != 0:
+    if a >= frame.position.shape[0] or frame.kind[a] != KIND_FLUID:
         return
     _store_tensor(moment, a, _gradient_sums(a, frame, velocity, neighbours, kernel, box,
                                             use_boundary, sph))

@@ -34,6 +34,7 @@ import numpy as np
 import xarray as xr
 
 from solver.core.neighbours import build_cells, make_grid
+from solver.core.schema import KIND_FLUID
 
 from .classify import FLOW_CLASSES, SECTORS_2D, SECTORS_3D, classify_flow, classify_topology
 from .criteria import vorticity
@@ -369,7 +370,7 @@ def label_structures(ds, kind="rotation", *, eps_A=0.5, method="corrected", clas
         min_particles = default_min_particles(dimension)
     radius = float(link_radius) if link_radius else 2.0 * float(ds.attrs["smoothing_length"])
     box = periodic_box(ds.attrs, dimension)
-    member = (classes == code) & (ds.kind == 0)
+    member = (classes == code) & (ds.kind == KIND_FLUID)
     position = ds.position
     if same_sense:
         sense = _sense(vgt, dimension)

@@ -76,6 +76,7 @@ import xarray as xr
 from solver.core import schema
 from solver.core.kernels import KernelConstants
 from solver.core.neighbours import CellGrid, build_cells, make_grid, neighbour_list
+from solver.core.schema import KIND_FLUID
 
 from .neighbour_cache import NeighbourCache
 from .periodic import periodic_box
@@ -312,7 +313,7 @@ def _gradient_block(block, frame, velocity, neighbours, kernel, box, settings, s
     """:func:`_gradient_sums` for the fluid particles of one block."""
     first = np.int64(block) * _BLOCK  # prange's index is unsigned: keep the body signed
     for a in range(first, min(frame.position.shape[0], first + _BLOCK)):
-        if frame.kind[a] != 0:
+        if frame.kind[a] != KIND_FLUID:
             continue
         m = vgt_gradient_sums(a, frame, velocity, neighbours, kernel, box,
                               settings.use_boundary, sph)
@@ -355,7 +356,7 @@ def _correct(sph, moment, kind, settings):
     result = sph.copy()
     valid = np.zeros(n, dtype=np.bool_)
     for a in numba.prange(n):
-        if kind[a] == 0:
+        if kind[a] == KIND_FLUID:
             valid[a] = _correct_particle(a, result, _moment_tuple(moment, a), settings)
     return result, valid
 

@@ -28,6 +28,7 @@ import numpy as np
 from solver.core.jit import sph_function
 from solver.core.kernels import KernelConstants, kernel_shape, kernel_shape_dq_over_q
 from solver.core.neighbours import minimum_image
+from solver.core.schema import KIND_BOUNDARY, KIND_FLUID
 
 
 class Frame(NamedTuple):
@@ -133,7 +134,7 @@ def vgt_gradient_sums(a, frame, velocity, neighbours, kernel, box, use_boundary,
     va2 = velocity[a, 2] if three else 0.0
     for m in range(neighbours.count[a]):
         b = index[a, m]
-        if kind[b] == 1 and not use_boundary:
+        if kind[b] == KIND_BOUNDARY and not use_boundary:
             continue
         # The minimum image written out here and in vgt_smoothing_sums rather than in a
         # helper: an IR-inlined helper taking arrays, called per pair, ran 2x slower.
@@ -182,7 +183,7 @@ def vgt_usable(tensor, kind, a):
     """Whether ``tensor[a]`` takes part in eq. 28: a fluid particle's, every component
     finite (walls and tracers carry NaN, and a NaN tensor must not leak into its
     neighbours)."""
-    return kind[a] == 0 and vgt_finite_tensor(tensor, a)
+    return kind[a] == KIND_FLUID and vgt_finite_tensor(tensor, a)
 
 
 @sph_function(inline=True)

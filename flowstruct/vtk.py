@@ -175,7 +175,6 @@ def _structure_fields(ds, A, wanted, eps_A, method):
     (its track over the whole history, which needs every frame's labels first)."""
     from .structure_labels import label_structures
     from .structure_tracks import particle_tracks, track_structures
-
     from .vgt import smooth_vgt
 
     smoothed = smooth_vgt(A, ds, eps_A) if eps_A else A  # what label_structures classifies

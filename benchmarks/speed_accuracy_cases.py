@@ -8,7 +8,7 @@ set-up and numba cache load included, as a user waits for it); analysis cases ti
 analysis call after one warm-up call on a small input (compilation excluded).
 
 Known answers come from the package (:mod:`flowstruct.analytic_flows`) and from the tests'
-helpers (``tests/test_validation.py``, ``tests/test_vgt_accuracy.py``, the reference
+helpers (``tests/solver_tests/test_validation.py``, ``tests/flowstruct_tests/test_vgt_accuracy.py``, the reference
 reader in ``tests/conftest.py``), imported rather than copied.
 """
 
@@ -27,9 +27,12 @@ G = 9.81
 
 
 def _tests_module(name):
-    """A helper module of tests/ (its analytic fields and readers), imported by name."""
-    if str(REPO / "tests") not in sys.path:
-        sys.path.insert(0, str(REPO / "tests"))
+    """A helper module of tests/ (its analytic fields and readers), imported by name from
+    tests/ or the folders mirroring the packages (tests/solver_tests, tests/flowstruct_tests)."""
+    for folder in (REPO / "tests", REPO / "tests" / "solver_tests",
+                   REPO / "tests" / "flowstruct_tests"):
+        if str(folder) not in sys.path:
+            sys.path.insert(0, str(folder))
     return __import__(name)
 
 

@@ -1,6 +1,6 @@
 """CPU-GPU parity: the same tiny scenes stepped by both backends, compared.
 
-Used by tests/test_cuda_backend.py (the CUDA side under the simulator, in a subprocess,
+Used by tests/solver_tests/test_cuda_backend.py (the CUDA side under the simulator, in a subprocess,
 because ``NUMBA_ENABLE_CUDASIM`` must be set before numba is imported) and by
 benchmarks/gpu_check.py (on a real device)::
 

@@ -20,7 +20,7 @@ from flowstruct import vtk
 from flowstruct.readers import open_dualsphysics, open_pysph
 from solver.core.history import HistoryWriter
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).resolve().parents[1] / "data"
 FLOWSTRUCT = Path(sys.executable).with_name("flowstruct")
 
 

@@ -11,7 +11,7 @@ from test_history import write_example
 from flowstruct import open_history
 from solver.core import schema
 
-DOC = Path(__file__).resolve().parents[1] / "data_schema.md"
+DOC = Path(__file__).resolve().parents[2] / "data_schema.md"
 
 ON_DISK = "On-disk variables"
 PRESENTED = "Variables as `open_history` presents them"
@@ -140,7 +140,7 @@ def test_written_file_has_everything_documented(tables, tmp_path, dimension):
             assert getattr(var, "units", None) == units_of(row["Units"], dimension), name
             assert var.long_name, name
         for name in rows_by_name(tables, ATTRIBUTES):
-            if name == "static_kinds":  # the compact layout's (tests/test_history_size.py)
+            if name == "static_kinds":  # the compact layout's (tests/solver_tests/test_history_size.py)
                 assert name not in nc.ncattrs()
                 continue
             assert name in nc.ncattrs(), f"global attribute {name} not written"

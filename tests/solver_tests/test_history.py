@@ -15,7 +15,7 @@ from flowstruct import HistoryFormatError, from_arrays, open_history
 from solver.core import schema
 from solver.core.history import HistoryWriter
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 N_PARTICLES = 12
 N_FRAMES = 21
 BIRTH_FRAME = 5

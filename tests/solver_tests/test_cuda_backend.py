@@ -36,7 +36,7 @@ import solver
 from solver.core import cuda_target
 from solver.integrator import Stepper
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 HAS_ADD_PARTICLES = hasattr(Stepper, "add_particles")
 
 #: Cases stepped through the stepper API here (the periodic float64 case goes through

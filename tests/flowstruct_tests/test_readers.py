@@ -26,7 +26,7 @@ from flowstruct.io import HistoryFormatError
 from flowstruct.readers import IncompleteOutputError, open_dualsphysics, open_pysph
 from solver.core.kernels import KernelConstants
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).resolve().parents[1] / "data"
 sys.path.insert(0, str(DATA))
 import make_dualsphysics_fixture as dsph_fixture
 

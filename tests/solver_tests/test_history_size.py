@@ -17,7 +17,7 @@ from solver.core import layout, schema
 from solver.core.history import HistoryWriter
 from solver.scene import load_scene
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).resolve().parents[1] / "data"
 LEGACY = DATA / "legacy_dam_break_2d.nc"
 
 #: The issue's target: bytes per fluid particle-frame of the default scene, float64.

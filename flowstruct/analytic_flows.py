@@ -15,7 +15,7 @@ Advection
     step ``dt = 0.05`` (200 steps) gives final positions within 5e-8 (median) and 4e-5
     (worst, seeds on the FTLE ridges, where errors grow like exp(FTLE T) ~ 200) of a half
     step, and FTLEs within 1e-8 (median); ``dt = 0.1`` is 16x less accurate in position and
-    twice as fast (``tests/test_ftle.py``, ``benchmarks/ftle_throughput.py``).
+    twice as fast (``tests/flowstruct_tests/test_ftle.py``, ``benchmarks/ftle_throughput.py``).
 
 Every name here is also importable from :mod:`flowstruct.ftle` and :mod:`flowstruct`.
 

@@ -8,7 +8,7 @@ particles, absent particles, zero tensors after normalisation). Precision: invar
 normalised (eq. 29) tensors computed in float32 carry ``|Delta|`` errors up to 3.4e-7 (2D)
 and 3.6e-9 (3D), so float32 and float64 classes differ only where ``|Delta|`` is below
 1e-6 (2D) / 1e-8 (3D): never on 400,000 random normal 3D matrices, for 41 % (2D) / 28 %
-(3D) of tensors built near the Delta = 0 surface (measured in tests/test_vgt_extremes.py).
+(3D) of tensors built near the Delta = 0 surface (measured in tests/flowstruct_tests/test_vgt_extremes.py).
 """
 
 from __future__ import annotations

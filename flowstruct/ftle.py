@@ -28,7 +28,7 @@ Deformation gradient on scattered points
     ``(x1(i+1) - x1(i-1)) / (2 dx)`` of the grid method; the default ``3**d - 1`` neighbours
     (the full lattice stencil) averages three such differences per direction, which is
     more robust on disordered SPH particles and slightly smooths sharp ridges (quantified in
-    ``tests/test_ftle.py``).
+    ``tests/flowstruct_tests/test_ftle.py``).
 
 Degenerate neighbourhoods
     A particle is *invalid* (FTLE NaN, ``ftle_valid`` False) when it has fewer than

@@ -20,7 +20,7 @@ Default ranges (``range=None``), for a tensor of unit Frobenius norm (eq. 29), 3
   (with ``compressible=False`` invariants, ``Q = -tr(A A)/2`` lies in [-1/2, 1/2]).
 
 So the defaults are ``Q`` in [-0.5, 1.0] and ``R`` in [-0.2, 0.2]; no normalised tensor
-falls outside them (checked on random tensors in ``tests/test_pdf.py``), and values beyond a
+falls outside them (checked on random tensors in ``tests/flowstruct_tests/test_pdf.py``), and values beyond a
 default bound by round-off (e.g. ``Q = -0.5000000000000001`` for pure strain) are counted in
 the edge bin instead of being dropped.
 """

@@ -42,7 +42,7 @@ a one-sided estimate that misses the wall's shear. The VGT is computed for fluid
 particles only (kind 0); boundary particles, tracers and particles absent from a frame
 (NaN position) get NaN.
 
-Degenerate input, decided here and tested in tests/test_vgt_extremes.py:
+Degenerate input, decided here and tested in tests/flowstruct_tests/test_vgt_extremes.py:
 
 * A particle with no neighbours (isolated) gets ``A = 0`` from eq. 27 and, its moment
   matrix being zero, ``vgt_valid = False`` with either method (never a division by zero);
@@ -545,7 +545,7 @@ def _frame_smooth(tensor, position, density, mass, kind, *, geometry, eps, itera
 #: The stable limit of eq. 28 on a periodic square/cubic lattice (Wendland C2, default
 #: h/dx): the analytic ``2 / max_k S(k)`` of the lattice's highest mode (the checkerboard,
 #: k = pi/dx along every axis), 2.054 (2D) and 2.025 (3D); 50 iterations of a checkerboard
-#: shrink at 0.98 and grow at 1.02 times it (tests/test_vgt_extremes.py).
+#: shrink at 0.98 and grow at 1.02 times it (tests/flowstruct_tests/test_vgt_extremes.py).
 LATTICE_STABLE_EPS_A = {2: 2.05, 3: 2.03}
 
 
@@ -714,7 +714,7 @@ def smooth_vgt(A, ds, eps_A, iterations=1, backend="cpu"):
     (1 - cos k.x_ab)``, and the limit ``2 / lambda_max`` is 2.05 in 2D (24 neighbours;
     ``1 / max_a D_a = 1.40``) and 2.03 in 3D (55; 1.31), as measured by iterating a
     checkerboard and white noise (:data:`LATTICE_STABLE_EPS_A`,
-    tests/test_vgt_extremes.py). Disordered particles give lower limits: 1.64 (2D) and
+    tests/flowstruct_tests/test_vgt_extremes.py). Disordered particles give lower limits: 1.64 (2D) and
     1.61 (3D) with summation densities, 0.93 and 0.87 with uniform random positions
     and ``m/rho = dx^d`` (clumps of particles with unchanged volumes).
 

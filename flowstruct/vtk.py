@@ -14,7 +14,7 @@ unsmoothed VGT (s-1).
 :func:`write_xdmf` writes an XDMF description beside a history so that ParaView's XDMF
 reader opens the netCDF-4 (HDF5) file itself, without a copy.
 
-The writer is numpy and the standard library only; ``tests/test_vtk.py`` reads the files
+The writer is numpy and the standard library only; ``tests/flowstruct_tests/test_vtk.py`` reads the files
 back with meshio.
 """
 

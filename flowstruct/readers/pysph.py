@@ -31,7 +31,7 @@ from ._npz import PickleRefused, load_member
 __all__ = ["PYSPH_DEFAULT_KERNEL", "PYSPH_KERNELS", "PickleRequiredError", "open_pysph"]
 
 #: PySPH kernel class -> flowstruct kernel, where they are the same function of q = r/h
-#: with support 2h (checked against PySPH's own values in tests/test_readers.py).
+#: with support 2h (checked against PySPH's own values in tests/flowstruct_tests/test_readers.py).
 #: PySPH's QuinticSpline, Gaussian, SuperGaussian (support 3h), WendlandQuinticC4 and
 #: WendlandQuinticC6 have no equivalent here: such output is refused unless ``kernel=``
 #: names one of ours explicitly (an approximation the user then chooses).

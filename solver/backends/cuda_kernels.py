@@ -6,7 +6,7 @@ functions (:func:`solver.core.jit.cuda_device_functions`). The neighbour search 
 loops are not written here: each kernel is a thread shell around the per-particle body the
 CPU's prange loop calls (:func:`solver.core.neighbours.neighbours_of` and the functions of
 :mod:`solver.backends.passes`), so that CPU and GPU run the same operations in the same
-order and differ only by floating-point rounding (see tests/test_cuda_backend.py).
+order and differ only by floating-point rounding (see tests/solver_tests/test_cuda_backend.py).
 
 Layout choices for the device:
 

@@ -8,7 +8,7 @@ particle index and a few records (below), registered with
 :func:`solver.core.jit.cuda_device_functions` compiles the same source as a CUDA device
 function, which :mod:`solver.backends.cuda_kernels` calls from one thread per particle.
 The two targets therefore run the same operations in the same order (bitwise equal under
-the CUDA simulator, tests/test_cuda_backend.py). The neighbours are read
+the CUDA simulator, tests/solver_tests/test_cuda_backend.py). The neighbours are read
 through :func:`solver.core.neighbours.neighbour`, whose CUDA variant reads the device's
 transposed list.
 

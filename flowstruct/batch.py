@@ -418,11 +418,7 @@ def reduce_histories(paths, eps_A=(0.0, 0.25, 0.5), *, method="corrected", frame
                 print(file=sys.stderr)
             results = client.gather(futures)
         else:
-            kwargs = {"scheduler": "threads"}
-            if num_workers is not None:
-                kwargs["num_workers"] = int(num_workers)
-            with _FrameBar(n_frames, progress):
-                results = dask.compute(*totals, **kwargs)
+            results = _compute_threaded(totals, n_frames, num_workers, progress)
     except (FrameReductionError, HistoryFormatError):
         raise
     except Exception as err:  # e.g. a worker lost: no single frame to blame
@@ -430,6 +426,24 @@ def reduce_histories(paths, eps_A=(0.0, 0.25, 0.5), *, method="corrected", frame
                            f"{type(err).__name__}: {err}") from err
     return _assemble(infos, results, chain, frames, time_range)
 
+
+
+def _compute_threaded(totals, n_frames, num_workers, progress):
+    """``dask.compute`` on the threaded scheduler, in a pool of its own that is shut down
+    (waiting) before returning or raising: when one frame fails, the frames still being
+    read must not go on behind the caller's back, since netCDF-C and HDF5 are not
+    thread-safe and the caller may open or write a file next."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    import dask
+
+    workers = int(num_workers) if num_workers is not None else (os.cpu_count() or 1)
+    pool = ThreadPoolExecutor(max(1, workers))
+    try:
+        with _FrameBar(n_frames, progress):
+            return dask.compute(*totals, scheduler="threads", pool=pool)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 class _FrameBar:
     """A tqdm bar over the frame tasks of the threaded scheduler (a dask callback)."""

@@ -99,3 +99,29 @@ def double_gyre_history(n=(81, 41), t0=0.0, T=10.0, frames=21, flow=None):
     return flowstruct.from_arrays(
         positions, velocity, RHO * dx * (1.0 / n[1]), np.full(positions.shape[:2], RHO),
         1.3 * dx, time=times, spacing=dx)
+
+
+def abc_history(path, frames=3):
+    """A 3D ABC flow on a periodic 12^3 lattice whose phase moves by 0.1 per frame
+    (rotation-dominated tubes), written by the solver's own HistoryWriter to ``path``."""
+    from solver.core.history import HistoryWriter
+
+    m, dx = 12, 1.0 / 12
+    g = (np.arange(m) + 0.5) * dx
+    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    n, k = len(x), 2 * np.pi
+    attrs = {"scene": "synthetic", "kernel": "wendland_c2", "dimension": 3, "spacing": dx,
+             "smoothing_length": 1.3 * dx, "neighbours": 70.0, "rho0": RHO, "c_s": 20.0,
+             "gamma": 7.0, "alpha": 0.1, "beta": 0.0, "xsph_eps": 0.5, "viscosity": 0.0,
+             "background_pressure": 0.0, "clamp_negative_pressure": False,
+             "periodic": (True, True, True), "domain_lower": (0.0, 0.0, 0.0),
+             "domain_upper": (1.0, 1.0, 1.0), "precision": "float64",
+             "code_version": "test", "scene_toml": ""}
+    with HistoryWriter(path, particle_id=np.arange(n), mass=np.full(n, RHO * dx ** 3),
+                       kind=np.zeros(n, np.int8), dimension=3, attrs=attrs) as writer:
+        for f in range(frames):
+            v = np.stack([np.sin(k * x[:, 2] + 0.1 * f) + np.cos(k * x[:, 1]),
+                          np.sin(k * x[:, 0]) + np.cos(k * x[:, 2] + 0.1 * f),
+                          np.sin(k * x[:, 1]) + np.cos(k * x[:, 0])], -1)
+            writer.write_frame(0.1 * f, x, v, np.full(n, RHO), np.zeros(n))
+    return path

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from _structure_flows import (
+    abc_history,
     lamb_oseen_circulation,
     lamb_oseen_velocity,
     taylor_green,
@@ -156,27 +157,7 @@ def test_write_structures_from_a_history_file(tmp_path):
     the 3D properties and the tracks, CF attributes on every variable."""
     import xarray as xr
 
-    from solver.core.history import HistoryWriter
-
-    m, dx = 12, 1.0 / 12
-    g = (np.arange(m) + 0.5) * dx
-    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
-    n, k = len(x), 2 * np.pi
-    attrs = {"scene": "synthetic", "kernel": "wendland_c2", "dimension": 3, "spacing": dx,
-             "smoothing_length": 1.3 * dx, "neighbours": 70.0, "rho0": 1000.0, "c_s": 20.0,
-             "gamma": 7.0, "alpha": 0.1, "beta": 0.0, "xsph_eps": 0.5, "viscosity": 0.0,
-             "background_pressure": 0.0, "clamp_negative_pressure": False,
-             "periodic": (True, True, True), "domain_lower": (0.0, 0.0, 0.0),
-             "domain_upper": (1.0, 1.0, 1.0), "precision": "float64",
-             "code_version": "test", "scene_toml": ""}
-    path = tmp_path / "h.nc"
-    with HistoryWriter(path, particle_id=np.arange(n), mass=np.full(n, 1000 * dx ** 3),
-                       kind=np.zeros(n, np.int8), dimension=3, attrs=attrs) as writer:
-        for f in range(3):  # an ABC flow whose phase moves: rotation dominated tubes
-            v = np.stack([np.sin(k * x[:, 2] + 0.1 * f) + np.cos(k * x[:, 1]),
-                          np.sin(k * x[:, 0]) + np.cos(k * x[:, 2] + 0.1 * f),
-                          np.sin(k * x[:, 1]) + np.cos(k * x[:, 0])], -1)
-            writer.write_frame(0.1 * f, x, v, np.full(n, 1000.0), np.zeros(n))
+    path = abc_history(tmp_path / "h.nc")
     paths = flowstruct.write_structures(path, tmp_path / "s.nc", figure=False)
     out = xr.open_dataset(paths["structures"])
     assert {"structure_label", "mean_vorticity", "vorticity_axis", "mean_R", "track",

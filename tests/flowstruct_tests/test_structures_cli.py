@@ -5,35 +5,16 @@ import meshio
 import numpy as np
 import pytest
 import xarray as xr
+from _structure_flows import abc_history
 
 import flowstruct
 from flowstruct.cli import main
-from solver.core.history import HistoryWriter
 
 
 @pytest.fixture(scope="module")
 def history(tmp_path_factory):
     """A periodic 3D ABC flow whose phase moves over three frames: rotation-dominated tubes."""
-    m, dx = 12, 1.0 / 12
-    g = (np.arange(m) + 0.5) * dx
-    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
-    n, k = len(x), 2 * np.pi
-    attrs = {"scene": "synthetic", "kernel": "wendland_c2", "dimension": 3, "spacing": dx,
-             "smoothing_length": 1.3 * dx, "neighbours": 70.0, "rho0": 1000.0, "c_s": 20.0,
-             "gamma": 7.0, "alpha": 0.1, "beta": 0.0, "xsph_eps": 0.5, "viscosity": 0.0,
-             "background_pressure": 0.0, "clamp_negative_pressure": False,
-             "periodic": (True, True, True), "domain_lower": (0.0, 0.0, 0.0),
-             "domain_upper": (1.0, 1.0, 1.0), "precision": "float64",
-             "code_version": "test", "scene_toml": ""}
-    path = tmp_path_factory.mktemp("abc") / "abc.nc"
-    with HistoryWriter(path, particle_id=np.arange(n), mass=np.full(n, 1000 * dx ** 3),
-                       kind=np.zeros(n, np.int8), dimension=3, attrs=attrs) as writer:
-        for f in range(3):
-            v = np.stack([np.sin(k * x[:, 2] + 0.1 * f) + np.cos(k * x[:, 1]),
-                          np.sin(k * x[:, 0]) + np.cos(k * x[:, 2] + 0.1 * f),
-                          np.sin(k * x[:, 1]) + np.cos(k * x[:, 0])], -1)
-            writer.write_frame(0.1 * f, x, v, np.full(n, 1000.0), np.zeros(n))
-    return path
+    return abc_history(tmp_path_factory.mktemp("abc") / "abc.nc")
 
 
 def test_structures_command_writes_what_write_structures_writes(history, tmp_path, capsys):

@@ -28,6 +28,9 @@ case. What is left of the labels' 0.52 CPU-s: the union-find (~0.3), and gatheri
 members' positions and rotation senses into cell order (~0.1, random reads: a history
 stores particles in id order). cKDTree.query_pairs + csgraph on the same members, without
 the co-rotation rule: 9.6 s wall against our 1.19 s, same partition.
+
+On the idle machine (load average 1.3, the same day, best of 3, ``--no-scipy``): labels
+0.394 s wall / 0.520 CPU-s, properties 0.105 s / 0.112 CPU-s: 0.499 s per 1M-particle frame.
 """
 
 from __future__ import annotations

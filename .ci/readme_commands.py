@@ -10,7 +10,7 @@ import sys
 
 def setup_commands(readme: str) -> list[str]:
     section = readme.split("\n## Set-up", 1)[1].split("\n## ", 1)[0]
-    blocks = re.findall(r"```bash\n(.*?)```", section, flags=re.S)[:2]
+    blocks = re.findall(r"```bash\n(.*?)```", section, flags=re.DOTALL)[:2]
     return [" ".join(block.replace("\\\n", " ").split()) for block in blocks]
 
 

@@ -225,8 +225,8 @@ def main(argv=None):
     parser.add_argument("--pysph", metavar="PYTHON", help="python of a PySPH 1.0b2 venv")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--cases", nargs="+", help="run only these cases")
-    parser.add_argument("--schemes", nargs="+", default=["paper", "low_dissipation"],
-                        help="numerics.scheme values (skipped while the key does not exist)")
+    parser.add_argument("--schemes", nargs="+", default=["paper", "delta"],
+                        help="numerics.scheme values (default: paper delta)")
     parser.add_argument("--tg-nx", type=int, nargs="+",
                         help="our Taylor-Green resolutions instead of the mode's")
     parser.add_argument("--run-timeout", type=float, default=3600.0)

@@ -261,21 +261,6 @@ def open_pysph(paths_or_glob, *, kernel=None, smoothing_length=None, dimension=N
     allow_partial : bool
         Read a set with missing output times or unreadable files (warning) rather than
         raising :class:`IncompleteOutputError`.
-
-    Returns
-    -------
-    xarray.Dataset
-        As :func:`flowstruct.open_history` (dask-backed, one chunk per frame). Particles
-        are the arrays' particles, fluid arrays first, in file order within each array
-        (PySPH's ``gid`` where it is set, i.e. in parallel runs). Arrays whose velocity is
-        not stored (PySPH's fixed walls) get velocity 0. The ``spacing`` attribute is
-        estimated as ``(m / rho)^(1/dimension)`` of the fluid in the first file (PySPH
-        does not store dx). Attributes ``pysph_arrays`` and ``pysph_kernel`` record the
-        origin.
-
-    Notes
-    -----
-    ``.npz`` files hold pickled dicts, read with ``allow_pickle=True``: open only files
     allow_pickle : bool, default False
         ``.npz`` files only: unpickle them with numpy (``np.load(allow_pickle=True)``),
         which can run arbitrary code from the file: only for files you trust. Not needed

@@ -4,8 +4,10 @@ Each pair loop visits one particle ``a`` per iteration (``numba.prange``, so thr
 write to the same particle) and gathers from its neighbours ``b`` through the Verlet list
 of :func:`solver.core.neighbours.build_neighbour_list`. The loop bodies are not written
 here: they are the per-particle functions of :mod:`solver.backends.passes`, which the CUDA
-backend compiles too, and numba inlines them into the shells below. Loops write into
-preallocated arrays, so a step allocates nothing.
+backend compiles too, and numba inlines them into the shells below. The integration loops
+(the predictor-corrector's updates, shifting, gravity, and the reductions the step checks)
+are shells in the same way, around :mod:`solver.backends.integration_bodies`. Loops write
+into preallocated arrays, so a step allocates nothing.
 
 Particle kinds are those of :mod:`solver.core.schema` (fluid, boundary, tracer, inlet). A
 scene without tracers or an inlet has no rows of those kinds, and the loops skip their
@@ -19,8 +21,16 @@ import math
 import numba
 import numpy as np
 
-from ..core.neighbours import minimum_image
-from ..core.schema import KIND_BOUNDARY, KIND_FLUID, KIND_INLET, KIND_TRACER
+from .integration_bodies import (
+    add_gravity_at,
+    advance_at,
+    advance_density_at,
+    displacement2_at,
+    extrapolate_at,
+    shift_at,
+    speeds_at,
+    wrap_at,
+)
 from .passes import (
     concentration_gradient_at,
     continuity_at,
@@ -84,9 +94,15 @@ def tracer_velocity_pass(particles, kernel, neighbours, transport):
         tracer_velocity_at(a, particles, kernel, neighbours, transport)
 
 
+# The shells around the per-particle bodies of solver.backends.integration_bodies: the
+# updates are serial, they stream through memory once, and a parallel launch costs more
+# than the loop itself below ~10^5 particles (shifting, once per step, runs in parallel).
+
+
 @numba.njit(cache=True, parallel=True)
 def apply_shifting(position, grad_c, kind, coefficient, h, vmax, dt):
-    """Fickian particle shifting: ``x_a -= A h |v|max dt grad C_a``.
+    """Fickian particle shifting: ``x_a -= A h |v|max dt grad C_a``
+    (:func:`integration_bodies.shift_at`).
 
     Skillen et al. (2013) scale the diffusion by each particle's own speed; the global
     maximum is used here instead (as Sun et al. 2017 do with the Mach number), because the
@@ -95,113 +111,55 @@ def apply_shifting(position, grad_c, kind, coefficient, h, vmax, dt):
     conserved (a Taylor correction of the velocity, Xu et al. 2009, was tried and changed
     the Taylor-Green error by less than 1%).
     """
-    n, dim = position.shape
     d = coefficient * h * vmax * dt
-    for a in numba.prange(n):
-        if kind[a] != KIND_FLUID:
-            continue
-        for k in range(dim):
-            position[a, k] -= d * grad_c[a, k]
+    for a in numba.prange(position.shape[0]):
+        shift_at(a, position, grad_c, kind, d)
 
 
 @numba.njit(cache=True)
 def add_gravity(acceleration, kind, gravity):
-    """``dv/dt += g`` for fluid particles; only called when the scene declares gravity.
-
-    This and the integration updates are serial: they stream through memory once, and
-    a parallel launch costs more than the loop itself below ~10^5 particles.
-    """
-    n, dim = acceleration.shape
-    for a in range(n):
-        if kind[a] == KIND_FLUID:
-            for k in range(dim):
-                acceleration[a, k] += gravity[k]
+    """``dv/dt += g`` for fluid particles (:func:`integration_bodies.add_gravity_at`); only
+    called when the scene declares gravity."""
+    for a in range(acceleration.shape[0]):
+        add_gravity_at(a, acceleration, kind, gravity)
 
 
 @numba.njit(cache=True)
 def advance(x0, v0, acceleration, xsph, kind, dt, x_out, v_out):
-    """One explicit update of length ``dt`` from ``(x0, v0)``, by kind:
-
-    - fluid: ``v = v0 + dt a``, ``x = x0 + dt (v + xsph)``;
-    - tracer: ``x = x0 + dt u``, ``v = u``, with ``u`` the interpolated fluid velocity that
-      :func:`tracer_velocity_pass` left in ``xsph`` (a tracer has no momentum of its own);
-    - inlet: ``x = x0 + dt v0`` (the nozzle's prescribed velocity);
-    - boundary: fixed.
-
-    The predictor and the corrector of :mod:`solver.integrator` are both this update with
-    ``dt/2``; the corrector's velocity enters the position update, as in Monaghan (1989).
-    """
-    n, dim = x0.shape
-    for a in range(n):
-        ka = kind[a]
-        if ka == KIND_FLUID:
-            for k in range(dim):
-                v = v0[a, k] + dt * acceleration[a, k]
-                v_out[a, k] = v
-                x_out[a, k] = x0[a, k] + dt * (v + xsph[a, k])
-        elif ka == KIND_TRACER:
-            for k in range(dim):
-                v_out[a, k] = xsph[a, k]
-                x_out[a, k] = x0[a, k] + dt * xsph[a, k]
-        elif ka == KIND_INLET:
-            for k in range(dim):
-                v_out[a, k] = v0[a, k]
-                x_out[a, k] = x0[a, k] + dt * v0[a, k]
-        else:
-            for k in range(dim):
-                x_out[a, k] = x0[a, k]
-                v_out[a, k] = v0[a, k]
+    """One explicit update of length ``dt`` from ``(x0, v0)`` into ``(x_out, v_out)``, by
+    kind (:func:`integration_bodies.advance_at`): the predictor's, and the corrector's
+    first stage."""
+    out = (x_out, v_out)
+    for a in range(x0.shape[0]):
+        advance_at(a, x0, v0, acceleration, xsph, kind, dt, out)
 
 
 @numba.njit(cache=True)
 def advance_density(rho0, drho, kind, dt, rho_out):
-    """``rho = rho0 + dt drho/dt`` for fluid; other rows keep ``rho0`` (walls' density is
-    the wall pass's, the others carry none). The "delta" scheme's density update."""
+    """``rho = rho0 + dt drho/dt`` for fluid, ``rho0`` for the others: the "delta"
+    scheme's density update (:func:`integration_bodies.advance_density_at`)."""
     for a in range(rho0.shape[0]):
-        if kind[a] == KIND_FLUID:
-            rho_out[a] = rho0[a] + dt * drho[a]
-        else:
-            rho_out[a] = rho0[a]
+        advance_density_at(a, rho0, drho, kind, dt, rho_out)
 
 
 @numba.njit(cache=True)
 def extrapolate(x0, v0, x_half, v_half, kind, x_out, v_out):
-    """The corrector's last stage: ``x = 2 x_half - x0`` for every moving particle and
-    ``v = 2 v_half - v0`` for fluid (tracers and inlet particles keep ``v_half``, their
-    velocity is not integrated); boundary particles keep ``x0, v0``. Every row of the
-    outputs is written, so the caller needs no copy of the state first."""
-    n, dim = x0.shape
-    for a in range(n):
-        ka = kind[a]
-        if ka == KIND_BOUNDARY:
-            for k in range(dim):
-                x_out[a, k] = x0[a, k]
-                v_out[a, k] = v0[a, k]
-            continue
-        for k in range(dim):
-            x_out[a, k] = 2.0 * x_half[a, k] - x0[a, k]
-            if ka == KIND_FLUID:
-                v_out[a, k] = 2.0 * v_half[a, k] - v0[a, k]
-            else:
-                v_out[a, k] = v_half[a, k]
+    """The corrector's last stage, ``x = 2 x_half - x0`` and (fluid) ``v = 2 v_half - v0``
+    (:func:`integration_bodies.extrapolate_at`); every row of the outputs is written."""
+    for a in range(x0.shape[0]):
+        extrapolate_at(a, x0, v0, x_half, v_half, kind, x_out, v_out)
 
 
 @numba.njit(cache=True)
 def step_limits(velocity, acceleration, kind):
-    """``(max |v|, max |a|, all finite)`` over fluid particles, in one pass."""
-    n, dim = velocity.shape
+    """``(max |v|, max |a|, all finite)`` over fluid particles, in one pass
+    (:func:`integration_bodies.speeds_at`)."""
     vmax2 = 0.0
     amax2 = 0.0
     finite = True
-    for a in range(n):
-        if kind[a] != KIND_FLUID:
-            continue
-        v2 = 0.0
-        a2 = 0.0
-        for k in range(dim):
-            v2 += velocity[a, k] * velocity[a, k]
-            a2 += acceleration[a, k] * acceleration[a, k]
-        if not (math.isfinite(v2) and math.isfinite(a2)):
+    for a in range(velocity.shape[0]):
+        v2, a2, ok = speeds_at(a, velocity, acceleration, kind)
+        if not ok:
             finite = False
         vmax2 = max(vmax2, v2)
         amax2 = max(amax2, a2)
@@ -210,45 +168,21 @@ def step_limits(velocity, acceleration, kind):
 
 @numba.njit(cache=True)
 def wrap_and_check(position, kind, lower, upper, periodic):
-    """Wrap moving particles on periodic axes; return the first escaped particle or -1.
-
-    A moving (fluid, tracer or inlet) particle outside the domain on a non-periodic axis,
-    or with a non-finite coordinate, has escaped: the caller stops the run with a clear
-    message.
-    """
-    n, dim = position.shape
-    for a in range(n):
-        if kind[a] == KIND_BOUNDARY:
-            continue
-        for k in range(dim):
-            x = position[a, k]
-            if not math.isfinite(x):
-                return a
-            if periodic[k]:
-                span = upper[k] - lower[k]
-                if x < lower[k] or x >= upper[k]:
-                    x = lower[k] + (x - lower[k]) % span
-                    if x >= upper[k]:  # round-off of the modulo
-                        x = lower[k]
-                    position[a, k] = x
-            elif x < lower[k] or x > upper[k]:
-                return a
+    """Wrap moving particles on periodic axes; return the first escaped particle or -1
+    (:func:`integration_bodies.wrap_at`): the caller stops the run with a clear message."""
+    for a in range(position.shape[0]):
+        if wrap_at(a, position, kind, lower, upper, periodic):
+            return a
     return -1
 
 
 @numba.njit(cache=True)
 def max_displacement(x0, x1, kind, periodic, length):
-    """Largest distance a moving particle moved between two states (periodic-aware)."""
-    n, dim = x0.shape
+    """Largest distance a moving particle moved between two states (periodic-aware;
+    :func:`integration_bodies.displacement2_at`)."""
     worst = 0.0
-    for a in range(n):
-        if kind[a] == KIND_BOUNDARY:
-            continue
-        d2 = 0.0
-        for k in range(dim):
-            d = minimum_image(x1[a, k] - x0[a, k], periodic[k], length[k])
-            d2 += d * d
-        worst = max(worst, d2)
+    for a in range(x0.shape[0]):
+        worst = max(worst, displacement2_at(a, x0, x1, kind, periodic, length))
     return math.sqrt(worst)
 
 

@@ -2,11 +2,13 @@
 
 Import this module only after :func:`solver.backends.cuda.require_cuda` has passed: it
 imports ``numba.cuda`` and compiles (lazily) the shared SPH primitives as CUDA device
-functions (:func:`solver.core.jit.cuda_device_functions`). The neighbour search and the pair
-loops are not written here: each kernel is a thread shell around the per-particle body the
-CPU's prange loop calls (:func:`solver.core.neighbours.neighbours_of` and the functions of
-:mod:`solver.backends.passes`), so that CPU and GPU run the same operations in the same
-order and differ only by floating-point rounding (see tests/solver_tests/test_cuda_backend.py).
+functions (:func:`solver.core.jit.cuda_device_functions`). The neighbour search, the pair
+loops and the integration loops are not written here: each kernel is a thread shell around
+the per-particle body the CPU's loop calls (:func:`solver.core.neighbours.neighbours_of`,
+the functions of :mod:`solver.backends.passes` and of
+:mod:`solver.backends.integration_bodies`), so that CPU and GPU run the same operations in
+the same order (bitwise equal under the simulator, see
+tests/solver_tests/test_cuda_backend.py).
 
 Layout choices for the device:
 
@@ -29,15 +31,13 @@ simulator ignores it). Index arrays are int32 (up to 2^31 particles and cells).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import cuda, float64
 
 from ..core.cuda_target import BLOCK, blocks, launch
 from ..core.jit import cuda_device_functions
-from ..core.schema import KIND_BOUNDARY, KIND_FLUID, KIND_INLET, KIND_TRACER
-from . import passes  # noqa: F401  (registers the pass bodies, and with them the physics)
+from ..core.schema import KIND_FLUID
+from . import integration_bodies, passes  # noqa: F401  (register the bodies and the physics)
 
 _dev = cuda_device_functions()
 minimum_image = _dev["minimum_image"]
@@ -51,6 +51,14 @@ continuity_at = _dev["continuity_at"]
 forces_at = _dev["forces_at"]
 concentration_gradient_at = _dev["concentration_gradient_at"]
 tracer_velocity_at = _dev["tracer_velocity_at"]
+advance_at = _dev["advance_at"]
+advance_density_at = _dev["advance_density_at"]
+extrapolate_at = _dev["extrapolate_at"]
+add_gravity_at = _dev["add_gravity_at"]
+shift_at = _dev["shift_at"]
+speeds_at = _dev["speeds_at"]
+wrap_at = _dev["wrap_at"]
+displacement2_at = _dev["displacement2_at"]
 
 #: Slots of the reduction result array (float64): see :func:`result_reset`.
 R_VMAX2, R_AMAX2, R_NONFINITE, R_ESCAPED, R_DISP2, R_NEEDED, R_PAIRS = range(7)
@@ -288,92 +296,52 @@ def count_pairs(position, kind, nbr, count, periodic, length, h, result):
         cuda.atomic.add(result, R_PAIRS, tile[0])
 
 
-# ---- integration (the loops of solver.backends.cpu, one thread per particle) -------------
+# ---- integration: thread shells around solver.backends.integration_bodies --------------------
 
 
 @cuda.jit(cache=True)
 def add_gravity(acceleration, kind, gravity):
+    """``dv/dt += g`` for fluid: :func:`solver.backends.integration_bodies.add_gravity_at`."""
     a = cuda.grid(1)
-    n, dim = acceleration.shape
-    if a < n and kind[a] == KIND_FLUID:
-        for k in range(dim):
-            acceleration[a, k] += gravity[k]
+    if a < acceleration.shape[0]:
+        add_gravity_at(a, acceleration, kind, gravity)
 
 
 @cuda.jit(cache=True)
 def advance(x0, v0, acceleration, xsph, kind, dt, x_out, v_out):
-    """:func:`solver.backends.cpu.advance`: fluid ``v = v0 + dt a``, ``x = x0 + dt (v +
-    xsph)``; tracer ``v = u``, ``x = x0 + dt u`` (``u`` left in ``xsph`` by the tracer
-    pass); inlet ``x = x0 + dt v0``; boundary fixed."""
+    """One explicit update by kind: :func:`solver.backends.integration_bodies.advance_at`."""
     a = cuda.grid(1)
-    n, dim = x0.shape
-    if a >= n:
-        return
-    ka = kind[a]
-    if ka == KIND_FLUID:
-        for k in range(dim):
-            v = v0[a, k] + dt * acceleration[a, k]
-            v_out[a, k] = v
-            x_out[a, k] = x0[a, k] + dt * (v + xsph[a, k])
-    elif ka == KIND_TRACER:
-        for k in range(dim):
-            v_out[a, k] = xsph[a, k]
-            x_out[a, k] = x0[a, k] + dt * xsph[a, k]
-    elif ka == KIND_INLET:
-        for k in range(dim):
-            v_out[a, k] = v0[a, k]
-            x_out[a, k] = x0[a, k] + dt * v0[a, k]
-    else:
-        for k in range(dim):
-            x_out[a, k] = x0[a, k]
-            v_out[a, k] = v0[a, k]
+    if a < x0.shape[0]:
+        advance_at(a, x0, v0, acceleration, xsph, kind, dt, (x_out, v_out))
 
 
 @cuda.jit(cache=True)
 def advance_density(rho0, drho, kind, dt, rho_out):
-    """:func:`solver.backends.cpu.advance_density`, one thread per particle."""
+    """The "delta" scheme's density update:
+    :func:`solver.backends.integration_bodies.advance_density_at`."""
     a = cuda.grid(1)
-    if a >= rho0.shape[0]:
-        return
-    if kind[a] == KIND_FLUID:
-        rho_out[a] = rho0[a] + dt * drho[a]
-    else:
-        rho_out[a] = rho0[a]
+    if a < rho0.shape[0]:
+        advance_density_at(a, rho0, drho, kind, dt, rho_out)
 
 
 @cuda.jit(cache=True)
 def extrapolate(x0, v0, x_half, v_half, kind, x_out, v_out):
-    """:func:`solver.backends.cpu.extrapolate`: ``x = 2 x_half - x0`` for moving particles,
-    ``v = 2 v_half - v0`` for fluid (tracer and inlet keep ``v_half``); boundary stays."""
+    """The corrector's last stage: :func:`solver.backends.integration_bodies.extrapolate_at`."""
     a = cuda.grid(1)
-    n, dim = x0.shape
-    if a >= n:
-        return
-    ka = kind[a]
-    if ka == KIND_BOUNDARY:
-        for k in range(dim):
-            x_out[a, k] = x0[a, k]
-            v_out[a, k] = v0[a, k]
-        return
-    for k in range(dim):
-        x_out[a, k] = 2.0 * x_half[a, k] - x0[a, k]
-        if ka == KIND_FLUID:
-            v_out[a, k] = 2.0 * v_half[a, k] - v0[a, k]
-        else:
-            v_out[a, k] = v_half[a, k]
+    if a < x0.shape[0]:
+        extrapolate_at(a, x0, v0, x_half, v_half, kind, x_out, v_out)
 
 
 @cuda.jit(cache=True)
 def apply_shifting(position, grad_c, kind, d):
-    """``x_a -= d grad C_a`` with ``d = A h |v|max dt`` (see cpu.apply_shifting)."""
+    """``x_a -= d grad C_a`` with ``d = A h |v|max dt`` (see cpu.apply_shifting):
+    :func:`solver.backends.integration_bodies.shift_at`."""
     a = cuda.grid(1)
-    n, dim = position.shape
-    if a < n and kind[a] == KIND_FLUID:
-        for k in range(dim):
-            position[a, k] -= d * grad_c[a, k]
+    if a < position.shape[0]:
+        shift_at(a, position, grad_c, kind, d)
 
 
-# ---- reductions -----------------------------------------------------------------------------
+# ---- reductions: the per-particle value is the body's, the reduction the shell's ------------
 
 
 def result_reset() -> np.ndarray:
@@ -386,46 +354,30 @@ def result_reset() -> np.ndarray:
 
 @cuda.jit(cache=True)
 def wrap_and_check(position, kind, lower, upper, periodic, result):
-    """:func:`solver.backends.cpu.wrap_and_check`: wrap periodic axes; the first escaped
-    moving row (outside a closed axis, or non-finite) goes to ``result[R_ESCAPED]``."""
+    """Wrap periodic axes (:func:`solver.backends.integration_bodies.wrap_at`); the first
+    escaped moving row (outside a closed axis, or non-finite) goes to
+    ``result[R_ESCAPED]`` (atomic min)."""
     a = cuda.grid(1)
-    n, dim = position.shape
-    if a >= n or kind[a] == KIND_BOUNDARY:
-        return
-    for k in range(dim):
-        x = position[a, k]
-        if not math.isfinite(x):
-            cuda.atomic.min(result, R_ESCAPED, float64(a))
-            return
-        if periodic[k]:
-            span = upper[k] - lower[k]
-            if x < lower[k] or x >= upper[k]:
-                x = lower[k] + (x - lower[k]) % span
-                if x >= upper[k]:
-                    x = lower[k]
-                position[a, k] = x
-        elif x < lower[k] or x > upper[k]:
-            cuda.atomic.min(result, R_ESCAPED, float64(a))
-            return
+    if a < position.shape[0] and wrap_at(a, position, kind, lower, upper, periodic):
+        cuda.atomic.min(result, R_ESCAPED, float64(a))
 
 
 @cuda.jit(cache=True)
 def step_limits(velocity, acceleration, kind, result):
-    """max |v|^2, max |a|^2 over fluid particles and a non-finite flag, into ``result``."""
+    """max |v|^2, max |a|^2 over fluid particles and a non-finite flag, into ``result``
+    (per particle :func:`solver.backends.integration_bodies.speeds_at`; a non-finite
+    particle's speeds count as zero, the flag says it)."""
     sv = cuda.shared.array(BLOCK, dtype=float64)
     sa = cuda.shared.array(BLOCK, dtype=float64)
     sf = cuda.shared.array(BLOCK, dtype=float64)
     tid = cuda.threadIdx.x
     a = cuda.grid(1)
-    n, dim = velocity.shape
     v2 = 0.0
     a2 = 0.0
     bad = 0.0
-    if a < n and kind[a] == KIND_FLUID:
-        for k in range(dim):
-            v2 += velocity[a, k] * velocity[a, k]
-            a2 += acceleration[a, k] * acceleration[a, k]
-        if not (math.isfinite(v2) and math.isfinite(a2)):
+    if a < velocity.shape[0]:
+        v2, a2, finite = speeds_at(a, velocity, acceleration, kind)
+        if not finite:
             bad = 1.0
             v2 = 0.0
             a2 = 0.0
@@ -450,19 +402,14 @@ def step_limits(velocity, acceleration, kind, result):
 @cuda.jit(cache=True)
 def max_displacement(x0, x1, kind, periodic, length, result):
     """Largest squared displacement of a moving particle between two states, periodic-aware
-    (:func:`solver.backends.cpu.max_displacement`), into ``result[R_DISP2]``. A non-finite
-    displacement counts as infinite, so the list is rebuilt (and the step then fails)."""
+    (per particle :func:`solver.backends.integration_bodies.displacement2_at`), into
+    ``result[R_DISP2]``."""
     tile = cuda.shared.array(BLOCK, dtype=float64)
     tid = cuda.threadIdx.x
     a = cuda.grid(1)
-    n, dim = x0.shape
     d2 = 0.0
-    if a < n and kind[a] != KIND_BOUNDARY:
-        for k in range(dim):
-            d = minimum_image(x1[a, k] - x0[a, k], periodic[k], length[k])
-            d2 += d * d
-        if not math.isfinite(d2):
-            d2 = math.inf
+    if a < x0.shape[0]:
+        d2 = displacement2_at(a, x0, x1, kind, periodic, length)
     tile[tid] = d2
     cuda.syncthreads()
     s = BLOCK // 2

@@ -1,35 +1,100 @@
-"""Solver throughput on the 3D dam break: particle-steps/s, pair interactions/s, peak memory.
+"""Solver throughput on the 3D dam break, per fluid particle, beside PySPH (issue 16).
 
 Run by hand (not a test)::
 
-    python benchmarks/solver_throughput.py                      # ~50k and ~200k particles
-    python benchmarks/solver_throughput.py --sizes 50000 --steps 100 --neighbours 80
-    python benchmarks/solver_throughput.py --pysph .baselines/pysph-venv/bin/python
+    python benchmarks/solver_throughput.py                        # the headline, ~22k fluid
+    python benchmarks/solver_throughput.py --pysph .baselines/pysph-venv/bin/python \\
+        --repeat 2 --json throughput.json                         # side by side, interleaved
+    python benchmarks/solver_throughput.py --fluid 3000 --end-time 0.02   # a quick check
+    python benchmarks/solver_throughput.py --protocol rest --steps 100    # from rest
 
-Each size runs in its own process (so peak memory is that run's own), with float64 (or
-``--precision float32``) and the requested number of threads (default 2). The neighbour
-list is rebuilt when a particle has moved half its skin, as in a real run; from rest that
-is rare, so ``--rebuild-every-step`` gives the worst case as well. The first evaluation (numba compilation or cache
-load) is excluded from the rates. Pair interactions are counted as the neighbours of every
-fluid particle (self excluded) visited by one density pass plus one force pass, times two
-evaluations per step.
+Protocols (``--protocol``):
 
-With ``--pysph PYTHON`` it also times PySPH's own 3D dam break in the same session
-(``pysph.examples.dam_break_3d --openmp --dx 0.03``, installed by benchmarks/baselines/pysph_setup.sh) and
-prints our rate as a ratio of PySPH's.
+- ``developing`` (default): ``dam_break_3d`` from t = 0 to ``--end-time`` (0.25 s): the
+  column collapses and the surge runs along the floor, so particles leave their cells,
+  the neighbour list is rebuilt (and the particles re-sorted) every few steps and the
+  adaptive step shrinks as the flow speeds up: what a real run pays.
+- ``rest``: ``--steps`` steps from rest (the column barely moves; the list is almost never
+  rebuilt; ``--rebuild-every-step`` rebuilds it every step, the worst case).
+
+The setting: about ``--fluid`` (22,000) fluid particles, the spacing chosen for that fluid
+count (the column is 1 x 1 x 2 m: N_fluid = 2 / dx^3, :func:`spacing_for`), ``--neighbours``
+80, float64 and float32 side by side (``--precision``), ``--threads`` 2. The scene's walls
+(3 layers; about 3.8 wall particles per fluid particle at this size) are in the run.
+
+Each run is a child process, so its peak memory (``ru_maxrss``) is its own. The child first
+steps a tiny copy of the scene, so every compiled function is compiled (or loaded from
+numba's cache) before the measured run; then it builds the measured scene, initialises it
+(the first list build and evaluation, reported as set-up, not timed) and times the steps.
+No frame is written while stepping (the steps are not cut at output times); the output
+cost is measured after, apart.
+
+Measures, per run:
+
+- **fluid particle-steps/s** (the headline: fluid particles x steps / stepping seconds;
+  walls do not count, as their number per fluid particle differs between scenes and codes),
+  and total particle-steps/s beside it;
+- **pair visits per second per sweep**. A sweep is one pass of a pair loop over the
+  neighbour list; one evaluation of the right-hand side has three (density: the fluid
+  rows; walls: the wall rows, which list their fluid neighbours; forces: the fluid rows)
+  and a step has two evaluations. The visits are counted exactly in every evaluation (a
+  compiled count over the list actually used, outside the timed stages; its time is taken
+  off the stepping seconds): *list entries*, which each sweep reads, the Verlet skin
+  (0.25 h beyond the 2h support) included, and *pairs within the support*, which do the
+  work. Each sweep's rate is its visits over the seconds of its own stage
+  (``Stepper.timers``); the step's is all visits over the stepping seconds;
+- against the **physical limit** of the cores (``--limit``, 1e9 pair evaluations/s on 2
+  cores: a force pair is ~60 flops; 2 AVX2 cores at ~2.45 GHz with 2 FMA units of 4
+  doubles do 2 x 2.45e9 x 16 = 78 Gflop/s, so ~1.3e9 such pairs/s at peak, ~1e9 with a
+  realistic share of it, ignoring memory: an order of magnitude, not a bound to meet);
+- steps taken, list rebuilds, simulated seconds per wall second, peak memory (RSS), set-up
+  time, and the **stage shares**: each stage's seconds (``Stepper.timers.seconds``) over
+  the stepping seconds, and what no stage timer covers ("untimed": the time-step choice,
+  the list staleness test, Python between stages);
+- the **output cost**: a history written as the runner writes it (a
+  :class:`solver.core.history.HistoryWriter` with the runner's attributes, layout and static
+  kinds; per frame ``refresh_density``, ``frame()``, attributes, ``write_frame``, which
+  syncs), ``--frames`` frames one step apart after the measured run; the median time of a
+  frame after the first (the first also writes the static walls) as a share of the
+  stepping between two frames at the scene's own output interval (0.02 s: steps per
+  interval from the run's mean dt). Target: <= 5%.
+
+With ``--pysph PYTHON`` (a PySPH 1.0b2 venv, benchmarks/baselines/pysph_setup.sh) PySPH's own
+dam_break_3d runs in the same session at about the same fluid count (``--pysph-dx``,
+default from the fluid count: 0.03 gives 23,760), ``--openmp`` with OMP_NUM_THREADS =
+``--threads``, with the same protocol (``--max-steps`` from rest, ``--tf`` for the
+developing flow), float64; runs are interleaved (ours, PySPH, ours, PySPH with
+``--repeat 2``), and the ratio of our fluid particle-steps/s to PySPH's is reported, best
+against best. PySPH's dam break has about one wall particle per fluid particle.
+
+The load average (``uptime``) is printed before and after: the machine may be shared, and
+every rate moves with it. ``--json FILE`` writes every number.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
-import re
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
+
+import numba
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from solver_throughput_pysph import pysph_dx_for, run_pysph
+
+#: Pair evaluations per second these 2 cores could do at best (see the module docstring).
+PAIR_LIMIT = 1e9
+
+SWEEPS = ("density", "walls", "forces")
 
 
 def spacing_for(n_fluid_target: float) -> float:
@@ -37,123 +102,397 @@ def spacing_for(n_fluid_target: float) -> float:
     return (2.0 / n_fluid_target) ** (1.0 / 3.0)
 
 
-def one_run(spacing, steps, neighbours, threads, rebuild_every_step=False,
-            precision="float64"):
-    """Child process: run the scene for `steps` steps and print a JSON line of numbers."""
-    import numba
-    import numpy as np
+# ---- counting the pair visits ------------------------------------------------------------
+@numba.njit(cache=True, parallel=True)
+def _visits(position, kind, nbr, count, support2, periodic, length):
+    """(fluid-row entries, of them within the support, wall-row entries, within) of a list:
+    what the density and force sweeps (fluid rows) and the wall sweep (wall rows) visit."""
+    n, dim = position.shape
+    fe = 0
+    fw = 0
+    we = 0
+    ww = 0
+    for a in numba.prange(n):
+        ka = kind[a]
+        if ka != 0 and ka != 1:
+            continue
+        inside = 0
+        for j in range(count[a]):
+            b = nbr[a, j]
+            r2 = 0.0
+            for k in range(dim):
+                d = position[a, k] - position[b, k]
+                if periodic[k]:
+                    d -= length[k] * math.floor(d / length[k] + 0.5)
+                r2 += d * d
+            if r2 < support2 and r2 > 0.0:
+                inside += 1
+        if ka == 0:
+            fe += count[a]
+            fw += inside
+        else:
+            we += count[a]
+            ww += inside
+    return fe, fw, we, ww
 
+
+class VisitCounter:
+    """Wraps ``stepper.evaluate``: after each evaluation, counts the list entries and the
+    pairs within the support its sweeps visited, on the state it evaluated, with the list it
+    used. Its own time (``seconds``) is outside the stage timers and is taken off the
+    stepping time by the caller."""
+
+    def __init__(self, stepper):
+        self.stepper = stepper
+        self.evaluate = stepper.evaluate
+        self.support2 = float(stepper.kernel.support) ** 2
+        self.totals = np.zeros(4, dtype=np.int64)
+        self.evaluations = 0
+        self.seconds = 0.0
+        stepper.evaluate = self
+
+    def __call__(self, x, v, reuse_list=False):
+        self.evaluate(x, v, reuse_list)
+        t0 = time.perf_counter()
+        s = self.stepper
+        self.totals += np.array(_visits(x, s.kind, s._nbr, s._count, self.support2,
+                                        s.grid.periodic, s.grid.length), dtype=np.int64)
+        self.evaluations += 1
+        self.seconds += time.perf_counter() - t0
+
+
+# ---- the child: one measured run ---------------------------------------------------------
+def _scene(spacing, neighbours, precision, end_time):
     import solver
-    from solver.core.neighbours import neighbour_list
+
+    return solver.load_scene("dam_break_3d", overrides={
+        "spacing": spacing, "neighbours": neighbours, "end_time": end_time,
+        "numerics.precision": precision})
+
+
+def _warm_up(neighbours, precision):
+    """Step a tiny copy of the scene (about 600 fluid particles), a list rebuild included,
+    so that every compiled function of a step is compiled or loaded before the timing."""
     from solver.geometry import build_particles
     from solver.integrator import Stepper
 
-    numba.set_num_threads(threads)
-    scene = solver.load_scene("dam_break_3d", spacing=spacing, neighbours=neighbours,
-                              end_time=10.0, output_interval=10.0,
-                              **{"numerics.precision": precision})
+    scene = _scene(0.15, neighbours, precision, 1.0)
     stepper = Stepper(scene, build_particles(scene))
-    t0 = time.perf_counter()
+    VisitCounter(stepper)
     stepper.initialise()
-    stepper.step(10.0)  # warm: every kernel compiled (or loaded) and run once
-    setup = time.perf_counter() - t0
-    stepper.timers.reset()
+    for k in range(3):
+        if k == 1:
+            stepper._list_origin = None  # a stale list: sort and rebuild
+        stepper.step(1.0)
+    stepper.refresh_density()
+    stepper.frame()
+
+
+def _output_cost(scene, particles, stepper, frames, step_seconds, mean_dt):
+    """Write ``frames`` history frames as the runner does, one step apart (module docstring)."""
+    from solver.core.history import HistoryWriter
+    from solver.core.schema import STATIC_KINDS
+    from solver.runner import history_attributes
+
+    times = []
+    with tempfile.TemporaryDirectory(prefix="throughput_history_") as d:
+        path = Path(d) / "history.nc"
+        writer = HistoryWriter(path, particle_id=np.arange(particles.id.size),
+                               mass=np.asarray(particles.mass, dtype=np.float64),
+                               kind=particles.kind, dimension=scene.dimension,
+                               attrs=history_attributes(scene, stepper),
+                               title=f"SPH particle history of scene {scene.name}",
+                               layout=scene.output.layout, static_kinds=STATIC_KINDS)
+        with writer:
+            for k in range(frames + 1):
+                if k:
+                    stepper.step(stepper.time + 1.0)
+                t0 = time.perf_counter()
+                stepper.refresh_density()
+                _, x, v, rho, p = stepper.frame()
+                writer.set_attributes({"resume_step": stepper.step_count,
+                                       "resume_vmax": float(stepper.vmax),
+                                       "resume_amax": float(stepper.amax)})
+                writer.write_frame(stepper.time, x, v, rho, p)
+                times.append(time.perf_counter() - t0)
+        size = path.stat().st_size
+    frame = statistics.median(times[1:]) if len(times) > 1 else times[0]
+    steps_per_interval = scene.output_interval / mean_dt
+    between = steps_per_interval * step_seconds
+    return {"output_interval": scene.output_interval, "layout": scene.output.layout,
+            "frames": len(times), "first_frame_seconds": times[0], "frame_seconds": frame,
+            "steps_per_interval": steps_per_interval, "stepping_seconds_per_interval": between,
+            "share": frame / between, "file_bytes": size}
+
+
+def one_run(config):
+    """Child process: one measured run of ``config``; prints one JSON line."""
+    from solver.geometry import build_particles
+    from solver.integrator import Stepper
+
+    numba.set_num_threads(config["threads"])
+    developing = config["protocol"] == "developing"
+    end_time = config["end_time"] if developing else 10.0
     t0 = time.perf_counter()
+    _warm_up(config["neighbours"], config["precision"])
+    warm = time.perf_counter() - t0
+
+    default_interval = _scene(0.05, 55, "float64", 0.8).output_interval
+    scene = _scene(config["spacing"], config["neighbours"], config["precision"], end_time)
+    particles = build_particles(scene)
+    t0 = time.perf_counter()
+    stepper = Stepper(scene, particles)
+    stepper.initialise()
+    setup = time.perf_counter() - t0
+    counter = VisitCounter(stepper)
+    stepper.timers.reset()
     builds0 = stepper.list_builds
-    for _ in range(steps):
-        if rebuild_every_step:
-            stepper._list_origin = None  # worst case: sort and rebuild the list every step
-        stepper.step(10.0)
-    seconds = time.perf_counter() - t0
-    builds = stepper.list_builds - builds0
+    t0 = time.perf_counter()
+    if developing:
+        while stepper.time < end_time * (1.0 - 1e-12):
+            stepper.step(end_time)
+    else:
+        for _ in range(config["steps"]):
+            if config.get("rebuild_every_step"):
+                stepper._list_origin = None  # worst case: sort and rebuild every step
+            stepper.step(end_time)
+    seconds = time.perf_counter() - t0 - counter.seconds
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    steps, builds = stepper.step_count, stepper.list_builds - builds0
+    stage = dict(stepper.timers.seconds)
 
-    # Neighbours of fluid particles within the support (self excluded), from a fresh list.
-    *_, count, _ = neighbour_list(stepper.position, stepper.kind, stepper.grid,
-                                  stepper.kernel.support)
-    fluid = stepper.kind == 0
-    counts = count + 1  # self included, as the neighbour target counts
-    pairs_per_eval = float(np.sum(count[fluid]))
     n = stepper.ids.size
-    stage = stepper.timers.seconds
-    total_stage = sum(stage.values())
-    print(json.dumps({
-        "particles": n, "fluid": int(fluid.sum()), "steps": steps, "threads": threads,
-        "spacing": spacing, "smoothing_length": stepper.kernel.h,
-        "mean_neighbours": float(np.mean(counts[fluid])),
-        "list_builds_per_step": builds / steps,
-        "seconds": seconds, "setup_seconds": setup,
+    fluid = int(np.sum(stepper.kind == 0))
+    evals = counter.evaluations
+    fe, fw, we, ww = (int(t) for t in counter.totals)
+    sweeps = {}
+    for name, entries, within in (("density", fe, fw), ("walls", we, ww), ("forces", fe, fw)):
+        if name not in stage:
+            continue
+        sweeps[name] = {
+            "entries_per_evaluation": entries / evals, "within_per_evaluation": within / evals,
+            "stage_seconds": stage[name],
+            "entries_per_second": entries / stage[name],
+            "within_per_second": within / stage[name],
+            "within_per_second_of_step": within / seconds,
+            "limit_ratio": within / stage[name] / config["limit"]}
+    all_within = sum(s["within_per_evaluation"] for s in sweeps.values()) * evals
+    all_entries = sum(s["entries_per_evaluation"] for s in sweeps.values()) * evals
+    result = {
+        "code": "ours", "protocol": config["protocol"], "precision": config["precision"],
+        "threads": config["threads"], "spacing": config["spacing"],
+        "smoothing_length": stepper.kernel.h, "neighbours_target": config["neighbours"],
+        "particles": n, "fluid": fluid, "walls": n - fluid,
+        "mean_neighbours": 1.0 + fw / max(1, evals) / max(1, fluid),  # self included
+        "skin_fraction": 1.0 - fw / max(1, fe),
+        "steps": steps, "evaluations": evals, "list_builds": builds,
+        "simulated_seconds": stepper.time, "mean_dt": stepper.time / steps,
+        "seconds": seconds, "counting_seconds": counter.seconds, "setup_seconds": setup,
+        "warm_up_seconds": warm,
+        "fluid_particle_steps_per_second": fluid * steps / seconds,
         "particle_steps_per_second": n * steps / seconds,
-        # two evaluations per step, each one density pass and one force pass
-        "pair_interactions_per_second": 4 * pairs_per_eval * steps / seconds,
-        "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        "stage_share": {k: v / total_stage for k, v in stage.items()},
-    }))
+        "simulated_per_wall_second": stepper.time / seconds,
+        "sweeps_per_evaluation": len(sweeps), "sweeps": sweeps,
+        "pair_visits_per_second": all_entries / seconds,
+        "pairs_within_per_second": all_within / seconds,
+        "limit": config["limit"],
+        "limit_ratio": all_within / seconds / config["limit"],
+        "peak_rss_mib": peak,
+        "stage_seconds": stage,
+        "stage_share": {**{k: v / seconds for k, v in stage.items()},
+                        "untimed": max(0.0, 1.0 - sum(stage.values()) / seconds)},
+    }
+    # Output at the default scene's interval (the measured scene keeps it: only end_time,
+    # spacing, neighbours and precision are overridden).
+    assert scene.output_interval == default_interval
+    try:
+        result["output"] = _output_cost(scene, particles, stepper, config["frames"],
+                                        seconds / steps, stepper.time / steps)
+    except Exception as err:  # noqa: BLE001 (the writer is changing: keep the run's numbers)
+        result["output"] = {"error": f"{type(err).__name__}: {err}"}
+    result["peak_rss_mib_with_output"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    # The keys the previous child printed (benchmarks/speed_accuracy_cases.py reads them).
+    result["pair_interactions_per_second"] = result["pairs_within_per_second"]
+    result["list_builds_per_step"] = builds / steps
+    print(json.dumps(result))
 
 
-def pysph_rate(python, steps, threads):
-    env = dict(os.environ, OMP_NUM_THREADS=str(threads))
-    with tempfile.TemporaryDirectory() as d:
-        cmd = [python, "-m", "pysph.examples.dam_break_3d", "--openmp", "--dx", "0.03",
-               "--max-steps", str(steps), "--disable-output", "-d", d]
-        out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True).stdout
-    took = float(re.search(r"Run took:\s*([0-9.]+)\s*secs", out).group(1))
-    # PySPH prints the particle counts per array; the baseline README gives 46,656 in all.
-    counts = [int(c) for c in re.findall(r"(\d+) particles", out)]
-    n = sum(counts) if counts else 46656
-    return {"particles": n, "steps": steps, "seconds": took,
-            "particle_steps_per_second": n * steps / took}
+def run_child(config):
+    cmd = [sys.executable, __file__, "--child-config", json.dumps(config)]
+    done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"child failed ({done.returncode}):\n{done.stderr[-3000:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+# ---- the report ------------------------------------------------------------------------
+def _uptime():
+    try:
+        text = subprocess.run(["uptime"], capture_output=True, text=True,
+                              check=False).stdout.strip()
+    except OSError:
+        text = ""
+    return {"uptime": text, "loadavg": list(os.getloadavg())}
+
+
+def print_ours(r):
+    out = r.get("output", {})
+    share = f"{100 * out['share']:.2f}%" if "share" in out else out.get("error", "-")
+    print(f"ours {r['precision']}: {r['fluid']:,} fluid + {r['walls']:,} wall particles, "
+          f"h = {r['smoothing_length']:.4g} m, {r['mean_neighbours']:.1f} neighbours "
+          f"(skin entries {100 * r['skin_fraction']:.0f}% of the fluid rows' list)")
+    print(f"  {r['steps']:,} steps, {r['list_builds']} list builds, t = "
+          f"{r['simulated_seconds']:.4g} s in {r['seconds']:.2f} s: "
+          f"{r['simulated_per_wall_second']:.3g} simulated s per wall s; set-up "
+          f"{r['setup_seconds']:.1f} s; peak RSS {r['peak_rss_mib']:.0f} MiB")
+    print(f"  fluid particle-steps/s {r['fluid_particle_steps_per_second']:.3g}   "
+          f"(total {r['particle_steps_per_second']:.3g})")
+    print(f"  {'sweep':<8} {'entries/eval':>12} {'in support':>11} {'entries/s':>10} "
+          f"{'pairs/s':>9} {'of limit':>8}   (rates in the sweep's own stage time)")
+    for name, s in r["sweeps"].items():
+        print(f"  {name:<8} {s['entries_per_evaluation']:>12,.0f} "
+              f"{s['within_per_evaluation']:>11,.0f} {s['entries_per_second']:>10.3g} "
+              f"{s['within_per_second']:>9.3g} {100 * s['limit_ratio']:>7.1f}%")
+    print(f"  step: {r['sweeps_per_evaluation']} sweeps x {r['evaluations'] / r['steps']:.0f} "
+          f"evaluations; {r['pairs_within_per_second']:.3g} pairs in support/s "
+          f"({r['pair_visits_per_second']:.3g} list entries/s) over the stepping time = "
+          f"{100 * r['limit_ratio']:.1f}% of {r['limit']:.0e}")
+    shares = ", ".join(f"{k} {100 * v:.1f}%" for k, v in
+                       sorted(r["stage_share"].items(), key=lambda kv: -kv[1]))
+    print(f"  stage share: {shares}")
+    if "share" in out:
+        print(f"  output: a frame {1e3 * out['frame_seconds']:.1f} ms (first "
+              f"{1e3 * out['first_frame_seconds']:.1f} ms) against "
+              f"{out['stepping_seconds_per_interval']:.2f} s of stepping per "
+              f"{out['output_interval']:g} s interval ({out['steps_per_interval']:.0f} steps): "
+              f"{share} (target <= 5%)")
+    else:
+        print(f"  output: {share}")
+
+
+def summary_table(results, pysph):
+    best = {}
+    for r in results:
+        key = r["precision"]
+        if key not in best or r["fluid_particle_steps_per_second"] > \
+                best[key]["fluid_particle_steps_per_second"]:
+            best[key] = r
+    base = max(pysph, key=lambda p: p["fluid_particle_steps_per_second"]) if pysph else None
+    print("\n| run | fluid | steps | list builds | fluid p-steps/s | total p-steps/s | "
+          "density pairs/s | forces pairs/s | of limit | sim s / wall s | peak MiB | "
+          "output | ratio to PySPH |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for key, r in best.items():
+        sw = r["sweeps"]
+        ratio = (f"{r['fluid_particle_steps_per_second'] / base['fluid_particle_steps_per_second']:.2f}"
+                 if base else "-")
+        out = r.get("output", {})
+        output = f"{100 * out['share']:.2f}%" if "share" in out else "failed"
+        print(f"| ours {key} | {r['fluid']:,} | {r['steps']:,} | {r['list_builds']} | "
+              f"{r['fluid_particle_steps_per_second']:.3g} | "
+              f"{r['particle_steps_per_second']:.3g} | "
+              f"{sw['density']['within_per_second']:.3g} | "
+              f"{sw['forces']['within_per_second']:.3g} | "
+              f"{100 * sw['forces']['limit_ratio']:.1f}% | "
+              f"{r['simulated_per_wall_second']:.3g} | {r['peak_rss_mib']:.0f} | "
+              f"{output} | {ratio} |")
+    if base:
+        sim = (f"{base['end_time'] / base['seconds']:.3g}" if base.get("end_time") else "-")
+        print(f"| PySPH 1.0b2 dx {base['dx']:g} | {base['fluid']:,} | {base['steps']:,} | - | "
+              f"{base['fluid_particle_steps_per_second']:.3g} | "
+              f"{base['particle_steps_per_second']:.3g} | - | - | - | {sim} | - | - | 1 |")
+    return best, base
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", type=float, nargs="+", default=[50_000, 200_000],
-                        help="target fluid particle counts (default: 50k 200k)")
-    parser.add_argument("--steps", type=int, default=50)
-    parser.add_argument("--neighbours", type=float, default=80.0,
-                        help="target neighbour count (PySPH's baseline has about 80)")
+    parser.add_argument("--protocol", choices=["developing", "rest"], default="developing")
+    parser.add_argument("--fluid", type=float, nargs="+", default=[22_000],
+                        help="target fluid particle counts (default 22000)")
+    parser.add_argument("--end-time", type=float, default=0.25,
+                        help="developing: simulate t = 0 to this (default 0.25 s)")
+    parser.add_argument("--steps", type=int, default=100, help="rest: steps (default 100)")
+    parser.add_argument("--neighbours", type=float, default=80.0)
     parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--pysph", metavar="PYTHON",
-                        help="python of a PySPH 1.0b2 venv, to time the baseline side by side")
+    parser.add_argument("--precision", nargs="+", default=["float64", "float32"],
+                        choices=["float64", "float32"])
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="interleaved repetitions (ours, PySPH, ours, PySPH, ...)")
+    parser.add_argument("--frames", type=int, default=3,
+                        help="history frames timed after the first, for the output cost")
+    parser.add_argument("--limit", type=float, default=PAIR_LIMIT,
+                        help="pair evaluations/s the cores could do (default 1e9)")
     parser.add_argument("--rebuild-every-step", action="store_true",
-                        help="sort and rebuild the neighbour list every step (worst case; "
-                             "by default it is rebuilt when a particle has moved half the skin)")
-    parser.add_argument("--precision", default="float64", choices=["float64", "float32"])
-    parser.add_argument("--child", nargs=6, help=argparse.SUPPRESS)
+                        help="rest: sort and rebuild the neighbour list every step")
+    parser.add_argument("--pysph", metavar="PYTHON",
+                        help="python of a PySPH 1.0b2 venv, timed side by side")
+    parser.add_argument("--pysph-dx", type=float,
+                        help="PySPH's --dx (default: for the same fluid count)")
+    parser.add_argument("--json", metavar="FILE", help="write every number here")
+    parser.add_argument("--child-config", help=argparse.SUPPRESS)
+    parser.add_argument("--child", nargs=6, help=argparse.SUPPRESS)  # the previous interface
     args = parser.parse_args()
+    if args.child_config:
+        one_run(json.loads(args.child_config))
+        return
     if args.child:
         sp, st, nb, th, rb, pr = args.child
-        one_run(float(sp), int(st), float(nb), int(th), rb == "1", pr)
+        one_run({"protocol": "rest", "spacing": float(sp), "steps": int(st),
+                 "neighbours": float(nb), "threads": int(th), "rebuild_every_step": rb == "1",
+                 "precision": pr, "end_time": 10.0, "frames": 1, "limit": PAIR_LIMIT})
         return
 
-    load = os.getloadavg()[0]
-    print(f"# solver throughput, 3D dam break from rest, {args.precision}, {args.threads} threads, "
-          f"neighbours {args.neighbours:g}, {args.steps} steps, "
-          f"{'list rebuilt every step, ' if args.rebuild_every_step else ''}"
-          f"load average {load:.2f}")
-    results = []
-    for size in args.sizes:
-        sp = spacing_for(size)
-        cmd = [sys.executable, __file__, "--child", str(sp), str(args.steps),
-               str(args.neighbours), str(args.threads), "1" if args.rebuild_every_step else "0",
-               args.precision]
-        line = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
-        r = json.loads(line.strip().splitlines()[-1])
-        results.append(r)
-        shares = ", ".join(f"{k} {100 * v:.0f}%" for k, v in r["stage_share"].items())
-        print(f"{r['particles']:>9,d} particles ({r['fluid']:,} fluid), "
-              f"{r['mean_neighbours']:.1f} neighbours, "
-              f"{r['list_builds_per_step']:.2f} list builds/step: "
-              f"{r['particle_steps_per_second']:.3g} particle-steps/s, "
-              f"{r['pair_interactions_per_second']:.3g} pair interactions/s, "
-              f"peak RSS {r['peak_rss_mib']:.0f} MiB, set-up {r['setup_seconds']:.1f} s\n"
-              f"          step share: {shares}")
-    if args.pysph:
-        base = pysph_rate(args.pysph, args.steps * 2, args.threads)
-        print(f"PySPH 1.0b2 dam_break_3d --dx 0.03: {base['particles']:,} particles, "
-              f"{base['particle_steps_per_second']:.3g} particle-steps/s")
-        for r in results:
-            print(f"  ratio ours/PySPH at {r['particles']:,} particles: "
-                  f"{r['particle_steps_per_second'] / base['particle_steps_per_second']:.2f}")
+    before = _uptime()
+    what = (f"t = 0 to {args.end_time:g} s (developing flow)" if args.protocol == "developing"
+            else f"{args.steps} steps from rest"
+            + (", list rebuilt every step" if args.rebuild_every_step else ""))
+    print(f"# solver throughput, dam_break_3d, {what}, {args.threads} threads, "
+          f"neighbours {args.neighbours:g}, {' and '.join(args.precision)}")
+    print(f"# before: {before['uptime']}")
+    results, pysph, record = [], [], {"arguments": vars(args), "load_before": before}
+    for size in args.fluid:
+        dx = args.pysph_dx or pysph_dx_for(size)
+        for rep in range(args.repeat):
+            for precision in args.precision:
+                config = {"protocol": args.protocol, "spacing": spacing_for(size),
+                          "steps": args.steps, "end_time": args.end_time,
+                          "neighbours": args.neighbours, "threads": args.threads,
+                          "precision": precision, "frames": args.frames, "limit": args.limit,
+                          "rebuild_every_step": args.rebuild_every_step}
+                r = run_child(config)
+                r.update(target_fluid=size, repeat=rep)
+                results.append(r)
+                print_ours(r)
+            if args.pysph:
+                p = run_pysph(args.pysph, dx, args.threads,
+                              steps=args.steps if args.protocol == "rest" else None,
+                              end_time=args.end_time if args.protocol == "developing" else None)
+                p.update(target_fluid=size, repeat=rep)
+                pysph.append(p)
+                print(f"PySPH 1.0b2 dam_break_3d --dx {dx:g}: {p['fluid']:,} fluid of "
+                      f"{p['particles']:,} particles, {p['steps']:,} steps in "
+                      f"{p['seconds']:.2f} s: fluid particle-steps/s "
+                      f"{p['fluid_particle_steps_per_second']:.3g} (total "
+                      f"{p['particle_steps_per_second']:.3g})")
+        best, base = summary_table([r for r in results if r["target_fluid"] == size],
+                                   [p for p in pysph if p["target_fluid"] == size])
+        if base:
+            for key, r in best.items():
+                record.setdefault("ratio_to_pysph", {})[f"{size:g} {key}"] = (
+                    r["fluid_particle_steps_per_second"]
+                    / base["fluid_particle_steps_per_second"])
+            pairs = [(r, p) for r in results for p in pysph
+                     if r["repeat"] == p["repeat"] and r["target_fluid"] == p["target_fluid"] == size
+                     and r["precision"] == "float64"]
+            print("ratio ours float64 / PySPH, each repetition: " + ", ".join(
+                f"{r['fluid_particle_steps_per_second'] / p['fluid_particle_steps_per_second']:.2f}"
+                for r, p in pairs))
+    after = _uptime()
+    print(f"# after: {after['uptime']}")
+    record.update(ours=results, pysph=pysph, load_after=after)
+    if args.json:
+        Path(args.json).write_text(json.dumps(record, indent=2) + "\n")
+        print(f"# wrote {args.json}")
 
 
 if __name__ == "__main__":

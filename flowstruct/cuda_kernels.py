@@ -25,25 +25,26 @@ from solver.core.jit import cuda_device_functions
 from solver.core.schema import KIND_FLUID
 
 # Importing vgt_loops registers its loop bodies and the solver primitives they call.
-from .vgt_loops import Frame, NeighbourList, PairBox
+from .vgt_loops import Frame, NeighbourList, PairBox, PairInputs
 
 _dev = cuda_device_functions()  # after the imports above: their primitives are registered
 _gradient_sums = _dev["vgt_gradient_sums"]
 _store_tensor = _dev["vgt_store_tensor"]
 _usable = _dev["vgt_usable"]
 _smooth_particle = _dev["vgt_smooth_particle"]
+_contractions = _dev["vgt_contractions"]
 
 
 @cuda.jit(cache=True)
-def gradient_sums(frame, velocity, neighbours, kernel, box, use_boundary, sph, moment):
+def gradient_sums(pairs, velocity, use_boundary, sph, moment):
     """Eq. 27 and the moment matrix (:func:`flowstruct.vgt_loops.vgt_gradient_sums`) of
     every fluid particle; ``sph`` and ``moment`` arrive NaN-filled and fluid rows are
-    overwritten."""
+    overwritten; ``pairs`` is a :class:`flowstruct.vgt_loops.PairInputs` of device arrays."""
     a = cuda.grid(1)
-    if a >= frame.position.shape[0] or frame.kind[a] != KIND_FLUID:
+    kind = pairs.frame.kind
+    if a >= kind.shape[0] or kind[a] != KIND_FLUID:
         return
-    _store_tensor(moment, a, _gradient_sums(a, frame, velocity, neighbours, kernel, box,
-                                            use_boundary, sph))
+    _store_tensor(moment, a, _gradient_sums(a, pairs, velocity, use_boundary, sph))
 
 
 @cuda.jit(cache=True)
@@ -55,14 +56,14 @@ def usable_tensors(tensor, kind, usable):
 
 
 @cuda.jit(cache=True)
-def smooth_step(old, new, usable, frame, neighbours, kernel, box, eps, weights, record):
+def smooth_step(old, new, usable, pairs, eps, weights, record):
     """One Jacobi iteration of eq. 28 (:func:`flowstruct.vgt_loops.vgt_smooth_particle`):
     ``new`` from ``old``. With ``record`` (the first iteration) it also writes ``D_a``
     into ``weights`` (NaN-filled on arrival) for the stability bound."""
     a = cuda.grid(1)
     if a >= old.shape[0]:
         return
-    d = _smooth_particle(a, old, new, usable, frame, neighbours, kernel, box, eps)
+    d = _smooth_particle(a, old, new, usable, pairs, eps)
     if record:
         weights[a] = d
 
@@ -87,8 +88,8 @@ def vgt_sums(frame, velocity, neighbours, kernel, box, use_boundary):
     d_frame, d_neighbours, d_box = _device_records(frame, neighbours, box)
     sph = cuda.to_device(np.full((n, dim, dim), np.nan))
     moment = cuda.to_device(np.full((n, dim, dim), np.nan))
-    launch(gradient_sums, n, d_frame, cuda.to_device(velocity), d_neighbours, kernel, d_box,
-           bool(use_boundary), sph, moment)
+    pairs = PairInputs(d_frame, d_neighbours, kernel, d_box)
+    launch(gradient_sums, n, pairs, cuda.to_device(velocity), bool(use_boundary), sph, moment)
     return sph.copy_to_host(), moment.copy_to_host()
 
 
@@ -103,39 +104,22 @@ def smooth(tensor, frame, neighbours, kernel, box, eps, iterations):
     weights = cuda.to_device(np.full(n, np.nan))
     new = cuda.device_array_like(old)
     usable = cuda.device_array(n, dtype=np.bool_)
+    pairs = PairInputs(d_frame, d_neighbours, kernel, d_box)
     for it in range(int(iterations)):
         launch(usable_tensors, n, old, d_frame.kind, usable)
-        launch(smooth_step, n, old, new, usable, d_frame, d_neighbours, kernel, d_box,
-               float(eps), weights, it == 0)
+        launch(smooth_step, n, old, new, usable, pairs, float(eps), weights, it == 0)
         old, new = new, old
     return old.copy_to_host(), weights.copy_to_host()
 
 
 @cuda.jit(cache=True)
 def invariant_inputs(tensor, trace, trace_square, det):
-    """Per tensor: ``tr A``, ``tr(A A)`` and ``det A`` (2x2 or 3x3), the three quantities
+    """Per tensor: ``tr A``, ``tr(A A)`` and ``det A``
+    (:func:`flowstruct.vgt_loops.vgt_contractions`, in float64), the three quantities
     :func:`flowstruct.invariants.invariants` forms P, Q, R and Delta from."""
     a = cuda.grid(1)
-    if a >= tensor.shape[0]:
-        return
-    d = tensor.shape[1]
-    t = 0.0
-    t2 = 0.0
-    for i in range(d):
-        t += tensor[a, i, i]
-        for j in range(d):
-            t2 += tensor[a, i, j] * tensor[a, j, i]
-    if d == 2:
-        det[a] = tensor[a, 0, 0] * tensor[a, 1, 1] - tensor[a, 0, 1] * tensor[a, 1, 0]
-    else:
-        det[a] = (tensor[a, 0, 0] * (tensor[a, 1, 1] * tensor[a, 2, 2]
-                                     - tensor[a, 1, 2] * tensor[a, 2, 1])
-                  - tensor[a, 0, 1] * (tensor[a, 1, 0] * tensor[a, 2, 2]
-                                       - tensor[a, 1, 2] * tensor[a, 2, 0])
-                  + tensor[a, 0, 2] * (tensor[a, 1, 0] * tensor[a, 2, 1]
-                                       - tensor[a, 1, 1] * tensor[a, 2, 0]))
-    trace[a] = t
-    trace_square[a] = t2
+    if a < tensor.shape[0]:
+        trace[a], trace_square[a], det[a] = _contractions(tensor, a, 0.0)
 
 
 def tensor_invariant_inputs(tensor):

@@ -22,6 +22,8 @@ import numba
 import numpy as np
 import xarray as xr
 
+from .vgt_loops import vgt_contractions
+
 
 @numba.njit(cache=True, inline="always")
 def _from_contractions(trace, trace_square, det, dim, compressible, like):
@@ -49,27 +51,13 @@ def _from_contractions(trace, trace_square, det, dim, compressible, like):
 def _invariant_fields(tensor, compressible):
     """P, Q, R and Delta of every ``(d, d)`` tensor of an ``(N, d, d)`` array, in one pass
     (xarray arithmetic on the nine components took 0.27 s for 1M tensors; this, ~0.02 s).
-    The contractions are the CUDA kernel's (flowstruct.cuda_kernels.invariant_inputs),
-    operation for operation."""
+    The contractions are :func:`flowstruct.vgt_loops.vgt_contractions`, which the CUDA
+    kernel (flowstruct.cuda_kernels.invariant_inputs) calls too."""
     n, dim = tensor.shape[0], tensor.shape[1]
     out = np.empty((4, n), dtype=tensor.dtype)
     zero = tensor.dtype.type(0.0)
     for a in numba.prange(n):
-        t = zero
-        t2 = zero
-        for i in range(dim):
-            t += tensor[a, i, i]
-            for j in range(dim):
-                t2 += tensor[a, i, j] * tensor[a, j, i]
-        if dim == 2:
-            det = tensor[a, 0, 0] * tensor[a, 1, 1] - tensor[a, 0, 1] * tensor[a, 1, 0]
-        else:
-            det = (tensor[a, 0, 0] * (tensor[a, 1, 1] * tensor[a, 2, 2]
-                                      - tensor[a, 1, 2] * tensor[a, 2, 1])
-                   - tensor[a, 0, 1] * (tensor[a, 1, 0] * tensor[a, 2, 2]
-                                        - tensor[a, 1, 2] * tensor[a, 2, 0])
-                   + tensor[a, 0, 2] * (tensor[a, 1, 0] * tensor[a, 2, 1]
-                                        - tensor[a, 1, 1] * tensor[a, 2, 0]))
+        t, t2, det = vgt_contractions(tensor, a, zero)
         out[0, a], out[1, a], out[2, a], out[3, a] = _from_contractions(t, t2, det, dim,
                                                                         compressible, out)
     return out

@@ -9,9 +9,9 @@ circulation round the boundary).
 A frame costs two compiled passes over its particles whatever the number of structures
 (numba; per-structure sums over blocks of particles, then the blocks' sums added, which
 keeps the rounding of a large structure's sums small). The first pass forms, per particle
-and without temporaries, the vorticity, strain rate and invariants (``_from_contractions``,
-the formulas of :func:`flowstruct.invariants`) and adds them up; the second adds the second
-moments about the centroids the first gave. On a 1M-particle frame this took 0.13 CPU-s
+and without temporaries, the vorticity, strain rate and invariants (``_from_contractions``
+of ``vgt_loops.vgt_contractions``, the formulas of :func:`flowstruct.invariants`) and adds
+them up; the second adds the second moments about the centroids the first gave. On a 1M-particle frame this took 0.13 CPU-s
 against 0.35 for the ``numpy.bincount`` reductions it replaced
 (``benchmarks/structures_throughput.py``), with values equal to theirs to rounding (5e-13
 relative: the additions come in another order). The passes are serial: run in parallel
@@ -26,6 +26,8 @@ separations.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba
 import numpy as np
 import xarray as xr
@@ -33,6 +35,7 @@ import xarray as xr
 from .invariants import _from_contractions, invariants
 from .periodic import periodic_box
 from .structure_labels import _vgt
+from .vgt_loops import vgt_contractions, vgt_finite_tensor
 
 # -- the compiled passes ---------------------------------------------------------------------
 
@@ -49,17 +52,87 @@ def _columns(dim):
     return position, velocity, omega, strain, inv, inv + (3 if dim == 2 else 4)
 
 
+class _Particles(NamedTuple):
+    """What the first pass reads per particle: ``label`` (N,) int64 (-1: in no
+    structure), ``position`` (N, d), ``volume`` (N,), ``velocity`` (N, d) and the VGT
+    ``gradient`` (N, d, d), all float64."""
+
+    label: np.ndarray
+    position: np.ndarray
+    volume: np.ndarray
+    velocity: np.ndarray
+    gradient: np.ndarray
+
+
+class _Axes(NamedTuple):
+    """The domain's ``lower`` corner, axis ``length`` and ``periodic`` flags, (d,) each."""
+
+    lower: np.ndarray
+    length: np.ndarray
+    periodic: np.ndarray
+
+
+@numba.njit(cache=True, inline="always")
+def _add_place(row, p, V, particles, axes, columns):
+    """Count particle ``p`` (volume ``V``) in its structure's ``row``: the count, the
+    volume, ``V x`` (``V cos``, ``V sin`` of the angle on a periodic axis) and ``V v``."""
+    x, v = particles.position, particles.velocity
+    lower, length, periodic = axes
+    position, velocity = columns[0], columns[1]
+    row[0] += 1.0
+    row[1] += V
+    for k in range(x.shape[1]):
+        if periodic[k]:
+            angle = 2.0 * np.pi * (x[p, k] - lower[k]) / length[k]
+            row[position + 2 * k] += V * np.cos(angle)
+            row[position + 2 * k + 1] += V * np.sin(angle)
+        else:
+            row[position + 2 * k] += V * x[p, k]
+        row[velocity + k] += V * v[p, k]
+
+
+@numba.njit(cache=True, inline="always")
+def _add_gradient(row, p, V, a, columns):
+    """Add the VGT ``a[p]`` (every component finite) of particle ``p`` to ``row``: the
+    volume with a VGT, ``V omega``, ``V |S|`` and ``V`` times the invariants
+    (:func:`flowstruct.invariants._from_contractions` of
+    :func:`flowstruct.vgt_loops.vgt_contractions`)."""
+    dim = a.shape[1]
+    omega, strain, inv = columns[2], columns[3], columns[4]
+    row[2] += V
+    if dim == 2:
+        row[omega] += V * (a[p, 1, 0] - a[p, 0, 1])
+    else:
+        row[omega] += V * (a[p, 2, 1] - a[p, 1, 2])
+        row[omega + 1] += V * (a[p, 0, 2] - a[p, 2, 0])
+        row[omega + 2] += V * (a[p, 1, 0] - a[p, 0, 1])
+    norm2 = 0.0
+    for i in range(dim):
+        for j in range(dim):
+            sym = 0.5 * (a[p, i, j] + a[p, j, i])
+            norm2 += sym * sym
+    row[strain] += V * np.sqrt(norm2)
+    trace, trace_square, det = vgt_contractions(a, p, 0.0)
+    P, Q, R, delta = _from_contractions(trace, trace_square, det, dim, True, row)
+    row[inv] += V * P
+    row[inv + 1] += V * Q
+    if dim == 2:
+        row[inv + 2] += V * delta
+    else:
+        row[inv + 2] += V * R
+        row[inv + 3] += V * delta
+
+
 @numba.njit(cache=True)
-def _first_pass(label, x, volume, v, a, lower, length, periodic, columns, bounds):
+def _first_pass(particles, axes, columns, bounds):
     """Per block of particles (``bounds``), per structure: the volume-weighted sums of
-    position (circular on periodic axes), velocity, vorticity, strain rate and invariants.
-    A particle counts where its label is >= 0 and its volume and position are finite; its
-    VGT sums only where the whole tensor is finite (others weigh nothing in those means).
-    ``columns``: :func:`_columns` and the number of structures."""
-    dim = x.shape[1]
-    position, velocity, omega = columns[0], columns[1], columns[2]
-    strain, inv, width, count = columns[3], columns[4], columns[5], columns[6]
-    out = np.zeros((bounds.size - 1, count, width))
+    position (circular on periodic axes), velocity, vorticity, strain rate and invariants
+    (a :class:`_Particles`, on :class:`_Axes`). A particle counts where its label is >= 0
+    and its volume and position are finite; its VGT sums only where the whole tensor is
+    finite (others weigh nothing in those means). ``columns``: :func:`_columns` and the
+    number of structures."""
+    label, x, volume = particles.label, particles.position, particles.volume
+    out = np.zeros((bounds.size - 1, columns[6], columns[5]))
     for block in range(bounds.size - 1):
         acc = out[block]
         for p in range(bounds[block], bounds[block + 1]):
@@ -68,57 +141,14 @@ def _first_pass(label, x, volume, v, a, lower, length, periodic, columns, bounds
             if s < 0 or not np.isfinite(V):
                 continue
             finite = True
-            for k in range(dim):
+            for k in range(x.shape[1]):
                 finite &= np.isfinite(x[p, k])
             if not finite:
                 continue
             row = acc[s]
-            row[0] += 1.0
-            row[1] += V
-            for k in range(dim):
-                if periodic[k]:
-                    angle = 2.0 * np.pi * (x[p, k] - lower[k]) / length[k]
-                    row[position + 2 * k] += V * np.cos(angle)
-                    row[position + 2 * k + 1] += V * np.sin(angle)
-                else:
-                    row[position + 2 * k] += V * x[p, k]
-                row[velocity + k] += V * v[p, k]
-            for i in range(dim):
-                for j in range(dim):
-                    finite &= np.isfinite(a[p, i, j])
-            if not finite:
-                continue
-            row[2] += V
-            if dim == 2:
-                row[omega] += V * (a[p, 1, 0] - a[p, 0, 1])
-            else:
-                row[omega] += V * (a[p, 2, 1] - a[p, 1, 2])
-                row[omega + 1] += V * (a[p, 0, 2] - a[p, 2, 0])
-                row[omega + 2] += V * (a[p, 1, 0] - a[p, 0, 1])
-            norm2 = 0.0
-            trace = 0.0
-            trace_square = 0.0
-            for i in range(dim):
-                trace += a[p, i, i]
-                for j in range(dim):
-                    sym = 0.5 * (a[p, i, j] + a[p, j, i])
-                    norm2 += sym * sym
-                    trace_square += a[p, i, j] * a[p, j, i]
-            row[strain] += V * np.sqrt(norm2)
-            if dim == 2:
-                det = a[p, 0, 0] * a[p, 1, 1] - a[p, 0, 1] * a[p, 1, 0]
-            else:
-                det = (a[p, 0, 0] * (a[p, 1, 1] * a[p, 2, 2] - a[p, 1, 2] * a[p, 2, 1])
-                       - a[p, 0, 1] * (a[p, 1, 0] * a[p, 2, 2] - a[p, 1, 2] * a[p, 2, 0])
-                       + a[p, 0, 2] * (a[p, 1, 0] * a[p, 2, 1] - a[p, 1, 1] * a[p, 2, 0]))
-            P, Q, R, delta = _from_contractions(trace, trace_square, det, dim, True, volume)
-            row[inv] += V * P
-            row[inv + 1] += V * Q
-            if dim == 2:
-                row[inv + 2] += V * delta
-            else:
-                row[inv + 2] += V * R
-                row[inv + 3] += V * delta
+            _add_place(row, p, V, particles, axes, columns)
+            if vgt_finite_tensor(particles.gradient, p):
+                _add_gradient(row, p, V, particles.gradient, columns)
     return out
 
 
@@ -229,8 +259,8 @@ def _frame_properties(frame, label, A, box):
         lower, length = np.zeros(dim), np.ones(dim)
     bounds = _blocks(label.size, count, _columns(dim)[-1])
     columns = np.array(_columns(dim) + (count,), dtype=np.int64)
-    first = _first_pass(label, x, volume, v, a, lower, length, periodic, columns,
-                        bounds).sum(axis=0)
+    first = _first_pass(_Particles(label, x, volume, v, a), _Axes(lower, length, periodic),
+                        columns, bounds).sum(axis=0)
     _, velocity, omega, strain, inv, _ = _columns(dim)
     total, total_a = first[:, 1], first[:, 2]
     out = {"n_particles": np.rint(first[:, 0]).astype(np.int64), "volume": total}

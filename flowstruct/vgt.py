@@ -84,6 +84,7 @@ from .vgt_loops import (
     Frame,
     NeighbourList,
     PairBox,
+    PairInputs,
     pair_kernel,
     vgt_finite_tensor,
     vgt_gradient_sums,
@@ -309,14 +310,15 @@ def _blocks(n):
 
 
 @numba.njit(cache=True)
-def _gradient_block(block, frame, velocity, neighbours, kernel, box, settings, sph, valid):
-    """:func:`_gradient_sums` for the fluid particles of one block."""
+def _gradient_block(block, pairs, velocity, settings, sph, valid):
+    """:func:`_gradient_sums` for the fluid particles of one block (``pairs``: a
+    :class:`flowstruct.vgt_loops.PairInputs`)."""
     first = np.int64(block) * _BLOCK  # prange's index is unsigned: keep the body signed
-    for a in range(first, min(frame.position.shape[0], first + _BLOCK)):
-        if frame.kind[a] != KIND_FLUID:
+    kind = pairs.frame.kind
+    for a in range(first, min(kind.shape[0], first + _BLOCK)):
+        if kind[a] != KIND_FLUID:
             continue
-        m = vgt_gradient_sums(a, frame, velocity, neighbours, kernel, box,
-                              settings.use_boundary, sph)
+        m = vgt_gradient_sums(a, pairs, velocity, settings.use_boundary, sph)
         valid[a] = _correct_particle(a, sph, m, settings)
 
 
@@ -332,7 +334,10 @@ def _gradient_sums(frame, velocity, neighbours, kernel, box, settings):
     sph = np.full((n, dim, dim), np.nan)
     valid = np.zeros(n, dtype=np.bool_)
     for block in numba.prange(_blocks(n)):
-        _gradient_block(block, frame, velocity, neighbours, kernel, box, settings, sph, valid)
+        # The record of records is made inside the loop: a parfor cannot take one in
+        # ("scalar type ... given for non scalar argument"), its members it can.
+        _gradient_block(block, PairInputs(frame, neighbours, kernel, box), velocity, settings,
+                        sph, valid)
     return sph, valid
 
 
@@ -452,14 +457,14 @@ def _usable_block(block, tensor, kind, usable):
 
 
 @numba.njit(cache=True)
-def _smooth_block(block, old, new, usable, frame, neighbours, kernel, box, eps, weights):
-    """One Jacobi step of eq. 28 for the particles of one block (see ``_BLOCK``); ten
-    arguments: the iterates and outputs stay separate arrays, since an array written
-    through a record confused the parfor's analysis (garbage results)."""
+def _smooth_block(block, old, new, usable, pairs, eps, weights):
+    """One Jacobi step of eq. 28 for the particles of one block (see ``_BLOCK``;
+    ``pairs``: a :class:`flowstruct.vgt_loops.PairInputs`). The iterates and outputs stay
+    separate arrays, since an array written through a record confused the parfor's
+    analysis (garbage results)."""
     first = np.int64(block) * _BLOCK  # prange's index is unsigned: keep the body signed
     for a in range(first, min(old.shape[0], first + _BLOCK)):
-        weights[a] = vgt_smooth_particle(a, old, new, usable, frame, neighbours, kernel, box,
-                                         eps)
+        weights[a] = vgt_smooth_particle(a, old, new, usable, pairs, eps)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -485,7 +490,8 @@ def _smooth(tensor, frame, neighbours, kernel, box, eps, iterations):
         # D_a from the first iteration only; later ones write theirs into a scratch array.
         record = weights if it == 0 else np.empty(n)
         for block in numba.prange(_blocks(n)):
-            _smooth_block(block, old, new, usable, frame, neighbours, kernel, box, eps, record)
+            _smooth_block(block, old, new, usable, PairInputs(frame, neighbours, kernel, box),
+                          eps, record)  # made in the loop, see _gradient_sums
         old = new
     if iterations == 0:
         old = tensor.copy()

@@ -1,5 +1,6 @@
-"""The per-particle loop bodies of the VGT (eq. 27 and the moment matrix) and of its
-smoothing (eq. 28), written once for the CPU and the GPU (``docs/method.md §2``).
+"""The per-particle loop bodies of the VGT (eq. 27 and the moment matrix), of its
+smoothing (eq. 28) and of the invariants' tensor contractions, written once for the CPU and
+the GPU (``docs/method.md §2-3``).
 
 Each body is a plain Python function of one particle ``a`` registered with
 :func:`solver.core.jit.sph_function`: numba compiles it for the CPU prange loops of
@@ -10,7 +11,8 @@ the same operations in the same order (bitwise equal under the CUDA simulator).
 
 Arguments travel in small records (NamedTuples, which numba types field by field and
 numba.cuda passes to kernels): :class:`Frame` (positions, volumes, kinds in cell order),
-:class:`NeighbourList`, :class:`PairKernel` and :class:`PairBox`. The list is always read
+:class:`NeighbourList`, :class:`PairKernel` and :class:`PairBox`, the four together a
+:class:`PairInputs`. The list is always read
 ``index[a, m]``; the GPU gets a Fortran-ordered copy (``m`` slowest), so that the threads
 of a warp, consecutive ``a``, read consecutive words (coalesced), with the same source.
 
@@ -64,6 +66,18 @@ class PairBox(NamedTuple):
     length: np.ndarray
 
 
+class PairInputs(NamedTuple):
+    """The read-only records every pair loop takes, in one: the :class:`Frame`, its
+    :class:`NeighbourList`, :class:`PairKernel` and :class:`PairBox` (the arrays a loop
+    writes stay arguments of their own: numba's parfor analysis mistook an array written
+    through a record, see :func:`flowstruct.vgt._smooth_block`)."""
+
+    frame: Frame
+    neighbours: NeighbourList
+    kernel: PairKernel
+    box: PairBox
+
+
 def pair_kernel(k: KernelConstants) -> PairKernel:
     """The :class:`PairKernel` of ``k``; each constant is the expression the loops formed
     before (``4 h h``, ``dw_factor / h``), so the sums are unchanged to the bit."""
@@ -100,7 +114,32 @@ def vgt_store_tensor(out, a, t):
 
 
 @sph_function(inline=True)
-def vgt_gradient_sums(a, frame, velocity, neighbours, kernel, box, use_boundary, sph):
+def vgt_contractions(tensor, a, zero):
+    """``(tr A, tr(A A), det A)`` of ``A = tensor[a]`` (2x2 or 3x3): the three quantities
+    :mod:`flowstruct.invariants` forms P, Q, R and Delta from (``docs/method.md §3``).
+    ``zero`` starts the sums, in the precision they are to be formed in (the CPU's
+    ``tensor.dtype``: a float64 literal would promote float32 input)."""
+    d = tensor.shape[1]
+    t = zero
+    t2 = zero
+    for i in range(d):
+        t += tensor[a, i, i]
+        for j in range(d):
+            t2 += tensor[a, i, j] * tensor[a, j, i]
+    if d == 2:
+        det = tensor[a, 0, 0] * tensor[a, 1, 1] - tensor[a, 0, 1] * tensor[a, 1, 0]
+    else:
+        det = (tensor[a, 0, 0] * (tensor[a, 1, 1] * tensor[a, 2, 2]
+                                  - tensor[a, 1, 2] * tensor[a, 2, 1])
+               - tensor[a, 0, 1] * (tensor[a, 1, 0] * tensor[a, 2, 2]
+                                    - tensor[a, 1, 2] * tensor[a, 2, 0])
+               + tensor[a, 0, 2] * (tensor[a, 1, 0] * tensor[a, 2, 1]
+                                    - tensor[a, 1, 1] * tensor[a, 2, 0]))
+    return t, t2, det
+
+
+@sph_function(inline=True)
+def vgt_gradient_sums(a, pairs, velocity, use_boundary, sph):
     """Eq. 27 ``A_a = sum_b V_b (v_b - v_a) (x) grad_a W_ab``, written to ``sph[a]``, and
     the moment matrix ``M_a = sum_b V_b (x_b - x_a) (x) grad_a W_ab``, returned as a
     row-major 9-tuple (2D: upper-left 2x2, zeros elsewhere), of particle ``a``
@@ -113,6 +152,7 @@ def vgt_gradient_sums(a, frame, velocity, neighbours, kernel, box, use_boundary,
     """
     # Every field the pair loop reads is taken out of its record here, once per particle:
     # read from the records inside the loop, the sums ran ~1.7x slower (see vgt._BLOCK).
+    frame, neighbours, kernel, box = pairs
     position = frame.position
     volume = frame.volume
     kind = frame.kind
@@ -187,12 +227,13 @@ def vgt_usable(tensor, kind, a):
 
 
 @sph_function(inline=True)
-def vgt_smoothing_sums(a, old, usable, frame, neighbours, kernel, box):
+def vgt_smoothing_sums(a, old, usable, pairs):
     """``(W_a / w_factor, S_a...)`` of eq. 28 for particle ``a``: the kernel sum
     ``sum_b V_b f(q_ab)`` and the nine components (row-major) of the weighted tensor sum
     ``sum_b V_b f(q_ab) old_b`` over its usable neighbours, in registers, as one flat
     10-tuple (a nested one trips numba's parfor array analysis, see
     :func:`vgt_gradient_sums`)."""
+    frame, neighbours, kernel, box = pairs
     position = frame.position  # once per particle, as in vgt_gradient_sums
     volume = frame.volume
     index = neighbours.index
@@ -231,7 +272,7 @@ def vgt_smoothing_sums(a, old, usable, frame, neighbours, kernel, box):
 
 
 @sph_function(inline=True)
-def vgt_smooth_particle(a, old, new, usable, frame, neighbours, kernel, box, eps):
+def vgt_smooth_particle(a, old, new, usable, pairs, eps):
     """One Jacobi step of eq. 28 at particle ``a``: ``new_a = old_a + eps sum_b w_ab
     (old_b - old_a) = old_a (1 - eps W_a) + eps sum_b w_ab old_b``, ``W_a = sum_b w_ab``,
     ``w_ab = V_b W_ab``. Returns ``D_a = W_a`` (the stability bound's sum, see
@@ -242,9 +283,10 @@ def vgt_smooth_particle(a, old, new, usable, frame, neighbours, kernel, box, eps
             for j in range(dim):
                 new[a, i, j] = old[a, i, j]
         return math.nan
-    wsum, s00, s01, s02, s10, s11, s12, s20, s21, s22 = vgt_smoothing_sums(
-        a, old, usable, frame, neighbours, kernel, box)
-    c = eps * kernel.w_factor
+    wsum, s00, s01, s02, s10, s11, s12, s20, s21, s22 = vgt_smoothing_sums(a, old, usable,
+                                                                           pairs)
+    w_factor = pairs.kernel.w_factor
+    c = eps * w_factor
     keep = 1.0 - c * wsum
     new[a, 0, 0] = keep * old[a, 0, 0] + c * s00
     new[a, 0, 1] = keep * old[a, 0, 1] + c * s01
@@ -256,4 +298,4 @@ def vgt_smooth_particle(a, old, new, usable, frame, neighbours, kernel, box, eps
         new[a, 2, 0] = keep * old[a, 2, 0] + c * s20
         new[a, 2, 1] = keep * old[a, 2, 1] + c * s21
         new[a, 2, 2] = keep * old[a, 2, 2] + c * s22
-    return kernel.w_factor * wsum
+    return w_factor * wsum

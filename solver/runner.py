@@ -14,9 +14,11 @@ import math
 import os
 import shutil
 import signal
+import sys
 import threading
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -30,7 +32,7 @@ from .inlet import Inlet, InletStage
 from .integrator import SimulationError, Stepper
 from .output_file import Destination
 from .preflight import check_size, check_summary_path, check_threads
-from .resume import check_resumable, read_last_frame, restore
+from .resume import check_resumable, read_last_frame, restore, state_attributes
 from .tracers import TracerSeeding
 
 BACKENDS = ("cpu", "cuda")
@@ -158,7 +160,7 @@ def check_run(scene, out, options: RunOptions) -> Destination:
     check_threads(options.threads)
     check_summary_path(options.summary_json)
     if options.resume:
-        check_resumable(scene, out, options.backend)
+        check_resumable(scene, out)
     destination = Destination(out, overwrite=options.overwrite or options.resume)
     check_size(scene, destination.out)
     return destination
@@ -195,8 +197,8 @@ def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None
     resume : bool
         Continue the history ``out`` from its last frame to the scene's ``end_time``
         (:mod:`solver.resume`: the scene must be the file's but for ``end_time`` and
-        ``numerics.max_steps``; no inlet; CPU). The extended history replaces ``out`` when
-        the run ends.
+        ``numerics.max_steps``; inlets, tracers, either scheme and either backend resume).
+        The extended history replaces ``out`` when the run ends.
 
     Returns
     -------
@@ -222,52 +224,72 @@ def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None
 
 
 def _run_to(scene, destination, options: RunOptions) -> RunSummary:
-    """The run itself, with the output locked (:func:`run`)."""
+    """The run itself, with the output locked (:func:`run`).
+
+    Ctrl-C is caught by a latch (:func:`_sigint_latch`) from the start: during start-up
+    it still interrupts at once, and is also remembered, so that one swallowed on its way
+    (an interrupt inside a callback from compiled code is only printed as "Exception
+    ignored") stops the run right after start-up instead of being lost; from the first
+    step on it is raised between steps.
+    """
     wall0 = time.perf_counter()
     nthreads = _threads(options.threads)
-    stepper, table, stages = _start(scene, options.backend)
-    resumed_at = None
-    if options.resume:
-        frame = read_last_frame(destination.out)
-        restore(stepper, table, frame)
-        resumed_at = frame.time
-    compile_seconds = time.perf_counter() - wall0
-
-    loop = _StepLoop(scene, stepper, stages, options.progress)
-    if resumed_at is not None:
-        loop.message = f"resumed from t = {resumed_at:.6g} s (step {stepper.step_count})"
-    out = destination.out
-    output = _Output(destination, table, scene.dimension, history_attributes(scene, stepper),
-                     f"SPH particle history of scene {scene.name}",
-                     provisional=_provisional(stages, resumed_at),
-                     density_check=_DensityCheck(scene),
-                     resume_from=out if options.resume else None, layout=scene.output.layout)
-    failure = None
-    try:
+    with _sigint_latch() as interrupted:
+        stepper, table, stages = _start(scene, options.backend)
+        resumed_at = None
+        if options.resume:
+            frame = read_last_frame(destination.out)
+            restore(stepper, table, frame, stages)
+            resumed_at = frame.time
+        interrupted.hold()
+        interrupted.check()
+        compile_seconds = time.perf_counter() - wall0
+        loop = _StepLoop(scene, stepper, stages, options.progress)
+        if resumed_at is not None:
+            loop.message = f"resumed from t = {resumed_at:.6g} s (step {stepper.step_count})"
+        output = _Output(destination, table, HistorySpec(
+            scene.dimension, history_attributes(scene, stepper),
+            f"SPH particle history of scene {scene.name}", layout=scene.output.layout,
+            provisional=_provisional(stages, resumed_at), density_check=_DensityCheck(scene),
+            resume_from=destination.out if options.resume else None,
+            state_attributes=lambda s: state_attributes(s, stages)))
         # The latch outlives the output, so a Ctrl-C cannot land between closing the
         # temporary file and putting it in place.
-        with _sigint_latch() as interrupted, output:
+        report = _Report(loop, output, options, (wall0, compile_seconds, nthreads))
+        with report, output:
             loop.run(output, interrupted, resumed_at)
-    except KeyboardInterrupt as exc:
-        loop.status = "interrupted"
-        frames = output.frames_written
-        where = f"{frames} frames in {out}" if frames else f"no frame written, {out} untouched"
-        loop.message = (f"interrupted at step {stepper.step_count}, t = {stepper.time:.6g} s; "
-                        f"{where}")
-        failure = exc
-        raise
-    except SimulationError as exc:
-        failure = exc
-        raise
-    finally:
+    return report.summary
+
+
+class _Report:
+    """The summary of a run, however its loop ends (completed, unstable, interrupted):
+    made and written (``summary_json``) on the way out, and attached to the exception
+    (``.summary``) so that a caller (the CLI) can still report the run."""
+
+    def __init__(self, loop, output, options, clocks):
+        self.loop, self.output, self.options, self.clocks = loop, output, options, clocks
+        self.summary = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        loop, output, out = self.loop, self.output, self.output.destination.out
+        if kind is not None and issubclass(kind, KeyboardInterrupt):
+            loop.status = "interrupted"
+            frames = output.frames_written
+            where = f"{frames} frames in {out}" if frames else f"no frame written, {out} untouched"
+            loop.message = (f"interrupted at step {loop.stepper.step_count}, t = "
+                            f"{loop.stepper.time:.6g} s; {where}")
         loop.close()
-        summary = loop.summary(out, options.backend, output.frames_written, wall0,
-                               compile_seconds, nthreads)
-        if options.summary_json is not None:
-            summary.to_json(options.summary_json)
-        if failure is not None:
-            failure.summary = summary  # so a caller (the CLI) can still report the run
-    return summary
+        wall0, compile_seconds, nthreads = self.clocks
+        self.summary = loop.summary(out, self.options.backend, output.frames_written, wall0,
+                                    compile_seconds, nthreads)
+        if self.options.summary_json is not None:
+            self.summary.to_json(self.options.summary_json)
+        if exc is not None and isinstance(exc, (KeyboardInterrupt, SimulationError)):
+            exc.summary = self.summary
+        return False
 
 
 def _provisional(stages, resumed_at) -> bool:
@@ -494,6 +516,27 @@ class _ParticleTable:
         self.parent = np.concatenate([self.parent, np.broadcast_to(parent, ids.shape)])
 
 
+@dataclass(frozen=True)
+class HistorySpec:
+    """How a run's history file is made, besides its particles (:class:`_Output`).
+
+    ``dimension``, ``attrs`` (:func:`history_attributes`), ``title`` and ``layout`` are
+    those of a new file; ``provisional``: frames go to a provisional file until tracers are
+    seeded; ``density_check(rho, stepper, frame)`` refuses a frame (SimulationError);
+    ``resume_from``: the history a resumed run extends; ``state_attributes(stepper)``: the
+    ``resume_*`` attributes written with every frame (:func:`solver.resume.state_attributes`).
+    """
+
+    dimension: int
+    attrs: dict
+    title: str
+    layout: str | None = None
+    provisional: bool = False
+    density_check: Callable | None = None
+    resume_from: Path | None = None
+    state_attributes: Callable = field(default=lambda stepper: state_attributes(stepper, ()))
+
+
 class _Output:
     """The history file of a run, including particles born during it.
 
@@ -511,24 +554,37 @@ class _Output:
     Each frame is checked first (``density_check``): one that fails is not written.
     """
 
-    def __init__(self, destination, table, dimension, attrs, title, provisional,
-                 density_check=None, resume_from=None, layout=None):
+    def __init__(self, destination, table, spec: HistorySpec):
         self.destination = destination
-        self.layout = layout  # of a new history; a resumed one keeps its own
+        self.spec = spec
+        self.layout = spec.layout  # of a new history; a resumed one keeps its own
         self.path = destination.partial
         self.table = table
-        self.dimension = dimension
-        self.attrs = attrs
-        self.title = title
-        self.provisional = provisional
-        self.density_check = density_check
-        path = self.path.with_name(self.path.name + ".part") if provisional else self.path
-        if resume_from is None:
+        self.dimension = spec.dimension
+        self.attrs = spec.attrs
+        self.title = spec.title
+        self.provisional = spec.provisional
+        self.density_check = spec.density_check
+        path = self.path.with_name(self.path.name + ".part") if self.provisional else self.path
+        if spec.resume_from is None:
             self.writer = self._open(path)
         else:  # a copy of the history, extended (the original stays whole until the end)
-            shutil.copyfile(resume_from, path)
-            self.writer = HistoryWriter.reopen(path)
-            self.writer.set_attributes({"scene_toml": attrs["scene_toml"]})
+            self.writer = self._reopen(spec.resume_from, path)
+
+    def _reopen(self, history, path):
+        """A copy of ``history`` at ``path`` to append to; with room for more particles
+        when the resumed run has more (an inlet open to a later end_time)."""
+        shutil.copyfile(history, path)
+        writer = HistoryWriter.reopen(path)
+        if writer.n_particles < self.table.size:
+            writer.close()
+            smaller = path.with_name(path.name + ".grow")
+            os.replace(path, smaller)
+            writer = self._open(path)
+            _copy_frames(smaller, writer)
+            os.remove(smaller)
+        writer.set_attributes({"scene_toml": self.attrs["scene_toml"]})
+        return writer
 
     def _open(self, path):
         t = self.table
@@ -558,9 +614,7 @@ class _Output:
             exists[ids] = True
             x, v = _scatter(ids, x, (n, dim)), _scatter(ids, v, (n, dim))
             rho, p = _scatter(ids, rho, (n,)), _scatter(ids, p, (n,))
-        self.writer.set_attributes({"resume_step": stepper.step_count,
-                                    "resume_vmax": float(stepper.vmax),
-                                    "resume_amax": float(stepper.amax)})
+        self.writer.set_attributes(self.spec.state_attributes(stepper))
         self.writer.write_frame(stepper.time, x, v, rho, p, exists=exists)
         self.destination.publish(self.writer.path)
         stepper.timers.add("output", time.perf_counter() - t0)
@@ -656,13 +710,21 @@ def _copy_frames(path, writer):
 
 
 class _SigintLatch:
-    """Ctrl-C recorded by a signal handler and raised between steps by :meth:`check`."""
+    """Ctrl-C recorded by a signal handler: raised at once while ``immediate`` (start-up),
+    and by :meth:`check` between steps once :meth:`hold` is called."""
 
     def __init__(self):
         self.caught = False
+        self.immediate = True
 
     def __call__(self, signum, frame):
         self.caught = True
+        if self.immediate:
+            raise KeyboardInterrupt
+
+    def hold(self):
+        """From now on Ctrl-C is only recorded, and raised by :meth:`check`."""
+        self.immediate = False
 
     def check(self):
         if self.caught:
@@ -671,24 +733,38 @@ class _SigintLatch:
 
 @contextlib.contextmanager
 def _sigint_latch():
-    """Hold Ctrl-C back for the whole step loop; the loop raises it between steps.
+    """Catch Ctrl-C for the whole run; the loop raises it between steps.
 
-    An interrupt that lands inside numba-compiled code (which can call back into Python,
-    e.g. to unpickle a constant) surfaces as a SystemError rather than a KeyboardInterrupt,
-    and one inside a frame write would leave half a frame. Latching it and raising it from
-    :meth:`_SigintLatch.check` after a step or a frame makes every Ctrl-C clean; it costs at
-    most one step of latency. Outside the main thread (where signal handlers cannot be set)
-    the latch never fires and Ctrl-C behaves as usual.
+    During start-up (building, compiling) the latch raises at once, like Python's own
+    handler, and remembers it: an interrupt that lands in a ctypes callback of numba's
+    compiler (llvmlite's object cache) is printed as "Exception ignored" and lost, and the
+    run would go on; :meth:`_SigintLatch.check` after start-up raises it again. From the
+    first step on (:meth:`_SigintLatch.hold`) it only records: an interrupt that lands
+    inside numba-compiled code (which can call back into Python, e.g. to unpickle a
+    constant) surfaces as a SystemError rather than a KeyboardInterrupt, and one inside a
+    frame write would leave half a frame. Raised from :meth:`_SigintLatch.check` after a
+    step or a frame, every Ctrl-C is clean; it costs at most one step of latency. Outside
+    the main thread (where signal handlers cannot be set) the latch never fires and Ctrl-C
+    behaves as usual.
     """
     latch = _SigintLatch()
     if threading.current_thread() is not threading.main_thread():
         yield latch
         return
     previous = signal.signal(signal.SIGINT, latch)
+    previous_hook = sys.unraisablehook
+
+    def quiet_interrupt(unraisable):
+        # The swallowed interrupt the latch remembers: no "Exception ignored" traceback.
+        if not isinstance(unraisable.exc_value, KeyboardInterrupt):
+            previous_hook(unraisable)
+
+    sys.unraisablehook = quiet_interrupt
     try:
         yield latch
     finally:
         signal.signal(signal.SIGINT, previous)
+        sys.unraisablehook = previous_hook
 
 
 def _progress_bar(progress, scene, end_time):

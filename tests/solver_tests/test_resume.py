@@ -4,6 +4,11 @@ uninterrupted run, to 1e-9 of the spacing; what cannot be resumed is refused bef
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
+
 import netCDF4
 import numpy as np
 import pytest
@@ -95,7 +100,6 @@ def test_resume_through_the_command_line(tmp_path, capsys):
     for extra, message in [
         (["--set", "end_time=0.06"], "already reaches t = 0.06"),
         (["--set", "end_time=0.1", "--set", "fluid.c_s=40"], "(fluid)"),
-        (["--set", "end_time=0.1", "--backend", "cuda"], "only the cpu backend"),
     ]:
         assert main([*common, *extra, "--resume"]) == 2
         err = capsys.readouterr().err.strip().splitlines()
@@ -105,20 +109,110 @@ def test_resume_through_the_command_line(tmp_path, capsys):
     assert code == 2 and "does not exist" in capsys.readouterr().err
 
 
-def test_a_scene_with_an_inlet_is_not_resumable(tmp_path):
-    scene = solver.load_scene("test_case_1")
-    out = tmp_path / "tc1.nc"
-    out.write_bytes(b"not used")
-    with pytest.raises(ValueError, match=r"\[inlet\] cannot be resumed"):
-        solver.run(scene, out, resume=True, progress=False)
+# A tank filled by a slot (tests/solver_tests/test_inlet.py's, coarser and shorter).
+TANK = """
+dimension = 2
+spacing = 0.05
+end_time = 0.2
+output_interval = 0.05
+
+[fluid]
+c_s = 20.0
+clamp_negative_pressure = true
+
+[numerics]
+alpha = 0.3
+
+[gravity]
+g = [0.0, -9.81]
+
+[domain]
+lower = [-0.3, -0.3]
+upper = [1.3, 1.3]
+
+[[block]]
+lower = [0.0, 0.0]
+upper = [1.0, 0.1]
+pressure = "hydrostatic"
+
+[[wall]]
+lower = [0.0, 0.0]
+upper = [1.0, 1.0]
+faces = ["-x", "+x", "-y"]
+
+[inlet]
+centre = [0.5, 0.6]
+direction = [0.0, -1.0]
+diameter = 0.2
+speed = 1.0
+{close}
+"""
 
 
-def test_the_delta_scheme_is_refused_with_a_message(tmp_path):
+@pytest.mark.parametrize("close, split, end", [
+    ("close_time = 0.12", 0.1, 0.2),   # killed while injecting, closes after the split
+    ("", 0.1, 0.15),                   # open to the end: a later end_time, more particles
+], ids=["close-time", "open-to-the-end"])
+def test_resumed_inlet_equals_the_uninterrupted_run(tmp_path, close, split, end):
+    path = tmp_path / "tank.toml"
+    path.write_text(TANK.format(close=close))
+
+    def scene_of(end_time):
+        return solver.load_scene(path, end_time=end_time)
+
+    full, resumed = _resume_in_two(scene_of, tmp_path, split, end)
+    _assert_same_frames(full, resumed, 0.05)
+    with netCDF4.Dataset(resumed) as nc:
+        layers, closed_at = nc.getncattr("resume_inlet")
+        assert layers > 3 and (np.isnan(closed_at) if not close else closed_at >= 0.12)
+
+
+def test_resumed_delta_scheme_equals_the_uninterrupted_run(tmp_path):
+    # The delta scheme carries density in time: the resumed run restarts from the frame's.
+    def scene_of(end):
+        return solver.load_scene("dam_break_2d", end_time=end, numerics__scheme="delta",
+                                 **QUICK)
+
+    full, resumed = _resume_in_two(scene_of, tmp_path, 0.04, 0.08)
+    _assert_same_frames(full, resumed, SPACING)
+    a, b = open_history(full), open_history(resumed)
+    assert np.nanmax(np.abs(a.density.values - b.density.values)) <= 1e-9 * 1000.0
+
+
+def test_a_float32_output_of_a_float64_run_is_refused(tmp_path):
     out = tmp_path / "tg.nc"
-    scene = solver.load_scene("taylor_green_2d", spacing=0.1, end_time=0.02,
-                              output_interval=0.01, numerics__scheme="delta")
-    solver.run(scene, out, progress=False)
-    longer = solver.load_scene("taylor_green_2d", spacing=0.1, end_time=0.04,
-                               output_interval=0.01, numerics__scheme="delta")
-    with pytest.raises(ValueError, match="scheme = 'delta' cannot be resumed"):
-        solver.run(longer, out, progress=False, resume=True)
+    base = {"spacing": 0.1, "output_interval": 0.01, "output__precision": "float32"}
+    solver.run(solver.load_scene("taylor_green_2d", end_time=0.01, **base), out,
+               progress=False)
+    with pytest.raises(ValueError, match="less than the run's precision"):
+        solver.run(solver.load_scene("taylor_green_2d", end_time=0.02, **base), out,
+                   progress=False, resume=True)
+
+
+#: Taylor-Green as tests/solver_tests/test_cuda_backend.py runs it (64 particles, fixed dt).
+CUDA_SCENE = {"spacing": 0.125, "neighbours": 16, "numerics__dt": 1e-3, "output_interval": 1e-3}
+
+CUDA_RESUME = """
+import json
+import sys
+import solver
+scene = solver.load_scene("taylor_green_2d", end_time=3e-3, **json.loads(sys.argv[2]))
+summary = solver.run(scene, sys.argv[1], backend="cuda", progress=False, resume=True)
+assert summary.status == "completed", summary
+"""
+
+
+def test_resumed_cuda_run_equals_the_uninterrupted_run(tmp_path):
+    # The CUDA backend continues a history (here the CPU's: the simulator's float64 results
+    # equal the CPU's exactly, test_cuda_backend.py) under numba's CUDA simulator, in a
+    # subprocess (the simulator must be on before numba is imported): tiny, two steps.
+    full, resumed = tmp_path / "full.nc", tmp_path / "resumed.nc"
+    solver.run(solver.load_scene("taylor_green_2d", end_time=3e-3, **CUDA_SCENE), full,
+               progress=False)
+    solver.run(solver.load_scene("taylor_green_2d", end_time=1e-3, **CUDA_SCENE), resumed,
+               progress=False)
+    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="1")
+    proc = subprocess.run([sys.executable, "-c", CUDA_RESUME, str(resumed), json.dumps(CUDA_SCENE)],
+                          check=False, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    _assert_same_frames(full, resumed, 0.125)

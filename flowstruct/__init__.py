@@ -32,6 +32,35 @@ Importing the package also registers the
 ``ds.flowstruct`` accessor (:mod:`flowstruct.accessor`).
 """
 
+import os as _os
+import signal as _signal
+import sys as _sys
+
+
+def _interrupted_at_start_up(signum, frame):  # pragma: no cover - a subprocess's exit
+    """Ctrl-C while the ``flowstruct`` program imports the toolkit: one line, exit 130.
+
+    Nothing is open or written yet, so the process ends at once (a KeyboardInterrupt
+    raised inside numba's or xarray's imports would print a traceback, or be swallowed by
+    a callback and lost). :func:`flowstruct.cli.main` puts Python's handler back.
+    """
+    _os.write(2, b"\ninterrupted\n")
+    _os._exit(130)
+
+
+def _started_as_program() -> bool:
+    """Whether this process is the ``flowstruct`` console script (or ``python -m
+    flowstruct.cli``) starting, rather than a program importing the toolkit."""
+    argv = getattr(_sys, "orig_argv", None) or _sys.argv
+    if "-m" in argv[:-1]:
+        return argv[argv.index("-m") + 1] in ("flowstruct.cli", "flowstruct")
+    return bool(_sys.argv) and _os.path.basename(_sys.argv[0]) in ("flowstruct",
+                                                                   "flowstruct.exe")
+
+
+if _started_as_program() and _signal.getsignal(_signal.SIGINT) is _signal.default_int_handler:
+    _signal.signal(_signal.SIGINT, _interrupted_at_start_up)
+
 from . import (  # noqa: F401  (modules)
     accessor,
     analytic_flows,

@@ -6,6 +6,7 @@ The same commands are reachable as ``flowstruct run`` / ``flowstruct scenes``.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 
@@ -145,3 +146,23 @@ def main(argv=None, prog: str = "python -m solver") -> int:
     except KeyboardInterrupt:
         print("\ninterrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+
+
+def exit_process(code: int) -> None:
+    """End the process with ``code``; after Ctrl-C (130) at once, once stdout and stderr
+    are flushed (the run has already closed and put its history in place).
+
+    Why not ``sys.exit(130)``: a KeyboardInterrupt that passed through an ``exec`` of a
+    source string (numba, dataclasses and namedtuple generate code that way) sets
+    CPython's "unhandled KeyboardInterrupt" flag even when it is caught later, and under
+    ``python -m`` the interpreter then ends itself by SIGINT after finalising (exit status
+    -2 instead of 130). ``os._exit`` skips that.
+    """
+    if code != EXIT_INTERRUPTED:
+        sys.exit(code)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)

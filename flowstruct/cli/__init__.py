@@ -22,6 +22,7 @@ The options shared by ``pdf`` and ``sweep`` are in :mod:`.options`.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 
 from . import analyse, export_vtk, pdf, structures, sweep
@@ -77,11 +78,12 @@ def main(argv=None) -> int:
     traceback; ``run`` and ``scenes`` are :func:`solver.main`'s own.
     """
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv and argv[0] in SOLVER_COMMANDS:
-        import solver
-
-        return solver.main(argv, prog="flowstruct")
     try:
+        _python_handles_ctrl_c()
+        if argv and argv[0] in SOLVER_COMMANDS:
+            import solver
+
+            return solver.main(argv, prog="flowstruct")
         args = build_parser().parse_args(argv)
         return args.func(args)
     except KeyboardInterrupt:
@@ -93,6 +95,15 @@ def main(argv=None) -> int:
     except FAILURES as err:
         print(f"error: {error_line(err)}", file=sys.stderr)
         return 1
+
+
+def _python_handles_ctrl_c() -> None:
+    """Python's own Ctrl-C handler again, in place of the one that ends the process while
+    the program imports the toolkit (``flowstruct._interrupted_at_start_up``)."""
+    import flowstruct
+
+    if signal.getsignal(signal.SIGINT) is flowstruct._interrupted_at_start_up:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def error_line(err) -> str:

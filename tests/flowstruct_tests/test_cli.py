@@ -179,3 +179,35 @@ def test_the_library_modules_hold_no_command_line_code():
         assert "argparse" not in imported, f"{path.name} imports argparse"
         defined = {node.name for node in tree.body if isinstance(node, ast.FunctionDef)}
         assert not defined & {"add_arguments", "command"}, f"{path.name} defines {defined}"
+
+
+@pytest.mark.parametrize("program", [[str(FLOWSTRUCT)], [sys.executable, "-m", "flowstruct.cli"]],
+                         ids=["console-script", "python-m"])
+def test_ctrl_c_while_the_program_imports_the_toolkit_exits_130(program):
+    # `import flowstruct` (numba, xarray, matplotlib) takes seconds: a Ctrl-C in it is one
+    # line and 130, never a traceback, at any moment of it.
+    import random
+    import signal
+    import time
+
+    delays = [random.uniform(0.3, 2.5) for _ in range(2)]
+    for delay in delays:
+        proc = subprocess.Popen([*program, "pdf", "--help"], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+        if proc.returncode == 0:
+            continue  # it had finished (a fast machine): nothing to interrupt
+        assert proc.returncode == 130, (delay, err)
+        assert "Traceback" not in err and err.strip().splitlines()[-1].endswith(
+            "interrupted"), (delay, err)
+
+
+def test_importing_flowstruct_in_a_program_keeps_pythons_ctrl_c():
+    code = ("import signal, flowstruct, xarray as xr; "
+            "assert signal.getsignal(signal.SIGINT) is signal.default_int_handler; "
+            "assert hasattr(xr.Dataset(), 'flowstruct')")
+    out = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr

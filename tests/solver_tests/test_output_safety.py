@@ -165,8 +165,11 @@ def test_a_run_killed_at_a_random_point_leaves_a_valid_history(tmp_path, signum)
         assert _leftovers(out) == [], where
 
 
-@pytest.mark.xfail(strict=False, reason="a race, open in the reliability issue: a Ctrl-C landing in start-up sometimes ends the process by SIGINT (-2) after it printed 'interrupted' (about 1 run in 3 with a warm numba cache)")
 def test_ctrl_c_during_start_up_exits_130_without_a_file(tmp_path):
+    # Two races were here (solver.cli.exit_process, solver.runner._sigint_latch): an
+    # interrupt that passed through numba's exec'd code made `python -m` end by SIGINT
+    # (-2) after printing "interrupted"; one inside llvmlite's ctypes callback was lost
+    # and the run went on.
     out = tmp_path / "db.nc"
     proc = _start(out)
     _wait_for(tmp_path / ".db.nc.lock", proc)  # past the checks: building, compiling

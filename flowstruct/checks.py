@@ -15,6 +15,7 @@ names the file, the variable or attribute and what was expected.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 from pathlib import Path
@@ -293,3 +294,19 @@ def contained(folder, name):
     if target.parent != folder:
         raise ValueError(f"{name!r}: output name leaves the folder {folder}")
     return target
+
+
+@contextlib.contextmanager
+def atomic_file(path, mode="wb"):
+    """Write ``path`` through a temporary file beside it, renamed into place only when the
+    writing finished: an interrupted or failed write leaves no partial file, and an
+    existing ``path`` stays whole until then."""
+    path = Path(path)
+    temporary = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with open(temporary, mode) as f:
+            yield f
+        os.replace(temporary, path)
+    finally:
+        with contextlib.suppress(OSError):
+            temporary.unlink()

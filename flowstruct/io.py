@@ -95,6 +95,7 @@ def open_history(path, chunks=None):
         raw.close()  # everything is in memory
     else:
         ds.set_close(raw.close)  # dask still reads from the file
+    ds.encoding["source"] = os.path.abspath(path)  # as xarray's; writers refuse to go over it
     return ds
 
 

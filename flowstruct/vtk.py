@@ -108,7 +108,9 @@ def write_vtu(path, points, point_data):
         '    </Piece>\n'
         '  </UnstructuredGrid>\n'
         '  <AppendedData encoding="raw">\n   _')
-    with open(path, "wb") as out:
+    from .checks import atomic_file
+
+    with atomic_file(path) as out:
         out.write(xml.encode())
         out.writelines(blocks)
         out.write(b"\n  </AppendedData>\n</VTKFile>\n")
@@ -123,7 +125,10 @@ def write_pvd(path, entries):
     lines += [f'    <DataSet timestep="{time!r}" group="" part="0" file={quoteattr(name)}/>'
               for time, name in entries]
     lines += ['  </Collection>', '</VTKFile>', '']
-    Path(path).write_text("\n".join(lines))
+    from .checks import atomic_file
+
+    with atomic_file(path, "w") as out:
+        out.write("\n".join(lines))
 
 
 def parse_fields(fields):
@@ -227,7 +232,7 @@ def export_vtk(ds, out_dir, *, fields=None, eps_A=0.5, method="corrected", stem=
     """
     from tqdm.auto import tqdm
 
-    from .checks import check_analysis, check_dataset, contained, safe_name
+    from .checks import check_analysis, check_dataset, contained, refuse_overwrite, safe_name
 
     fields = parse_fields(fields)
     check_analysis([eps_A], 1, method)
@@ -238,11 +243,15 @@ def export_vtk(ds, out_dir, *, fields=None, eps_A=0.5, method="corrected", stem=
     # The stem often comes from a file name: one plain name, inside out_dir.
     stem = safe_name(stem)
     pvd = contained(out_dir, f"{stem}.pvd")
-    derived = _derived(ds, fields, eps_A, method)
     n_time = ds.sizes["time"]
+    width = max(4, len(str(n_time - 1)))
+    source = ds.encoding.get("source")
+    if source:  # never over the history it reads
+        refuse_overwrite([pvd, *(out_dir / f"{stem}_{k:0{width}d}.vtu" for k in range(n_time))],
+                         [source])
+    derived = _derived(ds, fields, eps_A, method)
     indices = range(n_time) if frames is None else [int(k) % n_time for k in frames]
     entries = []
-    width = max(4, len(str(n_time - 1)))
     for k in tqdm(indices, desc="export-vtk", unit="frame", disable=not progress,
                   file=sys.stderr):
         frame = ds.isel(time=k)
@@ -300,8 +309,11 @@ def write_xdmf(history, out=None):
     """
     import h5py
 
+    from .checks import atomic_file, refuse_overwrite
+
     history = Path(history)
     out = Path(out) if out is not None else history.with_suffix(".xdmf")
+    refuse_overwrite([out], [history])
     with h5py.File(history, "r") as f:
         if "trajectory" not in f or "x" not in f:
             raise ValueError(f"{history}: not a particle history (no 'trajectory' or 'x')")
@@ -346,5 +358,6 @@ def write_xdmf(history, out=None):
     text = ('<?xml version="1.0" ?>\n<Xdmf Version="3.0"><Domain>'
             '<Grid Name="history" GridType="Collection" CollectionType="Temporal">'
             + "\n".join(grids) + "</Grid></Domain></Xdmf>\n")
-    out.write_text(text)
+    with atomic_file(out, "w") as f:
+        f.write(text)
     return out

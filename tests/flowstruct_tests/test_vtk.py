@@ -192,3 +192,59 @@ def test_vtk_itself_reads_the_vtu_and_the_xdmf(history, tmp_path):
                                   ds.position.isel(time=2).values)
     np.testing.assert_array_equal(vtk_to_numpy(frame.GetPointData().GetArray("velocity")),
                                   ds.velocity.isel(time=2).values)
+
+
+def test_an_interrupted_export_leaves_no_partial_file(history, tmp_path, monkeypatch):
+    # Each .vtu, .pvd and .xdmf goes to a temporary name and is renamed when complete: a
+    # failure (here a Ctrl-C in the second frame's write) leaves the earlier files whole,
+    # no half-written file, and an existing file as it was.
+    ds = flowstruct.open_history(history)
+    out = tmp_path / "vtk"
+    out.mkdir()
+    (out / "tg3d_0001.vtu").write_bytes(b"an earlier export")
+    calls = []
+
+    def interrupted(blocks):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+
+    real_open = open
+
+    class Writer:
+        def __init__(self, f):
+            self.f = f
+
+        def __enter__(self):
+            self.f.__enter__()
+            return self
+
+        def __exit__(self, *exc):
+            return self.f.__exit__(*exc)
+
+        def write(self, data):
+            return self.f.write(data)
+
+        def writelines(self, blocks):
+            interrupted(blocks)
+            return self.f.writelines(blocks)
+
+    monkeypatch.setattr("flowstruct.checks.open", lambda *a: Writer(real_open(*a)),
+                        raising=False)
+    with pytest.raises(KeyboardInterrupt):
+        vtk.export_vtk(ds, out, stem="tg3d", fields=["density"], progress=False)
+    monkeypatch.undo()
+    assert sorted(p.name for p in out.iterdir()) == ["tg3d_0000.vtu", "tg3d_0001.vtu"]
+    assert (out / "tg3d_0001.vtu").read_bytes() == b"an earlier export"
+    meshio.read(out / "tg3d_0000.vtu")
+
+
+def test_export_never_writes_over_the_history_it_reads(history, tmp_path):
+    with pytest.raises(ValueError, match="refusing to write over an input"):
+        vtk.write_xdmf(history, history)
+    copy = tmp_path / "h.pvd"
+    copy.write_bytes(history.read_bytes())
+    ds = flowstruct.open_history(copy)
+    with pytest.raises(ValueError, match="refusing to write over an input"):
+        vtk.export_vtk(ds, tmp_path, stem="h", fields=["density"], progress=False)
+    assert copy.read_bytes() == history.read_bytes()

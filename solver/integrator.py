@@ -90,9 +90,26 @@ class Stepper:
 
     def __init__(self, scene, particles):
         self.scene = scene
+        self.dtype = np.float32 if scene.numerics.precision == "float32" else np.float64
+        self._set_constants(particles)
+        self._set_state(particles)
+        self._set_neighbour_list()
+        self._set_scheme()
+        self.time = 0.0
+        self.step_count = 0
+        self.vmax = 0.0
+        self.amax = 0.0
+        self.timers = StageTimers()
+        self.stages = self._assemble_stages()
+        self._fluid = self._fluid_terms(self.gravity if self.gravity is not None
+                                        else np.zeros(3))
+        self._kernel_record = self._kernel_terms()
+        self._pair_record = self._pair_terms()
+
+    def _set_constants(self, particles):
+        """The kernel, the domain, the fluid's constants and which stages the scene needs."""
+        scene = self.scene
         dim = scene.dimension
-        dtype = np.float32 if scene.numerics.precision == "float32" else np.float64
-        self.dtype = dtype
         self.kernel = KernelConstants(scene.kernel, scene.smoothing_length, dim)
         # Kernel gradients are normalised on the initial lattice (see
         # kernels.lattice_gradient_moment): exact pressure gradients there, and a constant
@@ -117,7 +134,10 @@ class Stepper:
             self.gravity = np.zeros(3)
             self.gravity[:dim] = scene.gravity
 
-        # State, in storage (cell) order; `ids` maps storage rows to particle ids.
+    def _set_state(self, particles):
+        """The particle state, in storage (cell) order; ``ids`` maps storage rows to
+        particle ids. Density starts at ``rho0``, pressure at zero."""
+        dtype, fl, dim = self.dtype, self.scene.fluid, self.scene.dimension
         self.ids = np.asarray(particles.id, dtype=np.int64).copy()
         self.kind = np.asarray(particles.kind, dtype=np.int8).copy()
         self.position = np.asarray(particles.position, dtype=dtype).copy()
@@ -134,25 +154,34 @@ class Stepper:
         self._x0 = np.zeros_like(self.position)
         self._v0 = np.zeros_like(self.velocity)
 
-        # The Verlet list reaches a skin beyond the kernel support, so a list stays complete
-        # until some particle has moved half the skin (two particles closing in): it is then
-        # rebuilt, after re-sorting the particles by cell. A particle moves about
-        # dt |v| ~ cfl h |v| / c_s per step, so a 0.25 h skin lasts several steps.
+    def _set_neighbour_list(self):
+        """The Verlet list's skin, radius, cell grid and starting capacity.
+
+        The list reaches a skin beyond the kernel support, so a list stays complete until
+        some particle has moved half the skin (two particles closing in): it is then
+        rebuilt, after re-sorting the particles by cell. A particle moves about
+        dt |v| ~ cfl h |v| / c_s per step, so a 0.25 h skin lasts several steps.
+        """
+        scene = self.scene
         self.skin = VERLET_SKIN * self.kernel.h
         self.list_radius = self.kernel.support + self.skin
         # Cells fit the list radius (kernel support + skin), not the support alone.
         self.grid = make_grid(scene.domain.lower, scene.domain.upper, scene.domain.periodic,
                               self.list_radius)
-        grow = (self.list_radius / self.kernel.support) ** dim
+        grow = (self.list_radius / self.kernel.support) ** scene.dimension
         self._capacity = int(1.5 * scene.neighbours * grow) + 8
         self.list_builds = 0
         self._list_origin = None  # positions the current list was built at (None: no list)
 
+    def _set_scheme(self):
+        """Particle shifting and the scene's discretisation (module docstring), with the
+        arrays they need."""
+        scene = self.scene
         self.shifting = scene.numerics.shifting > 0.0
         if self.shifting:
             self._grad_c = np.zeros_like(self.position)
-        # The scene's discretisation (module docstring); read with a default so that a
-        # scene object made before the key existed still runs the paper's scheme.
+        # Read with a default so that a scene object made before the key existed still
+        # runs the paper's scheme.
         self.scheme = getattr(scene.numerics, "scheme", "paper")
         self.continuity = self.scheme == "delta"
         if self.continuity:
@@ -160,18 +189,7 @@ class Stepper:
             self.density[fluid_rows] = self.mass[fluid_rows] / self.volume
             self._drho = np.zeros_like(self.density)
             self._rho_n = np.zeros_like(self.density)
-            self.diffusion = DELTA * self.kernel.h * fl.c_s
-
-        self.time = 0.0
-        self.step_count = 0
-        self.vmax = 0.0
-        self.amax = 0.0
-        self.timers = StageTimers()
-        self.stages = self._assemble_stages()
-        self._fluid = self._fluid_terms(self.gravity if self.gravity is not None
-                                        else np.zeros(3))
-        self._kernel_record = self._kernel_terms()
-        self._pair_record = self._pair_terms()
+            self.diffusion = DELTA * self.kernel.h * scene.fluid.c_s
 
     # ---- the right-hand side, assembled from the scene ------------------------------------
     def _assemble_stages(self):

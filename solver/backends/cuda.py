@@ -62,23 +62,20 @@ class CudaStepper(Stepper):
         self._ids_host = None
         self._kind_host = None
         super().__init__(scene, particles)
-        k = cuda_kernels
         self.device_name = ("CUDA simulator" if simulator_enabled()
                             else cuda.get_current_device().name)
         if isinstance(self.device_name, bytes):
             self.device_name = self.device_name.decode()
+        self._allocate_rows(self._ids_host.size)
+        self._copy_grid()
+        self._fluid = self._fluid_terms(self._d_gravity)
+        self._result = cuda.device_array(cuda_kernels.RESULT_SLOTS, dtype=np.float64)
+        self._result_reset = cuda_kernels.result_reset()
 
-        to = cuda.to_device
-        n = self._ids_host.size
-        self._n = n
-        self._row_capacity = n
-        # Every per-particle device array is a view [:n] of a base of `_row_capacity` rows,
-        # so that particles born during the run (an inlet, tracers) are appended in place
-        # while the capacity lasts. `_bases` maps attribute names to their bases.
-        self._bases = {}
-        self._row_specs = {}
-        dim = scene.dimension
-        dtype = self.dtype
+    def _row_arrays(self):
+        """``(specs, initial)``: the trailing shape and dtype of every per-particle device
+        array by attribute name, and the host state the device arrays start from."""
+        dim, dtype = self.scene.dimension, self.dtype
         vec, sca = (dim,), ()
         initial = {"position": self.position, "velocity": self.velocity, "mass": self.mass,
                    "density": self.density, "pressure": self.pressure, "sound": self.sound,
@@ -101,6 +98,21 @@ class CudaStepper(Stepper):
         if self.continuity:  # the "delta" scheme's rate and rho^n (solver.integrator)
             specs["_drho"] = (sca, dtype)
             specs["_rho_n"] = (sca, dtype)
+        return specs, initial
+
+    def _allocate_rows(self, n):
+        """The per-particle device arrays of ``n`` particles and the neighbour list.
+
+        Every per-particle device array is a view [:n] of a base of `_row_capacity` rows,
+        so that particles born during the run (an inlet, tracers) are appended in place
+        while the capacity lasts. `_bases` maps attribute names to their bases.
+        """
+        cuda = self._cuda
+        self._n = n
+        self._row_capacity = n
+        self._bases = {}
+        self._row_specs = {}
+        specs, initial = self._row_arrays()
         for name, (tail, dt_) in specs.items():
             self._row_specs[name] = (tail, np.dtype(dt_))
             base = cuda.device_array((n,) + tail, dtype=dt_)
@@ -113,25 +125,26 @@ class CudaStepper(Stepper):
         self._nbr_base = cuda.device_array((self._capacity + 1, n), dtype=np.int32)
         self._nbr = self._nbr_base[:, :n]
 
-        g = self.grid
+    def _copy_grid(self):
+        """The cell grid, the domain and gravity on the device, and the cell sort's
+        per-cell arrays."""
+        cuda, g, pad = self._cuda, self.grid, 3 - self.scene.dimension
+        to = cuda.to_device
         self._g_lower = to(g.lower)
         self._g_cell_size = to(g.cell_size)
         self._g_ncell = to(g.ncell)
         self._g_periodic = to(g.periodic)
         self._g_length = to(g.length)
-        self._d_lower = to(np.pad(self.lower, (0, 3 - dim)))
-        self._d_upper = to(np.pad(self.upper, (0, 3 - dim)))
-        self._d_periodic = to(np.pad(self.periodic, (0, 3 - dim)))
+        self._d_lower = to(np.pad(self.lower, (0, pad)))
+        self._d_upper = to(np.pad(self.upper, (0, pad)))
+        self._d_periodic = to(np.pad(self.periodic, (0, pad)))
         self._d_gravity = to(self.gravity if self.gravity is not None else np.zeros(3))
         cells = g.total_cells
         self._cell_start = cuda.device_array(cells + 1, dtype=np.int32)
         self._fluid_in_cell = cuda.device_array(cells + 1, dtype=np.int32)
         self._fill = cuda.device_array(cells, dtype=np.int32)
         self._zeros_cells = to(np.zeros(cells + 1, dtype=np.int32))
-        self._scan = k.Scan(cells + 1)
-        self._fluid = self._fluid_terms(self._d_gravity)
-        self._result = cuda.device_array(k.RESULT_SLOTS, dtype=np.float64)
-        self._result_reset = k.result_reset()
+        self._scan = self._k.Scan(cells + 1)
 
     def _swap(self, a, b):
         """Exchange two per-particle arrays (attributes and their bases)."""
@@ -271,7 +284,8 @@ class CudaStepper(Stepper):
                  ("sound", "_scratch_c"), ("_d_ids", "_scratch_ids"),
                  ("_d_kind", "_scratch_kind"))
         k.launch(k.permute_state, self._n, self._order,
-                 *(getattr(self, a) for a, _ in pairs), *(getattr(self, b) for _, b in pairs))
+                 tuple(getattr(self, a) for a, _ in pairs),
+                 tuple(getattr(self, b) for _, b in pairs))
         for a, b in pairs:
             self._swap(a, b)
         self._ids_host = None

@@ -173,13 +173,15 @@ def cell_coordinates(c, ncell):
 
 
 @sph_function(inline=True)
-def _row_cells(ix, iy, iz, oy, oz, reach, ncell, periodic, length):
-    """The row of cells at offset (., oy, oz) from cell ``(ix, iy, iz)``: ``(first, last,
-    oy_shift, oz_shift, split)``. Cells ``first..last`` (x = ix-reach..ix+reach, clipped) are
-    consecutive in the sorted order, so their particles form one run. ``first = -1``: the
-    row lies outside a non-periodic boundary. ``split``: x is periodic and the row wraps,
-    so it must be visited cell by cell (``first`` is then the row's x = 0 cell).
+def _row_cells(ix, iy, iz, oy, oz, reach, cells):
+    """The row of cells at offset (., oy, oz) from cell ``(ix, iy, iz)`` of the grid of
+    ``cells`` (a :class:`CellList`): ``(first, last, oy_shift, oz_shift, split)``. Cells
+    ``first..last`` (x = ix-reach..ix+reach, clipped) are consecutive in the sorted order,
+    so their particles form one run. ``first = -1``: the row lies outside a non-periodic
+    boundary. ``split``: x is periodic and the row wraps, so it must be visited cell by
+    cell (``first`` is then the row's x = 0 cell).
     """
+    ncell, periodic, length = cells.ncell, cells.periodic, cells.length
     nx = ncell[0]
     ny = ncell[1]
     nz = ncell[2]
@@ -287,7 +289,7 @@ def neighbours_of(a, position, kind, order, cells, radius, nbr):
         return 0
     dim = position.shape[1]
     capacity = list_capacity(nbr)
-    ncell, periodic, length = cells.ncell, cells.periodic, cells.length
+    ncell, length = cells.ncell, cells.length
     cell_start, fluid_in_cell = cells.cell_start, cells.fluid_in_cell
     r2max = radius * radius
     fluid_a = ka == KIND_FLUID
@@ -302,8 +304,7 @@ def neighbours_of(a, position, kind, order, cells, radius, nbr):
     for row in range(width * nz_rows):
         oy = row % width - reach
         oz = row // width - reach if dim == 3 else 0
-        first, last, sy, sz, split = _row_cells(ix, iy, iz, oy, oz, reach, ncell,
-                                                periodic, length)
+        first, last, sy, sz, split = _row_cells(ix, iy, iz, oy, oz, reach, cells)
         if first < 0:
             continue
         for part in range(width if split else 1):

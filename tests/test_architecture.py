@@ -63,3 +63,72 @@ def test_flowstruct_uses_only_the_core_and_the_public_api(path):
 def test_solver_never_imports_flowstruct(path):
     bad = [m for m in imported_modules(path) if m.split(".")[0] == "flowstruct"]
     assert not bad, f"{path.relative_to(ROOT)} imports {bad}"
+
+
+# -- each loop written once --------------------------------------------------------------------
+
+INTEGRATION_SHELLS = ("advance", "advance_density", "extrapolate", "add_gravity",
+                      "apply_shifting", "step_limits", "wrap_and_check", "max_displacement")
+
+
+def functions(path):
+    tree = ast.parse(path.read_text(), filename=str(path))
+    return {node.name: node for node in ast.walk(tree) if isinstance(node, ast.FunctionDef)}
+
+
+@pytest.mark.parametrize("backend", ["cpu.py", "cuda_kernels.py"])
+def test_integration_loops_are_shells(backend):
+    """The integration loops of both backends call their per-particle body in
+    solver.backends.integration_bodies and decide nothing by particle kind themselves."""
+    bodies = set(functions(ROOT / "solver/backends/integration_bodies.py"))
+    shells = functions(ROOT / "solver/backends" / backend)
+    for name in INTEGRATION_SHELLS:
+        node = shells[name]
+        called = {c.func.id for c in ast.walk(node)
+                  if isinstance(c, ast.Call) and isinstance(c.func, ast.Name)}
+        assert called & bodies, f"{backend}: {name} calls no body of integration_bodies"
+        kinds = {n.id for n in ast.walk(node) if isinstance(n, ast.Name)
+                 and n.id.startswith("KIND_")}
+        assert not kinds, f"{backend}: {name} tests particle kinds itself ({kinds})"
+
+
+# -- function size (README: at most ~60 lines of code, ~8 positional arguments) ------------------
+
+#: Functions over the limits, not yet shortened (their files are in other work at present).
+SIZE_EXCEPTIONS = {
+    # ten scalars, the symbols of Monaghan's term (m_b, v.x, r^2, h, c_a, c_b, rho_a, rho_b,
+    # alpha, beta); a record would have to be built per pair
+    ("solver/core/physics.py", "artificial_viscosity_pair"),
+    ("solver/runner.py", "__init__"),  # _Output: nine positional arguments
+}
+
+
+def code_lines(path_lines, node):
+    """Lines of ``node``'s body that are neither blank, comments nor its docstring."""
+    body = node.body
+    start = body[0].lineno
+    first = body[0]
+    if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) \
+            and isinstance(first.value.value, str):
+        start = first.end_lineno + 1
+    return sum(1 for line in path_lines[start - 1:node.end_lineno]
+               if line.strip() and not line.strip().startswith("#"))
+
+
+def oversized(path):
+    lines = path.read_text().splitlines()
+    for node in ast.walk(ast.parse("\n".join(lines), filename=str(path))):
+        if not isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            continue
+        args = node.args.posonlyargs + node.args.args
+        positional = len(args) - (1 if args and args[0].arg in ("self", "cls") else 0)
+        if code_lines(lines, node) > 60 or positional > 8:
+            yield node.name
+
+
+@pytest.mark.parametrize("path", sources("solver") + sources("flowstruct"),
+                         ids=lambda p: str(p.relative_to(ROOT)))
+def test_functions_are_short(path):
+    rel = str(path.relative_to(ROOT))
+    big = [name for name in oversized(path) if (rel, name) not in SIZE_EXCEPTIONS]
+    assert not big, f"{rel}: over 60 lines of code or 8 positional arguments: {big}"

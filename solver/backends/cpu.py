@@ -94,9 +94,13 @@ def tracer_velocity_pass(particles, kernel, neighbours, transport):
         tracer_velocity_at(a, particles, kernel, neighbours, transport)
 
 
-# The shells around the per-particle bodies of solver.backends.integration_bodies: the
-# updates are serial, they stream through memory once, and a parallel launch costs more
-# than the loop itself below ~10^5 particles (shifting, once per step, runs in parallel).
+# The shells around the per-particle bodies of solver.backends.integration_bodies. They are
+# parallel loops (prange) for a reason beyond threads: numba's parallel pipeline propagates
+# the copies its inliner makes of a body's array arguments, where the serial one keeps them
+# and takes and releases a reference to each array per particle (measured: advance,
+# extrapolate 5x, max_displacement 9x slower than the hand-written serial loops). The
+# reductions are prange reductions (max, sum, min): their results do not depend on the
+# order, so both backends and any thread count give the same values.
 
 
 @numba.njit(cache=True, parallel=True)
@@ -116,72 +120,72 @@ def apply_shifting(position, grad_c, kind, coefficient, h, vmax, dt):
         shift_at(a, position, grad_c, kind, d)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=True)
 def add_gravity(acceleration, kind, gravity):
     """``dv/dt += g`` for fluid particles (:func:`integration_bodies.add_gravity_at`); only
     called when the scene declares gravity."""
-    for a in range(acceleration.shape[0]):
+    for a in numba.prange(acceleration.shape[0]):
         add_gravity_at(a, acceleration, kind, gravity)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=True)
 def advance(x0, v0, acceleration, xsph, kind, dt, x_out, v_out):
     """One explicit update of length ``dt`` from ``(x0, v0)`` into ``(x_out, v_out)``, by
     kind (:func:`integration_bodies.advance_at`): the predictor's, and the corrector's
     first stage."""
-    out = (x_out, v_out)
-    for a in range(x0.shape[0]):
-        advance_at(a, x0, v0, acceleration, xsph, kind, dt, out)
+    for a in numba.prange(x0.shape[0]):
+        advance_at(a, x0, v0, acceleration, xsph, kind, dt, (x_out, v_out))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=True)
 def advance_density(rho0, drho, kind, dt, rho_out):
     """``rho = rho0 + dt drho/dt`` for fluid, ``rho0`` for the others: the "delta"
     scheme's density update (:func:`integration_bodies.advance_density_at`)."""
-    for a in range(rho0.shape[0]):
+    for a in numba.prange(rho0.shape[0]):
         advance_density_at(a, rho0, drho, kind, dt, rho_out)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=True)
 def extrapolate(x0, v0, x_half, v_half, kind, x_out, v_out):
     """The corrector's last stage, ``x = 2 x_half - x0`` and (fluid) ``v = 2 v_half - v0``
     (:func:`integration_bodies.extrapolate_at`); every row of the outputs is written."""
-    for a in range(x0.shape[0]):
+    for a in numba.prange(x0.shape[0]):
         extrapolate_at(a, x0, v0, x_half, v_half, kind, x_out, v_out)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=True)
 def step_limits(velocity, acceleration, kind):
     """``(max |v|, max |a|, all finite)`` over fluid particles, in one pass
     (:func:`integration_bodies.speeds_at`)."""
     vmax2 = 0.0
     amax2 = 0.0
-    finite = True
-    for a in range(velocity.shape[0]):
+    bad = 0
+    for a in numba.prange(velocity.shape[0]):
         v2, a2, ok = speeds_at(a, velocity, acceleration, kind)
-        if not ok:
-            finite = False
+        bad += 0 if ok else 1
         vmax2 = max(vmax2, v2)
         amax2 = max(amax2, a2)
-    return math.sqrt(vmax2), math.sqrt(amax2), finite
+    return math.sqrt(vmax2), math.sqrt(amax2), bad == 0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=True)
 def wrap_and_check(position, kind, lower, upper, periodic):
     """Wrap moving particles on periodic axes; return the first escaped particle or -1
     (:func:`integration_bodies.wrap_at`): the caller stops the run with a clear message."""
-    for a in range(position.shape[0]):
+    n = position.shape[0]
+    first = n
+    for a in numba.prange(n):
         if wrap_at(a, position, kind, lower, upper, periodic):
-            return a
-    return -1
+            first = min(first, a)
+    return first if first < n else -1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=True)
 def max_displacement(x0, x1, kind, periodic, length):
     """Largest distance a moving particle moved between two states (periodic-aware;
     :func:`integration_bodies.displacement2_at`)."""
     worst = 0.0
-    for a in range(x0.shape[0]):
+    for a in numba.prange(x0.shape[0]):
         worst = max(worst, displacement2_at(a, x0, x1, kind, periodic, length))
     return math.sqrt(worst)
 

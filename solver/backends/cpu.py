@@ -17,9 +17,11 @@ branches at the cost of one integer test per particle.
 from __future__ import annotations
 
 import math
+import warnings
 
 import numba
 import numpy as np
+from numba.core.errors import NumbaPerformanceWarning
 
 from .integration_bodies import (
     add_gravity_at,
@@ -94,13 +96,18 @@ def tracer_velocity_pass(particles, kernel, neighbours, transport):
         tracer_velocity_at(a, particles, kernel, neighbours, transport)
 
 
-# The shells around the per-particle bodies of solver.backends.integration_bodies. They are
-# parallel loops (prange) for a reason beyond threads: numba's parallel pipeline propagates
-# the copies its inliner makes of a body's array arguments, where the serial one keeps them
-# and takes and releases a reference to each array per particle (measured: advance,
-# extrapolate 5x, max_displacement 9x slower than the hand-written serial loops). The
-# reductions are prange reductions (max, sum, min): their results do not depend on the
-# order, so both backends and any thread count give the same values.
+# The shells around the per-particle bodies of solver.backends.integration_bodies. The
+# updates are serial loops: they stream through memory once, and a parallel launch costs
+# more than the loop itself below ~10^5 particles, and far more on a loaded machine (as
+# prange loops the 3D dam break's integration took 12-22% of a step against 3-5%; shifting,
+# once per step, runs in parallel). They are compiled with parallel=True nevertheless, for
+# numba's parallel pipeline, which propagates the copies its inliner makes of a body's
+# array arguments: the serial pipeline keeps them, and advance and extrapolate ran 5x,
+# max_displacement 9x slower than the loops written out. With no prange in them numba
+# would warn that nothing was parallelised; that warning is silenced for this file only.
+warnings.filterwarnings(
+    "ignore", message=r"(?s).*The keyword argument 'parallel=True' was specified.*"
+    r"solver[/\\]backends[/\\]cpu\.py", category=NumbaPerformanceWarning)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -124,7 +131,7 @@ def apply_shifting(position, grad_c, kind, coefficient, h, vmax, dt):
 def add_gravity(acceleration, kind, gravity):
     """``dv/dt += g`` for fluid particles (:func:`integration_bodies.add_gravity_at`); only
     called when the scene declares gravity."""
-    for a in numba.prange(acceleration.shape[0]):
+    for a in range(acceleration.shape[0]):
         add_gravity_at(a, acceleration, kind, gravity)
 
 
@@ -133,15 +140,16 @@ def advance(x0, v0, acceleration, xsph, kind, dt, x_out, v_out):
     """One explicit update of length ``dt`` from ``(x0, v0)`` into ``(x_out, v_out)``, by
     kind (:func:`integration_bodies.advance_at`): the predictor's, and the corrector's
     first stage."""
-    for a in numba.prange(x0.shape[0]):
-        advance_at(a, x0, v0, acceleration, xsph, kind, dt, (x_out, v_out))
+    out = (x_out, v_out)
+    for a in range(x0.shape[0]):
+        advance_at(a, x0, v0, acceleration, xsph, kind, dt, out)
 
 
 @numba.njit(cache=True, parallel=True)
 def advance_density(rho0, drho, kind, dt, rho_out):
     """``rho = rho0 + dt drho/dt`` for fluid, ``rho0`` for the others: the "delta"
     scheme's density update (:func:`integration_bodies.advance_density_at`)."""
-    for a in numba.prange(rho0.shape[0]):
+    for a in range(rho0.shape[0]):
         advance_density_at(a, rho0, drho, kind, dt, rho_out)
 
 
@@ -149,7 +157,7 @@ def advance_density(rho0, drho, kind, dt, rho_out):
 def extrapolate(x0, v0, x_half, v_half, kind, x_out, v_out):
     """The corrector's last stage, ``x = 2 x_half - x0`` and (fluid) ``v = 2 v_half - v0``
     (:func:`integration_bodies.extrapolate_at`); every row of the outputs is written."""
-    for a in numba.prange(x0.shape[0]):
+    for a in range(x0.shape[0]):
         extrapolate_at(a, x0, v0, x_half, v_half, kind, x_out, v_out)
 
 
@@ -159,25 +167,24 @@ def step_limits(velocity, acceleration, kind):
     (:func:`integration_bodies.speeds_at`)."""
     vmax2 = 0.0
     amax2 = 0.0
-    bad = 0
-    for a in numba.prange(velocity.shape[0]):
+    finite = True
+    for a in range(velocity.shape[0]):
         v2, a2, ok = speeds_at(a, velocity, acceleration, kind)
-        bad += 0 if ok else 1
+        if not ok:
+            finite = False
         vmax2 = max(vmax2, v2)
         amax2 = max(amax2, a2)
-    return math.sqrt(vmax2), math.sqrt(amax2), bad == 0
+    return math.sqrt(vmax2), math.sqrt(amax2), finite
 
 
 @numba.njit(cache=True, parallel=True)
 def wrap_and_check(position, kind, lower, upper, periodic):
     """Wrap moving particles on periodic axes; return the first escaped particle or -1
     (:func:`integration_bodies.wrap_at`): the caller stops the run with a clear message."""
-    n = position.shape[0]
-    first = n
-    for a in numba.prange(n):
+    for a in range(position.shape[0]):
         if wrap_at(a, position, kind, lower, upper, periodic):
-            first = min(first, a)
-    return first if first < n else -1
+            return a
+    return -1
 
 
 @numba.njit(cache=True, parallel=True)
@@ -185,7 +192,7 @@ def max_displacement(x0, x1, kind, periodic, length):
     """Largest distance a moving particle moved between two states (periodic-aware;
     :func:`integration_bodies.displacement2_at`)."""
     worst = 0.0
-    for a in numba.prange(x0.shape[0]):
+    for a in range(x0.shape[0]):
         worst = max(worst, displacement2_at(a, x0, x1, kind, periodic, length))
     return math.sqrt(worst)
 

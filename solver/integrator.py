@@ -30,7 +30,14 @@ two evaluations per step. The scene's ``numerics.scheme`` chooses how density is
   :func:`solver.backends.passes.continuity_at`); its density stage is the equation of
   state alone, and a ``continuity`` stage follows the walls. It starts from the initial
   density of the particles' masses (``m / V``, the density of the scene's initial
-  pressure). Viscosity, XSPH and shifting are the scene's keys in both schemes.
+  pressure). Viscosity, XSPH and shifting are the scene's keys in every scheme.
+- ``"corrected"``: density carried as in ``"delta"``, with kernel-gradient-corrected
+  operators (docs/method.md §1): a ``correction`` stage (``L_a`` and whether the support is
+  complete) follows the walls, and its ``forces`` stage is
+  :func:`solver.backends.passes.corrected_forces_at` (momentum and continuity in one
+  sweep). Its shift moves velocity and density with the particle
+  (:func:`solver.backends.integration_bodies.shift_corrected_at`), with the gradients
+  of the half-step state.
 
 The time step is ``min(cfl h / (c_s + |v|max), force_factor sqrt(h / |a|max),
 viscous_factor h^2 / nu)`` (Monaghan 1992; Morris et al. 1997), or the scene's fixed ``dt``,
@@ -46,7 +53,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .backends import cpu
-from .backends.passes import FluidTerms, KernelTerms, NeighbourList, PairTerms, Particles
+from .backends.passes import (
+    CorrectedTerms,
+    Correction,
+    FluidTerms,
+    KernelTerms,
+    NeighbourList,
+    PairTerms,
+    Particles,
+    Rates,
+    ShiftingGradients,
+)
 from .core.kernels import KernelConstants, lattice_gradient_moment, lattice_volume
 from .core.neighbours import VERLET_SKIN, build_cells, make_grid, neighbour_list
 from .core.schema import KIND_BOUNDARY, KIND_FLUID, KIND_INLET, KIND_TRACER
@@ -54,6 +71,15 @@ from .core.schema import KIND_BOUNDARY, KIND_FLUID, KIND_INLET, KIND_TRACER
 #: The delta-SPH diffusion coefficient (Molteni & Colagrossi 2009; Antuono et al. 2010
 #: recommend 0.1, which DualSPHysics also defaults to).
 DELTA = 0.1
+
+#: Morris's regularisation ``eta^2 / h^2`` in the "corrected" scheme's viscosity (the paper
+#: scheme keeps Morris's 0.01, which lowers the viscosity of the nearest pairs by ~2% and
+#: the Taylor-Green decay rate with it; docs/method.md §1).
+CORRECTED_ETA2 = 1e-4
+
+#: The longest shift of one step in the "corrected" scheme, in units of h: a particle
+#: squeezed against another must not jump past it.
+SHIFT_CAP = 0.1
 
 
 class SimulationError(RuntimeError):
@@ -178,27 +204,51 @@ class Stepper:
         arrays they need."""
         scene = self.scene
         self.shifting = scene.numerics.shifting > 0.0
-        if self.shifting:
-            self._grad_c = np.zeros_like(self.position)
         # Read with a default so that a scene object made before the key existed still
         # runs the paper's scheme.
         self.scheme = getattr(scene.numerics, "scheme", "paper")
-        self.continuity = self.scheme == "delta"
+        if self.shifting and self.scheme != "corrected":
+            self._grad_c = np.zeros_like(self.position)
+        self.continuity = self.scheme in ("delta", "corrected")
+        self.corrected = self.scheme == "corrected"
         if self.continuity:
             fluid_rows = self.kind == KIND_FLUID
             self.density[fluid_rows] = self.mass[fluid_rows] / self.volume
             self._drho = np.zeros_like(self.density)
             self._rho_n = np.zeros_like(self.density)
             self.diffusion = DELTA * self.kernel.h * scene.fluid.c_s
+        if self.corrected:
+            self._set_corrected_arrays(self.ids.size)
+
+    def _set_corrected_arrays(self, n):
+        """The "corrected" scheme's per-particle arrays for ``n`` rows: the correction
+        ``L_a`` and support flag, and, with shifting, the gradients its shift uses."""
+        dtype = self.dtype
+        self._corr_matrix = np.zeros((n, 3, 3), dtype=dtype)
+        self._corr_complete = np.zeros(n, dtype=dtype)
+        if self.shifting:
+            self._shift_grad_c = np.zeros((n, 3), dtype=dtype)
+            self._grad_v = np.zeros((n, 3, 3), dtype=dtype)
+            self._grad_rho = np.zeros((n, 3), dtype=dtype)
+
+    def _correction(self):
+        return Correction(self._corr_matrix, self._corr_complete)
+
+    def _gradients(self):
+        return ShiftingGradients(self._shift_grad_c, self._grad_v, self._grad_rho)
 
     # ---- the right-hand side, assembled from the scene ------------------------------------
     def _assemble_stages(self):
         stages = [("neighbours", self._neighbours), ("density", self._density_stage())]
         if self.has_walls:
             stages.append(("walls", self._walls))
-        if self.continuity:
-            stages.append(("continuity", self._continuity))
-        stages.append(("forces", self._forces))
+        if self.corrected:
+            stages.append(("correction", self._correction_stage))
+            stages.append(("forces", self._corrected_forces))
+        else:
+            if self.continuity:
+                stages.append(("continuity", self._continuity))
+            stages.append(("forces", self._forces))
         if self.gravity is not None:
             stages.append(("gravity", self._gravity))
         if self.has_tracers:
@@ -223,6 +273,10 @@ class Stepper:
 
     def _pair_terms(self):
         nm = self.scene.numerics
+        if self.corrected:
+            return CorrectedTerms(nm.alpha, nm.beta, self.scene.fluid.viscosity,
+                                  CORRECTED_ETA2 * self.kernel.h**2, self.diffusion,
+                                  nm.xsph_eps)
         return PairTerms(nm.alpha, nm.beta, self.scene.fluid.viscosity, nm.xsph_eps)
 
     def _particles(self, x, v):
@@ -248,6 +302,16 @@ class Stepper:
     def _continuity(self, x, v):
         cpu.continuity_pass(self._particles(x, v), self._fluid, self._kernel_record,
                             self.diffusion, self._neighbour_record(), self._drho)
+
+    def _correction_stage(self, x, v):
+        cpu.correction_pass(self._particles(x, v), self._kernel_record,
+                            self._neighbour_record(), self._correction())
+
+    def _corrected_forces(self, x, v):
+        cpu.corrected_force_pass(self._particles(x, v), self._fluid, self._kernel_record,
+                                 self._pair_record, self._neighbour_record(),
+                                 self._correction(), Rates(self.acceleration, self._drho,
+                                                           self.xsph))
 
     def _walls(self, x, v):
         cpu.wall_pass(self._particles(x, v), self._fluid, self._kernel_record,
@@ -401,8 +465,6 @@ class Stepper:
 
         t0 = time.perf_counter()
         escaped, vmax, amax, finite = self._correct(dt)
-        if self.continuity:
-            self._correct_density(dt)
         self.timers.add("integration", time.perf_counter() - t0)
         if escaped >= 0:
             self._raise_escaped(escaped, self._x0)
@@ -441,7 +503,13 @@ class Stepper:
         self.density, self._rho_n = self._rho_n, self.density
 
     def _shifting_gradient(self):
-        """The concentration gradient of the half-step state (particle shifting)."""
+        """The concentration gradient of the half-step state (particle shifting); in the
+        "corrected" scheme also the gradients its shift moves the fields with."""
+        if self.corrected:
+            cpu.shifting_gradients_pass(self._particles(self._x_half, self._v_half),
+                                        self._kernel_record, self._neighbour_record(),
+                                        self._correction(), self._gradients())
+            return
         cpu.concentration_gradient(self._particles(self._x_half, self.velocity),
                                    self._kernel_record, self._neighbour_record(), self._grad_c)
 
@@ -452,12 +520,23 @@ class Stepper:
         x1, v1 = self._x0, self._v0
         cpu.advance(x, v, self.acceleration, self.xsph, self.kind, 0.5 * dt, xh, vh)
         cpu.extrapolate(x, v, xh, vh, self.kind, x1, v1)
+        if self.continuity:
+            self._correct_density(dt)
         if self.shifting:
-            cpu.apply_shifting(x1, self._grad_c, self.kind, self.scene.numerics.shifting,
-                               self.kernel.h, self.vmax, dt)
+            self._shift(x1, v1, dt)
         escaped = cpu.wrap_and_check(x1, self.kind, self.lower, self.upper, self.periodic)
         vmax, amax, finite = cpu.step_limits(v1, self.acceleration, self.kind)
         return escaped, vmax, amax, finite
+
+    def _shift(self, x1, v1, dt):
+        """Particle shifting of the corrected state ``(x1, v1)``: Fickian, or the
+        "corrected" scheme's, which moves velocity and density along (docs/method.md §1)."""
+        nm, h = self.scene.numerics, self.kernel.h
+        if self.corrected:
+            cpu.apply_corrected_shifting((x1, v1, self.density), self._gradients(), self.kind,
+                                         nm.shifting * h * self.vmax * dt, SHIFT_CAP * h)
+        else:
+            cpu.apply_shifting(x1, self._grad_c, self.kind, nm.shifting, h, self.vmax, dt)
 
     def _accept(self):
         """Swap buffers: the corrected state becomes current, the old one scratch."""
@@ -507,11 +586,13 @@ class Stepper:
         zeros = np.zeros((n_new, dim), dtype=dt_)
         for name in ("acceleration", "xsph", "_x_half", "_v_half", "_x0", "_v0"):
             setattr(self, name, grow(getattr(self, name), zeros))
-        if self.shifting:
+        if self.shifting and not self.corrected:
             self._grad_c = grow(self._grad_c, zeros)
         if self.continuity:
             self._drho = grow(self._drho, np.zeros(n_new))
             self._rho_n = grow(self._rho_n, np.zeros(n_new))
+        if self.corrected:  # recomputed every evaluation and step: fresh arrays will do
+            self._set_corrected_arrays(self.ids.size)
         self._list_origin = None  # new rows have no list yet
         if np.any(kind == KIND_TRACER) and not self.has_tracers:
             self.has_tracers = True

@@ -100,6 +100,8 @@ SIZE_EXCEPTIONS = {
     # alpha, beta); a record would have to be built per pair
     ("solver/core/physics.py", "artificial_viscosity_pair"),
     ("solver/runner.py", "__init__"),  # _Output: nine positional arguments
+    # one sweep with a dozen scalar accumulators in registers (its docstring says why)
+    ("solver/backends/passes.py", "corrected_forces_at"),
 }
 
 

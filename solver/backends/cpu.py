@@ -30,15 +30,19 @@ from .integration_bodies import (
     displacement2_at,
     extrapolate_at,
     shift_at,
+    shift_corrected_at,
     speeds_at,
     wrap_at,
 )
 from .passes import (
     concentration_gradient_at,
     continuity_at,
+    corrected_forces_at,
+    correction_matrix_at,
     density_at,
     equation_of_state_at,
     forces_at,
+    shifting_gradients_at,
     tracer_velocity_at,
     wall_state_at,
 )
@@ -96,6 +100,27 @@ def tracer_velocity_pass(particles, kernel, neighbours, transport):
         tracer_velocity_at(a, particles, kernel, neighbours, transport)
 
 
+@numba.njit(cache=True, parallel=True)
+def correction_pass(particles, kernel, neighbours, correction):
+    """Kernel-gradient correction ("corrected" scheme): :func:`passes.correction_matrix_at`."""
+    for a in numba.prange(particles.kind.shape[0]):
+        correction_matrix_at(a, particles, kernel, neighbours, correction)
+
+
+@numba.njit(cache=True, parallel=True)
+def corrected_force_pass(particles, fluid, kernel, terms, neighbours, correction, rates):
+    """Momentum and continuity of the "corrected" scheme: :func:`passes.corrected_forces_at`."""
+    for a in numba.prange(particles.kind.shape[0]):
+        corrected_forces_at(a, particles, fluid, kernel, terms, neighbours, correction, rates)
+
+
+@numba.njit(cache=True, parallel=True)
+def shifting_gradients_pass(particles, kernel, neighbours, correction, gradients):
+    """What the corrected shift needs: :func:`passes.shifting_gradients_at`."""
+    for a in numba.prange(particles.kind.shape[0]):
+        shifting_gradients_at(a, particles, kernel, neighbours, correction, gradients)
+
+
 # The shells around the per-particle bodies of solver.backends.integration_bodies. The
 # updates are serial loops: they stream through memory once, and a parallel launch costs
 # more than the loop itself below ~10^5 particles, and far more on a loaded machine (as
@@ -125,6 +150,14 @@ def apply_shifting(position, grad_c, kind, coefficient, h, vmax, dt):
     d = coefficient * h * vmax * dt
     for a in numba.prange(position.shape[0]):
         shift_at(a, position, grad_c, kind, d)
+
+
+@numba.njit(cache=True, parallel=True)
+def apply_corrected_shifting(state, gradients, kind, d, cap):
+    """The "corrected" scheme's shift, ``x_a -= d grad C_a`` (at most ``cap``) with the
+    velocity and density moved along (:func:`integration_bodies.shift_corrected_at`)."""
+    for a in numba.prange(kind.shape[0]):
+        shift_corrected_at(a, state, gradients, kind, d, cap)
 
 
 @numba.njit(cache=True, parallel=True)

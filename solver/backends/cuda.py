@@ -31,8 +31,8 @@ import numpy as np
 from ..core.cuda_target import require_cuda, simulator_enabled
 from ..core.neighbours import CellList
 from ..core.schema import KIND_TRACER
-from ..integrator import Stepper
-from .passes import NeighbourList, Particles
+from ..integrator import SHIFT_CAP, Stepper
+from .passes import NeighbourList, Particles, Rates
 
 
 class CudaStepper(Stepper):
@@ -93,9 +93,14 @@ class CudaStepper(Stepper):
                  "_scratch_m": (sca, dtype), "_scratch_rho": (sca, dtype),
                  "_scratch_p": (sca, dtype), "_scratch_c": (sca, dtype),
                  "_scratch_ids": (sca, np.int64), "_scratch_kind": (sca, np.int8)}
-        if self.shifting:
+        if self.shifting and not self.corrected:
             specs["_grad_c"] = (vec, dtype)
-        if self.continuity:  # the "delta" scheme's rate and rho^n (solver.integrator)
+        if self.corrected:  # the "corrected" scheme's correction and shift gradients
+            specs.update(_corr_matrix=((3, 3), dtype), _corr_complete=(sca, dtype))
+            if self.shifting:
+                specs.update(_shift_grad_c=((3,), dtype), _grad_v=((3, 3), dtype),
+                             _grad_rho=((3,), dtype))
+        if self.continuity:  # the carried density's rate and rho^n (solver.integrator)
             specs["_drho"] = (sca, dtype)
             specs["_rho_n"] = (sca, dtype)
         return specs, initial
@@ -247,6 +252,19 @@ class CudaStepper(Stepper):
                  self._kernel_record, self.diffusion, self._neighbour_record(), self._drho)
         self._sync()
 
+    def _correction_stage(self, x, v):
+        k = self._k
+        k.launch(k.correction_pass, x.shape[0], self._particles(x, v), self._kernel_record,
+                 self._neighbour_record(), self._correction())
+        self._sync()
+
+    def _corrected_forces(self, x, v):
+        k = self._k
+        k.launch(k.corrected_force_pass, x.shape[0], self._particles(x, v), self._fluid,
+                 self._kernel_record, self._pair_record, self._neighbour_record(),
+                 self._correction(), Rates(self.acceleration, self._drho, self.xsph))
+        self._sync()
+
     def _walls(self, x, v):
         k = self._k
         k.launch(k.wall_pass, x.shape[0], self._particles(x, v), self._fluid,
@@ -326,6 +344,12 @@ class CudaStepper(Stepper):
 
     def _shifting_gradient(self):
         k = self._k
+        if self.corrected:
+            k.launch(k.shifting_gradients_pass, self._x_half.shape[0],
+                     self._particles(self._x_half, self._v_half), self._kernel_record,
+                     self._neighbour_record(), self._correction(), self._gradients())
+            self._sync()
+            return
         k.launch(k.concentration_gradient, self._x_half.shape[0],
                  self._particles(self._x_half, self.velocity), self._kernel_record,
                  self._neighbour_record(), self._grad_c)
@@ -338,9 +362,10 @@ class CudaStepper(Stepper):
         n, kind = x.shape[0], self._d_kind
         k.launch(k.advance, n, x, v, self.acceleration, self.xsph, kind, 0.5 * dt, xh, vh)
         k.launch(k.extrapolate, n, x, v, xh, vh, kind, x1, v1)
+        if self.continuity:
+            self._correct_density(dt)
         if self.shifting:
-            d = self.scene.numerics.shifting * self.kernel.h * self.vmax * dt
-            k.launch(k.apply_shifting, n, x1, self._grad_c, kind, d)
+            self._shift(x1, v1, dt)
         res = self._reduce([
             lambda: k.launch(k.wrap_and_check, n, x1, kind, self._d_lower, self._d_upper,
                              self._d_periodic, self._result),
@@ -348,6 +373,15 @@ class CudaStepper(Stepper):
         escaped = int(res[k.R_ESCAPED]) if np.isfinite(res[k.R_ESCAPED]) else -1
         return (escaped, float(np.sqrt(res[k.R_VMAX2])), float(np.sqrt(res[k.R_AMAX2])),
                 res[k.R_NONFINITE] == 0.0)
+
+    def _shift(self, x1, v1, dt):
+        k, h = self._k, self.kernel.h
+        d = self.scene.numerics.shifting * h * self.vmax * dt
+        if self.corrected:
+            k.launch(k.apply_corrected_shifting, x1.shape[0], (x1, v1, self.density),
+                     self._gradients(), self._d_kind, d, SHIFT_CAP * h)
+        else:
+            k.launch(k.apply_shifting, x1.shape[0], x1, self._grad_c, self._d_kind, d)
 
     def _accept(self):
         self._swap("position", "_x0")

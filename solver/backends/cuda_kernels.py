@@ -56,6 +56,10 @@ advance_density_at = _dev["advance_density_at"]
 extrapolate_at = _dev["extrapolate_at"]
 add_gravity_at = _dev["add_gravity_at"]
 shift_at = _dev["shift_at"]
+shift_corrected_at = _dev["shift_corrected_at"]
+correction_matrix_at = _dev["correction_matrix_at"]
+corrected_forces_at = _dev["corrected_forces_at"]
+shifting_gradients_at = _dev["shifting_gradients_at"]
 speeds_at = _dev["speeds_at"]
 wrap_at = _dev["wrap_at"]
 displacement2_at = _dev["displacement2_at"]
@@ -253,6 +257,30 @@ def force_pass(particles, kernel, terms, neighbours, acceleration, xsph):
 
 
 @cuda.jit(cache=True)
+def correction_pass(particles, kernel, neighbours, correction):
+    """Kernel-gradient correction: :func:`solver.backends.passes.correction_matrix_at`."""
+    a = cuda.grid(1)
+    if a < particles.kind.shape[0]:
+        correction_matrix_at(a, particles, kernel, neighbours, correction)
+
+
+@cuda.jit(cache=True)
+def corrected_force_pass(particles, fluid, kernel, terms, neighbours, correction, rates):
+    """The "corrected" scheme's forces: :func:`solver.backends.passes.corrected_forces_at`."""
+    a = cuda.grid(1)
+    if a < particles.kind.shape[0]:
+        corrected_forces_at(a, particles, fluid, kernel, terms, neighbours, correction, rates)
+
+
+@cuda.jit(cache=True)
+def shifting_gradients_pass(particles, kernel, neighbours, correction, gradients):
+    """The corrected shift's gradients: :func:`solver.backends.passes.shifting_gradients_at`."""
+    a = cuda.grid(1)
+    if a < particles.kind.shape[0]:
+        shifting_gradients_at(a, particles, kernel, neighbours, correction, gradients)
+
+
+@cuda.jit(cache=True)
 def concentration_gradient(particles, kernel, neighbours, grad_c):
     """Shifting's ``grad C``: :func:`solver.backends.passes.concentration_gradient_at`."""
     a = cuda.grid(1)
@@ -342,6 +370,15 @@ def apply_shifting(position, grad_c, kind, d):
     a = cuda.grid(1)
     if a < position.shape[0]:
         shift_at(a, position, grad_c, kind, d)
+
+
+@cuda.jit(cache=True)
+def apply_corrected_shifting(state, gradients, kind, d, cap):
+    """The "corrected" scheme's shift (see cpu.apply_corrected_shifting):
+    :func:`solver.backends.integration_bodies.shift_corrected_at`."""
+    a = cuda.grid(1)
+    if a < kind.shape[0]:
+        shift_corrected_at(a, state, gradients, kind, d, cap)
 
 
 # ---- reductions: the per-particle value is the body's, the reduction the shell's ------------

@@ -115,6 +115,35 @@ def shift_at(a, position, grad_c, kind, d):
 
 
 @sph_function(inline=True)
+def shift_corrected_at(a, state, gradients, kind, d, cap):
+    """The "corrected" scheme's shift of fluid particle ``a`` (docs/method.md §1):
+    ``dr = -d grad C_a``, at most ``cap`` long, and the fields moved with it to first order,
+    ``v_a += grad v_a . dr``, ``rho_a += grad rho_a . dr`` (Xu et al. 2009; Negi &
+    Ramachandran 2022), so the shift moves particles through the flow, not the flow with
+    them. ``state = (position, velocity, density)`` is written through its index,
+    ``gradients`` is a :class:`solver.backends.passes.ShiftingGradients`."""
+    if kind[a] != KIND_FLUID:
+        return
+    dim = state[0].shape[1]
+    grad_c, grad_v, grad_rho = gradients[0], gradients[1], gradients[2]
+    s0 = -d * grad_c[a, 0]
+    s1 = -d * grad_c[a, 1]
+    s2 = -d * grad_c[a, 2] if dim == 3 else 0.0
+    size = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+    if size > cap:
+        s0 *= cap / size
+        s1 *= cap / size
+        s2 *= cap / size
+    for i in range(dim):
+        state[1][a, i] += grad_v[a, i, 0] * s0 + grad_v[a, i, 1] * s1 + grad_v[a, i, 2] * s2
+    state[2][a] += grad_rho[a, 0] * s0 + grad_rho[a, 1] * s1 + grad_rho[a, 2] * s2
+    state[0][a, 0] += s0
+    state[0][a, 1] += s1
+    if dim == 3:
+        state[0][a, 2] += s2
+
+
+@sph_function(inline=True)
 def speeds_at(a, velocity, acceleration, kind):
     """``(|v_a|^2, |a_a|^2, both finite)`` of a fluid particle ``a``; ``(0, 0, True)`` for
     another kind (it takes no part in the time step)."""

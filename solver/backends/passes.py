@@ -297,6 +297,7 @@ def forces_at(a, particles, kernel, terms, neighbours, acceleration, xsph):
     three_d = position.shape[1] == 3
     support2 = 4.0 * h * h
     inv_h = 1.0 / h
+    eta2 = 0.01 * h * h
     rho_a, p_a, c_a = density[a], pressure[a], sound[a]
     f0 = f1 = f2 = 0.0
     s0 = s1 = s2 = 0.0
@@ -324,7 +325,7 @@ def forces_at(a, particles, kernel, terms, neighbours, acceleration, xsph):
         f1 += g * d1
         f2 += g * d2
         if nu > 0.0:
-            lv = laminar_viscosity_pair(m_b, rho_a, rho_b, nu, r2, dwdr * r, h)
+            lv = laminar_viscosity_pair(m_b, rho_a, rho_b, nu, r2, dwdr * r, eta2)
             f0 += lv * u0
             f1 += lv * u1
             f2 += lv * u2
@@ -417,3 +418,311 @@ def tracer_velocity_at(a, particles, kernel, neighbours, transport):
     if three_d:
         transport[a, 2] = u2 * scale
         particles[VELOCITY][a, 2] = u2 * scale
+
+
+# ---- the "corrected" scheme (docs/method.md §1, "Schemes") ------------------------------
+
+
+class CorrectedTerms(NamedTuple):
+    """Coefficients of the "corrected" scheme's force sweep: artificial viscosity
+    ``alpha``, ``beta``, the kinematic viscosity ``nu``, Morris's regularisation ``eta2``,
+    the density diffusion ``diffusion = delta h c_s`` and XSPH's ``xsph_eps``; zero
+    switches a term off."""
+
+    alpha: float
+    beta: float
+    nu: float
+    eta2: float
+    diffusion: float
+    xsph_eps: float
+
+
+class Rates(NamedTuple):
+    """What :func:`corrected_forces_at` writes: ``acceleration`` (N, dim), ``drho`` (N,),
+    the rate of the carried density, and ``xsph`` (N, dim), as :func:`forces_at`'s."""
+
+    acceleration: object
+    drho: object
+    xsph: object
+
+
+class Correction(NamedTuple):
+    """The kernel-gradient correction of each fluid particle (:func:`correction_matrix_at`):
+    ``matrix`` (N, 3, 3), ``L_a`` (the identity outside the dimension), and ``complete``
+    (N,), 1 where the particle's kernel support is full of fluid and wall (the corrected
+    pressure force applies) and 0 near a free surface (the symmetric one applies)."""
+
+    matrix: object
+    complete: object
+
+
+#: The smallest eigenvalue of ``M_a`` (:func:`correction_matrix_at`) below which a
+#: particle's support counts as cut by a free surface: 1 inside the fluid (within a few
+#: percent on a disordered arrangement), about 0.5 on a flat surface; Marrone et al. (2010)
+#: mark the particles below 0.75 as near the surface. A higher threshold (0.9) sends
+#: interior particles of a disordered arrangement to the symmetric force, whose error there
+#: is of order p / (rho dx); the kernel sum with 0.95 did too, and with 0.8 left the second
+#: layer under a surface unstable (tests/solver_tests/test_scheme.py).
+COMPLETE_SUPPORT = 0.75
+
+
+class ShiftingGradients(NamedTuple):
+    """What :func:`shifting_gradients_at` writes: ``grad_c`` (N, 3), ``grad_v`` (N, 3, 3)
+    with ``grad_v[a, i, k] = d v_i / d x_k``, and ``grad_rho`` (N, 3)."""
+
+    grad_c: object
+    grad_v: object
+    grad_rho: object
+
+
+@sph_function(inline=True)
+def store_inverse_2d(c, a, m00, m01, m11):
+    """``c[a] = M^{-1}`` for the symmetric 2x2 ``M`` (rest of the 3x3 block: identity),
+    or the identity where ``det M`` is below a tenth of ``(tr M / 2)^2``: a neighbourhood
+    too sparse or one-sided to correct (free surface, a lone particle)."""
+    for i in range(3):
+        for k in range(3):
+            c[a, i, k] = 1.0 if i == k else 0.0
+    det = m00 * m11 - m01 * m01
+    scale = 0.5 * (m00 + m11)
+    if det > 0.1 * scale * scale:
+        c[a, 0, 0] = m11 / det
+        c[a, 1, 1] = m00 / det
+        c[a, 0, 1] = -m01 / det
+        c[a, 1, 0] = -m01 / det
+
+
+@sph_function(inline=True)
+def store_inverse_3d(c, a, m00, m01, m02, m11, m12, m22):
+    """``c[a] = M^{-1}`` for the symmetric 3x3 ``M``, or the identity where ``det M`` is
+    below a tenth of ``(tr M / 3)^3`` (as :func:`store_inverse_2d`)."""
+    for i in range(3):
+        for k in range(3):
+            c[a, i, k] = 1.0 if i == k else 0.0
+    c00 = m11 * m22 - m12 * m12
+    c01 = m02 * m12 - m01 * m22
+    c02 = m01 * m12 - m02 * m11
+    det = m00 * c00 + m01 * c01 + m02 * c02
+    scale = (m00 + m11 + m22) / 3.0
+    if det > 0.1 * scale * scale * scale:
+        c[a, 0, 0] = c00 / det
+        c[a, 0, 1] = c[a, 1, 0] = c01 / det
+        c[a, 0, 2] = c[a, 2, 0] = c02 / det
+        c[a, 1, 1] = (m00 * m22 - m02 * m02) / det
+        c[a, 1, 2] = c[a, 2, 1] = (m02 * m01 - m00 * m12) / det
+        c[a, 2, 2] = (m00 * m11 - m01 * m01) / det
+
+
+@sph_function(inline=True)
+def smallest_eigenvalue_2d(m00, m01, m11):
+    """The smaller eigenvalue of the symmetric 2x2 matrix ``[[m00, m01], [m01, m11]]``."""
+    return 0.5 * (m00 + m11) - math.sqrt(0.25 * (m00 - m11) * (m00 - m11) + m01 * m01)
+
+
+@sph_function(inline=True)
+def smallest_eigenvalue_3d(m00, m01, m02, m11, m12, m22):
+    """The smallest eigenvalue of a symmetric 3x3 matrix, in closed form (Smith 1961:
+    ``q + 2 p cos(phi + 2 pi / 3)`` with ``q = tr / 3``, ``p`` and ``phi`` from the
+    deviator)."""
+    off = m01 * m01 + m02 * m02 + m12 * m12
+    q = (m00 + m11 + m22) / 3.0
+    if off == 0.0:
+        return min(m00, min(m11, m22))
+    b00, b11, b22 = m00 - q, m11 - q, m22 - q
+    p = math.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * off) / 6.0)
+    det = (b00 * (b11 * b22 - m12 * m12) - m01 * (m01 * b22 - m12 * m02)
+           + m02 * (m01 * m12 - b11 * m02))
+    r = min(1.0, max(-1.0, 0.5 * det / (p * p * p)))
+    return q + 2.0 * p * math.cos(math.acos(r) / 3.0 + 2.0 * math.pi / 3.0)
+
+
+@sph_function(inline=True)
+def correction_matrix_at(a, particles, kernel, neighbours, correction):
+    """The kernel-gradient correction of fluid particle ``a`` (Bonet & Lok 1999):
+    ``L_a = M_a^{-1}``, ``M_a = sum_b V_b grad_a W_ab (x) x_ba``, ``V_b = m_b / rho_b``,
+    over fluid and wall neighbours, so that ``sum_b V_b (f_b - f_a) L_a grad_a W_ab`` is
+    exact for every linear ``f`` on any arrangement (docs/method.md §1). ``M_a`` is
+    symmetric: ``grad_a W_ab (x) x_ba = -dW/dr / r x_ab (x) x_ab``. Also whether the
+    support is complete: the smallest eigenvalue of ``M_a`` (the identity on a full
+    lattice) reaches :data:`COMPLETE_SUPPORT` (Marrone et al. 2010's free-surface test)."""
+    if particles.kind[a] != KIND_FLUID:
+        return
+    position, mass, density = particles.position, particles.mass, particles.density
+    nbr, count, periodic, length = neighbours
+    kernel_id = kernel.kernel_id
+    support2 = 4.0 * kernel.h * kernel.h
+    inv_h = 1.0 / kernel.h
+    m00 = m01 = m02 = m11 = m12 = m22 = 0.0
+    for j in range(count[a]):
+        b = neighbour(nbr, a, j)
+        d0, d1, d2, r2 = separation(position, a, b, periodic, length)
+        if r2 >= support2 or r2 == 0.0:
+            continue
+        r = math.sqrt(r2)
+        volume = mass[b] / density[b]
+        g = -volume * kernel.dw_factor * kernel_shape_dq(kernel_id, r * inv_h) / r
+        m00 += g * d0 * d0
+        m01 += g * d0 * d1
+        m02 += g * d0 * d2
+        m11 += g * d1 * d1
+        m12 += g * d1 * d2
+        m22 += g * d2 * d2
+    if position.shape[1] == 3:
+        store_inverse_3d(correction[0], a, m00, m01, m02, m11, m12, m22)
+    else:
+        store_inverse_2d(correction[0], a, m00, m01, m11)
+    if position.shape[1] == 3:
+        smallest = smallest_eigenvalue_3d(m00, m01, m02, m11, m12, m22)
+    else:
+        smallest = smallest_eigenvalue_2d(m00, m01, m11)
+    correction[1][a] = 1.0 if smallest >= COMPLETE_SUPPORT else 0.0
+
+
+@sph_function(inline=True)
+def corrected_gradient(L, a, dwdr_over_r, d0, d1, d2):
+    """``G_ab = L_a grad_a W_ab`` with ``grad_a W_ab = x_ab dW/dr / r`` (``d = x_ab``)."""
+    w0 = dwdr_over_r * d0
+    w1 = dwdr_over_r * d1
+    w2 = dwdr_over_r * d2
+    return (L[a, 0, 0] * w0 + L[a, 0, 1] * w1 + L[a, 0, 2] * w2,
+            L[a, 1, 0] * w0 + L[a, 1, 1] * w1 + L[a, 1, 2] * w2,
+            L[a, 2, 0] * w0 + L[a, 2, 1] * w1 + L[a, 2, 2] * w2)
+
+
+@sph_function(inline=True)
+def corrected_forces_at(a, particles, fluid, kernel, terms, neighbours, correction, rates):
+    """The "corrected" scheme's right-hand side of fluid particle ``a``, one sweep
+    (Negi & Ramachandran 2022; docs/method.md §1), with ``G_ab = L_a grad_a W_ab``:
+
+    ``dv_a/dt = -1/rho_a sum_b V_b (p_b - p_a) G_ab`` + Morris viscosity (+ Monaghan AV),
+    ``drho_a/dt = rho_a sum_b V_b v_ab . G_ab`` + delta-SPH diffusion (as
+    :func:`continuity_at`). Both operators are exact for linear fields on any
+    arrangement, so particle disorder adds no zeroth-order error (the symmetric form's
+    ``2 p_a / rho_a sum_b V_b grad W``), at the price of exact momentum conservation.
+    Where the support is cut by a free surface (``correction.complete`` is 0) the
+    pressure force is the symmetric one of :func:`forces_at`, whose kernel deficit holds
+    the surface at zero pressure. Walls enter with their extrapolated pressure and zero
+    velocity. XSPH (26) is :func:`forces_at`'s.
+
+    One sweep with scalar accumulators, which both targets keep in registers, hence the
+    length of this function: split into helpers it would pass a dozen partial sums.
+    """
+    kind = particles.kind
+    if kind[a] != KIND_FLUID:
+        return
+    position, velocity, mass = particles.position, particles.velocity, particles.mass
+    density, pressure, sound = particles.density, particles.pressure, particles.sound
+    nbr, count, periodic, length = neighbours
+    h, g = kernel.h, fluid.gravity
+    three_d = position.shape[1] == 3
+    support2 = 4.0 * h * h
+    inv_h = 1.0 / h
+    hydro_scale = -fluid.rho0 / (fluid.c_s * fluid.c_s)
+    rho_a, p_a, c_a = density[a], pressure[a], sound[a]
+    matrix = correction[0]
+    complete = correction[1][a] > 0.0
+    f0 = f1 = f2 = 0.0
+    s0 = s1 = s2 = 0.0
+    divergence = 0.0
+    diffusion = 0.0
+    for j in range(count[a]):
+        b = neighbour(nbr, a, j)
+        d0, d1, d2, r2 = separation(position, a, b, periodic, length)
+        if r2 >= support2 or r2 == 0.0:
+            continue
+        r = math.sqrt(r2)
+        dwdr = kernel.dw_factor * kernel_shape_dq(kernel.kernel_id, r * inv_h)
+        G0, G1, G2 = corrected_gradient(matrix, a, dwdr / r, d0, d1, d2)
+        m_b, rho_b = mass[b], density[b]
+        volume = m_b / rho_b
+        u0 = velocity[a, 0] - velocity[b, 0]
+        u1 = velocity[a, 1] - velocity[b, 1]
+        u2 = velocity[a, 2] - velocity[b, 2] if three_d else 0.0
+        if complete:
+            dp = volume * (pressure[b] - p_a) / rho_a
+            f0 -= dp * G0
+            f1 -= dp * G1
+            f2 -= dp * G2
+        else:
+            sym = pressure_pair(m_b, p_a, rho_a, pressure[b], rho_b) * dwdr / r
+            f0 += sym * d0
+            f1 += sym * d1
+            f2 += sym * d2
+        divergence -= volume * (u0 * G0 + u1 * G1 + u2 * G2)
+        if terms.alpha > 0.0 or terms.beta > 0.0:
+            av = artificial_viscosity_pair(m_b, u0 * d0 + u1 * d1 + u2 * d2, r2, h, c_a,
+                                           sound[b], rho_a, rho_b, terms.alpha,
+                                           terms.beta) * dwdr / r
+            f0 += av * d0
+            f1 += av * d1
+            f2 += av * d2
+        if terms.nu > 0.0:
+            lv = laminar_viscosity_pair(m_b, rho_a, rho_b, terms.nu, r2, dwdr * r,
+                                        terms.eta2)
+            f0 += lv * u0
+            f1 += lv * u1
+            f2 += lv * u2
+        if kind[b] != KIND_FLUID:
+            continue
+        if terms.diffusion > 0.0:
+            diffusion += density_diffusion_pair(m_b, rho_a, rho_b,
+                                                hydro_scale * (g[0] * d0 + g[1] * d1
+                                                               + g[2] * d2),
+                                                dwdr, r, terms.diffusion)
+        if terms.xsph_eps > 0.0:
+            xw = terms.xsph_eps * xsph_pair(m_b, rho_a, rho_b, kernel.w_factor
+                                            * kernel_shape(kernel.kernel_id, r * inv_h))
+            s0 -= xw * u0
+            s1 -= xw * u1
+            s2 -= xw * u2
+    rates[0][a, 0] = f0
+    rates[0][a, 1] = f1
+    rates[2][a, 0] = s0
+    rates[2][a, 1] = s1
+    if three_d:
+        rates[0][a, 2] = f2
+        rates[2][a, 2] = s2
+    rates[1][a] = diffusion - rho_a * divergence
+
+
+@sph_function(inline=True)
+def shifting_gradients_at(a, particles, kernel, neighbours, correction, gradients):
+    """What the "corrected" scheme's shifting needs of fluid particle ``a``: the
+    concentration gradient ``grad C_a = sum_b V_b grad_a W_ab`` (as
+    :func:`concentration_gradient_at`), and the corrected gradients
+    ``grad v_a = sum_b V_b (v_b - v_a) (x) G_ab`` and
+    ``grad rho_a = sum_b V_b (rho_b - rho_a) G_ab``, with which the shift's Taylor
+    correction moves the fluid's fields along with the particle (docs/method.md §1).
+    The outputs are written through the record's index (module docstring).
+    """
+    if particles.kind[a] != KIND_FLUID:
+        return
+    position, velocity = particles.position, particles.velocity
+    mass, density = particles.mass, particles.density
+    nbr, count, periodic, length = neighbours
+    dim = position.shape[1]
+    support2 = 4.0 * kernel.h * kernel.h
+    inv_h = 1.0 / kernel.h
+    for i in range(3):
+        gradients[0][a, i] = 0.0
+        gradients[2][a, i] = 0.0
+        for k in range(3):
+            gradients[1][a, i, k] = 0.0
+    for j in range(count[a]):
+        b = neighbour(nbr, a, j)
+        d0, d1, d2, r2 = separation(position, a, b, periodic, length)
+        if r2 >= support2 or r2 == 0.0:
+            continue
+        r = math.sqrt(r2)
+        volume = mass[b] / density[b]
+        dwdr_over_r = kernel.dw_factor * kernel_shape_dq(kernel.kernel_id, r * inv_h) / r
+        G = corrected_gradient(correction[0], a, dwdr_over_r, d0, d1, d2)
+        d = (d0, d1, d2)
+        drho = volume * (density[b] - density[a])
+        for k in range(3):
+            gradients[0][a, k] += volume * dwdr_over_r * d[k]
+            gradients[2][a, k] += drho * G[k]
+        for i in range(dim):
+            dv = volume * (velocity[b, i] - velocity[a, i])
+            for k in range(3):
+                gradients[1][a, i, k] += dv * G[k]

@@ -64,14 +64,17 @@ def artificial_viscosity_pair(m_b, vdotx, r2, h, c_a, c_b, rho_a, rho_b, alpha, 
 
 
 @sph_function
-def laminar_viscosity_pair(m_b, rho_a, rho_b, nu, r2, dwdr_r, h):
+def laminar_viscosity_pair(m_b, rho_a, rho_b, nu, r2, dwdr_r, eta2):
     """Morris, Fox & Zhu (1997) laminar viscosity, the scalar in front of ``v_ab``.
 
-    ``dv_a/dt += m_b (mu_a + mu_b) / (rho_a rho_b) * (x_ab . grad_a W_ab) / (r^2 + 0.01 h^2) v_ab``
+    ``dv_a/dt += m_b (mu_a + mu_b) / (rho_a rho_b) * (x_ab . grad_a W_ab) / (r^2 + eta^2) v_ab``
     with ``mu = rho nu``; ``x_ab . grad_a W_ab = r dW/dr``, passed as ``dwdr_r``. Negative
-    (dW/dr < 0), so it damps relative motion; symmetric in a <-> b.
+    (dW/dr < 0), so it damps relative motion; symmetric in a <-> b. ``eta2`` keeps the
+    denominator away from zero: Morris's ``0.01 h^2`` in the paper scheme, which lowers
+    the viscosity of the nearest pairs (``r ~ 0.7 h``) by about 2%; the "corrected" scheme
+    takes ``1e-4 h^2`` (docs/method.md §1).
     """
-    return m_b * nu * (rho_a + rho_b) / (rho_a * rho_b) * dwdr_r / (r2 + 0.01 * h * h)
+    return m_b * nu * (rho_a + rho_b) / (rho_a * rho_b) * dwdr_r / (r2 + eta2)
 
 
 @sph_function

@@ -23,8 +23,9 @@ PRESSURE_FIELDS = ("zero", "hydrostatic", "taylor_green")
 PRECISIONS = ("float64", "float32")
 LAYOUTS = ("frames", "compact")  # solver.core.schema.LAYOUTS
 #: Discretisations of numerics.scheme (solver.integrator: "paper" summation density + Monaghan
-#: viscosity + XSPH; "delta" continuity density with delta-SPH density diffusion).
-SCHEMES = ("paper", "delta")
+#: viscosity + XSPH; "delta" continuity density with delta-SPH density diffusion;
+#: "corrected" kernel-gradient-corrected operators with Taylor-corrected shifting).
+SCHEMES = ("paper", "delta", "corrected")
 FACE_NAMES = ("-x", "+x", "-y", "+y", "-z", "+z")
 AXES = "xyz"
 

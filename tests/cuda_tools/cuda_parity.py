@@ -61,6 +61,15 @@ CASES = {
                                             "numerics.scheme": "delta"}, 2),
     "taylor_green_2d_delta": ("taylor_green_2d", {"spacing": 0.125, "neighbours": 16,
                                                   "numerics.scheme": "delta"}, 2),
+    # The "corrected" scheme (kernel-gradient correction, Taylor-corrected shifting):
+    # walls, gravity, a free surface (its symmetric fallback), and periodic with shifting.
+    "dam_break_2d_corrected": ("dam_break_2d", {"spacing": 0.2, "wall.0.upper": [2.0, 2.4],
+                                                "wall.0.layers": 1,
+                                                "domain.lower": [-0.7, -0.7],
+                                                "domain.upper": [2.7, 3.2],
+                                                "numerics.scheme": "corrected"}, 2),
+    "taylor_green_2d_corrected": ("taylor_green_2d", {"spacing": 0.125, "neighbours": 16,
+                                                      "numerics.scheme": "corrected"}, 2),
     # 3D: walls on five faces, gravity.
     "still_water_3d": ("still_water_3d", {"spacing": 0.125, "wall.0.layers": 1,
                                           "wall.0.upper": [0.5, 0.5, 0.375],

@@ -126,9 +126,10 @@ def _taylor_green_amplitude(ds):
 
 
 def test_taylor_green_decay_nx50(tmp_path):
-    # nx = 50 (PySPH's example size) to t = 1, Re = 100, with the scene's particle shifting.
+    # The paper's scheme at nx = 50 (PySPH's example size) to t = 1, Re = 100, with the
+    # scene's particle shifting (the scene itself declares the corrected scheme, below).
     _, ds, _ = _run(tmp_path, "taylor_green_2d", spacing=0.02, end_time=1.0,
-                    output_interval=0.1)
+                    output_interval=0.1, **{"numerics.scheme": "paper"})
     t = ds.time.values
     amplitude = _taylor_green_amplitude(ds)
     exact = np.exp(-8 * math.pi**2 * t / 100.0)
@@ -144,26 +145,29 @@ def test_taylor_green_decay_nx50(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the issue's 2% target at nx = 50 is not met yet: "
-                                       "the mode amplitude ends about 6% low (see above)")
-def test_taylor_green_two_percent_target(tmp_path):
+def test_taylor_green_one_percent_target(tmp_path):
+    """The scene's corrected scheme at nx = 50 to t = 2: the mode amplitude within 1% of
+    the exact decay over every frame (measured 0.63% at t = 2, growing steadily: the
+    discrete viscosity is slightly low), where the paper's scheme ends 6% low."""
     _, ds, _ = _run(tmp_path, "taylor_green_2d", spacing=0.02, end_time=2.0,
                     output_interval=0.1)
     exact = np.exp(-8 * math.pi**2 * ds.time.values / 100.0)
-    assert np.max(np.abs(_taylor_green_amplitude(ds) / exact - 1.0)) < 0.02
+    assert np.max(np.abs(_taylor_green_amplitude(ds) / exact - 1.0)) < 0.01
 
 
 # ---- conservation -----------------------------------------------------------------------
 
 def test_mass_exact_and_momentum_conserved_in_periodic_box(tmp_path):
-    # Taylor-Green with a uniform drift and artificial viscosity switched on too: every
-    # pair force is antisymmetric, so sum m v stays at its initial value to round-off.
+    # Taylor-Green with the paper's scheme, a uniform drift and artificial viscosity
+    # switched on too: every pair force is antisymmetric, so sum m v stays at its initial
+    # value to round-off. (The corrected scheme trades this exactness for consistency:
+    # docs/method.md §1.)
+    paper = {"numerics.scheme": "paper", "numerics.alpha": 0.1}
     scene = solver.load_scene("taylor_green_2d", spacing=0.05, end_time=0.2,
-                              output_interval=0.05, **{"numerics.alpha": 0.1,
-                                                       "numerics.xsph_eps": 0.5})
+                              output_interval=0.05, **dict(paper, **{"numerics.xsph_eps": 0.5}))
     scene_drift = solver.load_scene(
         "taylor_green_2d", spacing=0.05, end_time=0.2, output_interval=0.05,
-        overrides={"block.0.velocity": [0.3, -0.2], "numerics.alpha": 0.1})
+        overrides=dict(paper, **{"block.0.velocity": [0.3, -0.2]}))
     for sc in (scene, scene_drift):
         out = tmp_path / "tg.nc"
         solver.run(sc, out, progress=False, overwrite=True)  # the second replaces the first

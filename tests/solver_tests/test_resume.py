@@ -12,6 +12,7 @@ import sys
 import netCDF4
 import numpy as np
 import pytest
+from test_inlet import TANK
 
 import solver
 from flowstruct import open_history
@@ -109,53 +110,14 @@ def test_resume_through_the_command_line(tmp_path, capsys):
     assert code == 2 and "does not exist" in capsys.readouterr().err
 
 
-# A tank filled by a slot (tests/solver_tests/test_inlet.py's, coarser and shorter).
-TANK = """
-dimension = 2
-spacing = 0.05
-end_time = 0.2
-output_interval = 0.05
-
-[fluid]
-c_s = 20.0
-clamp_negative_pressure = true
-
-[numerics]
-alpha = 0.3
-
-[gravity]
-g = [0.0, -9.81]
-
-[domain]
-lower = [-0.3, -0.3]
-upper = [1.3, 1.3]
-
-[[block]]
-lower = [0.0, 0.0]
-upper = [1.0, 0.1]
-pressure = "hydrostatic"
-
-[[wall]]
-lower = [0.0, 0.0]
-upper = [1.0, 1.0]
-faces = ["-x", "+x", "-y"]
-
-[inlet]
-centre = [0.5, 0.6]
-direction = [0.0, -1.0]
-diameter = 0.2
-speed = 1.0
-{close}
-"""
-
-
+# A tank filled by a slot: tests/solver_tests/test_inlet.py's scene (TANK), to t = 0.2 s.
 @pytest.mark.parametrize("close, split, end", [
     ("close_time = 0.12", 0.1, 0.2),   # killed while injecting, closes after the split
     ("", 0.1, 0.15),                   # open to the end: a later end_time, more particles
 ], ids=["close-time", "open-to-the-end"])
 def test_resumed_inlet_equals_the_uninterrupted_run(tmp_path, close, split, end):
     path = tmp_path / "tank.toml"
-    path.write_text(TANK.format(close=close))
+    path.write_text(TANK.format(close=close, end_time=0.2))
 
     def scene_of(end_time):
         return solver.load_scene(path, end_time=end_time)

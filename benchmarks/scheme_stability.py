@@ -1,0 +1,113 @@
+"""Each scheme at the extremes of its parameters: runs stably, or stops with a clear message.
+
+Run by hand (not a test)::
+
+    python benchmarks/scheme_stability.py                        # the whole sweep
+    python benchmarks/scheme_stability.py --schemes corrected --end-time 0.2 --nx 25 50
+
+For each ``numerics.scheme`` it runs the Taylor-Green scene (Re = 100, U = 1) and the 2D dam
+break over a short time at the extremes issue 14 names:
+
+- the sound speed ``c_s`` = 10 and 20 U (``fluid.c_s``; Taylor-Green only, the dam break's
+  ``c_s`` is set from its height);
+- the time-step factor ``numerics.cfl`` from 0.1 up to 1 (the largest the scene accepts),
+  to find where each scheme stops being stable;
+- float32 storage (``numerics.precision``);
+- resolutions from nx = 25 to 200 (Taylor-Green; ``--nx``).
+
+A run is **stable** when it reaches the end time with finite fields (its Taylor-Green
+max-speed error against the exact decay is printed), and **stopped** when the solver raises
+its own error (``SimulationError``: non-finite values, escaped particles, a density
+deviation past ``numerics.max_density_deviation``, a CFL violation): the message is printed,
+so the table shows which limit each setting hit. Any other exception is a bug and is
+printed as such (**crashed**).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import tempfile
+import time
+import warnings
+
+import numpy as np
+
+import solver
+from solver.integrator import SimulationError
+
+
+def taylor_green_error(path):
+    """PySPH's max-speed error ``|max|v| / exp(-8 pi^2 t / Re) - 1|`` at the last frame."""
+    from flowstruct import open_history
+
+    ds = open_history(path)
+    t = float(ds.time.values[-1])
+    speed = np.linalg.norm(ds.velocity.values[-1], axis=-1).max()
+    return abs(speed / math.exp(-8 * math.pi**2 * t / 100.0) - 1)
+
+
+def settings(args):
+    """``(case, scene name, overrides)`` of every run of the sweep."""
+    runs = []
+    for scheme in args.schemes:
+        base = {"numerics.scheme": scheme}
+        for nx in args.nx:
+            runs.append(("taylor_green", "taylor_green_2d",
+                         dict(base, spacing=1.0 / nx)))
+        for c_s in (10.0, 20.0):
+            runs.append(("taylor_green", "taylor_green_2d",
+                         dict(base, spacing=1 / 25, **{"fluid.c_s": c_s})))
+        for cfl in args.cfl:
+            runs.append(("taylor_green", "taylor_green_2d",
+                         dict(base, spacing=1 / 25, **{"numerics.cfl": cfl})))
+            runs.append(("dam_break", "dam_break_2d",
+                         dict(base, spacing=0.05, **{"numerics.cfl": cfl})))
+        runs.append(("taylor_green", "taylor_green_2d",
+                     dict(base, spacing=1 / 25, **{"numerics.precision": "float32"})))
+        runs.append(("dam_break", "dam_break_2d",
+                     dict(base, spacing=0.05, **{"numerics.precision": "float32"})))
+    return runs
+
+
+def one_run(case, name, overrides, args, workdir):
+    scene = solver.load_scene(name, end_time=args.end_time,
+                              output_interval=args.end_time / 4, **overrides)
+    out = os.path.join(workdir, "run.nc")
+    t0 = time.perf_counter()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            solver.run(scene, out, progress=False, threads=args.threads, overwrite=True)
+    except SimulationError as err:
+        return "stopped", str(err).split(":")[0], time.perf_counter() - t0
+    except Exception as err:  # noqa: BLE001 - a crash is what this sweep looks for
+        return "crashed", f"{type(err).__name__}: {err}", time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    detail = f"max-speed error {taylor_green_error(out):.2%}" if case == "taylor_green" else ""
+    return "stable", detail, wall
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--schemes", nargs="+", default=["paper", "delta", "corrected"])
+    parser.add_argument("--nx", type=int, nargs="+", default=[25, 50, 100, 200])
+    parser.add_argument("--cfl", type=float, nargs="+", default=[0.1, 0.25, 0.5, 0.75, 1.0])
+    parser.add_argument("--end-time", type=float, default=0.2)
+    parser.add_argument("--threads", type=int, default=2)
+    args = parser.parse_args()
+    print(f"# scheme stability to t = {args.end_time:g} s, {args.threads} threads, "
+          f"load average {os.getloadavg()[0]:.2f}")
+    print("| case | settings | outcome | detail | wall s |")
+    print("|---|---|---|---|---|")
+    with tempfile.TemporaryDirectory() as workdir:
+        for case, name, overrides in settings(args):
+            outcome, detail, wall = one_run(case, name, overrides, args, workdir)
+            shown = ", ".join(f"{k.split('.')[-1]}={v:.4g}" if isinstance(v, float)
+                              else f"{k.split('.')[-1]}={v}" for k, v in overrides.items())
+            print(f"| {case} | {shown} | {outcome} | {detail} | {wall:.1f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()

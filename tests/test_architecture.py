@@ -99,7 +99,6 @@ SIZE_EXCEPTIONS = {
     # ten scalars, the symbols of Monaghan's term (m_b, v.x, r^2, h, c_a, c_b, rho_a, rho_b,
     # alpha, beta); a record would have to be built per pair
     ("solver/core/physics.py", "artificial_viscosity_pair"),
-    ("solver/runner.py", "__init__"),  # _Output: nine positional arguments
     # one sweep with a dozen scalar accumulators in registers (its docstring says why)
     ("solver/backends/passes.py", "corrected_forces_at"),
 }

@@ -46,8 +46,10 @@ def open_history(path, chunks=None):
         Coordinates ``time`` (time,) [s], ``particle`` (particle,), ``space`` (space,)
         with labels "x", "y"[, "z"]; data variables ``position`` and ``velocity``
         (time, particle, space), ``density`` and ``pressure`` (time, particle),
-        ``mass``, ``kind`` and, if the file has it, ``parent`` (particle,). A particle
-        that does not exist in a frame is NaN there. ``ds.attrs`` holds the file's
+        ``mass``, ``kind`` and, if the file has it, ``parent`` (particle,); if the file
+        has the energy budget, ``kinetic_energy``, ``potential_energy``,
+        ``compressional_energy`` and ``dissipated_energy`` (time,). A particle that does
+        not exist in a frame is NaN there. ``ds.attrs`` holds the file's
         global attributes (the run parameters).
 
     Raises
@@ -86,8 +88,8 @@ def open_history(path, chunks=None):
         # Either layout, legacy or current, as the current one with static values filled
         # in (flowstruct.history_layout; data_schema.md, *Layouts*).
         raw = history_layout.normalise(raw, path)
-        dimension, has_parent = _check_schema(raw, path)
-        ds = _present(raw, dimension, has_parent, path, disk_chunks)
+        dimension, has_parent, has_energy = _check_schema(raw, path)
+        ds = _present(raw, dimension, has_parent, path, disk_chunks, has_energy)
     except BaseException:
         raw.close()
         raise
@@ -149,6 +151,9 @@ def _check_schema(raw, path):
     -------
     dimension : int
     has_parent : bool
+    has_energy : bool
+        Whether the file has the energy budget (any of its variables: then all of them,
+        as the schema says).
 
     Raises
     ------
@@ -183,7 +188,8 @@ def _check_schema(raw, path):
         problems.append("dimension is 2 but the file has variable z or vz")
 
     has_parent = "parent" in raw.variables
-    for spec in schema.variables_for(dimension, has_parent):
+    has_energy = any(name in raw.variables for name in schema.ENERGY_VARIABLES)
+    for spec in schema.variables_for(dimension, has_parent, has_energy):
         problems.extend(_variable_problems(raw, spec, dimension))
 
     if problems:
@@ -191,7 +197,7 @@ def _check_schema(raw, path):
             f"{path}: not a particle history as described in data_schema.md: "
             + "; ".join(problems)
         )
-    return dimension, has_parent
+    return dimension, has_parent, has_energy
 
 
 def _variable_problems(raw, spec, dimension):
@@ -320,7 +326,7 @@ def _per_particle(raw, path, name, disk_chunks):
     return da.from_array(values, chunks=_dask_chunks(raw, name, disk_chunks))
 
 
-def _present(raw, dimension, has_parent, path, disk_chunks):
+def _present(raw, dimension, has_parent, path, disk_chunks, has_energy=False):
     """Build the presented Dataset from a schema-checked raw one, checking its values."""
     attrs = dict(raw.attrs)
     h = checks.check_run_attrs(attrs, path, dimension)
@@ -353,7 +359,14 @@ def _present(raw, dimension, has_parent, path, disk_chunks):
         parent=particles("parent") if has_parent else None,
         dimension=dimension,
         attrs=attrs,
+        energy=_energy(raw, path) if has_energy else None,
     )
+
+
+def _energy(raw, path):
+    """The energy budget, one value per frame (a few numbers: read at once, lazy or not)."""
+    return {name: np.asarray(_read(raw, name, path), dtype=np.float64)
+            for name in schema.ENERGY_VARIABLES}
 
 
 def _dask_stack(parts, axis):
@@ -375,9 +388,13 @@ def _variable_attrs(name, dimension):
 
 
 def _assemble(
-    *, time, particle, position, velocity, density, pressure, mass, kind, parent, dimension, attrs
+    *, time, particle, position, velocity, density, pressure, mass, kind, parent, dimension, attrs,
+    energy=None,
 ):
-    """The one place that lays out the presented Dataset (for open_history and from_arrays)."""
+    """The one place that lays out the presented Dataset (for open_history and from_arrays).
+
+    ``energy``: the energy budget by variable name, one value per frame, or None.
+    """
     frame = (schema.TIME_DIM, schema.PARTICLE_DIM)
     vector = (schema.TIME_DIM, schema.PARTICLE_DIM, schema.SPACE_DIM)
     per_particle = (schema.PARTICLE_DIM,)
@@ -391,6 +408,8 @@ def _assemble(
     }
     if parent is not None:
         data_vars["parent"] = (per_particle, parent, _variable_attrs("parent", dimension))
+    for name, values in (energy or {}).items():
+        data_vars[name] = ((schema.TIME_DIM,), values, _variable_attrs(name, dimension))
     coords = {
         schema.TIME_DIM: (
             schema.TIME_DIM, np.asarray(time, dtype=np.float64), _variable_attrs("time", dimension)
@@ -423,6 +442,7 @@ def from_arrays(
     particle=None,
     parent=None,
     kernel="wendland_c2",
+    energy=None,
     **attrs,
 ):
     """Build a Dataset shaped like :func:`open_history`'s from in-memory arrays.
@@ -451,6 +471,10 @@ def from_arrays(
         ``parent`` variable.
     kernel : str, default "wendland_c2"
         Kernel name, stored as the ``kernel`` attribute.
+    energy : mapping of str to array_like, shape (time,), optional
+        The energy budget like a solver history's: every name of
+        ``solver.core.schema.ENERGY_VARIABLES``, one value per frame [J; J m-1 in 2D].
+        Default: none.
     **attrs
         Further global attributes (e.g. ``rho0=1000.0``), stored as given.
 
@@ -477,6 +501,7 @@ def from_arrays(
     kind = _kinds(kind, n_particle)
     particle = _particle_ids(particle, n_particle)
     parent = None if parent is None else _parents(parent, particle)
+    energy = None if energy is None else _energy_given(energy, n_time)
     smoothing_length = np.asarray(smoothing_length, dtype=np.float64)
     if smoothing_length.ndim != 0 or not smoothing_length > 0:
         raise ValueError(f"smoothing_length must be one positive number, got {smoothing_length}")
@@ -503,7 +528,21 @@ def from_arrays(
         parent=parent,
         dimension=dimension,
         attrs=all_attrs,
+        energy=energy,
     )
+
+
+def _energy_given(energy, n_time):
+    """Every energy-budget series, float64, one value per frame."""
+    if set(energy) != set(schema.ENERGY_VARIABLES):
+        raise ValueError(f"energy must have exactly {schema.ENERGY_VARIABLES}, got {sorted(energy)}")
+    out = {}
+    for name in schema.ENERGY_VARIABLES:
+        out[name] = np.atleast_1d(np.asarray(energy[name], dtype=np.float64))
+        if out[name].shape != (n_time,):
+            raise ValueError(f"energy[{name!r}] must have shape ({n_time},) (one per frame), "
+                             f"got {out[name].shape}")
+    return out
 
 
 def _frames_of(position):

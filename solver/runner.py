@@ -26,7 +26,7 @@ import numpy as np
 
 from . import __version__
 from .core.history import HistoryWriter
-from .core.schema import KIND_FLUID, KIND_TRACER, NO_PARENT, STATIC_KINDS
+from .core.schema import ENERGY_VARIABLES, KIND_FLUID, KIND_TRACER, NO_PARENT, STATIC_KINDS
 from .geometry import build_particles
 from .inlet import Inlet, InletStage
 from .integrator import SimulationError, Stepper
@@ -121,6 +121,68 @@ def history_attributes(scene, stepper) -> dict:
     if scene.gravity is not None:
         attrs["gravity"] = np.asarray(scene.gravity, dtype=np.float64)
     return attrs
+
+
+class EnergyBudget:
+    """The fluid's energy budget of a frame (data_schema.md, *Energy budget*): kinetic
+    ``sum 1/2 m |v|^2``, potential ``-sum m g . x`` and compressional ``sum m e(rho)``
+    over the fluid particles, and ``dissipated_energy = E(first frame) - E``, E their sum.
+
+    ``e`` is the specific internal energy of the Tait fluid, ``de = p / rho^2 drho`` from
+    ``e(rho0) = 0``: for ``p = B ((rho/rho0)^gamma - 1) + p_bg``,
+    ``e = B [(rho^(gamma-1)/rho0^gamma - 1/rho0)/(gamma-1) + 1/rho - 1/rho0]
+    + p_bg (1/rho0 - 1/rho)``. With ``clamp_negative_pressure`` the pressure that acts is
+    ``max(p, 0)``, which does no work below the density ``rho_c`` where ``p = 0``: there
+    ``e = e(rho_c)``. Computed in float64 whatever the run's precision.
+    """
+
+    def __init__(self, rho0, tait_b, gamma, background, clamp, gravity, dimension):
+        self.rho0, self.b, self.gamma = float(rho0), float(tait_b), float(gamma)
+        self.background, self.dimension = float(background), int(dimension)
+        self.gravity = None if gravity is None else np.asarray(gravity, np.float64)[:dimension]
+        self.rho_floor = 0.0
+        if clamp and self.background < self.b:  # p = 0 at rho_c; below it no work
+            self.rho_floor = self.rho0 * (1.0 - self.background / self.b) ** (1.0 / self.gamma)
+        self.reference = None  # E of the first frame
+
+    @classmethod
+    def of(cls, scene, stepper) -> EnergyBudget:
+        fl = scene.fluid
+        return cls(fl.rho0, stepper.tait_b, fl.gamma, fl.background_pressure,
+                   fl.clamp_negative_pressure, stepper.gravity, scene.dimension)
+
+    def specific_internal_energy(self, rho) -> np.ndarray:
+        """``e(rho)`` [J kg-1] (class docstring), written in ``rho / rho0 - 1`` so that it
+        keeps its digits near rho0, where it is second order in the compression."""
+        rho = np.maximum(np.asarray(rho, dtype=np.float64), self.rho_floor)
+        delta = rho / self.rho0 - 1.0
+        g1 = self.gamma - 1.0
+        log_ratio = np.log1p(delta)
+        # (ratio^(gamma-1) - 1) / (gamma-1), -> log(ratio) as gamma -> 1
+        power = np.expm1(g1 * log_ratio) / g1 if g1 != 0.0 else log_ratio
+        inverse = -delta / (1.0 + delta)  # rho0/rho - 1
+        return (self.b * (power + inverse) - self.background * inverse) / self.rho0
+
+    def parts(self, mass, position, velocity, density) -> tuple[float, float, float]:
+        """(kinetic, potential, compressional) of the particles given (the fluid's)."""
+        mass = np.asarray(mass, dtype=np.float64)
+        velocity = np.asarray(velocity, dtype=np.float64)
+        kinetic = 0.5 * float(np.dot(mass, np.einsum("ij,ij->i", velocity, velocity)))
+        potential = 0.0
+        if self.gravity is not None:
+            potential = -float(np.dot(mass, np.asarray(position, np.float64) @ self.gravity))
+        compressional = float(np.dot(mass, self.specific_internal_energy(density)))
+        return kinetic, potential, compressional
+
+    def frame(self, mass, position, velocity, density) -> dict:
+        """The budget of one frame by variable name; the first frame's total is the
+        reference of ``dissipated_energy`` unless one was set (a resumed run's)."""
+        kinetic, potential, compressional = self.parts(mass, position, velocity, density)
+        total = kinetic + potential + compressional
+        if self.reference is None:
+            self.reference = total
+        return dict(zip(ENERGY_VARIABLES,
+                        (kinetic, potential, compressional, self.reference - total)))
 
 
 def _output_precision(scene):
@@ -252,7 +314,8 @@ def _run_to(scene, destination, options: RunOptions) -> RunSummary:
             f"SPH particle history of scene {scene.name}", layout=scene.output.layout,
             provisional=_provisional(stages, resumed_at), density_check=_DensityCheck(scene),
             resume_from=destination.out if options.resume else None,
-            state_attributes=lambda s: state_attributes(s, stages)))
+            state_attributes=lambda s: state_attributes(s, stages),
+            energy=EnergyBudget.of(scene, stepper)))
         # The latch outlives the output, so a Ctrl-C cannot land between closing the
         # temporary file and putting it in place.
         report = _Report(loop, output, options, (wall0, compile_seconds, nthreads))
@@ -524,7 +587,8 @@ class HistorySpec:
     those of a new file; ``provisional``: frames go to a provisional file until tracers are
     seeded; ``density_check(rho, stepper, frame)`` refuses a frame (SimulationError);
     ``resume_from``: the history a resumed run extends; ``state_attributes(stepper)``: the
-    ``resume_*`` attributes written with every frame (:func:`solver.resume.state_attributes`).
+    ``resume_*`` attributes written with every frame (:func:`solver.resume.state_attributes`);
+    ``energy``: the fluid's energy budget written with every frame (:class:`EnergyBudget`).
     """
 
     dimension: int
@@ -535,6 +599,7 @@ class HistorySpec:
     density_check: Callable | None = None
     resume_from: Path | None = None
     state_attributes: Callable = field(default=lambda stepper: state_attributes(stepper, ()))
+    energy: EnergyBudget | None = None
 
 
 class _Output:
@@ -565,6 +630,7 @@ class _Output:
         self.title = spec.title
         self.provisional = spec.provisional
         self.density_check = spec.density_check
+        self.energy = spec.energy
         path = self.path.with_name(self.path.name + ".part") if self.provisional else self.path
         if spec.resume_from is None:
             self.writer = self._open(path)
@@ -584,14 +650,33 @@ class _Output:
             _copy_frames(smaller, writer)
             os.remove(smaller)
         writer.set_attributes({"scene_toml": self.attrs["scene_toml"]})
+        if self.energy is not None:
+            self._continue_energy(writer)
         return writer
+
+    def _continue_energy(self, writer):
+        """A resumed history's energy budget: the dissipated energy continues from the
+        file's first frame. A history written without the budget gets it, computed for its
+        frames from what they store (fluid positions, velocities and densities)."""
+        writer.add_energy()
+        first = writer.read_frame(0).energy
+        if all(math.isfinite(first[name]) for name in ENERGY_VARIABLES[:3]):
+            self.energy.reference = sum(first[name] for name in ENERGY_VARIABLES[:3])
+            return
+        mass, kind = writer.particles()
+        for k in range(writer.frames_written):
+            frame = writer.read_frame(k)
+            rows = (kind == KIND_FLUID) & frame.exists
+            writer.set_energy(k, self.energy.frame(mass[rows], frame.position[rows],
+                                                   frame.velocity[rows], frame.density[rows]))
 
     def _open(self, path):
         t = self.table
         return HistoryWriter(path, particle_id=np.arange(t.size), mass=t.mass, kind=t.kind,
                              dimension=self.dimension, attrs=self.attrs, title=self.title,
                              parent=t.parent if t.has_parent else None,
-                             layout=self.layout, static_kinds=STATIC_KINDS)
+                             layout=self.layout, static_kinds=STATIC_KINDS,
+                             energy=self.energy is not None)
 
     @property
     def frames_written(self) -> int:
@@ -603,9 +688,13 @@ class _Output:
         t0 = time.perf_counter()
         stepper.refresh_density()
         ids, x, v, rho, p = stepper.frame()
+        fluid = stepper.kind[np.argsort(stepper.ids, kind="stable")] == KIND_FLUID
         if check and self.density_check is not None:
-            kind = stepper.kind[np.argsort(stepper.ids, kind="stable")]
-            self.density_check(rho[kind == KIND_FLUID], stepper, self.frames_written)
+            self.density_check(rho[fluid], stepper, self.frames_written)
+        energy = None
+        if self.energy is not None:  # the fluid's masses are constant: the table's
+            energy = self.energy.frame(self.table.mass[ids[fluid]], x[fluid], v[fluid],
+                                       rho[fluid])
         n, dim = self.writer.n_particles, self.dimension
         if ids.size == n:
             exists = None
@@ -615,7 +704,7 @@ class _Output:
             x, v = _scatter(ids, x, (n, dim)), _scatter(ids, v, (n, dim))
             rho, p = _scatter(ids, rho, (n,)), _scatter(ids, p, (n,))
         self.writer.set_attributes(self.spec.state_attributes(stepper))
-        self.writer.write_frame(stepper.time, x, v, rho, p, exists=exists)
+        self.writer.write_frame(stepper.time, x, v, rho, p, exists=exists, energy=energy)
         self.destination.publish(self.writer.path)
         stepper.timers.add("output", time.perf_counter() - t0)
 
@@ -706,7 +795,8 @@ def _copy_frames(path, writer):
             v = _scatter(old, frame.velocity, (n, dim))
             rho = _scatter(old, frame.density, (n,))
             p = _scatter(old, frame.pressure, (n,))
-            writer.write_frame(frame.time, x, v, rho, p, exists=exists)
+            energy = frame.energy if writer.energy else None
+            writer.write_frame(frame.time, x, v, rho, p, exists=exists, energy=energy)
 
 
 class _SigintLatch:

@@ -142,6 +142,9 @@ class HistoryWriter:
     chunk_frames, chunk_particles : int, optional
         netCDF chunk shape of the per-frame variables; defaults :data:`CHUNK_FRAMES`
         and :data:`CHUNK_PARTICLES` (clipped to the number of particles).
+    energy : bool, default False
+        Create the energy-budget time series (``schema.ENERGY_VARIABLES``), one value per
+        frame, given to :meth:`write_frame` as ``energy=``.
 
     Attributes
     ----------
@@ -149,6 +152,8 @@ class HistoryWriter:
         The file being written.
     frames_written : int
         Frames written (and synced) so far.
+    energy : bool
+        Whether the file has the energy budget.
     """
 
     def __init__(
@@ -169,6 +174,7 @@ class HistoryWriter:
         compression="zlib",
         chunk_frames=None,
         chunk_particles=None,
+        energy=False,
     ):
         self.path = str(path)
         self.frames_written = 0
@@ -199,6 +205,7 @@ class HistoryWriter:
         chunk_frames = CHUNK_FRAMES if chunk_frames is None else int(chunk_frames)
         chunk_particles = CHUNK_PARTICLES if chunk_particles is None else int(chunk_particles)
         self._chunks = (max(1, chunk_frames), max(1, min(chunk_particles, n)))
+        self.energy = bool(energy)
         self._create(attrs, title, compression, particle_id=particle_id, mass=mass, kind=kind,
                      parent=parent)
 
@@ -324,11 +331,31 @@ class HistoryWriter:
             ds.setncattr(key, _attribute_value(key, value))
 
         coordinates = " ".join(("time",) + schema.POSITION_VARIABLES[self.dimension])
-        for spec in schema.variables_for(self.dimension, has_parent):
+        for spec in schema.variables_for(self.dimension, has_parent, self.energy):
+            if spec.name in schema.ENERGY_VARIABLES:
+                self._create_energy_variable(spec, compression)
+                continue
             var = self._create_variable(spec, compression)
             _set_attributes(var, spec, self.dimension)
             if spec.fill_nan and spec.name not in ("time",) + schema.COMPONENTS:
                 var.setncattr("coordinates", coordinates)
+
+    def _create_energy_variable(self, spec, compression):
+        """One energy time series (obs): ``coordinates = "time"`` where time is time(obs)
+        (a frames-layout time(obs, trajectory) cannot be its coordinate)."""
+        var = self._create_variable(spec, compression)
+        _set_attributes(var, spec, self.dimension)
+        if not self._legacy:
+            var.setncattr("coordinates", "time")
+
+    def add_energy(self, compression="zlib"):
+        """Give a reopened file without it the energy budget (NaN in its earlier frames)."""
+        if self.energy:
+            return
+        for spec in schema.variables_for(self.dimension, has_energy=True):
+            if spec.name in schema.ENERGY_VARIABLES and spec.name not in self._dataset.variables:
+                self._create_energy_variable(spec, _compression(compression))
+        self.energy = True
 
     def _create_variable(self, spec, compression):
         """One variable: its dtype, fill value, chunks, filter and fletcher32 checksums."""
@@ -377,11 +404,30 @@ class HistoryWriter:
         self._static = layout.static_mask(ds)
         self._static_first = None
         self._last_time = None
+        self.energy = all(name in ds.variables for name in schema.ENERGY_VARIABLES)
         if self.frames_written:
             self._last_time = float(layout.frame_times(ds)[-1])
             first = layout.read_frame(ds, 0, self.dimension)
             self._static_first = (first.position[self._static], first.velocity[self._static])
         return self
+
+    def read_frame(self, k) -> layout.Frame:
+        """Frame ``k`` as written (:func:`solver.core.layout.read_frame`), with its energy."""
+        self._dataset.set_auto_mask(False)
+        return layout.read_frame(self._dataset, k, self.dimension)
+
+    def particles(self) -> tuple:
+        """``(mass, kind)`` of every particle as stored (float64, int8)."""
+        ds = self._dataset
+        return (np.asarray(ds["mass"][:], dtype=np.float64),
+                np.asarray(ds["kind"][:], dtype=np.int8))
+
+    def set_energy(self, k, energy):
+        """Set frame ``k``'s energy budget (a frame already written; see :meth:`write_frame`)."""
+        if not 0 <= k < self.frames_written:
+            raise IndexError(f"{self.path}: frame {k} is not written")
+        for name, value in self._energy_values(energy).items():
+            self._dataset[name][k] = value
 
     def set_attributes(self, attrs):
         """Set (or replace) global attributes; on disk with the next frame's sync."""
@@ -391,7 +437,8 @@ class HistoryWriter:
 
     # -- writing ------------------------------------------------------------------------
 
-    def write_frame(self, time, position, velocity, density, pressure, exists=None):
+    def write_frame(self, time, position, velocity, density, pressure, exists=None,
+                    energy=None):
         """Append one output frame and sync it to disk.
 
         Parameters
@@ -405,6 +452,9 @@ class HistoryWriter:
         exists : array_like of bool, shape (N,), optional
             False for particles that do not exist in this frame (not yet born, or
             removed): they are stored as NaN. Default: every particle exists.
+        energy : mapping of str to float, optional
+            The frame's energy budget, by name (``schema.ENERGY_VARIABLES``); only for a
+            file with it (``energy=True``). A name not given (or no mapping) is NaN.
         """
         if self._dataset is None:
             raise RuntimeError(f"{self.path}: write_frame on a closed HistoryWriter")
@@ -421,6 +471,7 @@ class HistoryWriter:
         density = self._frame_array("density", density, (n,), self.field_dtype)
         pressure = self._frame_array("pressure", pressure, (n,), self.field_dtype)
         exists = self._exists(exists)
+        energy = self._energy_values(energy)
         position, velocity = self._without_static(position, velocity)
 
         frame = self.frames_written
@@ -437,10 +488,27 @@ class HistoryWriter:
         }
         for name, values in columns.items():
             ds[name][frame, :] = np.where(exists, values, np.nan)
+        for name, value in energy.items():
+            ds[name][frame] = value
         # On disk now, so that a killed run keeps every frame written so far.
         ds.sync()
         self.frames_written += 1
         self._last_time = time
+
+    def _energy_values(self, energy):
+        """``energy`` checked: known names, a file with the budget; every name, NaN if not
+        given (none for a file without the budget)."""
+        if not self.energy:
+            if energy:
+                raise ValueError(f"{self.path}: energy given for a file without the energy "
+                                 "budget (HistoryWriter(..., energy=True))")
+            return {}
+        energy = dict(energy or {})
+        unknown = sorted(set(energy) - set(schema.ENERGY_VARIABLES))
+        if unknown:
+            raise ValueError(f"{self.path}: unknown energy variable(s) {unknown}; expected "
+                             f"{schema.ENERGY_VARIABLES}")
+        return {name: float(energy.get(name, np.nan)) for name in schema.ENERGY_VARIABLES}
 
     def _exists(self, exists):
         """``exists`` checked: bool (N,), some particle, every static particle."""

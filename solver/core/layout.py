@@ -30,6 +30,21 @@ class Frame:
     velocity: np.ndarray
     density: np.ndarray
     pressure: np.ndarray
+    #: The frame's energy budget by name (``schema.ENERGY_VARIABLES``); None for a file
+    #: without it.
+    energy: dict | None = None
+
+
+def has_energy(nc) -> bool:
+    """Whether ``nc`` has the energy budget (every one of ``schema.ENERGY_VARIABLES``)."""
+    return all(name in nc.variables for name in schema.ENERGY_VARIABLES)
+
+
+def read_energy(nc, k) -> dict | None:
+    """Frame ``k``'s energy budget by name (NaN where not recorded); None without it."""
+    if not has_energy(nc):
+        return None
+    return {name: float(np.ma.filled(nc[name][k], np.nan)) for name in schema.ENERGY_VARIABLES}
 
 
 def is_legacy(nc) -> bool:
@@ -86,4 +101,5 @@ def read_frame(nc, k, dimension) -> Frame:
         return values
 
     return Frame(time, exists, vector(schema.POSITION_VARIABLES[dimension]),
-                 vector(schema.VELOCITY_VARIABLES[dimension]), density, column("pressure"))
+                 vector(schema.VELOCITY_VARIABLES[dimension]), density, column("pressure"),
+                 read_energy(nc, k))

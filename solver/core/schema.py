@@ -84,6 +84,9 @@ PRECISIONS = ("float32", "float64")
 ALWAYS = "always"
 ONLY_3D = "3d"  # z and vz: absent from 2D files
 ONLY_WITH_PARENT = "parent"  # parent: only when the writer was given one
+#: The energy budget: in files whose writer recorded it (the solver's, from this version);
+#: absent from older files and other codes' files, which still open.
+ONLY_WITH_ENERGY = "energy"
 
 
 @dataclass(frozen=True)
@@ -111,7 +114,8 @@ class VariableSpec:
     axis : str or None
         CF ``axis`` attribute.
     when : str
-        :data:`ALWAYS`, :data:`ONLY_3D` or :data:`ONLY_WITH_PARENT`.
+        :data:`ALWAYS`, :data:`ONLY_3D`, :data:`ONLY_WITH_PARENT` or
+        :data:`ONLY_WITH_ENERGY`.
     units_2d : str or None
         Units in 2D files when they differ (mass is per unit depth in 2D).
     extra_attrs : tuple of (str, object)
@@ -140,12 +144,15 @@ class VariableSpec:
             return self.units_2d
         return self.units
 
-    def present_in(self, dimension, has_parent):
-        """Whether a file of this dimension (and with or without parent) has this variable."""
+    def present_in(self, dimension, has_parent, has_energy=False):
+        """Whether a file of this dimension (with or without parent, with or without the
+        energy budget) has this variable."""
         if self.when == ONLY_3D:
             return dimension == 3
         if self.when == ONLY_WITH_PARENT:
             return has_parent
+        if self.when == ONLY_WITH_ENERGY:
+            return has_energy
         return True
 
 
@@ -153,6 +160,15 @@ class VariableSpec:
 # with axis X / Y for a longitude / latitude and then wants degrees. z keeps axis Z.
 _FRAME = (OBS_DIM, TRAJECTORY_DIM)
 _PER_PARTICLE = (TRAJECTORY_DIM,)
+_SERIES = (OBS_DIM,)
+
+#: The fluid's energy budget, one value per frame (time series over ``obs``), written by
+#: the solver at every frame: kinetic, potential, compressional, and the energy the
+#: scheme dissipated since the first frame. Over the fluid particles (kind 0; an inlet's
+#: particles still inside the nozzle excluded), in J (J m-1, per metre of depth, in 2D).
+ENERGY_VARIABLES = ("kinetic_energy", "potential_energy", "compressional_energy",
+                    "dissipated_energy")
+_PER_DEPTH = " (per metre of depth in 2D)"
 
 VARIABLES = (
     VariableSpec(
@@ -227,6 +243,38 @@ VARIABLES = (
         f"Id of the particle this one was born from; {NO_PARENT} for none. "
         "Only in files whose writer was given parents.",
         presented_as="parent", when=ONLY_WITH_PARENT,
+    ),
+    VariableSpec(
+        "kinetic_energy", _SERIES, "float64", "J", "fluid kinetic energy" + _PER_DEPTH,
+        "Kinetic energy of the fluid, sum of 1/2 m |v|^2 over the fluid particles.",
+        presented_as="kinetic_energy", when=ONLY_WITH_ENERGY, units_2d="J m-1",
+        fill_nan=True,
+    ),
+    VariableSpec(
+        "potential_energy", _SERIES, "float64", "J",
+        "fluid gravitational potential energy" + _PER_DEPTH,
+        "Gravitational potential energy of the fluid, -sum of m g . x over the fluid "
+        "particles (origin of the scene's coordinates); 0 without gravity.",
+        presented_as="potential_energy", when=ONLY_WITH_ENERGY, units_2d="J m-1",
+        fill_nan=True,
+    ),
+    VariableSpec(
+        "compressional_energy", _SERIES, "float64", "J",
+        "fluid compressional (elastic) energy" + _PER_DEPTH,
+        "Elastic energy of the weakly compressible fluid, sum of m e(rho) over the fluid "
+        "particles, e the specific internal energy of the equation of state "
+        "(de = p / rho^2 drho, e(rho0) = 0; with clamp_negative_pressure, the clamped p).",
+        presented_as="compressional_energy", when=ONLY_WITH_ENERGY, units_2d="J m-1",
+        fill_nan=True,
+    ),
+    VariableSpec(
+        "dissipated_energy", _SERIES, "float64", "J",
+        "fluid energy dissipated since the first frame" + _PER_DEPTH,
+        "E(first frame) - E(t), E the sum of the kinetic, potential and compressional "
+        "energy: what the scheme (viscosity, shifting, ...) dissipated so far; negative "
+        "where energy was gained (an inlet's fluid, energy errors of the time stepping).",
+        presented_as="dissipated_energy", when=ONLY_WITH_ENERGY, units_2d="J m-1",
+        fill_nan=True,
     ),
 )
 
@@ -314,6 +362,15 @@ PRESENTED = (
         f"Parent particle id, {NO_PARENT} for none; only when the file has it.",
         sources=("parent",), when=ONLY_WITH_PARENT,
     ),
+) + tuple(
+    PresentedSpec(
+        name, (TIME_DIM,), "float64", VARIABLES_BY_NAME[name].units,
+        VARIABLES_BY_NAME[name].long_name,
+        VARIABLES_BY_NAME[name].meaning.split(",")[0].split(":")[0]
+        + "; only when the file has it (NaN in a frame whose writer did not record it).",
+        sources=(name,), when=ONLY_WITH_ENERGY, units_2d="J m-1",
+    )
+    for name in ENERGY_VARIABLES
 )
 
 PRESENTED_BY_NAME = {spec.name: spec for spec in PRESENTED}
@@ -431,7 +488,7 @@ REQUIRED_FILE_ATTRIBUTES = tuple(spec.name for spec in ATTRIBUTES if spec.requir
 OPTIONAL_ATTRIBUTES = tuple(spec.name for spec in PARAMETER_ATTRIBUTES if not spec.required)
 
 
-def variables_for(dimension, has_parent=False):
+def variables_for(dimension, has_parent=False, has_energy=False):
     """On-disk variables a file of this dimension has, in schema order.
 
     Parameters
@@ -440,6 +497,8 @@ def variables_for(dimension, has_parent=False):
         2 or 3.
     has_parent : bool
         Whether the file has the ``parent`` variable.
+    has_energy : bool
+        Whether the file has the energy budget (:data:`ENERGY_VARIABLES`).
 
     Returns
     -------
@@ -447,4 +506,5 @@ def variables_for(dimension, has_parent=False):
     """
     if dimension not in (2, 3):
         raise ValueError(f"dimension must be 2 or 3, got {dimension!r}")
-    return tuple(spec for spec in VARIABLES if spec.present_in(dimension, has_parent))
+    return tuple(spec for spec in VARIABLES
+                 if spec.present_in(dimension, has_parent, has_energy))

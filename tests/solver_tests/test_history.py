@@ -71,9 +71,16 @@ def example_frames(dimension, dtype=np.float64):
     return frames
 
 
+def example_energy(k):
+    """Frame ``k``'s (made-up) energy budget, by variable name."""
+    values = (0.5 * k, 10.0 - k, 0.01 * k, 0.49 * k)
+    return dict(zip(schema.ENERGY_VARIABLES, values))
+
+
 def write_example(path, dimension, precision="float64", parent=True, gravity=True,
-                  layout=schema.LAYOUT_FRAMES):
-    """Write the example history (walls static in the compact layout); return the frames
+                  layout=schema.LAYOUT_FRAMES, energy=True):
+    """Write the example history (walls static in the compact layout; with the energy
+    budget of :func:`example_energy` unless ``energy`` is False); return the frames
     written."""
     dtype = np.dtype(precision)
     frames = example_frames(dimension, dtype)
@@ -90,10 +97,11 @@ def write_example(path, dimension, precision="float64", parent=True, gravity=Tru
         dimension=dimension,
         attrs=example_attrs(dimension, precision, gravity),
         parent=parents if parent else None,
-        layout=layout, static_kinds=schema.STATIC_KINDS,
+        layout=layout, static_kinds=schema.STATIC_KINDS, energy=energy,
     ) as writer:
-        for frame in frames:
-            writer.write_frame(*frame[:5], exists=frame[5])
+        for k, frame in enumerate(frames):
+            writer.write_frame(*frame[:5], exists=frame[5],
+                               energy=example_energy(k) if energy else None)
         assert writer.frames_written == N_FRAMES
     return frames
 
@@ -136,6 +144,11 @@ def test_round_trip_eager_lazy_and_netcdf4(tmp_path, dimension, layout):
     assert ds.attrs["clamp_negative_pressure"] == 1
     assert list(ds.attrs["periodic"]) == [1] + [0] * (dimension - 1)
     assert isinstance(ds["position"].data, np.ndarray)
+    for name in schema.ENERGY_VARIABLES:  # the energy budget: a time series
+        assert ds[name].dims == ("time",)
+        assert ds[name].attrs["units"] == ("J m-1" if dimension == 2 else "J")
+        np.testing.assert_array_equal(ds[name], [example_energy(k)[name]
+                                                 for k in range(N_FRAMES)])
 
     lazy = open_history(path, chunks={"time": 1})
     try:
@@ -413,6 +426,7 @@ def test_from_arrays_many_frames_matches_open_history(tmp_path):
         kind=from_file["kind"].values,
         particle=from_file["particle"].values,
         kernel="wendland_c2",
+        energy={name: from_file[name].values for name in schema.ENERGY_VARIABLES},
     )
     # Same structure: variables, dims, coordinates, dtypes and variable attributes.
     assert set(built.variables) == set(from_file.variables)
@@ -432,3 +446,51 @@ def test_from_arrays_refuses_bad_shapes():
         from_arrays(np.zeros((4, 4)), np.zeros((4, 4)), 1.0, np.ones(4), 0.1)
     with pytest.raises(ValueError, match="smoothing_length"):
         from_arrays(np.zeros((4, 2)), np.zeros((4, 2)), 1.0, np.ones(4), np.ones(4))
+
+
+def test_energy_budget_is_optional(tmp_path):
+    """A history without the energy budget (older files, other codes') opens without it;
+    one with only part of it is refused; energy for a file without it is refused."""
+    path = tmp_path / "no_energy.nc"
+    write_example(path, 2, energy=False)
+    ds = open_history(path)
+    assert not set(schema.ENERGY_VARIABLES) & set(ds.variables)
+    legacy = open_history(Path(__file__).resolve().parents[1] / "data" / "legacy_dam_break_2d.nc")
+    assert not set(schema.ENERGY_VARIABLES) & set(legacy.variables)
+
+    with netCDF4.Dataset(path, "a") as nc:
+        nc.createVariable("kinetic_energy", "f8", ("obs",)).units = "J m-1"
+    with pytest.raises(HistoryFormatError, match="potential_energy"):
+        open_history(path)
+
+    frames = example_frames(2)
+    with HistoryWriter(tmp_path / "refused.nc", particle_id=np.arange(N_PARTICLES),
+                       mass=np.ones(N_PARTICLES), kind=np.zeros(N_PARTICLES, np.int8),
+                       dimension=2, attrs=example_attrs(2)) as writer, \
+            pytest.raises(ValueError, match="without the energy budget"):
+        writer.write_frame(*frames[0][:5], exists=frames[0][5], energy=example_energy(0))
+
+
+def test_energy_budget_appended_and_added(tmp_path):
+    """A reopened file appends the budget; one without it gets it (NaN in its frames)."""
+    path = tmp_path / "energy.nc"
+    frames = write_example(path, 2, layout=schema.LAYOUT_COMPACT)
+    writer = HistoryWriter.reopen(path)
+    assert writer.energy
+    assert writer.read_frame(0).energy == example_energy(0)
+    last = frames[-1]
+    writer.write_frame(last[0] + 1.0, *last[1:5], exists=last[5], energy={"kinetic_energy": 7.0})
+    writer.close()
+    ds = open_history(path)
+    assert ds.kinetic_energy.values[-1] == 7.0 and np.isnan(ds.dissipated_energy.values[-1])
+
+    path = tmp_path / "old.nc"
+    write_example(path, 2, energy=False)
+    with HistoryWriter.reopen(path) as writer:
+        assert not writer.energy and writer.read_frame(0).energy is None
+        writer.add_energy()
+        writer.set_energy(1, example_energy(1))
+        with pytest.raises(ValueError, match="unknown energy"):
+            writer.set_energy(0, {"energy": 1.0})
+    ds = open_history(path)
+    assert ds.kinetic_energy.values[1] == 0.5 and np.isnan(ds.kinetic_energy.values[0])

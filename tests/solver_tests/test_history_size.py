@@ -32,10 +32,11 @@ def dam_break_3d(tmp_path_factory, request):
     given = []
     original = HistoryWriter.write_frame
 
-    def recording(self, time, position, velocity, density, pressure, exists=None):
+    def recording(self, time, position, velocity, density, pressure, exists=None,
+                  energy=None):
         given.append((time, *(np.array(a, dtype=np.float64, copy=True)
                               for a in (position, velocity, density, pressure))))
-        return original(self, time, position, velocity, density, pressure, exists)
+        return original(self, time, position, velocity, density, pressure, exists, energy)
 
     patch = pytest.MonkeyPatch()
     request.addfinalizer(patch.undo)

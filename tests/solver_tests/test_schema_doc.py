@@ -20,7 +20,8 @@ KINDS = "Particle kinds"
 
 # How the doc writes the schema's placeholders.
 DOC_DTYPE = {"float (precision)": schema.PRECISION}
-DOC_WHEN = {"always": schema.ALWAYS, "3D only": schema.ONLY_3D, "with parent": schema.ONLY_WITH_PARENT}
+DOC_WHEN = {"always": schema.ALWAYS, "3D only": schema.ONLY_3D, "with parent": schema.ONLY_WITH_PARENT,
+            "with energy": schema.ONLY_WITH_ENERGY}
 
 
 def parse_tables(text):

@@ -39,7 +39,7 @@ HERE = Path(__file__).resolve().parent
 
 #: The CSV columns: who and what ran, the knobs, the errors (each with its measure named),
 #: the cost, and the machine's state when the run started.
-COLUMNS = ["code", "case", "status", "mode", "nx", "spacing", "a_over_dx", "depth_over_dx",
+COLUMNS = ["code", "case", "status", "note", "mode", "nx", "spacing", "a_over_dx", "depth_over_dx",
            "rc_over_dx", "dim", "arrangement", "neighbours", "kernel", "precision", "scheme",
            "scheme_applied", "cfl", "c_s", "eps_A", "vgt_method", "ftle_dt", "end_time",
            "threads", "backend", "error", "error_measure", "error2", "error2_measure",
@@ -70,10 +70,20 @@ def child_main(case, settings_json):
                 result = {**CASES[case](settings, settings.get("keep_dir") or workdir),
                           "status": "ok"}
             except Exception as err:  # noqa: BLE001 - every failure becomes a CSV row
-                result = {"status": f"failed: {type(err).__name__}: {str(err)[:160]}"}
+                # e.g. solver.SimulationError (a run going unstable): error NaN, and why.
+                result = {"status": f"failed: {type(err).__name__}", "error": float("nan"),
+                          "error_measure": _measure_of(case),
+                          "note": f"{type(err).__name__}: {' '.join(str(err).split())[:300]}"}
         result.setdefault("peak_mb", round(_peak_mb(), 1))  # a command's own, if measured
         result["cpu_seconds"] = round(_cpu_seconds() - cpu0, 2)
         print(json.dumps(result), flush=True)
+
+
+def _measure_of(case):
+    """The primary error measure a case names (for a failed run's NaN)."""
+    return {"taylor_green": "l1_speed_max_t (PySPH's l1)",
+            "dam_break": "front_max_abs_dZ (Martin & Moyce table 2, units of a)",
+            "still_water": "pressure_rms_vs_hydrostatic / (rho0 g H), last frame"}.get(case, "")
 
 
 def _cpu_seconds():
@@ -225,8 +235,9 @@ def main(argv=None):
     parser.add_argument("--pysph", metavar="PYTHON", help="python of a PySPH 1.0b2 venv")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--cases", nargs="+", help="run only these cases")
-    parser.add_argument("--schemes", nargs="+", default=["paper", "delta"],
-                        help="numerics.scheme values (default: paper delta)")
+    parser.add_argument("--schemes", nargs="+", default=["paper", "delta", "corrected"],
+                        help="numerics.scheme values (default: paper delta corrected); each "
+                             "case's base is its scene's (speed_accuracy_plan.BASE_SCHEME)")
     parser.add_argument("--tg-nx", type=int, nargs="+",
                         help="our Taylor-Green resolutions instead of the mode's")
     parser.add_argument("--run-timeout", type=float, default=3600.0)

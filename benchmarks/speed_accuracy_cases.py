@@ -45,31 +45,26 @@ SCENE_KEYS = {"neighbours": "neighbours", "kernel": "kernel", "precision": "nume
 
 
 def load_case_scene(name, settings, **fixed):
-    """The scene with the settings' knobs applied; ``numerics.scheme`` only if it is a key.
+    """The scene with the settings' knobs applied, ``numerics.scheme`` always among them.
 
-    Returns ``(scene, scheme_applied)``. A scene without the ``numerics.scheme`` key (the
-    solver before the low-dissipation scheme) runs today's scheme, which is ``"paper"``:
-    that setting runs without the key; any other scheme raises ``SchemeUnavailable``.
+    Returns ``(scene, scheme_applied)``, the scheme as the loaded scene reads it back. The
+    plan names a scheme for every solver run: a scene's own default is no base setting
+    (``taylor_green_2d`` declares "corrected", the others run the model's "paper"), so a run
+    without one is refused rather than run with whatever the scene declares today.
     """
     import solver
 
+    if settings.get("scheme") in (None, ""):
+        raise ValueError(f"{name}: the plan must name numerics.scheme for every solver run")
     overrides = dict(fixed)
     for knob, key in SCENE_KEYS.items():
         if settings.get(knob) not in (None, ""):
             overrides[key] = settings[knob]
-    try:
-        return solver.load_scene(name, **overrides), True
-    except solver.SceneError as err:
-        if "numerics.scheme" not in overrides or "numerics.scheme" not in str(err):
-            raise
-    scheme = overrides.pop("numerics.scheme")
-    if scheme != "paper":
-        raise SchemeUnavailable(f"numerics.scheme = {scheme!r}: the solver has no such key yet")
-    return solver.load_scene(name, **overrides), False
-
-
-class SchemeUnavailable(RuntimeError):
-    """The requested numerics.scheme is not a key of this solver's scenes."""
+    scene = solver.load_scene(name, **overrides)
+    applied = scene.numerics.scheme
+    if applied != settings["scheme"]:
+        raise ValueError(f"{name}: asked for scheme {settings['scheme']!r}, got {applied!r}")
+    return scene, applied
 
 
 def timed_solver_run(scene, out, settings):
@@ -407,6 +402,13 @@ def run_dam_break_3d_throughput(settings, workdir):
     steps, threads = int(settings["steps"]), int(settings["threads"])
     if settings["code"] == "pysph":
         return _pysph_dam_break_3d(settings["python"], steps, threads)
+    # solver_throughput's child loads dam_break_3d with its own scheme (it takes no scheme
+    # override): run only if that is the plan's.
+    import solver
+
+    scheme = solver.load_scene("dam_break_3d").numerics.scheme
+    if scheme != settings["scheme"]:
+        raise ValueError(f"dam_break_3d runs {scheme!r}, the plan asks {settings['scheme']!r}")
     cmd = [sys.executable, str(REPO / "benchmarks" / "solver_throughput.py"), "--child",
            str(st.spacing_for(float(settings["fluid_particles"]))), str(steps),
            str(settings["neighbours"]), str(threads), "0", settings["precision"]]
@@ -415,7 +417,7 @@ def run_dam_break_3d_throughput(settings, workdir):
     return {"wall_seconds": r["seconds"], "timed": "the steps after a warm step",
             "particles": r["particles"], "steps": steps, "fluid_particles": r["fluid"],
             "particle_steps_per_second": r["particle_steps_per_second"],
-            "error_measure": "none (throughput)"}
+            "error_measure": "none (throughput)", "scheme_applied": scheme}
 
 
 CASES = {"taylor_green": run_taylor_green, "dam_break": run_dam_break,

@@ -24,7 +24,7 @@ FULL = {
 QUICK = {
     "tg_nx": [25, 40], "tg_end_time": 0.3, "tg_knob_nx": [25],
     "pysph_nx": [25],
-    "db_a_over_dx": [10, 20], "db_knob_a_over_dx": [10],
+    "db_a_over_dx": [10, 16], "db_knob_a_over_dx": [10],
     "sw_depth_over_dx": [10, 20], "sw_end_time": 0.5,
     "vgt_rc_over_dx": {2: [4, 8, 16], 3: [2, 4]},
     "vgt_neighbours": {2: [16, 24, 40], 3: [55, 80]},
@@ -42,11 +42,18 @@ QUICK_SOLVER_KNOBS = {"neighbours": [32], "kernel": ["cubic_spline"], "precision
                       "cfl": [0.4], "c_s_factor": [1.5]}
 #: The scenes' own c_s, so that c_s can be scaled (the scenes choose c_s >= 10 U).
 SCENE_C_S = {"taylor_green_2d": 10.0, "dam_break_2d": 63.0, "still_water_2d": 31.3}
+#: Each solver case's base ``numerics.scheme`` (the scene's declared one), set explicitly in
+#: every run: ``taylor_green_2d`` declares "corrected", so a run without the key would not be
+#: the paper scheme. The other schemes of ``--schemes`` are one-change variants at the knob
+#: sizes; the schemes in :data:`LADDER_SCHEMES` also run at every size of the case's ladder.
+BASE_SCHEME = {"taylor_green_2d": "corrected", "dam_break_2d": "paper",
+               "still_water_2d": "paper", "test_case_1": "paper", "dam_break_3d": "paper"}
+LADDER_SCHEMES = {"taylor_green_2d": ["corrected", "paper"]}
 PYSPH_SCHEMES = ["wcsph", "tvf", "edac"]
 
 
-def _base(code="flowstruct", **settings):
-    return {"code": code, "kernel": "wendland_c2", "precision": "float64", "scheme": "paper",
+def _base(code="flowstruct", scheme="paper", **settings):
+    return {"code": code, "kernel": "wendland_c2", "precision": "float64", "scheme": scheme,
             **settings}
 
 
@@ -60,16 +67,19 @@ def _knob_variants(base, knobs, scene, schemes):
             else:
                 yield {**base, knob: value}
     for scheme in schemes:
-        if scheme != "paper":
+        if scheme != base["scheme"]:
             yield {**base, "scheme": scheme}
 
 
 def _solver_case(case, scene, size_key, sizes, knob_sizes, fixed, sizes_mode, schemes,
                  threads):
     knobs = QUICK_SOLVER_KNOBS if sizes_mode is QUICK else SOLVER_KNOBS
+    base_scheme = BASE_SCHEME[scene] if BASE_SCHEME[scene] in schemes else schemes[0]
+    ladder = [s for s in LADDER_SCHEMES.get(scene, []) if s in schemes and s != base_scheme]
     for size in sizes:
-        base = _base(threads=threads, **fixed, **{size_key: size})
-        variants = _knob_variants(base, knobs, scene, schemes) if size in knob_sizes else [base]
+        base = _base(threads=threads, scheme=base_scheme, **fixed, **{size_key: size})
+        variants = _knob_variants(base, knobs, scene, schemes) if size in knob_sizes else \
+            [base, *({**base, "scheme": s} for s in ladder)]
         for settings in variants:
             yield case, settings
 
@@ -80,9 +90,11 @@ def _taylor_green(m, args):
                             m["tg_knob_nx"], {"end_time": m["tg_end_time"]}, m,
                             args.schemes, args.threads)
     small = m["tg_knob_nx"][0]
-    yield "taylor_green", _base(nx=small, end_time=m["tg_end_time"], threads=1)
+    for scheme in [s for s in LADDER_SCHEMES["taylor_green_2d"] if s in args.schemes]:
+        yield "taylor_green", _base(nx=small, end_time=m["tg_end_time"], threads=1,
+                                    scheme=scheme)
     yield "taylor_green", _base(nx=small, end_time=m["tg_end_time"], threads=args.threads,
-                                backend="cuda", **_cuda_skip())
+                                backend="cuda", scheme=_tg_base(args), **_cuda_skip())
     if args.pysph:
         for scheme in PYSPH_SCHEMES:
             for nx in m["pysph_nx"]:
@@ -91,6 +103,11 @@ def _taylor_green(m, args):
                                              "end_time": m["tg_end_time"],
                                              "threads": args.threads, "kernel": "pysph default",
                                              "precision": "float64"}
+
+
+def _tg_base(args):
+    scheme = BASE_SCHEME["taylor_green_2d"]
+    return scheme if scheme in args.schemes else args.schemes[0]
 
 
 def _cuda_skip():
@@ -130,8 +147,9 @@ def _analysis(m, args):
 
 def _test_case_1(m, args):
     for spacing in m["tc1_spacing"]:
-        yield "test_case_1", _base(spacing=spacing, after=m["tc1_after"], vgt_method="corrected",
-                                   eps_A=0.0, bins=40, threads=args.threads)
+        yield "test_case_1", _base(spacing=spacing, scheme=BASE_SCHEME["test_case_1"],
+                                   after=m["tc1_after"], vgt_method="corrected", eps_A=0.0,
+                                   bins=40, threads=args.threads)
 
 
 def _throughput(m, args):
@@ -140,7 +158,8 @@ def _throughput(m, args):
     common = {"steps": m["throughput_steps"], "threads": args.threads, "python": args.pysph,
               "precision": "float64", "case_label": "dam_break_3d_throughput"}
     yield "dam_break_3d_throughput", {"code": "pysph", **common}
-    yield "dam_break_3d_throughput", _base(neighbours=80, fluid_particles="pysph", **common)
+    yield "dam_break_3d_throughput", _base(neighbours=80, fluid_particles="pysph",
+                                           scheme=BASE_SCHEME["dam_break_3d"], **common)
 
 
 def make_plan(args):

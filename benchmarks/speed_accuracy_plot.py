@@ -15,6 +15,8 @@ from pathlib import Path
 #: Knobs whose value, when not the base one, names a run's group in the figures.
 BASE = {"neighbours": "", "kernel": "wendland_c2", "precision": "float64", "scheme": "paper",
         "cfl": "", "c_s": "", "threads": "2", "backend": ""}
+#: A case's base numerics.scheme where it is not "paper" (speed_accuracy_plan.BASE_SCHEME).
+BASE_SCHEME = {"taylor_green": "corrected"}
 
 
 def read_rows(path):
@@ -58,7 +60,8 @@ def group_of(r):
         return f"{r['arrangement']}, {r['neighbours']} nb"
     if r["code"] == "pysph":
         return f"PySPH {r['scheme']}"
-    changed = [f"{k} {r[k]}" for k, v in BASE.items()
+    base = {**BASE, "scheme": BASE_SCHEME.get(case, "paper")}
+    changed = [f"{k} {r[k]}" for k, v in base.items()
                if str(r.get(k, "")) not in ("", v) and k != "neighbours"]
     if r["neighbours"] and case != "dam_break_3d_throughput":
         changed.append(f"{float(r['neighbours']):g} nb")
@@ -83,12 +86,12 @@ def figure(rows, case, path, which="error"):
         return None
     fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=90)
     groups = sorted({group_of(p) for p in points})
-    colours = plt.get_cmap("tab10")
+    colours = plt.get_cmap("tab10" if len(groups) <= 10 else "tab20")
     for k, g in enumerate(groups):
         mine = [p for p in points if group_of(p) == g]
         marker = "s" if mine[0]["code"] == "pysph" else "o"
         ax.scatter([p["_wall"] for p in mine], [p["_err"] for p in mine], marker=marker,
-                   s=28, color=colours(k % 10), label=g, alpha=0.85)
+                   s=28, color=colours(k % colours.N), label=g, alpha=0.85)
     for p in points if len(points) <= 40 else []:  # the size of each run, beside it
         ax.annotate(size_of(p).split()[-1], (p["_wall"], p["_err"]), fontsize=5,
                     xytext=(2, 2), textcoords="offset points", alpha=0.7)
@@ -137,6 +140,11 @@ def taylor_green_verdict(rows, which="error"):
 
 
 def report(rows, fig_dir):
+    from collections import Counter
+
+    threads = Counter(r["threads"] for r in rows if r.get("threads"))
+    if threads:  # the run's --threads is the base: only other thread counts name a group
+        BASE["threads"] = threads.most_common(1)[0][0]
     fig_dir = Path(fig_dir)
     fig_dir.mkdir(parents=True, exist_ok=True)
     cases = sorted({r["case"] for r in rows if r["case"] != "dam_break_3d_throughput"})

@@ -39,6 +39,11 @@ two evaluations per step. The scene's ``numerics.scheme`` chooses how density is
   (:func:`solver.backends.integration_bodies.shift_corrected_at`), with the gradients
   of the half-step state.
 
+On the CPU the loops visit only the rows that can change (:mod:`solver.backends.cpu`):
+at each list build the stepper lists its fluid rows, its moving rows and the wall rows
+that have fluid within reach (:meth:`Stepper._set_rows`), and a sort copies the state into
+the scratch buffers, whose boundary rows the integration then never writes.
+
 The time step is ``min(cfl h / (c_s + |v|max), force_factor sqrt(h / |a|max),
 viscous_factor h^2 / nu)`` (Monaghan 1992; Morris et al. 1997), or the scene's fixed ``dt``,
 which is refused once its Courant number ``dt (c_s + |v|max) / h`` exceeds one.
@@ -172,6 +177,7 @@ class Stepper:
         n = self.ids.size
         self.density = np.full(n, fl.rho0, dtype=dtype)
         self.pressure = np.zeros(n, dtype=dtype)
+        self.pressure_term = np.zeros(n, dtype=dtype)  # p / rho^2 (passes.Particles)
         self.sound = np.full(n, fl.c_s, dtype=dtype)
         self.acceleration = np.zeros((n, dim), dtype=dtype)
         self.xsph = np.zeros((n, dim), dtype=dtype)
@@ -280,7 +286,8 @@ class Stepper:
         return PairTerms(nm.alpha, nm.beta, self.scene.fluid.viscosity, nm.xsph_eps)
 
     def _particles(self, x, v):
-        return Particles(x, v, self.mass, self.density, self.pressure, self.sound, self.kind)
+        return Particles(x, v, self.mass, self.density, self.pressure, self.sound, self.kind,
+                         self.pressure_term)
 
     def _neighbour_record(self):
         return NeighbourList(self._nbr, self._count, self.grid.periodic, self.grid.length)
@@ -291,10 +298,25 @@ class Stepper:
                                           self._capacity, out=getattr(self, "_nbr", None))
         self._list_origin = x.copy()
         self.list_builds += 1
+        self._set_rows()
+
+    def _set_rows(self):
+        """The rows the CPU loops visit until the next list build (kinds change only with
+        a rebuild): fluid rows (pair passes, gravity, |v|max), moving rows (integration;
+        boundary rows stay as :meth:`sort_by_cell` left them in every buffer) and the wall
+        rows that list some fluid. The first wall pass after a build visits every wall
+        row, so a wall that lost its fluid takes the background state, which it then keeps
+        (:mod:`solver.backends.cpu`)."""
+        kind = self.kind
+        self._fluid_rows = np.flatnonzero(kind == KIND_FLUID)
+        self._moving_rows = np.flatnonzero(kind != KIND_BOUNDARY)
+        walls = kind == KIND_BOUNDARY
+        self._wall_rows = np.flatnonzero(walls)
+        self._active_wall_rows = np.flatnonzero(walls & (self._count > 0))
 
     def _density(self, x, v):
         cpu.density_pass(self._particles(x, v), self._fluid, self._kernel_record,
-                         self._neighbour_record())
+                         self._neighbour_record(), self._fluid_rows)
 
     def _equation_of_state(self, x, v):
         cpu.equation_of_state_pass(self._particles(x, v), self._fluid)
@@ -315,14 +337,16 @@ class Stepper:
 
     def _walls(self, x, v):
         cpu.wall_pass(self._particles(x, v), self._fluid, self._kernel_record,
-                      self._neighbour_record())
+                      self._neighbour_record(), self._wall_rows)
+        self._wall_rows = self._active_wall_rows
 
     def _forces(self, x, v):
         cpu.force_pass(self._particles(x, v), self._kernel_record, self._pair_record,
-                       self._neighbour_record(), self.acceleration, self.xsph)
+                       self._neighbour_record(), self.acceleration, self.xsph,
+                       self._fluid_rows)
 
     def _gravity(self, x, v):
-        cpu.add_gravity(self.acceleration, self.kind, self.gravity)
+        cpu.add_gravity(self.acceleration, self.kind, self.gravity, self._fluid_rows)
 
     def _tracers(self, x, v):
         # The tracers' velocity goes to the transport array (self.xsph), which advance()
@@ -335,7 +359,7 @@ class Stepper:
         if self._list_origin is None:
             return True
         moved = cpu.max_displacement(self._list_origin, x, self.kind, self.grid.periodic,
-                                     self.grid.length)
+                                     self.grid.length, self._moving_rows)
         return 2.0 * moved >= self.skin
 
     def evaluate(self, x, v, reuse_list=False):
@@ -371,13 +395,21 @@ class Stepper:
         self.timers.reset()
 
     def sort_by_cell(self):
-        """Permute the particle arrays into cell order, so neighbours are near in memory."""
+        """Permute the particle arrays into cell order, so neighbours are near in memory.
+
+        The state's scratch buffers get a copy of the sorted state: the integration loops
+        write only the moving rows, so the boundary rows of every buffer must be the
+        state's (:meth:`_set_rows`)."""
         _, order, _ = build_cells(self.position, self.grid)
         self._list_origin = None  # the list holds storage indices: rebuild after a sort
         (self.position, self.velocity, self.mass, self.kind, self.ids, self.density,
-         self.pressure, self.sound) = cpu.permute(order, self.position, self.velocity,
-                                                  self.mass, self.kind, self.ids,
-                                                  self.density, self.pressure, self.sound)
+         self.pressure, self.sound, self.pressure_term) = cpu.permute(
+            order, self.position, self.velocity, self.mass, self.kind, self.ids,
+            self.density, self.pressure, self.sound, self.pressure_term)
+        for buffer in (self._x_half, self._x0):
+            buffer[...] = self.position
+        for buffer in (self._v_half, self._v0):
+            buffer[...] = self.velocity
 
     # ---- time step ----------------------------------------------------------------------------
     def stable_dt(self) -> float:
@@ -483,9 +515,9 @@ class Stepper:
     def _predict(self, dt):
         """Predictor: ``(x, v) -> (x_half, v_half)`` over ``dt/2``; the first escaped row or -1."""
         cpu.advance(self.position, self.velocity, self.acceleration, self.xsph, self.kind,
-                    0.5 * dt, self._x_half, self._v_half)
+                    0.5 * dt, (self._x_half, self._v_half), self._moving_rows)
         return cpu.wrap_and_check(self._x_half, self.kind, self.lower, self.upper,
-                                  self.periodic)
+                                  self.periodic, self._moving_rows)
 
     def _predict_density(self, dt):
         """Predictor of the carried density ("delta" scheme): ``density`` becomes
@@ -518,14 +550,17 @@ class Stepper:
         |a|max, all finite)``."""
         x, v, xh, vh = self.position, self.velocity, self._x_half, self._v_half
         x1, v1 = self._x0, self._v0
-        cpu.advance(x, v, self.acceleration, self.xsph, self.kind, 0.5 * dt, xh, vh)
-        cpu.extrapolate(x, v, xh, vh, self.kind, x1, v1)
+        rows = self._moving_rows
+        cpu.advance(x, v, self.acceleration, self.xsph, self.kind, 0.5 * dt, (xh, vh), rows)
+        cpu.extrapolate(x, v, xh, vh, self.kind, x1, v1, rows)
         if self.continuity:
             self._correct_density(dt)
         if self.shifting:
             self._shift(x1, v1, dt)
-        escaped = cpu.wrap_and_check(x1, self.kind, self.lower, self.upper, self.periodic)
-        vmax, amax, finite = cpu.step_limits(v1, self.acceleration, self.kind)
+        escaped = cpu.wrap_and_check(x1, self.kind, self.lower, self.upper, self.periodic,
+                                     rows)
+        vmax, amax, finite = cpu.step_limits(v1, self.acceleration, self.kind,
+                                             self._fluid_rows)
         return escaped, vmax, amax, finite
 
     def _shift(self, x1, v1, dt):
@@ -545,7 +580,7 @@ class Stepper:
 
     def _limits(self, v):
         """``(|v|max, |a|max, all finite)`` of state ``v`` and the current acceleration."""
-        return cpu.step_limits(v, self.acceleration, self.kind)
+        return cpu.step_limits(v, self.acceleration, self.kind, self._fluid_rows)
 
     def _raise_escaped(self, row, x):
         pid = int(self.ids[row])
@@ -582,6 +617,7 @@ class Stepper:
         self.mass = grow(self.mass, mass)
         self.density = grow(self.density, np.full(n_new, fl.rho0))
         self.pressure = grow(self.pressure, np.zeros(n_new))
+        self.pressure_term = grow(self.pressure_term, np.zeros(n_new))
         self.sound = grow(self.sound, np.full(n_new, fl.c_s))
         zeros = np.zeros((n_new, dim), dtype=dt_)
         for name in ("acceleration", "xsph", "_x_half", "_v_half", "_x0", "_v0"):

@@ -12,6 +12,28 @@ into preallocated arrays, so a step allocates nothing.
 Particle kinds are those of :mod:`solver.core.schema` (fluid, boundary, tracer, inlet). A
 scene without tracers or an inlet has no rows of those kinds, and the loops skip their
 branches at the cost of one integer test per particle.
+
+The paper scheme's shells (density, walls, forces, gravity) and the integration shells
+(advance, extrapolate, the checks and reductions) visit only the ``rows`` they are given,
+index arrays the stepper builds at each list build (:class:`solver.integrator.Stepper`):
+the fluid rows, the moving (non-boundary) rows, and the wall rows that list some fluid
+(after one pass over every wall row per list build, which gives the walls without fluid
+their background state; they keep it until the next build). In the 3D dam break three of
+four rows are walls, and only one wall in six has fluid within reach: the other rows only
+paid a kind test, or were merely copied (boundary rows of the integration; the stepper
+keeps its scratch buffers' boundary rows equal to the state's instead), or, in the wall
+pass, computed the same background state (two powers) at every evaluation. Each visited
+row does the same operations as before, so the results are bitwise those of the loops over
+every row; a prange loop over the fluid rows also splits the fluid evenly between the
+threads, where one over every row splits the rows.
+
+The same three pair shells are compiled with ``error_model="numpy"``: numba's default
+(Python's) tests every floating-point divisor for zero, to raise ZeroDivisionError, in
+the inner loop of every pair (several divisions per force pair), and a division by zero
+gives IEEE infinity or NaN instead, which the step's finiteness check turns into a
+:class:`solver.integrator.SimulationError`. Every non-zero division rounds as before, so
+the results are bitwise the same (the 3D dam break's history, compared variable by
+variable). The other passes keep the default.
 """
 
 from __future__ import annotations
@@ -51,11 +73,12 @@ from .passes import (
 # its body applied to every particle (the body skips the kinds it does not update).
 
 
-@numba.njit(cache=True, parallel=True)
-def density_pass(particles, fluid, kernel, neighbours):
-    """Summation density (24) and Tait pressure (25): :func:`passes.density_at`."""
-    for a in numba.prange(particles.kind.shape[0]):
-        density_at(a, particles, fluid, kernel, neighbours)
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def density_pass(particles, fluid, kernel, neighbours, rows):
+    """Summation density (24) and Tait pressure (25) of the fluid ``rows``:
+    :func:`passes.density_at`."""
+    for i in numba.prange(rows.shape[0]):
+        density_at(rows[i], particles, fluid, kernel, neighbours)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -72,18 +95,19 @@ def continuity_pass(particles, fluid, kernel, diffusion, neighbours, drho):
         continuity_at(a, particles, fluid, kernel, diffusion, neighbours, drho)
 
 
-@numba.njit(cache=True, parallel=True)
-def wall_pass(particles, fluid, kernel, neighbours):
-    """Wall pressure from the fluid (Adami 2012): :func:`passes.wall_state_at`."""
-    for a in numba.prange(particles.kind.shape[0]):
-        wall_state_at(a, particles, fluid, kernel, neighbours)
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def wall_pass(particles, fluid, kernel, neighbours, rows):
+    """Wall pressure from the fluid (Adami 2012) of the wall ``rows``:
+    :func:`passes.wall_state_at`."""
+    for i in numba.prange(rows.shape[0]):
+        wall_state_at(rows[i], particles, fluid, kernel, neighbours)
 
 
-@numba.njit(cache=True, parallel=True)
-def force_pass(particles, kernel, terms, neighbours, acceleration, xsph):
-    """Momentum equation and XSPH (26): :func:`passes.forces_at`."""
-    for a in numba.prange(particles.kind.shape[0]):
-        forces_at(a, particles, kernel, terms, neighbours, acceleration, xsph)
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def force_pass(particles, kernel, terms, neighbours, acceleration, xsph, rows):
+    """Momentum equation and XSPH (26) of the fluid ``rows``: :func:`passes.forces_at`."""
+    for i in numba.prange(rows.shape[0]):
+        forces_at(rows[i], particles, kernel, terms, neighbours, acceleration, xsph)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -161,21 +185,20 @@ def apply_corrected_shifting(state, gradients, kind, d, cap):
 
 
 @numba.njit(cache=True, parallel=True)
-def add_gravity(acceleration, kind, gravity):
-    """``dv/dt += g`` for fluid particles (:func:`integration_bodies.add_gravity_at`); only
-    called when the scene declares gravity."""
-    for a in range(acceleration.shape[0]):
-        add_gravity_at(a, acceleration, kind, gravity)
+def add_gravity(acceleration, kind, gravity, rows):
+    """``dv/dt += g`` for the fluid ``rows`` (:func:`integration_bodies.add_gravity_at`);
+    only called when the scene declares gravity."""
+    for i in range(rows.shape[0]):
+        add_gravity_at(rows[i], acceleration, kind, gravity)
 
 
 @numba.njit(cache=True, parallel=True)
-def advance(x0, v0, acceleration, xsph, kind, dt, x_out, v_out):
-    """One explicit update of length ``dt`` from ``(x0, v0)`` into ``(x_out, v_out)``, by
-    kind (:func:`integration_bodies.advance_at`): the predictor's, and the corrector's
-    first stage."""
-    out = (x_out, v_out)
-    for a in range(x0.shape[0]):
-        advance_at(a, x0, v0, acceleration, xsph, kind, dt, out)
+def advance(x0, v0, acceleration, xsph, kind, dt, out, rows):
+    """One explicit update of length ``dt`` from ``(x0, v0)`` into ``out = (x_out,
+    v_out)``, by kind (:func:`integration_bodies.advance_at`): the predictor's, and the
+    corrector's first stage. Only the moving ``rows`` are updated (module docstring)."""
+    for i in range(rows.shape[0]):
+        advance_at(rows[i], x0, v0, acceleration, xsph, kind, dt, out)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -187,22 +210,23 @@ def advance_density(rho0, drho, kind, dt, rho_out):
 
 
 @numba.njit(cache=True, parallel=True)
-def extrapolate(x0, v0, x_half, v_half, kind, x_out, v_out):
+def extrapolate(x0, v0, x_half, v_half, kind, x_out, v_out, rows):
     """The corrector's last stage, ``x = 2 x_half - x0`` and (fluid) ``v = 2 v_half - v0``
-    (:func:`integration_bodies.extrapolate_at`); every row of the outputs is written."""
-    for a in range(x0.shape[0]):
+    (:func:`integration_bodies.extrapolate_at`), of the moving ``rows``."""
+    for i in range(rows.shape[0]):
+        a = rows[i]
         extrapolate_at(a, x0, v0, x_half, v_half, kind, x_out, v_out)
 
 
 @numba.njit(cache=True, parallel=True)
-def step_limits(velocity, acceleration, kind):
-    """``(max |v|, max |a|, all finite)`` over fluid particles, in one pass
+def step_limits(velocity, acceleration, kind, rows):
+    """``(max |v|, max |a|, all finite)`` over the fluid ``rows``, in one pass
     (:func:`integration_bodies.speeds_at`)."""
     vmax2 = 0.0
     amax2 = 0.0
     finite = True
-    for a in range(velocity.shape[0]):
-        v2, a2, ok = speeds_at(a, velocity, acceleration, kind)
+    for i in range(rows.shape[0]):
+        v2, a2, ok = speeds_at(rows[i], velocity, acceleration, kind)
         if not ok:
             finite = False
         vmax2 = max(vmax2, v2)
@@ -211,22 +235,24 @@ def step_limits(velocity, acceleration, kind):
 
 
 @numba.njit(cache=True, parallel=True)
-def wrap_and_check(position, kind, lower, upper, periodic):
-    """Wrap moving particles on periodic axes; return the first escaped particle or -1
-    (:func:`integration_bodies.wrap_at`): the caller stops the run with a clear message."""
-    for a in range(position.shape[0]):
+def wrap_and_check(position, kind, lower, upper, periodic, rows):
+    """Wrap the moving ``rows`` (ascending) on periodic axes; return the first escaped
+    particle or -1 (:func:`integration_bodies.wrap_at`): the caller stops the run with a
+    clear message."""
+    for i in range(rows.shape[0]):
+        a = rows[i]
         if wrap_at(a, position, kind, lower, upper, periodic):
             return a
     return -1
 
 
 @numba.njit(cache=True, parallel=True)
-def max_displacement(x0, x1, kind, periodic, length):
-    """Largest distance a moving particle moved between two states (periodic-aware;
-    :func:`integration_bodies.displacement2_at`)."""
+def max_displacement(x0, x1, kind, periodic, length, rows):
+    """Largest distance a particle of the moving ``rows`` moved between two states
+    (periodic-aware; :func:`integration_bodies.displacement2_at`)."""
     worst = 0.0
-    for a in range(x0.shape[0]):
-        worst = max(worst, displacement2_at(a, x0, x1, kind, periodic, length))
+    for i in range(rows.shape[0]):
+        worst = max(worst, displacement2_at(rows[i], x0, x1, kind, periodic, length))
     return math.sqrt(worst)
 
 

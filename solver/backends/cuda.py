@@ -79,10 +79,12 @@ class CudaStepper(Stepper):
         vec, sca = (dim,), ()
         initial = {"position": self.position, "velocity": self.velocity, "mass": self.mass,
                    "density": self.density, "pressure": self.pressure, "sound": self.sound,
+                   "pressure_term": self.pressure_term,
                    "acceleration": self.acceleration, "xsph": self.xsph,
                    "_d_ids": self._ids_host, "_d_kind": self._kind_host}
         specs = {"position": (vec, dtype), "velocity": (vec, dtype), "mass": (sca, dtype),
                  "density": (sca, dtype), "pressure": (sca, dtype), "sound": (sca, dtype),
+                 "pressure_term": (sca, dtype),
                  "acceleration": (vec, dtype), "xsph": (vec, dtype),
                  "_x_half": (vec, dtype), "_v_half": (vec, dtype), "_x0": (vec, dtype),
                  "_v0": (vec, dtype), "_list_origin_d": (vec, dtype),
@@ -92,6 +94,7 @@ class CudaStepper(Stepper):
                  # permutation scratch (swapped in by sort_by_cell, with _x_half, _v_half)
                  "_scratch_m": (sca, dtype), "_scratch_rho": (sca, dtype),
                  "_scratch_p": (sca, dtype), "_scratch_c": (sca, dtype),
+                 "_scratch_pt": (sca, dtype),
                  "_scratch_ids": (sca, np.int64), "_scratch_kind": (sca, np.int8)}
         if self.shifting and not self.corrected:
             specs["_grad_c"] = (vec, dtype)
@@ -212,7 +215,7 @@ class CudaStepper(Stepper):
 
     def _particles(self, x, v):
         return Particles(x, v, self.mass, self.density, self.pressure, self.sound,
-                         self._d_kind)
+                         self._d_kind, self.pressure_term)
 
     def _neighbours(self, x, v):
         k, cuda = self._k, self._cuda
@@ -299,7 +302,8 @@ class CudaStepper(Stepper):
         k = self._k
         pairs = (("position", "_x_half"), ("velocity", "_v_half"), ("mass", "_scratch_m"),
                  ("density", "_scratch_rho"), ("pressure", "_scratch_p"),
-                 ("sound", "_scratch_c"), ("_d_ids", "_scratch_ids"),
+                 ("sound", "_scratch_c"), ("pressure_term", "_scratch_pt"),
+                 ("_d_ids", "_scratch_ids"),
                  ("_d_kind", "_scratch_kind"))
         k.launch(k.permute_state, self._n, self._order,
                  tuple(getattr(self, a) for a, _ in pairs),
@@ -409,7 +413,8 @@ class CudaStepper(Stepper):
             "position": np.reshape(position, (n_new, dim)),
             "velocity": np.reshape(velocity, (n_new, dim)),
             "mass": np.reshape(mass, n_new), "density": np.full(n_new, fl.rho0),
-            "pressure": np.zeros(n_new), "sound": np.full(n_new, fl.c_s),
+            "pressure": np.zeros(n_new), "pressure_term": np.zeros(n_new),
+            "sound": np.full(n_new, fl.c_s),
             "acceleration": np.zeros((n_new, dim)), "xsph": np.zeros((n_new, dim))}
         for name, values in new_rows.items():
             _, dt_ = self._row_specs[name]

@@ -171,14 +171,14 @@ def sort_runs(order, cell_start):
 @cuda.jit(cache=True)
 def permute_state(order, source, target):
     """Every per-particle state array gathered into cell order in one launch: ``target``'s
-    row ``i`` is ``source``'s row ``order[i]``, both tuples ``(x, v, m, rho, p, c, ids,
-    kind)`` of device arrays."""
+    row ``i`` is ``source``'s row ``order[i]``, both tuples ``(x, v, m, rho, p, c,
+    p / rho^2, ids, kind)`` of device arrays."""
     i = cuda.grid(1)
     if i >= order.size:
         return
     a = order[i]
-    x, v, m, rho, p, c, ids, kind = source
-    x_out, v_out, m_out, rho_out, p_out, c_out, ids_out, kind_out = target
+    x, v, m, rho, p, c, pt, ids, kind = source
+    x_out, v_out, m_out, rho_out, p_out, c_out, pt_out, ids_out, kind_out = target
     for k in range(x.shape[1]):
         x_out[i, k] = x[a, k]
         v_out[i, k] = v[a, k]
@@ -186,6 +186,7 @@ def permute_state(order, source, target):
     rho_out[i] = rho[a]
     p_out[i] = p[a]
     c_out[i] = c[a]
+    pt_out[i] = pt[a]
     ids_out[i] = ids[a]
     kind_out[i] = kind[a]
 

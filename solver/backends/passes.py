@@ -56,7 +56,11 @@ from ..core.schema import KIND_BOUNDARY, KIND_FLUID, KIND_TRACER
 class Particles(NamedTuple):
     """The particle state a pass reads (and the density pass and wall pass write):
     ``position`` and ``velocity`` (N, dim), the rest (N,). Walls' ``mass`` is their
-    effective mass (see :func:`wall_state_at`)."""
+    effective mass (see :func:`wall_state_at`). ``pressure_term`` is ``p / rho^2``,
+    written beside the pressure by the passes that write it (:func:`store_pressure`), so
+    that the symmetric pressure force (:func:`forces_at`) divides once per particle, not
+    once per pair. It is permuted with the rest by a sort: the inlet's rows, which no pass
+    writes, keep theirs (``p = 0``)."""
 
     position: object
     velocity: object
@@ -65,10 +69,11 @@ class Particles(NamedTuple):
     pressure: object
     sound: object
     kind: object
+    pressure_term: object
 
 
 #: Indices of the arrays in :class:`Particles` that passes write (see the module docstring).
-VELOCITY, MASS, DENSITY, PRESSURE, SOUND = 1, 2, 3, 4, 5
+VELOCITY, MASS, DENSITY, PRESSURE, SOUND, PRESSURE_TERM = 1, 2, 3, 4, 5, 7
 
 
 class NeighbourList(NamedTuple):
@@ -133,6 +138,16 @@ def separation(position, a, b, periodic, length):
 
 
 @sph_function(inline=True)
+def store_pressure(particles, a, p, rho):
+    """Write pressure ``p`` of particle ``a`` (density ``rho``) and its ``p / rho^2``,
+    the very value :func:`solver.core.physics.pressure_pair` computes from them."""
+    particles[PRESSURE][a] = p
+    # A wall below the Tait curve (p < background - B) has density 0: its term is infinite
+    # (the symmetric force then fails the step's finiteness check), not a division by zero.
+    particles[PRESSURE_TERM][a] = p / (rho * rho) if rho > 0.0 else -math.inf
+
+
+@sph_function(inline=True)
 def density_at(a, particles, fluid, kernel, neighbours):
     """Summation density (24), the Tait pressure (25) and the sound speed of fluid
     particle ``a``.
@@ -162,7 +177,7 @@ def density_at(a, particles, fluid, kernel, neighbours):
     p = tait_pressure(rho, fluid.rho0, fluid.tait_b, fluid.gamma, fluid.background)
     if fluid.clamp_negative and p < 0.0:
         p = 0.0
-    particles[PRESSURE][a] = p
+    store_pressure(particles, a, p, rho)
     particles[SOUND][a] = sound_speed(rho, fluid.rho0, fluid.c_s, fluid.gamma)
 
 
@@ -178,7 +193,7 @@ def equation_of_state_at(a, particles, fluid):
     p = tait_pressure(rho, fluid.rho0, fluid.tait_b, fluid.gamma, fluid.background)
     if fluid.clamp_negative and p < 0.0:
         p = 0.0
-    particles[PRESSURE][a] = p
+    store_pressure(particles, a, p, rho)
     particles[SOUND][a] = sound_speed(rho, fluid.rho0, fluid.c_s, fluid.gamma)
 
 
@@ -267,8 +282,8 @@ def wall_state_at(a, particles, fluid, kernel, neighbours):
     p = (psum + hydro) / wsum if wsum > 0.0 else fluid.background
     if fluid.clamp_negative and p < 0.0:
         p = 0.0
-    particles[PRESSURE][a] = p
     rho = tait_density(p, fluid.rho0, fluid.tait_b, fluid.gamma, fluid.background)
+    store_pressure(particles, a, p, rho)
     particles[DENSITY][a] = rho
     particles[MASS][a] = rho * fluid.volume
     particles[SOUND][a] = sound_speed(rho, fluid.rho0, fluid.c_s, fluid.gamma)
@@ -285,12 +300,18 @@ def forces_at(a, particles, kernel, terms, neighbours, acceleration, xsph):
     non-zero, so a scene that declares none pays nothing for them. ``xsph`` receives
     ``eps sum_b m_b/rho_ab (v_b - v_a) W_ab`` over fluid neighbours, the correction added
     to ``v_a`` in the position update; zero when ``xsph_eps == 0``.
+
+    The pressure term reads ``p / rho^2`` of both particles from
+    ``particles.pressure_term``, which the density, equation-of-state and wall passes
+    store with the pressure: one division per particle instead of one per pair, the same
+    value to the bit as :func:`solver.core.physics.pressure_pair`'s.
     """
     kind = particles.kind
     if kind[a] != KIND_FLUID:
         return
     position, velocity, mass = particles.position, particles.velocity, particles.mass
-    density, pressure, sound = particles.density, particles.pressure, particles.sound
+    density, sound = particles.density, particles.sound
+    pressure_term = particles.pressure_term
     nbr, count, periodic, length = neighbours
     h = kernel.h
     alpha, beta, nu, xsph_eps = terms
@@ -298,7 +319,8 @@ def forces_at(a, particles, kernel, terms, neighbours, acceleration, xsph):
     support2 = 4.0 * h * h
     inv_h = 1.0 / h
     eta2 = 0.01 * h * h
-    rho_a, p_a, c_a = density[a], pressure[a], sound[a]
+    rho_a, c_a = density[a], sound[a]
+    pt_a = pressure_term[a]
     f0 = f1 = f2 = 0.0
     s0 = s1 = s2 = 0.0
     for j in range(count[a]):
@@ -314,7 +336,9 @@ def forces_at(a, particles, kernel, terms, neighbours, acceleration, xsph):
         u0 = velocity[a, 0] - velocity[b, 0]
         u1 = velocity[a, 1] - velocity[b, 1]
         u2 = velocity[a, 2] - velocity[b, 2] if three_d else 0.0
-        coef = pressure_pair(m_b, p_a, rho_a, pressure[b], rho_b)
+        # pressure_pair(m_b, p_a, rho_a, p_b, rho_b), with the p / rho^2 the density
+        # and wall passes stored: the same operations, bitwise the same value
+        coef = -m_b * (pt_a + pressure_term[b])
         if alpha > 0.0 or beta > 0.0:
             vdotx = u0 * d0 + u1 * d1 + u2 * d2
             coef += artificial_viscosity_pair(m_b, vdotx, r2, h, c_a, sound[b], rho_a,

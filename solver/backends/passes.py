@@ -473,8 +473,8 @@ class Rates(NamedTuple):
 class Correction(NamedTuple):
     """The kernel-gradient correction of each fluid particle (:func:`correction_matrix_at`):
     ``matrix`` (N, 3, 3), ``L_a`` (the identity outside the dimension), and ``complete``
-    (N,), 1 where the particle's kernel support is full of fluid and wall (the corrected
-    pressure force applies) and 0 near a free surface (the symmetric one applies)."""
+    (N,), 1 where the particle's kernel support is full of fluid (the corrected pressure
+    force applies) and 0 near a free surface or a wall (the symmetric one applies)."""
 
     matrix: object
     complete: object
@@ -568,7 +568,10 @@ def correction_matrix_at(a, particles, kernel, neighbours, correction):
     exact for every linear ``f`` on any arrangement (docs/method.md §1). ``M_a`` is
     symmetric: ``grad_a W_ab (x) x_ba = -dW/dr / r x_ab (x) x_ab``. Also whether the
     support is complete: the smallest eigenvalue of ``M_a`` (the identity on a full
-    lattice) reaches :data:`COMPLETE_SUPPORT` (Marrone et al. 2010's free-surface test)."""
+    lattice) reaches :data:`COMPLETE_SUPPORT` (Marrone et al. 2010's free-surface test),
+    and no wall particle is in it (at a wall, the extrapolated wall pressure is about the
+    fluid's own, so the difference form would not hold the fluid off the wall: the
+    symmetric force does, as in the paper scheme)."""
     if particles.kind[a] != KIND_FLUID:
         return
     position, mass, density = particles.position, particles.mass, particles.density
@@ -577,11 +580,14 @@ def correction_matrix_at(a, particles, kernel, neighbours, correction):
     support2 = 4.0 * kernel.h * kernel.h
     inv_h = 1.0 / kernel.h
     m00 = m01 = m02 = m11 = m12 = m22 = 0.0
+    near_wall = False
     for j in range(count[a]):
         b = neighbour(nbr, a, j)
         d0, d1, d2, r2 = separation(position, a, b, periodic, length)
         if r2 >= support2 or r2 == 0.0:
             continue
+        if particles.kind[b] == KIND_BOUNDARY:
+            near_wall = True
         r = math.sqrt(r2)
         volume = mass[b] / density[b]
         g = -volume * kernel.dw_factor * kernel_shape_dq(kernel_id, r * inv_h) / r
@@ -599,7 +605,7 @@ def correction_matrix_at(a, particles, kernel, neighbours, correction):
         smallest = smallest_eigenvalue_3d(m00, m01, m02, m11, m12, m22)
     else:
         smallest = smallest_eigenvalue_2d(m00, m01, m11)
-    correction[1][a] = 1.0 if smallest >= COMPLETE_SUPPORT else 0.0
+    correction[1][a] = 1.0 if smallest >= COMPLETE_SUPPORT and not near_wall else 0.0
 
 
 @sph_function(inline=True)

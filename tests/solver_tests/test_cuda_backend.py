@@ -51,8 +51,10 @@ RUN_OVERRIDES = {"spacing": 0.125, "neighbours": 16, "numerics.dt": 1e-3, "end_t
                  "output_interval": 1e-3}
 
 
-#: An open box (no walls, no periodicity) with a fast uniform stream: particles escape.
+#: An open box (no walls, no periodicity) with a fast uniform stream: particles escape, in
+#: the first step with the paper's scheme (the scene itself declares the corrected one).
 ESCAPE_OVERRIDES = {"spacing": 0.125, "neighbours": 16, "domain.periodic": [False, False],
+                    "numerics.scheme": "paper",
                     "block.0.velocity_field": "uniform", "block.0.velocity": [100.0, 0.0],
                     "block.0.pressure": "zero", "end_time": 1.0, "output_interval": 1.0}
 

@@ -142,7 +142,7 @@ def test_corrected_pressure_gradient_ignores_background_pressure_on_disorder():
     """The corrected force ``-1/rho sum_b V_b (p_b - p_a) L_a grad W`` is exact for constant
     and linear pressure on any arrangement: a background pressure 100 times the field's
     amplitude changes nothing (to round-off), and the error on 0.15 dx disorder is the
-    smoothing's, within 5% of the largest acceleration (measured 1.6%). The symmetric force
+    smoothing's, within 5% of the largest acceleration (measured 2.1%). The symmetric force
     of the paper scheme would carry an error of order background / (rho dx) here."""
     quiet, exact, complete = _disordered_pressure_field(0.0)
     loud, _, _ = _disordered_pressure_field(1e4)
@@ -163,7 +163,7 @@ def _max_speed_error(nx, scheme, end=0.5):
 def test_corrected_taylor_green_converges():
     """Taylor-Green to t = 0.5 (Re = 100, shifting A = 10): the max-speed error of the
     corrected scheme falls at least 2.8x (order 1.5) from 16 to 32 particles a side
-    (measured 2.1% -> 0.22%) and stays under 1% at 32, where the paper scheme's is 4.6%.
+    (measured 2.2% -> 0.29%) and stays under 1% at 32, where the paper scheme's is 4.6%.
     The benchmark's targets (nx = 50, 100, t = 2) are benchmarks/taylor_green_accuracy.py's."""
     coarse, fine = _max_speed_error(16, "corrected"), _max_speed_error(32, "corrected")
     assert fine < 0.01
@@ -173,7 +173,7 @@ def test_corrected_taylor_green_converges():
 def test_corrected_keeps_still_water_still():
     """The free surface takes the symmetric pressure force (its kernel deficit holds the
     surface at zero pressure) and the interior the corrected one: after 0.5 s at rest the
-    fluid moves at less than 0.5% of sqrt(g H) (measured 0.1%)."""
+    fluid moves at less than 0.5% of sqrt(g H) (measured 0.30%)."""
     stepper = _stepper("still_water_2d", {"spacing": 0.05, "numerics.scheme": "corrected"})
     while stepper.time < 0.5 - 1e-12:
         stepper.step(0.5)

@@ -28,8 +28,9 @@ CHUNK_FRAMES = 1
 #: Particles per chunk along ``trajectory``: reading one particle's history decompresses
 #: this many particles' worth of data per frame.
 CHUNK_PARTICLES = 4096
-#: Frames per chunk of the 1-D ``time(obs)`` (a few bytes a frame).
-CHUNK_TIMES = 1024
+#: Frames per chunk of the 1-D series along ``obs`` (``time``, the energy budget: a few
+#: bytes a frame).
+CHUNK_TIMES = 128
 #: zlib level: 1 measured within 4% of level 4's size at two thirds of its time.
 COMPLEVEL = 1
 COMPRESSIONS = ("zlib", "zstd", None)
@@ -66,6 +67,21 @@ def _attribute_value(key, value):
         f"attrs[{key!r}]: cannot store a {type(value).__name__} as a netCDF attribute; "
         "use str, a number, a bool or a sequence of numbers"
     )
+
+
+def _rewritten_in_place(options):
+    """Storage options of a 1-D series along ``obs`` (:data:`CHUNK_TIMES` frames a chunk):
+    checksummed but not compressed.
+
+    Each frame rewrites the series' last chunk. Compressed, that chunk changes size and
+    HDF5 moves it, and a run killed before the file's index follows (inside ``sync``)
+    leaves an index pointing at stale bytes: a checksum error on reading, in a file that
+    must stay valid up to its last frame. Uncompressed, the chunk keeps its size and place,
+    so the old index still reads it whole.
+    """
+    kept = {key: value for key, value in options.items()
+            if key not in ("compression", "complevel", "shuffle")}
+    return {**kept, "chunksizes": (CHUNK_TIMES,)}
 
 
 def _compression(compression):
@@ -373,7 +389,7 @@ class HistoryWriter:
         if dims == (schema.OBS_DIM, schema.TRAJECTORY_DIM):
             options["chunksizes"] = self._chunks  # by frame
         elif dims == (schema.OBS_DIM,):
-            options["chunksizes"] = (CHUNK_TIMES,)
+            options = _rewritten_in_place(options)
         return self._dataset.createVariable(spec.name, dtype, dims, **options)
 
     def _dtype_of(self, spec):

@@ -176,10 +176,14 @@ def test_round_trip_eager_lazy_and_netcdf4(tmp_path, dimension, layout):
         else:
             assert np.isnan(nc["time"][:][:BIRTH_FRAME, BORN_LATE]).all()
         assert nc["kind"][:].tolist() == [0] * 9 + [1, 1, 2]
-        # Compressed, chunked by frame and checksummed by default.
+        # Compressed, chunked by frame and checksummed by default; a series along obs
+        # alone (rewritten in place at each frame, so a killed run leaves it readable) is
+        # checksummed only.
         for name in nc.variables:
             filters = nc[name].filters()
-            assert filters["zlib"] and filters["shuffle"] and filters["fletcher32"], name
+            compressed = nc[name].dimensions != ("obs",)
+            assert filters["fletcher32"], name
+            assert filters["zlib"] == filters["shuffle"] == compressed, name
         assert nc["density"].chunking() == [1, N_PARTICLES]
 
 
@@ -289,6 +293,60 @@ def test_interrupted_writer_leaves_readable_file(tmp_path):
     assert ds.sizes["time"] == 3
     np.testing.assert_allclose(ds["time"], [0.0, 0.05, 0.1])
     np.testing.assert_array_equal(ds["density"], expected(example_frames(2)[:3], 3))
+
+
+KILLED_WRITER = """
+import sys
+import numpy as np
+sys.path.insert(0, {tests!r})
+from test_history import example_attrs
+from solver.core.history import HistoryWriter
+
+n = 200
+writer = HistoryWriter({path!r}, particle_id=np.arange(n), mass=np.ones(n),
+                       kind=np.zeros(n, dtype=np.int8), dimension=2,
+                       attrs=example_attrs(2), energy=True)
+rng = np.random.default_rng(0)
+for k in range(1, 10**9):
+    x = rng.random((n, 2))
+    writer.write_frame(0.01 * k, x, x, rng.random(n), rng.random(n),
+                       energy={{"kinetic_energy": float(k)}})
+"""
+
+
+def test_a_writer_killed_while_writing_frames_leaves_every_frame_readable(tmp_path):
+    """SIGKILL at random moments of a writer that writes frames as fast as it can: the
+    file reads whole, time and energy included, up to its last synced frame.
+
+    The 1-D series along obs (time, the energy budget) are rewritten in place at every
+    frame; compressed, they changed size and a kill inside the frame's sync left an index
+    pointing at stale bytes: 32 of 150 such kills gave a checksum error on reading time
+    (solver.core.history._rewritten_in_place). Eight kills miss that bug with probability
+    0.8^8 = 0.17; each takes about two seconds.
+    """
+    import random
+    import signal
+    import time
+
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
+    delays = random.Random(20261222).sample(range(300, 1300), 8)
+    for k, delay_ms in enumerate(delays):
+        path = tmp_path / f"killed_{k}.nc"
+        script = KILLED_WRITER.format(tests=str(Path(__file__).parent), path=str(path))
+        proc = subprocess.Popen([sys.executable, "-c", script], cwd=REPO, env=env)
+        deadline = time.time() + 120
+        while not path.exists() and time.time() < deadline and proc.poll() is None:
+            time.sleep(0.01)
+        time.sleep(delay_ms / 1000)
+        assert proc.poll() is None, "the writer ended before it was killed"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        ds = open_history(path)
+        frames = ds.sizes["time"]
+        np.testing.assert_allclose(ds["time"].values, 0.01 * np.arange(1, frames + 1))
+        np.testing.assert_array_equal(ds["kinetic_energy"].values, np.arange(1, frames + 1))
+        assert np.isfinite(ds["density"].values).all(), (k, delay_ms)
 
 
 def test_writer_refuses_bad_input(tmp_path):

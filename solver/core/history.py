@@ -30,7 +30,7 @@ CHUNK_FRAMES = 1
 CHUNK_PARTICLES = 4096
 #: Frames per chunk of the 1-D series along ``obs`` (``time``, the energy budget: a few
 #: bytes a frame).
-CHUNK_TIMES = 128
+CHUNK_TIMES = 32
 #: zlib level: 1 measured within 4% of level 4's size at two thirds of its time.
 COMPLEVEL = 1
 COMPRESSIONS = ("zlib", "zstd", None)

@@ -53,11 +53,14 @@ def dam_break_3d(tmp_path_factory, request):
 #: particle than 0.08 m (their per-frame density and pressure weigh more) and its frames
 #: are early (the fluid nearly at rest compresses better); measured: compact 43.7 here and
 #: 46.5 at spacing 0.08 m over 21 frames, frames 46.6 here and 49.5 there
-#: (benchmarks/history_size.py, data_schema.md). The compact layout is held to the target
-#: itself; the frames layout, which misses it by 3% on the 21-frame run (the walls'
-#: positions in every frame), to 5% above its measured 46.6 against regressions.
+#: (benchmarks/history_size.py, data_schema.md), before the energy budget. With it (four
+#: series along obs, uncompressed so that a killed run leaves them readable, in chunks of
+#: 32 frames: about 1 KB, a third of a byte per fluid particle-frame over these 3 frames)
+#: compact 45.6 and frames 48.5 here. The compact layout is held to the target itself; the
+#: frames layout, which misses it (the walls' positions in every frame), to 5% above its
+#: measured 48.5 against regressions.
 SIZE_BOUND = {schema.LAYOUT_COMPACT: TARGET_BYTES_PER_FLUID_PARTICLE_FRAME,
-              schema.LAYOUT_FRAMES: 1.05 * 46.6}
+              schema.LAYOUT_FRAMES: 1.05 * 48.5}
 
 
 def test_history_size_per_fluid_particle_frame(dam_break_3d):

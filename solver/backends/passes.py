@@ -36,7 +36,7 @@ import math
 from typing import NamedTuple
 
 from ..core.jit import sph_function
-from ..core.kernels import kernel_shape, kernel_shape_dq
+from ..core.kernels import kernel_shape, kernel_shape_dq, kernel_value_and_slope
 from ..core.neighbours import minimum_image, neighbour
 from ..core.physics import (
     artificial_viscosity_pair,
@@ -164,14 +164,14 @@ def density_at(a, particles, fluid, kernel, neighbours):
         return
     position, mass = particles.position, particles.mass
     nbr, count, periodic, length = neighbours
-    support2 = 4.0 * kernel.h * kernel.h
     inv_h = 1.0 / kernel.h
     rho = mass[a] * kernel_shape(kernel.kernel_id, 0.0)
     for j in range(count[a]):
         b = neighbour(nbr, a, j)
         _, _, _, r2 = separation(position, a, b, periodic, length)
-        if r2 < support2:
-            rho += mass[b] * kernel_shape(kernel.kernel_id, math.sqrt(r2) * inv_h)
+        # No test of the support: the kernel is 0 beyond it (solver.core.kernels), and
+        # the test, false at random for the skin's entries, cost more than it saved.
+        rho += mass[b] * kernel_shape(kernel.kernel_id, math.sqrt(r2) * inv_h)
     rho *= kernel.w_factor
     particles[DENSITY][a] = rho
     p = tait_pressure(rho, fluid.rho0, fluid.tait_b, fluid.gamma, fluid.background)
@@ -262,7 +262,6 @@ def wall_state_at(a, particles, fluid, kernel, neighbours):
     position, density, pressure = particles.position, particles.density, particles.pressure
     nbr, count, periodic, length = neighbours
     g = fluid.gravity
-    support2 = 4.0 * kernel.h * kernel.h
     inv_h = 1.0 / kernel.h
     wsum = 0.0
     psum = 0.0
@@ -270,8 +269,7 @@ def wall_state_at(a, particles, fluid, kernel, neighbours):
     for j in range(count[a]):
         b = neighbour(nbr, a, j)
         d0, d1, d2, r2 = separation(position, a, b, periodic, length)
-        if r2 >= support2:
-            continue
+        # w = 0 beyond the support: no test, as in density_at
         gd = g[0] * d0 + g[1] * d1
         if position.shape[1] == 3:
             gd += g[2] * d2
@@ -304,7 +302,10 @@ def forces_at(a, particles, kernel, terms, neighbours, acceleration, xsph):
     The pressure term reads ``p / rho^2`` of both particles from
     ``particles.pressure_term``, which the density, equation-of-state and wall passes
     store with the pressure: one division per particle instead of one per pair, the same
-    value to the bit as :func:`solver.core.physics.pressure_pair`'s.
+    value to the bit as :func:`solver.core.physics.pressure_pair`'s. The kernel gives
+    ``W`` and ``grad W`` from one evaluation, with ``grad_a W_ab = dW/dr / r x_ab`` as
+    ``f'(q)/q`` (:func:`solver.core.kernels.kernel_value_and_slope`): no division by
+    ``r`` per pair.
     """
     kind = particles.kind
     if kind[a] != KIND_FLUID:
@@ -318,6 +319,7 @@ def forces_at(a, particles, kernel, terms, neighbours, acceleration, xsph):
     three_d = position.shape[1] == 3
     support2 = 4.0 * h * h
     inv_h = 1.0 / h
+    dw_over_h = kernel.dw_factor * inv_h
     eta2 = 0.01 * h * h
     rho_a, c_a = density[a], sound[a]
     pt_a = pressure_term[a]
@@ -328,9 +330,8 @@ def forces_at(a, particles, kernel, terms, neighbours, acceleration, xsph):
         d0, d1, d2, r2 = separation(position, a, b, periodic, length)
         if r2 >= support2 or r2 == 0.0:
             continue
-        r = math.sqrt(r2)
-        q = r * inv_h
-        dwdr = kernel.dw_factor * kernel_shape_dq(kernel.kernel_id, q)
+        f, slope = kernel_value_and_slope(kernel.kernel_id, math.sqrt(r2) * inv_h)
+        grad = dw_over_h * slope  # dW/dr / r
         m_b = mass[b]
         rho_b = density[b]
         u0 = velocity[a, 0] - velocity[b, 0]
@@ -343,19 +344,17 @@ def forces_at(a, particles, kernel, terms, neighbours, acceleration, xsph):
             vdotx = u0 * d0 + u1 * d1 + u2 * d2
             coef += artificial_viscosity_pair(m_b, vdotx, r2, h, c_a, sound[b], rho_a,
                                               rho_b, alpha, beta)
-        # grad_a W_ab = x_ab / r * dW/dr
-        g = coef * dwdr / r
+        g = coef * grad
         f0 += g * d0
         f1 += g * d1
         f2 += g * d2
         if nu > 0.0:
-            lv = laminar_viscosity_pair(m_b, rho_a, rho_b, nu, r2, dwdr * r, eta2)
+            lv = laminar_viscosity_pair(m_b, rho_a, rho_b, nu, r2, grad * r2, eta2)
             f0 += lv * u0
             f1 += lv * u1
             f2 += lv * u2
         if xsph_eps > 0.0 and kind[b] == KIND_FLUID:
-            xw = xsph_pair(m_b, rho_a, rho_b,
-                           kernel.w_factor * kernel_shape(kernel.kernel_id, q))
+            xw = xsph_pair(m_b, rho_a, rho_b, kernel.w_factor * f)
             s0 -= xw * u0
             s1 -= xw * u1
             s2 -= xw * u2

@@ -102,20 +102,23 @@ def normalisation(kernel: str, dimension: int) -> float:
 
 @sph_function
 def wendland_c2(q):
-    """Shape ``f(q) = (1 - q/2)^4 (2q + 1)`` for ``q < 2``, else 0."""
-    if q >= 2.0:
-        return 0.0
-    t = 1.0 - 0.5 * q
+    """Shape ``f(q) = (1 - q/2)^4 (2q + 1)`` for ``q < 2``, else 0.
+
+    Without a branch (``t = max(1 - q/2, 0)`` is 0 outside the support): a pair loop can
+    then sum over every list entry, where a test of the support, false at random for the
+    entries in the Verlet skin, cost more than the arithmetic it skipped
+    (benchmarks/solver_throughput.py).
+    """
+    t = max(1.0 - 0.5 * q, 0.0)
     t2 = t * t
     return t2 * t2 * (2.0 * q + 1.0)
 
 
 @sph_function
 def wendland_c2_dq(q):
-    """Derivative ``f'(q) = -5 q (1 - q/2)^3`` for ``q < 2``, else 0."""
-    if q >= 2.0:
-        return 0.0
-    t = 1.0 - 0.5 * q
+    """Derivative ``f'(q) = -5 q (1 - q/2)^3`` for ``q < 2``, else 0 (no branch, as
+    :func:`wendland_c2`)."""
+    t = max(1.0 - 0.5 * q, 0.0)
     return -5.0 * q * t * t * t
 
 
@@ -159,10 +162,9 @@ def kernel_shape_dq(kernel_id, q):
 
 @sph_function
 def wendland_c2_dq_over_q(q):
-    """``f'(q) / q = -5 (1 - q/2)^3`` for ``q < 2``, else 0 (finite at ``q = 0``)."""
-    if q >= 2.0:
-        return 0.0
-    t = 1.0 - 0.5 * q
+    """``f'(q) / q = -5 (1 - q/2)^3`` for ``q < 2``, else 0 (finite at ``q = 0``; no
+    branch, as :func:`wendland_c2`)."""
+    t = max(1.0 - 0.5 * q, 0.0)
     return -5.0 * t * t * t
 
 
@@ -185,6 +187,24 @@ def kernel_shape_dq_over_q(kernel_id, q):
     if kernel_id == 0:
         return wendland_c2_dq_over_q(q)
     return cubic_spline_dq_over_q(q)
+
+
+@sph_function
+def wendland_c2_value_and_slope(q):
+    """``(f(q), f'(q) / q)`` of Wendland C2 from one ``t = max(1 - q/2, 0)``."""
+    t = max(1.0 - 0.5 * q, 0.0)
+    t3 = t * t * t
+    return t3 * t * (2.0 * q + 1.0), -5.0 * t3
+
+
+@sph_function
+def kernel_value_and_slope(kernel_id, q):
+    """``(f(q), f'(q) / q)`` of the kernel with id ``kernel_id``: what a pair that needs
+    both ``W`` and ``grad W`` (the force pass's XSPH and pressure terms) computes once.
+    ``grad_a W_ab = dw_factor / h f'(q)/q x_ab``, with no division by ``r``."""
+    if kernel_id == 0:
+        return wendland_c2_value_and_slope(q)
+    return cubic_spline(q), cubic_spline_dq_over_q(q)
 
 
 class KernelConstants:

@@ -54,13 +54,16 @@ def artificial_viscosity_pair(m_b, vdotx, r2, h, c_a, c_b, rho_a, rho_b, alpha, 
     ``Pi_ab = (-alpha c_ab mu_ab + beta mu_ab^2) / rho_ab`` with
     ``mu_ab = h v_ab.x_ab / (r^2 + 0.01 h^2)`` for approaching pairs (``v_ab.x_ab < 0``)
     and 0 otherwise; ``dv_a/dt += -m_b Pi_ab grad_a W_ab``.
+
+    Written without a branch: a receding pair takes ``mu = 0`` and returns (minus) zero,
+    so adding it changes nothing, and an approaching pair runs the same operations as a
+    branch would. Half the pairs approach, at random, so a branch was mispredicted about
+    every other pair (``benchmarks/solver_throughput.py``).
     """
-    if vdotx >= 0.0:
-        return 0.0
-    mu = h * vdotx / (r2 + 0.01 * h * h)
+    mu = h * min(vdotx, 0.0) / (r2 + 0.01 * h * h)
     c_ab = 0.5 * (c_a + c_b)
     rho_ab = 0.5 * (rho_a + rho_b)
-    return -m_b * (-alpha * c_ab * mu + beta * mu * mu) / rho_ab
+    return m_b * mu * (alpha * c_ab - beta * mu) / rho_ab  # -m_b Pi_ab
 
 
 @sph_function

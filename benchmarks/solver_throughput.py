@@ -40,7 +40,7 @@ Measures, per run:
   and a step has two evaluations. The visits are counted exactly in every evaluation (a
   compiled count over the list actually used, outside the timed stages; its time is taken
   off the stepping seconds): *list entries*, which each sweep reads, the Verlet skin
-  (0.25 h beyond the 2h support) included, and *pairs within the support*, which do the
+  (``solver.core.neighbours.VERLET_SKIN`` h beyond the 2h support) included, and *pairs within the support*, which do the
   work. Each sweep's rate is its visits over the seconds of its own stage
   (``Stepper.timers``); the step's is all visits over the stepping seconds;
 - against the **physical limit** of the cores (``--limit``, 1e9 pair evaluations/s on 2

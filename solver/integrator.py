@@ -192,7 +192,8 @@ class Stepper:
         The list reaches a skin beyond the kernel support, so a list stays complete until
         some particle has moved half the skin (two particles closing in): it is then
         rebuilt, after re-sorting the particles by cell. A particle moves about
-        dt |v| ~ cfl h |v| / c_s per step, so a 0.25 h skin lasts several steps.
+        dt |v| ~ cfl h |v| / c_s per step, so a 0.1 h skin lasts a few steps
+        (:data:`solver.core.neighbours.VERLET_SKIN` says why that thin).
         """
         scene = self.scene
         self.skin = VERLET_SKIN * self.kernel.h

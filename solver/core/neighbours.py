@@ -34,8 +34,12 @@ from .schema import KIND_FLUID, KIND_INLET, KIND_TRACER
 #: 49 rows' set-up outweighs the candidates saved.
 REACH = 2
 
-#: The solver's Verlet skin in units of h: its lists reach 2h + VERLET_SKIN h.
-VERLET_SKIN = 0.25
+#: The solver's Verlet skin in units of h: its lists reach 2h + VERLET_SKIN h. The lists
+#: serve until some particle has moved half the skin, and every pass reads every entry: a
+#: thinner skin means fewer entries per pass and more list builds. On the 3D dam break's
+#: developing flow 0.1 h ran fastest of 0.1, 0.15 and 0.25 h, the list builds included
+#: (benchmarks/solver_throughput.py; the numbers are in issue 16).
+VERLET_SKIN = 0.1
 
 
 @dataclass(frozen=True)

@@ -192,8 +192,10 @@ def _peak_rss_bytes():
 #: its limit (and never resumes one whose memory is not its data: imports, numba's code)
 #: and kills it at 95%, so the worker's peak must stay under 80%: measured ~330 MB (its
 #: imports ~215 MB, numba's compiled code ~70 MB, one frame of 27,000 particles and the
-#: VGT chain's temporaries ~45 MB).
-LIMIT = 450e6
+#: VGT chain's temporaries ~45 MB), and 366 MB once in a full local run (numba compiling
+#: in the worker): 450 MB (80%: 360 MB) failed then, so 480 MB (384 MB), still below the
+#: 526 MB history.
+LIMIT = 480e6
 #: Particles per side of the big history's lattice.
 BIG_SIDE = 31
 

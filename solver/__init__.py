@@ -24,7 +24,7 @@ _LAZY = {
     "load_scene": "scene", "list_scenes": "scene", "Scene": "scene", "SceneError": "scene",
     "scene_from_toml": "scene", "parse_override": "scene",
     "run": "runner", "RunSummary": "runner", "SimulationError": "integrator",
-    "main": "cli",
+    "main": "cli", "exit_process": "cli",
 }
 
 
@@ -42,6 +42,7 @@ __all__ = [
     "SceneError",
     "SimulationError",
     "__version__",
+    "exit_process",
     "list_scenes",
     "load_scene",
     "main",

@@ -43,8 +43,9 @@ def test_core_imports_nothing_else_of_solver(path):
     assert not bad, f"{path.relative_to(ROOT)} imports {bad}"
 
 
-PUBLIC_SOLVER = {"load_scene", "list_scenes", "run", "main", "Scene", "SceneError",
-                 "SimulationError", "RunSummary", "scene_from_toml", "parse_override"}
+PUBLIC_SOLVER = {"load_scene", "list_scenes", "run", "main", "exit_process", "Scene",
+                 "SceneError", "SimulationError", "RunSummary", "scene_from_toml",
+                 "parse_override"}
 
 
 @pytest.mark.parametrize("path", sources("flowstruct"), ids=lambda p: p.name)

@@ -22,7 +22,6 @@ The options shared by ``pdf`` and ``sweep`` are in :mod:`.options`.
 from __future__ import annotations
 
 import argparse
-import os
 import signal
 import sys
 
@@ -100,12 +99,12 @@ def main(argv=None) -> int:
 
 def program() -> None:
     """The ``flowstruct`` console script and ``python -m flowstruct.cli``: :func:`main` on
-    the command line, then the process ends with its exit status.
+    the command line, then the process ends with its exit status
+    (:func:`solver.exit_process`: after an interrupt, 130, at once).
 
     Once the command is over, Ctrl-C is ignored: the interpreter, finalising, puts SIGINT's
     default action back, and a Ctrl-C then would end the process by SIGINT (status -2)
-    instead of the command's status. After an interrupt (130) the process ends at once
-    (``os._exit``: see :func:`solver.cli.exit_process`, whose reason holds here too).
+    instead of the command's status.
     """
     try:
         try:
@@ -115,14 +114,9 @@ def program() -> None:
     except KeyboardInterrupt:  # between main's return and the line after it
         print("error: interrupted", file=sys.stderr)
         code = 130
-    if code == 130:
-        for stream in (sys.stdout, sys.stderr):
-            try:
-                stream.flush()
-            except (OSError, ValueError):
-                pass
-        os._exit(code)
-    sys.exit(code)
+    import solver
+
+    solver.exit_process(code)
 
 
 def _python_handles_ctrl_c() -> None:

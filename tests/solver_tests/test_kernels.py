@@ -76,3 +76,21 @@ def test_gradient_over_q_matches_gradient(kernel):
     at_zero = kernel_shape_dq_over_q(kid, 0.0)
     assert math.isfinite(at_zero)
     assert at_zero == pytest.approx(expected[0], rel=1e-5)
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_value_and_slope_is_the_shape_and_its_gradient_over_q(kernel):
+    # The force pass's one evaluation (kernel_value_and_slope) gives the separate
+    # functions' f(q) and f'(q)/q on [0, 2.5] to round-off (a product taken in another
+    # order: a unit in the last place, 2.2e-16 relative), and 0 for both outside the
+    # support (the branch-free Wendland form takes max(1 - q/2, 0) there).
+    from solver.core.kernels import kernel_shape, kernel_shape_dq_over_q, kernel_value_and_slope
+
+    kid = KERNEL_IDS[kernel]
+    q = np.linspace(0.0, 2.5, 2501)
+    both = np.array([kernel_value_and_slope(kid, x) for x in q])
+    np.testing.assert_allclose(both[:, 0], [kernel_shape(kid, x) for x in q],
+                               rtol=1e-15, atol=0.0)
+    np.testing.assert_allclose(both[:, 1], [kernel_shape_dq_over_q(kid, x) for x in q],
+                               rtol=1e-15, atol=0.0)
+    assert np.all(both[q >= 2.0] == 0.0) and np.all(both[q < 1.999, 0] > 0.0)

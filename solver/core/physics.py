@@ -56,9 +56,9 @@ def artificial_viscosity_pair(m_b, vdotx, r2, h, c_a, c_b, rho_a, rho_b, alpha, 
     and 0 otherwise; ``dv_a/dt += -m_b Pi_ab grad_a W_ab``.
 
     Written without a branch: a receding pair takes ``mu = 0`` and returns (minus) zero,
-    so adding it changes nothing, and an approaching pair runs the same operations as a
-    branch would. Half the pairs approach, at random, so a branch was mispredicted about
-    every other pair (``benchmarks/solver_throughput.py``).
+    so adding it changes nothing; an approaching pair gets ``m_b mu (alpha c_ab - beta mu)
+    / rho_ab``, the same value to round-off. Half the pairs approach, at random, so a
+    branch was mispredicted about every other pair (``benchmarks/solver_throughput.py``).
     """
     mu = h * min(vdotx, 0.0) / (r2 + 0.01 * h * h)
     c_ab = 0.5 * (c_a + c_b)

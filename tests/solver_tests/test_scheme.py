@@ -31,13 +31,15 @@ def _stepper(name, overrides):
 
 def test_paper_is_the_default_and_the_test_cases_declare_it():
     """A scene without the key runs the paper's scheme; the paper's Test Cases declare it;
-    the Taylor-Green scene declares the corrected scheme, which the benchmark measured
-    most accurate there (docs/method.md §1)."""
-    for name in ("dam_break_2d", "dam_break_3d", "still_water_2d", "still_water_3d"):
+    the Taylor-Green scene declares the corrected scheme and the still-water scenes the
+    delta scheme, which the benchmarks measured most accurate there (docs/method.md §1)."""
+    for name in ("dam_break_2d", "dam_break_3d"):
         table = tomllib.loads((SCENES / f"{name}.toml").read_text())
         assert "scheme" not in table.get("numerics", {})
         assert solver.load_scene(name).numerics.scheme == "paper"
     assert solver.load_scene("taylor_green_2d").numerics.scheme == "corrected"
+    for name in ("still_water_2d", "still_water_3d"):
+        assert solver.load_scene(name).numerics.scheme == "delta"
     for name in ("test_case_1", "test_case_2_3"):
         table = tomllib.loads((SCENES / f"{name}.toml").read_text())
         assert table["numerics"]["scheme"] == "paper"

@@ -78,6 +78,33 @@ def test_still_water_stays_still_with_hydrostatic_pressure(tmp_path, name, overr
     assert mean_speed[-1] < mean_speed[1: len(mean_speed) // 2 + 1].max()
 
 
+@pytest.mark.parametrize("end_time", [2.0, pytest.param(10.0, marks=pytest.mark.slow)])
+def test_still_water_2d_meets_the_rest_target(tmp_path, end_time):
+    """The still-water target of docs/method.md §1, at the scene's own spacing and scheme
+    ("delta"): after the start-up the fastest fluid particle moves at less than
+    1e-3 sqrt(g H), and at every frame every fluid particle's pressure is within 1% of
+    rho0 g H of the hydrostatic rho0 g (H - y).
+
+    Measured (output every 0.05 s over 10 s): max speed 7.2e-4 sqrt(g H) from t = 0.5 s,
+    1.8e-4 from 2 s, 6e-5 at 10 s; pressure error at most 0.67%. The start-up is the free
+    surface's row settling by 0.05 dx: its peak, 3.2e-3 sqrt(g H) near t = 0.06 s, is held
+    under 5e-3. The paper's scheme fails both targets (8e-3 sqrt(g H) and 7% at 10 s)."""
+    scene, ds, _ = _run(tmp_path, "still_water_2d", end_time=end_time, output_interval=0.05)
+    assert scene.numerics.scheme == "delta"
+    depth = scene.blocks[0].upper[1] - scene.blocks[0].lower[1]
+    fluid = ds.kind.values == 0
+    t = ds.time.values
+    speed = np.linalg.norm(ds.velocity.values[:, fluid], axis=-1).max(axis=1)
+    speed /= math.sqrt(G * depth)
+    assert speed.max() < 5e-3
+    assert speed[t >= 0.5].max() < 1e-3
+    assert speed[-1] < speed[t >= 0.5][0]  # still settling, not drifting
+    y = ds.position.values[:, fluid, 1]
+    rho0 = scene.fluid.rho0
+    error = (ds.pressure.values[:, fluid] - rho0 * G * (depth - y)) / (rho0 * G * depth)
+    assert np.abs(error).max() < 0.01
+
+
 # ---- dam break --------------------------------------------------------------------------
 
 def _surge_front(scene, ds):

@@ -310,6 +310,9 @@ class Stepper:
         (:mod:`solver.backends.cpu`)."""
         kind = self.kind
         self._fluid_rows = np.flatnonzero(kind == KIND_FLUID)
+        # the force pass's scratch (solver.backends.cpu.PairBlocks), one row per fluid row
+        self._pair_blocks = cpu.pair_blocks(self._fluid_rows, kind.size, self.scene.dimension,
+                                            self.dtype)
         self._moving_rows = np.flatnonzero(kind != KIND_BOUNDARY)
         walls = kind == KIND_BOUNDARY
         self._wall_rows = np.flatnonzero(walls)
@@ -318,6 +321,7 @@ class Stepper:
     def _density(self, x, v):
         cpu.density_pass(self._particles(x, v), self._fluid, self._kernel_record,
                          self._neighbour_record(), self._fluid_rows)
+
 
     def _equation_of_state(self, x, v):
         cpu.equation_of_state_pass(self._particles(x, v), self._fluid)
@@ -343,8 +347,8 @@ class Stepper:
 
     def _forces(self, x, v):
         cpu.force_pass(self._particles(x, v), self._kernel_record, self._pair_record,
-                       self._neighbour_record(), self.acceleration, self.xsph,
-                       self._fluid_rows)
+                       self._neighbour_record(), self._pair_blocks,
+                       (self.acceleration, self.xsph), self._fluid_rows)
 
     def _gravity(self, x, v):
         cpu.add_gravity(self.acceleration, self.kind, self.gravity, self._fluid_rows)

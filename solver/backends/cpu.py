@@ -9,6 +9,14 @@ backend compiles too, and numba inlines them into the shells below. The integrat
 are shells in the same way, around :mod:`solver.backends.integration_bodies`. Loops write
 into preallocated arrays, so a step allocates nothing.
 
+The symmetric force pass (the paper and delta schemes) is the exception to the gather:
+there each fluid pair is evaluated once, from the row of its lower index, and added to
+both particles (:func:`force_pass`), half the pair evaluations of the gather. Two threads may then add into one row, so the fluid
+rows are cut into :data:`PAIR_BLOCKS` blocks, each adding into its own layer of
+:class:`PairBlocks`, and a second loop sums the layers of each row. The blocks are fixed,
+not one per thread, so the results do not depend on the thread count; they equal the
+gather's to round-off.
+
 Particle kinds are those of :mod:`solver.core.schema` (fluid, boundary, tracer, inlet). A
 scene without tracers or an inlet has no rows of those kinds, and the loops skip their
 branches at the cost of one integer test per particle.
@@ -40,6 +48,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -63,7 +72,7 @@ from .passes import (
     correction_matrix_at,
     density_at,
     equation_of_state_at,
-    forces_at,
+    forces_half_at,
     shifting_gradients_at,
     tracer_velocity_at,
     wall_state_at,
@@ -103,11 +112,64 @@ def wall_pass(particles, fluid, kernel, neighbours, rows):
         wall_state_at(rows[i], particles, fluid, kernel, neighbours)
 
 
+#: Blocks of fluid rows in :func:`force_pass`, each with its own rate arrays. Fixed rather
+#: than one per thread, so that the sums, and so the results, do not depend on the thread
+#: count. Measured on the 3D dam break (2 threads): 2, 4 and 8 blocks within 3% of each
+#: other; 8 leave room for more threads.
+PAIR_BLOCKS = 8
+
+
+class PairBlocks(NamedTuple):
+    """:func:`force_pass`'s scratch: per block of fluid rows a layer of ``acceleration``
+    and ``xsph`` (layers, fluid, dim), with one row per fluid particle, and ``rank``
+    (N,), the row of each fluid particle's storage row (its place in the pass's
+    ``rows``; -1 for other kinds)."""
+
+    acceleration: object
+    xsph: object
+    rank: object
+
+
+def pair_blocks(rows, n, dim, dtype, layers=None):
+    """A :class:`PairBlocks` for the fluid ``rows`` of ``n`` storage rows, with
+    :data:`PAIR_BLOCKS` layers unless ``layers`` is given."""
+    layers = PAIR_BLOCKS if layers is None else layers
+    rank = np.full(n, -1, dtype=np.int64)
+    rank[rows] = np.arange(rows.size)
+    fluid = rows.size
+    return PairBlocks(np.zeros((layers, fluid, dim), dtype=dtype),
+                      np.zeros((layers, fluid, dim), dtype=dtype), rank)
+
+
 @numba.njit(cache=True, parallel=True, error_model="numpy")
-def force_pass(particles, kernel, terms, neighbours, acceleration, xsph, rows):
-    """Momentum equation and XSPH (26) of the fluid ``rows``: :func:`passes.forces_at`."""
-    for i in numba.prange(rows.shape[0]):
-        forces_at(rows[i], particles, kernel, terms, neighbours, acceleration, xsph)
+def force_pass(particles, kernel, terms, neighbours, blocks, rates, rows):
+    """Momentum equation and XSPH (26) of the fluid ``rows``, each fluid pair visited once
+    (:func:`passes.forces_half_at`): block ``c`` of the rows accumulates into its own
+    layer of ``blocks``, then each row's layers are summed into ``rates``
+    (``acceleration``, ``xsph``), with ``eps`` applied to the XSPH sum.
+
+    Half the pair evaluations of the gather the CUDA backend runs
+    (:func:`passes.forces_at`), whose terms it adds in another order: the two agree to
+    round-off (tests/solver_tests/test_cuda_backend.py)."""
+    n, layers, rank = rows.shape[0], blocks.acceleration.shape[0], blocks.rank
+    for c in numba.prange(layers):
+        acceleration, xsph = blocks[0][c], blocks[1][c]
+        acceleration[:] = 0.0
+        xsph[:] = 0.0
+        for i in range(c * n // layers, (c + 1) * n // layers):
+            forces_half_at(rows[i], particles, kernel, terms, neighbours, rank, acceleration,
+                           xsph)
+    eps = terms.xsph_eps
+    for i in numba.prange(n):
+        a = rows[i]
+        for k in range(rates[0].shape[1]):
+            acceleration_sum = 0.0
+            xsph_sum = 0.0
+            for c in range(layers):
+                acceleration_sum += blocks[0][c, i, k]
+                xsph_sum += blocks[1][c, i, k]
+            rates[0][a, k] = acceleration_sum
+            rates[1][a, k] = eps * xsph_sum
 
 
 @numba.njit(cache=True, parallel=True)

@@ -8,7 +8,10 @@ the per-particle body the CPU's loop calls (:func:`solver.core.neighbours.neighb
 the functions of :mod:`solver.backends.passes` and of
 :mod:`solver.backends.integration_bodies`), so that CPU and GPU run the same operations in
 the same order (bitwise equal under the simulator, see
-tests/solver_tests/test_cuda_backend.py).
+tests/solver_tests/test_cuda_backend.py). The exception is the symmetric force pass: the
+CPU visits each fluid pair once (:func:`passes.forces_half_at`), which would need atomic
+adds here, so the device gathers (:func:`passes.forces_at`), from the same pair formula
+(:func:`passes.momentum_pair`), summed in another order: equal to round-off.
 
 Layout choices for the device:
 

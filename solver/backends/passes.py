@@ -8,7 +8,12 @@ particle index and a few records (below), registered with
 :func:`solver.core.jit.cuda_device_functions` compiles the same source as a CUDA device
 function, which :mod:`solver.backends.cuda_kernels` calls from one thread per particle.
 The two targets therefore run the same operations in the same order (bitwise equal under
-the CUDA simulator, tests/solver_tests/test_cuda_backend.py). The neighbours are read
+the CUDA simulator, tests/solver_tests/test_cuda_backend.py), with one exception: the
+symmetric force's loop is written twice over one pair formula (:func:`momentum_pair`),
+gathered per particle (:func:`forces_at`; the CUDA backend) and with each fluid pair
+visited once and added to both particles (:func:`forces_half_at`; the CPU, which so does
+half the pair evaluations). The two sum the same terms in another order: equal to
+round-off. The neighbours are read
 through :func:`solver.core.neighbours.neighbour`, whose CUDA variant reads the device's
 transposed list.
 
@@ -288,41 +293,75 @@ def wall_state_at(a, particles, fluid, kernel, neighbours):
 
 
 @sph_function(inline=True)
+def pair_state(particles, a):
+    """What :func:`momentum_pair` reads of particle ``a``: ``(rho, c, p / rho^2)``."""
+    return particles.density[a], particles.sound[a], particles.pressure_term[a]
+
+
+@sph_function(inline=True)
+def momentum_pair(kernel, terms, state_a, state_b, vdotx, r2, fluid_b):
+    """The terms of the momentum equation and XSPH (26) between fluid particle ``a`` and
+    neighbour ``b`` inside the support (``r2 = |x_ab|^2``, ``vdotx = v_ab . x_ab``; the
+    states are :func:`pair_state`'s), per unit mass of the particle they act on the other:
+
+    ``dv_a/dt += m_b (g x_ab + lv v_ab)``, ``xsph_a -= m_b xw v_ab`` (before ``eps``).
+
+    ``g`` is the symmetric pressure term plus Monaghan's artificial viscosity times
+    ``dW/dr / r`` (Monaghan 1992), ``lv`` Morris's laminar viscosity (Morris et al. 1997)
+    and ``xw = W_ab / rho_ab`` for a fluid ``b`` (XSPH smooths among the fluid only). All
+    three are symmetric in ``a <-> b`` while ``x_ab`` and ``v_ab`` change sign, so ``b``
+    receives ``m_a`` times the same terms with the other sign (:func:`forces_half_at`).
+    Returns ``(g, lv, xw)``; ``lv`` and ``xw`` are zero when ``nu`` and ``xsph_eps`` are.
+
+    The pressure term reads ``p / rho^2`` of both particles, which the density,
+    equation-of-state and wall passes store with the pressure: one division per particle
+    instead of one per pair. The kernel gives ``W`` and ``grad W`` from one evaluation,
+    with ``grad_a W_ab = dW/dr / r x_ab`` as ``f'(q)/q``
+    (:func:`solver.core.kernels.kernel_value_and_slope`): no division by ``r`` per pair.
+    """
+    rho_a, c_a, pt_a = state_a
+    rho_b, c_b, pt_b = state_b
+    h = kernel.h
+    alpha, beta, nu, xsph_eps = terms
+    inv_h = 1.0 / h  # loop-invariant: hoisted out of the caller's pair loop
+    f, slope = kernel_value_and_slope(kernel.kernel_id, math.sqrt(r2) * inv_h)
+    grad = kernel.dw_factor * inv_h * slope  # dW/dr / r
+    coef = -(pt_a + pt_b)  # pressure_pair(1, p_a, rho_a, p_b, rho_b)
+    if alpha > 0.0 or beta > 0.0:
+        coef += artificial_viscosity_pair(1.0, vdotx, r2, h, c_a, c_b, rho_a, rho_b, alpha,
+                                          beta)
+    lv = 0.0
+    if nu > 0.0:
+        lv = laminar_viscosity_pair(1.0, rho_a, rho_b, nu, r2, grad * r2, 0.01 * h * h)
+    xw = 0.0
+    if xsph_eps > 0.0 and fluid_b:
+        xw = xsph_pair(1.0, rho_a, rho_b, kernel.w_factor * f)
+    return coef * grad, lv, xw
+
+
+@sph_function(inline=True)
 def forces_at(a, particles, kernel, terms, neighbours, acceleration, xsph):
-    """Momentum equation and XSPH velocity correction (26) of fluid particle ``a``.
+    """Momentum equation and XSPH velocity correction (26) of fluid particle ``a``, gathered
+    from all its neighbours (the CUDA backend's form; the CPU visits each fluid pair once,
+    :func:`forces_half_at`).
 
     ``dv_a/dt = sum_b [pressure (symmetric) + artificial viscosity] grad_a W_ab
-    + sum_b laminar viscosity v_ab`` (Monaghan 1992; Morris et al. 1997), over fluid and
-    boundary neighbours (boundary particles have zero velocity: no-slip). Body forces are
-    added by the caller. The viscous terms are evaluated only when their coefficient is
-    non-zero, so a scene that declares none pays nothing for them. ``xsph`` receives
-    ``eps sum_b m_b/rho_ab (v_b - v_a) W_ab`` over fluid neighbours, the correction added
-    to ``v_a`` in the position update; zero when ``xsph_eps == 0``.
-
-    The pressure term reads ``p / rho^2`` of both particles from
-    ``particles.pressure_term``, which the density, equation-of-state and wall passes
-    store with the pressure: one division per particle instead of one per pair, the same
-    value to the bit as :func:`solver.core.physics.pressure_pair`'s. The kernel gives
-    ``W`` and ``grad W`` from one evaluation, with ``grad_a W_ab = dW/dr / r x_ab`` as
-    ``f'(q)/q`` (:func:`solver.core.kernels.kernel_value_and_slope`): no division by
-    ``r`` per pair.
+    + sum_b laminar viscosity v_ab`` (:func:`momentum_pair`), over fluid and boundary
+    neighbours (boundary particles have zero velocity: no-slip). Body forces are added by
+    the caller. ``xsph`` receives ``eps sum_b m_b/rho_ab (v_b - v_a) W_ab`` over fluid
+    neighbours, the correction added to ``v_a`` in the position update; zero when
+    ``xsph_eps == 0``.
     """
     kind = particles.kind
     if kind[a] != KIND_FLUID:
         return
     position, velocity, mass = particles.position, particles.velocity, particles.mass
-    density, sound = particles.density, particles.sound
-    pressure_term = particles.pressure_term
     nbr, count, periodic, length = neighbours
-    h = kernel.h
-    alpha, beta, nu, xsph_eps = terms
     three_d = position.shape[1] == 3
-    support2 = 4.0 * h * h
-    inv_h = 1.0 / h
-    dw_over_h = kernel.dw_factor * inv_h
-    eta2 = 0.01 * h * h
-    rho_a, c_a = density[a], sound[a]
-    pt_a = pressure_term[a]
+    support2 = 4.0 * kernel.h * kernel.h
+    state_a = pair_state(particles, a)
+    va0, va1 = velocity[a, 0], velocity[a, 1]
+    va2 = velocity[a, 2] if three_d else 0.0
     f0 = f1 = f2 = 0.0
     s0 = s1 = s2 = 0.0
     for j in range(count[a]):
@@ -330,34 +369,18 @@ def forces_at(a, particles, kernel, terms, neighbours, acceleration, xsph):
         d0, d1, d2, r2 = separation(position, a, b, periodic, length)
         if r2 >= support2 or r2 == 0.0:
             continue
-        f, slope = kernel_value_and_slope(kernel.kernel_id, math.sqrt(r2) * inv_h)
-        grad = dw_over_h * slope  # dW/dr / r
+        u0, u1 = va0 - velocity[b, 0], va1 - velocity[b, 1]
+        u2 = va2 - velocity[b, 2] if three_d else 0.0
+        g, lv, xw = momentum_pair(kernel, terms, state_a, pair_state(particles, b),
+                                  u0 * d0 + u1 * d1 + u2 * d2, r2, kind[b] == KIND_FLUID)
         m_b = mass[b]
-        rho_b = density[b]
-        u0 = velocity[a, 0] - velocity[b, 0]
-        u1 = velocity[a, 1] - velocity[b, 1]
-        u2 = velocity[a, 2] - velocity[b, 2] if three_d else 0.0
-        # pressure_pair(m_b, p_a, rho_a, p_b, rho_b), with the p / rho^2 the density
-        # and wall passes stored: the same operations, bitwise the same value
-        coef = -m_b * (pt_a + pressure_term[b])
-        if alpha > 0.0 or beta > 0.0:
-            vdotx = u0 * d0 + u1 * d1 + u2 * d2
-            coef += artificial_viscosity_pair(m_b, vdotx, r2, h, c_a, sound[b], rho_a,
-                                              rho_b, alpha, beta)
-        g = coef * grad
-        f0 += g * d0
-        f1 += g * d1
-        f2 += g * d2
-        if nu > 0.0:
-            lv = laminar_viscosity_pair(m_b, rho_a, rho_b, nu, r2, grad * r2, eta2)
-            f0 += lv * u0
-            f1 += lv * u1
-            f2 += lv * u2
-        if xsph_eps > 0.0 and kind[b] == KIND_FLUID:
-            xw = xsph_pair(m_b, rho_a, rho_b, kernel.w_factor * f)
-            s0 -= xw * u0
-            s1 -= xw * u1
-            s2 -= xw * u2
+        f0 += m_b * (g * d0 + lv * u0)
+        f1 += m_b * (g * d1 + lv * u1)
+        f2 += m_b * (g * d2 + lv * u2)
+        s0 -= m_b * xw * u0
+        s1 -= m_b * xw * u1
+        s2 -= m_b * xw * u2
+    xsph_eps = terms.xsph_eps
     acceleration[a, 0] = f0
     acceleration[a, 1] = f1
     xsph[a, 0] = xsph_eps * s0
@@ -365,6 +388,73 @@ def forces_at(a, particles, kernel, terms, neighbours, acceleration, xsph):
     if three_d:
         acceleration[a, 2] = f2
         xsph[a, 2] = xsph_eps * s2
+
+
+@sph_function(inline=True)
+def forces_half_at(a, particles, kernel, terms, neighbours, rank, acceleration, xsph):
+    """:func:`forces_at` with each fluid pair visited once: fluid particle ``a`` takes the
+    terms of :func:`momentum_pair` from its boundary neighbours and from its fluid
+    neighbours ``b > a``, and adds those of each such ``b`` to ``b``'s rows with the
+    other sign and ``m_a`` for ``m_b`` (the terms are antisymmetric: Newton's third law).
+    The fluid pair ``b < a`` is done from ``b``'s row, so every term of the gather is
+    there once, summed in another order (equal to round-off).
+
+    ``acceleration`` and ``xsph`` have one row per fluid particle, row ``rank[a]`` for
+    particle ``a``, and are accumulated into (``+=``), not set; ``xsph`` gets the sum
+    without ``eps``. The CPU shell gives each block of rows its own pair of arrays, so
+    that no two threads add into one row, and sums them
+    (:func:`solver.backends.cpu.force_pass`). Half the pair evaluations of the gather.
+    """
+    kind = particles.kind
+    if kind[a] != KIND_FLUID:
+        return
+    position, velocity, mass = particles.position, particles.velocity, particles.mass
+    nbr, count, periodic, length = neighbours
+    three_d = position.shape[1] == 3
+    support2 = 4.0 * kernel.h * kernel.h
+    # a's values in locals: the stores into b's rows below could alias them for LLVM,
+    # which would then load them again for every pair
+    state_a, m_a = pair_state(particles, a), mass[a]
+    va0, va1 = velocity[a, 0], velocity[a, 1]
+    va2 = velocity[a, 2] if three_d else 0.0
+    f0 = f1 = f2 = 0.0
+    s0 = s1 = s2 = 0.0
+    for j in range(count[a]):
+        b = neighbour(nbr, a, j)
+        fluid_b = kind[b] == KIND_FLUID
+        if fluid_b and b < a:
+            continue
+        d0, d1, d2, r2 = separation(position, a, b, periodic, length)
+        if r2 >= support2 or r2 == 0.0:
+            continue
+        u0, u1 = va0 - velocity[b, 0], va1 - velocity[b, 1]
+        u2 = va2 - velocity[b, 2] if three_d else 0.0
+        g, lv, xw = momentum_pair(kernel, terms, state_a, pair_state(particles, b),
+                                  u0 * d0 + u1 * d1 + u2 * d2, r2, fluid_b)
+        m_b = mass[b]
+        f0 += m_b * (g * d0 + lv * u0)
+        f1 += m_b * (g * d1 + lv * u1)
+        f2 += m_b * (g * d2 + lv * u2)
+        s0 -= m_b * xw * u0
+        s1 -= m_b * xw * u1
+        s2 -= m_b * xw * u2
+        if fluid_b:  # the reaction: x_ba = -x_ab, v_ba = -v_ab, m_a for m_b
+            rb = rank[b]
+            acceleration[rb, 0] -= m_a * (g * d0 + lv * u0)
+            acceleration[rb, 1] -= m_a * (g * d1 + lv * u1)
+            xsph[rb, 0] += m_a * xw * u0
+            xsph[rb, 1] += m_a * xw * u1
+            if three_d:
+                acceleration[rb, 2] -= m_a * (g * d2 + lv * u2)
+                xsph[rb, 2] += m_a * xw * u2
+    ra = rank[a]
+    acceleration[ra, 0] += f0
+    acceleration[ra, 1] += f1
+    xsph[ra, 0] += s0
+    xsph[ra, 1] += s1
+    if three_d:
+        acceleration[ra, 2] += f2
+        xsph[ra, 2] += s2
 
 
 @sph_function(inline=True)

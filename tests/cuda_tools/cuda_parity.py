@@ -13,7 +13,9 @@ and :func:`compare` the verdict.
 Why the backends do not agree bitwise, and the tolerances (:data:`TOLERANCE`):
 
 * Both use the same neighbour lists in the same order (the device sort is made stable), so
-  sums run in the same order; but a real GPU contracts ``a * b + c`` into fused
+  sums run in the same order, but for the CPU's symmetric force pass, which visits each
+  fluid pair once and adds it to both particles (a different order of the same terms:
+  round-off, about 1e-16 relative per operation); and a real GPU contracts ``a * b + c`` into fused
   multiply-adds (one rounding instead of two) and takes ``sqrt``, ``pow`` and ``/`` from
   libdevice, whose last bit can differ from the CPU's libm. Those 1-ulp differences in a
   density enter the stiff Tait equation (``dp = c_s^2 drho``) and grow over the steps.

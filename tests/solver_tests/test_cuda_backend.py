@@ -8,10 +8,16 @@ thread, so the scenes are tiny (64-100 particles) and a few steps long.
 
 What is compared, and to what tolerance (``tests/cuda_tools/cuda_parity.py`` says why in full):
 
-* float64 under the simulator: **exactly equal**. The device keeps the CPU's neighbour
-  order (its cell sort is made stable) and the simulator performs the same IEEE operations
-  in the same order, so any difference at all would be a transcription error in a kernel.
-  On a real GPU, fused multiply-adds and libdevice's last-bit differences make it not
+* float64 under the simulator: **exactly equal** where both backends run the same loop (the
+  corrected scheme's passes, density, walls, continuity, tracers, integration). The device
+  keeps the CPU's neighbour order (its cell sort is made stable) and the simulator performs
+  the same IEEE operations in the same order, so any difference at all would be a
+  transcription error in a kernel. The symmetric force is the exception: the CPU visits
+  each fluid pair once and adds its terms to both particles
+  (:func:`solver.backends.cpu.force_pass`), the device gathers them per particle, so
+  the same terms are summed in another order: equal to :data:`ROUND_OFF` of each field's
+  scale (measured: 6e-15 relative after two steps). A transcription error in one term of
+  one pair would be of the order of that term. On a real GPU, fused multiply-adds and libdevice's last-bit differences make it not
   bitwise; ``cuda_parity.TOLERANCE`` (1e-9 h, 1e-9 c_s after a few steps) is what
   benchmarks/gpu_check.py asserts there, and is asserted here too.
 * float32: within 1e-4 h and 1e-4 c_s. Under the simulator float32 arithmetic is NumPy's
@@ -38,6 +44,17 @@ from solver.integrator import Stepper
 
 REPO = Path(__file__).resolve().parents[2]
 HAS_ADD_PARTICLES = hasattr(Stepper, "add_particles")
+
+#: float64 agreement of the two backends where the CPU's force pass sums the same pair
+#: terms in another order (module docstring), as a fraction of each field's largest value.
+ROUND_OFF = 1e-12
+
+
+def assert_round_off_equal(gpu, cpu, name):
+    """``gpu`` equals ``cpu`` to :data:`ROUND_OFF` of the largest ``|cpu|``."""
+    scale = float(np.abs(cpu).max()) or 1.0
+    np.testing.assert_allclose(gpu, cpu, rtol=0.0, atol=ROUND_OFF * scale, err_msg=name)
+
 
 #: Cases stepped through the stepper API here (the periodic float64 case goes through
 #: solver.run instead, see RUN_OVERRIDES).
@@ -115,10 +132,12 @@ def test_parity_with_cpu(simulated, case):
     assert int(gpu["steps"]) == cuda_parity.CASES[case][2]
     assert verdict["ok"], verdict
     if str(cpu["precision"]) == "float64":
-        # Same operations in the same order under the simulator: bitwise (module docstring).
-        np.testing.assert_array_equal(gpu["position"], cpu["position"])
-        np.testing.assert_array_equal(gpu["velocity"], cpu["velocity"])
-        np.testing.assert_array_equal(gpu["density"], cpu["density"])
+        # The corrected scheme's loops are the same on both: bitwise; the symmetric force
+        # sums in another order on the CPU: round-off (module docstring).
+        same = (np.testing.assert_array_equal if case.endswith("_corrected")
+                else lambda g, c, name: assert_round_off_equal(g, c, name))
+        for name in ("position", "velocity", "density"):
+            same(gpu[name], cpu[name], name)
         assert int(gpu["list_builds"]) == int(cpu["list_builds"])
     else:
         assert gpu["position"].dtype == np.float32
@@ -136,7 +155,7 @@ def test_run_writes_the_same_history(simulated, tmp_path):
             flowstruct.open_history(tmp_path / "tg_cpu.nc") as cpu:
         assert gpu.sizes["time"] == cpu.sizes["time"] == 3
         for name in ("position", "velocity", "density", "pressure"):
-            np.testing.assert_array_equal(gpu[name].values, cpu[name].values, err_msg=name)
+            assert_round_off_equal(gpu[name].values, cpu[name].values, name)
         assert np.ptp(gpu["velocity"].values[-1]) > 0.1  # the vortices really are in it
 
 
@@ -209,7 +228,7 @@ def test_parity_3d_with_walls(tmp_path):
     gpu = cuda_parity.load(npz)["still_water_3d"]
     cpu = cuda_parity.run_case("still_water_3d", "cpu")
     assert cuda_parity.compare(cpu, gpu)["ok"]
-    np.testing.assert_array_equal(gpu["position"], cpu["position"])
+    assert_round_off_equal(gpu["position"], cpu["position"], "position")
 
 
 INLET_OVERRIDES = {"spacing": 0.2, "wall.0.upper": [2.0, 2.4], "wall.0.layers": 1,
@@ -222,7 +241,7 @@ INLET_OVERRIDES = {"spacing": 0.2, "wall.0.upper": [2.0, 2.4], "wall.0.layers": 
 @pytest.mark.slow
 def test_inlet_run_matches_cpu(tmp_path):
     """solver.run with an inlet (add_particles, rows_of_kind, set_kind on the device):
-    the CUDA history equals the CPU one bitwise under the simulator (~30 s)."""
+    the CUDA history equals the CPU one to round-off under the simulator (~30 s)."""
     import flowstruct
 
     try:
@@ -240,7 +259,7 @@ def test_inlet_run_matches_cpu(tmp_path):
             flowstruct.open_history(tmp_path / "cpu.nc") as cpu:
         assert gpu.sizes["particle"] == cpu.sizes["particle"] > 86  # the inlet's particles
         for name in ("position", "velocity", "density", "pressure"):
-            np.testing.assert_array_equal(gpu[name].values, cpu[name].values, err_msg=name)
+            assert_round_off_equal(gpu[name].values, cpu[name].values, name)
 
 
 TRACER_OVERRIDES = dict(RUN_OVERRIDES, **{"tracers.radius": 0.3, "tracers.core": [0.25, 0.25],
@@ -250,7 +269,7 @@ TRACER_OVERRIDES = dict(RUN_OVERRIDES, **{"tracers.radius": 0.3, "tracers.core":
 @pytest.mark.slow
 def test_tracer_run_matches_cpu(tmp_path):
     """solver.run with tracers seeded mid-run (rows_of_kind, ids_of, add_particles on the
-    device): the CUDA history equals the CPU one bitwise under the simulator."""
+    device): the CUDA history equals the CPU one to round-off under the simulator."""
     import flowstruct
 
     try:
@@ -267,8 +286,9 @@ def test_tracer_run_matches_cpu(tmp_path):
     with flowstruct.open_history(tmp_path / "gpu.nc") as gpu, \
             flowstruct.open_history(tmp_path / "cpu.nc") as cpu:
         assert int((cpu.kind.values == 2).sum()) > 3
-        for name in ("position", "velocity", "density", "pressure", "kind"):
-            np.testing.assert_array_equal(gpu[name].values, cpu[name].values, err_msg=name)
+        np.testing.assert_array_equal(gpu.kind.values, cpu.kind.values)
+        for name in ("position", "velocity", "density", "pressure"):
+            assert_round_off_equal(gpu[name].values, cpu[name].values, name)
 
 
 @pytest.mark.slow

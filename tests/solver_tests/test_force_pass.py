@@ -1,0 +1,103 @@
+"""The CPU's symmetric force pass, which visits each fluid pair once
+(solver.backends.cpu.force_pass), against the per-particle gather the CUDA backend runs
+(solver.backends.passes.forces_at), on disordered states with every pair term switched on.
+
+The two add the same terms in another order, so they agree to round-off: 1e-13 of the
+largest acceleration and XSPH correction (measured: about 2e-15 in 2D and 3D). A
+transcription error in one term of one pair, or a pair counted twice or missed, is of the
+order of the term, 1e-3 or more of the largest.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import pytest
+
+import solver
+from solver.backends import cpu
+from solver.backends.passes import forces_at
+from solver.geometry import build_particles
+from solver.integrator import Stepper
+
+
+@numba.njit(parallel=True, error_model="numpy")
+def gather_force_pass(particles, kernel, terms, neighbours, acceleration, xsph, rows):
+    for i in numba.prange(rows.shape[0]):
+        forces_at(rows[i], particles, kernel, terms, neighbours, acceleration, xsph)
+
+
+#: Walls, gravity, artificial viscosity with beta, laminar viscosity and XSPH, at sizes CI
+#: affords, each stepped a little so that velocities, pressures and disorder are not zero.
+CASES = {
+    "dam_break_2d": ("dam_break_2d", {"spacing": 0.05, "numerics.beta": 0.2,
+                                      "fluid.viscosity": 1e-3}, 30),
+    "dam_break_3d": ("dam_break_3d", {"spacing": 0.1, "numerics.beta": 0.2,
+                                      "fluid.viscosity": 1e-3}, 20),
+    "taylor_green_2d": ("taylor_green_2d", {"spacing": 1 / 24, "numerics.scheme": "paper",
+                                            "numerics.alpha": 0.1, "numerics.xsph_eps": 0.5},
+                        20),
+}
+
+
+def _developed(case):
+    name, overrides, steps = CASES[case]
+    scene = solver.load_scene(name, overrides)
+    stepper = Stepper(scene, build_particles(scene))
+    stepper.initialise()
+    for _ in range(steps):
+        stepper.step(1.0)
+    x, v = stepper.position, stepper.velocity
+    stepper._neighbours(x, v)
+    stepper._density_stage()(x, v)
+    if stepper.has_walls:
+        stepper._walls(x, v)
+    return stepper, x, v
+
+
+def _both(stepper, x, v):
+    records = (stepper._particles(x, v), stepper._kernel_record, stepper._pair_record,
+               stepper._neighbour_record())
+    rows = stepper._fluid_rows
+    gathered = (np.zeros_like(stepper.acceleration), np.zeros_like(stepper.xsph))
+    gather_force_pass(*records, *gathered, rows)
+    halved = (np.zeros_like(stepper.acceleration), np.zeros_like(stepper.xsph))
+    cpu.force_pass(*records, stepper._pair_blocks, halved, rows)
+    return rows, gathered, halved
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_each_pair_once_equals_the_gather(case):
+    stepper, x, v = _developed(case)
+    terms = stepper._pair_record
+    assert terms.alpha > 0 and terms.xsph_eps > 0
+    rows, gathered, halved = _both(stepper, x, v)
+    for name, g, h in zip(("acceleration", "xsph"), gathered, halved):
+        scale = np.abs(g[rows]).max()
+        assert scale > 0, name
+        np.testing.assert_allclose(h[rows], g[rows], rtol=0, atol=1e-13 * scale, err_msg=name)
+
+
+def test_the_result_does_not_depend_on_the_thread_count():
+    """The rows are cut into a fixed number of blocks (cpu.PAIR_BLOCKS), not one per
+    thread: one thread and two give the same bits."""
+    stepper, x, v = _developed("dam_break_2d")
+    threads = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        _, _, one = _both(stepper, x, v)
+        numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+        _, _, two = _both(stepper, x, v)
+    finally:
+        numba.set_num_threads(threads)
+    for a, b in zip(one, two):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_scratch_follows_the_rows():
+    """One scratch row per fluid particle, and each fluid storage row finds its own."""
+    stepper, _, _ = _developed("dam_break_2d")
+    blocks, rows = stepper._pair_blocks, stepper._fluid_rows
+    assert blocks.acceleration.shape == (cpu.PAIR_BLOCKS, rows.size, 2)
+    np.testing.assert_array_equal(blocks.rank[rows], np.arange(rows.size))
+    assert np.all(np.delete(blocks.rank, rows) == -1)

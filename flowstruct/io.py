@@ -13,7 +13,7 @@ import warnings
 import numpy as np
 import xarray as xr
 
-from solver.core import schema
+from solver.core import layout, schema
 
 from . import checks, history_layout
 
@@ -109,7 +109,8 @@ def _open_raw(path, eager):
     try:
         with netCDF4.Dataset(path) as nc:
             checks.check_sizes(nc, path, eager)
-        return xr.open_dataset(
+            complete = _complete_frames(nc)
+        raw = xr.open_dataset(
             path,
             engine="netcdf4",
             # Times are simulated seconds, not dates: keep them as floats.
@@ -118,10 +119,34 @@ def _open_raw(path, eager):
             # Take every variable by name; "coordinates" attributes are for CF tools.
             decode_coords=False,
         )
+        return _without_incomplete_frame(raw, complete, path)
     except HistoryFormatError:
         raise
     except (OSError, ValueError, RuntimeError, UnicodeDecodeError) as error:
         raise HistoryFormatError(f"{path}: cannot be read as a netCDF file: {error}") from error
+
+
+def _complete_frames(nc):
+    """The frames with a time written (solver.core.layout.complete_frames), or None where
+    that cannot be told here (no time, or an unreadable one: the value checks say so)."""
+    if "time" not in nc.variables or schema.OBS_DIM not in nc.dimensions:
+        return None
+    try:
+        return layout.complete_frames(nc)
+    except (RuntimeError, OSError, ValueError):
+        return None
+
+
+def _without_incomplete_frame(raw, complete, path):
+    """``raw`` without a last frame that its writer did not finish (killed while writing
+    it: fields but no time; data_schema.md, *Writing guarantees*), with a warning."""
+    if complete is None or complete >= raw.sizes[schema.OBS_DIM]:
+        return raw
+    n = raw.sizes[schema.OBS_DIM]
+    warnings.warn(f"{path}: its last frame has no time (its writer was stopped while "
+                  f"writing it): reading the {complete} complete frame(s) of {n}",
+                  RuntimeWarning, stacklevel=4)
+    return raw.isel({schema.OBS_DIM: slice(0, complete)})
 
 
 def _disk_chunks(chunks):

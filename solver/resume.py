@@ -86,11 +86,12 @@ def read_last_frame(path) -> LastFrame:
         if missing:
             raise ValueError(f"--resume: {path} has no {', '.join(missing)}: it was not "
                              "written by a solver that can resume")
-        k = ds.dimensions[schema.OBS_DIM].size - 1
+        k = layout.complete_frames(ds) - 1
         if k < 0:
             raise ValueError(f"--resume: {path} has no frame")
         dim = int(ds.getncattr("dimension"))
         last = layout.read_frame(ds, k, dim)  # either layout, static walls filled in
+        _check_state_time(ds, last.time, path)
         return LastFrame(
             time=last.time, step=int(ds.getncattr("resume_step")),
             vmax=float(ds.getncattr("resume_vmax")), amax=float(ds.getncattr("resume_amax")),
@@ -103,6 +104,20 @@ def read_last_frame(path) -> LastFrame:
             scene_toml=str(ds.getncattr("scene_toml")),
             inlet=_read_inlet(ds),
             full_precision=ds["density"].dtype.itemsize >= ds["x"].dtype.itemsize)
+
+
+def _check_state_time(ds, time, path):
+    """The ``resume_*`` state must be the last complete frame's: a kill in the instant
+    between a frame's attributes and its time reaching the disk leaves them a frame apart
+    (solver.core.history.HistoryWriter.write_frame). Files from before ``resume_time``
+    are taken as they are."""
+    if "resume_time" not in ds.ncattrs():
+        return
+    state_time = float(ds.getncattr("resume_time"))
+    if not math.isclose(state_time, time, rel_tol=1e-6, abs_tol=1e-12):
+        raise ValueError(f"--resume: {path}'s resume state is for t = {state_time:.6g} s "
+                         f"but its last complete frame is at t = {time:.6g} s (the run was "
+                         "killed while writing a frame): run it again without --resume")
 
 
 def _read_inlet(ds) -> InletState | None:
@@ -118,7 +133,7 @@ def _read_inlet(ds) -> InletState | None:
 def state_attributes(stepper, stages) -> dict:
     """The ``resume_*`` attributes of the stepper's state now (written with every frame)."""
     attrs = {"resume_step": stepper.step_count, "resume_vmax": float(stepper.vmax),
-             "resume_amax": float(stepper.amax)}
+             "resume_amax": float(stepper.amax), "resume_time": float(stepper.time)}
     inlet = _inlet_of(stages)
     if inlet is not None:
         closed = math.nan if inlet.closed_at is None else float(inlet.closed_at)

@@ -786,7 +786,7 @@ def _copy_frames(path, writer):
         src.set_auto_mask(False)
         n_old = src.dimensions[schema.TRAJECTORY_DIM].size
         n = writer.n_particles
-        for k in range(src.dimensions[schema.OBS_DIM].size):
+        for k in range(layout.complete_frames(src)):
             frame = layout.read_frame(src, k, dim)
             exists = np.zeros(n, dtype=bool)
             exists[:n_old] = frame.exists

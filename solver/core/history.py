@@ -195,6 +195,7 @@ class HistoryWriter:
         self.path = str(path)
         self.frames_written = 0
         self._last_time = None
+        self._staged = {}  # attributes for the next frame (set_attributes)
         self._dataset = None
 
         if dimension not in (2, 3):
@@ -413,16 +414,18 @@ class HistoryWriter:
         self.n_particles = ds.dimensions[schema.TRAJECTORY_DIM].size
         self.dtype = np.dtype(ds["x"].dtype)
         self.field_dtype = np.dtype(ds["density"].dtype)
-        self.frames_written = ds.dimensions[schema.OBS_DIM].size
+        # an interrupted frame's slot is written again (solver.core.layout.complete_frames)
+        self.frames_written = layout.complete_frames(ds)
         self._legacy = layout.is_legacy(ds)
         self.layout = schema.LAYOUT_FRAMES if self._legacy else schema.LAYOUT_COMPACT
         self.static_kinds = layout.static_kinds(ds)
         self._static = layout.static_mask(ds)
         self._static_first = None
         self._last_time = None
+        self._staged = {}  # attributes for the next frame (set_attributes)
         self.energy = all(name in ds.variables for name in schema.ENERGY_VARIABLES)
         if self.frames_written:
-            self._last_time = float(layout.frame_times(ds)[-1])
+            self._last_time = float(layout.frame_times(ds)[self.frames_written - 1])
             first = layout.read_frame(ds, 0, self.dimension)
             self._static_first = (first.position[self._static], first.velocity[self._static])
         return self
@@ -446,10 +449,18 @@ class HistoryWriter:
             self._dataset[name][k] = value
 
     def set_attributes(self, attrs):
-        """Set (or replace) global attributes; on disk with the next frame's sync."""
+        """Set (or replace) global attributes with the next frame: they are written with
+        its time, after its fields are on disk (:meth:`write_frame`), so that a kill
+        inside a frame leaves the previous frame's attributes (the run's state at it,
+        solver.resume), or on :meth:`close`."""
         for key, value in attrs.items():
             if value is not None:
-                self._dataset.setncattr(key, _attribute_value(key, value))
+                self._staged[key] = _attribute_value(key, value)
+
+    def _write_staged(self):
+        for key, value in self._staged.items():
+            self._dataset.setncattr(key, value)
+        self._staged = {}
 
     # -- writing ------------------------------------------------------------------------
 
@@ -492,10 +503,6 @@ class HistoryWriter:
 
         frame = self.frames_written
         ds = self._dataset
-        if self._legacy:  # the frames layout (a resumed file keeps its own)
-            ds["time"][frame, :] = np.where(exists, time, np.nan)
-        else:
-            ds["time"][frame] = time
         columns = {
             **dict(zip(schema.POSITION_VARIABLES[dim], position.T)),
             **dict(zip(schema.VELOCITY_VARIABLES[dim], velocity.T)),
@@ -506,7 +513,15 @@ class HistoryWriter:
             ds[name][frame, :] = np.where(exists, values, np.nan)
         for name, value in energy.items():
             ds[name][frame] = value
-        # On disk now, so that a killed run keeps every frame written so far.
+        # The fields on disk first, then the time that makes the frame complete
+        # (solver.core.layout.complete_frames): a kill at any moment leaves every frame
+        # with a time whole, and at most a last frame without one, which readers skip.
+        ds.sync()
+        self._write_staged()
+        if self._legacy:  # the frames layout (a resumed file keeps its own)
+            ds["time"][frame, :] = np.where(exists, time, np.nan)
+        else:
+            ds["time"][frame] = time
         ds.sync()
         self.frames_written += 1
         self._last_time = time
@@ -576,6 +591,7 @@ class HistoryWriter:
     def close(self):
         """Close the file (safe to call more than once)."""
         if self._dataset is not None:
+            self._write_staged()
             self._dataset.close()
             self._dataset = None
 

@@ -11,6 +11,11 @@ Two layouts exist (data_schema.md, *Layouts*):
 :func:`frame_times` and :func:`read_frame` give both as the legacy layout's full arrays,
 so the solver's own readers (``--resume``, the tracer copy) need not know which is which.
 The lazy xarray reader is :mod:`flowstruct.history_layout`.
+
+A frame is complete when its time is written: the writer puts a frame's fields on disk
+first and its time after (:meth:`solver.core.history.HistoryWriter.write_frame`), so a
+writer killed inside a frame leaves a last frame with fields but no time, which
+:func:`complete_frames` does not count.
 """
 
 from dataclasses import dataclass
@@ -63,6 +68,23 @@ def static_mask(nc) -> np.ndarray:
     """Per particle: True where position and velocity are stored in frame 0 only."""
     kind = np.asarray(nc["kind"][:])
     return np.isin(kind, static_kinds(nc))
+
+
+#: What a netCDF file holds where a double was never written (``time`` has no _FillValue).
+UNWRITTEN = 9.969209968386869e36
+
+
+def complete_frames(nc) -> int:
+    """The frames before the trailing ones whose time is not written (module docstring):
+    the frame count of the history, for every reader. Only the last frame can be
+    incomplete; a missing time earlier is the value checks' business."""
+    times = frame_times(nc)
+    # never written: the fill value, or NaN where the reader masked it (legacy rows)
+    unwritten = (times == UNWRITTEN) | np.isnan(times)
+    k = times.size
+    while k and unwritten[k - 1]:
+        k -= 1
+    return k
 
 
 def frame_times(nc) -> np.ndarray:

@@ -475,6 +475,9 @@ PARAMETER_ATTRIBUTES = (
     AttributeSpec("resume_amax", "float", "m s-2", "Largest fluid acceleration of the step "
                   "before the last frame, which chooses the next dt (solver --resume).",
                   required=False),
+    AttributeSpec("resume_time", "float", "s", "Simulated time of the frame the resume_* "
+                  "state belongs to: the last complete frame's (solver --resume).",
+                  required=False),
 )
 
 ATTRIBUTES = CF_ATTRIBUTES + PARAMETER_ATTRIBUTES

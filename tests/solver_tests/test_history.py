@@ -39,7 +39,7 @@ def example_attrs(dimension, precision="float64", gravity=True):
         "periodic": (True,) + (False,) * (dimension - 1), "domain_lower": (0.0,) * dimension,
         "domain_upper": (1.0,) * dimension, "precision": precision, "dt_mode": "adaptive",
         "code_version": "0.1.0-test", "scene_toml": 'name = "test_box"\nspacing = 0.1\n',
-        "resume_step": 12, "resume_vmax": 0.5, "resume_amax": 9.81,
+        "resume_step": 12, "resume_vmax": 0.5, "resume_amax": 9.81, "resume_time": 0.1,
     }
     if gravity:
         attrs["gravity"] = (0.0,) * (dimension - 1) + (-9.81,)
@@ -322,7 +322,8 @@ def test_a_writer_killed_while_writing_frames_leaves_every_frame_readable(tmp_pa
     frame; compressed, they changed size and a kill inside the frame's sync left an index
     pointing at stale bytes: 32 of 150 such kills gave a checksum error on reading time
     (solver.core.history._rewritten_in_place). Eight kills miss that bug with probability
-    0.8^8 = 0.17; each takes about two seconds.
+    0.8^8 = 0.17; each takes about two seconds. About one kill in six lands inside a
+    frame, whose fields then lack their time: that frame is not read (the next test).
     """
     import random
     import signal
@@ -347,6 +348,46 @@ def test_a_writer_killed_while_writing_frames_leaves_every_frame_readable(tmp_pa
         np.testing.assert_allclose(ds["time"].values, 0.01 * np.arange(1, frames + 1))
         np.testing.assert_array_equal(ds["kinetic_energy"].values, np.arange(1, frames + 1))
         assert np.isfinite(ds["density"].values).all(), (k, delay_ms)
+
+
+def test_a_frame_without_its_time_is_not_read(tmp_path):
+    """A writer killed between a frame's two syncs leaves its fields and energy on disk
+    but not its time (HistoryWriter.write_frame): open_history drops that frame with a
+    warning, and an appending writer writes its slot again."""
+    import netCDF4
+
+    from solver.core import layout
+
+    path = tmp_path / "interrupted.nc"
+    n = 20
+    writer = HistoryWriter(path, particle_id=np.arange(n), mass=np.ones(n),
+                           kind=np.zeros(n, dtype=np.int8), dimension=2,
+                           attrs=example_attrs(2), energy=True)
+    x = np.linspace(0.1, 0.9, 2 * n).reshape(n, 2)
+    for k in (1, 2):
+        writer.write_frame(0.01 * k, x, x, np.ones(n), np.ones(n),
+                           energy={"kinetic_energy": float(k)})
+    writer.close()
+    with netCDF4.Dataset(path, "a") as nc:  # the first half of a third frame
+        nc["density"][2, :] = 5.0
+        nc["kinetic_energy"][2] = 3.0
+    with netCDF4.Dataset(path) as nc:
+        assert nc.dimensions["obs"].size == 3
+        assert layout.complete_frames(nc) == 2
+    with pytest.warns(RuntimeWarning, match="2 complete frame"):
+        ds = open_history(path)
+    np.testing.assert_array_equal(ds["time"].values, [0.01, 0.02])
+    np.testing.assert_array_equal(ds["kinetic_energy"].values, [1.0, 2.0])
+
+    writer = HistoryWriter.reopen(path)
+    assert writer.frames_written == 2
+    writer.write_frame(0.03, x, x, np.full(n, 2.0), np.ones(n),
+                       energy={"kinetic_energy": 4.0})
+    writer.close()
+    ds = open_history(path)
+    np.testing.assert_array_equal(ds["time"].values, [0.01, 0.02, 0.03])
+    np.testing.assert_array_equal(ds["kinetic_energy"].values, [1.0, 2.0, 4.0])
+    np.testing.assert_array_equal(ds["density"].values[-1], 2.0)
 
 
 def test_writer_refuses_bad_input(tmp_path):

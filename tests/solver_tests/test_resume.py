@@ -151,6 +151,25 @@ def test_a_float32_output_of_a_float64_run_is_refused(tmp_path):
                    progress=False, resume=True)
 
 
+def test_a_state_of_another_frame_is_refused(tmp_path):
+    """The resume_* state is the last complete frame's (resume_time says which); a file
+    whose state is another frame's (a kill between a frame's state and its time reaching
+    the disk) is refused before any work, and left as it was."""
+    out = tmp_path / "tg.nc"
+    base = {"spacing": 0.1, "output_interval": 0.01}
+    solver.run(solver.load_scene("taylor_green_2d", end_time=0.02, **base), out,
+               progress=False)
+    with netCDF4.Dataset(out) as nc:
+        assert nc.getncattr("resume_time") == pytest.approx(0.02)
+    with netCDF4.Dataset(out, "a") as nc:
+        nc.setncattr("resume_time", 0.03)
+    before = out.read_bytes()
+    with pytest.raises(ValueError, match=r"resume state is for t = 0\.03 s"):
+        solver.run(solver.load_scene("taylor_green_2d", end_time=0.04, **base), out,
+                   progress=False, resume=True)
+    assert out.read_bytes() == before
+
+
 #: Taylor-Green as tests/solver_tests/test_cuda_backend.py runs it (64 particles, fixed dt).
 CUDA_SCENE = {"spacing": 0.125, "neighbours": 16, "numerics__dt": 1e-3, "output_interval": 1e-3}
 

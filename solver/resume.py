@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .core import layout, schema
+from .core import layout
 from .core.schema import KIND_BOUNDARY, KIND_FLUID, KIND_INLET, KIND_TRACER
 
 #: Keys a resumed run may change.

@@ -181,6 +181,7 @@ class Stepper:
         self.sound = np.full(n, fl.c_s, dtype=dtype)
         self.acceleration = np.zeros((n, dim), dtype=dtype)
         self.xsph = np.zeros((n, dim), dtype=dtype)
+        self._pair_blocks = None  # made with the rows (_set_rows)
         self._x_half = np.zeros_like(self.position)
         self._v_half = np.zeros_like(self.velocity)
         self._x0 = np.zeros_like(self.position)
@@ -312,7 +313,7 @@ class Stepper:
         self._fluid_rows = np.flatnonzero(kind == KIND_FLUID)
         # the force pass's scratch (solver.backends.cpu.PairBlocks), one row per fluid row
         self._pair_blocks = cpu.pair_blocks(self._fluid_rows, kind.size, self.scene.dimension,
-                                            self.dtype)
+                                            self.dtype, reuse=self._pair_blocks)
         self._moving_rows = np.flatnonzero(kind != KIND_BOUNDARY)
         walls = kind == KIND_BOUNDARY
         self._wall_rows = np.flatnonzero(walls)

@@ -130,15 +130,21 @@ class PairBlocks(NamedTuple):
     rank: object
 
 
-def pair_blocks(rows, n, dim, dtype, layers=None):
+def pair_blocks(rows, n, dim, dtype, layers=None, reuse=None):
     """A :class:`PairBlocks` for the fluid ``rows`` of ``n`` storage rows, with
-    :data:`PAIR_BLOCKS` layers unless ``layers`` is given."""
+    :data:`PAIR_BLOCKS` layers unless ``layers`` is given. The layers of ``reuse`` (the
+    previous list build's) are kept when they fit: the passes set them before use."""
     layers = PAIR_BLOCKS if layers is None else layers
-    rank = np.full(n, -1, dtype=np.int64)
+    shape = (layers, rows.size, dim)
+    if reuse is not None and reuse.acceleration.shape == shape and reuse.rank.size == n \
+            and reuse.acceleration.dtype == dtype:
+        acceleration, xsph, rank = reuse
+        rank[:] = -1
+    else:
+        acceleration, xsph = np.zeros(shape, dtype=dtype), np.zeros(shape, dtype=dtype)
+        rank = np.full(n, -1, dtype=np.int64)
     rank[rows] = np.arange(rows.size)
-    fluid = rows.size
-    return PairBlocks(np.zeros((layers, fluid, dim), dtype=dtype),
-                      np.zeros((layers, fluid, dim), dtype=dtype), rank)
+    return PairBlocks(acceleration, xsph, rank)
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")

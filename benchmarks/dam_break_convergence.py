@@ -1,0 +1,118 @@
+"""Is the 2D dam break converged? The surge front and the water height at the back wall at
+two resolutions, for each scheme (issue 14: a/40 and a/80 agree within 0.02 of 2a).
+
+Run by hand (not a test; about 5 minutes on 2 cores for the defaults)::
+
+    python benchmarks/dam_break_convergence.py
+    python benchmarks/dam_break_convergence.py --resolutions 20 40 --schemes paper
+
+For each scheme and each ``a/dx`` it runs the bundled ``dam_break_2d`` (a = 1 m, column
+2a high) to ``T = t sqrt(2 g / a)`` = ``--end-T`` and reads from each frame:
+
+- the **front** ``Z = x_front / a``: the largest x of a fluid particle plus dx/2 (the
+  particle stands for a square of side dx);
+- the **height at the back wall** ``eta = y_top / (2a)``: the highest fluid particle within
+  ``--wall-band`` a of the wall at x = 0, plus dx/2.
+
+Then it prints both on a common T grid and, for each pair of successive resolutions, the
+largest differences over T in units of the column height 2a, which is what the target is
+stated in. Martin & Moyce's front is in tests/data/reference/ (Table 2); their residual
+heights are not (the issue says why), so only the self-convergence of eta is measured.
+
+Measured (2026-12-22, 2 threads, load ~1; to T = 3, before the surge reaches the far wall):
+
+| scheme | wall height, a/40 vs a/80 | front, a/40 vs a/80 | a/80 run |
+|---|---|---|---|
+| paper | 0.012 x 2a | 0.063 x 2a (Z 3.73 vs 3.86 a at T = 3) | 112 s |
+| delta | 0.018 x 2a | 0.056 x 2a (Z 3.77 vs 3.88 a) | 135 s |
+
+The height at the wall meets 0.02 x 2a under both; the front does not yet: it is still
+0.1 a faster at a/80 by T = 3 (closer to Martin & Moyce's).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import math
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import solver
+from flowstruct import open_history
+
+G, A = 9.81, 1.0  # gravity [m s-2]; the column width a [m] of the bundled scene
+
+
+def run_case(scheme: str, a_over_dx: int, args, folder: Path) -> dict:
+    """One run; its front and wall height against T."""
+    dx = A / a_over_dx
+    t_end = args.end_T / math.sqrt(2 * G / A)
+    scene = solver.load_scene("dam_break_2d", {"spacing": dx, "end_time": t_end,
+                                               "output_interval": t_end / 40,
+                                               "numerics.scheme": scheme})
+    out = folder / f"dam_{scheme}_{a_over_dx}.nc"
+    start = time.perf_counter()
+    summary = solver.run(scene, out, progress=False, overwrite=True)
+    wall = time.perf_counter() - start
+    with open_history(out) as ds:
+        fluid = ds.kind.values == 0
+        x = ds.position.values[:, fluid, 0]
+        y = ds.position.values[:, fluid, 1]
+        T = ds.time.values * math.sqrt(2 * G / A)
+    return {"T": T, "front": (x.max(axis=1) + dx / 2) / A, "wall": wall,
+            "status": summary.status, "height": wall_height(x, y, dx, args.wall_band * A)}
+
+
+def wall_height(x, y, dx, band):
+    """eta = (highest fluid particle within ``band`` of the wall + dx/2) / (2a), per frame."""
+    near = x < band
+    top = np.where(near, y, -np.inf).max(axis=1)
+    return (top + dx / 2) / (2 * A)
+
+
+def compare(results: dict, schemes, resolutions, grid):
+    """The table of Z and eta on ``grid`` and the largest differences between resolutions."""
+    for scheme in schemes:
+        print(f"\nscheme {scheme!r}")
+        header = "  T    " + "".join(f"  Z a/{n:<4d} eta a/{n:<4d}" for n in resolutions)
+        print(header)
+        curves = {n: (np.interp(grid, results[scheme, n]["T"], results[scheme, n]["front"]),
+                      np.interp(grid, results[scheme, n]["T"], results[scheme, n]["height"]))
+                  for n in resolutions}
+        for k, T in enumerate(grid):
+            print(f"  {T:4.2f} " + "".join(f"  {curves[n][0][k]:9.3f} {curves[n][1][k]:10.3f}"
+                                          for n in resolutions))
+        for coarse, fine in itertools.pairwise(resolutions):
+            dz = np.abs(curves[coarse][0] - curves[fine][0]).max() / 2  # Z in a: x 2a
+            de = np.abs(curves[coarse][1] - curves[fine][1]).max()
+            print(f"  a/{coarse} vs a/{fine}: front differs by at most {dz:.3f} x 2a, "
+                  f"wall height by {de:.3f} x 2a (target 0.02)")
+        for n in resolutions:
+            r = results[scheme, n]
+            print(f"  a/{n}: {r['status']}, {r['wall']:.0f} s")
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--schemes", nargs="+", default=["paper", "delta"])
+    parser.add_argument("--resolutions", nargs="+", type=int, default=[40, 80],
+                        help="a / dx (default 40 80)")
+    parser.add_argument("--end-T", type=float, default=3.0,
+                        help="T = t sqrt(2 g / a) to run to (default 3.0, before the far wall)")
+    parser.add_argument("--wall-band", type=float, default=0.1,
+                        help="width by the back wall, in a, for the height (default 0.1)")
+    args = parser.parse_args(argv)
+    results = {}
+    with tempfile.TemporaryDirectory() as folder:
+        for scheme in args.schemes:
+            for n in args.resolutions:
+                results[scheme, n] = run_case(scheme, n, args, Path(folder))
+    grid = np.round(np.arange(0.5, args.end_T + 1e-9, 0.25), 2)
+    compare(results, args.schemes, args.resolutions, grid)
+
+if __name__ == "__main__":
+    main()

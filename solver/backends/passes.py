@@ -302,7 +302,8 @@ def pair_state(particles, a):
 def momentum_pair(kernel, terms, state_a, state_b, vdotx, r2, fluid_b):
     """The terms of the momentum equation and XSPH (26) between fluid particle ``a`` and
     neighbour ``b`` inside the support (``r2 = |x_ab|^2``, ``vdotx = v_ab . x_ab``; the
-    states are :func:`pair_state`'s), per unit mass of the particle they act on the other:
+    states are :func:`pair_state`'s), per unit mass of the partner, whose mass multiplies
+    them:
 
     ``dv_a/dt += m_b (g x_ab + lv v_ab)``, ``xsph_a -= m_b xw v_ab`` (before ``eps``).
 

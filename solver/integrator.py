@@ -28,7 +28,9 @@ two evaluations per step. The scene's ``numerics.scheme`` chooses how density is
   continuity equation plus delta-SPH density diffusion (Molteni & Colagrossi 2009;
   Antuono et al. 2010; Fourtakas et al. 2019 for the hydrostatic part;
   :func:`solver.backends.passes.continuity_at`); its density stage is the equation of
-  state alone, and a ``continuity`` stage follows the walls. It starts from the initial
+  state alone, and its ``forces`` stage sums the density rate in the same pair sweep
+  (:func:`solver.backends.passes.forces_half_at`; the CUDA backend runs a separate
+  ``continuity`` gather after the walls instead). It starts from the initial
   density of the particles' masses (``m / V``, the density of the scene's initial
   pressure). Viscosity, XSPH and shifting are the scene's keys in every scheme.
 - ``"corrected"``: density carried as in ``"delta"``, with kernel-gradient-corrected
@@ -59,6 +61,7 @@ import numpy as np
 
 from .backends import cpu
 from .backends.passes import (
+    ContinuityTerms,
     CorrectedTerms,
     Correction,
     FluidTerms,
@@ -119,6 +122,10 @@ class Stepper:
         The initial particles (any storage order; ``particles.id`` labels them).
     """
 
+    #: Whether the force pass sums the delta scheme's density rate in its own sweep (the
+    #: CPU's symmetric pass); a backend that gathers it separately sets this False.
+    fuses_continuity = True
+
     def __init__(self, scene, particles):
         self.scene = scene
         self.dtype = np.float32 if scene.numerics.precision == "float32" else np.float64
@@ -136,6 +143,7 @@ class Stepper:
                                         else np.zeros(3))
         self._kernel_record = self._kernel_terms()
         self._pair_record = self._pair_terms()
+        self._continuity_record = self._continuity_terms()
 
     def _set_constants(self, particles):
         """The kernel, the domain, the fluid's constants and which stages the scene needs."""
@@ -182,6 +190,7 @@ class Stepper:
         self.acceleration = np.zeros((n, dim), dtype=dtype)
         self.xsph = np.zeros((n, dim), dtype=dtype)
         self._pair_blocks = None  # made with the rows (_set_rows)
+        self._no_rate = np.zeros(0, dtype=dtype)  # the force pass's drho without continuity
         self._x_half = np.zeros_like(self.position)
         self._v_half = np.zeros_like(self.velocity)
         self._x0 = np.zeros_like(self.position)
@@ -254,7 +263,7 @@ class Stepper:
             stages.append(("correction", self._correction_stage))
             stages.append(("forces", self._corrected_forces))
         else:
-            if self.continuity:
+            if self.continuity and not self.fuses_continuity:
                 stages.append(("continuity", self._continuity))
             stages.append(("forces", self._forces))
         if self.gravity is not None:
@@ -287,6 +296,14 @@ class Stepper:
                                   nm.xsph_eps)
         return PairTerms(nm.alpha, nm.beta, self.scene.fluid.viscosity, nm.xsph_eps)
 
+    def _continuity_terms(self):
+        """The density rate the CPU force pass sums ("delta": continuity with diffusion)."""
+        enabled = self._fused_rate()
+        fl = self.scene.fluid
+        gravity = self.gravity if self.gravity is not None else np.zeros(3)
+        return ContinuityTerms(enabled, self.diffusion if enabled else 0.0,
+                               -fl.rho0 / (fl.c_s * fl.c_s) * gravity)
+
     def _particles(self, x, v):
         return Particles(x, v, self.mass, self.density, self.pressure, self.sound, self.kind,
                          self.pressure_term)
@@ -312,8 +329,9 @@ class Stepper:
         kind = self.kind
         self._fluid_rows = np.flatnonzero(kind == KIND_FLUID)
         # the force pass's scratch (solver.backends.cpu.PairBlocks), one row per fluid row
-        self._pair_blocks = cpu.pair_blocks(self._fluid_rows, kind.size, self.scene.dimension,
-                                            self.dtype, reuse=self._pair_blocks)
+        self._pair_blocks = cpu.pair_blocks(
+            self._fluid_rows, kind.size, self.scene.dimension, self.dtype,
+            reuse=self._pair_blocks, continuity=self._fused_rate())
         self._moving_rows = np.flatnonzero(kind != KIND_BOUNDARY)
         walls = kind == KIND_BOUNDARY
         self._wall_rows = np.flatnonzero(walls)
@@ -346,10 +364,15 @@ class Stepper:
                       self._neighbour_record(), self._wall_rows)
         self._wall_rows = self._active_wall_rows
 
+    def _fused_rate(self):
+        """Whether the force pass sums the carried density's rate (the delta scheme)."""
+        return self.continuity and not self.corrected and self.fuses_continuity
+
     def _forces(self, x, v):
+        drho = self._drho if self._fused_rate() else self._no_rate
         cpu.force_pass(self._particles(x, v), self._kernel_record, self._pair_record,
-                       self._neighbour_record(), self._pair_blocks,
-                       (self.acceleration, self.xsph), self._fluid_rows)
+                       self._continuity_record, self._neighbour_record(), self._pair_blocks,
+                       (self.acceleration, self.xsph, drho), self._fluid_rows)
 
     def _gravity(self, x, v):
         cpu.add_gravity(self.acceleration, self.kind, self.gravity, self._fluid_rows)

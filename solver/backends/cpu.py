@@ -11,11 +11,13 @@ into preallocated arrays, so a step allocates nothing.
 
 The symmetric force pass (the paper and delta schemes) is the exception to the gather:
 there each fluid pair is evaluated once, from the row of its lower index, and added to
-both particles (:func:`force_pass`), half the pair evaluations of the gather. Two threads may then add into one row, so the fluid
-rows are cut into :data:`PAIR_BLOCKS` blocks, each adding into its own layer of
-:class:`PairBlocks`, and a second loop sums the layers of each row. The blocks are fixed,
-not one per thread, so the results do not depend on the thread count; they equal the
-gather's to round-off.
+both particles (:func:`force_pass`), half the pair evaluations of the gather. In the delta
+scheme the same sweep sums the continuity equation's density rate, whose pair terms are
+symmetric too, so that scheme makes one pair sweep per evaluation where the gather makes
+two. Two threads may then add into one row, so the fluid rows are cut into
+:data:`PAIR_BLOCKS` blocks, each adding into its own layer of :class:`PairBlocks`, and a
+second loop sums the layers of each row. The blocks are fixed, not one per thread, so the
+results do not depend on the thread count; they equal the gather's to round-off.
 
 Particle kinds are those of :mod:`solver.core.schema` (fluid, boundary, tracer, inlet). A
 scene without tracers or an inlet has no rows of those kinds, and the loops skip their
@@ -121,51 +123,57 @@ PAIR_BLOCKS = 8
 
 class PairBlocks(NamedTuple):
     """:func:`force_pass`'s scratch: per block of fluid rows a layer of ``acceleration``
-    and ``xsph`` (layers, fluid, dim), with one row per fluid particle, and ``rank``
-    (N,), the row of each fluid particle's storage row (its place in the pass's
-    ``rows``; -1 for other kinds)."""
+    and ``xsph`` (layers, fluid, dim) and of ``drho`` (layers, fluid; with no fluid
+    column where the pass computes no density rate), with one row per fluid particle,
+    and ``rank`` (N,), the row of each fluid particle's storage row (its place in the
+    pass's ``rows``; -1 for other kinds)."""
 
     acceleration: object
     xsph: object
+    drho: object
     rank: object
 
 
-def pair_blocks(rows, n, dim, dtype, layers=None, reuse=None):
+def pair_blocks(rows, n, dim, dtype, layers=None, reuse=None, continuity=False):
     """A :class:`PairBlocks` for the fluid ``rows`` of ``n`` storage rows, with
-    :data:`PAIR_BLOCKS` layers unless ``layers`` is given. The layers of ``reuse`` (the
-    previous list build's) are kept when they fit: the passes set them before use."""
+    :data:`PAIR_BLOCKS` layers unless ``layers`` is given, and a ``drho`` layer where the
+    pass carries the ``continuity`` rate. The layers of ``reuse`` (the previous list
+    build's) are kept when they fit: the passes set them before use."""
     layers = PAIR_BLOCKS if layers is None else layers
     shape = (layers, rows.size, dim)
+    rate_shape = (layers, rows.size if continuity else 0)
     if reuse is not None and reuse.acceleration.shape == shape and reuse.rank.size == n \
-            and reuse.acceleration.dtype == dtype:
-        acceleration, xsph, rank = reuse
+            and reuse.acceleration.dtype == dtype and reuse.drho.shape == rate_shape:
+        acceleration, xsph, drho, rank = reuse
         rank[:] = -1
     else:
         acceleration, xsph = np.zeros(shape, dtype=dtype), np.zeros(shape, dtype=dtype)
+        drho = np.zeros(rate_shape, dtype=dtype)
         rank = np.full(n, -1, dtype=np.int64)
     rank[rows] = np.arange(rows.size)
-    return PairBlocks(acceleration, xsph, rank)
+    return PairBlocks(acceleration, xsph, drho, rank)
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
-def force_pass(particles, kernel, terms, neighbours, blocks, rates, rows):
+def force_pass(particles, kernel, terms, continuity, neighbours, blocks, rates, rows):
     """Momentum equation and XSPH (26) of the fluid ``rows``, each fluid pair visited once
-    (:func:`passes.forces_half_at`): block ``c`` of the rows accumulates into its own
-    layer of ``blocks``, then each row's layers are summed into ``rates``
-    (``acceleration``, ``xsph``), with ``eps`` applied to the XSPH sum.
+    (:func:`passes.forces_half_at`), and with ``continuity.enabled`` the carried density's
+    rate: block ``c`` of the rows accumulates into its own layer of ``blocks``, then each
+    row's layers are summed into ``rates`` (``acceleration``, ``xsph``, ``drho``), with
+    ``eps`` applied to the XSPH sum.
 
-    Half the pair evaluations of the gather the CUDA backend runs
-    (:func:`passes.forces_at`), whose terms it adds in another order: the two agree to
-    round-off (tests/solver_tests/test_cuda_backend.py)."""
-    n, layers, rank = rows.shape[0], blocks.acceleration.shape[0], blocks.rank
+    Half the pair evaluations of the gathers the CUDA backend runs
+    (:func:`passes.forces_at`, :func:`passes.continuity_at`), whose terms it adds in
+    another order: the two agree to round-off (tests/solver_tests/test_cuda_backend.py)."""
+    n, layers = rows.shape[0], blocks.acceleration.shape[0]
     for c in numba.prange(layers):
-        acceleration, xsph = blocks[0][c], blocks[1][c]
-        acceleration[:] = 0.0
-        xsph[:] = 0.0
+        blocks[0][c] = 0.0
+        blocks[1][c] = 0.0
+        blocks[2][c] = 0.0
         for i in range(c * n // layers, (c + 1) * n // layers):
-            forces_half_at(rows[i], particles, kernel, terms, neighbours, rank, acceleration,
-                           xsph)
-    eps = terms.xsph_eps
+            forces_half_at(rows[i], particles, kernel, terms, continuity, neighbours, blocks,
+                           c)
+    eps, with_rate = terms.xsph_eps, continuity.enabled
     for i in numba.prange(n):
         a = rows[i]
         for k in range(rates[0].shape[1]):
@@ -176,6 +184,11 @@ def force_pass(particles, kernel, terms, neighbours, blocks, rates, rows):
                 xsph_sum += blocks[1][c, i, k]
             rates[0][a, k] = acceleration_sum
             rates[1][a, k] = eps * xsph_sum
+        if with_rate:
+            rate_sum = 0.0
+            for c in range(layers):
+                rate_sum += blocks[2][c, i]
+            rates[2][a] = rate_sum
 
 
 @numba.njit(cache=True, parallel=True)

@@ -54,6 +54,9 @@ class CudaStepper(Stepper):
     host copies, fetched from the device when the storage order has changed.
     """
 
+    #: the density rate is gathered by its own kernel (continuity_at), not in the force pass
+    fuses_continuity = False
+
     def __init__(self, scene, particles):
         self._cuda = cuda = require_cuda()
         from . import cuda_kernels

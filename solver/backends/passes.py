@@ -236,17 +236,17 @@ def continuity_at(a, particles, fluid, kernel, diffusion, neighbours, drho):
         if r2 >= support2 or r2 == 0.0:
             continue
         r = math.sqrt(r2)
-        dwdr = kernel.dw_factor * kernel_shape_dq(kernel.kernel_id, r * inv_h)
+        grad = kernel.dw_factor * kernel_shape_dq(kernel.kernel_id, r * inv_h) / r
         vdotx = ((velocity[a, 0] - velocity[b, 0]) * d0
                  + (velocity[a, 1] - velocity[b, 1]) * d1)
         gdotx = g[0] * d0 + g[1] * d1
         if three_d:
             vdotx += (velocity[a, 2] - velocity[b, 2]) * d2
             gdotx += g[2] * d2
-        rate += continuity_pair(mass[b], vdotx, dwdr, r)
+        rate += continuity_pair(mass[b], vdotx, grad)
         if kind[b] == KIND_FLUID:
             rate += density_diffusion_pair(mass[b], rho_a, density[b], hydro_scale * gdotx,
-                                           dwdr, r, diffusion)
+                                           grad, diffusion)
     drho[a] = rate
 
 
@@ -312,7 +312,8 @@ def momentum_pair(kernel, terms, state_a, state_b, vdotx, r2, fluid_b):
     and ``xw = W_ab / rho_ab`` for a fluid ``b`` (XSPH smooths among the fluid only). All
     three are symmetric in ``a <-> b`` while ``x_ab`` and ``v_ab`` change sign, so ``b``
     receives ``m_a`` times the same terms with the other sign (:func:`forces_half_at`).
-    Returns ``(g, lv, xw)``; ``lv`` and ``xw`` are zero when ``nu`` and ``xsph_eps`` are.
+    Returns ``(g, lv, xw, grad)``, ``grad = dW/dr / r`` for the continuity terms of
+    :func:`forces_half_at`; ``lv`` and ``xw`` are zero when ``nu`` and ``xsph_eps`` are.
 
     The pressure term reads ``p / rho^2`` of both particles, which the density,
     equation-of-state and wall passes store with the pressure: one division per particle
@@ -337,7 +338,7 @@ def momentum_pair(kernel, terms, state_a, state_b, vdotx, r2, fluid_b):
     xw = 0.0
     if xsph_eps > 0.0 and fluid_b:
         xw = xsph_pair(1.0, rho_a, rho_b, kernel.w_factor * f)
-    return coef * grad, lv, xw
+    return coef * grad, lv, xw, grad
 
 
 @sph_function(inline=True)
@@ -372,8 +373,8 @@ def forces_at(a, particles, kernel, terms, neighbours, acceleration, xsph):
             continue
         u0, u1 = va0 - velocity[b, 0], va1 - velocity[b, 1]
         u2 = va2 - velocity[b, 2] if three_d else 0.0
-        g, lv, xw = momentum_pair(kernel, terms, state_a, pair_state(particles, b),
-                                  u0 * d0 + u1 * d1 + u2 * d2, r2, kind[b] == KIND_FLUID)
+        g, lv, xw, _ = momentum_pair(kernel, terms, state_a, pair_state(particles, b),
+                                     u0 * d0 + u1 * d1 + u2 * d2, r2, kind[b] == KIND_FLUID)
         m_b = mass[b]
         f0 += m_b * (g * d0 + lv * u0)
         f1 += m_b * (g * d1 + lv * u1)
@@ -392,7 +393,7 @@ def forces_at(a, particles, kernel, terms, neighbours, acceleration, xsph):
 
 
 @sph_function(inline=True)
-def forces_half_at(a, particles, kernel, terms, neighbours, rank, acceleration, xsph):
+def forces_half_at(a, particles, kernel, terms, continuity, neighbours, blocks, layer):
     """:func:`forces_at` with each fluid pair visited once: fluid particle ``a`` takes the
     terms of :func:`momentum_pair` from its boundary neighbours and from its fluid
     neighbours ``b > a``, and adds those of each such ``b`` to ``b``'s rows with the
@@ -400,26 +401,39 @@ def forces_half_at(a, particles, kernel, terms, neighbours, rank, acceleration, 
     The fluid pair ``b < a`` is done from ``b``'s row, so every term of the gather is
     there once, summed in another order (equal to round-off).
 
-    ``acceleration`` and ``xsph`` have one row per fluid particle, row ``rank[a]`` for
-    particle ``a``, and are accumulated into (``+=``), not set; ``xsph`` gets the sum
-    without ``eps``. The CPU shell gives each block of rows its own pair of arrays, so
-    that no two threads add into one row, and sums them
-    (:func:`solver.backends.cpu.force_pass`). Half the pair evaluations of the gather.
+    With ``continuity.enabled`` (the "delta" scheme) the same visit also sums
+    :func:`continuity_at`'s rate of the carried density, whose pair terms are symmetric
+    (:func:`solver.core.physics.continuity_pair`,
+    :func:`solver.core.physics.density_diffusion_pair`): one sweep instead of two.
+
+    ``blocks`` is the CPU shell's :class:`solver.backends.cpu.PairBlocks`: the pass adds
+    (``+=``) into its ``layer`` of ``acceleration``, ``xsph`` and ``drho``, which have one
+    row per fluid particle, row ``rank[a]`` for particle ``a``; ``xsph`` gets the sum
+    without ``eps``. They are written through the record's tuple index
+    (``blocks[0][layer, row, k]``): numba drops writes to arrays taken from a tuple
+    inside a prange loop (module docstring). The CPU shell gives each block of rows its own arrays, so that no
+    two threads add into one row, and sums them (:func:`solver.backends.cpu.force_pass`).
     """
     kind = particles.kind
     if kind[a] != KIND_FLUID:
         return
     position, velocity, mass = particles.position, particles.velocity, particles.mass
+    rank = blocks.rank
     nbr, count, periodic, length = neighbours
     three_d = position.shape[1] == 3
     support2 = 4.0 * kernel.h * kernel.h
+    with_rate, diffusion = continuity.enabled, continuity.diffusion
+    hg0, hg1, hg2 = continuity.hydrostatic[0], continuity.hydrostatic[1], \
+        continuity.hydrostatic[2]
     # a's values in locals: the stores into b's rows below could alias them for LLVM,
     # which would then load them again for every pair
     state_a, m_a = pair_state(particles, a), mass[a]
+    rho_a = state_a[0]
     va0, va1 = velocity[a, 0], velocity[a, 1]
     va2 = velocity[a, 2] if three_d else 0.0
     f0 = f1 = f2 = 0.0
     s0 = s1 = s2 = 0.0
+    rate = 0.0
     for j in range(count[a]):
         b = neighbour(nbr, a, j)
         fluid_b = kind[b] == KIND_FLUID
@@ -430,8 +444,9 @@ def forces_half_at(a, particles, kernel, terms, neighbours, rank, acceleration, 
             continue
         u0, u1 = va0 - velocity[b, 0], va1 - velocity[b, 1]
         u2 = va2 - velocity[b, 2] if three_d else 0.0
-        g, lv, xw = momentum_pair(kernel, terms, state_a, pair_state(particles, b),
-                                  u0 * d0 + u1 * d1 + u2 * d2, r2, fluid_b)
+        vdotx = u0 * d0 + u1 * d1 + u2 * d2
+        state_b = pair_state(particles, b)
+        g, lv, xw, grad = momentum_pair(kernel, terms, state_a, state_b, vdotx, r2, fluid_b)
         m_b = mass[b]
         f0 += m_b * (g * d0 + lv * u0)
         f1 += m_b * (g * d1 + lv * u1)
@@ -439,23 +454,33 @@ def forces_half_at(a, particles, kernel, terms, neighbours, rank, acceleration, 
         s0 -= m_b * xw * u0
         s1 -= m_b * xw * u1
         s2 -= m_b * xw * u2
+        if with_rate:
+            rate += continuity_pair(m_b, vdotx, grad)
         if fluid_b:  # the reaction: x_ba = -x_ab, v_ba = -v_ab, m_a for m_b
             rb = rank[b]
-            acceleration[rb, 0] -= m_a * (g * d0 + lv * u0)
-            acceleration[rb, 1] -= m_a * (g * d1 + lv * u1)
-            xsph[rb, 0] += m_a * xw * u0
-            xsph[rb, 1] += m_a * xw * u1
+            blocks[0][layer, rb, 0] -= m_a * (g * d0 + lv * u0)
+            blocks[0][layer, rb, 1] -= m_a * (g * d1 + lv * u1)
+            blocks[1][layer, rb, 0] += m_a * xw * u0
+            blocks[1][layer, rb, 1] += m_a * xw * u1
             if three_d:
-                acceleration[rb, 2] -= m_a * (g * d2 + lv * u2)
-                xsph[rb, 2] += m_a * xw * u2
+                blocks[0][layer, rb, 2] -= m_a * (g * d2 + lv * u2)
+                blocks[1][layer, rb, 2] += m_a * xw * u2
+            if with_rate:
+                hydro_ba = hg0 * d0 + hg1 * d1 + hg2 * d2
+                rho_b = state_b[0]
+                rate += density_diffusion_pair(m_b, rho_a, rho_b, hydro_ba, grad, diffusion)
+                blocks[2][layer, rb] += continuity_pair(m_a, vdotx, grad) \
+                    + density_diffusion_pair(m_a, rho_b, rho_a, -hydro_ba, grad, diffusion)
     ra = rank[a]
-    acceleration[ra, 0] += f0
-    acceleration[ra, 1] += f1
-    xsph[ra, 0] += s0
-    xsph[ra, 1] += s1
+    blocks[0][layer, ra, 0] += f0
+    blocks[0][layer, ra, 1] += f1
+    blocks[1][layer, ra, 0] += s0
+    blocks[1][layer, ra, 1] += s1
     if three_d:
-        acceleration[ra, 2] += f2
-        xsph[ra, 2] += s2
+        blocks[0][layer, ra, 2] += f2
+        blocks[1][layer, ra, 2] += s2
+    if with_rate:
+        blocks[2][layer, ra] += rate
 
 
 @sph_function(inline=True)
@@ -535,6 +560,18 @@ def tracer_velocity_at(a, particles, kernel, neighbours, transport):
 
 
 # ---- the "corrected" scheme (docs/method.md §1, "Schemes") ------------------------------
+
+
+class ContinuityTerms(NamedTuple):
+    """The carried density's rate in the symmetric force pass (the "delta" scheme on the
+    CPU, :func:`forces_half_at`): whether it is computed (``enabled``), the density
+    diffusion ``diffusion = delta h c_s`` and ``hydrostatic`` (3,), ``-rho0 g / c_s^2``,
+    whose product with ``x_ab`` is the hydrostatic density difference ``rho_ba^H``
+    (:func:`continuity_at`)."""
+
+    enabled: bool
+    diffusion: float
+    hydrostatic: object
 
 
 class CorrectedTerms(NamedTuple):
@@ -788,7 +825,7 @@ def corrected_forces_at(a, particles, fluid, kernel, terms, neighbours, correcti
             diffusion += density_diffusion_pair(m_b, rho_a, rho_b,
                                                 hydro_scale * (g[0] * d0 + g[1] * d1
                                                                + g[2] * d2),
-                                                dwdr, r, terms.diffusion)
+                                                dwdr / r, terms.diffusion)
         if terms.xsph_eps > 0.0:
             xw = terms.xsph_eps * xsph_pair(m_b, rho_a, rho_b, kernel.w_factor
                                             * kernel_shape(kernel.kernel_id, r * inv_h))

@@ -105,15 +105,17 @@ def interpolation_weight(m_b, rho_b, w):
 
 
 @sph_function
-def continuity_pair(m_b, vdotx, dwdr, r):
+def continuity_pair(m_b, vdotx, grad):
     """Continuity equation, the term of neighbour ``b``:
-    ``drho_a/dt += m_b v_ab . grad_a W_ab = m_b (v_ab . x_ab) dW/dr / r``
-    (Monaghan 1992; the "delta" scheme integrates density with it instead of summing it)."""
-    return m_b * vdotx * dwdr / r
+    ``drho_a/dt += m_b v_ab . grad_a W_ab = m_b (v_ab . x_ab) dW/dr / r``, with
+    ``grad = dW/dr / r`` (Monaghan 1992; the "delta" scheme integrates density with it
+    instead of summing it). Symmetric in ``a <-> b``: ``b`` receives ``m_a`` times the
+    same ``vdotx grad``."""
+    return m_b * vdotx * grad
 
 
 @sph_function
-def density_diffusion_pair(m_b, rho_a, rho_b, hydrostatic_ba, dwdr, r, diffusion):
+def density_diffusion_pair(m_b, rho_a, rho_b, hydrostatic_ba, grad, diffusion):
     """delta-SPH density diffusion (Molteni & Colagrossi 2009; Antuono et al. 2010), the
     term of fluid neighbour ``b``:
 
@@ -121,11 +123,14 @@ def density_diffusion_pair(m_b, rho_a, rho_b, hydrostatic_ba, dwdr, r, diffusion
     ``psi_ab = 2 (rho_ba - rho_ba^H) x_ba / r^2``, ``V_b = m_b / rho_b``,
 
     with ``rho_ba = rho_b - rho_a`` and ``x_ba . grad_a W_ab = -r dW/dr``, so the term is
-    ``2 diffusion (rho_a - rho_b + rho_ba^H) dW/dr / r V_b`` (``diffusion = delta h c_s``).
+    ``2 diffusion (rho_a - rho_b + rho_ba^H) dW/dr / r V_b`` (``diffusion = delta h c_s``,
+    ``grad = dW/dr / r``). ``b``'s term is this one with ``a`` and ``b`` swapped
+    (``rho_ab^H = -rho_ba^H``): the pair exchanges density in proportion to
+    ``V_b`` and ``V_a``.
     ``hydrostatic_ba`` is the density difference the hydrostatic pressure alone gives
     between ``b`` and ``a`` (Fourtakas et al. 2019, as DualSPHysics ships it): diffusing
     only the dynamic part keeps a column at rest from drifting. It smooths the
     high-frequency density noise of the continuity equation and is second order in ``h``
     where the density is smooth (Antuono et al. 2010).
     """
-    return 2.0 * diffusion * (rho_a - rho_b + hydrostatic_ba) * dwdr / r * m_b / rho_b
+    return 2.0 * diffusion * (rho_a - rho_b + hydrostatic_ba) * grad * m_b / rho_b

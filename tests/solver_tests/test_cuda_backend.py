@@ -9,12 +9,13 @@ thread, so the scenes are tiny (64-100 particles) and a few steps long.
 What is compared, and to what tolerance (``tests/cuda_tools/cuda_parity.py`` says why in full):
 
 * float64 under the simulator: **exactly equal** where both backends run the same loop (the
-  corrected scheme's passes, density, walls, continuity, tracers, integration). The device
+  corrected scheme's passes, density, walls, tracers, integration). The device
   keeps the CPU's neighbour order (its cell sort is made stable) and the simulator performs
   the same IEEE operations in the same order, so any difference at all would be a
   transcription error in a kernel. The symmetric force is the exception: the CPU visits
   each fluid pair once and adds its terms to both particles
-  (:func:`solver.backends.cpu.force_pass`), the device gathers them per particle, so
+  (:func:`solver.backends.cpu.force_pass`; in the delta scheme with the density rate of
+  the continuity equation), the device gathers them per particle, so
   the same terms are summed in another order: equal to :data:`ROUND_OFF` of each field's
   scale (measured: 6e-15 relative after two steps). A transcription error in one term of
   one pair would be of the order of that term. On a real GPU, fused multiply-adds and libdevice's last-bit differences make it not

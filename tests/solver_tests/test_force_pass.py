@@ -1,11 +1,13 @@
 """The CPU's symmetric force pass, which visits each fluid pair once
-(solver.backends.cpu.force_pass), against the per-particle gather the CUDA backend runs
-(solver.backends.passes.forces_at), on disordered states with every pair term switched on.
+(solver.backends.cpu.force_pass), against the per-particle gathers the CUDA backend runs
+(solver.backends.passes.forces_at, and continuity_at for the delta scheme's density rate,
+which the CPU sums in the same sweep), on disordered states with every pair term switched
+on.
 
 The two add the same terms in another order, so they agree to round-off: 1e-13 of the
-largest acceleration and XSPH correction (measured: about 2e-15 in 2D and 3D). A
-transcription error in one term of one pair, or a pair counted twice or missed, is of the
-order of the term, 1e-3 or more of the largest.
+largest acceleration, XSPH correction and density rate (measured: about 2e-15 in 2D and
+3D). A transcription error in one term of one pair, or a pair counted twice or missed, is
+of the order of the term, 1e-3 or more of the largest.
 """
 
 from __future__ import annotations
@@ -37,6 +39,10 @@ CASES = {
     "taylor_green_2d": ("taylor_green_2d", {"spacing": 1 / 24, "numerics.scheme": "paper",
                                             "numerics.alpha": 0.1, "numerics.xsph_eps": 0.5},
                         20),
+    # the delta scheme: continuity and density diffusion in the same sweep
+    "dam_break_2d_delta": ("dam_break_2d", {"spacing": 0.05, "numerics.scheme": "delta",
+                                            "fluid.viscosity": 1e-3}, 30),
+    "dam_break_3d_delta": ("dam_break_3d", {"spacing": 0.1, "numerics.scheme": "delta"}, 20),
 }
 
 
@@ -56,13 +62,20 @@ def _developed(case):
 
 
 def _both(stepper, x, v):
-    records = (stepper._particles(x, v), stepper._kernel_record, stepper._pair_record,
-               stepper._neighbour_record())
+    """``(rows, gathered, halved)``: the rates of both passes, ``(acceleration, xsph,
+    drho)`` (``drho`` zero without the delta scheme)."""
+    particles, neighbours = stepper._particles(x, v), stepper._neighbour_record()
+    records = (particles, stepper._kernel_record, stepper._pair_record, neighbours)
     rows = stepper._fluid_rows
-    gathered = (np.zeros_like(stepper.acceleration), np.zeros_like(stepper.xsph))
-    gather_force_pass(*records, *gathered, rows)
-    halved = (np.zeros_like(stepper.acceleration), np.zeros_like(stepper.xsph))
-    cpu.force_pass(*records, stepper._pair_blocks, halved, rows)
+    gathered = (np.zeros_like(stepper.acceleration), np.zeros_like(stepper.xsph),
+                np.zeros_like(stepper.density))
+    gather_force_pass(*records, *gathered[:2], rows)
+    continuity = stepper._continuity_record
+    if continuity.enabled:
+        cpu.continuity_pass(particles, stepper._fluid, stepper._kernel_record,
+                            continuity.diffusion, neighbours, gathered[2])
+    halved = tuple(np.zeros_like(g) for g in gathered)
+    cpu.force_pass(*records[:3], continuity, neighbours, stepper._pair_blocks, halved, rows)
     return rows, gathered, halved
 
 
@@ -72,7 +85,12 @@ def test_each_pair_once_equals_the_gather(case):
     terms = stepper._pair_record
     assert terms.alpha > 0 and terms.xsph_eps > 0
     rows, gathered, halved = _both(stepper, x, v)
-    for name, g, h in zip(("acceleration", "xsph"), gathered, halved):
+    names = ("acceleration", "xsph", "drho")
+    assert stepper._continuity_record.enabled == case.endswith("delta")
+    if not case.endswith("delta"):
+        names = names[:2]
+        assert not np.any(halved[2])
+    for name, g, h in zip(names, gathered, halved):
         scale = np.abs(g[rows]).max()
         assert scale > 0, name
         np.testing.assert_allclose(h[rows], g[rows], rtol=0, atol=1e-13 * scale, err_msg=name)
@@ -81,7 +99,7 @@ def test_each_pair_once_equals_the_gather(case):
 def test_the_result_does_not_depend_on_the_thread_count():
     """The rows are cut into a fixed number of blocks (cpu.PAIR_BLOCKS), not one per
     thread: one thread and two give the same bits."""
-    stepper, x, v = _developed("dam_break_2d")
+    stepper, x, v = _developed("dam_break_2d_delta")
     threads = numba.get_num_threads()
     try:
         numba.set_num_threads(1)

@@ -55,7 +55,10 @@ def test_only_the_declared_scheme_runs():
     paper = _stepper("taylor_green_2d", dict(TINY_TG, **{"numerics.scheme": "paper"}))
     delta = _stepper("taylor_green_2d", dict(TINY_TG, **{"numerics.scheme": "delta"}))
     assert [n for n, _ in paper.stages] == ["neighbours", "density", "forces"]
-    assert [n for n, _ in delta.stages] == ["neighbours", "density", "continuity", "forces"]
+    # The CPU backend sums delta's continuity rate in the force sweep (one pair loop);
+    # a backend that does not fuse it runs a separate continuity stage.
+    assert [n for n, _ in delta.stages] == ["neighbours", "density", "forces"]
+    assert delta._fused_rate()
     assert paper.stages[1][1] == paper._density
     assert delta.stages[1][1] == delta._equation_of_state
     assert not hasattr(paper, "_drho")

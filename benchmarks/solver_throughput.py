@@ -74,6 +74,7 @@ every rate moves with it. ``--json FILE`` writes every number.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import os
@@ -162,21 +163,24 @@ class VisitCounter:
 
 
 # ---- the child: one measured run ---------------------------------------------------------
-def _scene(spacing, neighbours, precision, end_time):
+def _scene(spacing, neighbours, precision, end_time, scheme=None):
+    """``dam_break_3d`` at these settings; ``scheme`` None keeps the scene's own."""
     import solver
 
-    return solver.load_scene("dam_break_3d", overrides={
-        "spacing": spacing, "neighbours": neighbours, "end_time": end_time,
-        "numerics.precision": precision})
+    overrides = {"spacing": spacing, "neighbours": neighbours, "end_time": end_time,
+                 "numerics.precision": precision}
+    if scheme is not None:
+        overrides["numerics.scheme"] = scheme
+    return solver.load_scene("dam_break_3d", overrides=overrides)
 
 
-def _warm_up(neighbours, precision):
+def _warm_up(neighbours, precision, scheme=None):
     """Step a tiny copy of the scene (about 600 fluid particles), a list rebuild included,
     so that every compiled function of a step is compiled or loaded before the timing."""
     from solver.geometry import build_particles
     from solver.integrator import Stepper
 
-    scene = _scene(0.15, neighbours, precision, 1.0)
+    scene = _scene(0.15, neighbours, precision, 1.0, scheme)
     stepper = Stepper(scene, build_particles(scene))
     VisitCounter(stepper)
     stepper.initialise()
@@ -234,11 +238,12 @@ def one_run(config):
     developing = config["protocol"] == "developing"
     end_time = config["end_time"] if developing else 10.0
     t0 = time.perf_counter()
-    _warm_up(config["neighbours"], config["precision"])
+    _warm_up(config["neighbours"], config["precision"], config.get("scheme"))
     warm = time.perf_counter() - t0
 
     default_interval = _scene(0.05, 55, "float64", 0.8).output_interval
-    scene = _scene(config["spacing"], config["neighbours"], config["precision"], end_time)
+    scene = _scene(config["spacing"], config["neighbours"], config["precision"], end_time,
+                   config.get("scheme"))
     particles = build_particles(scene)
     t0 = time.perf_counter()
     stepper = Stepper(scene, particles)
@@ -266,7 +271,9 @@ def one_run(config):
     evals = counter.evaluations
     fe, fw, we, ww = (int(t) for t in counter.totals)
     sweeps = {}
-    for name, entries, within in (("density", fe, fw), ("walls", we, ww), ("forces", fe, fw)):
+    gathers = (("density", fe, fw), ("continuity", fe, fw), ("walls", we, ww),
+               ("forces", fe, fw))
+    for name, entries, within in gathers:
         if name not in stage:
             continue
         sweeps[name] = {
@@ -280,6 +287,7 @@ def one_run(config):
     all_entries = sum(s["entries_per_evaluation"] for s in sweeps.values()) * evals
     result = {
         "code": "ours", "protocol": config["protocol"], "precision": config["precision"],
+        "scheme": scene.numerics.scheme,
         "threads": config["threads"], "spacing": config["spacing"],
         "smoothing_length": stepper.kernel.h, "neighbours_target": config["neighbours"],
         "particles": n, "fluid": fluid, "walls": n - fluid,
@@ -338,7 +346,7 @@ def _uptime():
 def print_ours(r):
     out = r.get("output", {})
     share = f"{100 * out['share']:.2f}%" if "share" in out else out.get("error", "-")
-    print(f"ours {r['precision']}: {r['fluid']:,} fluid + {r['walls']:,} wall particles, "
+    print(f"ours {r.get('scheme', '')} {r['precision']}: {r['fluid']:,} fluid + {r['walls']:,} wall particles, "
           f"h = {r['smoothing_length']:.4g} m, {r['mean_neighbours']:.1f} neighbours "
           f"(skin entries {100 * r['skin_fraction']:.0f}% of the fluid rows' list)")
     print(f"  {r['steps']:,} steps, {r['list_builds']} list builds, t = "
@@ -414,6 +422,9 @@ def main():
     parser.add_argument("--steps", type=int, default=100, help="rest: steps (default 100)")
     parser.add_argument("--neighbours", type=float, default=80.0)
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--scheme", nargs="+", default=[None],
+                        choices=["paper", "delta", "corrected"],
+                        help="numerics.scheme (default: the scene's own)")
     parser.add_argument("--precision", nargs="+", default=["float64", "float32"],
                         choices=["float64", "float32"])
     parser.add_argument("--repeat", type=int, default=1,
@@ -453,8 +464,8 @@ def main():
     for size in args.fluid:
         dx = args.pysph_dx or pysph_dx_for(size)
         for rep in range(args.repeat):
-            for precision in args.precision:
-                config = {"protocol": args.protocol, "spacing": spacing_for(size),
+            for scheme, precision in itertools.product(args.scheme, args.precision):
+                config = {"scheme": scheme, "protocol": args.protocol, "spacing": spacing_for(size),
                           "steps": args.steps, "end_time": args.end_time,
                           "neighbours": args.neighbours, "threads": args.threads,
                           "precision": precision, "frames": args.frames, "limit": args.limit,

@@ -274,7 +274,8 @@ def one_run(config):
     gathers = (("density", fe, fw), ("continuity", fe, fw), ("walls", we, ww),
                ("forces", fe, fw))
     for name, entries, within in gathers:
-        if name not in stage:
+        # The carried-density schemes' "density" stage is only their equation of state.
+        if name not in stage or (name == "density" and stepper.continuity):
             continue
         sweeps[name] = {
             "entries_per_evaluation": entries / evals, "within_per_evaluation": within / evals,
@@ -378,10 +379,15 @@ def print_ours(r):
         print(f"  output: {share}")
 
 
+def _pairs_per_second(sweeps, name):
+    """A sweep's pairs in support per second, or "-" for a scheme without that sweep."""
+    return f"{sweeps[name]['within_per_second']:.3g}" if name in sweeps else "-"
+
+
 def summary_table(results, pysph):
     best = {}
     for r in results:
-        key = r["precision"]
+        key = f"{r.get('scheme', '')} {r['precision']}".strip()
         if key not in best or r["fluid_particle_steps_per_second"] > \
                 best[key]["fluid_particle_steps_per_second"]:
             best[key] = r
@@ -399,8 +405,7 @@ def summary_table(results, pysph):
         print(f"| ours {key} | {r['fluid']:,} | {r['steps']:,} | {r['list_builds']} | "
               f"{r['fluid_particle_steps_per_second']:.3g} | "
               f"{r['particle_steps_per_second']:.3g} | "
-              f"{sw['density']['within_per_second']:.3g} | "
-              f"{sw['forces']['within_per_second']:.3g} | "
+              f"{_pairs_per_second(sw, 'density')} | {_pairs_per_second(sw, 'forces')} | "
               f"{100 * sw['forces']['limit_ratio']:.1f}% | "
               f"{r['simulated_per_wall_second']:.3g} | {r['peak_rss_mib']:.0f} | "
               f"{output} | {ratio} |")
@@ -492,12 +497,14 @@ def main():
                 record.setdefault("ratio_to_pysph", {})[f"{size:g} {key}"] = (
                     r["fluid_particle_steps_per_second"]
                     / base["fluid_particle_steps_per_second"])
-            pairs = [(r, p) for r in results for p in pysph
-                     if r["repeat"] == p["repeat"] and r["target_fluid"] == p["target_fluid"] == size
-                     and r["precision"] == "float64"]
-            print("ratio ours float64 / PySPH, each repetition: " + ", ".join(
-                f"{r['fluid_particle_steps_per_second'] / p['fluid_particle_steps_per_second']:.2f}"
-                for r, p in pairs))
+            for scheme in dict.fromkeys(r.get("scheme", "") for r in results):
+                pairs = [(r, p) for r in results for p in pysph
+                         if r["repeat"] == p["repeat"] and r.get("scheme", "") == scheme
+                         and r["target_fluid"] == p["target_fluid"] == size
+                         and r["precision"] == "float64"]
+                print(f"ratio ours {scheme} float64 / PySPH, each repetition: " + ", ".join(
+                    f"{r['fluid_particle_steps_per_second'] / p['fluid_particle_steps_per_second']:.2f}"
+                    for r, p in pairs))
     after = _uptime()
     print(f"# after: {after['uptime']}")
     record.update(ours=results, pysph=pysph, load_after=after)

@@ -402,22 +402,19 @@ def run_dam_break_3d_throughput(settings, workdir):
     steps, threads = int(settings["steps"]), int(settings["threads"])
     if settings["code"] == "pysph":
         return _pysph_dam_break_3d(settings["python"], steps, threads)
-    # solver_throughput's child loads dam_break_3d with its own scheme (it takes no scheme
-    # override): run only if that is the plan's.
-    import solver
-
-    scheme = solver.load_scene("dam_break_3d").numerics.scheme
-    if scheme != settings["scheme"]:
-        raise ValueError(f"dam_break_3d runs {scheme!r}, the plan asks {settings['scheme']!r}")
-    cmd = [sys.executable, str(REPO / "benchmarks" / "solver_throughput.py"), "--child",
-           str(st.spacing_for(float(settings["fluid_particles"]))), str(steps),
-           str(settings["neighbours"]), str(threads), "0", settings["precision"]]
+    config = {"scheme": settings["scheme"], "protocol": "rest",
+              "spacing": st.spacing_for(float(settings["fluid_particles"])), "steps": steps,
+              "end_time": 10.0, "neighbours": float(settings["neighbours"]),
+              "threads": threads, "precision": settings["precision"], "frames": 1,
+              "limit": st.PAIR_LIMIT, "rebuild_every_step": False}
+    cmd = [sys.executable, str(REPO / "benchmarks" / "solver_throughput.py"), "--child-config",
+           __import__("json").dumps(config)]
     line = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
     r = __import__("json").loads(line.strip().splitlines()[-1])
     return {"wall_seconds": r["seconds"], "timed": "the steps after a warm step",
             "particles": r["particles"], "steps": steps, "fluid_particles": r["fluid"],
             "particle_steps_per_second": r["particle_steps_per_second"],
-            "error_measure": "none (throughput)", "scheme_applied": scheme}
+            "error_measure": "none (throughput)", "scheme_applied": r["scheme"]}
 
 
 CASES = {"taylor_green": run_taylor_green, "dam_break": run_dam_break,

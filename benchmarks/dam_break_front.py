@@ -1,0 +1,110 @@
+"""Which scheme puts the dam break's surge front closer to Martin & Moyce (1952), at what cost?
+
+Run by hand (not a test; about 4 minutes on 2 cores for the defaults)::
+
+    python benchmarks/dam_break_front.py
+    python benchmarks/dam_break_front.py --cases 2d:25 3d:20 --schemes paper delta
+
+Each case is ``SCENE:a/dx`` (``2d`` is ``dam_break_2d``, ``3d`` is ``dam_break_3d``, with
+a = 1 m). Each runs to T = t sqrt(2 g / a) = 3.4, past the last point of Martin & Moyce's
+Table 2 (tests/data/reference/, T = 0.41 .. 3.33), under each scheme, and prints the front
+``Z = (x_front + dx/2) / a`` against the table, as tests/solver_tests/test_validation.py
+checks it: the largest and the RMS difference over the table in units of a, and the
+established surge speed dZ/dT over T in [1.5, 3] as a ratio to theirs. The wall time is
+the whole run (set-up included, numba's cache warm).
+
+Measured (2026-12-24, 2 threads, load ~1.5, this script's runs alone; the same numbers
+in a second run, wall times within 20% for the short 2D runs):
+
+| case | paper: max / RMS / speed | delta: max / RMS / speed | delta's wall time |
+|---|---|---|---|
+| 2D, a/dx 25 | 0.145 a / 0.085 a / 0.892 | 0.183 a / 0.107 a / 0.909 | 0.83x |
+| 2D, a/dx 40 | 0.177 a / 0.111 a / 0.928 | 0.202 a / 0.138 a / 0.934 | 0.86x |
+| 3D, a/dx 12.5 (the main job) | 0.357 a / 0.177 a / 0.830 | 0.243 a / 0.119 a / 0.847 | 0.93x |
+| 3D, a/dx 20 (the scene's) | 0.181 a / 0.107 a / 0.856 | 0.203 a / 0.116 a / 0.861 | 0.93x |
+
+Both schemes run ahead of the measured front early on (M&M's gate and floor friction hold
+the real front back) and below its speed later. The delta scheme is cheaper per step (no
+summation-density sweep) and closer at coarse spacings (a/dx <= 12.5; also a/dx 10 in
+docs/speed_accuracy.md: 0.234 a against 0.368 a), but at the scenes' own spacings the paper
+scheme's front is as close or closer, and the surge speeds agree within 2%: the dam-break
+scenes keep the paper scheme (README, "Schemes").
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import solver
+from flowstruct import open_history
+
+G, A = 9.81, 1.0  # gravity [m s-2]; the column width a [m] of the bundled scenes
+REFERENCE = (Path(__file__).resolve().parents[1] / "tests" / "data" / "reference"
+             / "martin_moyce_1952_n2_2_front_table2.csv")
+SCENES = {"2d": "dam_break_2d", "3d": "dam_break_3d"}
+
+
+def read_front_table() -> np.ndarray:
+    """Martin & Moyce's Table 2 (n^2 = 2): columns T and Z."""
+    lines = [line for line in REFERENCE.read_text(encoding="utf-8").splitlines()
+             if not line.startswith("#")]
+    return np.genfromtxt(lines, delimiter=",", names=True, dtype=None, encoding=None)
+
+
+def front_errors(scene, ds, table) -> dict:
+    """The front against the table: max and RMS |dZ| [a], surge speed ratio over T 1.5-3."""
+    fluid = ds.kind.values == 0
+    front = ds.position.values[:, fluid, 0].max(axis=1) + 0.5 * scene.spacing
+    T = ds.time.values * math.sqrt(2 * G / A)
+    simulated = np.interp(table["T"], T, front / A)
+    miss = simulated - table["Z"]
+    late = (table["T"] >= 1.5) & (table["T"] <= 3.0)
+    speed = np.polyfit(table["T"][late], simulated[late], 1)[0]
+    measured = np.polyfit(table["T"][late], table["Z"][late], 1)[0]
+    return {"max": float(np.abs(miss).max()), "rms": float(np.sqrt(np.mean(miss**2))),
+            "speed_ratio": float(speed / measured)}
+
+
+def run_case(case: str, scheme: str, table, folder: Path) -> dict:
+    """One run of ``case`` (``2d:25``) under ``scheme``: its front errors and wall time."""
+    key, a_over_dx = case.split(":")
+    scene = solver.load_scene(SCENES[key], {
+        "spacing": A / float(a_over_dx), "end_time": 3.4 / math.sqrt(2 * G / A),
+        "output_interval": 0.01, "numerics.scheme": scheme})
+    out = folder / f"{key}_{a_over_dx}_{scheme}.nc"
+    start = time.perf_counter()
+    summary = solver.run(scene, out, progress=False, overwrite=True)
+    wall = time.perf_counter() - start
+    with open_history(out) as ds:
+        errors = front_errors(scene, ds, table)
+    return {"case": case, "scheme": scheme, "wall": wall, "steps": summary.steps, **errors}
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cases", nargs="+", default=["2d:25", "2d:40", "3d:12.5", "3d:20"],
+                        help="SCENE:a/dx, SCENE 2d or 3d (default 2d:25 2d:40 3d:12.5 3d:20)")
+    parser.add_argument("--schemes", nargs="+", default=["paper", "delta"])
+    args = parser.parse_args()
+    table = read_front_table()
+    # The impact's peak speed passes c_s / 10 for a moment (the solver's Mach warning).
+    warnings.filterwarnings("ignore", message=r"\|v\|max")
+    print("| case | scheme | max |dZ| [a] | RMS |dZ| [a] | surge speed / M&M | steps | wall s |")
+    print("|---|---|---|---|---|---|---|")
+    with tempfile.TemporaryDirectory() as folder:
+        for case in args.cases:
+            for scheme in args.schemes:
+                r = run_case(case, scheme, table, Path(folder))
+                print(f"| {r['case']} | {r['scheme']} | {r['max']:.3f} | {r['rms']:.3f} | "
+                      f"{r['speed_ratio']:.3f} | {r['steps']:,} | {r['wall']:.1f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -5,6 +5,7 @@ Run by hand (not a test); the coarse version runs in CI through notebooks/test_c
     python benchmarks/test_case_1.py                              # spacing 0.05 m, 2 alphas
     python benchmarks/test_case_1.py --spacing 0.027 --alpha 0.1 0.3 1.0 --workers 3
     python benchmarks/test_case_1.py --spacing 0.1 --out-dir /tmp/tc1    # a quick look
+    python benchmarks/test_case_1.py --spacing 0.1 --scheme delta        # another scheme
 
 Runs the scene ``test_case_1`` once per alpha (in parallel, one process each, through
 :func:`flowstruct.sweep.run_sweep`) until ``--after`` seconds after the inlet closes, then
@@ -36,6 +37,8 @@ def main(argv=None) -> int:
                         help="parallel runs (default: one per alpha, at most the cores)")
     parser.add_argument("--bins", type=int, default=60)
     parser.add_argument("--out-dir", default=None, help="keep the histories here")
+    parser.add_argument("--scheme", default="paper",
+                        help="numerics.scheme (default paper, the scene's own)")
     args = parser.parse_args(argv)
 
     import solver
@@ -43,21 +46,22 @@ def main(argv=None) -> int:
     from solver.geometry import build_particles
     from solver.inlet import Inlet
 
-    scene = solver.load_scene("test_case_1", overrides={"spacing": args.spacing})
+    base = {"spacing": args.spacing, "numerics.scheme": args.scheme}
+    scene = solver.load_scene("test_case_1", overrides=base)
     particles = build_particles(scene)
     inlet = Inlet(scene, first_id=particles.id.size,
                   initial_fluid_mass=float(particles.mass[particles.kind == 0].sum()))
     t_close = inlet.closing_time
     t_end = round(t_close + args.after, 6)
     n_fluid_end = int((particles.kind == 0).sum()) + inlet.capacity
-    print(f"# Test Case I, spacing {args.spacing} m: {n_fluid_end:,} fluid particles at the "
+    print(f"# Test Case I, spacing {args.spacing} m, scheme {args.scheme}: {n_fluid_end:,} fluid particles at the "
           f"end, {int((particles.kind == 1).sum()):,} wall particles; {inlet.describe()}")
     print(f"# inlet closes at t = {t_close:.3f} s; runs end at {t_end:.3f} s")
 
     out_dir = Path(args.out_dir) if args.out_dir else Path(tempfile.mkdtemp(prefix="tc1_"))
     t0 = time.perf_counter()
     runs = run_sweep("test_case_1", {"numerics.alpha": args.alpha}, out_dir,
-                     overrides={"spacing": args.spacing, "end_time": t_end},
+                     overrides={**base, "end_time": t_end},
                      n_workers=args.workers, threads_per_worker=1, progress=False)
     sweep_seconds = time.perf_counter() - t0
     print(f"# runs ({sweep_seconds:.1f} s wall for all, in parallel):")

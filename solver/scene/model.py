@@ -141,8 +141,9 @@ class Numerics:
     ``max_density_deviation`` stops the run (:class:`solver.SimulationError`, the history
     ending at the last good frame) when, at an output frame, some fluid particle is
     compressed beyond ``rho/rho0 - 1 > max_density_deviation`` (docs/method.md §1: weak
-    compressibility; only compression counts, because summation density drops at a free
-    surface without any error); 0 or ``inf`` switches the check off. The default, 0.25,
+    compressibility; under summation density only compression counts, because it drops at
+    a free surface without any error; the schemes that carry their density also stop on
+    ``1 - rho/rho0 > max_density_deviation``); 0 or ``inf`` switches the check off. The default, 0.25,
     lets through the local spikes of an impact (15 % where the bundled dam break's surge
     hits the far wall at c_s = 10 sqrt(2 g H)) and stops a c_s far too small (66 % at once
     for the dam break at c_s = 2 m/s, Mach 7). A run also warns once

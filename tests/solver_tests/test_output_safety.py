@@ -228,6 +228,25 @@ def test_a_compressed_fluid_stops_the_run_before_its_first_frame(tmp_path):
     assert out.read_bytes() == b"an earlier history"  # nothing good to replace it with
     assert _leftovers(out) == []
 
+def test_a_carried_density_that_falls_stops_the_run_at_the_last_good_frame(tmp_path):
+    # Test Case I's jet under the delta scheme: its carried density stretches to 0.75 rho0
+    # by t = 0.35 s at this spacing (0.7 later, before the jet breaks through the floor at
+    # t ~ 0.9 s). The paper's summation density, which drops at any free surface, is held
+    # to compression only and runs on.
+    overrides = {"spacing": 0.15, "end_time": 0.4, "output_interval": 0.05,
+                 "numerics.max_density_deviation": 0.25}
+    out = tmp_path / "jet.nc"
+    delta = solver.load_scene("test_case_1", {**overrides, "numerics.scheme": "delta"})
+    with pytest.raises(solver.SimulationError, match=r"fell to 0\.7.*scheme = \"delta\""):
+        solver.run(delta, out, progress=False)
+    ds = open_history(out)
+    fluid = ds.kind.values == 0
+    assert 2 <= ds.sizes["time"] < 9
+    assert np.nanmin(ds.density.values[:, fluid]) / 1000.0 >= 0.75
+    paper = solver.load_scene("test_case_1", {**overrides, "numerics.scheme": "paper"})
+    assert solver.run(paper, tmp_path / "paper.nc", progress=False).status == "completed"
+
+
 
 @pytest.mark.slow
 def test_a_compressed_fluid_stops_the_run_at_the_last_good_frame(tmp_path):

@@ -71,6 +71,12 @@ def main(argv=None) -> int:
               f"{float(r.wall_seconds):.1f} s, "
               f"{float(r.particle_steps_per_second):.3g} particle-steps/s")
 
+    failed = [float(a) for a in runs.alpha.values
+              if str(runs.sel(alpha=a).status.values) != "completed"]
+    if failed:  # e.g. the delta scheme's jet, which breaks through the floor (README)
+        print(f"# no Fig. 7 numbers: the runs at alpha {failed} did not complete")
+        return 1
+
     t0 = time.perf_counter()
     sweep = analyse_sweep(runs, args.eps_A, time_range=(t_close - 1e-9, t_end + 1e-9),
                           bins=args.bins, progress=False)

@@ -13,7 +13,9 @@ reduces the frames from the closing time on to Q-R PDFs over eps_A
 (:func:`flowstruct.sweep.analyse_sweep`). Prints, per run, the particles, steps, wall time
 and particle-steps per second; the variance of R over (alpha, eps_A) (Fig. 7) and whether
 it falls along each axis; the reduction's wall time and the peak memory of this process.
-The paper's size is about 200,000 fluid particles: ``--spacing 0.027``.
+The paper's size is about 200,000 fluid particles: ``--spacing 0.027``. Under
+``--scheme delta`` the jet breaks through the floor at 0.1 m and finer, and the script says
+which runs did not complete (README, "Schemes", where both schemes' numbers stand).
 """
 
 from __future__ import annotations

@@ -12,6 +12,16 @@ The steps of notebooks/test_cases_2_3.ipynb for Test Case II, once per ``numeric
 2.5 dx of it, and follow both for ``--follow`` s. Prints the ratio of the SPH-SPH couples'
 relative dispersion (eq. 30) to the parent-child couples', at the end and averaged over the
 followed time: the paper reports about two orders of magnitude in Test Case II.
+
+Measured (2026-12-24, 2 threads, load ~1.5):
+
+| spacing | paper: end (mean) | delta: end (mean) | corrected |
+|---|---|---|---|
+| 0.07 m | 3.65 (5.72), 63 marked, 26 s | 2.47 (3.76), 61 marked, 14 s | stops at t = 0.94 s: a particle leaves through the floor |
+| 0.045 m | 4.03 (6.29), 67 marked, 80 s | 3.75 (6.18), 67 marked, 97 s | not run |
+
+The ratio does not depend on the scheme at 0.045 m; the gap to the paper's ~100 is not the
+scheme's (README, "Schemes").
 """
 
 from __future__ import annotations

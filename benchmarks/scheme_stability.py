@@ -21,6 +21,15 @@ its own error (``SimulationError``: non-finite values, escaped particles, a dens
 deviation past ``numerics.max_density_deviation``, a CFL violation): the message is printed,
 so the table shows which limit each setting hit. Any other exception is a bug and is
 printed as such (**crashed**).
+
+Measured (2026-12-24, 2 threads, load ~1.5-2; the defaults, and ``--end-time 0.8 --nx 25``):
+no run crashed. At t = 0.2 every scheme is stable at nx = 25 to 200, at c_s = 10 and 20 U,
+at every time-step factor and in float32, except the paper scheme's Taylor-Green at
+cfl = 1 (density guard). To t = 0.8: the paper scheme's Taylor-Green stops at cfl 0.75 and
+1 (rho/rho0 - 1 = 0.90 and 0.76); the dam break (a/20, past the far-wall impact) runs at
+every factor under paper and delta; the corrected scheme's stops at cfl 0.1, 0.25, 0.75
+(its density falls to 0.45, 0.05, 0.34 rho0) and 1 and in float32 (a particle leaves the
+domain at t = 0.77 s), and runs at 0.5. The README's table has the errors.
 """
 
 from __future__ import annotations

@@ -73,7 +73,8 @@ CASES = {
     "taylor_green_2d_corrected": ("taylor_green_2d", {"spacing": 0.125, "neighbours": 16,
                                                       "numerics.scheme": "corrected"}, 2),
     # 3D: walls on five faces, gravity.
-    "still_water_3d": ("still_water_3d", {"spacing": 0.125, "wall.0.layers": 1,
+    "still_water_3d": ("still_water_3d", {"spacing": 0.125, "neighbours": 55,
+                                          "wall.0.layers": 1,
                                           "wall.0.upper": [0.5, 0.5, 0.375],
                                           "domain.lower": [-0.2, -0.2, -0.2],
                                           "domain.upper": [0.7, 0.7, 0.6]}, 2),

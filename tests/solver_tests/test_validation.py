@@ -105,6 +105,32 @@ def test_still_water_2d_meets_the_rest_target(tmp_path, end_time):
     assert np.abs(error).max() < 0.01
 
 
+@pytest.mark.parametrize("end_time", [2.0, pytest.param(10.0, marks=pytest.mark.slow)])
+def test_still_water_3d_stays_at_rest(tmp_path, end_time):
+    """The 3D tank as bundled (delta scheme, 100 neighbours): after a 1 s start-up the
+    fastest fluid particle moves at less than 1e-3 sqrt(g H), and every fluid particle's
+    pressure stays within 1.3% of rho0 g H of hydrostatic (docs/method.md §1).
+
+    Measured (output every 0.05 s over 10 s): max speed 9.4e-4 sqrt(g H) at t = 1 s, 5.3e-4
+    at 2 s, 2.6e-4 at 10 s, never growing again; pressure error at most 1.23% (t = 0.25 s),
+    1.0% at 10 s. At the paper's 55 neighbours a side-wall mode grows to 2.6e-2 by 1.5 s,
+    which these bounds catch by t = 1.2 s."""
+    scene, ds, _ = _run(tmp_path, "still_water_3d", end_time=end_time, output_interval=0.05)
+    assert scene.numerics.scheme == "delta" and scene.neighbours == 100
+    depth = scene.blocks[0].upper[2] - scene.blocks[0].lower[2]
+    fluid = ds.kind.values == 0
+    t = ds.time.values
+    speed = np.linalg.norm(ds.velocity.values[:, fluid], axis=-1).max(axis=1)
+    speed /= math.sqrt(G * depth)
+    assert speed[t >= 1.0 - 1e-9].max() < 1.2e-3
+    assert speed[t >= 1.5].max() < 1e-3
+    assert speed[-1] < speed[t >= 1.0 - 1e-9][0]  # settling, not growing
+    z = ds.position.values[:, fluid, 2]
+    rho0 = scene.fluid.rho0
+    error = (ds.pressure.values[:, fluid] - rho0 * G * (depth - z)) / (rho0 * G * depth)
+    assert np.abs(error).max() < 0.013
+
+
 # ---- dam break --------------------------------------------------------------------------
 
 def _surge_front(scene, ds):

@@ -81,23 +81,23 @@ def test_still_water_stays_still_with_hydrostatic_pressure(tmp_path, name, overr
 @pytest.mark.parametrize("end_time", [2.0, pytest.param(10.0, marks=pytest.mark.slow)])
 def test_still_water_2d_meets_the_rest_target(tmp_path, end_time):
     """The still-water target of docs/method.md §1, at the scene's own spacing and scheme
-    ("delta"): after the start-up the fastest fluid particle moves at less than
-    1e-3 sqrt(g H), and at every frame every fluid particle's pressure is within 1% of
-    rho0 g H of the hydrostatic rho0 g (H - y).
+    ("delta", no pressure clamp): at every frame the fastest fluid particle moves at less
+    than 1e-3 sqrt(g H), and every fluid particle's pressure is within 1% of rho0 g H of
+    the hydrostatic rho0 g (H - y).
 
-    Measured (output every 0.05 s over 10 s): max speed 7.2e-4 sqrt(g H) from t = 0.5 s,
-    1.8e-4 from 2 s, 6e-5 at 10 s; pressure error at most 0.67%. The start-up is the free
-    surface's row settling by 0.05 dx: its peak, 3.2e-3 sqrt(g H) near t = 0.06 s, is held
-    under 5e-3. The paper's scheme fails both targets (8e-3 sqrt(g H) and 7% at 10 s)."""
+    Measured (output every 0.05 s over 10 s): max speed 6.9e-4 sqrt(g H) (t = 0.1 s),
+    1.9e-4 from t = 0.5 s, 2e-5 at 10 s; pressure error at most 0.65%. With the pressure
+    clamp the surface row's settling made a start-up peak of 3.2e-3 sqrt(g H). The paper's
+    scheme fails both targets (8e-3 sqrt(g H) and 7% at 10 s)."""
     scene, ds, _ = _run(tmp_path, "still_water_2d", end_time=end_time, output_interval=0.05)
-    assert scene.numerics.scheme == "delta"
+    assert scene.numerics.scheme == "delta" and not scene.fluid.clamp_negative_pressure
     depth = scene.blocks[0].upper[1] - scene.blocks[0].lower[1]
     fluid = ds.kind.values == 0
     t = ds.time.values
     speed = np.linalg.norm(ds.velocity.values[:, fluid], axis=-1).max(axis=1)
     speed /= math.sqrt(G * depth)
-    assert speed.max() < 5e-3
-    assert speed[t >= 0.5].max() < 1e-3
+    assert speed.max() < 1e-3
+    assert speed[t >= 0.5].max() < 3e-4
     assert speed[-1] < speed[t >= 0.5][0]  # still settling, not drifting
     y = ds.position.values[:, fluid, 1]
     rho0 = scene.fluid.rho0
@@ -107,14 +107,15 @@ def test_still_water_2d_meets_the_rest_target(tmp_path, end_time):
 
 @pytest.mark.parametrize("end_time", [2.0, pytest.param(10.0, marks=pytest.mark.slow)])
 def test_still_water_3d_stays_at_rest(tmp_path, end_time):
-    """The 3D tank as bundled (delta scheme, 100 neighbours): after a 1 s start-up the
-    fastest fluid particle moves at less than 1e-3 sqrt(g H), and every fluid particle's
-    pressure stays within 1.3% of rho0 g H of hydrostatic (docs/method.md §1).
+    """The 3D tank as bundled (delta scheme, 100 neighbours, no pressure clamp): after a
+    0.5 s start-up the fastest fluid particle moves at less than 1e-3 sqrt(g H) and every
+    fluid particle's pressure is within 1% of rho0 g H of hydrostatic (docs/method.md §1).
 
-    Measured (output every 0.05 s over 10 s): max speed 9.4e-4 sqrt(g H) at t = 1 s, 5.3e-4
-    at 2 s, 2.6e-4 at 10 s, never growing again; pressure error at most 1.23% (t = 0.25 s),
-    1.0% at 10 s. At the paper's 55 neighbours a side-wall mode grows to 2.6e-2 by 1.5 s,
-    which these bounds catch by t = 1.2 s."""
+    Measured (output every 0.05 s over 10 s): the start-up peaks at 2.2e-3 sqrt(g H)
+    (t = 0.1 s) and 1.07% (t = 0.05 s); from t = 0.5 s the speed stays under 4.7e-4
+    (1.9e-4 from 1 s, 1.6e-4 at 10 s) and the pressure error under 0.95%. At the paper's 55
+    neighbours a side-wall mode grows to 2.6e-2 by 1.5 s, which these bounds catch by
+    t ~ 1 s."""
     scene, ds, _ = _run(tmp_path, "still_water_3d", end_time=end_time, output_interval=0.05)
     assert scene.numerics.scheme == "delta" and scene.neighbours == 100
     depth = scene.blocks[0].upper[2] - scene.blocks[0].lower[2]
@@ -122,13 +123,14 @@ def test_still_water_3d_stays_at_rest(tmp_path, end_time):
     t = ds.time.values
     speed = np.linalg.norm(ds.velocity.values[:, fluid], axis=-1).max(axis=1)
     speed /= math.sqrt(G * depth)
-    assert speed[t >= 1.0 - 1e-9].max() < 1.2e-3
-    assert speed[t >= 1.5].max() < 1e-3
-    assert speed[-1] < speed[t >= 1.0 - 1e-9][0]  # settling, not growing
+    assert speed.max() < 3e-3
+    assert speed[t >= 0.5].max() < 1e-3
+    assert speed[t >= 1.0 - 1e-9].max() < 3e-4  # settling, not growing
     z = ds.position.values[:, fluid, 2]
     rho0 = scene.fluid.rho0
     error = (ds.pressure.values[:, fluid] - rho0 * G * (depth - z)) / (rho0 * G * depth)
-    assert np.abs(error).max() < 0.013
+    assert np.abs(error).max() < 0.012
+    assert np.abs(error[t >= 0.5]).max() < 0.01
 
 
 # ---- dam break --------------------------------------------------------------------------

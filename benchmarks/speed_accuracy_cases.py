@@ -145,10 +145,13 @@ def run_dam_break(settings, workdir):
 
 
 def run_still_water(settings, workdir):
+    # The scene leaves negative pressures unclamped, which suits the carried-density
+    # schemes; summation density (paper) needs the clamp at its free surface (docs/method.md).
+    clamp = {"fluid.clamp_negative_pressure": settings["scheme"] == "paper"}
     scene, applied = load_case_scene("still_water_2d", settings,
                                      spacing=0.5 / float(settings["depth_over_dx"]),
                                      end_time=float(settings["end_time"]),
-                                     output_interval=0.05)
+                                     output_interval=0.05, **clamp)
     ds, facts = timed_solver_run(scene, Path(workdir) / "sw.nc", settings)
     fluid = ds.kind.values == 0
     x, p = ds.position.values[-1, fluid], ds.pressure.values[-1, fluid]

@@ -458,29 +458,33 @@ def forces_half_at(a, particles, kernel, terms, continuity, neighbours, blocks, 
             rate += continuity_pair(m_b, vdotx, grad)
         if fluid_b:  # the reaction: x_ba = -x_ab, v_ba = -v_ab, m_a for m_b
             rb = rank[b]
-            blocks[0][layer, rb, 0] -= m_a * (g * d0 + lv * u0)
-            blocks[0][layer, rb, 1] -= m_a * (g * d1 + lv * u1)
-            blocks[1][layer, rb, 0] += m_a * xw * u0
-            blocks[1][layer, rb, 1] += m_a * xw * u1
-            if three_d:
-                blocks[0][layer, rb, 2] -= m_a * (g * d2 + lv * u2)
-                blocks[1][layer, rb, 2] += m_a * xw * u2
+            add_to_row(blocks, layer, rb, three_d,
+                       (-m_a * (g * d0 + lv * u0), -m_a * (g * d1 + lv * u1),
+                        -m_a * (g * d2 + lv * u2)),
+                       (m_a * xw * u0, m_a * xw * u1, m_a * xw * u2))
             if with_rate:
                 hydro_ba = hg0 * d0 + hg1 * d1 + hg2 * d2
                 rho_b = state_b[0]
                 rate += density_diffusion_pair(m_b, rho_a, rho_b, hydro_ba, grad, diffusion)
                 blocks[2][layer, rb] += continuity_pair(m_a, vdotx, grad) \
                     + density_diffusion_pair(m_a, rho_b, rho_a, -hydro_ba, grad, diffusion)
-    ra = rank[a]
-    blocks[0][layer, ra, 0] += f0
-    blocks[0][layer, ra, 1] += f1
-    blocks[1][layer, ra, 0] += s0
-    blocks[1][layer, ra, 1] += s1
-    if three_d:
-        blocks[0][layer, ra, 2] += f2
-        blocks[1][layer, ra, 2] += s2
+    add_to_row(blocks, layer, rank[a], three_d, (f0, f1, f2), (s0, s1, s2))
     if with_rate:
-        blocks[2][layer, ra] += rate
+        blocks[2][layer, rank[a]] += rate
+
+
+@sph_function(inline=True)
+def add_to_row(blocks, layer, row, three_d, acceleration, xsph):
+    """Add the vectors ``acceleration`` and ``xsph`` (3-tuples; the third component only
+    in 3D) to row ``row`` of layer ``layer`` of :func:`forces_half_at`'s ``blocks``,
+    through the record's tuple index (see there)."""
+    blocks[0][layer, row, 0] += acceleration[0]
+    blocks[0][layer, row, 1] += acceleration[1]
+    blocks[1][layer, row, 0] += xsph[0]
+    blocks[1][layer, row, 1] += xsph[1]
+    if three_d:
+        blocks[0][layer, row, 2] += acceleration[2]
+        blocks[1][layer, row, 2] += xsph[2]
 
 
 @sph_function(inline=True)

@@ -108,7 +108,7 @@ def test_default_scene_keeps_its_file_text():
     assert scene.spacing == 0.02 and scene.gravity == (0.0, -9.81)
     assert scene.walls[0].faces == ("-x", "+x", "-y")
     assert scene.domain.periodic == (False, False)
-    assert scene.fluid.clamp_negative_pressure is True
+    assert scene.fluid.clamp_negative_pressure is False  # docs/method.md, "no pressure clamp"
 
 
 def test_load_scene_from_path(tmp_path):

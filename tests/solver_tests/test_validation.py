@@ -78,6 +78,20 @@ def test_still_water_stays_still_with_hydrostatic_pressure(tmp_path, name, overr
     assert mean_speed[-1] < mean_speed[1: len(mean_speed) // 2 + 1].max()
 
 
+def _rest_measures(scene, ds):
+    """A still-water history's frame times, its fastest fluid particle per frame in units
+    of sqrt(g H), and each fluid particle's pressure error (p - rho0 g (H - z)) / (rho0 g H)
+    per frame, with z the height along gravity."""
+    up = scene.dimension - 1
+    depth = scene.blocks[0].upper[up] - scene.blocks[0].lower[up]
+    fluid = ds.kind.values == 0
+    speed = np.linalg.norm(ds.velocity.values[:, fluid], axis=-1).max(axis=1)
+    z = ds.position.values[:, fluid, up]
+    rho0 = scene.fluid.rho0
+    error = (ds.pressure.values[:, fluid] - rho0 * G * (depth - z)) / (rho0 * G * depth)
+    return ds.time.values, speed / math.sqrt(G * depth), error
+
+
 @pytest.mark.parametrize("end_time", [2.0, pytest.param(10.0, marks=pytest.mark.slow)])
 def test_still_water_2d_meets_the_rest_target(tmp_path, end_time):
     """The still-water target of docs/method.md §1, at the scene's own spacing and scheme
@@ -91,17 +105,10 @@ def test_still_water_2d_meets_the_rest_target(tmp_path, end_time):
     scheme fails both targets (8e-3 sqrt(g H) and 7% at 10 s)."""
     scene, ds, _ = _run(tmp_path, "still_water_2d", end_time=end_time, output_interval=0.05)
     assert scene.numerics.scheme == "delta" and not scene.fluid.clamp_negative_pressure
-    depth = scene.blocks[0].upper[1] - scene.blocks[0].lower[1]
-    fluid = ds.kind.values == 0
-    t = ds.time.values
-    speed = np.linalg.norm(ds.velocity.values[:, fluid], axis=-1).max(axis=1)
-    speed /= math.sqrt(G * depth)
+    t, speed, error = _rest_measures(scene, ds)
     assert speed.max() < 1e-3
     assert speed[t >= 0.5].max() < 3e-4
     assert speed[-1] < speed[t >= 0.5][0]  # still settling, not drifting
-    y = ds.position.values[:, fluid, 1]
-    rho0 = scene.fluid.rho0
-    error = (ds.pressure.values[:, fluid] - rho0 * G * (depth - y)) / (rho0 * G * depth)
     assert np.abs(error).max() < 0.01
 
 
@@ -118,17 +125,10 @@ def test_still_water_3d_stays_at_rest(tmp_path, end_time):
     t ~ 1 s."""
     scene, ds, _ = _run(tmp_path, "still_water_3d", end_time=end_time, output_interval=0.05)
     assert scene.numerics.scheme == "delta" and scene.neighbours == 100
-    depth = scene.blocks[0].upper[2] - scene.blocks[0].lower[2]
-    fluid = ds.kind.values == 0
-    t = ds.time.values
-    speed = np.linalg.norm(ds.velocity.values[:, fluid], axis=-1).max(axis=1)
-    speed /= math.sqrt(G * depth)
+    t, speed, error = _rest_measures(scene, ds)
     assert speed.max() < 3e-3
     assert speed[t >= 0.5].max() < 1e-3
     assert speed[t >= 1.0 - 1e-9].max() < 3e-4  # settling, not growing
-    z = ds.position.values[:, fluid, 2]
-    rho0 = scene.fluid.rho0
-    error = (ds.pressure.values[:, fluid] - rho0 * G * (depth - z)) / (rho0 * G * depth)
     assert np.abs(error).max() < 0.012
     assert np.abs(error[t >= 0.5]).max() < 0.01
 

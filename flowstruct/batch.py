@@ -146,15 +146,15 @@ def _read_frame(path, frame):
     about the size of every frame read.
     """
     import netCDF4
-    from xarray.backends.netCDF4_ import NETCDF4_PYTHON_LOCK
 
     from solver.core import layout
+    from solver.core.netcdf_lock import NETCDF_LOCK
 
     from .io import from_arrays
 
     # netCDF-C and HDF5 are not thread-safe: hold xarray's own lock for them, so that
     # the threads of a scheduler (or of xarray elsewhere in the process) take turns.
-    with NETCDF4_PYTHON_LOCK, netCDF4.Dataset(path) as nc:
+    with NETCDF_LOCK, netCDF4.Dataset(path) as nc:
         nc.set_auto_mask(False)
         attrs = {k: nc.getncattr(k) for k in nc.ncattrs()}
         dim = int(attrs["dimension"])

@@ -14,6 +14,7 @@ import numpy as np
 import xarray as xr
 
 from solver.core import layout, schema
+from solver.core.netcdf_lock import NETCDF_LOCK
 
 from . import checks, history_layout
 
@@ -107,7 +108,7 @@ def _open_raw(path, eager):
     import netCDF4
 
     try:
-        with netCDF4.Dataset(path) as nc:
+        with NETCDF_LOCK, netCDF4.Dataset(path) as nc:
             checks.check_sizes(nc, path, eager)
             complete = _complete_frames(nc)
         raw = xr.open_dataset(

@@ -105,6 +105,7 @@ def _run_one(scene, out, threads, labels):
     import netCDF4
 
     import solver
+    from solver.core.netcdf_lock import NETCDF_LOCK
 
     status, message = "completed", ""
     try:  # a sweep's histories are its own: a rerun replaces them (run_sweep says so)
@@ -115,7 +116,7 @@ def _run_one(scene, out, threads, labels):
     # Where the file came from, in the file: the sweep's parameter values. A run that
     # stopped before its first frame has no file.
     if os.path.exists(out):
-        with netCDF4.Dataset(out, "a") as nc:
+        with NETCDF_LOCK, netCDF4.Dataset(out, "a") as nc:
             nc.setncattr("sweep_parameters", " ".join(f"{k}={v}" for k, v in labels.items()))
     result = {f: getattr(summary, f) for f in _RUN_FIELDS}
     result.update(status=status if status != "completed" else summary.status,

@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from .core import layout
+from .core.netcdf_lock import NETCDF_LOCK
 from .core.schema import KIND_BOUNDARY, KIND_FLUID, KIND_INLET, KIND_TRACER
 
 #: Keys a resumed run may change.
@@ -79,7 +80,7 @@ def read_last_frame(path) -> LastFrame:
     """The last frame of the history at ``path`` and the state stored with it."""
     import netCDF4
 
-    with netCDF4.Dataset(path) as ds:
+    with NETCDF_LOCK, netCDF4.Dataset(path) as ds:
         ds.set_auto_mask(False)
         names = ds.ncattrs()
         missing = [a for a in REQUIRED if a not in names]

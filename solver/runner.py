@@ -26,6 +26,7 @@ import numpy as np
 
 from . import __version__
 from .core.history import HistoryWriter
+from .core.netcdf_lock import NETCDF_LOCK
 from .core.schema import ENERGY_VARIABLES, KIND_FLUID, KIND_TRACER, NO_PARENT, STATIC_KINDS
 from .geometry import build_particles
 from .inlet import Inlet, InletStage
@@ -797,7 +798,7 @@ def _copy_frames(path, writer):
     from .core import layout, schema
 
     dim = writer.dimension
-    with netCDF4.Dataset(path) as src:
+    with NETCDF_LOCK, netCDF4.Dataset(path) as src:
         src.set_auto_mask(False)
         n_old = src.dimensions[schema.TRAJECTORY_DIM].size
         n = writer.n_particles

@@ -20,6 +20,7 @@ import netCDF4
 import numpy as np
 
 from . import layout, schema
+from .netcdf_lock import holding_netcdf_lock
 
 #: Frames per chunk along ``obs``: one. Each frame is compressed once, when it is written
 #: (a chunk of several frames would be decompressed and compressed again at every frame,
@@ -172,6 +173,7 @@ class HistoryWriter:
         Whether the file has the energy budget.
     """
 
+    @holding_netcdf_lock
     def __init__(
         self,
         path,
@@ -365,6 +367,7 @@ class HistoryWriter:
         if not self._legacy:
             var.setncattr("coordinates", "time")
 
+    @holding_netcdf_lock
     def add_energy(self, compression="zlib"):
         """Give a reopened file without it the energy budget (NaN in its earlier frames)."""
         if self.energy:
@@ -399,6 +402,7 @@ class HistoryWriter:
         return self.field_dtype if spec.name in schema.FIELD_VARIABLES else self.dtype
 
     @classmethod
+    @holding_netcdf_lock
     def reopen(cls, path):
         """Open an existing history to append frames to it (a resumed run).
 
@@ -430,17 +434,20 @@ class HistoryWriter:
             self._static_first = (first.position[self._static], first.velocity[self._static])
         return self
 
+    @holding_netcdf_lock
     def read_frame(self, k) -> layout.Frame:
         """Frame ``k`` as written (:func:`solver.core.layout.read_frame`), with its energy."""
         self._dataset.set_auto_mask(False)
         return layout.read_frame(self._dataset, k, self.dimension)
 
+    @holding_netcdf_lock
     def particles(self) -> tuple:
         """``(mass, kind)`` of every particle as stored (float64, int8)."""
         ds = self._dataset
         return (np.asarray(ds["mass"][:], dtype=np.float64),
                 np.asarray(ds["kind"][:], dtype=np.int8))
 
+    @holding_netcdf_lock
     def set_energy(self, k, energy):
         """Set frame ``k``'s energy budget (a frame already written; see :meth:`write_frame`)."""
         if not 0 <= k < self.frames_written:
@@ -464,6 +471,7 @@ class HistoryWriter:
 
     # -- writing ------------------------------------------------------------------------
 
+    @holding_netcdf_lock
     def write_frame(self, time, position, velocity, density, pressure, exists=None,
                     energy=None):
         """Append one output frame and sync it to disk.
@@ -588,6 +596,7 @@ class HistoryWriter:
             )
         return array.astype(dtype, copy=False)
 
+    @holding_netcdf_lock
     def close(self):
         """Close the file (safe to call more than once)."""
         if self._dataset is not None:

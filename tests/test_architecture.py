@@ -97,7 +97,7 @@ def test_integration_loops_are_shells(backend):
 
 #: Functions over the limits, not yet shortened (their files are in other work at present).
 SIZE_EXCEPTIONS = {
-    # ten scalars, the symbols of Monaghan's term (m_b, v.x, r^2, h, c_a, c_b, rho_a, rho_b,
+    # nine scalars, the symbols of Monaghan's term (m_b, v.x, r^2, h, c_a, c_b, 1/rho_ab,
     # alpha, beta); a record would have to be built per pair
     ("solver/core/physics.py", "artificial_viscosity_pair"),
     # one sweep with a dozen scalar accumulators in registers (its docstring says why)

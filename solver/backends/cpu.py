@@ -43,7 +43,8 @@ the inner loop of every pair (several divisions per force pair), and a division 
 gives IEEE infinity or NaN instead, which the step's finiteness check turns into a
 :class:`solver.integrator.SimulationError`. Every non-zero division rounds as before, so
 the results are bitwise the same (the 3D dam break's history, compared variable by
-variable). The other passes keep the default.
+variable). The other passes keep the default. The force pass alone may also fuse
+multiply-adds (:data:`FORCE_PASS_FASTMATH`).
 """
 
 from __future__ import annotations
@@ -154,7 +155,16 @@ def pair_blocks(rows, n, dim, dtype, layers=None, reuse=None, continuity=False):
     return PairBlocks(acceleration, xsph, drho, rank)
 
 
-@numba.njit(cache=True, parallel=True, error_model="numpy")
+#: LLVM may fuse ``a * b + c`` into one fused multiply-add in :func:`force_pass` (numba's
+#: ``fastmath`` flag ``contract`` alone: no reassociation, no approximate division or
+#: square root, NaN and infinity kept). Each fused operation rounds once instead of twice,
+#: so the forces change at round-off, no less accurate; the pass already agrees with the
+#: CUDA gather only to round-off. It is the largest share of a step, and the fused pair
+#: arithmetic is measurably faster (benchmarks/solver_throughput.py, issue 16).
+FORCE_PASS_FASTMATH = {"contract"}
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy", fastmath=FORCE_PASS_FASTMATH)
 def force_pass(particles, kernel, terms, continuity, neighbours, blocks, rates, rows):
     """Momentum equation and XSPH (26) of the fluid ``rows``, each fluid pair visited once
     (:func:`passes.forces_half_at`), and with ``continuity.enabled`` the carried density's

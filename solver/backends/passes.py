@@ -48,6 +48,7 @@ from ..core.physics import (
     continuity_pair,
     density_diffusion_pair,
     interpolation_weight,
+    inverse_mean_density,
     laminar_viscosity_pair,
     pressure_pair,
     sound_speed,
@@ -329,15 +330,16 @@ def momentum_pair(kernel, terms, state_a, state_b, vdotx, r2, fluid_b):
     f, slope = kernel_value_and_slope(kernel.kernel_id, math.sqrt(r2) * inv_h)
     grad = kernel.dw_factor * inv_h * slope  # dW/dr / r
     coef = -(pt_a + pt_b)  # pressure_pair(1, p_a, rho_a, p_b, rho_b)
+    inv_rho_ab = inverse_mean_density(rho_a, rho_b)  # one division for AV and XSPH
     if alpha > 0.0 or beta > 0.0:
-        coef += artificial_viscosity_pair(1.0, vdotx, r2, h, c_a, c_b, rho_a, rho_b, alpha,
+        coef += artificial_viscosity_pair(1.0, vdotx, r2, h, c_a, c_b, inv_rho_ab, alpha,
                                           beta)
     lv = 0.0
     if nu > 0.0:
         lv = laminar_viscosity_pair(1.0, rho_a, rho_b, nu, r2, grad * r2, 0.01 * h * h)
     xw = 0.0
     if xsph_eps > 0.0 and fluid_b:
-        xw = xsph_pair(1.0, rho_a, rho_b, kernel.w_factor * f)
+        xw = xsph_pair(1.0, inv_rho_ab, kernel.w_factor * f)
     return coef * grad, lv, xw, grad
 
 
@@ -812,8 +814,8 @@ def corrected_forces_at(a, particles, fluid, kernel, terms, neighbours, correcti
         divergence -= volume * (u0 * G0 + u1 * G1 + u2 * G2)
         if terms.alpha > 0.0 or terms.beta > 0.0:
             av = artificial_viscosity_pair(m_b, u0 * d0 + u1 * d1 + u2 * d2, r2, h, c_a,
-                                           sound[b], rho_a, rho_b, terms.alpha,
-                                           terms.beta) * dwdr / r
+                                           sound[b], inverse_mean_density(rho_a, rho_b),
+                                           terms.alpha, terms.beta) * dwdr / r
             f0 += av * d0
             f1 += av * d1
             f2 += av * d2
@@ -831,7 +833,8 @@ def corrected_forces_at(a, particles, fluid, kernel, terms, neighbours, correcti
                                                                + g[2] * d2),
                                                 dwdr / r, terms.diffusion)
         if terms.xsph_eps > 0.0:
-            xw = terms.xsph_eps * xsph_pair(m_b, rho_a, rho_b, kernel.w_factor
+            xw = terms.xsph_eps * xsph_pair(m_b, inverse_mean_density(rho_a, rho_b),
+                                            kernel.w_factor
                                             * kernel_shape(kernel.kernel_id, r * inv_h))
             s0 -= xw * u0
             s1 -= xw * u1

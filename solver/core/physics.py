@@ -48,12 +48,20 @@ def pressure_pair(m_b, p_a, rho_a, p_b, rho_b):
 
 
 @sph_function
-def artificial_viscosity_pair(m_b, vdotx, r2, h, c_a, c_b, rho_a, rho_b, alpha, beta):
+def inverse_mean_density(rho_a, rho_b):
+    """``1 / rho_ab``, ``rho_ab = (rho_a + rho_b) / 2``: the one division per pair that
+    :func:`artificial_viscosity_pair` and :func:`xsph_pair` share."""
+    return 2.0 / (rho_a + rho_b)
+
+
+@sph_function
+def artificial_viscosity_pair(m_b, vdotx, r2, h, c_a, c_b, inv_rho_ab, alpha, beta):
     """Monaghan (1992) artificial viscosity, the scalar in front of ``grad_a W_ab``.
 
     ``Pi_ab = (-alpha c_ab mu_ab + beta mu_ab^2) / rho_ab`` with
     ``mu_ab = h v_ab.x_ab / (r^2 + 0.01 h^2)`` for approaching pairs (``v_ab.x_ab < 0``)
-    and 0 otherwise; ``dv_a/dt += -m_b Pi_ab grad_a W_ab``.
+    and 0 otherwise; ``dv_a/dt += -m_b Pi_ab grad_a W_ab``. ``inv_rho_ab`` is
+    :func:`inverse_mean_density`, which the pair's XSPH term takes too.
 
     Written without a branch: a receding pair takes ``mu = 0`` and returns (minus) zero,
     so adding it changes nothing; an approaching pair gets ``m_b mu (alpha c_ab - beta mu)
@@ -62,8 +70,7 @@ def artificial_viscosity_pair(m_b, vdotx, r2, h, c_a, c_b, rho_a, rho_b, alpha, 
     """
     mu = h * min(vdotx, 0.0) / (r2 + 0.01 * h * h)
     c_ab = 0.5 * (c_a + c_b)
-    rho_ab = 0.5 * (rho_a + rho_b)
-    return m_b * mu * (alpha * c_ab - beta * mu) / rho_ab  # -m_b Pi_ab
+    return m_b * mu * (alpha * c_ab - beta * mu) * inv_rho_ab  # -m_b Pi_ab
 
 
 @sph_function
@@ -81,12 +88,13 @@ def laminar_viscosity_pair(m_b, rho_a, rho_b, nu, r2, dwdr_r, eta2):
 
 
 @sph_function
-def xsph_pair(m_b, rho_a, rho_b, w):
+def xsph_pair(m_b, inv_rho_ab, w):
     """XSPH (26): ``dx_a/dt = v_a + eps sum_b m_b / rho_ab (v_b - v_a) W_ab``.
 
-    Returns ``m_b / rho_ab W_ab``, the scalar in front of ``(v_b - v_a)`` (times eps).
+    Returns ``m_b / rho_ab W_ab``, the scalar in front of ``(v_b - v_a)`` (times eps);
+    ``inv_rho_ab`` is :func:`inverse_mean_density`.
     """
-    return m_b * w / (0.5 * (rho_a + rho_b))
+    return m_b * w * inv_rho_ab
 
 
 @sph_function

@@ -24,7 +24,7 @@ import numba
 import numpy as np
 
 from .jit import sph_function
-from .schema import KIND_FLUID, KIND_INLET, KIND_TRACER
+from .schema import KIND_BOUNDARY, KIND_FLUID, KIND_INLET, KIND_TRACER
 
 #: Cells per search radius: neighbours lie within REACH cells along each axis. 2 (5^d
 #: half-radius cells) tests 42% fewer candidates than 1 (3^d cells of one radius); with the
@@ -390,6 +390,12 @@ def build_neighbour_list(position, kind, order, cells, radius, nbr):
     chooses how it is allocated (see :func:`neighbour_list`). The per-particle search is
     :func:`neighbours_of`, which the CUDA backend runs one thread per particle.
 
+    Boundary particles are not searched: their lists are the fluid lists' boundary
+    entries transposed (:func:`transpose_wall_entries`). A wall's search would visit the
+    wall particles around it too, three candidates in four in the 3D dam break, to keep
+    none of them. On the CUDA backend each wall searches (:func:`neighbours_of`): the same
+    neighbours, in the same order where no axis is periodic.
+
     Returns ``(count (N,) int32, needed)``: particle ``a``'s neighbours are
     ``nbr[a, :count[a]]`` (``count <= capacity``; the rest of the row is scratch);
     ``needed`` is the largest neighbour count found: when it exceeds ``capacity`` the list
@@ -398,13 +404,38 @@ def build_neighbour_list(position, kind, order, cells, radius, nbr):
     n = position.shape[0]
     count = np.zeros(n, dtype=np.int32)
     for a in numba.prange(n):
-        count[a] = neighbours_of(a, position, kind, order, cells, radius, nbr)
+        if kind[a] != KIND_BOUNDARY:
+            count[a] = neighbours_of(a, position, kind, order, cells, radius, nbr)
+    transpose_wall_entries(kind, nbr, count)
     capacity = list_capacity(nbr)
     needed = 0
     for a in range(n):
         needed = max(needed, count[a])
         count[a] = min(count[a], capacity)
     return count, needed
+
+
+@numba.njit(cache=True)
+def transpose_wall_entries(kind, nbr, count):
+    """List each boundary particle's fluid neighbours from the fluid rows of ``nbr``: fluid
+    ``a`` listing wall ``b`` is wall ``b`` listing ``a`` (the distance test is symmetric).
+
+    Serial, visiting the fluid rows in storage order, so that each wall's list comes out in
+    ascending order, as its own search would write it (which visits the cells, and so the
+    cell-sorted particles, in ascending order) where no axis wraps. ``count`` of the fluid
+    rows may exceed the capacity (:func:`build_neighbour_list`): only the stored entries are
+    read, and a wall's count then says too little, but the caller rebuilds with a larger
+    capacity anyway.
+    """
+    capacity = list_capacity(nbr)
+    for a in range(kind.shape[0]):
+        if kind[a] != KIND_FLUID:
+            continue
+        for j in range(min(count[a], capacity)):
+            b = neighbour(nbr, a, j)
+            if kind[b] == KIND_BOUNDARY:
+                store_neighbour(nbr, b, min(count[b], capacity), a)
+                count[b] += 1
 
 
 @numba.njit(cache=True)

@@ -1,10 +1,18 @@
 """Cell-list neighbour search against a brute-force count (scipy's KD-tree)."""
 
+import numba
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from solver.core.neighbours import build_cells, make_grid, neighbour_list
+from solver.core.neighbours import (
+    CellList,
+    build_cells,
+    fluid_prefix,
+    make_grid,
+    neighbour_list,
+    neighbours_of,
+)
 
 
 def test_sorted_order_groups_cells():
@@ -97,3 +105,38 @@ def test_shortest_periodic_axis_allowed(dim):
     tree = cKDTree(x, boxsize=upper)
     for a, expected in enumerate(tree.query_ball_point(x, radius - 1e-12)):
         assert set(nbr[a, :count[a]].tolist()) == set(expected) - {a}
+
+
+@numba.njit
+def _searched(position, kind, cells, radius, nbr):
+    """Each particle's own search (neighbours_of, as the CUDA backend runs it), walls too."""
+    count = np.zeros(position.shape[0], np.int32)
+    for a in range(position.shape[0]):
+        count[a] = neighbours_of(a, position, kind, None, cells, radius, nbr)
+    return count
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_walls_lists_are_their_own_searches_entry_for_entry(dim):
+    # The CPU lists a wall's fluid neighbours by transposing the fluid rows' wall entries
+    # (transpose_wall_entries) instead of searching; with the particles in cell order and no
+    # periodic axis the lists equal the searches' in order too, so the wall pass sums the
+    # same terms in the same order as the CUDA backend's.
+    rng = np.random.default_rng(7)
+    upper = np.array([1.0, 0.8, 0.6][:dim])
+    x = rng.uniform(0, upper, size=(2500, dim))
+    kind = (rng.uniform(size=x.shape[0]) < 0.6).astype(np.int8)  # mostly walls
+    radius = 0.12
+    grid = make_grid(np.zeros(dim), upper, [False] * dim, radius)
+    _, order, _ = build_cells(x, grid)
+    x, kind = x[order], kind[order]
+    cell, _, start, nbr, count, capacity = neighbour_list(x, kind, grid, radius, capacity=64)
+    cells = CellList(cell, start, fluid_prefix(kind, cell, grid.total_cells), grid.ncell,
+                     grid.periodic, grid.length)
+    searched = np.empty_like(nbr)
+    own = _searched(x, kind, cells, radius, searched)
+    walls = np.flatnonzero(kind == 1)
+    assert own[walls].max() <= capacity and count[walls].sum() > 10 * walls.size
+    np.testing.assert_array_equal(count, own)
+    for a in walls:
+        np.testing.assert_array_equal(nbr[a, :count[a]], searched[a, :own[a]])

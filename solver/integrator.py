@@ -339,7 +339,7 @@ class Stepper:
 
     def _density(self, x, v):
         cpu.density_pass(self._particles(x, v), self._fluid, self._kernel_record,
-                         self._neighbour_record(), self._fluid_rows)
+                         self._neighbour_record(), self._pair_blocks, self._fluid_rows)
 
 
     def _equation_of_state(self, x, v):

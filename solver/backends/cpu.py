@@ -11,7 +11,8 @@ into preallocated arrays, so a step allocates nothing.
 
 The symmetric force pass (the paper and delta schemes) is the exception to the gather:
 there each fluid pair is evaluated once, from the row of its lower index, and added to
-both particles (:func:`force_pass`), half the pair evaluations of the gather. In the delta
+both particles (:func:`force_pass`), half the pair evaluations of the gather. The summation
+density (:func:`density_pass`) visits the fluid pairs in the same way. In the delta
 scheme the same sweep sums the continuity equation's density rate, whose pair terms are
 symmetric too, so that scheme makes one pair sweep per evaluation where the gather makes
 two. Two threads may then add into one row, so the fluid rows are cut into
@@ -43,7 +44,7 @@ the inner loop of every pair (several divisions per force pair), and a division 
 gives IEEE infinity or NaN instead, which the step's finiteness check turns into a
 :class:`solver.integrator.SimulationError`. Every non-zero division rounds as before, so
 the results are bitwise the same (the 3D dam break's history, compared variable by
-variable). The other passes keep the default. The force pass alone may also fuse
+variable). The other passes keep the default. The force pass may also fuse
 multiply-adds (:data:`FORCE_PASS_FASTMATH`).
 """
 
@@ -73,24 +74,49 @@ from .passes import (
     continuity_at,
     corrected_forces_at,
     correction_matrix_at,
-    density_at,
+    density_half_at,
     equation_of_state_at,
     forces_half_at,
     shifting_gradients_at,
+    store_density_and_pressure,
     tracer_velocity_at,
     wall_state_at,
 )
+
+#: LLVM may fuse ``a * b + c`` into one fused multiply-add in :func:`force_pass` (numba's
+#: ``fastmath`` flag ``contract`` alone: no reassociation, no approximate division or
+#: square root, NaN and infinity kept). Each fused operation rounds once instead of twice,
+#: so the forces change at round-off, no less accurate; the pass agrees with the CUDA
+#: gather only to round-off anyway. It is the largest share of a step, and its fused pair
+#: arithmetic is measurably faster (benchmarks/solver_throughput.py, issue 16; the density
+#: pass measured no faster with it).
+FORCE_PASS_FASTMATH = {"contract"}
+
 
 # The prange shells around the per-particle bodies of solver.backends.passes: a pass is
 # its body applied to every particle (the body skips the kinds it does not update).
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
-def density_pass(particles, fluid, kernel, neighbours, rows):
-    """Summation density (24) and Tait pressure (25) of the fluid ``rows``:
-    :func:`passes.density_at`."""
-    for i in numba.prange(rows.shape[0]):
-        density_at(rows[i], particles, fluid, kernel, neighbours)
+def density_pass(particles, fluid, kernel, neighbours, blocks, rows):
+    """Summation density (24) and Tait pressure (25) of the fluid ``rows``, each fluid
+    pair visited once (:func:`passes.density_half_at`): block ``c`` of the rows sums into
+    its own layer of ``blocks.density``, as in :func:`force_pass`, then each row's layers
+    are summed and its state stored (:func:`passes.store_density_and_pressure`).
+
+    The gather the CUDA backend runs, :func:`passes.density_at`, sums the same terms in
+    another order: equal to round-off."""
+    n, layers = rows.shape[0], blocks.density.shape[0]
+    for c in numba.prange(layers):
+        blocks[4][c] = 0.0
+        for i in range(c * n // layers, (c + 1) * n // layers):
+            density_half_at(rows[i], particles, kernel, neighbours, blocks, c)
+    w_factor = kernel.w_factor
+    for i in numba.prange(n):
+        rho = 0.0
+        for c in range(layers):
+            rho += blocks[4][c, i]
+        store_density_and_pressure(particles, rows[i], fluid, w_factor * rho)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -123,16 +149,18 @@ PAIR_BLOCKS = 8
 
 
 class PairBlocks(NamedTuple):
-    """:func:`force_pass`'s scratch: per block of fluid rows a layer of ``acceleration``
-    and ``xsph`` (layers, fluid, dim) and of ``drho`` (layers, fluid; with no fluid
-    column where the pass computes no density rate), with one row per fluid particle,
-    and ``rank`` (N,), the row of each fluid particle's storage row (its place in the
-    pass's ``rows``; -1 for other kinds)."""
+    """The scratch of :func:`force_pass` and :func:`density_pass`: per block of fluid rows
+    a layer of ``acceleration`` and ``xsph`` (layers, fluid, dim), of ``drho`` (layers,
+    fluid; with no fluid column where the pass computes no density rate) and of the
+    summed ``density`` (layers, fluid), with one row per fluid particle, and ``rank``
+    (N,), the row of each fluid particle's storage row (its place in the passes' ``rows``;
+    -1 for other kinds)."""
 
     acceleration: object
     xsph: object
     drho: object
     rank: object
+    density: object
 
 
 def pair_blocks(rows, n, dim, dtype, layers=None, reuse=None, continuity=False):
@@ -145,23 +173,16 @@ def pair_blocks(rows, n, dim, dtype, layers=None, reuse=None, continuity=False):
     rate_shape = (layers, rows.size if continuity else 0)
     if reuse is not None and reuse.acceleration.shape == shape and reuse.rank.size == n \
             and reuse.acceleration.dtype == dtype and reuse.drho.shape == rate_shape:
-        acceleration, xsph, drho, rank = reuse
+        acceleration, xsph, drho, rank, density = reuse
         rank[:] = -1
     else:
         acceleration, xsph = np.zeros(shape, dtype=dtype), np.zeros(shape, dtype=dtype)
         drho = np.zeros(rate_shape, dtype=dtype)
         rank = np.full(n, -1, dtype=np.int64)
+        density = np.zeros(shape[:2], dtype=dtype)
     rank[rows] = np.arange(rows.size)
-    return PairBlocks(acceleration, xsph, drho, rank)
+    return PairBlocks(acceleration, xsph, drho, rank, density)
 
-
-#: LLVM may fuse ``a * b + c`` into one fused multiply-add in :func:`force_pass` (numba's
-#: ``fastmath`` flag ``contract`` alone: no reassociation, no approximate division or
-#: square root, NaN and infinity kept). Each fused operation rounds once instead of twice,
-#: so the forces change at round-off, no less accurate; the pass already agrees with the
-#: CUDA gather only to round-off. It is the largest share of a step, and the fused pair
-#: arithmetic is measurably faster (benchmarks/solver_throughput.py, issue 16).
-FORCE_PASS_FASTMATH = {"contract"}
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy", fastmath=FORCE_PASS_FASTMATH)

@@ -8,12 +8,13 @@ particle index and a few records (below), registered with
 :func:`solver.core.jit.cuda_device_functions` compiles the same source as a CUDA device
 function, which :mod:`solver.backends.cuda_kernels` calls from one thread per particle.
 The two targets therefore run the same operations in the same order (bitwise equal under
-the CUDA simulator, tests/solver_tests/test_cuda_backend.py), with one exception: the
+the CUDA simulator, tests/solver_tests/test_cuda_backend.py), with two exceptions: the
 symmetric force's loop is written twice over one pair formula (:func:`momentum_pair`),
 gathered per particle (:func:`forces_at`; the CUDA backend) and with each fluid pair
 visited once and added to both particles (:func:`forces_half_at`; the CPU, which so does
-half the pair evaluations). The two sum the same terms in another order: equal to
-round-off. The neighbours are read
+half the pair evaluations), and the summation density likewise (:func:`density_at`,
+:func:`density_half_at`, one state formula :func:`store_density_and_pressure`). Each two
+sum the same terms in another order: equal to round-off. The neighbours are read
 through :func:`solver.core.neighbours.neighbour`, whose CUDA variant reads the device's
 transposed list.
 
@@ -178,7 +179,44 @@ def density_at(a, particles, fluid, kernel, neighbours):
         # No test of the support: the kernel is 0 beyond it (solver.core.kernels), and
         # the test, false at random for the skin's entries, cost more than it saved.
         rho += mass[b] * kernel_shape(kernel.kernel_id, math.sqrt(r2) * inv_h)
-    rho *= kernel.w_factor
+    store_density_and_pressure(particles, a, fluid, kernel.w_factor * rho)
+
+
+@sph_function(inline=True)
+def density_half_at(a, particles, kernel, neighbours, blocks, layer):
+    """The pair sum of :func:`density_at` (``sum_b m_b f(q_ab)``, before the kernel's
+    factor) with each fluid pair visited once, as :func:`forces_half_at` visits them:
+    fluid particle ``a`` takes ``m_b f`` from its boundary neighbours and its fluid
+    neighbours ``b > a``, and adds ``m_a f`` to each such ``b`` (``f`` is symmetric). Its
+    self term and its sum go into row ``rank[a]`` of ``layer`` of ``blocks``' ``density``
+    (:class:`solver.backends.cpu.PairBlocks`, written through the tuple index as there);
+    :func:`store_density_and_pressure` takes the layers' sum. Equal to the gather to round-off
+    (the same terms in another order)."""
+    kind = particles.kind
+    if kind[a] != KIND_FLUID:
+        return
+    position, mass, rank = particles.position, particles.mass, blocks.rank
+    nbr, count, periodic, length = neighbours
+    inv_h = 1.0 / kernel.h
+    m_a = mass[a]  # in a local: the stores into b's rows could alias it for LLVM
+    rho = m_a * kernel_shape(kernel.kernel_id, 0.0)
+    for j in range(count[a]):
+        b = neighbour(nbr, a, j)
+        fluid_b = kind[b] == KIND_FLUID
+        if fluid_b and b < a:
+            continue
+        _, _, _, r2 = separation(position, a, b, periodic, length)
+        f = kernel_shape(kernel.kernel_id, math.sqrt(r2) * inv_h)  # 0 beyond the support
+        rho += mass[b] * f
+        if fluid_b:
+            blocks[4][layer, rank[b]] += m_a * f
+    blocks[4][layer, rank[a]] += rho
+
+
+@sph_function(inline=True)
+def store_density_and_pressure(particles, a, fluid, rho):
+    """Store the density ``rho`` of fluid particle ``a`` (summed (24) or carried) with its
+    Tait pressure (25), clamped as :func:`density_at` says, and its sound speed."""
     particles[DENSITY][a] = rho
     p = tait_pressure(rho, fluid.rho0, fluid.tait_b, fluid.gamma, fluid.background)
     if fluid.clamp_negative and p < 0.0:
@@ -195,12 +233,7 @@ def equation_of_state_at(a, particles, fluid):
     clamped as in :func:`density_at`."""
     if particles.kind[a] != KIND_FLUID:
         return
-    rho = particles.density[a]
-    p = tait_pressure(rho, fluid.rho0, fluid.tait_b, fluid.gamma, fluid.background)
-    if fluid.clamp_negative and p < 0.0:
-        p = 0.0
-    store_pressure(particles, a, p, rho)
-    particles[SOUND][a] = sound_speed(rho, fluid.rho0, fluid.c_s, fluid.gamma)
+    store_density_and_pressure(particles, a, fluid, particles.density[a])
 
 
 @sph_function(inline=True)

@@ -2,7 +2,8 @@
 (solver.backends.cpu.force_pass), against the per-particle gathers the CUDA backend runs
 (solver.backends.passes.forces_at, and continuity_at for the delta scheme's density rate,
 which the CPU sums in the same sweep), on disordered states with every pair term switched
-on.
+on; and the CPU's symmetric summation density (cpu.density_pass) against its gather
+(passes.density_at), 1e-13 of the largest value likewise.
 
 The two add the same terms in another order, so they agree to round-off: 1e-13 of the
 largest acceleration, XSPH correction and density rate (measured: about 2e-15 in 2D and
@@ -18,7 +19,7 @@ import pytest
 
 import solver
 from solver.backends import cpu
-from solver.backends.passes import forces_at
+from solver.backends.passes import DENSITY, PRESSURE, PRESSURE_TERM, SOUND, density_at, forces_at
 from solver.geometry import build_particles
 from solver.integrator import Stepper
 
@@ -27,6 +28,12 @@ from solver.integrator import Stepper
 def gather_force_pass(particles, kernel, terms, neighbours, acceleration, xsph, rows):
     for i in numba.prange(rows.shape[0]):
         forces_at(rows[i], particles, kernel, terms, neighbours, acceleration, xsph)
+
+
+@numba.njit(parallel=True, error_model="numpy")
+def gather_density_pass(particles, fluid, kernel, neighbours, rows):
+    for i in numba.prange(rows.shape[0]):
+        density_at(rows[i], particles, fluid, kernel, neighbours)
 
 
 #: Walls, gravity, artificial viscosity with beta, laminar viscosity and XSPH, at sizes CI
@@ -94,6 +101,29 @@ def test_each_pair_once_equals_the_gather(case):
         scale = np.abs(g[rows]).max()
         assert scale > 0, name
         np.testing.assert_allclose(h[rows], g[rows], rtol=0, atol=1e-13 * scale, err_msg=name)
+
+
+@pytest.mark.parametrize("case", ["dam_break_2d", "dam_break_3d", "taylor_green_2d"])
+def test_summation_density_each_pair_once_equals_the_gather(case):
+    stepper, x, v = _developed(case)  # walls' masses of this state: the density's input
+    particles, neighbours = stepper._particles(x, v), stepper._neighbour_record()
+    rows, fields = stepper._fluid_rows, (DENSITY, PRESSURE, SOUND, PRESSURE_TERM)
+    cpu.density_pass(particles, stepper._fluid, stepper._kernel_record, neighbours,
+                     stepper._pair_blocks, rows)
+    halved = [particles[k][rows].copy() for k in fields]
+    for k in fields:
+        particles[k][rows] = np.nan  # the gather must write every fluid row again
+    gather_density_pass(particles, stepper._fluid, stepper._kernel_record, neighbours, rows)
+    # Tait's pressure is B ((rho/rho0)^gamma - 1): a round-off d of the density moves it
+    # by gamma B d/rho, so the pressure and p/rho^2 are held to 1e-13 of gamma B (/rho0^2).
+    fluid = stepper._fluid
+    tait_scale = {PRESSURE: fluid.gamma * fluid.tait_b,
+                  PRESSURE_TERM: fluid.gamma * fluid.tait_b / fluid.rho0**2}
+    for k, h in zip(fields, halved):
+        g = particles[k][rows]
+        scale = max(np.abs(g).max(), tait_scale.get(k, 0.0))
+        assert scale > 0 and np.all(np.isfinite(h)), k
+        np.testing.assert_allclose(h, g, rtol=0, atol=1e-13 * scale, err_msg=str(k))
 
 
 def test_the_result_does_not_depend_on_the_thread_count():

@@ -202,8 +202,8 @@ def density_half_at(a, particles, kernel, neighbours, blocks, layer):
     rho = m_a * kernel_shape(kernel.kernel_id, 0.0)
     for j in range(count[a]):
         b = neighbour(nbr, a, j)
-        fluid_b = kind[b] == KIND_FLUID
-        if fluid_b and b < a:
+        fluid_b, skip = lower_fluid_partner(kind, a, b)
+        if skip:
             continue
         _, _, _, r2 = separation(position, a, b, periodic, length)
         f = kernel_shape(kernel.kernel_id, math.sqrt(r2) * inv_h)  # 0 beyond the support
@@ -211,6 +211,15 @@ def density_half_at(a, particles, kernel, neighbours, blocks, layer):
         if fluid_b:
             blocks[4][layer, rank[b]] += m_a * f
     blocks[4][layer, rank[a]] += rho
+
+
+@sph_function(inline=True)
+def lower_fluid_partner(kind, a, b):
+    """``(fluid_b, skip)`` for neighbour ``b`` of fluid particle ``a`` in the passes that
+    visit each fluid pair once (:func:`density_half_at`, :func:`forces_half_at`): whether
+    ``b`` is fluid, and whether the pair is left to ``b``'s row (``b < a``)."""
+    fluid_b = kind[b] == KIND_FLUID
+    return fluid_b, fluid_b and b < a
 
 
 @sph_function(inline=True)
@@ -471,8 +480,8 @@ def forces_half_at(a, particles, kernel, terms, continuity, neighbours, blocks, 
     rate = 0.0
     for j in range(count[a]):
         b = neighbour(nbr, a, j)
-        fluid_b = kind[b] == KIND_FLUID
-        if fluid_b and b < a:
+        fluid_b, skip = lower_fluid_partner(kind, a, b)
+        if skip:
             continue
         d0, d1, d2, r2 = separation(position, a, b, periodic, length)
         if r2 >= support2 or r2 == 0.0:

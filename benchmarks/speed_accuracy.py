@@ -47,6 +47,17 @@ COLUMNS = ["code", "case", "status", "note", "mode", "nx", "spacing", "a_over_dx
            "steps", "particle_steps_per_second", "fluid_particles", "cpu_seconds", "invocation", "load_1min", "started_utc"]
 
 
+def _short(value):
+    """A number for the progress line in 4 significant digits, exponent kept (a string
+    cut to its first characters turned 3.5637e-05 into "3.56370176"); '' for none."""
+    if value is None or value == "":
+        return ""
+    try:
+        return f"{float(value):.4g}"
+    except (TypeError, ValueError):
+        return str(value)
+
+
 def _peak_mb():
     """Peak resident memory of this process, and of the largest command it waited for."""
     own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -205,8 +216,8 @@ def run_plan(plan, out_dir, args):
     def on_row(row):
         rows.append(row)
         print(f"[{time.perf_counter() - t_start:7.1f} s] {len(rows)}/{len(plan)} {row['code']} "
-              f"{row['case']} {row['status']} error={row.get('error', '')!s:.10} "
-              f"wall={row.get('wall_seconds', '')!s:.8}", flush=True)
+              f"{row['case']} {row['status']} error={_short(row.get('error'))} "
+              f"wall={_short(row.get('wall_seconds'))}", flush=True)
         write_csv(rows, csv_path)
 
     for k, (case, group) in enumerate(_groups(plan)):

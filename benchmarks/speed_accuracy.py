@@ -3,7 +3,7 @@
 Run by hand (not a test)::
 
     python benchmarks/speed_accuracy.py --quick --out /tmp/sa --pysph .baselines/pysph-venv/bin/python
-    python benchmarks/speed_accuracy.py --out /tmp/sa_full --pysph ...       # hours
+    python benchmarks/speed_accuracy.py --out /tmp/sa_full --pysph ...       # ~40 min, 2 idle cores
     python benchmarks/speed_accuracy.py --figures-only /tmp/sa/speed_accuracy.csv --figures docs/figures
 
 ``--quick`` runs the same cases through the same code as the full mode, only at smaller

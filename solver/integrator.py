@@ -341,7 +341,6 @@ class Stepper:
         cpu.density_pass(self._particles(x, v), self._fluid, self._kernel_record,
                          self._neighbour_record(), self._pair_blocks, self._fluid_rows)
 
-
     def _equation_of_state(self, x, v):
         cpu.equation_of_state_pass(self._particles(x, v), self._fluid)
 

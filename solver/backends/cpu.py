@@ -184,7 +184,6 @@ def pair_blocks(rows, n, dim, dtype, layers=None, reuse=None, continuity=False):
     return PairBlocks(acceleration, xsph, drho, rank, density)
 
 
-
 @numba.njit(cache=True, parallel=True, error_model="numpy", fastmath=FORCE_PASS_FASTMATH)
 def force_pass(particles, kernel, terms, continuity, neighbours, blocks, rates, rows):
     """Momentum equation and XSPH (26) of the fluid ``rows``, each fluid pair visited once

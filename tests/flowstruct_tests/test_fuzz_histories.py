@@ -25,6 +25,7 @@ from flowstruct import HistoryFormatError, open_history
 from flowstruct.cli import main
 from solver.core import schema
 from solver.core.history import HistoryWriter
+from solver.core.netcdf_lock import holding_netcdf_lock
 
 SIDE, SPACING, H, N_FRAMES = 5, 0.1, 0.13, 3
 N = SIDE ** 3
@@ -64,6 +65,7 @@ def write_solver_history(path, kind=None):
     return path
 
 
+@holding_netcdf_lock
 def read_description(path):
     """The file as {"dims", "vars": {name: {"dims", "data", "attrs"}}, "attrs"}."""
     with netCDF4.Dataset(path) as nc:
@@ -77,6 +79,7 @@ def read_description(path):
                 "attrs": {k: nc.getncattr(k) for k in nc.ncattrs()}}
 
 
+@holding_netcdf_lock
 def write_description(desc, path, fletcher32=False):
     """Write a (mutated) description as a netCDF-4 file, sizes taken from the data."""
     with netCDF4.Dataset(path, "w") as nc:
@@ -250,6 +253,7 @@ def _garbage(content):
     return damage
 
 
+@holding_netcdf_lock
 def _claim_billion(path):
     """Particles on an unlimited dimension, extended to 1e9 by one far write: the header
     claims 1e9 particles, the file holds a few kB."""

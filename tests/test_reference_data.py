@@ -41,6 +41,16 @@ def test_martin_moyce_table2_on_gauge_marks():
     np.testing.assert_allclose(k, np.round(k), atol=0.06)
 
 
+def test_martin_moyce_table6_residual_height_falls_on_marks():
+    # The column 2a = 4.5 in high fell past marks a quarter inch apart: 1 - H is a whole
+    # number of 0.25 in / 4.5 in = 1/18 (rounded to 0.01), one mark per row, in time order.
+    table = read_reference_csv("martin_moyce_1952_n2_2_residual_height_table6.csv")
+    assert len(table) == 17
+    k = (1.0 - table["H"]) * 18
+    np.testing.assert_allclose(k, np.arange(1, 18), atol=0.1)
+    assert np.all(np.diff(table["tau"]) > 0) and table["tau"][0] > 0.0
+
+
 @pytest.mark.parametrize("name,coord", [
     ("ghia_1982_table1_u_vertical_centreline.csv", "y"),
     ("ghia_1982_table2_v_horizontal_centreline.csv", "x"),

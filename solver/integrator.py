@@ -169,9 +169,15 @@ class Stepper:
         self.has_walls = bool(np.any(particles.kind == KIND_BOUNDARY))
         self.has_tracers = bool(np.any(particles.kind == KIND_TRACER))
         self.gravity = None
+        self.full_gravity = None
+        self._gravity_scale = 1.0
         if scene.gravity is not None and any(g != 0.0 for g in scene.gravity):
-            self.gravity = np.zeros(3)
-            self.gravity[:dim] = scene.gravity
+            self.full_gravity = np.zeros(3)
+            self.full_gravity[:dim] = scene.gravity
+            # The array the passes read, changed in place while gravity ramps.
+            self.gravity = self.full_gravity.copy()
+        self.gravity_ramp_time = scene.numerics.gravity_ramp_time if self.gravity is not None \
+            else 0.0
 
     def _set_state(self, particles):
         """The particle state, in storage (cell) order; ``ids`` maps storage rows to
@@ -412,6 +418,9 @@ class Stepper:
         summation density uses the wall's effective mass, which follows from the fluid.
         """
         self.sort_by_cell()
+        self._gravity_scale = 1.0
+        if self.gravity_ramp_time > 0.0:
+            self._ramp_gravity()
         if self.has_walls:
             density = self._density_stage()
             for _ in range(3):
@@ -438,6 +447,20 @@ class Stepper:
             buffer[...] = self.position
         for buffer in (self._v_half, self._v0):
             buffer[...] = self.velocity
+
+    def _ramp_gravity(self):
+        """Gravity at the step's start time while it ramps: ``g (1 - cos(pi t / t_r)) / 2``
+        for ``t < t_r`` (the smooth start of Adami, Hu & Adams 2012's hydrostatic tank),
+        then ``g``. Written in place into the arrays the passes read."""
+        t, ramp = self.time, self.gravity_ramp_time
+        scale = 0.5 * (1.0 - math.cos(math.pi * t / ramp)) if t < ramp else 1.0
+        self._gravity_scale = scale
+        self.gravity[:] = scale * self.full_gravity
+        self._continuity_record = self._continuity_terms()
+        self._gravity_changed()
+
+    def _gravity_changed(self):
+        """Hook for a backend that keeps its own copy of :attr:`gravity` (the CUDA one)."""
 
     # ---- time step ----------------------------------------------------------------------------
     def stable_dt(self) -> float:
@@ -489,6 +512,8 @@ class Stepper:
         which a backend (:class:`solver.backends.cuda.CudaStepper`) overrides.
         """
         dt = self.choose_dt(t_limit)
+        if self.time < self.gravity_ramp_time or self._gravity_scale < 1.0:
+            self._ramp_gravity()
         if self._list_stale(self.position):
             t0 = time.perf_counter()
             self.sort_by_cell()

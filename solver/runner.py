@@ -121,6 +121,7 @@ def history_attributes(scene, stepper) -> dict:
     }
     if scene.gravity is not None:
         attrs["gravity"] = np.asarray(scene.gravity, dtype=np.float64)
+        attrs["gravity_ramp_time"] = float(nm.gravity_ramp_time)
     return attrs
 
 
@@ -150,7 +151,7 @@ class EnergyBudget:
     def of(cls, scene, stepper) -> EnergyBudget:
         fl = scene.fluid
         return cls(fl.rho0, stepper.tait_b, fl.gamma, fl.background_pressure,
-                   fl.clamp_negative_pressure, stepper.gravity, scene.dimension)
+                   fl.clamp_negative_pressure, stepper.full_gravity, scene.dimension)
 
     def specific_internal_energy(self, rho) -> np.ndarray:
         """``e(rho)`` [J kg-1] (class docstring), written in ``rho / rho0 - 1`` so that it

@@ -136,6 +136,9 @@ class CudaStepper(Stepper):
         self._nbr_base = cuda.device_array((self._capacity + 1, n), dtype=np.int32)
         self._nbr = self._nbr_base[:, :n]
 
+    def _gravity_changed(self):
+        self._d_gravity.copy_to_device(self.gravity)
+
     def _copy_grid(self):
         """The cell grid, the domain and gravity on the device, and the cell sort's
         per-cell arrays."""

@@ -451,6 +451,12 @@ PARAMETER_ATTRIBUTES = (
         "Gravity vector (length dimension); absent when the scene has no gravity.",
         required=False,
     ),
+    AttributeSpec(
+        "gravity_ramp_time", "float", "s",
+        "Time over which gravity grew smoothly from 0 to gravity at the start (0: full from "
+        "t = 0); absent without gravity and in files from elsewhere.",
+        required=False,
+    ),
     AttributeSpec("periodic", "int array", None, "Per axis: 1 if periodic, else 0."),
     AttributeSpec("domain_lower", "float array", "m", "Lower corner of the domain."),
     AttributeSpec("domain_upper", "float array", "m", "Upper corner of the domain."),

@@ -37,6 +37,16 @@ def check_scene(scene: Scene, ctx: Context) -> None:
     _check_periodic(scene, ctx)
     _check_inlet(scene, ctx)
     _check_tracers(scene, ctx)
+    _check_gravity_ramp(scene, ctx)
+
+
+def _check_gravity_ramp(scene: Scene, ctx: Context) -> None:
+    """A gravity ramp needs gravity to ramp."""
+    if scene.numerics.gravity_ramp_time > 0.0 and (scene.gravity is None
+                                                   or not any(scene.gravity)):
+        raise ctx.problem("numerics.gravity_ramp_time",
+                          f"{scene.numerics.gravity_ramp_time!r} ramps gravity, but the scene "
+                          "has none: expected a [gravity] table with g != 0 (or 0 here)")
 
 
 def _check_inlet(scene: Scene, ctx: Context) -> None:
@@ -133,6 +143,13 @@ def _check_block_fields(scene: Scene, key: str, b: Block, ctx: Context) -> None:
             f"{key}.pressure",
             "'hydrostatic' needs gravity: expected a [gravity] table with g != 0 "
             "(or pressure = 'zero')",
+        )
+    if b.pressure == "hydrostatic" and scene.numerics.gravity_ramp_time > 0.0:
+        raise ctx.problem(
+            f"{key}.pressure",
+            "'hydrostatic' is the pressure under full gravity, but numerics.gravity_ramp_time "
+            f"= {scene.numerics.gravity_ramp_time!r} starts the run without it: expected "
+            "pressure = 'zero' (or gravity_ramp_time = 0)",
         )
     if b.velocity_field == "taylor_green" and scene.dimension != 2:
         raise ctx.problem(

@@ -150,6 +150,9 @@ class Numerics:
     when ``|v|max > c_s / 10`` (Mach 0.1). ``scheme`` selects the discretisation
     (:mod:`solver.integrator`): ``"paper"`` (summation density, docs/method.md §1) or
     ``"delta"`` (continuity density with delta-SPH density diffusion).
+    ``gravity_ramp_time`` > 0 switches gravity on smoothly, ``g (1 - cos(pi t / t_r)) / 2``
+    for ``t < t_r``, from water at rest and uncompressed (docs/method.md §1, "Starting
+    still water"); its blocks then start at ``pressure = "zero"``.
     """
 
     alpha: float = key("a number >= 0 (artificial viscosity alpha)", non_negative, default=0.3)
@@ -168,6 +171,9 @@ class Numerics:
     max_density_deviation: float = key(
         "a number >= 0 (largest fluid compression rho/rho0 - 1; 0 or inf: no check)",
         non_negative, default=0.25, infinite=True)
+    gravity_ramp_time: float = key(
+        "a number >= 0 (time over which gravity grows from 0 to g [s]; 0: full from t = 0)",
+        non_negative, default=0.0)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -43,6 +43,7 @@ def example_attrs(dimension, precision="float64", gravity=True):
     }
     if gravity:
         attrs["gravity"] = (0.0,) * (dimension - 1) + (-9.81,)
+        attrs["gravity_ramp_time"] = 0.0
     return attrs
 
 

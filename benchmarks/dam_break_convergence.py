@@ -16,18 +16,28 @@ For each scheme and each ``a/dx`` it runs the bundled ``dam_break_2d`` (a = 1 m,
 
 Then it prints both on a common T grid and, for each pair of successive resolutions, the
 largest differences over T in units of the column height 2a, which is what the target is
-stated in. Martin & Moyce's front is in tests/data/reference/ (Table 2); their residual
-heights are not (the issue says why), so only the self-convergence of eta is measured.
+stated in; and for each run the largest miss against Martin & Moyce: the front against
+their Table 2, the height against their Table 6 (both in tests/data/reference/; Table 6's
+tau = t sqrt(g/a) is T / sqrt 2). ``--set KEY=VALUE`` changes the scene for every run.
 
-Measured (2026-12-22, 2 threads, load ~1; to T = 3, before the surge reaches the far wall):
+Measured (2026-12-24, 2 threads, load ~1-2 from a second run beside; to T = 3, before the
+surge reaches the far wall), ``--set numerics.alpha=...``:
 
-| scheme | wall height, a/40 vs a/80 | front, a/40 vs a/80 | a/80 run |
-|---|---|---|---|
-| paper | 0.012 x 2a | 0.063 x 2a (Z 3.73 vs 3.86 a at T = 3) | 112 s |
-| delta | 0.018 x 2a | 0.056 x 2a (Z 3.77 vs 3.88 a) | 135 s |
+| scheme, alpha | front, a/40 vs a/80 | height, a/40 vs a/80 | a/80: front / height vs M&M | a/80 run |
+|---|---|---|---|---|
+| paper, 0.1 | 0.063 x 2a | 0.012 x 2a | 0.210 a / 0.079 x 2a | 57 s |
+| delta, 0.1 | 0.056 | 0.018 | 0.244 / 0.064 | 56 s |
+| paper, 0.05 / delta, 0.05 | 0.036 / 0.035 | 0.009 / 0.018 | 0.246 / 0.066 (paper) | 59 / 51 s |
+| paper, 0.02 / delta, 0.02 | 0.032 / 0.028 | 0.013 / 0.009 | | 52 / 54 s |
+| **paper, 0.01 (the scene's)** | **0.017** | **0.008** | 0.313 / 0.032 | 65 s |
+| delta, 0.01 | 0.021 (a/20 vs a/40: 0.025) | 0.009 | 0.342 / 0.019 | 55 s |
+| delta, 0 / paper, 0 | 0.016 / 0.041 | 0.005 / 0.043 | 0.405 / 0.014, 0.514 / 0.059 | 80 / 60 s |
 
-The height at the wall meets 0.02 x 2a under both; the front does not yet: it is still
-0.1 a faster at a/80 by T = 3 (closer to Martin & Moyce's).
+Less artificial viscosity converges (it acts as a viscosity ~alpha h c_s / 8, which falls
+with h) and brings the column height to Martin & Moyce's, while the front runs ahead of
+theirs by their gate's delay (docs/method.md §1, "Dam break"). The delta scheme at
+alpha <= 0.01 does not survive the splash off the far wall (T > 3.6, its carried density
+drifts), so the scene takes the paper scheme at 0.01.
 """
 
 from __future__ import annotations
@@ -40,9 +50,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+from dam_break_front import FRONT_TABLE, HEIGHT_TABLE, read_reference
 
 import solver
 from flowstruct import open_history
+from solver.scene import parse_override
 
 G, A = 9.81, 1.0  # gravity [m s-2]; the column width a [m] of the bundled scene
 
@@ -51,9 +63,9 @@ def run_case(scheme: str, a_over_dx: int, args, folder: Path) -> dict:
     """One run; its front and wall height against T."""
     dx = A / a_over_dx
     t_end = args.end_T / math.sqrt(2 * G / A)
-    scene = solver.load_scene("dam_break_2d", {"spacing": dx, "end_time": t_end,
-                                               "output_interval": t_end / 40,
-                                               "numerics.scheme": scheme})
+    overrides = {"spacing": dx, "end_time": t_end, "output_interval": t_end / 40,
+                 "numerics.scheme": scheme, **args.overrides}
+    scene = solver.load_scene("dam_break_2d", overrides)
     out = folder / f"dam_{scheme}_{a_over_dx}.nc"
     start = time.perf_counter()
     summary = solver.run(scene, out, progress=False, overwrite=True)
@@ -93,7 +105,22 @@ def compare(results: dict, schemes, resolutions, grid):
                   f"wall height by {de:.3f} x 2a (target 0.02)")
         for n in resolutions:
             r = results[scheme, n]
-            print(f"  a/{n}: {r['status']}, {r['wall']:.0f} s")
+            front, height = against_martin_moyce(r)
+            print(f"  a/{n}: {r['status']}, {r['wall']:.0f} s; against Martin & Moyce, largest "
+                  f"miss of the front {front:.3f} a (Table 2), of the wall height "
+                  f"{height:.3f} x 2a (Table 6)")
+
+
+def against_martin_moyce(result):
+    """The largest |Z - Z_MM| (in a) over Table 2 and |eta - H_MM| (in 2a) over Table 6,
+    at the table's times that the run reached (no gate-release time shift)."""
+    front = read_reference(FRONT_TABLE)
+    height = read_reference(HEIGHT_TABLE)
+    T, tau = result["T"], result["T"] / math.sqrt(2)  # Table 6's tau = t sqrt(g/a) = T/sqrt 2
+    on_front, on_height = front["T"] <= T[-1], height["tau"] <= tau[-1]
+    dz = np.interp(front["T"][on_front], T, result["front"]) - front["Z"][on_front]
+    de = np.interp(height["tau"][on_height], tau, result["height"]) - height["H"][on_height]
+    return float(np.abs(dz).max()), float(np.abs(de).max())
 
 
 def main(argv=None):
@@ -105,7 +132,11 @@ def main(argv=None):
                         help="T = t sqrt(2 g / a) to run to (default 3.0, before the far wall)")
     parser.add_argument("--wall-band", type=float, default=0.1,
                         help="width by the back wall, in a, for the height (default 0.1)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE", help="a scene override for every run, as "
+                        "`solver run --set` takes it (e.g. numerics.alpha=0.02); repeatable")
     args = parser.parse_args(argv)
+    args.overrides = dict(parse_override(text) for text in args.overrides)
     results = {}
     with tempfile.TemporaryDirectory() as folder:
         for scheme in args.schemes:
@@ -113,6 +144,7 @@ def main(argv=None):
                 results[scheme, n] = run_case(scheme, n, args, Path(folder))
     grid = np.round(np.arange(0.5, args.end_T + 1e-9, 0.25), 2)
     compare(results, args.schemes, args.resolutions, grid)
+
 
 if __name__ == "__main__":
     main()

@@ -13,8 +13,13 @@ checks it: the largest and the RMS difference over the table in units of a, and 
 established surge speed dZ/dT over T in [1.5, 3] as a ratio to theirs. The wall time is
 the whole run (set-up included, numba's cache warm).
 
-Measured (2026-12-24, 2 threads, load ~1.5, this script's runs alone; the same numbers
-in a second run, wall times within 20% for the short 2D runs):
+It also prints the residual column height at the back wall against their Table 6
+(``max |dH|`` in units of 2a, over the table's times the run reached, tau <= 2.4).
+``--set KEY=VALUE`` changes the scene for every run.
+
+Measured at alpha = 0.1, the scenes' value then (2026-12-24, 2 threads, load ~1.5, this
+script's runs alone; the same numbers in a second run, wall times within 20% for the short
+2D runs):
 
 | case | paper: max / RMS / speed | delta: max / RMS / speed | delta's wall time |
 |---|---|---|---|
@@ -29,6 +34,17 @@ summation-density sweep) and closer at coarse spacings (a/dx <= 12.5; also a/dx 
 docs/speed_accuracy.md: 0.234 a against 0.368 a), but at the scenes' own spacings the paper
 scheme's front is as close or closer, and the surge speeds agree within 2%: the dam-break
 scenes keep the paper scheme (README, "Schemes").
+
+Then alpha 0.1 against 0.01 under the paper scheme, with the residual height (2026-12-24,
+``--cases 3d:12.5 3d:20 --schemes paper --set numerics.alpha=...``, load ~2):
+
+| case | alpha 0.1: max / speed / height | alpha 0.01: max / speed / height |
+|---|---|---|
+| 3D, a/dx 12.5 | 0.357 a / 0.830 / 0.129 x 2a | 0.262 a / 1.011 / 0.043 x 2a |
+| 3D, a/dx 20 | 0.181 a / 0.856 / 0.152 x 2a | 0.345 a / 0.985 / 0.038 x 2a |
+
+At 0.01 the surge runs at Martin & Moyce's speed and the column drains as theirs does; the
+front leads by their gate's delay. The scenes take 0.01 (docs/method.md §1, "Dam break").
 """
 
 from __future__ import annotations
@@ -44,16 +60,18 @@ import numpy as np
 
 import solver
 from flowstruct import open_history
+from solver.scene import parse_override
 
 G, A = 9.81, 1.0  # gravity [m s-2]; the column width a [m] of the bundled scenes
-REFERENCE = (Path(__file__).resolve().parents[1] / "tests" / "data" / "reference"
-             / "martin_moyce_1952_n2_2_front_table2.csv")
+REFERENCE = Path(__file__).resolve().parents[1] / "tests" / "data" / "reference"
+FRONT_TABLE = "martin_moyce_1952_n2_2_front_table2.csv"  # columns T and Z
+HEIGHT_TABLE = "martin_moyce_1952_n2_2_residual_height_table6.csv"  # columns tau and H
 SCENES = {"2d": "dam_break_2d", "3d": "dam_break_3d"}
 
 
-def read_front_table() -> np.ndarray:
-    """Martin & Moyce's Table 2 (n^2 = 2): columns T and Z."""
-    lines = [line for line in REFERENCE.read_text(encoding="utf-8").splitlines()
+def read_reference(name: str = FRONT_TABLE) -> np.ndarray:
+    """A table of tests/data/reference/ (Martin & Moyce's Table 2 by default, n^2 = 2)."""
+    lines = [line for line in (REFERENCE / name).read_text(encoding="utf-8").splitlines()
              if not line.startswith("#")]
     return np.genfromtxt(lines, delimiter=",", names=True, dtype=None, encoding=None)
 
@@ -72,18 +90,33 @@ def front_errors(scene, ds, table) -> dict:
             "speed_ratio": float(speed / measured)}
 
 
-def run_case(case: str, scheme: str, table, folder: Path) -> dict:
-    """One run of ``case`` (``2d:25``) under ``scheme``: its front errors and wall time."""
+def height_error(scene, ds, table, band=0.1) -> float:
+    """The residual column height against Table 6: the largest |H - H_MM| over the table's
+    times the run reached, H = (the highest fluid particle within ``band`` a of the back
+    wall + dx/2) / (2a) and tau = t sqrt(g / a)."""
+    up = scene.dimension - 1
+    fluid = ds.kind.values == 0
+    x, z = ds.position.values[:, fluid, 0], ds.position.values[:, fluid, up]
+    H = (np.where(x < band * A, z, -np.inf).max(axis=1) + 0.5 * scene.spacing) / (2 * A)
+    tau = ds.time.values * math.sqrt(G / A)
+    reached = table["tau"] <= tau[-1]
+    return float(np.abs(np.interp(table["tau"][reached], tau, H) - table["H"][reached]).max())
+
+
+def run_case(case: str, scheme: str, tables, folder: Path, overrides=None) -> dict:
+    """One run of ``case`` (``2d:25``) under ``scheme``: its front and height errors and
+    wall time; ``overrides`` are more scene values (``numerics.alpha``, ...)."""
     key, a_over_dx = case.split(":")
     scene = solver.load_scene(SCENES[key], {
         "spacing": A / float(a_over_dx), "end_time": 3.4 / math.sqrt(2 * G / A),
-        "output_interval": 0.01, "numerics.scheme": scheme})
+        "output_interval": 0.01, "numerics.scheme": scheme, **(overrides or {})})
     out = folder / f"{key}_{a_over_dx}_{scheme}.nc"
     start = time.perf_counter()
     summary = solver.run(scene, out, progress=False, overwrite=True)
     wall = time.perf_counter() - start
     with open_history(out) as ds:
-        errors = front_errors(scene, ds, table)
+        errors = front_errors(scene, ds, tables[0])
+        errors["height"] = height_error(scene, ds, tables[1])
     return {"case": case, "scheme": scheme, "wall": wall, "steps": summary.steps, **errors}
 
 
@@ -92,18 +125,24 @@ def main():
     parser.add_argument("--cases", nargs="+", default=["2d:25", "2d:40", "3d:12.5", "3d:20"],
                         help="SCENE:a/dx, SCENE 2d or 3d (default 2d:25 2d:40 3d:12.5 3d:20)")
     parser.add_argument("--schemes", nargs="+", default=["paper", "delta"])
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE", help="a scene override for every run, as "
+                        "`solver run --set` takes it (e.g. numerics.alpha=0.01); repeatable")
     args = parser.parse_args()
-    table = read_front_table()
+    overrides = dict(parse_override(text) for text in args.overrides)
+    tables = read_reference(FRONT_TABLE), read_reference(HEIGHT_TABLE)
     # The impact's peak speed passes c_s / 10 for a moment (the solver's Mach warning).
     warnings.filterwarnings("ignore", message=r"\|v\|max")
-    print("| case | scheme | max |dZ| [a] | RMS |dZ| [a] | surge speed / M&M | steps | wall s |")
-    print("|---|---|---|---|---|---|---|")
+    print("| case | scheme | max |dZ| [a] | RMS |dZ| [a] | surge speed / M&M | max |dH| [2a] "
+          "| steps | wall s |")
+    print("|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as folder:
         for case in args.cases:
             for scheme in args.schemes:
-                r = run_case(case, scheme, table, Path(folder))
+                r = run_case(case, scheme, tables, Path(folder), overrides)
                 print(f"| {r['case']} | {r['scheme']} | {r['max']:.3f} | {r['rms']:.3f} | "
-                      f"{r['speed_ratio']:.3f} | {r['steps']:,} | {r['wall']:.1f} |", flush=True)
+                      f"{r['speed_ratio']:.3f} | {r['height']:.3f} | {r['steps']:,} | "
+                      f"{r['wall']:.1f} |", flush=True)
 
 
 if __name__ == "__main__":

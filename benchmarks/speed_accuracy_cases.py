@@ -138,9 +138,16 @@ def run_dam_break(settings, workdir):
     T, Z = validation._surge_front(scene, ds)
     ref = reader("martin_moyce_1952_n2_2_front_table2.csv")
     gap = np.interp(ref["T"], T, Z) - ref["Z"]
+    tau, H = validation._residual_height(scene, ds)
+    heights = reader("martin_moyce_1952_n2_2_residual_height_table6.csv")
+    reached = heights["tau"] <= tau[-1]
+    height_gap = np.interp(heights["tau"][reached], tau, H) - heights["H"][reached]
     return {**facts, "error": float(np.max(np.abs(gap))),
             "error_measure": "front_max_abs_dZ (Martin & Moyce table 2, units of a)",
             "error2": float(np.sqrt(np.mean(gap**2))), "error2_measure": "front_rms_dZ",
+            "error3": float(np.max(np.abs(height_gap))),
+            "error3_measure": "residual_height_max_abs_dH (Martin & Moyce table 6, "
+                              "units of 2a, tau <= 2.4)",
             "scheme_applied": applied}
 
 

@@ -86,7 +86,7 @@ def test_ctrl_c_closes_the_file_cleanly(tmp_path):
     nc = tmp_path / "interrupted.nc"
     proc = subprocess.Popen([sys.executable, "-m", "solver", "run", "dam_break_2d", "--out",
                              str(nc), "--set", "spacing=0.05", "--set", "output_interval=0.005",
-                             "--set", "end_time=5.0",
+                             "--set", "end_time=5.0", "--set", "numerics.alpha=0.1",
                              "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     deadline = time.time() + 120

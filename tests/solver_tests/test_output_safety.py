@@ -23,7 +23,11 @@ from solver.cli import main
 from solver.output_file import Destination, OutputBusyError, partial_path
 
 QUICK = ["--set", "spacing=0.1", "--set", "end_time=0.02", "--set", "output_interval=0.01"]
-LONG = ["--set", "spacing=0.1", "--set", "end_time=20.0", "--set", "output_interval=0.005"]
+# A run that lasts until it is killed: alpha = 0.1 keeps the sloshing in the tank for as
+# long as it is given (at the scene's 0.01 a droplet off the far-wall jet leaves the domain
+# near t = 1.3 s, and the run stops there with its message).
+LONG = ["--set", "spacing=0.1", "--set", "end_time=20.0", "--set", "output_interval=0.005",
+        "--set", "numerics.alpha=0.1"]
 
 
 def _dead_pid() -> int:

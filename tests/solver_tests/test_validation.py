@@ -30,7 +30,9 @@ def _run(tmp_path, name, **overrides):
 
 @pytest.mark.parametrize("name,overrides", [
     ("still_water_2d", {"spacing": 0.025, "end_time": 1.0, "output_interval": 0.1}),
-    ("still_water_3d", {"spacing": 0.025, "end_time": 0.3, "output_interval": 0.05}),
+    # Under full gravity from a hydrostatic start (the scene ramps gravity instead).
+    ("still_water_3d", {"spacing": 0.025, "end_time": 0.3, "output_interval": 0.05,
+                        "numerics.gravity_ramp_time": 0.0, "block.0.pressure": "hydrostatic"}),
 ])
 def test_still_water_stays_still_with_hydrostatic_pressure(tmp_path, name, overrides):
     scene, ds, _ = _run(tmp_path, name, **overrides)
@@ -80,16 +82,19 @@ def test_still_water_stays_still_with_hydrostatic_pressure(tmp_path, name, overr
 
 def _rest_measures(scene, ds):
     """A still-water history's frame times, its fastest fluid particle per frame in units
-    of sqrt(g H), and each fluid particle's pressure error (p - rho0 g (H - z)) / (rho0 g H)
-    per frame, with z the height along gravity."""
+    of sqrt(g H), and each fluid particle's pressure error (p - rho0 g(t) (H - z)) /
+    (rho0 g H) per frame, with z the height along gravity and g(t) the gravity acting
+    (``g (1 - cos(pi t / t_r)) / 2`` while it ramps, numerics.gravity_ramp_time)."""
     up = scene.dimension - 1
     depth = scene.blocks[0].upper[up] - scene.blocks[0].lower[up]
     fluid = ds.kind.values == 0
+    t = ds.time.values
     speed = np.linalg.norm(ds.velocity.values[:, fluid], axis=-1).max(axis=1)
     z = ds.position.values[:, fluid, up]
-    rho0 = scene.fluid.rho0
-    error = (ds.pressure.values[:, fluid] - rho0 * G * (depth - z)) / (rho0 * G * depth)
-    return ds.time.values, speed / math.sqrt(G * depth), error
+    rho0, ramp = scene.fluid.rho0, scene.numerics.gravity_ramp_time
+    g = G * np.where(t < ramp, 0.5 * (1.0 - np.cos(np.pi * t / max(ramp, 1e-300))), 1.0)
+    error = (ds.pressure.values[:, fluid] - rho0 * g[:, None] * (depth - z)) / (rho0 * G * depth)
+    return t, speed / math.sqrt(G * depth), error
 
 
 @pytest.mark.parametrize("end_time", [2.0, pytest.param(10.0, marks=pytest.mark.slow)])
@@ -112,25 +117,26 @@ def test_still_water_2d_meets_the_rest_target(tmp_path, end_time):
     assert np.abs(error).max() < 0.01
 
 
-@pytest.mark.parametrize("end_time", [2.0, pytest.param(10.0, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("end_time", [3.5, pytest.param(10.0, marks=pytest.mark.slow)])
 def test_still_water_3d_stays_at_rest(tmp_path, end_time):
-    """The 3D tank as bundled (delta scheme, 100 neighbours, no pressure clamp): after a
-    0.5 s start-up the fastest fluid particle moves at less than 1e-3 sqrt(g H) and every
-    fluid particle's pressure is within 1% of rho0 g H of hydrostatic (docs/method.md §1).
+    """The 3D tank as bundled (delta scheme, 100 neighbours, no pressure clamp, gravity
+    ramped over 3 s from water at rest, docs/method.md §1): at every frame, the ramp
+    included, the fastest fluid particle moves at less than 1e-3 sqrt(g H) and every fluid
+    particle's pressure is within 1% of rho0 g H of the hydrostatic pressure of the gravity
+    acting.
 
-    Measured (output every 0.05 s over 10 s): the start-up peaks at 2.2e-3 sqrt(g H)
-    (t = 0.1 s) and 1.07% (t = 0.05 s); from t = 0.5 s the speed stays under 4.7e-4
-    (1.9e-4 from 1 s, 1.6e-4 at 10 s) and the pressure error under 0.95%. At the paper's 55
-    neighbours a side-wall mode grows to 2.6e-2 by 1.5 s, which these bounds catch by
-    t ~ 1 s."""
+    Measured (output every 0.05 s over 10 s): at most 7.4e-4 sqrt(g H) (t = 1.35 s, in the
+    ramp, while the water takes its weight), 2.1e-4 after it, 1.3e-4 at 10 s; pressure
+    error at most 0.57%. Started hydrostatic under full gravity (the test above) the
+    water peaks at 2.2e-3 sqrt(g H) and 1.07% in the first 0.1 s. At the paper's 55
+    neighbours a side-wall mode grows to 2.6e-2 by 1.5 s, which these bounds catch."""
     scene, ds, _ = _run(tmp_path, "still_water_3d", end_time=end_time, output_interval=0.05)
     assert scene.numerics.scheme == "delta" and scene.neighbours == 100
+    assert scene.numerics.gravity_ramp_time == 3.0
     t, speed, error = _rest_measures(scene, ds)
-    assert speed.max() < 3e-3
-    assert speed[t >= 0.5].max() < 1e-3
-    assert speed[t >= 1.0 - 1e-9].max() < 3e-4  # settling, not growing
-    assert np.abs(error).max() < 0.012
-    assert np.abs(error[t >= 0.5]).max() < 0.01
+    assert speed.max() < 1e-3
+    assert speed[t >= 3.0].max() < 3e-4  # at rest once the weight is on
+    assert np.abs(error).max() < 0.01
 
 
 # ---- dam break --------------------------------------------------------------------------
@@ -145,23 +151,57 @@ def _surge_front(scene, ds):
     return t * math.sqrt(2 * G / a), front / a
 
 
-def test_dam_break_front_against_martin_moyce(tmp_path):
-    # a / dx = 25; to T = 3.4, past the table's last point (T = 3.33).
-    scene, ds, _ = _run(tmp_path, "dam_break_2d", spacing=0.04, end_time=0.77,
-                        output_interval=0.01)
+def _residual_height(scene, ds, band=0.1):
+    """Martin & Moyce's residual column height H = eta / (2a) at the back wall against
+    their tau = t sqrt(g / a): eta is the highest fluid particle within ``band`` a of the
+    wall (x = 0), plus dx/2 (benchmarks/dam_break_convergence.py measures it alike)."""
+    a = scene.blocks[0].upper[0] - scene.blocks[0].lower[0]
+    height = scene.blocks[0].upper[1] - scene.blocks[0].lower[1]
+    fluid = ds.kind.values == 0
+    x, y = ds.position.values[:, fluid, 0], ds.position.values[:, fluid, 1]
+    top = np.where(x < band * a, y, -np.inf).max(axis=1) + 0.5 * scene.spacing
+    return ds.time.values * math.sqrt(G / a), top / height
+
+
+@pytest.fixture(scope="module")
+def dam_break_a25(tmp_path_factory):
+    """The bundled 2D dam break at a / dx = 25 to T = 3.4 (tau = 2.4), past Table 2's last
+    point (T = 3.33) and Table 6's tenth (tau = 2.21), before the surge reaches the far
+    wall; its scene and history."""
+    scene, ds, _ = _run(tmp_path_factory.mktemp("dam_break"), "dam_break_2d", spacing=0.04,
+                        end_time=0.77, output_interval=0.01)
+    return scene, ds
+
+
+def test_dam_break_front_against_martin_moyce(dam_break_a25):
+    scene, ds = dam_break_a25
     T, Z = _surge_front(scene, ds)
     ref = read_reference_csv("martin_moyce_1952_n2_2_front_table2.csv")
     simulated = np.interp(ref["T"], T, Z)
-    # Within 0.25 a of the measured front over the whole table (T = 0.41 .. 3.33), with no
-    # gate-release time shift. Measured here: up to 0.2 a ahead early on (at a/dx = 25 and
-    # 40 alike), where M&M's gate and floor friction hold the real front back.
-    assert np.max(np.abs(simulated - ref["Z"])) < 0.25
-    # The established surge, dZ/dT over T in [1.5, 3]: within 12% of M&M's (measured: 9%
-    # slower at a/dx = 25, 5% at a/dx = 40).
+    # Within 0.4 a of the measured front over the whole table (T = 0.41 .. 3.33), with no
+    # gate-release time shift. Measured here (the scene's alpha = 0.01): 0.33 a; from
+    # T = 0.84 on the run leads by a near-constant 0.15-0.33 a at the measured speed, the
+    # delay of M&M's gate and floor (alpha = 0.1 stayed within 0.15 a only by being slow).
+    assert np.max(np.abs(simulated - ref["Z"])) < 0.4
+    # The established surge, dZ/dT over T in [1.5, 3]: within 5% of M&M's (measured: 0.8%
+    # slower; alpha = 0.1 was 11% slower, which this catches).
     late = (ref["T"] >= 1.5) & (ref["T"] <= 3.0)
     measured = np.polyfit(ref["T"][late], ref["Z"][late], 1)[0]
     speed = np.polyfit(ref["T"][late], simulated[late], 1)[0]
-    assert speed == pytest.approx(measured, rel=0.12)
+    assert speed == pytest.approx(measured, rel=0.05)
+
+
+def test_dam_break_residual_height_against_martin_moyce(dam_break_a25):
+    scene, ds = dam_break_a25
+    tau, H = _residual_height(scene, ds)
+    ref = read_reference_csv("martin_moyce_1952_n2_2_residual_height_table6.csv")
+    reached = ref["tau"] <= tau[-1]
+    assert reached.sum() == 10
+    miss = np.interp(ref["tau"][reached], tau, H) - ref["H"][reached]
+    # Within 0.045 x 2a at each of Table 6's first ten points (tau = 0.56 .. 2.21).
+    # Measured (the scene's alpha = 0.01): at most 0.009 to tau = 1.84, then 0.027 and
+    # 0.032 high; with alpha = 0.1 the column drained too slowly, 0.102 high at tau = 2.21.
+    assert np.max(np.abs(miss)) < 0.045
 
 
 # ---- Taylor-Green -----------------------------------------------------------------------
@@ -266,7 +306,8 @@ def test_still_water_at_a_spacing_that_does_not_divide_the_tank(tmp_path):
     # 0.5 m / 0.03 m is not whole: the far walls snap to the lattice (geometry docs). Before
     # that fix the walls had a hole along their far edges and the water fell through it.
     _, ds, _ = _run(tmp_path, "still_water_3d", spacing=0.03, end_time=0.15,
-                        output_interval=0.05)
+                    output_interval=0.05, **{"numerics.gravity_ramp_time": 0.0,
+                                             "block.0.pressure": "hydrostatic"})
     fluid = ds.kind.values == 0
     x = ds.position.values[:, fluid]
     assert x[..., 2].min() >= 0.0

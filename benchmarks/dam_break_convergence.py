@@ -65,7 +65,7 @@ def run_case(scheme: str, a_over_dx: int, args, folder: Path) -> dict:
     t_end = args.end_T / math.sqrt(2 * G / A)
     overrides = {"spacing": dx, "end_time": t_end, "output_interval": t_end / 40,
                  "numerics.scheme": scheme, **args.overrides}
-    scene = solver.load_scene("dam_break_2d", overrides)
+    scene = solver.load_scene(args.scene, overrides)
     out = folder / f"dam_{scheme}_{a_over_dx}.nc"
     start = time.perf_counter()
     summary = solver.run(scene, out, progress=False, overwrite=True)
@@ -73,7 +73,7 @@ def run_case(scheme: str, a_over_dx: int, args, folder: Path) -> dict:
     with open_history(out) as ds:
         fluid = ds.kind.values == 0
         x = ds.position.values[:, fluid, 0]
-        y = ds.position.values[:, fluid, 1]
+        y = ds.position.values[:, fluid, scene.dimension - 1]  # up: y in 2D, z in 3D
         T = ds.time.values * math.sqrt(2 * G / A)
     return {"T": T, "front": (x.max(axis=1) + dx / 2) / A, "wall": wall,
             "status": summary.status, "height": wall_height(x, y, dx, args.wall_band * A)}
@@ -125,6 +125,8 @@ def against_martin_moyce(result):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scene", default="dam_break_2d",
+                        help="dam_break_2d (default) or dam_break_3d (up is z there)")
     parser.add_argument("--schemes", nargs="+", default=["paper", "delta"])
     parser.add_argument("--resolutions", nargs="+", type=int, default=[40, 80],
                         help="a / dx (default 40 80)")

@@ -33,6 +33,10 @@ surge reaches the far wall), ``--set numerics.alpha=...``:
 | delta, 0.01 | 0.021 (a/20 vs a/40: 0.025) | 0.009 | 0.342 / 0.019 | 55 s |
 | delta, 0 / paper, 0 | 0.016 / 0.041 | 0.005 / 0.043 | 0.405 / 0.014, 0.514 / 0.059 | 80 / 60 s |
 
+In 3D (``--scene dam_break_3d --schemes paper --resolutions 20 40``, the scene's alpha
+0.01): a/20 vs a/40 differ by at most 0.013 x 2a (front) and 0.006 x 2a (height); a/40
+misses Martin & Moyce's front by 0.297 a and their height by 0.032 x 2a; 76 s and 1001 s.
+
 Less artificial viscosity converges (it acts as a viscosity ~alpha h c_s / 8, which falls
 with h) and brings the column height to Martin & Moyce's, while the front runs ahead of
 theirs by their gate's delay (docs/method.md §1, "Dam break"). The delta scheme at

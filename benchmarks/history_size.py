@@ -37,12 +37,12 @@ from solver.core.history import HistoryWriter
 #: (label, HistoryWriter options). "default" is what the solver writes.
 OPTIONS = (
     ("frames, no compression", {"layout": "frames", "compression": None}),
-    ("frames + zlib 1 + shuffle", {"layout": "frames"}),
+    ("frames + zlib + shuffle", {"layout": "frames"}),
     ("frames + zstd + shuffle", {"layout": "frames", "compression": "zstd"}),
     ("frames + zlib, output.precision float32", {"layout": "frames",
                                                  "field_dtype": "float32"}),
     ("compact, no compression", {"layout": "compact", "compression": None}),
-    ("compact + zlib 1 + shuffle (default)", {"layout": "compact"}),
+    ("compact + zlib + shuffle (default)", {"layout": "compact"}),
     ("compact + zstd + shuffle", {"layout": "compact", "compression": "zstd"}),
     ("compact + zlib, output.precision float32", {"layout": "compact",
                                                   "field_dtype": "float32"}),

@@ -32,8 +32,11 @@ CHUNK_PARTICLES = 4096
 #: Frames per chunk of the 1-D series along ``obs`` (``time``, the energy budget: a few
 #: bytes a frame).
 CHUNK_TIMES = 32
-#: zlib level: 1 measured within 4% of level 4's size at two thirds of its time.
-COMPLEVEL = 1
+#: zlib level: 4, the lowest that keeps the default dam_break_3d history under the 48
+#: bytes per fluid particle-frame of issue 16 since its flow is less damped (alpha 0.01);
+#: levels 1-3 are 3-4% larger, 6 and 9 barely smaller and slower (benchmarks/history_size.py,
+#: data_schema.md *Storage*).
+COMPLEVEL = 4
 COMPRESSIONS = ("zlib", "zstd", None)
 #: The layout written unless asked otherwise. "frames" while readers of the raw file
 #: (flowstruct.batch, flowstruct.vtk's XDMF) still index time(obs, trajectory) and take

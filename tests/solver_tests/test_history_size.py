@@ -58,7 +58,8 @@ def dam_break_3d(tmp_path_factory, request):
 #: 32 frames: about 1 KB, a third of a byte per fluid particle-frame over these 3 frames)
 #: compact 45.6 and frames 48.5 here. The compact layout is held to the target itself; the
 #: frames layout, which misses it (the walls' positions in every frame), to 5% above its
-#: measured 48.5 against regressions.
+#: measured 48.5 against regressions. (Measured at zlib level 1; the writer's level 4 since
+#: the dam break's alpha = 0.01 stores these frames a little smaller.)
 SIZE_BOUND = {schema.LAYOUT_COMPACT: TARGET_BYTES_PER_FLUID_PARTICLE_FRAME,
               schema.LAYOUT_FRAMES: 1.05 * 48.5}
 

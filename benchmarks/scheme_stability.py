@@ -28,9 +28,9 @@ at every time-step factor and in float32, except the paper scheme's Taylor-Green
 cfl = 1 (density guard). To t = 0.8: the paper scheme's Taylor-Green stops at cfl 0.75 and
 1 (rho/rho0 - 1 = 0.90 and 0.76); the dam break (a/20, past the far-wall impact) runs at
 every factor and in float32 under paper and delta (at alpha 0.1, and again at the scenes'
-alpha = 0.01: ``--schemes paper delta --end-time 0.8 --nx 25``, load 1.4); the corrected scheme's stops at cfl 0.1, 0.25, 0.75
-(its density falls to 0.45, 0.05, 0.34 rho0) and 1 and in float32 (a particle leaves the
-domain at t = 0.77 s), and runs at 0.5. The README's table has the errors.
+alpha = 0.01: ``--schemes paper delta --end-time 0.8 --nx 25``, load 1.4); the corrected
+scheme's stops at cfl 0.1, 0.25, 0.75 (its density falls to 0.45, 0.05, 0.34 rho0) and 1
+and in float32 (a particle leaves the domain at t = 0.77 s), and runs at 0.5. The README's table has the errors.
 """
 
 from __future__ import annotations

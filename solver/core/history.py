@@ -32,10 +32,10 @@ CHUNK_PARTICLES = 4096
 #: Frames per chunk of the 1-D series along ``obs`` (``time``, the energy budget: a few
 #: bytes a frame).
 CHUNK_TIMES = 32
-#: zlib level: 4, the lowest that keeps the default dam_break_3d history under the 48
-#: bytes per fluid particle-frame of issue 16 since its flow is less damped (alpha 0.01);
-#: levels 1-3 are 3-4% larger, 6 and 9 barely smaller and slower (benchmarks/history_size.py,
-#: data_schema.md *Storage*).
+#: zlib level: 4, the lowest that keeps the default dam_break_3d history under 48 bytes
+#: per fluid particle-frame since its flow is less damped (alpha 0.01); levels 1-3 are
+#: 3-4% larger, 6 and 9 barely smaller and slower (data_schema.md *Storage*, measured with
+#: benchmarks/history_size.py).
 COMPLEVEL = 4
 COMPRESSIONS = ("zlib", "zstd", None)
 #: The layout written unless asked otherwise. "frames" while readers of the raw file

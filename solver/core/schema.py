@@ -11,8 +11,8 @@ the ``obs`` dimension is the output frame index, the same for every particle, an
 a particle that does not exist in a frame (born later, or removed) is NaN there.
 The variable table below is written for the ``"frames"`` layout: every value of every
 frame, and ``time(obs, trajectory)``. The ``"compact"`` layout (:data:`LAYOUTS`, the
-solver's default since 2026-12) differs in two ways: ``time(obs)``, one value per frame (CF 9.3.1 / H.4: trajectories sharing their
-times), and static particles (the kinds of the ``static_kinds`` attribute; the solver's
+solver's default since 2026-12) differs in two ways: ``time(obs)``, one value per frame
+(CF 9.3.1 / H.4: trajectories sharing their times), and static particles (the kinds of the ``static_kinds`` attribute; the solver's
 fixed walls, :data:`STATIC_KINDS`) with their position and velocity in frame 0 only, the
 fill value in later frames. :mod:`solver.core.layout` reads both.
 

@@ -93,7 +93,8 @@ def _rest_measures(scene, ds):
     z = ds.position.values[:, fluid, up]
     rho0, ramp = scene.fluid.rho0, scene.numerics.gravity_ramp_time
     g = G * np.where(t < ramp, 0.5 * (1.0 - np.cos(np.pi * t / max(ramp, 1e-300))), 1.0)
-    error = (ds.pressure.values[:, fluid] - rho0 * g[:, None] * (depth - z)) / (rho0 * G * depth)
+    hydrostatic = rho0 * g[:, None] * (depth - z)
+    error = (ds.pressure.values[:, fluid] - hydrostatic) / (rho0 * G * depth)
     return t, speed / math.sqrt(G * depth), error
 
 

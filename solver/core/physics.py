@@ -16,13 +16,34 @@ from .jit import sph_function
 
 
 @sph_function
+def power(x, exponent):
+    """``x ** exponent``: by repeated squaring (at most 8 multiplications) when the
+    exponent is a whole number from 0 to 16, such as Tait's ``gamma = 7`` and its sound
+    speed's ``(gamma - 1) / 2 = 3``, else ``math.pow``. The equation of state runs once per
+    particle and evaluation, and ``math.pow`` costs several times the multiplications;
+    they round a few times instead of once, a few ulps, far below the weak
+    compressibility's own error."""
+    if 0.0 <= exponent <= 16.0 and exponent == math.floor(exponent):
+        n = int(exponent)
+        result = 1.0
+        base = x
+        while n > 0:
+            if n & 1:
+                result *= base
+            base *= base
+            n >>= 1
+        return result
+    return math.pow(x, exponent)
+
+
+@sph_function
 def tait_pressure(rho, rho0, tait_b, gamma, background):
     """Tait equation of state (25): ``p = B ((rho/rho0)^gamma - 1) + p_bg``.
 
     ``B = c_s^2 rho0 / gamma`` is passed precomputed as ``tait_b``; ``background`` is a
     constant background pressure (0 unless the scene declares one).
     """
-    return tait_b * ((rho / rho0) ** gamma - 1.0) + background
+    return tait_b * (power(rho / rho0, gamma) - 1.0) + background
 
 
 @sph_function
@@ -102,7 +123,7 @@ def sound_speed(rho, rho0, c_s, gamma):
     """Local sound speed of the Tait fluid, ``c = c_s (rho/rho0)^((gamma-1)/2)``."""
     if rho <= 0.0:
         return c_s
-    return c_s * math.pow(rho / rho0, 0.5 * (gamma - 1.0))
+    return c_s * power(rho / rho0, 0.5 * (gamma - 1.0))
 
 
 @sph_function

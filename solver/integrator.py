@@ -126,6 +126,12 @@ class Stepper:
     #: CPU's symmetric pass); a backend that gathers it separately sets this False.
     fuses_continuity = True
 
+    #: Whether the fluid rows of the neighbour list may hold each fluid pair once (a half
+    #: list, :func:`solver.core.neighbours.build_neighbour_list`) when no pass gathers over
+    #: them: the CPU's symmetric density and force passes then read half the entries. A
+    #: backend whose passes gather sets this False.
+    lists_fluid_pairs_once = True
+
     def __init__(self, scene, particles):
         self.scene = scene
         self.dtype = np.float32 if scene.numerics.precision == "float32" else np.float64
@@ -242,6 +248,10 @@ class Stepper:
             self.diffusion = DELTA * self.kernel.h * scene.fluid.c_s
         if self.corrected:
             self._set_corrected_arrays(self.ids.size)
+        # The paper and delta schemes' passes visit each fluid pair once; shifting's
+        # concentration gradient and the corrected scheme gather over the whole list.
+        self._half_list = self.lists_fluid_pairs_once and not (self.corrected
+                                                              or self.shifting)
 
     def _set_corrected_arrays(self, n):
         """The "corrected" scheme's per-particle arrays for ``n`` rows: the correction
@@ -320,7 +330,8 @@ class Stepper:
     def _neighbours(self, x, v):
         (self._cell, self._order, self._cell_start, self._nbr, self._count,
          self._capacity) = neighbour_list(x, self.kind, self.grid, self.list_radius,
-                                          self._capacity, out=getattr(self, "_nbr", None))
+                                          self._capacity, out=getattr(self, "_nbr", None),
+                                          half=self._half_list)
         self._list_origin = x.copy()
         self.list_builds += 1
         self._set_rows()

@@ -56,6 +56,7 @@ class CudaStepper(Stepper):
 
     #: the density rate is gathered by its own kernel (continuity_at), not in the force pass
     fuses_continuity = False
+    lists_fluid_pairs_once = False
 
     def __init__(self, scene, particles):
         self._cuda = cuda = require_cuda()

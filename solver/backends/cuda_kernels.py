@@ -215,7 +215,7 @@ def build_neighbour_list(position, kind, order, cells, radius, nbr, count, resul
     above the capacity means the list is incomplete and must be rebuilt larger."""
     a = cuda.grid(1)
     if a < position.shape[0]:
-        m = neighbours_of(a, position, kind, order, cells, radius, nbr)
+        m = neighbours_of(a, position, kind, order, cells, radius, nbr, False)
         count[a] = min(m, nbr.shape[0] - 1)
         cuda.atomic.max(result, R_NEEDED, float64(m))
 

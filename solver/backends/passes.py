@@ -41,6 +41,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numpy as np
+
 from ..core.jit import sph_function
 from ..core.kernels import kernel_shape, kernel_shape_dq, kernel_value_and_slope
 from ..core.neighbours import minimum_image, neighbour
@@ -209,7 +211,7 @@ def density_half_at(a, particles, kernel, neighbours, blocks, layer):
         f = kernel_shape(kernel.kernel_id, math.sqrt(r2) * inv_h)  # 0 beyond the support
         rho += mass[b] * f
         if fluid_b:
-            blocks[4][layer, rank[b]] += m_a * f
+            blocks[4][layer, np.uint32(rank[b])] += m_a * f  # unsigned: see neighbour
     blocks[4][layer, rank[a]] += rho
 
 
@@ -501,7 +503,7 @@ def forces_half_at(a, particles, kernel, terms, continuity, neighbours, blocks, 
         if with_rate:
             rate += continuity_pair(m_b, vdotx, grad)
         if fluid_b:  # the reaction: x_ba = -x_ab, v_ba = -v_ab, m_a for m_b
-            rb = rank[b]
+            rb = np.uint32(rank[b])  # unsigned, as neighbour() returns b
             add_to_row(blocks, layer, rb, three_d,
                        (-m_a * (g * d0 + lv * u0), -m_a * (g * d1 + lv * u1),
                         -m_a * (g * d2 + lv * u2)),

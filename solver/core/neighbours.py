@@ -244,8 +244,10 @@ def _list_capacity_cuda(nbr):
 @sph_function(inline=True, cuda=_neighbour_cuda)
 def neighbour(nbr, a, j):
     """The ``j``-th neighbour of particle ``a`` in list ``nbr`` (``nbr[a, j]``; on CUDA
-    ``nbr[j, a]``)."""
-    return nbr[a, j]
+    ``nbr[j, a]``), as an unsigned integer: numba then indexes the neighbour's arrays with
+    it directly, where a signed index pays, at every access, for Python's negative
+    indices (a sign test and an add; a pair pass makes a dozen such accesses per pair)."""
+    return np.uint32(nbr[a, j])
 
 
 @sph_function(inline=True, cuda=_store_neighbour_cuda)
@@ -278,13 +280,14 @@ class CellList(NamedTuple):
 
 
 @sph_function(inline=True)
-def neighbours_of(a, position, kind, order, cells, radius, nbr):
+def neighbours_of(a, position, kind, order, cells, radius, nbr, half):
     """List the neighbours of particle ``a`` within ``radius`` into ``nbr`` (both targets).
 
     Returns how many it found, which may exceed :func:`list_capacity` (the list is then
     incomplete). ``order=None``: the particles are stored in cell order. See
-    :func:`build_neighbour_list` for which kinds list which, and why the candidate test is
-    branch free. Inlined into the CPU's prange loop, as the pass bodies are (see
+    :func:`build_neighbour_list` for which kinds list which, what a ``half`` list leaves
+    out (``half=None`` compiles the full list's search without the test), and why the
+    candidate test is branch free. Inlined into the CPU's prange loop, as the pass bodies are (see
     :mod:`solver.backends.passes` for why). It writes only ``nbr``, a plain argument:
     numba's prange loops drop writes through a NamedTuple's arrays.
     """
@@ -297,6 +300,12 @@ def neighbours_of(a, position, kind, order, cells, radius, nbr):
     cell_start, fluid_in_cell = cells.cell_start, cells.fluid_in_cell
     r2max = radius * radius
     fluid_a = ka == KIND_FLUID
+    lowest_fluid = 0  # a half list keeps a fluid a's fluid neighbours b > a only
+    behind_only_walls = False  # see below
+    if half is not None:
+        if half and fluid_a:
+            lowest_fluid = a + 1
+            behind_only_walls = order is None
     reach = REACH
     width = 2 * reach + 1
     nz_rows = width if dim == 3 else 1
@@ -304,6 +313,7 @@ def neighbours_of(a, position, kind, order, cells, radius, nbr):
     xa1 = position[a, 1]
     xa2 = position[a, 2] if dim == 3 else 0.0
     ix, iy, iz = cell_coordinates(cells.cell[a], ncell)
+    own_row = cells.cell[a] - ix  # the first cell of a's row of cells
     m = 0
     for row in range(width * nz_rows):
         oy = row % width - reach
@@ -329,6 +339,13 @@ def neighbours_of(a, position, kind, order, cells, radius, nbr):
                 c1 = last
             if not fluid_a and fluid_in_cell[c1 + 1] == fluid_in_cell[c0]:
                 continue
+            # In cell order a row of cells behind a's (all its cells of lower index: lower
+            # z, or the same z and lower y, where no periodic axis wraps it ahead) holds
+            # only lower indices: a half list takes none of its fluid, and a row of fluid
+            # alone (the water's interior) is skipped unread.
+            if behind_only_walls and c1 < own_row and cell_start[c1 + 1] - cell_start[c0] \
+                    == fluid_in_cell[c1 + 1] - fluid_in_cell[c0]:
+                continue
             for j in range(cell_start[c0], cell_start[c1 + 1]):
                 b = j if order is None else order[j]
                 kb = kind[b]
@@ -340,8 +357,11 @@ def neighbours_of(a, position, kind, order, cells, radius, nbr):
                     r2 += d2 * d2
                 # Written always, kept by advancing m: slot ``capacity`` is scratch.
                 store_neighbour(nbr, a, min(m, capacity), b)
-                m += ((r2 < r2max) & (b != a) & (kb != KIND_TRACER)
-                      & (fluid_a | (kb == KIND_FLUID)))
+                keep = ((r2 < r2max) & (b != a) & (kb != KIND_TRACER)
+                        & (fluid_a | (kb == KIND_FLUID)))
+                if half is not None:
+                    keep &= (b >= lowest_fluid) | (kb != KIND_FLUID)
+                m += keep
     return m
 
 
@@ -360,13 +380,20 @@ def fluid_prefix(kind, cell, total_cells):
 
 
 @numba.njit(cache=True, parallel=True)
-def build_neighbour_list(position, kind, order, cells, radius, nbr):
+def build_neighbour_list(position, kind, order, cells, radius, nbr, half=None):
     """Verlet list: the neighbours of each particle within ``radius``, self excluded.
 
     Fluid particles list fluid, boundary and inlet neighbours; boundary and tracer
     particles list their fluid neighbours only (all the wall and tracer stages need);
     inlet particles (moving with the nozzle) list none. Tracers are nobody's
-    neighbours, so they cannot act on the flow. The list
+    neighbours, so they cannot act on the flow. A ``half`` list (``half=True``) leaves
+    out the fluid neighbours ``b < a`` of each fluid particle ``a``: each fluid pair is
+    listed once, in the row of its lower index, where the CPU's symmetric passes
+    (:func:`solver.backends.passes.forces_half_at`,
+    :func:`~solver.backends.passes.density_half_at`) do it for both particles. They skip
+    the other entries of a full list, so a half list gives them the same pairs in the same
+    order (the same sums, bitwise) from half the fluid entries. Every gather (the other
+    passes, flowstruct, the CUDA backend) needs the full list (``half=None``). The list
     is built with ``radius`` = kernel support plus a skin and serves every pass until a
     particle has moved half the skin, so the cell search (which tests ~3.7 candidates per
     neighbour in 3D) runs once every few steps instead of once per pass.
@@ -403,9 +430,10 @@ def build_neighbour_list(position, kind, order, cells, radius, nbr):
     """
     n = position.shape[0]
     count = np.zeros(n, dtype=np.int32)
-    for a in numba.prange(n):
-        if kind[a] != KIND_BOUNDARY:
-            count[a] = neighbours_of(a, position, kind, order, cells, radius, nbr)
+    searched = np.flatnonzero(kind != KIND_BOUNDARY)
+    for i in numba.prange(searched.size):
+        a = searched[i]
+        count[a] = neighbours_of(a, position, kind, order, cells, radius, nbr, half)
     transpose_wall_entries(kind, nbr, count)
     capacity = list_capacity(nbr)
     needed = 0
@@ -444,7 +472,7 @@ def _empty_list(n, columns):
 
 
 def neighbour_list(position, kind, grid: CellGrid, radius: float, capacity: int = 64,
-                   out=None):
+                   out=None, half=False):
     """Bin, sort and build the Verlet list of ``position``, growing the capacity as needed.
 
     ``out``: a list array (``(N, capacity + 1)`` int32, e.g. from an earlier call) to build
@@ -452,7 +480,7 @@ def neighbour_list(position, kind, grid: CellGrid, radius: float, capacity: int 
     of wall particles far from the water are never written and then cost no memory, where
     numpy's huge pages would back them (+20% peak memory for the 3D dam break). A caller
     whose every row is filled may pass numpy memory instead, which is first touched faster
-    (flowstruct does).
+    (flowstruct does). ``half``: list each fluid pair once (:func:`build_neighbour_list`).
 
     Returns ``(cell, order, cell_start, nbr, count, capacity)``: the cell list of
     :func:`build_cells`, the list of :func:`build_neighbour_list` (``nbr[a, :count[a]]``)
@@ -470,7 +498,7 @@ def neighbour_list(position, kind, grid: CellGrid, radius: float, capacity: int 
             nbr = _empty_list(n, capacity + 1)
         count, needed = build_neighbour_list(position, kind,
                                              None if in_cell_order else order, cells,
-                                             radius, nbr)
+                                             radius, nbr, True if half else None)
         if needed <= capacity:
             return cell, order, cell_start, nbr, count, capacity
         capacity = int(1.25 * needed) + 8  # clustered particles: grow and redo

@@ -9,6 +9,9 @@ The two add the same terms in another order, so they agree to round-off: 1e-13 o
 largest acceleration, XSPH correction and density rate (measured: about 2e-15 in 2D and
 3D). A transcription error in one term of one pair, or a pair counted twice or missed, is
 of the order of the term, 1e-3 or more of the largest.
+
+The stepper gives the symmetric passes a half list (each fluid pair once); the gathers get
+the full list of the same state. The symmetric passes give the same bits with either list.
 """
 
 from __future__ import annotations
@@ -19,7 +22,16 @@ import pytest
 
 import solver
 from solver.backends import cpu
-from solver.backends.passes import DENSITY, PRESSURE, PRESSURE_TERM, SOUND, density_at, forces_at
+from solver.backends.passes import (
+    DENSITY,
+    PRESSURE,
+    PRESSURE_TERM,
+    SOUND,
+    NeighbourList,
+    density_at,
+    forces_at,
+)
+from solver.core.neighbours import neighbour_list
 from solver.geometry import build_particles
 from solver.integrator import Stepper
 
@@ -68,10 +80,32 @@ def _developed(case):
     return stepper, x, v
 
 
+def _full_list(stepper, x):
+    """The full neighbour list of state ``x`` (every fluid pair in both rows), which the
+    gathers need; the stepper's own is a half list, unless shifting gathers over it."""
+    if not stepper._half_list:
+        assert stepper.shifting
+        return stepper._neighbour_record()
+    *_, nbr, count, _ = neighbour_list(x, stepper.kind, stepper.grid, stepper.list_radius,
+                                       stepper._capacity)
+    assert count[stepper._fluid_rows].sum() > 1.5 * stepper._count[stepper._fluid_rows].sum()
+    return NeighbourList(nbr, count, stepper.grid.periodic, stepper.grid.length)
+
+
+def _halved(stepper, x, v, neighbours):
+    """The symmetric force pass's ``(acceleration, xsph, drho)`` with list ``neighbours``."""
+    halved = (np.zeros_like(stepper.acceleration), np.zeros_like(stepper.xsph),
+              np.zeros_like(stepper.density))
+    cpu.force_pass(stepper._particles(x, v), stepper._kernel_record, stepper._pair_record,
+                   stepper._continuity_record, neighbours, stepper._pair_blocks, halved,
+                   stepper._fluid_rows)
+    return halved
+
+
 def _both(stepper, x, v):
     """``(rows, gathered, halved)``: the rates of both passes, ``(acceleration, xsph,
     drho)`` (``drho`` zero without the delta scheme)."""
-    particles, neighbours = stepper._particles(x, v), stepper._neighbour_record()
+    particles, neighbours = stepper._particles(x, v), _full_list(stepper, x)
     records = (particles, stepper._kernel_record, stepper._pair_record, neighbours)
     rows = stepper._fluid_rows
     gathered = (np.zeros_like(stepper.acceleration), np.zeros_like(stepper.xsph),
@@ -81,9 +115,7 @@ def _both(stepper, x, v):
     if continuity.enabled:
         cpu.continuity_pass(particles, stepper._fluid, stepper._kernel_record,
                             continuity.diffusion, neighbours, gathered[2])
-    halved = tuple(np.zeros_like(g) for g in gathered)
-    cpu.force_pass(*records[:3], continuity, neighbours, stepper._pair_blocks, halved, rows)
-    return rows, gathered, halved
+    return rows, gathered, _halved(stepper, x, v, stepper._neighbour_record())
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
@@ -113,7 +145,8 @@ def test_summation_density_each_pair_once_equals_the_gather(case):
     halved = [particles[k][rows].copy() for k in fields]
     for k in fields:
         particles[k][rows] = np.nan  # the gather must write every fluid row again
-    gather_density_pass(particles, stepper._fluid, stepper._kernel_record, neighbours, rows)
+    gather_density_pass(particles, stepper._fluid, stepper._kernel_record,
+                        _full_list(stepper, x), rows)
     # Tait's pressure is B ((rho/rho0)^gamma - 1): a round-off d of the density moves it
     # by gamma B d/rho, so the pressure and p/rho^2 are held to 1e-13 of gamma B (/rho0^2).
     fluid = stepper._fluid
@@ -124,6 +157,24 @@ def test_summation_density_each_pair_once_equals_the_gather(case):
         scale = max(np.abs(g).max(), tait_scale.get(k, 0.0))
         assert scale > 0 and np.all(np.isfinite(h)), k
         np.testing.assert_allclose(h, g, rtol=0, atol=1e-13 * scale, err_msg=str(k))
+
+
+@pytest.mark.parametrize("case", ["dam_break_3d", "dam_break_3d_delta"])
+def test_half_list_gives_the_same_bits_as_the_full_list(case):
+    """The half list holds each fluid pair once, in the row of its lower index: the
+    symmetric passes skip the other entries of a full list, so both lists give them the
+    same pairs in the same order (the density as well as the forces)."""
+    stepper, x, v = _developed(case)
+    half, full = stepper._neighbour_record(), _full_list(stepper, x)
+    for a, b in zip(_halved(stepper, x, v, half), _halved(stepper, x, v, full)):
+        np.testing.assert_array_equal(a, b)
+    rows = stepper._fluid_rows
+    densities = []
+    for neighbours in (half, full):
+        cpu.density_pass(stepper._particles(x, v), stepper._fluid, stepper._kernel_record,
+                         neighbours, stepper._pair_blocks, rows)
+        densities.append(stepper.density[rows].copy())
+    np.testing.assert_array_equal(*densities)
 
 
 def test_the_result_does_not_depend_on_the_thread_count():

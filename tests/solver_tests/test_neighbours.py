@@ -81,6 +81,34 @@ def test_list_of_particles_in_cell_order_and_exactly_full(dim):
         assert set(nbr[a, :count[a]].tolist()) == expected
 
 
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("periodic", [False, True])
+@pytest.mark.parametrize("cell_order", [False, True])
+def test_half_list_is_the_full_list_less_each_fluid_pairs_second_entry(dim, periodic,
+                                                                        cell_order):
+    # A half list keeps a fluid particle's fluid neighbours b > a only, in the full list's
+    # order; its boundary rows and its fluid rows' boundary entries are the full list's.
+    # In cell order the search skips the rows behind a particle that hold fluid alone; in
+    # any other order it must not (their indices are then not lower).
+    rng = np.random.default_rng(11)
+    upper = np.array([1.0, 0.8, 0.6][:dim])
+    x = rng.uniform(0, upper, size=(2500, dim))
+    kind = np.where(rng.uniform(size=x.shape[0]) < 0.25, 1, 0).astype(np.int8)
+    kind[x[:, 0] < 0.3] = 0  # a region of fluid alone, whose rows behind are skipped
+    radius = 0.12
+    grid = make_grid(np.zeros(dim), upper, [periodic] * dim, radius)
+    if cell_order:
+        _, order, _ = build_cells(x, grid)
+        x, kind = x[order], kind[order]
+    *_, nbr, count, _ = neighbour_list(x, kind, grid, radius, capacity=8)
+    *_, half, half_count, _ = neighbour_list(x, kind, grid, radius, capacity=8, half=True)
+    for a in range(x.shape[0]):
+        full = nbr[a, :count[a]].tolist()
+        if kind[a] == 0:
+            full = [b for b in full if kind[b] != 0 or b > a]
+        assert half[a, :half_count[a]].tolist() == full
+
+
 def count_max(x, kind, radius):
     tree = cKDTree(x)
     return max(sum(1 for b in hits if b != a and (kind[a] == 0 or kind[b] == 0))
@@ -112,7 +140,7 @@ def _searched(position, kind, cells, radius, nbr):
     """Each particle's own search (neighbours_of, as the CUDA backend runs it), walls too."""
     count = np.zeros(position.shape[0], np.int32)
     for a in range(position.shape[0]):
-        count[a] = neighbours_of(a, position, kind, None, cells, radius, nbr)
+        count[a] = neighbours_of(a, position, kind, None, cells, radius, nbr, None)
     return count
 
 

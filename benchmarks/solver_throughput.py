@@ -41,7 +41,10 @@ Measures, per run:
   compiled count over the list actually used, outside the timed stages; its time is taken
   off the stepping seconds): *list entries*, which each sweep reads, the Verlet skin
   (``solver.core.neighbours.VERLET_SKIN`` h beyond the 2h support) included, and *pairs within the support*, which do the
-  work. Each sweep's rate is its visits over the seconds of its own stage
+  work, counted per particle as a gather delivers them (the CPU's symmetric passes read a
+  half list, each fluid pair once, and do both particles' share of it; the list entries
+  are those they read, the pairs are the full list's). Each sweep's rate is its visits
+  over the seconds of its own stage
   (``Stepper.timers``); the step's is all visits over the stepping seconds;
 - against the **physical limit** of the cores (``--limit``, 1e9 pair evaluations/s on 2
   cores: a force pair is ~60 flops; 2 AVX2 cores at ~2.45 GHz with 2 FMA units of 4
@@ -105,12 +108,18 @@ def spacing_for(n_fluid_target: float) -> float:
 
 # ---- counting the pair visits ------------------------------------------------------------
 @numba.njit(cache=True, parallel=True)
-def _visits(position, kind, nbr, count, support2, periodic, length):
-    """(fluid-row entries, of them within the support, wall-row entries, within) of a list:
-    what the density and force sweeps (fluid rows) and the wall sweep (wall rows) visit."""
+def _visits(position, kind, nbr, count, support2, periodic, length, half):
+    """(fluid-row entries, pairs within the support, of those entries within the support,
+    wall-row entries, within) of a list:
+    what the density and force sweeps (fluid rows) and the wall sweep (wall rows) visit.
+    The pairs are counted per particle, as a gather delivers them: in a ``half`` list
+    (the stepper's for the symmetric passes, each fluid pair in one row) a fluid pair
+    within the support counts twice, so that the count, and every rate made of it, is the
+    full list's."""
     n, dim = position.shape
     fe = 0
     fw = 0
+    fl = 0
     we = 0
     ww = 0
     for a in numba.prange(n):
@@ -118,8 +127,10 @@ def _visits(position, kind, nbr, count, support2, periodic, length):
         if ka != 0 and ka != 1:
             continue
         inside = 0
+        listed = 0
         for j in range(count[a]):
             b = nbr[a, j]
+            twice = half and ka == 0 and kind[b] == 0
             r2 = 0.0
             for k in range(dim):
                 d = position[a, k] - position[b, k]
@@ -127,14 +138,16 @@ def _visits(position, kind, nbr, count, support2, periodic, length):
                     d -= length[k] * math.floor(d / length[k] + 0.5)
                 r2 += d * d
             if r2 < support2 and r2 > 0.0:
-                inside += 1
+                inside += 2 if twice else 1
+                listed += 1
         if ka == 0:
             fe += count[a]
             fw += inside
+            fl += listed
         else:
             we += count[a]
             ww += inside
-    return fe, fw, we, ww
+    return fe, fw, fl, we, ww
 
 
 class VisitCounter:
@@ -147,7 +160,7 @@ class VisitCounter:
         self.stepper = stepper
         self.evaluate = stepper.evaluate
         self.support2 = float(stepper.kernel.support) ** 2
-        self.totals = np.zeros(4, dtype=np.int64)
+        self.totals = np.zeros(5, dtype=np.int64)
         self.evaluations = 0
         self.seconds = 0.0
         stepper.evaluate = self
@@ -157,7 +170,8 @@ class VisitCounter:
         t0 = time.perf_counter()
         s = self.stepper
         self.totals += np.array(_visits(x, s.kind, s._nbr, s._count, self.support2,
-                                        s.grid.periodic, s.grid.length), dtype=np.int64)
+                                        s.grid.periodic, s.grid.length, s._half_list),
+                                dtype=np.int64)
         self.evaluations += 1
         self.seconds += time.perf_counter() - t0
 
@@ -269,7 +283,7 @@ def one_run(config):
     n = stepper.ids.size
     fluid = int(np.sum(stepper.kind == 0))
     evals = counter.evaluations
-    fe, fw, we, ww = (int(t) for t in counter.totals)
+    fe, fw, fl, we, ww = (int(t) for t in counter.totals)
     sweeps = {}
     gathers = (("density", fe, fw), ("continuity", fe, fw), ("walls", we, ww),
                ("forces", fe, fw))
@@ -293,7 +307,8 @@ def one_run(config):
         "smoothing_length": stepper.kernel.h, "neighbours_target": config["neighbours"],
         "particles": n, "fluid": fluid, "walls": n - fluid,
         "mean_neighbours": 1.0 + fw / max(1, evals) / max(1, fluid),  # self included
-        "skin_fraction": 1.0 - fw / max(1, fe),
+        "skin_fraction": 1.0 - fl / max(1, fe),
+        "half_list": bool(stepper._half_list),
         "steps": steps, "evaluations": evals, "list_builds": builds,
         "simulated_seconds": stepper.time, "mean_dt": stepper.time / steps,
         "seconds": seconds, "counting_seconds": counter.seconds, "setup_seconds": setup,

@@ -219,6 +219,34 @@ def _row_cells(ix, iy, iz, oy, oz, reach, cells):
     return base + lo, base + hi, sy, sz, False
 
 
+@sph_function(inline=True)
+def _half_list_bounds(a, fluid_a, order, half):
+    """``(lowest_fluid, behind_only_walls)`` for the search of particle ``a``: the lowest
+    index of a fluid neighbour it lists (``a + 1`` for a fluid ``a`` in a ``half`` list,
+    else 0), and whether the rows of cells behind its own hold no neighbour it lists but
+    walls (a half list in cell order, ``order=None``; see :func:`_run_skipped`)."""
+    if half is None:
+        return 0, False
+    if half and fluid_a:
+        return a + 1, order is None
+    return 0, False
+
+
+@sph_function(inline=True)
+def _run_skipped(c0, c1, fluid_a, behind_only_walls, cells):
+    """Whether the search of a particle skips cells ``c0..c1`` of ``cells`` unread: a
+    wall's or tracer's (``not fluid_a``: it lists fluid only) where they hold no fluid, and
+    a fluid particle's where ``behind_only_walls`` (:func:`_half_list_bounds`; the caller
+    has checked the cells lie in a row behind the particle's own: all of lower index,
+    lower z or the same z and lower y, where no periodic axis wraps them ahead, so a half
+    list takes none of their fluid) and they hold fluid alone, as the water's interior does."""
+    fluid_in_cell = cells.fluid_in_cell
+    fluid = fluid_in_cell[c1 + 1] - fluid_in_cell[c0]
+    if not fluid_a:
+        return fluid == 0
+    return behind_only_walls and cells.cell_start[c1 + 1] - cells.cell_start[c0] == fluid
+
+
 def _neighbour_cuda(nbr, a, j):
     return nbr[j, a]
 
@@ -297,15 +325,10 @@ def neighbours_of(a, position, kind, order, cells, radius, nbr, half):
     dim = position.shape[1]
     capacity = list_capacity(nbr)
     ncell, length = cells.ncell, cells.length
-    cell_start, fluid_in_cell = cells.cell_start, cells.fluid_in_cell
+    cell_start = cells.cell_start
     r2max = radius * radius
     fluid_a = ka == KIND_FLUID
-    lowest_fluid = 0  # a half list keeps a fluid a's fluid neighbours b > a only
-    behind_only_walls = False  # see below
-    if half is not None:
-        if half and fluid_a:
-            lowest_fluid = a + 1
-            behind_only_walls = order is None
+    lowest_fluid, behind_only_walls = _half_list_bounds(a, fluid_a, order, half)
     reach = REACH
     width = 2 * reach + 1
     nz_rows = width if dim == 3 else 1
@@ -337,14 +360,7 @@ def neighbours_of(a, position, kind, order, cells, radius, nbr, half):
             else:
                 c0 = first
                 c1 = last
-            if not fluid_a and fluid_in_cell[c1 + 1] == fluid_in_cell[c0]:
-                continue
-            # In cell order a row of cells behind a's (all its cells of lower index: lower
-            # z, or the same z and lower y, where no periodic axis wraps it ahead) holds
-            # only lower indices: a half list takes none of its fluid, and a row of fluid
-            # alone (the water's interior) is skipped unread.
-            if behind_only_walls and c1 < own_row and cell_start[c1 + 1] - cell_start[c0] \
-                    == fluid_in_cell[c1 + 1] - fluid_in_cell[c0]:
+            if _run_skipped(c0, c1, fluid_a, behind_only_walls and c1 < own_row, cells):
                 continue
             for j in range(cell_start[c0], cell_start[c1 + 1]):
                 b = j if order is None else order[j]

@@ -219,7 +219,9 @@ def density_half_at(a, particles, kernel, neighbours, blocks, layer):
 def lower_fluid_partner(kind, a, b):
     """``(fluid_b, skip)`` for neighbour ``b`` of fluid particle ``a`` in the passes that
     visit each fluid pair once (:func:`density_half_at`, :func:`forces_half_at`): whether
-    ``b`` is fluid, and whether the pair is left to ``b``'s row (``b < a``)."""
+    ``b`` is fluid, and whether the pair is left to ``b``'s row (``b < a``). The stepper's
+    half list (:func:`solver.core.neighbours.build_neighbour_list`) holds no such entry, so
+    this skips nothing there; it keeps the passes right on a full list too."""
     fluid_b = kind[b] == KIND_FLUID
     return fluid_b, fluid_b and b < a
 

@@ -17,12 +17,13 @@ from .jit import sph_function
 
 @sph_function
 def power(x, exponent):
-    """``x ** exponent``: by repeated squaring (at most 8 multiplications) when the
+    """``x ** exponent``: by repeated squaring (at most 10 multiplications) when the
     exponent is a whole number from 0 to 16, such as Tait's ``gamma = 7`` and its sound
     speed's ``(gamma - 1) / 2 = 3``, else ``math.pow``. The equation of state runs once per
-    particle and evaluation, and ``math.pow`` costs several times the multiplications;
-    they round a few times instead of once, a few ulps, far below the weak
-    compressibility's own error."""
+    particle and evaluation, and ``math.pow`` costs several times the multiplications.
+    They round a few times instead of once: 2 ulps from NumPy's at x^7, within 8 up to
+    x^16 (tests/solver_tests/test_physics.py), far below the weak compressibility's own
+    error."""
     if 0.0 <= exponent <= 16.0 and exponent == math.floor(exponent):
         n = int(exponent)
         result = 1.0

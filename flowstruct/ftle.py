@@ -66,6 +66,7 @@ from solver.core.neighbours import minimum_image
 
 from .analytic_flows import AnalyticFlow, advect, double_gyre, linear_flow  # noqa: F401
 from .periodic import periodic_box, periodic_tree, periods
+from .time_window import frame_index
 
 #: Particles per neighbour query block: bounds the memory of the (block, k) index arrays.
 _BLOCK = 200_000
@@ -412,12 +413,11 @@ def _spatial_order(x):
 # -- FTLE field of a particle history ----------------------------------------------------------
 
 
-def nearest_frame_index(ds, t):
-    """Index of the frame of ``ds`` whose time is nearest ``t`` (the first of equals)."""
-    times = np.asarray(ds["time"].values, dtype=np.float64)
-    if times.size == 0:
-        raise ValueError("the Dataset has no frames")
-    return int(np.argmin(np.abs(times - float(t))))
+def nearest_frame_index(ds, t, *, what="time"):
+    """Index of the frame of ``ds`` whose time is nearest ``t`` (the first of equals); a
+    ``t`` outside the history's time range is refused (:func:`flowstruct.time_window.
+    frame_index`)."""
+    return frame_index(ds, t, what=what)
 
 
 def ftle_field(ds, t0, t1, *, kinds=(schema.KIND_FLUID,), neighbours=None, radius=None,
@@ -495,10 +495,8 @@ def ftle_field(ds, t0, t1, *, kinds=(schema.KIND_FLUID,), neighbours=None, radiu
 
 def _two_frames(ds, t0, t1):
     """The frame indices nearest ``t0`` and ``t1``; ValueError when they are the same."""
-    try:
-        k0, k1 = nearest_frame_index(ds, t0), nearest_frame_index(ds, t1)
-    except ValueError as error:
-        raise ValueError(f"ftle_field: {error}") from error
+    k0 = nearest_frame_index(ds, t0, what="ftle_field: t0")
+    k1 = nearest_frame_index(ds, t1, what="ftle_field: t1")
     if k0 == k1:
         raise ValueError(f"ftle_field: t0={t0} and t1={t1} select the same frame "
                          f"(time {float(ds['time'][k0])}); the FTLE needs two frames")

@@ -85,7 +85,7 @@ def _period(ds, d):
 def _reference_frame(ds, ids, time):
     """Index of the reference frame: nearest to ``time``, else the first with all ``ids``."""
     if time is not None:
-        return nearest_frame_index(ds, time)
+        return nearest_frame_index(ds, time, what="make_pairs: time")
     pos = ds["position"].sel({schema.PARTICLE_DIM: ids})
     exists = np.isfinite(pos).all(schema.SPACE_DIM).all(schema.PARTICLE_DIM).values
     frames = np.flatnonzero(exists)

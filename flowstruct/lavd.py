@@ -31,12 +31,13 @@ from scipy.interpolate import griddata
 from scipy.spatial import ConvexHull, cKDTree
 
 from .criteria import vorticity
+from .time_window import frame_index
 from .vgt import smooth_vgt, velocity_gradient
 
 
-def _frame_range(times, t0, t1):
-    i0 = int(np.argmin(np.abs(times - t0)))
-    i1 = int(np.argmin(np.abs(times - t1)))
+def _frame_range(ds, t0, t1):
+    i0 = frame_index(ds, t0, what="lavd: t0")
+    i1 = frame_index(ds, t1, what="lavd: t1")
     if i0 == i1:
         raise ValueError(f"lavd: t0 = {t0} and t1 = {t1} select the same frame; the "
                          "interval needs at least two frames")
@@ -76,7 +77,7 @@ def lavd(ds, t0, t1, *, method="corrected", eps_A=0.0):
         Attributes ``t0``, ``t1`` (the frame times used) and the definition.
     """
     times = np.asarray(ds["time"].values, dtype=np.float64)
-    frames = _frame_range(times, float(t0), float(t1))
+    frames = _frame_range(ds, float(t0), float(t1))
     total = np.zeros(ds.sizes["particle"])
     previous = None
     for k, index in enumerate(frames):
@@ -183,7 +184,7 @@ def lavd_eddies(ds, field, *, t0=None, deficiency=0.01, resolution=None, levels=
         maxima (the particles whose LAVD is largest within 4 h).
     """
     t0 = float(field.attrs.get("t0", ds["time"].values[0])) if t0 is None else float(t0)
-    frame = ds.sel(time=t0, method="nearest")
+    frame = ds.isel(time=frame_index(ds, t0, what="lavd_eddies: t0"))
     x = np.asarray(frame.position.values, dtype=np.float64)
     value = np.asarray(field.values, dtype=np.float64)
     ok = np.isfinite(value) & np.isfinite(x).all(axis=1)

@@ -42,6 +42,7 @@ from solver.core import schema
 from .classify import ROTATION, STRAIN, classify_flow
 from .invariants import invariants
 from .periodic import minimum_image, periodic_box, periodic_tree
+from .time_window import frame_index
 from .vgt import normalise_vgt, smooth_vgt, velocity_gradient
 
 STRUCTURES = ("elliptic", "hyperbolic")
@@ -130,7 +131,8 @@ def pick_core(ds, structure="elliptic", *, time=None, eps_A=0.5, upstream=0.0, m
 def _frame(ds, time):
     """The frame nearest ``time`` (default the last), loaded."""
     if "time" in ds.dims:
-        frame = ds.isel(time=-1) if time is None else ds.sel(time=time, method="nearest")
+        k = -1 if time is None else frame_index(ds, time, what="pick_core: time")
+        frame = ds.isel(time=k)
     else:
         frame = ds
     return frame.load()

@@ -442,13 +442,25 @@ class Stepper:
         self.vmax, self.amax, _ = self._limits(self.velocity)
         self.timers.reset()
 
-    def sort_by_cell(self):
+    def sort_by_cell(self, canonical=False):
         """Permute the particle arrays into cell order, so neighbours are near in memory.
 
         The state's scratch buffers get a copy of the sorted state: the integration loops
         write only the moving rows, so the boundary rows of every buffer must be the
-        state's (:meth:`_set_rows`)."""
-        _, order, _ = build_cells(self.position, self.grid)
+        state's (:meth:`_set_rows`).
+
+        The cell sort is stable, so the rows of one cell keep the order of the last sort,
+        which depends on the run's whole past. With ``canonical`` they are put in id order
+        instead: the storage order is then a function of the positions alone, which a
+        frame records (:meth:`refresh_density`; a resumed run must sum every pair in the
+        same order to continue bitwise, solver.resume)."""
+        position, by_id = self.position, None
+        if canonical:
+            by_id = np.argsort(self.ids, kind="stable")
+            position = position[by_id]
+        _, order, _ = build_cells(position, self.grid)
+        if by_id is not None:
+            order = by_id[order]
         self._list_origin = None  # the list holds storage indices: rebuild after a sort
         (self.position, self.velocity, self.mass, self.kind, self.ids, self.density,
          self.pressure, self.sound, self.pressure_term) = cpu.permute(
@@ -718,7 +730,15 @@ class Stepper:
 
         After a step, the density arrays hold the half-step evaluation; a frame should show
         the density of the positions it records.
+
+        The rows are first put in the canonical cell order (:meth:`sort_by_cell`) and the
+        neighbour list is rebuilt, so that the steps after a frame depend only on what
+        the frame and its ``resume_*`` attributes record: a run resumed from it takes
+        the same steps bit for bit (solver.resume).
         """
+        t0 = time.perf_counter()
+        self.sort_by_cell(canonical=True)
+        self.timers.add("sort", time.perf_counter() - t0)
         for name in ("neighbours", "density", "walls", "tracers"):
             if (name == "walls" and not self.has_walls) or \
                     (name == "tracers" and not self.has_tracers):

@@ -222,7 +222,7 @@ def restore(stepper, table, frame: LastFrame, stages=()) -> None:
     mass = _host(stepper.mass).astype(np.float64)
     mass[walls] = frame.density[ids[walls]] * stepper.volume
     _assign(stepper, "mass", mass)
-    stepper.sort_by_cell()
+    stepper.sort_by_cell(canonical=True)  # the order the frame's run continued in
     stepper.time, stepper.step_count = frame.time, frame.step
     stepper.vmax, stepper.amax = frame.vmax, frame.amax
 

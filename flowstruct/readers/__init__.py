@@ -6,7 +6,9 @@ codes' output": dimensions ``time``, ``particle``, ``space``; ``kind`` 0 fluid /
 boundary; attributes ``kernel``, ``smoothing_length``, ``dimension``, ``spacing``), so
 everything downstream (VGT, invariants, classes, Q-R PDFs, VTK export) runs on it
 unchanged. :func:`read_legacy_vtk` (:mod:`.legacy_vtk`) is the parser of PartVTK's legacy
-binary VTK files.
+binary VTK files. DualSPHysics' own ``.bi4`` output is read by :func:`open_dualsphysics`
+too (:mod:`.dualsphysics_bi4`, on the JBinaryData parser :mod:`.bi4`, whose
+:func:`is_bi4` is a cheap magic-bytes check).
 
 Both read lazily: at opening, only the first output file is read (for the particle ids,
 masses, kinds and the constants), plus, for PySPH, each file's header (its time and, for
@@ -22,7 +24,9 @@ are used. PySPH ``.npz`` files are read without unpickling arbitrary objects unl
 """
 
 from ._common import IncompleteOutputError
+from .bi4 import is_bi4, read_bi4_array, read_bi4_structure
 from .dualsphysics import DSPH_TYPE_FLUID, open_dualsphysics
+from .dualsphysics_bi4 import open_dualsphysics_bi4
 from .legacy_vtk import read_legacy_vtk
 from .pysph import PYSPH_DEFAULT_KERNEL, PYSPH_KERNELS, PickleRequiredError, open_pysph
 
@@ -32,7 +36,11 @@ __all__ = [
     "PYSPH_KERNELS",
     "IncompleteOutputError",
     "PickleRequiredError",
+    "is_bi4",
     "open_dualsphysics",
+    "open_dualsphysics_bi4",
     "open_pysph",
+    "read_bi4_array",
+    "read_bi4_structure",
     "read_legacy_vtk",
 ]

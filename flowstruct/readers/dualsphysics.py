@@ -20,6 +20,7 @@ from solver.core import schema
 
 from ..io import HistoryFormatError, _assemble
 from ._common import check_dimension, expand_paths, lazy_frames, report_incomplete
+from .dualsphysics_bi4 import check_given_constants, find_bi4_parts, open_dualsphysics_bi4
 from .legacy_vtk import read_legacy_vtk
 
 __all__ = ["DSPH_TYPE_FLUID", "open_dualsphysics"]
@@ -120,10 +121,18 @@ def _read_dsph_frame_task(args):
 
 
 
-def open_dualsphysics(paths_or_glob, *, kernel, spacing, smoothing_length=None, coefh=None,
-                      time_out=None, times=None, rho0=None, dimension=None,
+def open_dualsphysics(paths_or_glob, *, kernel=None, spacing=None, smoothing_length=None,
+                      coefh=None, time_out=None, times=None, rho0=None, dimension=None,
                       allow_partial=False):
-    """Open DualSPHysics particle files exported by PartVTK as a flowstruct Dataset, lazily.
+    """Open DualSPHysics output (``.bi4`` or PartVTK files) as a flowstruct Dataset, lazily.
+
+    DualSPHysics' own ``.bi4`` output (a ``data/`` folder, the ``<case>_out`` folder above
+    it, or ``Part_XXXX.bi4`` files) is read by
+    :func:`~flowstruct.readers.dualsphysics_bi4.open_dualsphysics_bi4`, which takes Dp, H,
+    the times, counts and masses from the files and the kernel from the run's ``Run.out``
+    or XML: then only ``kernel`` (where the run's record is absent), ``dimension`` and
+    ``allow_partial`` apply, and ``spacing``, ``smoothing_length``, ``coefh``, ``rho0``
+    given must agree with the files. What follows is for PartVTK's files.
 
     Parameters
     ----------
@@ -135,9 +144,9 @@ def open_dualsphysics(paths_or_glob, *, kernel, spacing, smoothing_length=None, 
         type; press and mass are used when present.
     kernel : str
         The run's kernel (the files do not record it): "wendland_c2" or "cubic_spline", or
-        DualSPHysics' names "Wendland" / "Cubic".
+        DualSPHysics' names "Wendland" / "Cubic". Required for PartVTK files.
     spacing : float
-        The run's particle spacing dp [m].
+        The run's particle spacing dp [m]. Required for PartVTK files.
     smoothing_length, coefh : float
         h [m], or DualSPHysics' ``coefh`` from which ``h = coefh sqrt(3 dp^2)`` (3D) or
         ``coefh sqrt(2 dp^2)`` (2D), as DualSPHysics computes it. One of them is needed.
@@ -162,6 +171,13 @@ def open_dualsphysics(paths_or_glob, *, kernel, spacing, smoothing_length=None, 
         Idp; one excluded later (PartOut) is NaN from then on. Type 3 is fluid, 0-2
         (fixed, moving, floating) boundary.
     """
+    if find_bi4_parts(paths_or_glob):  # DualSPHysics' own output: the numbers are in it
+        return _open_bi4(paths_or_glob, kernel, dimension, allow_partial, {
+            "spacing": spacing, "smoothing_length": smoothing_length, "coefh": coefh,
+            "rho0": rho0, "time_out": time_out, "times": times})
+    if kernel is None or spacing is None:
+        raise ValueError("PartVTK files do not record the kernel or the spacing: give "
+                         "kernel= (\"wendland_c2\" or \"cubic_spline\") and spacing= (dp [m])")
     paths = expand_paths(paths_or_glob, "DualSPHysics")
     kernel_name = _DSPH_KERNELS.get(str(kernel).lower())
     if kernel_name is None:
@@ -215,6 +231,14 @@ def open_dualsphysics(paths_or_glob, *, kernel, spacing, smoothing_length=None, 
         time=times, particle=ids, position=position, velocity=velocity, density=density,
         pressure=pressure, mass=mass, kind=first["kind"], parent=None, dimension=dimension,
         attrs=attrs)
+
+
+def _open_bi4(paths, kernel, dimension, allow_partial, given):
+    """The ``.bi4`` run, with the PartVTK numbers given checked against the files'."""
+    ds = open_dualsphysics_bi4(paths, kernel=kernel, dimension=dimension,
+                               allow_partial=allow_partial)
+    check_given_constants(ds, **given)
+    return ds
 
 
 def _dsph_sets(paths):

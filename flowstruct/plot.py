@@ -20,10 +20,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from solver.core import schema
+
 from .pdf import delta_zero_curve
+from .plot_style import decade_colorbar, fitted_limits, view_plane
 from .plot_structures import plot_structure_tracks  # noqa: F401  (one door to the figures)
 
-#: Colours of Fig. 9's classes by flag meaning (undefined: walls, zero tensors).
+#: Colours of Fig. 9's classes by flag meaning (undefined: fluid without a valid tensor).
 CLASS_COLOURS = {
     "undefined": "0.8",
     "neither": "tab:green",
@@ -42,15 +45,18 @@ def _figure_axes(ax, **subplot_kw):
 
 
 def _log_levels(peak, levels):
-    """``levels`` log-spaced isolines: an int gives one per half decade below ``peak``."""
+    """``levels`` log-spaced isolines: an int gives one per half decade, from the highest
+    half decade at or below ``peak`` down (so that every other isoline is a decade, and
+    the colour bar can number them)."""
     if np.ndim(levels) == 1:
         return np.asarray(levels, dtype=float)
     n = int(levels)
-    # Half-decade steps below the peak (the paper's isolines are log spaced).
-    return peak * 10.0 ** (-0.5 * np.arange(n)[::-1] - 0.25)
+    top = np.floor(2.0 * np.log10(peak) + 1e-9) / 2.0
+    return 10.0 ** (top - 0.5 * np.arange(n)[::-1])
 
 
-def plot_qr_pdf(pdf, ax=None, levels=7, delta_curve=True, cmap="viridis", colorbar=False):
+def plot_qr_pdf(pdf, ax=None, levels=7, delta_curve=True, cmap="viridis", colorbar=False,
+                fit_range=True):
     """Q-R joint PDF as logarithmically spaced isolines with the Delta = 0 curve (Figs. 4-5).
 
     Parameters
@@ -61,12 +67,19 @@ def plot_qr_pdf(pdf, ax=None, levels=7, delta_curve=True, cmap="viridis", colorb
     ax : matplotlib.axes.Axes, optional
         Axes to draw on; a new figure otherwise.
     levels : int or array_like, default 7
-        Isoline values, or their number: log spaced by half decades below the PDF's peak
-        (from ``0.56 peak`` down to ``1.8e-4 peak`` for 7).
+        Isoline values, or their number: log spaced by half decades, from the highest half
+        decade at or below the PDF's peak down (three decades for 7).
     delta_curve : bool, default True
-        Draw ``27 R^2 + 4 Q^3 = 0`` (:func:`flowstruct.delta_zero_curve`, ``P = 0``).
+        Draw ``27 R^2 + 4 Q^3 = 0`` (:func:`flowstruct.delta_zero_curve`, ``P = 0``), with a
+        legend entry.
     cmap : str, default "viridis"
     colorbar : bool, default False
+        A colour bar numbered at each decade (:func:`flowstruct.plot_style.decade_colorbar`).
+    fit_range : bool, default True
+        Axis limits around the non-zero bins with a margin
+        (:func:`flowstruct.plot_style.fitted_limits`), so that an isoline at the PDF's edge
+        (the pile-up of pure strain at the normalised bound Q = -1/2) is not drawn on the
+        frame; False: the PDF's own range.
 
     Returns
     -------
@@ -79,6 +92,8 @@ def plot_qr_pdf(pdf, ax=None, levels=7, delta_curve=True, cmap="viridis", colorb
         raise ValueError(f"pdf must have dims ('Q', 'R') only, got {pdf.dims}; select one")
     fig, ax = _figure_axes(ax)
     values = np.asarray(pdf.transpose("Q", "R").values, dtype=float)
+    q_edges = np.asarray(pdf.attrs.get("Q_edges", pdf["Q"].values), dtype=float)
+    r_edges = np.asarray(pdf.attrs.get("R_edges", pdf["R"].values), dtype=float)
     peak = np.nanmax(values) if np.isfinite(values).any() else 0.0
     if peak > 0:
         lv = _log_levels(peak, levels)
@@ -87,21 +102,27 @@ def plot_qr_pdf(pdf, ax=None, levels=7, delta_curve=True, cmap="viridis", colorb
                         np.ma.masked_less_equal(values, 0.0), levels=lv,
                         norm=LogNorm(vmin=lv[0], vmax=lv[-1]), cmap=cmap)
         if colorbar:
-            fig.colorbar(cs, ax=ax, label="PDF")
+            decade_colorbar(fig, cs, ax, lv, "joint PDF of (R, Q)")
+    limits = ((r_edges[0], r_edges[-1]), (q_edges[0], q_edges[-1]))
+    if fit_range and peak > 0 and q_edges.size == values.shape[0] + 1:
+        limits = (fitted_limits(values, r_edges, 1), fitted_limits(values, q_edges, 0))
     if delta_curve:
-        r_lim = pdf.attrs.get("R_edges", pdf["R"].values)
-        R, Q = delta_zero_curve(np.linspace(r_lim[0], r_lim[-1], 201))
+        R, Q = delta_zero_curve(np.linspace(*limits[0], 401))
         ax.plot(R, Q, "k--", lw=1, label=r"$\Delta = 0$")
-    # The PDF's own extent (bin edges when known): the curve runs past it otherwise.
-    q_edges = pdf.attrs.get("Q_edges", pdf["Q"].values)
-    r_edges = pdf.attrs.get("R_edges", pdf["R"].values)
-    ax.set_xlim(r_edges[0], r_edges[-1])
-    ax.set_ylim(q_edges[0], q_edges[-1])
+        ax.legend(loc="upper right", fontsize="small")
+    ax.set_xlim(*limits[0])
+    ax.set_ylim(*limits[1])
     ax.axhline(0.0, color="0.6", lw=0.5)
     ax.axvline(0.0, color="0.6", lw=0.5)
-    ax.set_xlabel("R")
-    ax.set_ylabel("Q")
+    ax.set_xlabel(f"R {_units(pdf, 'R')}")
+    ax.set_ylabel(f"Q {_units(pdf, 'Q')}")
     return fig
+
+
+def _units(pdf, name):
+    """The axis label's units: ``(normalised, eq. 29)`` for the dimensionless invariants."""
+    units = pdf[name].attrs.get("units", "1")
+    return "(normalised, eq. 29)" if units == "1" else f"[{units}]"
 
 
 def _label(da, dim):
@@ -185,21 +206,28 @@ def plot_variance(var, x_dim, hue_dim=None, ax=None, marker="o"):
     return fig
 
 
-def plot_flow_classes(ds_frame, classes, axis="z", slab=None, ax=None, size=4.0):
-    """Particles coloured by flow class in a 2D frame or a slab of a 3D one (Fig. 9).
+def plot_flow_classes(ds_frame, classes, axis=None, slab=None, ax=None, size=4.0):
+    """Fluid particles coloured by flow class in a 2D frame or a slab of a 3D one (Fig. 9).
+
+    Only fluid particles carry a class; walls and other non-fluid particles (by the
+    frame's ``kind``) are drawn as a thin grey outline, not as "undefined". A fluid
+    particle without a valid tensor is "no valid VGT".
 
     Parameters
     ----------
     ds_frame : xarray.Dataset
-        One frame of a history (``position`` with dims ``(particle, space)``).
+        One frame of a history (``position`` with dims ``(particle, space)``; ``kind`` and
+        the ``gravity`` attribute when it has them).
     classes : xarray.DataArray
         Dims ``(particle,)``: :func:`flowstruct.classify_flow` of the same frame (CF
         ``flag_values`` / ``flag_meanings`` give the legend).
-    axis : str, default "z"
-        3D only: the ``space`` label normal to the slab; the other two are plotted.
+    axis : str, optional
+        3D only: the ``space`` label normal to the slab; the other two are plotted. Default
+        from gravity (:func:`flowstruct.plot_style.view_plane`): the side view, e.g. the
+        x-z plane of a dam break.
     slab : (float, float), optional
         3D only: the particles with ``lo <= position[axis] <= hi``; default the middle
-        tenth of the particles' extent along ``axis``.
+        tenth of the fluid's extent along ``axis``, at least 1.5 particle spacings thick.
     ax : matplotlib.axes.Axes, optional
     size : float, default 4
         Marker size (points^2).
@@ -212,29 +240,59 @@ def plot_flow_classes(ds_frame, classes, axis="z", slab=None, ax=None, size=4.0)
     if "time" in pos.dims:
         raise ValueError("ds_frame must be one frame: select a time first")
     labels = [str(s) for s in pos["space"].values]
-    pos = np.asarray(pos.transpose("particle", "space").values)
+    pos = np.asarray(pos.transpose("particle", "space").values, dtype=float)
     cls = np.asarray(classes.transpose("particle").values)
+    fluid = _fluid_rows(ds_frame, pos.shape[0])
     if len(labels) == 3:
-        k = labels.index(axis)
-        if slab is None:
-            lo, hi = np.nanmin(pos[:, k]), np.nanmax(pos[:, k])
-            mid, half = 0.5 * (lo + hi), 0.05 * (hi - lo)
-            slab = (mid - half, mid + half)
-        keep = (pos[:, k] >= slab[0]) & (pos[:, k] <= slab[1])
-        plane = [i for i in range(3) if i != k]
-        pos, cls = pos[keep][:, plane], cls[keep]
-        labels = [labels[i] for i in plane]
+        pos, cls, fluid, labels = _slab(ds_frame, (pos, cls, fluid, labels), axis, slab)
     fig, ax = _figure_axes(ax)
+    walls = ~fluid & np.isfinite(pos).all(axis=1)
+    if walls.any():
+        ax.scatter(pos[walls, 0], pos[walls, 1], s=0.3 * size, lw=0, color="0.75",
+                   label="walls (no class)", zorder=1)
     values = np.asarray(classes.attrs.get("flag_values", np.unique(cls)))
     meanings = classes.attrs.get("flag_meanings", " ".join(str(v) for v in values)).split()
     for value, meaning in zip(values, meanings, strict=True):
-        sel = cls == value
-        if not sel.any():
-            continue
-        ax.scatter(pos[sel, 0], pos[sel, 1], s=size, lw=0,
-                   color=CLASS_COLOURS.get(meaning), label=meaning.replace("_", " "))
+        sel = fluid & (cls == value)
+        if sel.any():
+            ax.scatter(pos[sel, 0], pos[sel, 1], s=size, lw=0, zorder=2,
+                       color=CLASS_COLOURS.get(meaning), label=_class_words(meaning))
     ax.set_aspect("equal")
     ax.set_xlabel(f"{labels[0]} (m)")
     ax.set_ylabel(f"{labels[1]} (m)")
-    ax.legend(fontsize="small", markerscale=3)
+    ax.legend(fontsize="small", markerscale=3, loc="upper right")
     return fig
+
+
+def _class_words(meaning):
+    return "no valid VGT" if meaning == "undefined" else meaning.replace("_", " ")
+
+
+def _fluid_rows(ds_frame, n):
+    """Which particles are fluid: by ``kind`` when the frame has it, else all."""
+    if "kind" not in ds_frame:
+        return np.ones(n, dtype=bool)
+    return np.asarray(ds_frame["kind"].values) == schema.KIND_FLUID
+
+
+def _slab(ds_frame, drawn, axis, slab):
+    """The particles of a 3D frame in the slab normal to ``axis`` (default from gravity),
+    and the two in-plane labels: ``(pos, cls, fluid, labels)`` restricted and projected."""
+    pos, cls, fluid, labels = drawn
+    body = pos[fluid] if fluid.any() else pos
+    extent = np.nanmax(body, axis=0) - np.nanmin(body, axis=0)
+    if axis is None:
+        plane, axis = view_plane(labels, ds_frame.attrs.get("gravity"), extent)
+    else:
+        plane = tuple(s for s in labels if s != axis)
+    k = labels.index(axis)
+    if slab is None:
+        lo, hi = np.nanmin(body[:, k]), np.nanmax(body[:, k])
+        # A tenth of the extent, but never thinner than a particle layer (not empty).
+        spacing = ds_frame.attrs.get("spacing", (np.prod(np.maximum(extent, 1e-300))
+                                                 / max(len(body), 1)) ** (1 / 3))
+        mid, half = 0.5 * (lo + hi), max(0.05 * (hi - lo), 0.75 * float(spacing))
+        slab = (mid - half, mid + half)
+    keep = (pos[:, k] >= slab[0]) & (pos[:, k] <= slab[1])
+    cols = [labels.index(p) for p in plane]
+    return pos[keep][:, cols], cls[keep], fluid[keep], list(plane)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .plot_style import view_plane
 from .structure_tracks import EVENTS
 
 _MARKERS = {"birth": ("o", "birth"), "death": ("x", "death"), "merge": ("*", "merge"),
@@ -22,6 +23,16 @@ def _colour_values(properties, colour):
     if "space" in values.dims:  # a vector (3D mean vorticity): its last component
         values = values.isel(space=-1)
     return colour, values
+
+
+def _default_plane(properties):
+    labels = [str(s) for s in properties["space"].values]
+    if len(labels) == 2:
+        return tuple(labels)
+    xyz = properties.centroid.values.reshape(-1, len(labels))
+    extent = np.nanmax(xyz, axis=0) - np.nanmin(xyz, axis=0) if np.isfinite(xyz).any() \
+        else None
+    return view_plane(labels, properties.attrs.get("gravity"), extent)[0]
 
 
 def _event_points(properties, tracks, plane):
@@ -88,7 +99,9 @@ def plot_structure_tracks(properties, tracks, *, colour=None, plane=None, ax=Non
         Variable of ``properties`` to colour by (default ``circulation`` in 2D, else
         ``volume``; a vector's last component, e.g. ``mean_vorticity``'s z).
     plane : pair of str, optional
-        The two ``space`` labels to draw (default the first two).
+        The two ``space`` labels to draw. Default: in 2D both; in 3D the side view chosen
+        from the ``gravity`` attribute (:func:`flowstruct.plot_style.view_plane`: x-z for
+        a dam break), else the plane normal to the centroids' least extent.
     max_jump : float, optional
         A track's step longer than this is not drawn; default: steps across a periodic
         boundary (longer than half the period, from ``properties.attrs["period"]``) are not
@@ -102,7 +115,9 @@ def plot_structure_tracks(properties, tracks, *, colour=None, plane=None, ax=Non
     """
     import matplotlib.pyplot as plt
 
-    plane = tuple(properties["space"].values[:2]) if plane is None else tuple(plane)
+    if plane is None:
+        plane = _default_plane(properties)
+    plane = tuple(plane)
     name, values = _colour_values(properties, colour)
     fig = ax.figure if ax is not None else plt.figure(figsize=(6.4, 5.2))
     ax = ax if ax is not None else fig.add_subplot()
@@ -133,5 +148,6 @@ def plot_structure_tracks(properties, tracks, *, colour=None, plane=None, ax=Non
     ax.set_xlabel(f"{plane[0]} [m]")
     ax.set_ylabel(f"{plane[1]} [m]")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title(f"{properties.attrs.get('kind', 'structure')} tracks")
+    kind = str(properties.attrs.get("kind", "structure")).replace("_", " ")
+    ax.set_title(f"{kind} structure tracks")
     return fig

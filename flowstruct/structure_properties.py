@@ -389,6 +389,8 @@ def structure_properties(ds, labels, *, vgt=None, eps_A=None, method=None):
                      {"long_name": long_name, "units": units or area})
     out.attrs = {"kind": labels.attrs.get("kind", ""), "dimension": dimension,
                  "period": box.period,  # per axis, 0 where not periodic (for plots)
+                 **({"gravity": np.asarray(ds.attrs["gravity"], dtype=np.float64)}
+                    if "gravity" in ds.attrs else {}),  # the figures' side view
                  "comment": "per-structure volume-weighted sums (V = m/rho); see "
                             "flowstruct.structure_properties"}
     return out.isel(time=0) if single else out

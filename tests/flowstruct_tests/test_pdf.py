@@ -217,8 +217,10 @@ def test_pdf_of_a_history_and_plots(history_3d):
     fig = plot.plot_flow_classes(last, classes, axis="y")
     ax = fig.axes[0]
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    words = {"no valid VGT": "undefined", "walls (no class)": None}
     meanings = classes.attrs["flag_meanings"].split()
-    assert labels and all(lab.replace(" ", "_") in meanings for lab in labels)
+    assert labels and all(words.get(lab, lab.replace(" ", "_")) in meanings + [None]
+                          for lab in labels)
     assert ax.get_xlabel().startswith("x") and ax.get_ylabel().startswith("z")
     plt.close(fig)
 

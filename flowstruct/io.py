@@ -26,13 +26,22 @@ class HistoryFormatError(ValueError):
 # -- reading ------------------------------------------------------------------------------
 
 
-def open_history(path, chunks=None):
-    """Open a particle-history file as an xarray Dataset.
+def open_history(path, chunks=None, *, format=None, **reader_options):
+    """Open a particle-history file, or another code's output, as an xarray Dataset.
 
     Parameters
     ----------
-    path : str or os.PathLike
-        A file written by :class:`solver.core.history.HistoryWriter`.
+    path : str or os.PathLike, or a list of them
+        A file written by :class:`solver.core.history.HistoryWriter`, or other codes'
+        output (a file, a folder or a glob: PySPH, DualSPHysics, VTK XML series), whose
+        format is told from the files' contents (:mod:`flowstruct.readers.detect`).
+    format : str, optional
+        Force a reader: "history", "pysph", "dualsphysics" or "vtk_xml".
+    **reader_options
+        Keywords of that reader where the files lack something (e.g. ``kernel``,
+        ``smoothing_length``, ``spacing``, ``time_out``). Without ``format`` and reader
+        options, those of an enclosing :func:`flowstruct.readers.detect.reader_options`
+        block are used (the commands' ``--reader-option``).
     chunks : dict, int, str or None, optional
         None (default): read everything into memory (numpy-backed) and close the file.
         Otherwise the Dataset is lazy and dask-backed, with these chunks, given with
@@ -79,7 +88,22 @@ def open_history(path, chunks=None):
       when its chunk is read (the error names the frame);
     - a chunk that cannot be read (a fletcher32 checksum mismatch, a truncated file) is
       a HistoryFormatError naming the variable and frames, at open or when read.
+
+    Other codes' output is checked by its reader; ``ds.attrs["input_format"]`` says
+    which format was read.
     """
+    from .readers.detect import current_options, open_any
+
+    context = current_options() if format is None and not reader_options else {}
+    if isinstance(path, (str, os.PathLike)) and not any(c in os.fspath(path) for c in "*?[") \
+            and not os.path.exists(path):
+        raise FileNotFoundError(f"{os.fspath(path)}: no such particle-history file")
+    return open_any(path, format=format or context.get("format"), chunks=chunks,
+                    context_options=context.get("options"), **reader_options)
+
+
+def _open_netcdf_history(path, chunks):
+    """:func:`open_history` of a netCDF history (the solver's; the checks above)."""
     path = os.fspath(path)
     if not os.path.exists(path):
         raise FileNotFoundError(f"{path}: no such particle-history file")

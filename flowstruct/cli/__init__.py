@@ -25,7 +25,8 @@ import argparse
 import signal
 import sys
 
-from . import analyse, export_vtk, pdf, structures, sweep
+from . import analyse, convert, export_vtk, pdf, structures, sweep
+from .inputs import reading
 
 #: Commands that are the solver's own (``python -m solver``), reached through its public
 #: entry point :func:`solver.main`.
@@ -43,6 +44,8 @@ ANALYSIS_COMMANDS = (
                                 "for ParaView, with derived fields")),
     ("structures", structures, ("label, measure and track a history's flow structures "
                                 "(vortices, strain regions); write them with a figure")),
+    ("convert", convert, ("write any code's particle output (PySPH, DualSPHysics, VTK XML) "
+                          "as a CF-1.11 particle history")),
 )
 
 #: ``flowstruct analyse``'s command, by its former name.
@@ -85,7 +88,8 @@ def main(argv=None) -> int:
 
             return solver.main(argv, prog="flowstruct")
         args = build_parser().parse_args(argv)
-        return args.func(args)
+        with reading(args):  # any input format, --reader-option (flowstruct.cli.inputs)
+            return args.func(args)
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130

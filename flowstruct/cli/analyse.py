@@ -3,10 +3,12 @@
 
 from __future__ import annotations
 
+from .inputs import add_input_arguments
+
 
 def add_arguments(parser) -> None:
     """The command-line arguments of ``flowstruct analyse``."""
-    parser.add_argument("history", help="a particle history (netCDF, data_schema.md)")
+    add_input_arguments(parser)  # any format, --format, --reader-option (.inputs)
     parser.add_argument("--out-dir", required=True, metavar="DIR")
     parser.add_argument("--eps-A", type=float, default=0.5, dest="eps_A",
                         help="VGT smoothing coefficient of eq. 28 (default 0.5)")

@@ -6,11 +6,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..vtk import DEFAULT_FIELDS, DERIVED_FIELDS, PLAIN_FIELDS, export_vtk, parse_fields, write_xdmf
+from .inputs import add_input_arguments
 
 
 def add_arguments(parser) -> None:
     """The command-line arguments of ``flowstruct export-vtk``."""
-    parser.add_argument("history", help="a particle history (netCDF, data_schema.md)")
+    add_input_arguments(parser)  # any format, --format, --reader-option (.inputs)
     parser.add_argument("--out", required=True, metavar="DIR",
                         help="output directory (gets <stem>_NNNN.vtu and <stem>.pvd)")
     parser.add_argument("--fields", default=",".join(DEFAULT_FIELDS),

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from ..batch import close_client, reduce_histories, summary_table, write_netcdf
 from ..checks import no_usable_data, refuse_overwrite
+from .inputs import add_input_arguments
 from .options import (
     add_analysis_arguments,
     add_cluster_arguments,
@@ -19,8 +20,7 @@ def add_arguments(parser) -> None:
         "Reduce particle histories to Q-R joint PDFs of the normalised VGT and their "
         "moments (variance of R: Fig. 7), one per history and eps_A, frame by frame in "
         "bounded memory.")
-    parser.add_argument("files", nargs="+", metavar="FILE",
-                        help="3D particle histories (netCDF, data_schema.md)")
+    add_input_arguments(parser, "files", nargs="+", what="3D particle histories")
     parser.add_argument("--out", required=True, metavar="PDF.nc",
                         help="the reduced Dataset to write (netCDF)")
     add_analysis_arguments(parser)

@@ -4,10 +4,12 @@ of a history, labelled, measured and tracked (:func:`flowstruct.write_structures
 
 from __future__ import annotations
 
+from .inputs import add_input_arguments
+
 
 def add_arguments(parser) -> None:
     """The command-line arguments of ``flowstruct structures``."""
-    parser.add_argument("history", help="a particle history (netCDF, data_schema.md)")
+    add_input_arguments(parser)  # any format, --format, --reader-option (.inputs)
     parser.add_argument("--out", required=True, metavar="FILE.nc",
                         help="the labels, properties and tracks to write (netCDF, CF-style); "
                              "the figure goes beside it as FILE.png")

@@ -4,11 +4,14 @@ importlib.resources), scene files, :func:`load_scene` and :func:`scene_from_toml
 from __future__ import annotations
 
 import difflib
+import os
+import stat
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from ..core import limits
 from .build import build_scene
 from .errors import Context
 from .model import Scene, SceneError
@@ -57,15 +60,37 @@ def _read_source(name_or_path: str | Path) -> tuple[str, str, str, str]:
 
 def _read_file(path: Path) -> str:
     """A scene file's text, or a SceneError naming the file (unreadable, a folder, not
-    UTF-8)."""
+    UTF-8, not a regular file, over ``solver.core.limits.MAX_SCENE_BYTES``)."""
     try:
-        return path.read_text(encoding="utf-8")
+        return _read_bounded(path).decode("utf-8")
     except UnicodeDecodeError as err:
         bad = err.object[err.start:err.start + 1].hex()
         raise SceneError(f"{path}: not UTF-8 text (byte 0x{bad} at offset {err.start}): "
                          "expected a TOML file in UTF-8") from None
     except OSError as err:
         raise SceneError(f"cannot read scene file {path}: {err.strerror or err}") from None
+
+
+def _read_bounded(path: Path) -> bytes:
+    """The bytes of a regular file of at most MAX_SCENE_BYTES, refused otherwise before
+    anything is read. Opened non-blocking and checked on the open descriptor (fstat), so
+    a FIFO neither blocks the open nor is read, and a path swapped after a check cannot
+    slip through; ``/dev/zero`` is a character device, refused unread."""
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    with os.fdopen(fd, "rb") as f:
+        info = os.fstat(f.fileno())
+        if not stat.S_ISREG(info.st_mode):
+            limits.regular_file(path, "scene", error=SceneError)  # names what it is
+            raise SceneError(f"{path}: not a regular file: expected a scene (.toml) file")
+        if info.st_size > limits.MAX_SCENE_BYTES:
+            raise SceneError(f"{path}: {info.st_size} bytes, over the "
+                             f"{limits.MAX_SCENE_BYTES}-byte bound of a scene file "
+                             "(solver.core.limits.MAX_SCENE_BYTES)")
+        data = f.read(limits.MAX_SCENE_BYTES + 1)  # a file that grew since fstat: bounded
+    if len(data) > limits.MAX_SCENE_BYTES:
+        raise SceneError(f"{path}: over the {limits.MAX_SCENE_BYTES}-byte bound of a scene "
+                         "file (solver.core.limits.MAX_SCENE_BYTES)")
+    return data
 
 
 def scene_from_toml(

@@ -35,7 +35,9 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .checks import check_analysis
+from solver.core import limits
+
+from .checks import check_analysis, check_bins
 from .io import HistoryFormatError, open_history
 from .pdf import Q_RANGE, R_RANGE, _counts, _edges
 
@@ -179,12 +181,14 @@ def _check_frame(one, path, frame, attrs, dimension):
 
     solver_made = str(attrs.get("source", "")).startswith(checks.SOLVER_SOURCE)
     domain = checks.domain_of(attrs, dimension, path) if solver_made else None
-    bounds = checks.FrameBounds(path, float(attrs["smoothing_length"]), domain)
+    declared = checks.domain_of(attrs, dimension, path)
+    bounds = checks.FrameBounds(path, float(attrs["smoothing_length"]), domain, declared)
     columns = {**dict(zip(schema.POSITION_VARIABLES[dimension], one.position.T)),
                **dict(zip(schema.VELOCITY_VARIABLES[dimension], one.velocity.T)),
                "density": one.density, "pressure": one.pressure}
     for name, values in columns.items():
         bounds.check(name, np.asarray(values)[np.newaxis], frame)
+    bounds.check_positions(np.asarray(one.position)[np.newaxis], frame)
 
 
 def _damaged(nc, path, frame, error):
@@ -398,6 +402,7 @@ def reduce_histories(paths, eps_A=(0.0, 0.25, 0.5), *, method="corrected", frame
     if not paths:
         raise ValueError("no history given")
     eps = check_analysis(eps_A, iterations, method)
+    check_bins(bins)
     chain = _Chain(eps, method, int(iterations), _bin_edges(bins, range), numba_threads)
     infos = [_inspect(p, frames, time_range) for p in paths]
 
@@ -616,9 +621,15 @@ def make_client(scheduler=None, n_workers=None, threads_per_worker=1, memory_lim
     else of a new :class:`distributed.LocalCluster` of processes.
 
     The caller closes it (``client.close()``; a local cluster closes with its client).
+    ``n_workers`` and ``threads_per_worker`` are refused beyond ``MAX_WORKERS`` and
+    ``MAX_THREADS`` (:mod:`solver.core.limits`) before anything starts.
     """
     from distributed import Client, LocalCluster
 
+    if threads_per_worker is not None:
+        limits.check_count("threads_per_worker", threads_per_worker, limits.MAX_THREADS, 1)
+    if n_workers is not None:
+        limits.check_count("n_workers", n_workers, limits.MAX_WORKERS, 1)
     if scheduler:
         return Client(scheduler)
     if n_workers is None:

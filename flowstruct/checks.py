@@ -1,10 +1,12 @@
 """Checks shared by the reader and the analysis commands: values, parameters, paths.
 
+- Input files (:func:`check_input_file`): a regular file, refused before it is opened
+  otherwise (a FIFO would block, ``/dev/zero`` never ends; ``solver.core.limits``).
 - History values (:func:`check_times`, :func:`check_particles`, :func:`check_run_attrs`,
-  :func:`check_frame_values`, :func:`check_sizes`): :func:`flowstruct.open_history` calls
-  them on every file, and ``flowstruct analyse``, ``pdf`` and ``export-vtk`` through it;
-  :func:`check_dataset` repeats the attribute checks for a Dataset from elsewhere (a
-  reader's, :func:`flowstruct.from_arrays`').
+  :class:`FrameBounds`, :func:`check_sizes`): :func:`flowstruct.open_history` calls
+  them on every file, and ``flowstruct analyse``, ``pdf``, ``export-vtk`` and
+  ``structures`` through it; :func:`check_dataset` repeats them for a Dataset from
+  elsewhere (a reader's, :func:`flowstruct.from_arrays`'), as ``export_vtk`` does.
 - Analysis parameters (:func:`check_analysis`): eps_A, smoothing passes, VGT method.
 - Output paths (:func:`refuse_overwrite`, :func:`safe_name`, :func:`contained`): no
   output over an input, no name that leaves its folder.
@@ -22,13 +24,14 @@ from pathlib import Path
 
 import numpy as np
 
-from solver.core import schema
+from solver.core import limits, schema
 
 #: The start of the ``source`` attribute of the solver's own histories
 #: (``solver.core.history``): only those promise that particles stay inside the domain.
 SOLVER_SOURCE = "flowstruct weakly compressible SPH solver"
 #: Kernels the analysis knows (``solver.core.kernels.KERNEL_IDS``).
-KERNELS = ("cubic_spline", "wendland_c2")
+KERNELS = ("cubic_spline", "gaussian", "quintic_spline", "super_gaussian", "wendland_c2",
+           "wendland_c4", "wendland_c6")
 #: A smoothing length below this fraction of the domain's extent is refused as absurd.
 MIN_H_FRACTION = 1e-12
 #: Positions may lie this fraction of the domain's extent outside it (walls, inlet
@@ -38,6 +41,9 @@ DOMAIN_TOLERANCE = 0.5
 MAX_MAGNITUDE = 1e30
 #: Without a declared domain, positions may span at most this many smoothing lengths.
 MAX_SPAN_IN_H = 1e12
+#: Every kernel's support radius in smoothing lengths (solver.core.kernels): the edge of
+#: the analysis' neighbour-grid cells.
+SUPPORT_IN_H = 2.0
 #: deflate's largest compression ratio: a compressed file holds at most this much data
 #: per byte, which bounds what a header may claim.
 DEFLATE_MAX_RATIO = 1032
@@ -47,6 +53,16 @@ def _error(message):
     from .io import HistoryFormatError
 
     return HistoryFormatError(message)
+
+
+# -- the input file, before it is opened -----------------------------------------------------
+
+
+def check_input_file(path, what="particle-history"):
+    """FileNotFoundError if ``path`` is missing; a HistoryFormatError, before anything
+    opens it, unless it is a regular file (a FIFO, a device, a folder, a socket are
+    refused by ``os.stat``: :func:`solver.core.limits.regular_file`)."""
+    return limits.regular_file(path, what, error=_error)
 
 
 # -- sizes before anything is read ----------------------------------------------------------
@@ -118,7 +134,19 @@ def check_particles(ids, kind, mass, path):
         k = int(np.flatnonzero(bad)[0])
         raise _error(f"{path}: variable 'mass': particle {ids[k]} has mass {float(mass[k])!r}; "
                      "expected a finite mass > 0 (>= 0 for tracers)")
+    check_movers(kind, path)
 
+
+def check_movers(kind, path):
+    """At least one fluid or tracer particle: a history of walls alone has nothing any
+    analysis can use (a tracer-only one still has trajectories for the Lagrangian tools)."""
+    kind = np.asarray(kind)
+    if not np.isin(kind, (schema.KIND_FLUID, schema.KIND_TRACER)).any():
+        found = sorted({schema.KIND_NAMES[k] for k in np.unique(kind) if k in
+                        schema.KIND_VALUES})
+        raise _error(f"{path}: variable 'kind': no fluid (0) or tracer (2) particle (only "
+                     f"{', '.join(found) or 'none'}); expected particles that move: no "
+                     "usable data for any analysis")
 
 def _attr_number(attrs, name, path):
     value = np.asarray(attrs[name])
@@ -175,18 +203,68 @@ def check_run_attrs(attrs, path, dimension):
             raise _error(f"{path}: attribute 'smoothing_length' is {h!r} m against a domain "
                          f"{extent!r} m wide; expected {MIN_H_FRACTION:g} x the domain's "
                          "extent <= h <= its extent")
+        check_grid(domain[1] - domain[0], h, path, "the domain")
+    check_periodic(attrs, path, dimension)
     return h
 
 
-def check_dataset(ds, source="the Dataset"):
-    """The attribute checks of :func:`check_run_attrs` on any presented Dataset."""
+def grid_cells(extent, h):
+    """Cells of the analysis' neighbour grid (edge ``SUPPORT_IN_H h``) over a box of
+    ``extent`` per axis, as a float (no overflow): ``flowstruct.vgt.grid_bounds``."""
+    per_axis = np.maximum(1.0, np.ceil(np.asarray(extent, dtype=np.float64) /
+                                       (SUPPORT_IN_H * h)))
+    return float(np.prod(per_axis))
+
+
+def check_grid(extent, h, path, over, frame=None):
+    """Refuse a smoothing length that would make the neighbour grid over ``extent`` (the
+    domain, or a frame's particles) larger than ``solver.core.limits.MAX_GRID_CELLS``."""
+    cells = grid_cells(extent, h)
+    if not cells <= limits.MAX_GRID_CELLS:
+        where = "" if frame is None else f", frame {frame}"
+        extent_text = ", ".join(f"{e:.3g}" for e in np.asarray(extent, dtype=float))
+        raise _error(f"{path}{where}: attribute 'smoothing_length' is {h!r} m against "
+                     f"{over} [{extent_text}] m: the analysis' neighbour grid would have "
+                     f"{cells:.3g} cells, over its bound {limits.MAX_GRID_CELLS:.0e} "
+                     "(solver.core.limits.MAX_GRID_CELLS)")
+
+
+def check_periodic(attrs, path, dimension):
+    """The ``periodic`` attribute, as the analysis reads it
+    (:func:`flowstruct.periodic.periodic_box`): one flag per axis, and a domain if any."""
+    from .periodic import periodic_box
+
+    try:
+        periodic_box(attrs, dimension)
+    except (ValueError, TypeError) as error:
+        raise _error(f"{path}: {error}") from None
+
+
+def check_dataset(ds, source=None):
+    """:func:`flowstruct.open_history`'s checks on any presented Dataset (a reader's,
+    :func:`flowstruct.from_arrays`'): the attributes (:func:`check_run_attrs`), some
+    fluid or tracer, and the values of the first and last frames (:class:`FrameBounds`:
+    only those two are read from a lazy Dataset, as a lazy ``open_history`` does)."""
+    source = source or ds.encoding.get("source") or "the Dataset"
     if "dimension" not in ds.attrs:
         raise _error(f"{source}: missing attribute 'dimension' (see data_schema.md)")
     dimension = check_dimension(ds.attrs, source)
-    check_run_attrs(ds.attrs, source, dimension)
+    h = check_run_attrs(ds.attrs, source, dimension)
     for dim in (schema.TIME_DIM, schema.PARTICLE_DIM):
         if ds.sizes.get(dim, 0) == 0:
             raise _error(f"{source}: dimension {dim!r} is empty")
+    if "kind" in ds:
+        check_movers(ds["kind"].values, source)
+    if "position" not in ds or schema.TIME_DIM not in ds["position"].dims:
+        return
+    bounds = FrameBounds(source, h, None, domain_of(ds.attrs, dimension, source))
+    n_time = ds.sizes[schema.TIME_DIM]
+    for k in sorted({0, n_time - 1}):
+        frame = ds.isel({schema.TIME_DIM: slice(k, k + 1)})
+        bounds.check_positions(frame["position"].transpose(
+            schema.TIME_DIM, schema.PARTICLE_DIM, schema.SPACE_DIM).values, k)
+        if "density" in frame:
+            bounds.check("density", frame["density"].values, k)
 
 
 # -- per-frame values -----------------------------------------------------------------------
@@ -194,10 +272,15 @@ def check_dataset(ds, source="the Dataset"):
 
 class FrameBounds:
     """What a frame's values must satisfy: each position component inside the domain
-    (solver histories) or spanning at most ``MAX_SPAN_IN_H`` smoothing lengths."""
+    (solver histories) or spanning at most ``MAX_SPAN_IN_H`` smoothing lengths; a
+    density > 0 where given (the volume m / rho of eq. 27); and, over a frame's whole
+    positions (:meth:`check_positions`), some particle, not all at one point, and a
+    neighbour grid within ``MAX_GRID_CELLS``. ``grid_domain``: the declared domain of any
+    history (the grid covers it), where ``domain`` is the solver's promise."""
 
-    def __init__(self, path, h, domain):
+    def __init__(self, path, h, domain, grid_domain=None):
         self.path, self.h, self.domain = path, h, domain
+        self.grid_domain = domain if grid_domain is None else grid_domain
 
     def check(self, name, values, first_frame):
         """Raise if ``values`` of variable ``name`` (frames from ``first_frame``) are bad."""
@@ -207,6 +290,9 @@ class FrameBounds:
             self._refuse(name, values, np.isinf(values), first_frame, "NaN or finite values")
         if name in schema.COMPONENTS:
             self._check_position(name, values, finite, first_frame)
+        elif name == "density" and np.any(values[finite] <= 0):
+            self._refuse(name, values, finite & (np.where(finite, values, 1.0) <= 0),
+                         first_frame, "a density > 0 (NaN where a particle does not exist)")
         elif np.any(np.abs(values[finite]) > MAX_MAGNITUDE):
             bad = finite & (np.abs(np.where(finite, values, 0)) > MAX_MAGNITUDE)
             self._refuse(name, values, bad, first_frame, f"magnitudes <= {MAX_MAGNITUDE:g}")
@@ -227,6 +313,27 @@ class FrameBounds:
                              f"a span of at most {MAX_SPAN_IN_H:g} smoothing lengths, "
                              f"found {span:.3g} m")
 
+    def check_positions(self, position, first_frame):
+        """Raise unless every frame of ``position`` (frames, particles, space) has a
+        particle with a finite position, does not hold them all (two or more) at one
+        point, and spans a neighbour grid within ``MAX_GRID_CELLS``."""
+        position = np.asarray(position, dtype=np.float64)
+        for k, frame in enumerate(position):
+            here = frame[np.all(np.isfinite(frame), axis=1)]
+            where = f"{self.path}: variable 'position', frame {first_frame + k}"
+            if here.shape[0] == 0:
+                raise _error(f"{where}: no particle has a finite position; expected at "
+                             "least one particle in every frame")
+            lower, upper = here.min(axis=0), here.max(axis=0)
+            if here.shape[0] > 1 and np.all(upper == lower):
+                raise _error(f"{where}: all {here.shape[0]} particles at one point "
+                             f"{lower.tolist()}; expected particles spread in space")
+            if self.grid_domain is not None:
+                lower = np.minimum(lower, self.grid_domain[0])
+                upper = np.maximum(upper, self.grid_domain[1])
+            check_grid(upper - lower, self.h, self.path, "the particles' extent",
+                       first_frame + k)
+
     def _refuse(self, name, values, bad, first_frame, expected):
         values, bad = np.atleast_2d(values), np.atleast_2d(bad)  # (frames, particles)
         row, col = np.argwhere(bad)[0]
@@ -237,9 +344,15 @@ class FrameBounds:
 # -- analysis parameters --------------------------------------------------------------------
 
 
-def check_analysis(eps_A=(), iterations=1, method="corrected"):
-    """eps_A finite and >= 0 (no repeats), ``iterations`` an integer >= 0, a known method."""
+def check_analysis(eps_A=(), iterations=1, method="corrected", names=("eps_A", "iterations")):
+    """eps_A finite and >= 0 (no repeats, at most ``MAX_EPS_VALUES``), ``iterations`` an
+    integer from 0 to ``MAX_ITERATIONS`` (solver.core.limits), a known method. ``names``:
+    how the errors call the two (the options, ``--eps-A`` and ``--iterations``, on a
+    command line)."""
     eps = tuple(float(e) for e in np.atleast_1d(np.asarray(eps_A, dtype=float)))
+    if len(eps) > limits.MAX_EPS_VALUES:
+        raise ValueError(f"{names[0]}: {len(eps)} values, over the bound of "
+                         f"{limits.MAX_EPS_VALUES} (solver.core.limits.MAX_EPS_VALUES)")
     for e in eps:
         if not (np.isfinite(e) and e >= 0):
             raise ValueError(f"eps_A must be finite and >= 0, got {e}")
@@ -248,9 +361,27 @@ def check_analysis(eps_A=(), iterations=1, method="corrected"):
     if isinstance(iterations, bool) or int(iterations) != iterations or iterations < 0:
         raise ValueError(f"iterations must be an integer >= 0 (0: no smoothing), "
                          f"got {iterations!r}")
+    check_iterations(int(iterations), names[1])
     if method not in ("corrected", "sph"):
         raise ValueError(f"method must be 'corrected' or 'sph', got {method!r}")
     return eps
+
+
+def check_iterations(iterations, name="iterations"):
+    """Smoothing passes (eq. 28) within ``solver.core.limits.MAX_ITERATIONS``."""
+    return limits.check_count(name, iterations, limits.MAX_ITERATIONS)
+
+
+def check_bins(bins, name="bins"):
+    """Q-R histogram bins (one count for both axes, a pair of counts or of edge arrays)
+    within ``solver.core.limits.MAX_BINS`` per axis (edges: at most MAX_BINS + 1)."""
+    axes = (bins, bins) if isinstance(bins, (int, np.integer)) else tuple(bins)
+    for part in axes:
+        if isinstance(part, (bool, int, np.integer)):
+            limits.check_count(name, part, limits.MAX_BINS, 1)
+        elif np.size(part) > limits.MAX_BINS + 1:
+            raise ValueError(f"{name}: {np.size(part)} edges, over the bound of "
+                             f"{limits.MAX_BINS + 1} (solver.core.limits.MAX_BINS bins)")
 
 
 def no_usable_data(source):

@@ -67,7 +67,8 @@ def open_history(path, chunks=None, *, format=None, **reader_options):
     FileNotFoundError
         If ``path`` does not exist.
     HistoryFormatError
-        If the file is not netCDF, does not match the schema or holds values no run
+        If ``path`` is not a regular file (a FIFO, a device, a folder: before opening it),
+        if the file is not netCDF, does not match the schema or holds values no run
         can have; the message names the file, the variable or attribute and what was
         expected (:mod:`flowstruct.checks`).
 
@@ -75,17 +76,23 @@ def open_history(path, chunks=None, *, format=None, **reader_options):
     -----
     What is checked, and when:
 
+    - before the file is opened: a regular file (``os.stat``);
     - before anything is read: no empty dimension (zero frames or particles), and no
       variable (nor, eager, all of them) larger than the file can hold;
     - fully at open (small): ``time`` (finite, strictly increasing), particle ids
       (unique), ``kind`` (known codes), ``mass`` (finite, > 0; >= 0 for tracers),
-      ``dimension`` (2 or 3), ``kernel``, ``smoothing_length`` (finite, > 0, between
-      1e-12 of the domain's extent and the extent), ``domain_lower``/``domain_upper``;
-    - per-frame values (no inf; velocity, density, pressure within 1e30; positions
-      inside the declared domain, with a tolerance of half its extent, for the
+      some fluid or tracer particle, ``dimension`` (2 or 3), ``kernel``,
+      ``smoothing_length`` (finite, > 0, between 1e-12 of the domain's extent and the
+      extent, and a neighbour grid of at most 1e8 cells over the domain),
+      ``domain_lower``/``domain_upper``, ``periodic`` (one flag per axis);
+    - per-frame values (no inf; velocity, density, pressure within 1e30; density > 0;
+      positions inside the declared domain, with a tolerance of half its extent, for the
       solver's histories, else spanning at most 1e12 smoothing lengths): every frame
       when eager; when lazy, the first and last frames at open and every other frame
       when its chunk is read (the error names the frame);
+    - whole frames' positions (some particle exists, not all at one point, a neighbour
+      grid of at most 1e8 cells over them): every frame when eager, the first and last
+      frames when lazy (:meth:`flowstruct.checks.FrameBounds.check_positions`);
     - a chunk that cannot be read (a fletcher32 checksum mismatch, a truncated file) is
       a HistoryFormatError naming the variable and frames, at open or when read.
 
@@ -105,8 +112,7 @@ def open_history(path, chunks=None, *, format=None, **reader_options):
 def _open_netcdf_history(path, chunks):
     """:func:`open_history` of a netCDF history (the solver's; the checks above)."""
     path = os.fspath(path)
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"{path}: no such particle-history file")
+    checks.check_input_file(path)  # a FIFO, a device, a folder: refused unopened
     disk_chunks = _disk_chunks(chunks)
     raw = _open_raw(path, eager=chunks is None)
     try:
@@ -386,8 +392,8 @@ def _present(raw, dimension, has_parent, path, disk_chunks, has_energy=False):
     kind, mass = _read(raw, "kind", path), _read(raw, "mass", path)
     checks.check_particles(ids, kind, mass, path)
     solver_made = str(attrs.get("source", "")).startswith(checks.SOLVER_SOURCE)
-    domain = checks.domain_of(attrs, dimension, path) if solver_made else None
-    bounds = checks.FrameBounds(path, h, domain)
+    declared = checks.domain_of(attrs, dimension, path)
+    bounds = checks.FrameBounds(path, h, declared if solver_made else None, declared)
 
     def frames(names):
         parts = [_per_frame_data(raw, n, path, bounds, disk_chunks) for n in names]
@@ -397,10 +403,12 @@ def _present(raw, dimension, has_parent, path, disk_chunks, has_energy=False):
     def particles(name):
         return _per_particle(raw, path, name, disk_chunks)
 
+    position = frames(schema.POSITION_VARIABLES[dimension])
+    _check_whole_frames(position, bounds, disk_chunks is None)
     return _assemble(
         time=times,
         particle=ids,
-        position=frames(schema.POSITION_VARIABLES[dimension]),
+        position=position,
         velocity=frames(schema.VELOCITY_VARIABLES[dimension]),
         density=frames(["density"])[..., 0],
         pressure=frames(["pressure"])[..., 0],
@@ -411,6 +419,18 @@ def _present(raw, dimension, has_parent, path, disk_chunks, has_energy=False):
         attrs=attrs,
         energy=_energy(raw, path) if has_energy else None,
     )
+
+
+def _check_whole_frames(position, bounds, eager):
+    """The checks on a frame's whole positions: every frame (eager), else the first and
+    last (read again: two frames; the others as their chunks are read are checked per
+    component only)."""
+    if eager:
+        bounds.check_positions(position, 0)
+        return
+    n_time = position.shape[0]
+    for k in sorted({0, n_time - 1}):
+        bounds.check_positions(np.asarray(position[k:k + 1]), k)
 
 
 def _energy(raw, path):

@@ -30,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
+from .checks import check_bins
 from .invariants import invariants
 from .vgt import normalise_vgt
 
@@ -127,7 +128,8 @@ def qr_pdf(data, bins=100, dims=("particle",), range=None, density=True):
         already carrying the ``vgt_normalised`` coordinate is not normalised again).
     bins : int, (int, int) or (array, array), default 100
         Bins along ``Q`` and ``R`` (as for ``np.histogram2d``, but in the order Q, R): a
-        number of equal bins over ``range`` or explicit bin edges.
+        number of equal bins over ``range`` or explicit bin edges; at most
+        ``solver.core.limits.MAX_BINS`` bins per axis (a ValueError before any work).
     dims : str or sequence of str, default ("particle",)
         Dims reduced over.
     range : ((float, float), (float, float)), optional
@@ -159,6 +161,7 @@ def qr_pdf(data, bins=100, dims=("particle",), range=None, density=True):
     q = q.transpose(*keep, *dims)
     r = r.transpose(*keep, *dims)
 
+    check_bins(bins)
     qbins, rbins = (bins, bins) if isinstance(bins, (int, np.integer)) else bins
     qrange, rrange = (None, None) if range is None else range
     q_edges, q_clip = _edges(qbins, qrange, Q_RANGE, "Q", inv["Q"].attrs.get("units"))

@@ -734,6 +734,7 @@ def smooth_vgt(A, ds, eps_A, iterations=1, backend="cpu"):
         Smoothing coefficient of eq. 28, ``>= 0`` (a negative coefficient is anti-diffusion,
         unstable at every step: refused with a ``ValueError``).
     iterations : int, default 1
+        Passes of eq. 28, 0 to ``solver.core.limits.MAX_ITERATIONS``.
     backend : {"cpu", "cuda"}, default "cpu"
         Where the kernel sums and iterations run (see :func:`velocity_gradient`).
 
@@ -753,6 +754,9 @@ def smooth_vgt(A, ds, eps_A, iterations=1, backend="cpu"):
         raise ValueError(f"eps_A must be a finite number >= 0, got eps_A={eps_A!r}")
     if int(iterations) < 0:
         raise ValueError(f"iterations must be >= 0, got {iterations!r}")
+    from .checks import check_iterations
+
+    check_iterations(int(iterations))  # solver.core.limits.MAX_ITERATIONS, before any work
     _check_backend(backend)
     dim = A.sizes["i"]
     geometry = _geometry(ds.attrs, dim)

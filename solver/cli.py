@@ -22,7 +22,8 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", default="cpu", choices=["cpu", "cuda"],
                         help="where to compute (default: cpu; cuda needs an NVIDIA GPU)")
     parser.add_argument("--threads", type=int, default=None,
-                        help="CPU threads (default: all cores)")
+                        help="CPU threads (default: all cores; 1 to this machine's cores, "
+                             "NUMBA_NUM_THREADS)")
     parser.add_argument("--summary-json", metavar="FILE",
                         help="also write the run summary as JSON")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")

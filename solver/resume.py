@@ -20,11 +20,21 @@ the particles it injected exist in the file from their birth.
 Either backend resumes either's history (the state is the same; results agree up to
 rounding, as between the backends themselves).
 
-Refused before any work, with a message: a file without the ``resume_*`` attributes (or,
-for a scene with an inlet, without ``resume_inlet``), a file whose fields are stored at less
-than the run's precision (``output.precision = "float32"`` in a float64 run: the velocities
-would restart rounded), a scene that differs from the file's in anything but ``end_time``
-and ``numerics.max_steps``, and a history already at ``end_time``.
+What a frame records is the whole state only because every frame also puts the
+particles' storage rows in a canonical order and rebuilds the neighbour list
+(:meth:`solver.integrator.Stepper.refresh_density`): the sums of the next steps then run
+in the order a resumed run takes too, and it continues bit for bit. Files written before
+that (no ``resume_version``, :data:`STATE_VERSION`) would continue only to rounding, which
+a chaotic flow grows to a fraction of the spacing.
+
+Refused before any work, with a message: a damaged file (a chunk that fails its fletcher32
+checksum, :func:`solver.core.integrity.verify_history`, which reads every variable of every
+frame once), a file without the ``resume_*`` attributes (or, for a scene with an inlet,
+without ``resume_inlet``), one of an older state version or written by another solver
+version (``code_version``), a file whose fields are stored at less than the run's precision
+(``output.precision = "float32"`` in a float64 run: the velocities would restart rounded),
+a scene that differs from the file's in anything but ``end_time`` and
+``numerics.max_steps``, and a history already at ``end_time``.
 """
 
 from __future__ import annotations
@@ -37,7 +47,9 @@ from pathlib import Path
 
 import numpy as np
 
+from . import __version__
 from .core import layout
+from .core.integrity import verify_history
 from .core.netcdf_lock import NETCDF_LOCK
 from .core.schema import KIND_BOUNDARY, KIND_FLUID, KIND_INLET, KIND_TRACER
 
@@ -46,6 +58,11 @@ CHANGEABLE = ("end_time", "numerics.max_steps")
 
 #: The state attributes every resumable history has.
 REQUIRED = ("resume_step", "resume_vmax", "resume_amax", "scene_toml")
+
+#: What the frames and ``resume_*`` attributes record of a run's state (the
+#: ``resume_version`` attribute): 2, the whole of it, frames in canonical storage order
+#: (module docstring); files without it recorded all but the storage order.
+STATE_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -93,6 +110,7 @@ def read_last_frame(path) -> LastFrame:
         dim = int(ds.getncattr("dimension"))
         last = layout.read_frame(ds, k, dim)  # either layout, static walls filled in
         _check_state_time(ds, last.time, path)
+        _check_version(ds, path)
         return LastFrame(
             time=last.time, step=int(ds.getncattr("resume_step")),
             vmax=float(ds.getncattr("resume_vmax")), amax=float(ds.getncattr("resume_amax")),
@@ -121,6 +139,24 @@ def _check_state_time(ds, time, path):
                          "killed while writing a frame): run it again without --resume")
 
 
+def _check_version(ds, path):
+    """The file's state must be this solver's: :data:`STATE_VERSION`, the same
+    ``code_version`` (another version's steps would not be the uninterrupted run's)."""
+    names = ds.ncattrs()
+    version = int(ds.getncattr("resume_version")) if "resume_version" in names else 1
+    if version != STATE_VERSION:
+        raise ValueError(f"--resume: {path} records resume state version {version}, this "
+                         f"solver resumes version {STATE_VERSION} (its frames "
+                         f"{'lack' if version < STATE_VERSION else 'hold another'} part of "
+                         "the state: the particles' storage order), so it cannot be "
+                         "continued exactly: rerun it without --resume")
+    code = str(ds.getncattr("code_version")) if "code_version" in names else "unknown"
+    if code != __version__:
+        raise ValueError(f"--resume: {path} was written by solver {code}, this is "
+                         f"{__version__}: another version's steps differ, so it cannot be "
+                         "continued exactly: rerun it without --resume (or with that version)")
+
+
 def _read_inlet(ds) -> InletState | None:
     if "resume_inlet" not in ds.ncattrs():
         return None
@@ -134,7 +170,8 @@ def _read_inlet(ds) -> InletState | None:
 def state_attributes(stepper, stages) -> dict:
     """The ``resume_*`` attributes of the stepper's state now (written with every frame)."""
     attrs = {"resume_step": stepper.step_count, "resume_vmax": float(stepper.vmax),
-             "resume_amax": float(stepper.amax), "resume_time": float(stepper.time)}
+             "resume_amax": float(stepper.amax), "resume_time": float(stepper.time),
+             "resume_version": STATE_VERSION}
     inlet = _inlet_of(stages)
     if inlet is not None:
         closed = math.nan if inlet.closed_at is None else float(inlet.closed_at)
@@ -164,6 +201,7 @@ def check_resumable(scene, out) -> None:
     if not out.is_file():
         raise FileNotFoundError(errno.ENOENT, f"--resume: {out} does not exist: expected the "
                                               "history of the run to continue")
+    verify_history(out, "--resume")
     frame = read_last_frame(out)
     _check_same_scene(scene, frame, out)
     if scene.inlet is not None and frame.inlet is None:
@@ -216,6 +254,7 @@ def restore(stepper, table, frame: LastFrame, stages=()) -> None:
         table.extend(tracers, 0.0, KIND_TRACER, parent=frame.parent[tracers])
     ids = stepper.ids.copy()
     walls = stepper.kind == KIND_BOUNDARY
+    _check_particles(ids, walls, frame)
     _assign(stepper, "position", frame.position[ids])
     _assign(stepper, "velocity", frame.velocity[ids])
     _assign(stepper, "density", frame.density[ids])
@@ -225,6 +264,17 @@ def restore(stepper, table, frame: LastFrame, stages=()) -> None:
     stepper.sort_by_cell(canonical=True)  # the order the frame's run continued in
     stepper.time, stepper.step_count = frame.time, frame.step
     stepper.vmax, stepper.amax = frame.vmax, frame.amax
+
+
+def _check_particles(ids, walls, frame: LastFrame) -> None:
+    """The scene's particles must be the file's: every id in it, walls where it has walls
+    (the same scene text can build other particles in another solver version)."""
+    n = frame.kind.size
+    file_walls = frame.kind == KIND_BOUNDARY
+    if ids.max() >= n or not file_walls[ids[walls]].all() or file_walls.sum() != walls.sum():
+        raise ValueError(f"--resume: the history's {n} particles are not the scene's "
+                         f"{ids.size} ({int(walls.sum())} walls): it was run with other "
+                         "particles, so it cannot be continued")
 
 
 def _restore_inlet(stepper, inlet, state: InletState) -> None:

@@ -15,7 +15,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--method", choices=["corrected", "sph"], default="corrected",
                         help="VGT estimate (default: corrected)")
     parser.add_argument("--frame", type=int, default=-1,
-                        help="frame shown in the class figure (default: the last)")
+                        help="frame shown in the class figure (default: the last; -N to "
+                             "N - 1 for a history of N frames, checked before any work)")
     parser.add_argument("--no-figures", action="store_true")
 
 

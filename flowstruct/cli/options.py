@@ -1,10 +1,16 @@
 """Options shared by ``flowstruct pdf`` and ``flowstruct sweep``: the reduction's
-(eps_A, VGT method, frames, bins) and the dask.distributed cluster's."""
+(eps_A, VGT method, frames, bins) and the dask.distributed cluster's.
+
+Every count has its bound in :data:`solver.core.limits.LIMITS` (stated in ``--help``),
+checked by :func:`analysis_options` before any work starts."""
 
 from __future__ import annotations
 
+from solver.core import limits
+from solver.core.limits import bound_text
+
 from ..batch import make_client, parse_frames
-from ..checks import check_analysis
+from ..checks import check_analysis, check_bins
 from ..pdf import Q_RANGE, R_RANGE
 
 
@@ -14,9 +20,11 @@ def add_cluster_arguments(parser) -> None:
                         help="a dask.distributed scheduler address (tcp://host:8786); "
                              "default: see --workers")
     parser.add_argument("--workers", type=int, metavar="N",
-                        help="start a local dask.distributed cluster of N worker processes")
+                        help="start a local dask.distributed cluster of N worker processes "
+                             f"({bound_text('--workers')})")
     parser.add_argument("--threads-per-worker", type=int, default=1, metavar="N",
-                        help="threads (dask and numba) of each local worker (default 1)")
+                        help="threads (dask and numba) of each local worker (default 1, "
+                             f"{bound_text('--threads-per-worker')})")
     parser.add_argument("--memory-limit", default="auto", metavar="SIZE",
                         help="memory limit of each local worker, e.g. 2GB (default: "
                              "the machine's memory shared out)")
@@ -26,11 +34,12 @@ def add_analysis_arguments(parser) -> None:
     """The reduction's options (:func:`flowstruct.batch.reduce_histories`)."""
     parser.add_argument("--eps-A", dest="eps_A", type=float, nargs="+",
                         default=[0.0, 0.25, 0.5], metavar="EPS",
-                        help="VGT smoothing coefficients of eq. 28 (default: 0 0.25 0.5)")
+                        help="VGT smoothing coefficients of eq. 28 (default: 0 0.25 0.5; "
+                             f"{bound_text('--eps-A')} values)")
     parser.add_argument("--method", choices=["corrected", "sph"], default="corrected",
                         help="VGT estimate (default: corrected)")
     parser.add_argument("--iterations", type=int, default=1,
-                        help="smoothing passes (default 1)")
+                        help=f"smoothing passes (default 1, {bound_text('--iterations')})")
     parser.add_argument("--frames", metavar="SPEC",
                         help="frames of each history: START:STOP[:STEP], K or K1,K2,... "
                              "(default: all; negative from the end, written "
@@ -38,7 +47,8 @@ def add_analysis_arguments(parser) -> None:
     parser.add_argument("--time-range", type=float, nargs=2, metavar=("T0", "T1"),
                         help="only frames with T0 <= time <= T1 [s]")
     parser.add_argument("--bins", type=int, nargs="+", default=[100], metavar="N",
-                        help="bins along Q and R: N, or NQ NR (default 100)")
+                        help="bins along Q and R: N, or NQ NR (default 100, "
+                             f"{bound_text('--bins')} each)")
     parser.add_argument("--q-range", type=float, nargs=2, metavar=("LO", "HI"),
                         help=f"Q range (default {Q_RANGE[0]:g} {Q_RANGE[1]:g})")
     parser.add_argument("--r-range", type=float, nargs=2, metavar=("LO", "HI"),
@@ -48,10 +58,14 @@ def add_analysis_arguments(parser) -> None:
 
 def analysis_options(args) -> dict:
     """``reduce_histories`` keywords from the parsed ``add_analysis_arguments`` options,
-    checked (:func:`flowstruct.checks.check_analysis`: ``--iterations -1`` is refused)."""
-    check_analysis(args.eps_A, args.iterations, args.method)
+    checked (:func:`flowstruct.checks.check_analysis`: ``--iterations -1`` is refused),
+    every count against its bound (:mod:`solver.core.limits`) before any work."""
+    check_analysis(args.eps_A, args.iterations, args.method, names=("--eps-A", "--iterations"))
     if len(args.bins) not in (1, 2):
         raise ValueError(f"--bins takes N or NQ NR, got {args.bins}")
+    for n in args.bins:
+        check_bins(n, "--bins")
+    check_cluster_counts(args)
     bins = args.bins[0] if len(args.bins) == 1 else tuple(args.bins)
     rng = None
     if args.q_range or args.r_range:
@@ -60,6 +74,26 @@ def analysis_options(args) -> dict:
             "frames": None if args.frames is None else parse_frames(args.frames),
             "time_range": None if args.time_range is None else tuple(args.time_range),
             "bins": bins, "range": rng, "progress": not args.no_progress}
+
+
+def check_cluster_counts(args):
+    """``--workers`` and ``--threads-per-worker`` within their bounds (solver.core.limits);
+    with ``--param`` (``sweep``), the number of runs (the product of the value counts)."""
+    if getattr(args, "workers", None) is not None:
+        limits.check_count("--workers", args.workers, limits.MAX_WORKERS, 1)
+    if getattr(args, "threads_per_worker", None) is not None:
+        limits.check_count("--threads-per-worker", args.threads_per_worker,
+                           limits.MAX_THREADS, 1)
+    if getattr(args, "param", None):
+        from ..sweep import parse_param
+
+        runs = 1
+        for text in args.param:
+            runs *= len(parse_param(text)[1])
+        if runs > limits.MAX_SWEEP_RUNS:
+            raise ValueError(f"--param: {runs} runs (the product of the values given), over "
+                             f"the bound of {limits.MAX_SWEEP_RUNS} "
+                             "(solver.core.limits.MAX_SWEEP_RUNS)")
 
 
 def client_from_args(args):

@@ -9,6 +9,8 @@ from .inputs import add_input_arguments
 
 def add_arguments(parser) -> None:
     """The command-line arguments of ``flowstruct structures``."""
+    from solver.core.limits import bound_text
+
     add_input_arguments(parser)  # any format, --format, --reader-option (.inputs)
     parser.add_argument("--out", required=True, metavar="FILE.nc",
                         help="the labels, properties and tracks to write (netCDF, CF-style); "
@@ -21,7 +23,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--method", choices=["corrected", "sph"], default="corrected",
                         help="VGT estimate (default: corrected)")
     parser.add_argument("--min-particles", type=int, default=None,
-                        help="smallest structure kept (default: 8 in 2D, 27 in 3D)")
+                        help="smallest structure kept (default: 8 in 2D, 27 in 3D; "
+                             f"{bound_text('--min-particles')})")
     parser.add_argument("--threshold", type=float, default=0.5,
                         help="overlap fraction that links structures of consecutive frames "
                              "(shared / smaller; default 0.5)")
@@ -38,6 +41,10 @@ def command(args) -> int:
     check_analysis([args.eps_A], 1, args.method)
     if args.min_particles is not None and args.min_particles < 1:
         raise ValueError(f"--min-particles must be at least 1, got {args.min_particles}")
+    if args.min_particles is not None:  # the bound of solver.core.limits, before any work
+        from solver.core.limits import MAX_MIN_PARTICLES, check_count
+
+        check_count("--min-particles", args.min_particles, MAX_MIN_PARTICLES, 1)
     if not 0.0 < args.threshold <= 1.0:
         raise ValueError(f"--threshold must be in (0, 1], got {args.threshold}")
     outputs = [Path(args.out)] + ([] if args.no_figure else [Path(args.out).with_suffix(".png")])

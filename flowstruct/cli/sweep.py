@@ -17,6 +17,8 @@ from .options import add_analysis_arguments, add_cluster_arguments, analysis_opt
 
 def add_arguments(parser) -> None:
     """The command-line arguments of ``flowstruct sweep``."""
+    from solver.core.limits import bound_text
+
     parser.description = (
         "Run a scene for every value of one or more scene parameters in parallel "
         "(dask.distributed: a local cluster of processes, or --scheduler), then reduce the "
@@ -25,7 +27,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("scene", help="a bundled scene name or a path to a .toml")
     parser.add_argument("--param", action="append", required=True, metavar="KEY=V1,V2,...",
                         help="a scene parameter and its values, e.g. "
-                             "numerics.alpha=0.05,0.1,0.3 (repeatable: outer product)")
+                             "numerics.alpha=0.05,0.1,0.3 (repeatable: outer product; "
+                             f"{bound_text('--param')} runs)")
     parser.add_argument("--out-dir", required=True, metavar="DIR")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE", help="override a scene value for every run "

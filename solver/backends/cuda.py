@@ -302,9 +302,20 @@ class CudaStepper(Stepper):
         return 2.0 * float(np.sqrt(res[k.R_DISP2])) >= self.skin
 
     # ---- start-up (initialise() is Stepper's) ------------------------------------------------
-    def sort_by_cell(self):
-        """Permute the device arrays into cell order (neighbours near in memory)."""
+    def sort_by_cell(self, canonical=False):
+        """Permute the device arrays into cell order (neighbours near in memory); with
+        ``canonical``, id order within a cell (:meth:`Stepper.sort_by_cell`): the rows are
+        put in id order first, and the cell sort keeps it within a cell."""
+        if canonical:
+            by_id = np.argsort(self.ids, kind="stable").astype(np.int32)
+            self._order.copy_to_device(by_id)
+            self._permute()
         self._bin_and_sort(self.position)
+        self._permute()
+
+    def _permute(self):
+        """Gather every per-particle state array by ``_order`` (row ``i`` becomes row
+        ``_order[i]``)."""
         self._list_origin = None
         k = self._k
         pairs = (("position", "_x_half"), ("velocity", "_v_half"), ("mass", "_scratch_m"),

@@ -15,6 +15,8 @@ Examples
 """
 
 import datetime
+import errno
+import os
 
 import netCDF4
 import numpy as np
@@ -413,6 +415,8 @@ class HistoryWriter:
         file's; :attr:`frames_written` counts the frames already there, and a new frame
         must come after the last one.
         """
+        if not os.path.isfile(path):  # netCDF4's "a" would create an empty file
+            raise FileNotFoundError(errno.ENOENT, f"{path}: no history to append to")
         self = cls.__new__(cls)
         self.path = str(path)
         self._dataset = netCDF4.Dataset(self.path, "a")

@@ -77,7 +77,9 @@ def test_tracers_may_have_zero_mass_and_walls_may_not(tmp_path):
 
 @pytest.mark.parametrize("command", ["analyse", "pdf"])
 def test_no_usable_data_is_an_error_not_nan(tmp_path, capsys, command):
-    path = write_solver_history(tmp_path / "walls.nc", kind=np.ones(N, np.int8))
+    # Tracers alone open (the Lagrangian tools use them) but give no VGT: walls alone are
+    # refused at open (test_fuzz_histories' "walls-only").
+    path = write_solver_history(tmp_path / "tracers.nc", kind=np.full(N, 2, np.int8))
     status, lines = run_cli(command, path, tmp_path / "out", capsys)
     assert status == 2
     assert lines == [(f"error: {path}: no usable data: no fluid particle has a valid velocity "

@@ -18,11 +18,14 @@ extent over all frames. Frames are read and written one at a time (bounded memor
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import numpy as np
 
 from solver.core import schema
 from solver.core.history import HistoryWriter
+
+from .readers.detect import code_version
 
 __all__ = ["convert", "write_history"]
 
@@ -58,8 +61,10 @@ def _parameters(ds):
         elif spec.name in ("domain_lower", "domain_upper"):
             attrs[spec.name] = np.zeros(dimension)  # set from the particles' extent
             continue
-        elif spec.name in ("code_version",):
-            attrs[spec.name] = str(ds.attrs.get("code_version", "unknown"))
+        elif spec.name == "code_version":
+            attrs[spec.name] = code_version(ds.attrs) or "unknown"
+            if attrs[spec.name] != "unknown":
+                continue
         else:
             attrs[spec.name] = _UNKNOWN[spec.type]
         unknown.append(spec.name)
@@ -72,10 +77,18 @@ def _parameters(ds):
 
 
 def _case_name(ds):
-    for key in ("scene", "case", "casename", "pysph_fname"):
+    """The run's name: the reader's, else PySPH's file stem, else the input's folder
+    (DualSPHysics' ``<case>_out``, without ``data``)."""
+    for key in ("scene", "case", "casename"):
         if ds.attrs.get(key):
             return str(ds.attrs[key])
-    return str(ds.attrs.get("title", "converted")).split()[-1]
+    title = str(ds.attrs.get("title", ""))
+    if title.startswith("PySPH output "):
+        return title.removeprefix("PySPH output ")
+    origin = Path(ds.encoding.get("source") or "converted")
+    if origin.name == "data" or origin.suffix:
+        origin = origin.parent if origin.name == "data" else Path(origin.stem)
+    return origin.name.removesuffix("_out") or "converted"
 
 
 def _extent(lower, upper, position):

@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import shutil
 import sys
 from pathlib import Path
@@ -87,13 +88,33 @@ def reading(args):
         return
     options = parse_reader_options(args.reader_options)
     with reader_options(format=args.format, announce=announce, **options):
-        if getattr(args, "xdmf", False):
-            _refuse_xdmf_of_other_formats(args)
-        if hasattr(args, "files"):
-            with _converted(args, options):
+        try:
+            if getattr(args, "xdmf", False):
+                _refuse_xdmf_of_other_formats(args)
+            with _converted(args, options) if hasattr(args, "files") else _nothing():
                 yield
-        else:
-            yield
+        except ValueError as err:
+            hinted = _with_option_hint(err)
+            if hinted is err:
+                raise
+            raise hinted from err
+
+
+@contextlib.contextmanager
+def _nothing():
+    yield
+
+
+def _with_option_hint(err):
+    """A reader's "pass kernel=..." / "give spacing=..." with the command line's way to
+    give it; other errors as they are."""
+    from ..io import HistoryFormatError
+
+    text = str(err)
+    if type(err) not in (ValueError, HistoryFormatError) \
+            or not re.search(r"\b(pass|give)\b[^;]*\w=", text):
+        return err
+    return type(err)(f"{text} (on the command line: --reader-option KEY=VALUE)")
 
 
 def _refuse_xdmf_of_other_formats(args):

@@ -383,6 +383,17 @@ _CODE_NAMES = {"history": "flowstruct solver history", "pysph": "PySPH run",
                "dualsphysics": "DualSPHysics run", "vtk_xml": "VTK XML series"}
 
 
+def code_version(attrs):
+    """The version of the code that wrote another code's output, where it says (e.g.
+    DualSPHysics' "v5.2.269" in the .bi4 reader's ``source``), else ""."""
+    import re
+
+    if attrs.get("code_version"):
+        return str(attrs["code_version"])
+    found = re.search(r"\bv(\d+(?:\.\d+)+)", str(attrs.get("source", "")))
+    return found.group(1) if found else ""
+
+
 def describe(ds):
     """One line about an opened output, e.g. "DualSPHysics 5.2 run, 2 frames, 15,844
     particles (5,700 fluid), dp 0.05 m, h 0.104 m, 3D"."""
@@ -391,9 +402,9 @@ def describe(ds):
     attrs = ds.attrs
     fmt = attrs.get("input_format", "history")
     name = _CODE_NAMES.get(fmt, fmt)
-    version = attrs.get("dualsphysics_version") or attrs.get("pysph_version") or ""
+    version = code_version(attrs)
     if fmt != "history" and version:
-        name = name.replace(" run", f" {version} run")
+        name = name.replace(" run", f" {'.'.join(version.split('.')[:2])} run")
     if fmt == "history" and "source_format" in attrs:
         name = f"flowstruct history converted from {attrs.get('code', attrs['source_format'])}"
     n_fluid = int((np.asarray(ds["kind"].values) == 0).sum())

@@ -344,6 +344,9 @@ def open_any(spec, *, format=None, chunks=None, context_options=None, **options)
         # As xarray's: the input, which writers refuse to go over; the folder or glob given.
         origin = spec if isinstance(spec, (str, os.PathLike)) else found.source[0]
         ds.encoding["source"] = os.path.abspath(origin)
+        from ..checks import check_dataset
+
+        check_dataset(ds, os.fspath(origin))  # open_history's value checks (flowstruct.checks)
     ds.attrs.setdefault("input_format", found.format)
     announce = (_OPTIONS.get() or {}).get("announce")
     if announce is not None:

@@ -41,6 +41,7 @@ from solver.core import schema
 
 from ..io import HistoryFormatError, _assemble
 from ._common import check_dimension, expand_paths, lazy_frames, report_incomplete
+from ._bi4_scatter import mark_rows, scatter_rows, scatter_tait
 from .bi4 import read_bi4_array, read_bi4_structure
 
 __all__ = ["check_given_constants", "find_bi4_parts", "open_dualsphysics_bi4"]
@@ -253,38 +254,44 @@ def _read_bi4_frame(paths, part, layout):
     Idp; a particle not in this part (excluded: PartOut) is NaN."""
     ids, axes = layout["ids"], layout["axes"]
     n, dimension = ids.size, len(axes)
-    position = np.full((n, dimension), np.nan)
-    velocity = np.full((n, dimension), np.nan)
-    density = np.full(n, np.nan)
-    pressure = np.full(n, np.nan)
+    position, velocity = np.empty((n, dimension)), np.empty((n, dimension))
+    density, pressure = np.empty(n), np.empty(n)
+    seen = np.zeros(n, dtype=np.uint8)
     for path in paths:
         idp, pos, vel, rhop, press = _read_piece(path, part)
         rows = _rows(ids, idp, layout["contiguous"], path)
-        position[rows] = pos[:, axes]
-        velocity[rows] = vel[:, axes]
+        outside, repeated = mark_rows(seen, rows)
+        if outside:
+            raise HistoryFormatError(
+                f"{path}: {outside} particle id(s) (Idp) that are not in the first part; "
+                "flowstruct takes the particles of the first part")
+        if repeated:
+            raise HistoryFormatError(f"{path}: particle ids (Idp) repeated within part {part}")
+        scatter_rows(position, rows, pos, axes)
+        scatter_rows(velocity, rows, vel, axes)
         density[rows] = rhop
-        if press is None:
-            # PartVTK's Press: Tait's equation with the run's B, Gamma and RhopZero.
-            b, gamma, rho0 = layout["eos"]
-            press = b * (np.power(rhop.astype(np.float64) / rho0, gamma) - 1.0)
-        pressure[rows] = press
+        if press is None:  # PartVTK's Press: Tait's equation, the run's B, Gamma, RhopZero
+            scatter_tait(pressure, rows, rhop, layout["eos"])
+        else:
+            pressure[rows] = press
+    missing = seen == 0
+    if missing.any():  # left the domain (PartOut) by this part
+        for values in (position, velocity, density, pressure):
+            values[missing] = np.nan
     return position, velocity, density, pressure
 
 
 def _rows(ids, idp, contiguous, path):
-    """The Dataset rows of the particles ``idp``; unknown or repeated ids refused."""
+    """The Dataset rows of the particles ``idp`` (out of range where unknown, for
+    :func:`mark_rows` to count), or an error naming an id not in the first part."""
     if contiguous:  # ids == 0..n-1, DualSPHysics' own numbering without inlets
-        rows = idp
-        unknown = (idp < 0) | (idp >= ids.size)
-    else:
-        rows = np.minimum(np.searchsorted(ids, idp), ids.size - 1)
-        unknown = ids[rows] != idp
+        return idp
+    rows = np.minimum(np.searchsorted(ids, idp), ids.size - 1)
+    unknown = ids[rows] != idp
     if np.any(unknown):
         raise HistoryFormatError(
             f"{path}: {int(unknown.sum())} particle id(s) (Idp, e.g. {idp[unknown][0]}) that "
             "are not in the first part; flowstruct takes the particles of the first part")
-    if np.unique(rows).size != rows.size:
-        raise HistoryFormatError(f"{path}: particle ids (Idp) repeated within the part")
     return rows
 
 
@@ -348,7 +355,8 @@ def open_dualsphysics_bi4(paths_or_dir, *, kernel=None, dimension=None, allow_pa
                                 else 2 if ctes.get("Data2d") else 3)
     kernel_name, kernel_source = _resolve_kernel(kernel, directory, ctes.get("CaseName", ""))
     first = _first_part(parts[numbers[0]], ctes)
-    layout = {"ids": first["ids"], "axes": [0, 2] if dimension == 2 else [0, 1, 2],
+    axes = np.array([0, 2] if dimension == 2 else [0, 1, 2])
+    layout = {"ids": first["ids"], "axes": axes,
               "contiguous": first["contiguous"],
               "eos": (float(ctes["B"]), float(ctes["Gamma"]), float(ctes["RhopZero"]))}
     frames = [(tuple(item.path for _, item in parts[p]), p) for p in numbers]

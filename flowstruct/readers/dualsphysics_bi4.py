@@ -68,8 +68,11 @@ def find_bi4_parts(path):
         paths = expand_paths(path, "DualSPHysics .bi4")
     except (FileNotFoundError, ValueError):
         return []
-    if paths and all(p.lower().endswith((".bi4", ".ibi4")) for p in paths):
-        return [p for p in paths if os.path.basename(p) != _HEAD_NAME]
+    parts = [p for p in paths if _PART_NAME.match(os.path.basename(p))]
+    # DualSPHysics' other files in data/ (Part_Head.ibi4, PartInfo.ibi4, PartOut_000.obi4)
+    # may come with a glob such as "data/*": they are not parts.
+    if parts and all(p in parts or p.lower().endswith((".ibi4", ".obi4")) for p in paths):
+        return parts
     return []
 
 

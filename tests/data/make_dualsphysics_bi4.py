@@ -86,7 +86,7 @@ def case_values(case, *, head=False):
         ("AppName", TEXT, case.get("app", "DualSPHysics5 (flowstruct test writer)")),
         ("CaseName", TEXT, case.get("casename", "Synthetic")),
         ("RunCode", TEXT, case.get("runcode", "00000000")),
-        ("Npiece", UINT, 1),
+        ("Npiece", UINT, case.get("npiece", 1)),
         ("Data2d", BOOL, case.get("data2d", False)),
         ("Data2dPosY", DOUBLE, 0.0),
         ("CaseNp", ULLONG, fixed + moving + floating + fluid),
@@ -101,8 +101,10 @@ def case_values(case, *, head=False):
     ]
 
 
-def write_part(directory, cpart, case, *, time, idp, pos, vel, rhop, extra=(), posd=False):
-    """Write ``Part_<cpart>.bi4``: the particles ``idp`` (those still in the domain)."""
+def write_part(directory, cpart, case, *, time, idp, pos, vel, rhop, extra=(), posd=False,
+               piece=0):
+    """Write ``Part_<cpart>.bi4`` (``Part_p<piece>_<cpart>.bi4`` where ``case["npiece"]``
+    is over 1): the particles ``idp`` (those still in the domain, or of this piece)."""
     part = {
         "name": f"PART_{cpart:04d}",
         "values": [("Cpart", UINT, cpart), ("TimeStep", DOUBLE, time),
@@ -112,9 +114,11 @@ def write_part(directory, cpart, case, *, time, idp, pos, vel, rhop, extra=(), p
                    ("Posd", DOUBLE3, pos) if posd else ("Pos", FLOAT3, pos),
                    ("Vel", FLOAT3, vel), ("Rhop", FLOAT, rhop), *extra],
     }
-    root = {"name": "JPartDataBi4", "values": [("Piece", UINT, 0)] + case_values(case),
+    root = {"name": "JPartDataBi4", "values": [("Piece", UINT, piece)] + case_values(case),
             "items": [part]}
-    path = os.path.join(directory, f"Part_{cpart:04d}.bi4")
+    name = f"Part_p{piece:02d}_{cpart:04d}.bi4" if case.get("npiece", 1) > 1 else \
+        f"Part_{cpart:04d}.bi4"
+    path = os.path.join(directory, name)
     write_jbinary(path, root)
     return path
 

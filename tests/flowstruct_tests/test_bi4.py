@@ -239,3 +239,21 @@ def test_open_history_pipeline_runs_on_a_bi4_run(tmp_path):
     fluid_mass = float(ds.mass.where(ds.kind == 0).sum())
     assert fluid_mass == pytest.approx(9.0)
     assert int(ds.density.isel(time=1).isnull().sum()) == 1
+
+
+def test_pieces_of_a_part_are_joined_and_side_files_in_a_glob_ignored(tmp_path):
+    case = dict(_case(), npiece=2)
+    bi4w.write_head(tmp_path, case)
+    (tmp_path / "PartOut_000.obi4").write_bytes(b"#FileJBD JPartOutBi4")
+    for part in range(2):
+        for piece, idp in enumerate((np.arange(0, 12), np.arange(12, 20))):
+            i = idp.astype(np.float64)
+            bi4w.write_part(tmp_path, part, case, time=0.5 * part, idp=idp.astype(np.uint32),
+                            pos=np.column_stack([i, i, i + part]), vel=np.zeros((idp.size, 3)),
+                            rhop=np.full(idp.size, 1000.0), piece=piece)
+    ds = open_dualsphysics(tmp_path / "*", kernel="wendland")
+    assert ds.sizes["particle"] == 20 and list(ds.time.values) == [0.0, 0.5]
+    np.testing.assert_array_equal(ds.position.isel(time=1, space=2), np.arange(20.0) + 1)
+    (tmp_path / "Part_p01_0001.bi4").unlink()
+    with pytest.raises(IncompleteOutputError, match=r"part 1 has 1 of its 2 pieces"):
+        open_dualsphysics(tmp_path, kernel="wendland")

@@ -25,8 +25,10 @@ eps_A, frame by frame in bounded memory, dask or dask.distributed), :func:`run_s
 :func:`analyse_sweep` (solver runs over alpha in parallel, analysis over eps_A: Figs. 6-7)
 and :func:`variance_trend`.
 
-Other codes' output: :func:`open_pysph` (PySPH HDF5/npz), :func:`open_dualsphysics`
-(DualSPHysics PartVTK VTK/CSV); ParaView: :func:`export_vtk` (VTU + .pvd),
+Other codes' output: :func:`open_history` tells the format from the files' contents and
+calls :func:`open_pysph` (PySPH HDF5/npz), :func:`open_dualsphysics` (DualSPHysics .bi4,
+PartVTK VTK/CSV) or :func:`open_vtk_xml` (VTK XML series); :func:`write_history` writes
+any of them as a history (``flowstruct convert``); ParaView: :func:`export_vtk` (VTU + .pvd),
 :func:`write_xdmf`.
 Importing the package also registers the
 ``ds.flowstruct`` accessor (:mod:`flowstruct.accessor`).
@@ -85,7 +87,8 @@ from .lagrangian import (
     relative_dispersion,
 )
 from .pdf import delta_zero_curve, qr_moments, qr_pdf
-from .readers import IncompleteOutputError, open_dualsphysics, open_pysph
+from .convert import write_history
+from .readers import IncompleteOutputError, open_dualsphysics, open_pysph, open_vtk_xml
 from .structures import pick_core
 from .sweep import analyse_sweep, run_sweep, variance_trend
 from .vgt import normalise_vgt, smooth_vgt, velocity_gradient
@@ -115,6 +118,7 @@ __all__ = [
     "open_dualsphysics",
     "open_history",
     "open_pysph",
+    "open_vtk_xml",
     "pair_ftle",
     "pair_separation",
     "pick_core",
@@ -131,6 +135,7 @@ __all__ = [
     "velocity_gradient",
     "velocity_gradient_at",
     "vorticity",
+    "write_history",
     "write_xdmf",
 ]
 

@@ -6,9 +6,12 @@ codes' output": dimensions ``time``, ``particle``, ``space``; ``kind`` 0 fluid /
 boundary; attributes ``kernel``, ``smoothing_length``, ``dimension``, ``spacing``), so
 everything downstream (VGT, invariants, classes, Q-R PDFs, VTK export) runs on it
 unchanged. :func:`read_legacy_vtk` (:mod:`.legacy_vtk`) is the parser of PartVTK's legacy
-binary VTK files. DualSPHysics' own ``.bi4`` output is read by :func:`open_dualsphysics`
-too (:mod:`.dualsphysics_bi4`, on the JBinaryData parser :mod:`.bi4`, whose
-:func:`is_bi4` is a cheap magic-bytes check).
+binary VTK files. :func:`open_vtk_xml` (:mod:`.vtk_xml`) reads VTK XML particle series
+(``.vtu``/``.vtp``/``.pvd``: SPHinXsys, GPUSPH, flowstruct export-vtk), and
+:mod:`.detect` tells the formats apart from the files' contents for
+:func:`flowstruct.open_history`. DualSPHysics' own ``.bi4`` output is read by
+:func:`open_dualsphysics` too (:mod:`.dualsphysics_bi4`, on the JBinaryData parser
+:mod:`.bi4`, whose :func:`is_bi4` is a cheap magic-bytes check).
 
 Both read lazily: at opening, only the first output file is read (for the particle ids,
 masses, kinds and the constants), plus, for PySPH, each file's header (its time and, for
@@ -29,6 +32,7 @@ from .dualsphysics import DSPH_TYPE_FLUID, open_dualsphysics
 from .dualsphysics_bi4 import open_dualsphysics_bi4
 from .legacy_vtk import read_legacy_vtk
 from .pysph import PYSPH_DEFAULT_KERNEL, PYSPH_KERNELS, PickleRequiredError, open_pysph
+from .vtk_xml import open_vtk_xml
 
 __all__ = [
     "DSPH_TYPE_FLUID",
@@ -40,6 +44,7 @@ __all__ = [
     "open_dualsphysics",
     "open_dualsphysics_bi4",
     "open_pysph",
+    "open_vtk_xml",
     "read_bi4_array",
     "read_bi4_structure",
     "read_legacy_vtk",

@@ -8,14 +8,24 @@ netCDF4. Every mutant goes through ``open_history`` (a HistoryFormatError naming
 problem and the file) and through the command line in-process (``flowstruct.cli.main``):
 exit status 2, one ``error:`` line on stderr naming the problem, no traceback, the input
 unchanged and nothing written over it.
+
+The values the analysis cannot use (issue 24: a smoothing length whose neighbour grid would
+be absurd, a wrong-length ``periodic``, zero density, no fluid, no finite position, every
+particle at one point) are refused by ``open_history`` (eager and lazy) and by
+``export-vtk``; inputs that are not regular files (a FIFO, ``/dev/zero``, a folder, a glob
+of them) are refused by every command before anything opens them: in a subprocess with a
+timeout, so that a regression fails instead of hanging.
 """
 
 from __future__ import annotations
 
 import copy
 import hashlib
+import json
 import os
 import shutil
+import subprocess
+import sys
 
 import netCDF4
 import numpy as np
@@ -211,6 +221,28 @@ for frame in range(N_FRAMES):  # one flipped exponent bit: 1e308; first, middle,
     NAMED.append((f"pressure-1e300-frame{frame}", _set_var("pressure", _at(frame, 3, 1e300)),
                   "'pressure'"))
 
+
+
+def _positions(change):
+    def mutate(desc):
+        for name in ("x", "y", "z"):
+            desc["vars"][name]["data"] = change(np.array(desc["vars"][name]["data"]))
+    return mutate
+
+
+#: The values the analysis refused but open_history took (issue 24).
+VALUE_CASES = [
+    ("h-grid-too-fine", _set_attr("smoothing_length", 1e-9), "MAX_GRID_CELLS"),
+    ("periodic-short", _set_attr("periodic", np.array([0, 0], np.int8)), "'periodic'"),
+    ("density-zero", _set_var("density", lambda a: 0.0 * a), "'density'"),
+    ("density-negative-one", _set_var("density", _at(N_FRAMES - 1, 4, -1.0)), "'density'"),
+    ("walls-only", _set_var("kind", lambda a: np.ones_like(a)), "'kind'"),
+    ("positions-all-nan", _positions(lambda a: np.full_like(a, np.nan)),
+     "no particle has a finite position"),
+    ("positions-one-point", _positions(lambda a: np.full_like(a, 0.5)), "at one point"),
+]
+NAMED += VALUE_CASES
+
 REQUIRED_VARS = [s.name for s in schema.variables_for(3, False)]
 WRONG_DTYPES = {"trajectory": ["float64", "int32", "int8"], "time": ["float32", "int64"],
                 "kind": ["int64", "float32", "uint8"], "mass": ["int32", "int64"],
@@ -353,6 +385,95 @@ def test_damaged_file_is_refused(base, tmp_path, capsys, index):
     shutil.copy(base[1], path)
     damage(path)
     assert_refused(path, expected, COMMANDS[index % len(COMMANDS)], tmp_path, capsys)
+
+
+@pytest.mark.parametrize("index", range(len(VALUE_CASES)), ids=[c[0] for c in VALUE_CASES])
+def test_unusable_values_are_refused_lazily_and_by_export_vtk(base, tmp_path, capsys, index):
+    """The six cases of issue 24 through a lazy open_history and export-vtk (the eager open
+    and one command per case: test_mutated_history_is_refused)."""
+    _, mutate, expected = VALUE_CASES[index]
+    desc = copy.deepcopy(base[0])
+    mutate(desc)
+    path = write_description(desc, tmp_path / "mutant.nc")
+    with pytest.raises(HistoryFormatError, match=expected.replace("(", r"\(")):
+        open_history(path, chunks={"time": 1}).close()
+    status, lines = run_cli("export-vtk", path, tmp_path / "vtk", capsys)
+    assert status == 2 and len(lines) == 1 and expected in lines[0], lines
+    assert not (tmp_path / "vtk").exists() or not any((tmp_path / "vtk").iterdir())
+
+
+def test_datasets_from_elsewhere_get_the_same_checks(tmp_path):
+    """from_arrays' and readers' Datasets: export_vtk's derived fields refuse what
+    open_history refuses (here without a declared domain: the grid over the particles)."""
+    from flowstruct import from_arrays
+    from flowstruct.vtk import export_vtk
+
+    points = np.random.default_rng(1).random((2, 50, 3))
+    cases = [({"smoothing_length": 1e-9}, "MAX_GRID_CELLS"),
+             ({"periodic": np.array([1, 0], np.int8)}, "'periodic'"),
+             ({"kind": np.ones(50, np.int8)}, "'kind'"),
+             ({"density": np.zeros((2, 50))}, "'density'"),
+             ({"position": np.full((2, 50, 3), np.nan)}, "no particle has a finite"),
+             ({"position": np.ones((2, 50, 3))}, "at one point")]
+    for change, expected in cases:
+        given = {"position": points, "velocity": np.zeros((2, 50, 3)), "mass": 1.0,
+                 "density": np.full((2, 50), 1000.0), "smoothing_length": 0.1, **change}
+        ds = from_arrays(**given)
+        with pytest.raises(HistoryFormatError, match=expected):
+            export_vtk(ds, tmp_path / "vtk", fields="Q", progress=False)
+        assert not any((tmp_path / "vtk").glob("*.vtu"))
+
+
+#: Run in a fresh interpreter: every command on each input that is not a regular file,
+#: printing {input: [[status, stderr lines], ...]} as JSON.
+_SPECIAL_SCRIPT = r"""
+import contextlib, io, json, sys
+from flowstruct import open_history
+from flowstruct.cli import main
+out, base = sys.argv[1], sys.argv[2]
+results = {}
+for target in sys.argv[3:]:
+    rows = []
+    try:
+        open_history(target)
+        rows.append(["opened", []])
+    except (ValueError, OSError) as error:
+        rows.append([type(error).__name__, [str(error)]])
+    for argv in (["analyse", target, "--out-dir", out + "/a", "--no-figures"],
+                 ["pdf", base, target, "--out", out + "/p.nc", "--no-progress"],
+                 ["export-vtk", target, "--out", out + "/v", "--no-progress"],
+                 ["structures", target, "--out", out + "/s.nc", "--no-figure"]):
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            status = main(argv)
+        rows.append([status, err.getvalue().strip().splitlines()])
+    results[target] = rows
+print(json.dumps(results))
+"""
+
+
+def test_inputs_that_are_not_regular_files_are_refused_unopened(base, tmp_path):
+    """A FIFO (which blocks whoever opens it until a writer comes), /dev/zero (endless), a
+    folder holding only a FIFO and a glob matching a FIFO: every entry point refuses each
+    one at once, with one line (a regression hangs: the timeout fails it)."""
+    fifo = tmp_path / "pipe.nc"
+    os.mkfifo(fifo)
+    folder = tmp_path / "run"
+    folder.mkdir()
+    os.mkfifo(folder / "frame_0000.nc")
+    targets = [str(fifo), "/dev/zero", str(folder), str(tmp_path / "pip*.nc")]
+    done = subprocess.run([sys.executable, "-c", _SPECIAL_SCRIPT, str(tmp_path / "out"),
+                           str(base[1]), *targets], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    results = json.loads(done.stdout.strip().splitlines()[-1])
+    for target in targets:
+        (kind, message), *commands = results[target]
+        assert kind in ("HistoryFormatError", "FileNotFoundError", "ValueError"), (target, kind)
+        for status, lines in commands:
+            assert status == 2 and len(lines) == 1 and lines[0].startswith("error: "), \
+                (target, status, lines)
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").rglob("*.nc"))
 
 
 def test_there_are_at_least_100_hostile_histories():

@@ -9,8 +9,12 @@ fails the test at once (``no_run``), so the suite stays fast.
 
 from __future__ import annotations
 
+import json
+import os
 import random
 import re
+import subprocess
+import sys
 from importlib import resources
 
 import pytest
@@ -240,6 +244,52 @@ def test_scene_that_is_a_folder_is_refused(tmp_path, capsys, no_run):
     captured = capsys.readouterr()
     _assert_one_error_line(code, captured)
     assert "scene.toml" in captured.err
+
+
+def test_scene_over_the_size_bound_is_refused_unread(tmp_path, capsys, no_run):
+    """A scene file over solver.core.limits.MAX_SCENE_BYTES (1 MB) is refused by its size."""
+    from solver.core.limits import MAX_SCENE_BYTES
+
+    path = tmp_path / "big.toml"
+    path.write_bytes(b"# padding\n" * (MAX_SCENE_BYTES // 10 + 1))
+    code = main(["run", str(path), "--out", str(tmp_path / "o.nc"), "--no-progress"])
+    captured = capsys.readouterr()
+    _assert_one_error_line(code, captured)
+    assert code == 2 and f"{MAX_SCENE_BYTES}-byte bound" in captured.err
+
+
+#: In a fresh interpreter (a regression would block on the FIFO or stream /dev/zero):
+#: ``run`` and ``sweep`` on each scene path, printing [[status, stderr lines], ...].
+_SPECIAL_SCRIPT = r"""
+import contextlib, io, json, sys
+import solver
+from flowstruct.cli import main as flowstruct_main
+out, rows = sys.argv[1], []
+for scene in sys.argv[2:]:
+    for call, argv in ((solver.main, ["run", scene, "--out", out + "/o.nc", "--no-progress"]),
+                       (flowstruct_main, ["sweep", scene, "--param", "numerics.alpha=0.1,0.2",
+                                          "--out-dir", out + "/sweep", "--no-progress"])):
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            rows.append([scene, call(argv), err.getvalue().strip().splitlines()])
+print(json.dumps(rows))
+"""
+
+
+def test_scene_that_is_a_fifo_or_a_device_is_refused_at_once(tmp_path):
+    """``run`` and ``sweep`` refuse a FIFO scene (whose open would wait for a writer
+    forever) and /dev/zero (endless) before reading a byte."""
+    fifo = tmp_path / "scene.toml"
+    os.mkfifo(fifo)
+    done = subprocess.run([sys.executable, "-c", _SPECIAL_SCRIPT, str(tmp_path / "out"),
+                           str(fifo), "/dev/zero"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    rows = json.loads(done.stdout.strip().splitlines()[-1])
+    assert len(rows) == 4
+    for scene, status, lines in rows:
+        assert status == 2 and len(lines) == 1, (scene, status, lines)
+        assert lines[0].startswith(f"error: {scene}: is a ") and "not a regular file" in lines[0]
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").rglob("*.nc"))
 
 
 # ---- sizes checked before allocating (solver.preflight) -----------------------------------

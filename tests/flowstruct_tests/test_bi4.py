@@ -257,3 +257,15 @@ def test_pieces_of_a_part_are_joined_and_side_files_in_a_glob_ignored(tmp_path):
     (tmp_path / "Part_p01_0001.bi4").unlink()
     with pytest.raises(IncompleteOutputError, match=r"part 1 has 1 of its 2 pieces"):
         open_dualsphysics(tmp_path, kernel="wendland")
+
+
+def test_parts_of_two_runs_in_one_folder_are_warned_about(tmp_path):
+    """A rerun into the same folder leaves parts of both (seen in a public run's data/)."""
+    _write_run(tmp_path, dict(_case(), runcode="ja6l4pix"), n_parts=3)
+    case = dict(_case(), runcode="jjerr0fe")
+    idp = np.arange(20, dtype=np.uint32)
+    bi4w.write_part(tmp_path, 3, case, time=0.75, idp=idp, pos=np.zeros((20, 3)),
+                    vel=np.zeros((20, 3)), rhop=np.full(20, 1000.0))
+    with pytest.warns(UserWarning, match=r"2 different runs \(RunCode ja6l4pix: parts 0-2; "
+                                         r"jjerr0fe: parts 3-3\)"):
+        open_dualsphysics(tmp_path, kernel="wendland")

@@ -484,6 +484,16 @@ PARAMETER_ATTRIBUTES = (
     AttributeSpec("resume_time", "float", "s", "Simulated time of the frame the resume_* "
                   "state belongs to: the last complete frame's (solver --resume).",
                   required=False),
+    AttributeSpec("resume_version", "int", None, "What the frames record of the run's "
+                  "state: 2, all of it (canonical storage order at every frame); absent: "
+                  "older files, which --resume refuses (solver.resume.STATE_VERSION).",
+                  required=False),
+    AttributeSpec("resume_inlet", "float array", None, "Scenes with an [inlet]: [layers "
+                  "injected so far, time it closed in s (NaN while open)] at the last frame "
+                  "(solver --resume).", required=False),
+    AttributeSpec("resume_inlet_nozzle", "int array", None, "With resume_inlet: the ids "
+                  "of the inlet particles still inside the nozzle at the last frame, as flat "
+                  "[start, stop) pairs; [0, 0] for none (solver --resume).", required=False),
 )
 
 ATTRIBUTES = CF_ATTRIBUTES + PARAMETER_ATTRIBUTES

@@ -40,6 +40,7 @@ def example_attrs(dimension, precision="float64", gravity=True):
         "domain_upper": (1.0,) * dimension, "precision": precision, "dt_mode": "adaptive",
         "code_version": "0.1.0-test", "scene_toml": 'name = "test_box"\nspacing = 0.1\n',
         "resume_step": 12, "resume_vmax": 0.5, "resume_amax": 9.81, "resume_time": 0.1,
+        "resume_version": 2, "resume_inlet": (3.0, float("nan")), "resume_inlet_nozzle": (0, 0),
     }
     if gravity:
         attrs["gravity"] = (0.0,) * (dimension - 1) + (-9.81,)

@@ -350,9 +350,7 @@ def check_analysis(eps_A=(), iterations=1, method="corrected", names=("eps_A", "
     how the errors call the two (the options, ``--eps-A`` and ``--iterations``, on a
     command line)."""
     eps = tuple(float(e) for e in np.atleast_1d(np.asarray(eps_A, dtype=float)))
-    if len(eps) > limits.MAX_EPS_VALUES:
-        raise ValueError(f"{names[0]}: {len(eps)} values, over the bound of "
-                         f"{limits.MAX_EPS_VALUES} (solver.core.limits.MAX_EPS_VALUES)")
+    check_eps_count(len(eps), names[0])
     for e in eps:
         if not (np.isfinite(e) and e >= 0):
             raise ValueError(f"eps_A must be finite and >= 0, got {e}")
@@ -365,6 +363,14 @@ def check_analysis(eps_A=(), iterations=1, method="corrected", names=("eps_A", "
     if method not in ("corrected", "sph"):
         raise ValueError(f"method must be 'corrected' or 'sph', got {method!r}")
     return eps
+
+
+def check_eps_count(count, name="eps_A"):
+    """At most ``solver.core.limits.MAX_EPS_VALUES`` smoothing coefficients (each one is a
+    whole chain per frame)."""
+    if count > limits.MAX_EPS_VALUES:
+        raise ValueError(f"{name}: {count} values, over the bound of "
+                         f"{limits.MAX_EPS_VALUES} (solver.core.limits.MAX_EPS_VALUES)")
 
 
 def check_iterations(iterations, name="iterations"):

@@ -27,6 +27,7 @@ import sys
 
 from . import analyse, convert, export_vtk, pdf, structures, sweep
 from .inputs import reading
+from .options import check_counts
 
 #: Commands that are the solver's own (``python -m solver``), reached through its public
 #: entry point :func:`solver.main`.
@@ -88,6 +89,7 @@ def main(argv=None) -> int:
 
             return solver.main(argv, prog="flowstruct")
         args = build_parser().parse_args(argv)
+        check_counts(args)  # every count within solver.core.limits, before any work
         with reading(args):  # any input format, --reader-option (flowstruct.cli.inputs)
             return args.func(args)
     except KeyboardInterrupt:

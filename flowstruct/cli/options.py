@@ -2,7 +2,8 @@
 (eps_A, VGT method, frames, bins) and the dask.distributed cluster's.
 
 Every count has its bound in :data:`solver.core.limits.LIMITS` (stated in ``--help``),
-checked by :func:`analysis_options` before any work starts."""
+checked by :func:`check_counts`, which :func:`flowstruct.cli.main` calls on every command's
+arguments before anything else (before inputs are detected or converted)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from solver.core import limits
 from solver.core.limits import bound_text
 
 from ..batch import make_client, parse_frames
-from ..checks import check_analysis, check_bins
+from ..checks import check_analysis, check_bins, check_eps_count, check_iterations
 from ..pdf import Q_RANGE, R_RANGE
 
 
@@ -63,9 +64,7 @@ def analysis_options(args) -> dict:
     check_analysis(args.eps_A, args.iterations, args.method, names=("--eps-A", "--iterations"))
     if len(args.bins) not in (1, 2):
         raise ValueError(f"--bins takes N or NQ NR, got {args.bins}")
-    for n in args.bins:
-        check_bins(n, "--bins")
-    check_cluster_counts(args)
+    check_counts(args)
     bins = args.bins[0] if len(args.bins) == 1 else tuple(args.bins)
     rng = None
     if args.q_range or args.r_range:
@@ -76,9 +75,19 @@ def analysis_options(args) -> dict:
             "bins": bins, "range": rng, "progress": not args.no_progress}
 
 
-def check_cluster_counts(args):
-    """``--workers`` and ``--threads-per-worker`` within their bounds (solver.core.limits);
-    with ``--param`` (``sweep``), the number of runs (the product of the value counts)."""
+def check_counts(args):
+    """Every count option of any command within its bound (:mod:`solver.core.limits`):
+    ``--iterations``, ``--bins``, ``--eps-A`` (how many), ``--workers``,
+    ``--threads-per-worker``, ``--min-particles`` and ``sweep``'s runs (``--param``: the
+    product of the value counts). One ValueError line naming the option, value and bound."""
+    if getattr(args, "iterations", None) is not None:
+        check_iterations(args.iterations, "--iterations")
+    for n in getattr(args, "bins", None) or ():
+        check_bins(n, "--bins")
+    if isinstance(getattr(args, "eps_A", None), list):  # pdf and sweep: several
+        check_eps_count(len(args.eps_A), "--eps-A")
+    if getattr(args, "min_particles", None) is not None:
+        limits.check_count("--min-particles", args.min_particles, limits.MAX_MIN_PARTICLES, 1)
     if getattr(args, "workers", None) is not None:
         limits.check_count("--workers", args.workers, limits.MAX_WORKERS, 1)
     if getattr(args, "threads_per_worker", None) is not None:

@@ -78,6 +78,7 @@ def _vessel_height(scene: Scene) -> float:
 
 
 def _check_tracers(scene: Scene, ctx: Context) -> None:
+    """Tracers seeded before the run ends: ``tracers.start < end_time``."""
     tracers = scene.tracers
     if tracers is None:
         return

@@ -111,8 +111,8 @@ def _with_option_hint(err):
     from ..io import HistoryFormatError
 
     text = str(err)
-    if type(err) not in (ValueError, HistoryFormatError) \
-            or not re.search(r"\b(pass|give)\b[^;]*\w=", text):
+    if not (type(err) is ValueError or isinstance(err, HistoryFormatError)) \
+            or not re.search(r"\b(pass|give)\b[^;]*\w=|\ballow_\w+=True", text):
         return err
     return type(err)(f"{text} (on the command line: --reader-option KEY=VALUE)")
 

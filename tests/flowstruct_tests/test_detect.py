@@ -157,3 +157,10 @@ def test_cli_unknown_input_and_missing_option_are_one_line(tmp_path, capsys):
     out = _cli(capsys, "export-vtk", DATA / "dualsphysics_bi4", "--out", tmp_path / "v")
     assert out.returncode == 2 and out.stderr.count("\n") == 1
     assert "kernel" in out.stderr and "--reader-option KEY=VALUE" in out.stderr
+
+
+def test_cli_xdmf_needs_a_history(tmp_path, capsys):
+    out = _cli(capsys, "export-vtk", DATA / "pysph_dam_break_3d", "--out", tmp_path / "v",
+               "--xdmf")
+    assert out.returncode == 2 and "run flowstruct convert first" in out.stderr
+    assert not (tmp_path / "v").exists()

@@ -54,3 +54,18 @@ def test_same_classes_and_qr_pdf(analyses, way):
     np.testing.assert_array_equal(classes["particle"].values, ref_classes["particle"].values)
     for name in pdf.data_vars:
         np.testing.assert_array_equal(pdf[name].values, ref_pdf[name].values, err_msg=name)
+
+
+def test_pdf_of_pysph_files_is_the_pdf_of_their_history(tmp_path, capsys):
+    # flowstruct pdf reads histories frame by frame with netCDF (on dask workers too):
+    # PySPH's files are converted beside --out first, and that folder is removed after.
+    history = tmp_path / "h.nc"
+    assert main(["convert", str(RUN), "--out", str(history)]) == 0
+    for name, source in (("a.nc", RUN), ("b.nc", history)):
+        assert main(["pdf", str(source), "--out", str(tmp_path / name), "--no-progress",
+                     "--eps-A", "0.5"]) == 0
+    a, b = xr.load_dataset(tmp_path / "a.nc"), xr.load_dataset(tmp_path / "b.nc")
+    assert int(a["count"].sum()) > 1000
+    for name in ("qr_counts", "count", "Q_var", "R_var"):
+        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.nc", "b.nc", "h.nc"]

@@ -11,8 +11,8 @@ The source's run parameters are kept where the source gives them (``code``,
 ``code_version``, ``scene``: the case name, ``kernel``, ``smoothing_length``,
 ``spacing``, ``rho0``, ``c_s``, ...); a parameter the schema requires that the source does
 not give is NaN (numbers), 0 (flags) or "" (text), and is listed in the
-``unknown_parameters`` attribute. ``domain_lower``/``domain_upper`` are the particles'
-extent over all frames. Frames are read and written one at a time (bounded memory).
+``unknown_parameters`` attribute. ``domain_lower``/``domain_upper`` are the source's
+(e.g. a periodic box) or else the particles' extent over all frames. Frames are read and written one at a time (bounded memory).
 """
 
 from __future__ import annotations
@@ -131,8 +131,9 @@ def _write(ds, path, attrs, static_kinds, names):
                                exists=exists)
         # Not the solver's source line (the writer's): checks.SOLVER_SOURCE promises a
         # domain the particles stay in, which another code's run never declared.
-        writer.set_attributes({"domain_lower": lower, "domain_upper": upper,
-                               "source": names["source"]})
+        extent = {} if names["domain_given"] else {"domain_lower": lower,
+                                                   "domain_upper": upper}
+        writer.set_attributes({**extent, "source": names["source"]})
     return lower, upper
 
 
@@ -165,7 +166,8 @@ def write_history(ds, out, *, compression="zlib"):
     origin = ds.encoding.get("source") or ds.attrs.get("source", "")
     names = {"title": f"{attrs['code']} run {attrs['scene']}",
              "source": f"{attrs['code']} output {origin}, converted to a particle history "
-                       "by flowstruct convert", "compression": compression}
+                       "by flowstruct convert", "compression": compression,
+             "domain_given": "domain_lower" in ds.attrs and "domain_upper" in ds.attrs}
     attrs["converted_from"] = str(origin)
     attrs["source_format"] = fmt
     for static_kinds in (schema.STATIC_KINDS, ()):

@@ -175,17 +175,21 @@ def _files_of(spec):
     return files
 
 
-def _by_content(files):
+def _by_content(files, strict=True):
     """{format: [files]} of files, one file sniffed per extension (a run's files of one
-    extension are of one format); raises naming a file no format takes."""
-    groups, formats = {}, {}
+    extension are of one format). A file no format takes is refused, naming it; not
+    ``strict`` (a folder's files), only where no other file is of a known format."""
+    groups, formats, unknown = {}, {}, None
     for path in files:
         groups.setdefault(os.path.splitext(path)[1].lower(), []).append(path)
     for ext, paths in sorted(groups.items()):
         found, why = sniff(paths[0])
         if found is None:
-            raise _unknown(paths[0], why)
+            unknown = unknown or _unknown(paths[0], why)
+            continue
         formats.setdefault(found, []).extend(paths)
+    if unknown is not None and (strict or not formats):
+        raise unknown
     return formats
 
 
@@ -205,7 +209,7 @@ def _folder(folder):
         bi4 = sorted(glob.glob(os.path.join(candidate, "Part_*.bi4")))
         if bi4 and _is_bi4(bi4[0], open(bi4[0], "rb").read(64)):
             return Detected("dualsphysics", folder, f"DualSPHysics .bi4 parts in {candidate}")
-    formats = _by_content(_folder_files(folder))
+    formats = _by_content(_folder_files(folder), strict=False)
     if len(formats) > 1:
         raise HistoryFormatError(
             f"{folder}: files of several formats: " + "; ".join(

@@ -101,3 +101,17 @@ def test_cli_convert_refuses_an_existing_out_and_takes_reader_options(tmp_path, 
     assert "exists" in capsys.readouterr().err and out.read_bytes() == before
     assert main(["convert", str(DATA / "dualsphysics_2d"), "--out", str(out), *options,
                  "--overwrite"]) == 0
+
+
+def test_a_declared_domain_is_kept(tmp_path):
+    # A source that declares its domain (a periodic box) keeps it; others get the extent.
+    from flowstruct import from_arrays, write_history
+
+    rng = np.random.default_rng(3)
+    position = rng.random((2, 20, 2))
+    ds = from_arrays(position, np.zeros_like(position), 0.01, np.full((2, 20), 1000.0), 0.1,
+                     domain_lower=[-1.0, -1.0], domain_upper=[2.0, 2.0], periodic=[1, 1])
+    back = open_history(write_history(ds, tmp_path / "box.nc"))
+    np.testing.assert_array_equal(back.attrs["domain_lower"], [-1.0, -1.0])
+    np.testing.assert_array_equal(back.attrs["periodic"], [1, 1])
+    _same(back, ds)

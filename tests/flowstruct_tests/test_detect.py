@@ -49,6 +49,7 @@ def test_a_pysph_file_named_like_a_history_opens_as_pysph(tmp_path):
     # is still PySPH's (its groups), and reads as open_pysph reads it.
     folder = tmp_path / "run"
     shutil.copytree(DATA / "pysph_dam_break_3d", folder)
+    (folder / "notes.dat").write_text("a stray file of no format: left aside in a folder")
     ds = open_history(folder)
     _same(ds, open_pysph(str(DATA / "pysph_dam_break_3d" / "*.hdf5")))
     assert ds.attrs["input_format"] == "pysph"

@@ -102,6 +102,11 @@ def _hdf5_format(path):
         return "history", ""
 
 
+def _head(path, size=4096):
+    with open(path, "rb") as f:
+        return f.read(size)
+
+
 def _is_bi4(path, head):
     try:
         from .bi4 import is_bi4
@@ -123,8 +128,7 @@ def sniff(path):
         A key of :data:`FORMATS`, or None and what the file looked like.
     """
     _regular(path)
-    with open(path, "rb") as f:
-        head = f.read(4096)
+    head = _head(path)
     if head.startswith(_HDF5):
         return _hdf5_format(path)
     if head.startswith(_NETCDF_CLASSIC):
@@ -207,7 +211,7 @@ def _folder(folder):
     """What a folder holds: a DualSPHysics run (``data/`` with .bi4), else its files."""
     for candidate in (folder, os.path.join(folder, "data")):
         bi4 = sorted(glob.glob(os.path.join(candidate, "Part_*.bi4")))
-        if bi4 and _is_bi4(bi4[0], open(bi4[0], "rb").read(64)):
+        if bi4 and _is_bi4(bi4[0], _head(bi4[0])):
             return Detected("dualsphysics", folder, f"DualSPHysics .bi4 parts in {candidate}")
     formats = _by_content(_folder_files(folder), strict=False)
     if len(formats) > 1:

@@ -15,6 +15,11 @@ status``:
   ``.pvd`` for ParaView (:mod:`flowstruct.vtk`);
 - ``flowstruct structures HISTORY --out FILE.nc`` (:mod:`.structures`): labelled,
   measured and tracked flow structures (:func:`flowstruct.write_structures`).
+- ``flowstruct convert INPUT... --out FILE.nc`` (:mod:`.convert`): any code's output as a
+  history (:func:`flowstruct.write_history`).
+
+Every command that reads histories takes any format, ``--format`` and ``--reader-option``
+(:mod:`.inputs`).
 
 The options shared by ``pdf`` and ``sweep`` are in :mod:`.options`.
 """

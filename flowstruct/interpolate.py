@@ -97,7 +97,7 @@ class CellList(NamedTuple):
 
 
 class PointKernel(NamedTuple):
-    """Kernel constants of the point sums (support ``2 h``)."""
+    """Kernel constants of the point sums (support ``radius_scale h``)."""
 
     kernel_id: int
     h: float
@@ -108,7 +108,7 @@ class PointKernel(NamedTuple):
 
 
 def _point_kernel(k: KernelConstants) -> PointKernel:
-    return PointKernel(int(k.kernel_id), k.h, 1.0 / k.h, 4.0 * k.h * k.h, k.w_factor,
+    return PointKernel(int(k.kernel_id), k.h, 1.0 / k.h, k.support2, k.w_factor,
                        k.dw_factor)
 
 

@@ -50,11 +50,11 @@ class NeighbourList(NamedTuple):
 
 
 class PairKernel(NamedTuple):
-    """Kernel constants as the pair loops use them (support ``2 h``)."""
+    """Kernel constants as the pair loops use them (support ``radius_scale h``)."""
 
     kernel_id: int
     inv_h: float
-    support2: float  # (2 h)^2
+    support2: float  # (radius_scale h)^2
     w_factor: float  # W = w_factor f(q)
     dw_over_h: float  # dW/dr / r = dw_over_h f'(q)/q
 
@@ -80,9 +80,10 @@ class PairInputs(NamedTuple):
 
 def pair_kernel(k: KernelConstants) -> PairKernel:
     """The :class:`PairKernel` of ``k``; each constant is the expression the loops formed
-    before (``4 h h``, ``dw_factor / h``), so the sums are unchanged to the bit."""
+    before (``4 h h`` for a 2h support, ``dw_factor / h``), so the sums are unchanged to
+    the bit."""
     inv_h = 1.0 / k.h
-    return PairKernel(int(k.kernel_id), inv_h, 4.0 * k.h * k.h, float(k.w_factor),
+    return PairKernel(int(k.kernel_id), inv_h, float(k.support2), float(k.w_factor),
                       float(k.dw_factor) * inv_h)
 
 

@@ -1,7 +1,8 @@
 """SPH smoothing kernels, written once as plain scalar functions.
 
-Every kernel here has compact support of radius ``2 h`` and is written in terms of
-``q = r / h`` in ``[0, 2]``::
+Every kernel here has compact support of radius ``RADIUS_SCALE[kernel] h`` (2 h for the
+cubic spline and the Wendland functions, 3 h for the quintic spline and the Gaussians, as
+PySPH's ``radius_scale``) and is written in terms of ``q = r / h``::
 
     W(r, h)     = sigma_d / h**d * f(q)
     dW/dr(r, h) = sigma_d / h**(d+1) * f'(q)
@@ -9,11 +10,14 @@ Every kernel here has compact support of radius ``2 h`` and is written in terms 
 so that a pair loop computes ``f`` and ``f'`` and multiplies by a per-run constant. The
 functions take only scalars and call only ``math``, which lets the same source be compiled
 by ``numba.njit`` for the CPU loops and by ``numba.cuda.jit(device=True)`` for the GPU
-kernels (see :mod:`solver.core.jit`).
+kernels (see :mod:`solver.core.jit`). Each is PySPH 1.0b2's kernel of the same name
+(``pysph.base.kernels``: ``f``, ``sigma_d`` and ``h`` alike, checked against PySPH's own
+values and gradients in tests/solver_tests/test_kernels.py); docs/method.md §1 lists them.
 
 Kernels are identified in compiled code by a small integer (``KERNEL_IDS``), because a
 branch on an integer costs nothing next to a pair's arithmetic and keeps the compiled
-loops cacheable.
+loops cacheable. The super-Gaussian's shape depends on the dimension, so its 3D form has an
+id of its own (:func:`shape_id`, which :class:`KernelConstants` uses).
 """
 
 from __future__ import annotations
@@ -22,11 +26,27 @@ import math
 
 from .jit import sph_function
 
-#: Kernel name -> integer id used inside compiled loops.
-KERNEL_IDS = {"wendland_c2": 0, "cubic_spline": 1}
+#: Kernel name -> integer id used inside compiled loops (for ``super_gaussian`` the 2D
+#: shape's; :func:`shape_id` gives the 3D one).
+KERNEL_IDS = {"wendland_c2": 0, "cubic_spline": 1, "wendland_c4": 2, "wendland_c6": 3,
+              "quintic_spline": 4, "gaussian": 5, "super_gaussian": 6}
 
-#: Support radius in units of h, for every kernel here.
+#: Id of the super-Gaussian's 3D shape ``exp(-q^2) (5/2 - q^2)``.
+SUPER_GAUSSIAN_3D_ID = 7
+
+#: Support radius in units of h of every kernel (PySPH's ``radius_scale``).
+RADIUS_SCALE = {"wendland_c2": 2.0, "cubic_spline": 2.0, "wendland_c4": 2.0,
+                "wendland_c6": 2.0, "quintic_spline": 3.0, "gaussian": 3.0,
+                "super_gaussian": 3.0}
+
+#: Support radius in units of h of the kernels the solver runs with (its neighbour lists,
+#: ``smoothing_length`` and the periodic-box check assume it).
 SUPPORT = 2.0
+
+#: The kernels a solver scene may name (``kernel``): the two it has always run with. The
+#: others are here for analysing other codes' output; Wendland C4 and C6 (support 2h) would
+#: run in the solver as they are, but no solver test covers them yet.
+SOLVER_KERNELS = ("wendland_c2", "cubic_spline")
 
 #: Default target neighbour counts (particles inside the support, self included, on a
 #: lattice). 55 in 3D follows the paper (docs/method.md §1, h ~ 1.18 dx). In 2D the same h/dx
@@ -89,15 +109,47 @@ def lattice_gradient_moment(kernel: str, h: float, spacing: float, dimension: in
     return float(-np.sum(volume * r * k.gradient_magnitude(r)) / dimension)
 
 
+def _check_kernel(kernel: str) -> None:
+    if kernel not in KERNEL_IDS:
+        raise ValueError(f"unknown kernel {kernel!r}; expected one of {sorted(KERNEL_IDS)}")
+
+
 def normalisation(kernel: str, dimension: int) -> float:
-    """The constant ``sigma_d`` so that ``W = sigma_d / h^d f(q)`` integrates to one."""
-    if kernel == "wendland_c2":
+    """The constant ``sigma_d`` of ``W = sigma_d / h^d f(q)``: PySPH 1.0b2's ``fac``.
+
+    It makes ``W`` integrate to one over its support, except for the two Gaussians, which
+    PySPH normalises over all space and truncates at ``3 h``: over the support they
+    integrate to ``1 - e^-9`` (Gaussian, 2D), ``erf 3 - 6 e^-9 / sqrt(pi)`` (3D),
+    ``1 + 8 e^-9`` (super-Gaussian, 2D) and ``erf 3 + 48 e^-9 / sqrt(pi)`` (3D), all
+    within 5e-4 of one.
+    """
+    _check_kernel(kernel)
+    if dimension not in (2, 3):
+        raise ValueError(f"dimension must be 2 or 3, got {dimension!r}")
+    pi = math.pi
+    table = {
         # Wendland (1995) C2 in the (1 - q/2)^4 (2q + 1) form, e.g. Dehnen & Aly (2012).
-        return {2: 7.0 / (4.0 * math.pi), 3: 21.0 / (16.0 * math.pi)}[dimension]
-    if kernel == "cubic_spline":
+        "wendland_c2": (7.0 / (4.0 * pi), 21.0 / (16.0 * pi)),
         # Monaghan & Lattanzio (1985) M4 spline.
-        return {2: 10.0 / (7.0 * math.pi), 3: 1.0 / math.pi}[dimension]
-    raise ValueError(f"unknown kernel {kernel!r}; expected one of {sorted(KERNEL_IDS)}")
+        "cubic_spline": (10.0 / (7.0 * pi), 1.0 / pi),
+        # Wendland C4 and C6 in the same (1 - q/2) form (Dehnen & Aly 2012).
+        "wendland_c4": (9.0 / (4.0 * pi), 495.0 / (256.0 * pi)),
+        "wendland_c6": (78.0 / (28.0 * pi), 1365.0 / (512.0 * pi)),
+        # Schoenberg's M6 quintic spline, support 3h (Liu & Liu 2010).
+        "quintic_spline": (7.0 / (478.0 * pi), 1.0 / (120.0 * pi)),
+        # pi^(-d/2), as PySPH (Liu & Liu 2010; Monaghan 1992 for the super-Gaussian).
+        "gaussian": (1.0 / pi, pi ** -1.5),
+        "super_gaussian": (1.0 / pi, pi ** -1.5),
+    }
+    return table[kernel][dimension - 2]
+
+
+def shape_id(kernel: str, dimension: int) -> int:
+    """The id of ``kernel``'s shape ``f(q)`` in ``dimension`` (the compiled loops' id)."""
+    _check_kernel(kernel)
+    if kernel == "super_gaussian" and dimension == 3:
+        return SUPER_GAUSSIAN_3D_ID
+    return KERNEL_IDS[kernel]
 
 
 @sph_function
@@ -144,20 +196,192 @@ def cubic_spline_dq(q):
     return -3.0 * q + 2.25 * q * q
 
 
+# -- PySPH's other kernels: Wendland C4 and C6 (support 2h), quintic spline and Gaussians (3h)
+
+
+@sph_function
+def wendland_c4(q):
+    """Shape ``f(q) = (1 - q/2)^6 (35/12 q^2 + 3 q + 1)`` for ``q < 2``, else 0 (no branch,
+    as :func:`wendland_c2`)."""
+    t = max(1.0 - 0.5 * q, 0.0)
+    t2 = t * t
+    return t2 * t2 * t2 * ((35.0 / 12.0) * q * q + 3.0 * q + 1.0)
+
+
+@sph_function
+def wendland_c4_dq_over_q(q):
+    """``f'(q) / q = -14/3 (1 + 5/2 q) (1 - q/2)^5`` for ``q < 2``, else 0."""
+    t = max(1.0 - 0.5 * q, 0.0)
+    t2 = t * t
+    return (-14.0 / 3.0) * (1.0 + 2.5 * q) * t2 * t2 * t
+
+
+@sph_function
+def wendland_c6(q):
+    """Shape ``f(q) = (1 - q/2)^8 (4 q^3 + 25/4 q^2 + 4 q + 1)`` for ``q < 2``, else 0."""
+    t = max(1.0 - 0.5 * q, 0.0)
+    t2 = t * t
+    t4 = t2 * t2
+    return t4 * t4 * (((4.0 * q + 6.25) * q + 4.0) * q + 1.0)
+
+
+@sph_function
+def wendland_c6_dq_over_q(q):
+    """``f'(q) / q = -11/2 (1 - q/2)^7 (1 + 7/2 q + 4 q^2)`` for ``q < 2``, else 0."""
+    t = max(1.0 - 0.5 * q, 0.0)
+    t2 = t * t
+    return -5.5 * t2 * t2 * t2 * t * ((4.0 * q + 3.5) * q + 1.0)
+
+
+@sph_function
+def quintic_spline(q):
+    """Schoenberg's M6: ``f(q) = (3-q)^5 - 6 (2-q)^5 + 15 (1-q)^5``, each term only
+    while its bracket is positive; 0 for ``q >= 3``."""
+    if q >= 3.0:
+        return 0.0
+    t = 3.0 - q
+    t2 = t * t
+    f = t2 * t2 * t
+    if q > 2.0:
+        return f
+    t = 2.0 - q
+    t2 = t * t
+    f -= 6.0 * t2 * t2 * t
+    if q > 1.0:
+        return f
+    t = 1.0 - q
+    t2 = t * t
+    return f + 15.0 * t2 * t2 * t
+
+
+@sph_function
+def quintic_spline_dq(q):
+    """``f'(q) = -5 (3-q)^4 + 30 (2-q)^4 - 75 (1-q)^4`` (terms as in
+    :func:`quintic_spline`)."""
+    if q >= 3.0:
+        return 0.0
+    t = 3.0 - q
+    t2 = t * t
+    d = -5.0 * t2 * t2
+    if q > 2.0:
+        return d
+    t = 2.0 - q
+    t2 = t * t
+    d += 30.0 * t2 * t2
+    if q > 1.0:
+        return d
+    t = 1.0 - q
+    t2 = t * t
+    return d - 75.0 * t2 * t2
+
+
+@sph_function
+def quintic_spline_dq_over_q(q):
+    """``f'(q) / q``; for ``q <= 1`` the expanded ``-120 + 120 q^2 - 50 q^3`` (the three
+    brackets' constant and quadratic terms cancel), finite at ``q = 0``."""
+    if q > 1.0:
+        return quintic_spline_dq(q) / q
+    return -120.0 + q * q * (120.0 - 50.0 * q)
+
+
+@sph_function
+def gaussian(q):
+    """Shape ``f(q) = exp(-q^2)`` for ``q < 3``, else 0 (PySPH's truncation)."""
+    if q >= 3.0:
+        return 0.0
+    return math.exp(-q * q)
+
+
+@sph_function
+def gaussian_dq_over_q(q):
+    """``f'(q) / q = -2 exp(-q^2)`` for ``q < 3``, else 0."""
+    if q >= 3.0:
+        return 0.0
+    return -2.0 * math.exp(-q * q)
+
+
+@sph_function
+def super_gaussian(q, half_dimension):
+    """Monaghan's (1992) super-Gaussian ``f(q) = exp(-q^2) (1 + d/2 - q^2)`` for
+    ``q < 3``, else 0 (``half_dimension = d/2``); negative beyond ``q^2 = 1 + d/2``."""
+    if q >= 3.0:
+        return 0.0
+    q2 = q * q
+    return math.exp(-q2) * (1.0 + half_dimension - q2)
+
+
+@sph_function
+def super_gaussian_dq_over_q(q, half_dimension):
+    """``f'(q) / q = (2 q^2 - d - 4) exp(-q^2)`` for ``q < 3``, else 0."""
+    if q >= 3.0:
+        return 0.0
+    q2 = q * q
+    return (2.0 * q2 - 2.0 * half_dimension - 4.0) * math.exp(-q2)
+
+
+@sph_function
+def other_shape(kernel_id, q):
+    """``f(q)`` of the kernels with ids 2 to 7 (kept out of :func:`kernel_shape`, so that
+    its Wendland C2 and cubic branches compile as before)."""
+    if kernel_id == 2:
+        return wendland_c4(q)
+    if kernel_id == 3:
+        return wendland_c6(q)
+    if kernel_id == 4:
+        return quintic_spline(q)
+    if kernel_id == 5:
+        return gaussian(q)
+    if kernel_id == 6:
+        return super_gaussian(q, 1.0)
+    return super_gaussian(q, 1.5)
+
+
+@sph_function
+def other_shape_dq_over_q(kernel_id, q):
+    """``f'(q) / q`` of the kernels with ids 2 to 7."""
+    if kernel_id == 2:
+        return wendland_c4_dq_over_q(q)
+    if kernel_id == 3:
+        return wendland_c6_dq_over_q(q)
+    if kernel_id == 4:
+        return quintic_spline_dq_over_q(q)
+    if kernel_id == 5:
+        return gaussian_dq_over_q(q)
+    if kernel_id == 6:
+        return super_gaussian_dq_over_q(q, 1.0)
+    return super_gaussian_dq_over_q(q, 1.5)
+
+
+@sph_function
+def other_shape_dq(kernel_id, q):
+    """``f'(q)`` of the kernels with ids 2 to 7: ``q f'(q)/q``, except the quintic
+    spline's, whose direct form has no cancellation near ``q = 1``."""
+    if kernel_id == 4:
+        return quintic_spline_dq(q)
+    return q * other_shape_dq_over_q(kernel_id, q)
+
+
+# -- dispatch on the kernel id
+
+
 @sph_function
 def kernel_shape(kernel_id, q):
-    """``f(q)`` of the kernel with id ``kernel_id`` (see ``KERNEL_IDS``)."""
+    """``f(q)`` of the kernel with id ``kernel_id`` (see ``KERNEL_IDS``, :func:`shape_id`)."""
     if kernel_id == 0:
         return wendland_c2(q)
-    return cubic_spline(q)
+    if kernel_id == 1:
+        return cubic_spline(q)
+    return other_shape(kernel_id, q)
 
 
 @sph_function
 def kernel_shape_dq(kernel_id, q):
-    """``f'(q)`` of the kernel with id ``kernel_id`` (see ``KERNEL_IDS``)."""
+    """``f'(q)`` of the kernel with id ``kernel_id`` (see ``KERNEL_IDS``, :func:`shape_id`)."""
     if kernel_id == 0:
         return wendland_c2_dq(q)
-    return cubic_spline_dq(q)
+    if kernel_id == 1:
+        return cubic_spline_dq(q)
+    return other_shape_dq(kernel_id, q)
 
 
 @sph_function
@@ -186,7 +410,9 @@ def kernel_shape_dq_over_q(kernel_id, q):
     the VGT sums of 1M particles)."""
     if kernel_id == 0:
         return wendland_c2_dq_over_q(q)
-    return cubic_spline_dq_over_q(q)
+    if kernel_id == 1:
+        return cubic_spline_dq_over_q(q)
+    return other_shape_dq_over_q(kernel_id, q)
 
 
 @sph_function
@@ -204,7 +430,9 @@ def kernel_value_and_slope(kernel_id, q):
     ``grad_a W_ab = dw_factor / h f'(q)/q x_ab``, with no division by ``r``."""
     if kernel_id == 0:
         return wendland_c2_value_and_slope(q)
-    return cubic_spline(q), cubic_spline_dq_over_q(q)
+    if kernel_id == 1:
+        return cubic_spline(q), cubic_spline_dq_over_q(q)
+    return other_shape(kernel_id, q), other_shape_dq_over_q(kernel_id, q)
 
 
 class KernelConstants:
@@ -213,10 +441,16 @@ class KernelConstants:
     Attributes
     ----------
     kernel_id : int
+        The shape's id in compiled code (:func:`shape_id`).
     h : float
         Smoothing length [m].
+    radius_scale : float
+        Support radius in units of h (``RADIUS_SCALE``: 2 or 3).
     support : float
-        ``2 h`` [m].
+        ``radius_scale h`` [m].
+    support2 : float
+        ``support^2`` [m2], formed as ``radius_scale^2 h h`` (for scale 2 the ``4 h h``
+        the pair loops formed before, to the bit).
     w_factor : float
         ``sigma_d / h^d``: ``W = w_factor * f(q)``.
     dw_factor : float
@@ -224,16 +458,17 @@ class KernelConstants:
     """
 
     def __init__(self, kernel: str, h: float, dimension: int):
-        if kernel not in KERNEL_IDS:
-            raise ValueError(f"unknown kernel {kernel!r}; expected one of {sorted(KERNEL_IDS)}")
+        _check_kernel(kernel)
         if not h > 0:
             raise ValueError(f"smoothing length must be > 0, got {h!r}")
         sigma = normalisation(kernel, dimension)
         self.kernel = kernel
-        self.kernel_id = KERNEL_IDS[kernel]
+        self.kernel_id = shape_id(kernel, dimension)
         self.h = float(h)
         self.dimension = int(dimension)
-        self.support = SUPPORT * self.h
+        self.radius_scale = RADIUS_SCALE[kernel]
+        self.support = self.radius_scale * self.h
+        self.support2 = self.radius_scale * self.radius_scale * self.h * self.h
         self.w_factor = sigma / self.h**dimension
         self.dw_factor = sigma / self.h ** (dimension + 1)
 

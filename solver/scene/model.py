@@ -15,9 +15,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from solver.core.kernels import KERNEL_IDS, smoothing_length
+from solver.core.kernels import SOLVER_KERNELS, smoothing_length
 
-KERNEL_NAMES = tuple(KERNEL_IDS)
+KERNEL_NAMES = SOLVER_KERNELS
 VELOCITY_FIELDS = ("uniform", "taylor_green")
 PRESSURE_FIELDS = ("zero", "hydrostatic", "taylor_green")
 PRECISIONS = ("float64", "float32")

@@ -86,7 +86,8 @@ def check_counts(args):
         check_bins(n, "--bins")
     if isinstance(getattr(args, "eps_A", None), list):  # pdf and sweep: several
         check_eps_count(len(args.eps_A), "--eps-A")
-    if getattr(args, "min_particles", None) is not None:
+    if (getattr(args, "min_particles", None) or 0) > limits.MAX_MIN_PARTICLES:
+        # the upper bound here; below 1: the command's own message (flowstruct.cli.structures)
         limits.check_count("--min-particles", args.min_particles, limits.MAX_MIN_PARTICLES, 1)
     if getattr(args, "workers", None) is not None:
         limits.check_count("--workers", args.workers, limits.MAX_WORKERS, 1)

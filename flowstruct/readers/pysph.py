@@ -27,15 +27,20 @@ from solver.core import schema
 from ..io import HistoryFormatError, _assemble
 from ._common import check_dimension, expand_paths, kind_codes, lazy_frames, report_incomplete
 from ._npz import PickleRefused, load_member
+from .pysph_domain import domain_attributes
 
 __all__ = ["PYSPH_DEFAULT_KERNEL", "PYSPH_KERNELS", "PickleRequiredError", "open_pysph"]
 
-#: PySPH kernel class -> flowstruct kernel, where they are the same function of q = r/h
-#: with support 2h (checked against PySPH's own values in tests/flowstruct_tests/test_readers.py).
-#: PySPH's QuinticSpline, Gaussian, SuperGaussian (support 3h), WendlandQuinticC4 and
-#: WendlandQuinticC6 have no equivalent here: such output is refused unless ``kernel=``
-#: names one of ours explicitly (an approximation the user then chooses).
-PYSPH_KERNELS = {"WendlandQuintic": "wendland_c2", "CubicSpline": "cubic_spline"}
+#: PySPH kernel class -> flowstruct kernel: every kernel PySPH 1.0b2 ships for 2D and 3D,
+#: each the same function of q = r/h with the same h, support (PySPH's radius_scale: 2 h,
+#: or 3 h for QuinticSpline, Gaussian, SuperGaussian) and normalisation (checked against
+#: PySPH's own values and gradients in tests/solver_tests/test_kernels.py). Its 1D-only
+#: kernels (WendlandQuinticC2_1D, ...) have no equivalent: such output is refused unless
+#: ``kernel=`` names one of ours.
+PYSPH_KERNELS = {"WendlandQuintic": "wendland_c2", "CubicSpline": "cubic_spline",
+                 "WendlandQuinticC4": "wendland_c4", "WendlandQuinticC6": "wendland_c6",
+                 "QuinticSpline": "quintic_spline", "Gaussian": "gaussian",
+                 "SuperGaussian": "super_gaussian"}
 
 #: PySPH's default kernel when a scheme is configured with none (pysph.sph.scheme).
 PYSPH_DEFAULT_KERNEL = "CubicSpline"
@@ -235,7 +240,7 @@ def _pysph_log(directory, stem):
 
 
 def open_pysph(paths_or_glob, *, kernel=None, smoothing_length=None, dimension=None,
-               kinds=None, allow_partial=False, allow_pickle=False):
+               kinds=None, allow_partial=False, allow_pickle=False, domain=None):
     """Open PySPH output files (one per time) as a flowstruct Dataset, lazily.
 
     Parameters
@@ -265,6 +270,15 @@ def open_pysph(paths_or_glob, *, kernel=None, smoothing_length=None, dimension=N
         ``.npz`` files only: unpickle them with numpy (``np.load(allow_pickle=True)``),
         which can run arbitrary code from the file: only for files you trust. Not needed
         for what PySPH writes (see Notes).
+    domain : dict or pysph.base.nnps.DomainManager, optional
+        The run's periodic box, which PySPH's files do not record: the keywords of the
+        ``DomainManager`` its ``create_domain()`` returns, e.g. for PySPH's Taylor-Green
+        example ``dict(xmin=0, xmax=1, ymin=0, ymax=1, periodic_in_x=True,
+        periodic_in_y=True)``, or that ``DomainManager``. It sets the attributes
+        ``periodic``, ``domain_lower`` and ``domain_upper`` (a non-periodic axis without
+        bounds: the first file's particle extent), so that the VGT and every separation
+        wrap around the period (:mod:`flowstruct.readers.pysph_domain`). Default: none, no
+        axis periodic, no domain attributes.
 
     Returns
     -------
@@ -275,7 +289,8 @@ def open_pysph(paths_or_glob, *, kernel=None, smoothing_length=None, dimension=N
         not stored (PySPH's fixed walls) get velocity 0. The ``spacing`` attribute is
         estimated as ``(m / rho)^(1/dimension)`` of the fluid in the first file (PySPH
         does not store dx). Attributes ``pysph_arrays`` and ``pysph_kernel`` record the
-        origin.
+        origin. ``dimension`` is 2 for a 2D PySPH run (whose files store a z column of
+        zeros), with no z component.
 
     Raises
     ------
@@ -341,6 +356,8 @@ def open_pysph(paths_or_glob, *, kernel=None, smoothing_length=None, dimension=N
         "pysph_kernel": pysph_kernel or "",
     }
     attrs.update(_run_info(directory, stem))
+    if domain is not None:
+        attrs.update(_domain(domain, dimension, arrays, named))
     return _assemble(
         time=times, particle=particles["ids"], position=position, velocity=velocity,
         density=density, pressure=pressure, mass=particles["mass"], kind=particles["kind"],
@@ -515,6 +532,16 @@ def _kernel(kernel, run):
             f"PySPH's {sorted(PYSPH_KERNELS)}); pass kernel= to analyse with one of ours "
             "anyway")
     return PYSPH_KERNELS[pysph_kernel], pysph_kernel
+
+
+def _domain(domain, dimension, arrays, named):
+    """The domain attributes of ``domain=`` (:func:`domain_attributes`), with the first
+    file's particle extent for the axes it leaves unbounded."""
+    columns = [np.concatenate([np.asarray(_pysph_select(arrays[n])[key], dtype=np.float64)
+                               for _, n in named]) for key in "xyz"[:dimension]]
+    lower = [float(c.min()) for c in columns]
+    upper = [float(c.max()) for c in columns]
+    return domain_attributes(domain, dimension, lower, upper)
 
 
 def _fluid_smoothing_length(first, arrays, named):

@@ -20,8 +20,15 @@ writes, ``<name>_NNNNN.hdf5`` or ``.npz`` one per output time, with the ``.info`
 * ``pysph_dam_break_3d/``: ``pysph.examples.dam_break_3d`` (SPHERIC test 2: arrays
   ``fluid``, ``boundary`` and ``obstacle``; WendlandQuintic, h = 1.3 dx) at dx = 0.1 m,
   gzip-compressed HDF5 (``--compress-output``), outputs at t = 0, 0.15, 0.3 s.
-* ``pysph_kernels.json``: PySPH's WendlandQuintic and CubicSpline values W(q, h=1) in 2D
-  and 3D, so the tests can check that the mapping onto flowstruct's kernels is exact.
+* ``pysph_taylor_green/`` (``tg``): ``pysph.examples.taylor_green`` (periodic in x and y on
+  [0, 1]^2, TVF scheme) with ``--kernel QuinticSpline`` (support 3h), nx = 20, h = dx, to
+  t = 0.1 s, gzip HDF5, every 44 steps (t = 0, 0.05, 0.1 s). PySPH writes its periodic box
+  into no file (solver_data holds t, dt, count); ``open_pysph(domain=...)`` is given it.
+* ``pysph_dam_break_2d_c4/`` (``c4``): the ``2d`` run with ``--kernel WendlandQuinticC4``
+  (PySPH's option replaces the configured kernel), gzip HDF5.
+* ``pysph_kernels.json`` (``kernels``): every kernel PySPH ships for 2D and 3D, as PySPH
+  evaluates it: W, dW/dq and the gradient at many q, h = 1 and 0.25, with its
+  radius_scale and ``fac`` (tests/solver_tests/test_kernels.py compares ours to 1e-12).
 
 The line of the ``.log`` that names the host and its address is dropped, and absolute paths
 become relative to the project root.
@@ -69,7 +76,7 @@ def _keep(work, name, target):
     print(target, [os.path.basename(p) for p in outputs])
 
 
-def dam_break_2d(npz=False):
+def dam_break_2d(npz=False, kernel=None):
     from pysph.base.kernels import WendlandQuintic
     from pysph.base.utils import get_particle_array
     from pysph.examples import dam_break_2d as db
@@ -107,6 +114,11 @@ def dam_break_2d(npz=False):
         from pysph.solver import output
 
         output.has_h5py = lambda: False
+    if kernel is not None:  # PySPH's --kernel replaces the configured kernel
+        work = _run(CoarseDamBreak2D, "dam_break_2d",
+                    ["--dx", "0.1", "--kernel", kernel, "--compress-output"])
+        _keep(work, "dam_break_2d", "pysph_dam_break_2d_c4")
+        return
     work = _run(CoarseDamBreak2D, "dam_break_2d", ["--dx", "0.1"])
     _keep(work, "dam_break_2d", "pysph_dam_break_2d_npz" if npz else "pysph_dam_break_2d")
     if npz:
@@ -138,23 +150,72 @@ def dam_break_3d():
     _keep(work, "dam_break_3d", "pysph_dam_break_3d")
 
 
-def kernel_table():
-    from pysph.base.kernels import CubicSpline, WendlandQuintic
+def taylor_green():
+    """PySPH's periodic 2D Taylor-Green vortex (its default TVF scheme) with QuinticSpline,
+    nx = 20 (400 particles, h = dx = 0.05 m), to t = 0.1 s, gzip HDF5, every 44 steps."""
+    from pysph.examples import taylor_green as tg
 
-    q = np.linspace(0.0, 2.2, 23)
-    table = {"q": q.tolist()}
-    for cls in (WendlandQuintic, CubicSpline):
+    class TaylorGreen(tg.TaylorGreen):
+        def post_process(self, info_fname):
+            pass
+
+    work = _run(TaylorGreen, "taylor_green",
+                ["--nx", "20", "--kernel", "QuinticSpline", "--tf", "0.1", "--pfreq", "44",
+                 "--compress-output"])
+    _keep(work, "taylor_green", "pysph_taylor_green")
+
+
+#: Every kernel PySPH 1.0b2 ships for 2D and 3D (pysph.base.kernels), the table's keys.
+PYSPH_KERNEL_CLASSES = ("CubicSpline", "WendlandQuintic", "WendlandQuinticC4",
+                        "WendlandQuinticC6", "QuinticSpline", "Gaussian", "SuperGaussian")
+
+#: The smoothing lengths of the table: 1, and 0.25 (a power of two, so q = r/h and PySPH's
+#: r * (1/h) are the same number and a kernel cut at q = 3 is cut at the same points).
+TABLE_H = (1.0, 0.25)
+
+
+def _kernel_rows(k, q, h):
+    """PySPH's W, dW/dq (``dwdq``) and gradient vector (``gradient`` at ``x_ij = r e``)."""
+    e = np.array([0.48, 0.6, 0.64]) if k.dim == 3 else np.array([0.6, 0.8, 0.0])
+    rows = {"W": [], "dWdq": [], "grad": []}
+    for r in q * h:
+        xij = [float(c) for c in r * e]
+        grad = [0.0, 0.0, 0.0]
+        k.gradient(xij, float(r), h, grad)
+        rows["W"].append(k.kernel(xij, float(r), h))
+        rows["dWdq"].append(k.dwdq(float(r), h))
+        rows["grad"].append([float(g) for g in grad])
+    return rows, e.tolist()
+
+
+def kernel_table():
+    """pysph_kernels.json: every kernel's W, dW/dq and gradient at q = 0, 0.02, ..., 3.3
+    (past every support: 2 h, or 3 h for QuinticSpline, Gaussian, SuperGaussian), 2D and
+    3D, h = 1 and 0.25, with PySPH's radius_scale and normalisation ``fac``."""
+    from pysph.base import kernels
+
+    q = np.round(np.arange(166) * 0.02, 12)
+    table = {"pysph": __import__("pysph").__version__, "q": q.tolist(), "h": list(TABLE_H),
+             "kernels": {}}
+    for name in PYSPH_KERNEL_CLASSES:
         for dim in (2, 3):
-            k = cls(dim=dim)
-            table[f"{cls.__name__}_{dim}d"] = [k.kernel([0.0, 0.0, 0.0], float(x), 1.0) for x in q]
+            k = getattr(kernels, name)(dim=dim)
+            entry = {"radius_scale": k.radius_scale, "fac": k.fac}
+            for h in TABLE_H:
+                entry[f"h={h:g}"], entry["direction"] = _kernel_rows(k, q, h)
+            table["kernels"][f"{name}_{dim}d"] = entry
     with open(os.path.join(HERE, "pysph_kernels.json"), "w") as out:
-        json.dump(table, out, indent=1)
+        json.dump(table, out, separators=(",", ":"))
 
 
 if __name__ == "__main__":
-    which = sys.argv[1:] or ["2d", "npz", "3d", "kernels"]
+    which = sys.argv[1:] or ["2d", "npz", "3d", "kernels", "tg", "c4"]
     if "2d" in which:
         dam_break_2d()
+    if "c4" in which:
+        dam_break_2d(kernel="WendlandQuinticC4")
+    if "tg" in which:
+        taylor_green()
     if "npz" in which:
         dam_break_2d(npz=True)
     if "3d" in which:

@@ -3,7 +3,9 @@
 Fixtures (tests/data, each with the script that made it):
 * pysph_dam_break_2d/ (HDF5), pysph_dam_break_2d_npz/ (.npz, the same run),
   pysph_dam_break_3d/ (gzip HDF5, SPHERIC test 2 with an obstacle): written by PySPH 1.0b2
-  itself, tests/data/make_pysph_fixture.py; pysph_kernels.json: PySPH's kernel values.
+  itself, tests/data/make_pysph_fixture.py; pysph_kernels.json: PySPH's kernel values;
+  pysph_taylor_green/ (PySPH's periodic Taylor-Green example, QuinticSpline) and
+  pysph_dam_break_2d_c4/ (the 2D dam break with --kernel WendlandQuinticC4), the same.
 * dualsphysics_3d/ (PartVTK -savevtk, two sets), dualsphysics_2d/ (PartVTK -savecsv, x-z
   plane): analytic fields written in DualSPHysics' documented layout,
   tests/data/make_dualsphysics_fixture.py (which cites the DualSPHysics sources).
@@ -191,15 +193,19 @@ def test_pysph_3d_arrays_and_static_walls():
 
 
 def test_pysph_kernel_mapping_is_exact():
-    """PySPH's WendlandQuintic and CubicSpline, evaluated by PySPH (pysph_kernels.json),
-    equal flowstruct's wendland_c2 and cubic_spline to round-off (1e-12 relative)."""
+    """Every PySPH kernel class, evaluated by PySPH (pysph_kernels.json, h = 1), equals the
+    flowstruct kernel PYSPH_KERNELS maps it to, to 1e-12 of its largest value (round-off;
+    tests/solver_tests/test_kernels.py checks the gradients and another h)."""
     table = json.loads((DATA / "pysph_kernels.json").read_text())
     q = np.array(table["q"])
+    assert sorted(f"{n}_{d}d" for n in readers.PYSPH_KERNELS for d in (2, 3)) == \
+        sorted(table["kernels"])
     for pysph_name, ours in readers.PYSPH_KERNELS.items():
         for dim in (2, 3):
-            expected = np.array(table[f"{pysph_name}_{dim}d"])
+            expected = np.array(table["kernels"][f"{pysph_name}_{dim}d"]["h=1"]["W"])
             values = KernelConstants(ours, 1.0, dim).value(q)
-            np.testing.assert_allclose(values, expected, rtol=1e-12, atol=1e-15)
+            np.testing.assert_allclose(values, expected, rtol=0,
+                                       atol=1e-12 * np.abs(expected).max())
 
 
 def test_pysph_reads_nothing_until_computed(monkeypatch):
@@ -269,8 +275,9 @@ def test_pysph_refuses_what_it_cannot_read(tmp_path):
 def test_pysph_kernel_without_equivalent_or_log(tmp_path):
     d = copy_dir(PYSPH_2D, tmp_path)
     log = d / "dam_break_2d.log"
-    log.write_text(log.read_text().replace("WendlandQuintic(dim=2)", "QuinticSpline(dim=2)"))
-    with pytest.raises(ValueError, match="QuinticSpline has no equivalent"):
+    log.write_text(log.read_text().replace("WendlandQuintic(dim=2)",
+                                           "WendlandQuinticC2_1D(dim=2)"))
+    with pytest.raises(ValueError, match="WendlandQuinticC2_1D has no equivalent"):
         open_pysph(str(d / "*.hdf5"))
     ds = open_pysph(str(d / "*.hdf5"), kernel="wendland_c2")  # the user's choice
     assert ds.attrs["kernel"] == "wendland_c2"
@@ -300,6 +307,156 @@ def test_pysph_adaptive_h_needs_smoothing_length(tmp_path):
     with pytest.raises(HistoryFormatError, match="the fluid's h varies"):
         open_pysph(str(d / "*.hdf5"))
     assert open_pysph(str(d / "*.hdf5"), smoothing_length=0.13).attrs["smoothing_length"] == 0.13
+
+
+# -- PySPH: the periodic Taylor-Green run (QuinticSpline) and WendlandQuinticC4 -------------
+
+PYSPH_TG = DATA / "pysph_taylor_green"
+PYSPH_C4 = DATA / "pysph_dam_break_2d_c4"
+#: The box of PySPH's taylor_green example (its create_domain()), which its files omit.
+TG_DOMAIN = dict(xmin=0, xmax=1, ymin=0, ymax=1, periodic_in_x=True, periodic_in_y=True)
+
+
+def tg_gradient(x, t, re=100.0):
+    """The analytic VGT of PySPH's Taylor-Green field u = -e^bt cos 2pi x sin 2pi y,
+    v = e^bt sin 2pi x cos 2pi y (b = -8 pi^2 / Re; pysph.examples.taylor_green)."""
+    k, f = 2 * np.pi, np.exp(-8 * np.pi**2 / re * t)
+    sx, cx, sy, cy = np.sin(k * x[:, 0]), np.cos(k * x[:, 0]), np.sin(k * x[:, 1]), \
+        np.cos(k * x[:, 1])
+    a = np.empty((x.shape[0], 2, 2))
+    a[:, 0, 0], a[:, 0, 1] = k * f * sx * sy, -k * f * cx * cy
+    a[:, 1, 0], a[:, 1, 1] = k * f * cx * cy, -k * f * sx * sy
+    return a
+
+
+def test_pysph_taylor_green_is_periodic_2d_quintic():
+    ds = open_pysph(str(PYSPH_TG / "*.hdf5"), domain=TG_DOMAIN)
+    with h5py.File(min(PYSPH_TG.glob("*.hdf5"))) as f:
+        n_fluid = f["particles/fluid/arrays/x"].shape[0]
+        assert np.all(f["particles/fluid/arrays/z"][()] == 0.0)  # PySPH stores z = 0
+    assert n_fluid == 400  # nx = 20
+    assert ds.attrs["kernel"] == "quintic_spline" and ds.attrs["pysph_kernel"] == "QuinticSpline"
+    assert ds.attrs["smoothing_length"] == 0.05  # hdx = 1: h = dx = 1/20
+    assert ds.attrs["dimension"] == 2 and ds.sizes["space"] == 2 and "z" not in ds.space
+    assert ds.sizes == {"time": 3, "particle": n_fluid, "space": 2}
+    np.testing.assert_array_equal(ds.attrs["periodic"], [1, 1])
+    np.testing.assert_array_equal(ds.attrs["domain_lower"], [0.0, 0.0])
+    np.testing.assert_array_equal(ds.attrs["domain_upper"], [1.0, 1.0])
+    # Without domain= nothing is periodic, as before; without the log, z = 0 still gives 2D.
+    plain = open_pysph(str(PYSPH_TG / "*.hdf5"))
+    assert "periodic" not in plain.attrs and plain.attrs["dimension"] == 2
+
+
+def test_pysph_taylor_green_density_is_our_kernel_over_the_period():
+    """PySPH's TVF scheme stores its summation density rho_a = sum_b m_b W_ab. Summed with
+    our quintic_spline, the file's h and the minimum image of the declared period, it is
+    PySPH's own to round-off (1e-12) at t = 0.05 and 0.1 s: the kernel, its 3h support, h
+    and the periodic box are PySPH's. (The t = 0 file holds the initial rho0 = 1.)"""
+    from scipy.spatial import cKDTree
+
+    ds = open_pysph(str(PYSPH_TG / "*.hdf5"), domain=TG_DOMAIN).load()
+    k = KernelConstants(ds.attrs["kernel"], ds.attrs["smoothing_length"], 2)
+    period = ds.attrs["domain_upper"] - ds.attrs["domain_lower"]
+    m = ds.mass.values
+    for frame in (1, 2):
+        x = np.mod(ds.position.values[frame] - ds.attrs["domain_lower"], period)
+        tree = cKDTree(x, boxsize=period)
+        pairs = tree.sparse_distance_matrix(tree, k.support, output_type="coo_matrix")
+        rho = np.bincount(pairs.row, weights=m[pairs.col] * k.value(pairs.data),
+                          minlength=m.size)  # self pairs (r = 0) included
+        np.testing.assert_allclose(rho, ds.density.values[frame], rtol=1e-12)
+
+
+def test_pysph_taylor_green_vgt_against_the_analytic_gradient():
+    """The t = 0 frame: PySPH's 20 x 20 lattice with the exact Taylor-Green velocity.
+
+    On a periodic lattice the SPH gradient of each Fourier mode e^(i k.x) is exactly
+    i G(k) e^(i k.x) with G(k) = -sum_b V sin(k.x_ab) grad_a W_ab, so eq. 27 is the
+    analytic VGT times g/k (g = G_x at k = 2 pi (1, 1), a lattice sum computed here) and
+    the corrected VGT that divided by the lattice moment M_xx: both to 1e-12 of max |A|
+    (round-off; without domain= the edge particles miss their periodic neighbours and are
+    25% off). The analytic gradient itself is met to 5% (g/k = 0.954 at k h = 0.31: the
+    quintic spline's smoothing of a 20-dx wavelength)."""
+    ds = open_pysph(str(PYSPH_TG / "*.hdf5"), domain=TG_DOMAIN).isel(time=0).load()
+    h, dx, kk = ds.attrs["smoothing_length"], 0.05, 2 * np.pi
+    k = KernelConstants("quintic_spline", h, 2)
+    volume = float((ds.mass / ds.density).values[0])
+    offsets = np.arange(-4, 5) * dx
+    rx, ry = (a.ravel() for a in np.meshgrid(offsets, offsets, indexing="ij"))
+    r = np.hypot(rx, ry)
+    inside = (r > 0) & (r < k.support)
+    rx, ry, r = rx[inside], ry[inside], r[inside]
+    grad_x = k.gradient_magnitude(r) * rx / r
+    g_over_k = -np.sum(volume * np.sin(kk * (rx + ry)) * grad_x) / kk
+    moment = -np.sum(volume * rx * grad_x)
+    exact = tg_gradient(ds.position.values, 0.0)
+    for method, factor in (("sph", g_over_k), ("corrected", g_over_k / moment)):
+        vgt = flowstruct.velocity_gradient(ds, method=method).values
+        np.testing.assert_allclose(vgt, factor * exact, rtol=0, atol=1e-12 * kk)
+        assert np.abs(vgt - exact).max() < 0.05 * kk
+    assert 0.95 < g_over_k < 0.96
+    cut = flowstruct.velocity_gradient(open_pysph(str(PYSPH_TG / "*.hdf5")).isel(time=0))
+    assert np.abs(cut.values - exact).max() > 0.2 * kk
+
+
+def test_pysph_taylor_green_vgt_does_not_see_where_the_period_is_cut():
+    """The last frame (disordered particles): shifting every particle by (0.3, 0.7) m and
+    wrapping it into the box leaves each particle's VGT unchanged (to 1e-10 of max |A|)
+    when the domain is declared: the period has no seam."""
+    ds = open_pysph(str(PYSPH_TG / "*.hdf5"), domain=TG_DOMAIN).isel(time=-1).load()
+    vgt = flowstruct.velocity_gradient(ds, method="corrected").values
+    moved = ds.copy()
+    moved["position"] = (ds.position.dims, np.mod(ds.position.values + [0.3, 0.7], 1.0))
+    again = flowstruct.velocity_gradient(moved, method="corrected").values
+    np.testing.assert_allclose(again, vgt, rtol=0, atol=1e-10 * np.abs(vgt).max())
+
+
+def test_pysph_wendland_c4_dam_break():
+    ds = open_pysph(str(PYSPH_C4 / "*.hdf5"))
+    counts = {}
+    with h5py.File(min(PYSPH_C4.glob("*.hdf5"))) as f:
+        for name in ("fluid", "boundary"):
+            counts[name] = f[f"particles/{name}/arrays/x"].shape[0]
+            assert np.all(f[f"particles/{name}/arrays/z"][()] == 0.0)
+    assert ds.attrs["kernel"] == "wendland_c4"
+    assert ds.attrs["pysph_kernel"] == "WendlandQuinticC4"
+    assert ds.attrs["smoothing_length"] == pytest.approx(0.13, rel=1e-12)  # 1.3 dx
+    assert ds.attrs["dimension"] == 2 and ds.sizes["space"] == 2
+    assert int((ds.kind == 0).sum()) == counts["fluid"] and \
+        int((ds.kind == 1).sum()) == counts["boundary"]
+    assert "periodic" not in ds.attrs
+    # The corrected VGT is exact for a linear field (first-order consistency) wherever its
+    # moment matrix is valid, whatever the kernel: here with Wendland C4's sums.
+    frame = ds.isel(time=-1).load()
+    gradient = np.array([[0.3, -1.2], [0.7, 0.1]])
+    frame["velocity"] = (frame.velocity.dims, frame.position.values @ gradient.T)
+    values = flowstruct.velocity_gradient(frame, method="corrected").values
+    values = values[(frame.kind == 0).values]
+    good = np.all(np.isfinite(values), axis=(1, 2))
+    assert good.mean() > 0.9
+    np.testing.assert_allclose(values[good], np.broadcast_to(gradient, values[good].shape),
+                               rtol=0, atol=1e-9)
+
+
+def test_pysph_domain_errors_name_the_keyword():
+    pattern = str(PYSPH_TG / "*.hdf5")
+    with pytest.raises(ValueError, match=r"'periodic_in_x'\] is true but 'xmin' and 'xmax'"):
+        open_pysph(pattern, domain=dict(periodic_in_x=True))
+    with pytest.raises(ValueError, match=r"unknown keyword\(s\) \['x_min'\]"):
+        open_pysph(pattern, domain=dict(x_min=0))
+    with pytest.raises(ValueError, match=r"'periodic_in_z'\] is true in a 2D run"):
+        open_pysph(pattern, domain=dict(TG_DOMAIN, zmin=0, zmax=1, periodic_in_z=True))
+    with pytest.raises(ValueError, match="mirror boundaries"):
+        open_pysph(pattern, domain=dict(TG_DOMAIN, mirror_in_y=True))
+    with pytest.raises(ValueError, match="xmin = 1 is not below xmax = 0"):
+        open_pysph(pattern, domain=dict(TG_DOMAIN, xmin=1, xmax=0))
+    with pytest.raises(TypeError, match="DomainManager"):
+        open_pysph(pattern, domain=42)
+    # Only x periodic: y takes the particles' extent.
+    ds = open_pysph(pattern, domain=dict(xmin=0, xmax=1, periodic_in_x=True))
+    np.testing.assert_array_equal(ds.attrs["periodic"], [1, 0])
+    y = ds.position.isel(time=0, space=1).values
+    assert ds.attrs["domain_lower"][1] == y.min() and ds.attrs["domain_upper"][1] == y.max()
 
 
 # -- DualSPHysics -------------------------------------------------------------------------------

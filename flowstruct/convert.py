@@ -12,7 +12,8 @@ The source's run parameters are kept where the source gives them (``code``,
 ``spacing``, ``rho0``, ``c_s``, ...); a parameter the schema requires that the source does
 not give is NaN (numbers), 0 (flags) or "" (text), and is listed in the
 ``unknown_parameters`` attribute. ``domain_lower``/``domain_upper`` are the source's
-(e.g. a periodic box) or else the particles' extent over all frames. Frames are read and written one at a time (bounded memory).
+(e.g. a periodic box) or else the particles' extent over all frames. Frames are read and
+written one at a time (bounded memory).
 """
 
 from __future__ import annotations

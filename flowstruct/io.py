@@ -15,6 +15,7 @@ import xarray as xr
 
 from solver.core import layout, schema
 from solver.core.netcdf_lock import NETCDF_LOCK
+from solver.core.output_guard import busy_error
 
 from . import checks, history_layout
 
@@ -151,9 +152,13 @@ def _open_raw(path, eager):
             decode_coords=False,
         )
         return _without_incomplete_frame(raw, complete, path)
-    except HistoryFormatError:
-        raise
     except (OSError, ValueError, RuntimeError, UnicodeDecodeError) as error:
+        busy = busy_error(path, "open it when that run has ended, or meanwhile with "
+                                "HDF5_USE_FILE_LOCKING=FALSE (data_schema.md)")
+        if busy is not None:
+            raise busy from error
+        if isinstance(error, HistoryFormatError):
+            raise
         raise HistoryFormatError(f"{path}: cannot be read as a netCDF file: {error}") from error
 
 

@@ -25,6 +25,11 @@ _LAZY = {
     "scene_from_toml": "scene", "parse_override": "scene",
     "run": "runner", "RunSummary": "runner", "SimulationError": "integrator",
     "main": "cli", "exit_process": "cli",
+    # The output guard of every command (solver.core.output_guard; flowstruct imports it
+    # from there).
+    "check_outputs": "core.output_guard", "atomic_output": "core.output_guard",
+    "OutputBusyError": "core.output_guard", "OutputExistsError": "core.output_guard",
+    "DiskFullError": "core.output_guard",
 }
 
 
@@ -37,11 +42,16 @@ def __getattr__(name):
 
 
 __all__ = [
+    "DiskFullError",
+    "OutputBusyError",
+    "OutputExistsError",
     "RunSummary",
     "Scene",
     "SceneError",
     "SimulationError",
     "__version__",
+    "atomic_output",
+    "check_outputs",
     "exit_process",
     "list_scenes",
     "load_scene",

@@ -25,14 +25,17 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
                         help="CPU threads (default: all cores; 1 to this machine's cores, "
                              "NUMBA_NUM_THREADS)")
     parser.add_argument("--summary-json", metavar="FILE",
-                        help="also write the run summary as JSON")
+                        help="also write the run summary as JSON (refused if it exists, "
+                             "without --overwrite, or is FILE.nc or the scene)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--resume", action="store_true",
                         help="continue FILE.nc from its last frame to end_time (e.g. with "
                              "--set end_time=...); the same scene otherwise")
     parser.add_argument("--overwrite", action="store_true",
-                        help="replace an existing FILE.nc (at the end of the run; without "
-                             "it an existing file is refused)")
+                        help="replace an existing FILE.nc and --summary-json file (when the "
+                             "run completes: an interrupted or failed rerun keeps FILE.nc "
+                             "and leaves its frames in FILE.partial.nc; without "
+                             "--overwrite an existing file is refused)")
 
 
 #: Failures that are the input's fault (exit 2), and those of a run that started (exit 1).
@@ -87,12 +90,12 @@ def run_command(args) -> int:
         print(f"\n{summary.message if summary else 'interrupted'}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as err:  # noqa: BLE001 - every failure of a run: one line, exit 1
-        return _run_failed(err, args.out)
+        return _run_failed(err)
     print(summary)
     return 0
 
 
-def _run_failed(err: Exception, out) -> int:
+def _run_failed(err: Exception) -> int:
     """A run that started and failed: its message, and its summary when it has one."""
     from .integrator import SimulationError
 
@@ -106,8 +109,9 @@ def _run_failed(err: Exception, out) -> int:
     summary = getattr(err, "summary", None)
     if summary is not None:
         print(summary, file=sys.stderr)
-        if summary.frames:
-            print(f"the history up to the last good frame is in {out}", file=sys.stderr)
+        if summary.frames:  # summary.out: NAME.partial.nc beside an --out it kept
+            print(f"the history up to the last good frame is in {summary.out}",
+                  file=sys.stderr)
     return code
 
 

@@ -2,19 +2,26 @@
 when the run ends, never destroyed by accident.
 
 A run writes its history to a temporary file beside ``out`` (same folder, so the final
-rename is atomic): ``.NAME.partial-<pid>``. It is put in place when the run ends, however it
-ends (completed, unstable, interrupted), so a partial history is still a valid file at
-``out``. When ``out`` did not exist at the start, the temporary file is also linked to
-``out`` as soon as its first frame is on disk, so that a run that is killed outright
-(SIGKILL, power loss between frames) still leaves every frame written so far at ``out``,
-as :class:`~solver.core.history.HistoryWriter` promises; an existing ``out`` is replaced
-only at the end, and only with ``overwrite``. A run that ends before its first frame
-leaves no file (and an existing ``out`` untouched).
+rename is atomic): ``.NAME.partial-<pid>``. When ``out`` did not exist at the start, the
+temporary file is also linked to ``out`` as soon as its first frame is on disk, so that a
+run that is killed outright (SIGKILL, power loss between frames) still leaves every frame
+written so far at ``out``, as :class:`~solver.core.history.HistoryWriter` promises; a run
+that stops (unstable, interrupted) leaves its partial history there, a valid file.
+
+An existing ``out`` is replaced only with ``overwrite``, and only by a run that completes:
+the history of an interrupted or failed rerun is kept beside it as ``NAME.partial.nc``
+(:func:`kept_path`) and ``out`` stays as it was. A resumed run extends ``out`` (its history
+holds every old frame) and replaces it however it ends. A run that ends before its first
+frame leaves no file (and an existing ``out`` untouched).
 
 While a run writes, a lock file ``.NAME.lock`` beside ``out``, created with ``O_EXCL``,
 holds its process id: a second run on the same ``out`` is refused while the first is
-alive. A lock whose process is gone (a killed run) is stale: the next run takes it over and
-removes the dead run's temporary files.
+alive, and the analysis readers name that run when they cannot open the file
+(:func:`solver.core.output_guard.busy_error`). A lock whose process is gone (a killed run)
+is stale: the next run takes it over and removes the dead run's temporary files.
+
+The checks before any work are those of every output
+(:func:`solver.core.output_guard.check_outputs`).
 """
 
 from __future__ import annotations
@@ -23,13 +30,19 @@ import errno
 import os
 from pathlib import Path
 
+from .core.output_guard import (
+    OutputBusyError,
+    busy_error,
+    check_outputs,
+    lock_owner,
+    lock_path,
+    pid_alive,
+)
 
-class OutputBusyError(FileExistsError):
-    """Another live run is writing the same history."""
+__all__ = ["Destination", "OutputBusyError", "check_destination", "kept_path", "partial_path"]
 
-
-def _lock_path(out: Path) -> Path:
-    return out.with_name(f".{out.name}.lock")
+#: How to allow an existing ``--out``, in its message.
+OVERWRITE_HINT = "pass --overwrite (solver.run(..., overwrite=True)) to replace it"
 
 
 def partial_path(out: Path, pid: int | None = None) -> Path:
@@ -37,68 +50,32 @@ def partial_path(out: Path, pid: int | None = None) -> Path:
     return out.with_name(f".{out.name}.partial-{os.getpid() if pid is None else pid}")
 
 
-def _pid_alive(pid: int) -> bool:
-    if pid <= 0:
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # alive, another user's
-        return True
-    return True
+def kept_path(out) -> Path:
+    """Where the history of an interrupted or failed ``--overwrite`` rerun is kept,
+    beside the ``out`` it did not replace: ``NAME.partial.nc`` for ``NAME.nc``."""
+    out = Path(out)
+    return out.with_name(f"{out.stem}.partial{out.suffix}")
 
 
-def _lock_owner(lock: Path) -> int | None:
-    """The pid in a lock file; None when it cannot be read (being written, or garbage)."""
-    try:
-        return int(lock.read_text().strip() or "0")
-    except (OSError, ValueError):
-        return None
-
-
-def check_destination(out, *, overwrite: bool) -> Path:
+def check_destination(out, *, overwrite: bool, inputs=(), extends: bool = False) -> Path:
     """Refuse, before any work, an ``out`` that is a folder, in a folder that cannot be
-    written, already being written by a live run, or existing without ``overwrite``.
+    written, one of the run's ``inputs`` (the scene file), already being written by a live
+    run, or existing without ``overwrite`` (or ``extends``: a resumed run's history).
 
-    Raises IsADirectoryError, FileNotFoundError, PermissionError, OutputBusyError or
-    FileExistsError, each with a one-line message naming the path.
+    Raises IsADirectoryError, NotADirectoryError, PermissionError, OutputBusyError,
+    FileExistsError or ValueError (the output is an input), each with a one-line message
+    naming the path (:func:`solver.core.output_guard.check_outputs`).
     """
     out = Path(out)
-    if out.is_dir():
-        raise IsADirectoryError(errno.EISDIR, f"--out {out} is a folder: expected a file "
-                                              "path such as run.nc")
-    folder = out.parent
-    if folder.exists() and not folder.is_dir():
-        raise NotADirectoryError(errno.ENOTDIR, f"cannot write {out}: {folder} is not a folder")
-    existing = _existing_ancestor(folder)
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise PermissionError(errno.EACCES, f"cannot write {out}: folder {existing} is not "
-                                            "writable")
-    _refuse_live_lock(out)
-    if (out.exists() or out.is_symlink()) and not overwrite:
-        raise FileExistsError(errno.EEXIST, f"{out} exists: pass --overwrite "
-                                            "(solver.run(..., overwrite=True)) to replace it")
+    check_outputs({"--out": out}, inputs, overwrite=overwrite,
+                  may_exist=[out] if extends else (), hint=OVERWRITE_HINT)
     return out
 
 
-def _existing_ancestor(folder: Path) -> Path:
-    """The nearest folder that exists (a missing ``out`` folder is created by the run)."""
-    folder = folder.absolute()
-    while not folder.exists() and folder != folder.parent:
-        folder = folder.parent
-    return folder
-
-
 def _refuse_live_lock(out: Path) -> None:
-    lock = _lock_path(out)
-    if not lock.exists():
-        return
-    pid = _lock_owner(lock)
-    if pid is None or _pid_alive(pid):
-        who = f"pid {pid}" if pid else "another run"
-        raise OutputBusyError(errno.EEXIST, f"{out} is being written by another run ({who}; "
-                                            f"lock {lock}): wait for it or choose another --out")
+    busy = busy_error(out, "wait for it or choose another --out")
+    if busy is not None:
+        raise busy
 
 
 class Destination:
@@ -106,12 +83,14 @@ class Destination:
     docstring). Use as a context manager around the run; :meth:`publish` after each frame
     and :meth:`finish` with the writer closed."""
 
-    def __init__(self, out, *, overwrite: bool = False):
-        self.out = check_destination(out, overwrite=overwrite)
-        self.lock = _lock_path(self.out)
+    def __init__(self, out, *, overwrite: bool = False, inputs=(), extends: bool = False):
+        self.out = check_destination(out, overwrite=overwrite, inputs=inputs, extends=extends)
+        self.lock = lock_path(self.out)
         self.partial = partial_path(self.out)
+        self.extends = extends  # a resumed run: its history holds every old frame
         self.early = False  # publish at the first frame (out did not exist)
         self.finished = False
+        self.kept = None  # where an unfinished rerun's history went (out left as it was)
         self._locked = False
 
     def __enter__(self):
@@ -150,15 +129,15 @@ class Destination:
         raise OutputBusyError(errno.EEXIST, f"{self.out}: cannot take the lock {self.lock}")
 
     def _take_over_stale(self) -> None:
-        pid = _lock_owner(self.lock)
-        if pid is None or _pid_alive(pid):
+        pid = lock_owner(self.lock)
+        if pid is None or pid_alive(pid):
             _refuse_live_lock(self.out)  # raises while its owner lives
             return
         self._remove_temporary(pid)  # the dead run's
         self.lock.unlink(missing_ok=True)
 
     def _release(self) -> None:
-        if self._locked and _lock_owner(self.lock) == os.getpid():
+        if self._locked and lock_owner(self.lock) == os.getpid():
             self.lock.unlink(missing_ok=True)
         self._locked = False
 
@@ -166,7 +145,7 @@ class Destination:
     def publish(self, path) -> None:
         """Make ``out`` the file at ``path`` now (a hard link, replaced atomically), when
         ``out`` did not exist before the run; otherwise nothing until :meth:`finish`."""
-        if not self.early or _same_file(path, self.out):
+        if not self.early or _same_inode(path, self.out):
             return
         link = Path(f"{path}.link")
         try:
@@ -177,24 +156,35 @@ class Destination:
             link.unlink(missing_ok=True)
             self.early = False
 
-    def finish(self, path, frames: int) -> None:
+    def finish(self, path, frames: int, complete: bool = True) -> None:
         """Put the closed history at ``path`` in place (``frames`` >= 1), or remove it and
-        leave ``out`` as it was (no frame: nothing worth keeping)."""
+        leave ``out`` as it was (no frame: nothing worth keeping).
+
+        A run that did not complete (interrupted, unstable, failed) never replaces an
+        ``out`` that existed before it (``--overwrite``): its history is kept beside it
+        as :func:`kept_path` (replacing an earlier one there), recorded in :attr:`kept`.
+        A resumed run's history (``extends``) holds every frame of the old one and
+        replaces it however it ends.
+        """
         self.finished = True
         path = Path(path)
         if not path.exists():
             return
         if frames < 1:
-            if self.early and _same_file(path, self.out):
+            if self.early and _same_inode(path, self.out):
                 self.out.unlink()
             path.unlink()
-        elif _same_file(path, self.out):
+        elif _same_inode(path, self.out):
             path.unlink()  # out already is this file (rename would do nothing)
-        else:
+        elif complete or self.early or self.extends or not self.out.exists():
             os.replace(path, self.out)
+        else:
+            self.kept = kept_path(self.out)
+            os.replace(path, self.kept)
 
 
-def _same_file(a, b) -> bool:
+def _same_inode(a, b) -> bool:
+    """Both exist and are one file (a hard link of the other)."""
     try:
         return os.path.samefile(a, b)
     except OSError:

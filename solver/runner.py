@@ -27,12 +27,13 @@ import numpy as np
 from . import __version__
 from .core.history import HistoryWriter
 from .core.netcdf_lock import NETCDF_LOCK
+from .core.output_guard import atomic_output, check_outputs, disk_full_error
 from .core.schema import ENERGY_VARIABLES, KIND_FLUID, KIND_TRACER, NO_PARENT, STATIC_KINDS
 from .geometry import build_particles
 from .inlet import Inlet, InletStage
 from .integrator import SimulationError, Stepper
-from .output_file import Destination
-from .preflight import check_size, check_summary_path, check_threads
+from .output_file import OVERWRITE_HINT, Destination
+from .preflight import check_size, check_threads
 from .resume import check_resumable, read_last_frame, restore, state_attributes
 from .tracers import TracerSeeding
 
@@ -46,7 +47,7 @@ class RunSummary:
     scene: str
     out: str
     backend: str
-    status: str  # "completed" | "unstable" | "interrupted"
+    status: str  # "completed" | "unstable" | "interrupted" | "failed" (any other error)
     particles: dict
     steps: int
     frames: int
@@ -64,7 +65,10 @@ class RunSummary:
     message: str = ""
 
     def to_json(self, path) -> None:
-        Path(path).write_text(json.dumps(asdict(self), indent=2) + "\n")
+        """Write the summary as JSON to ``path``, atomically (a temporary file beside it,
+        renamed when complete; the folder created if missing)."""
+        with atomic_output(path) as temporary:
+            temporary.write_text(json.dumps(asdict(self), indent=2) + "\n")
 
     def __str__(self) -> str:
         p = self.particles
@@ -216,18 +220,30 @@ class RunOptions:
 
 def check_run(scene, out, options: RunOptions) -> Destination:
     """Every check that needs no particle, before any work: the backend, the threads, the
-    summary path, the output (a folder? exists without ``overwrite``? being written by
-    another run?) and the run's size (:mod:`solver.preflight`). Returns the destination."""
+    outputs (``out`` and ``summary_json``: a folder? the scene file, or each other? exists
+    without ``overwrite``? being written by another run?
+    :func:`solver.core.output_guard.check_outputs`) and the run's size
+    (:mod:`solver.preflight`). Returns the destination."""
     if options.backend not in BACKENDS:
         raise ValueError(f"unknown backend {options.backend!r}; available: "
                          f"{', '.join(BACKENDS)}")
     check_threads(options.threads)
-    check_summary_path(options.summary_json)
+    inputs = _scene_inputs(scene)
+    check_outputs({"--out": out, "--summary-json": options.summary_json}, inputs,
+                  overwrite=options.overwrite, may_exist=[out] if options.resume else (),
+                  hint=OVERWRITE_HINT)
+    destination = Destination(out, overwrite=options.overwrite, inputs=inputs,
+                              extends=options.resume)
     if options.resume:
         check_resumable(scene, out)
-    destination = Destination(out, overwrite=options.overwrite or options.resume)
     check_size(scene, destination.out)
     return destination
+
+
+def _scene_inputs(scene) -> dict:
+    """The run's input files, which no output may be: the scene's TOML file, if any."""
+    source = getattr(scene, "source", "")
+    return {"scene": source} if source and os.path.isfile(source) else {}
 
 
 def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None,
@@ -254,10 +270,10 @@ def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None
     threads : int, optional
         numba threads for the CPU backend (default: numba's, i.e. all cores).
     summary_json : path, optional
-        Also write the summary as JSON.
+        Also write the summary as JSON (atomically, when the run ends).
     overwrite : bool
-        Replace an existing ``out`` (at the end of the run). Without it an existing ``out``
-        is refused (FileExistsError) before any work.
+        Replace an existing ``out`` (when the run completes) and ``summary_json``. Without
+        it an existing one is refused (FileExistsError) before any work.
     resume : bool
         Continue the history ``out`` from its last frame to the scene's ``end_time``
         (:mod:`solver.resume`: the scene must be the file's but for ``end_time`` and
@@ -271,11 +287,17 @@ def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None
         goes unstable or its density leaves ``numerics.max_density_deviation``, with the
         last good state as its final frame; the file stays valid. On Ctrl-C the file is
         closed cleanly with every frame so far and ``KeyboardInterrupt`` propagates.
-        Refused before any work: an existing ``out`` without ``overwrite``
-        (FileExistsError), another live run writing ``out`` (OutputBusyError), ``out`` a
-        folder (IsADirectoryError), a run too large for this machine or needing too many
-        steps (SceneError, naming the key; :mod:`solver.preflight`), bad ``threads``
-        (ValueError).
+        A run that does not complete never replaces an existing ``out`` (``overwrite``):
+        its history is kept beside it as ``NAME.partial.nc`` (the summary's ``out`` and
+        message name both). A full disk is raised as
+        :class:`~solver.core.output_guard.DiskFullError` ("no space left on DEVICE
+        writing FILE"), with the summary as ``.summary``.
+        Refused before any work: an existing ``out`` or ``summary_json`` without
+        ``overwrite`` (FileExistsError), ``summary_json`` the same file as ``out`` or
+        either the scene file (ValueError), another live run writing ``out``
+        (OutputBusyError), ``out`` a folder (IsADirectoryError), a run too large for this
+        machine or needing too many steps (SceneError, naming the key;
+        :mod:`solver.preflight`), bad ``threads`` (ValueError).
     """
     from .scene import Scene, load_scene
 
@@ -284,7 +306,14 @@ def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None
     options = RunOptions(backend, progress, threads, summary_json, overwrite, resume)
     destination = check_run(scene, out, options)
     with destination:
-        return _run_to(scene, destination, options)
+        try:
+            return _run_to(scene, destination, options)
+        except (OSError, RuntimeError) as err:
+            full = disk_full_error(err, destination.out)
+            if full is None or full is err:
+                raise
+            full.summary = getattr(err, "summary", None)
+            raise full from err
 
 
 def _run_to(scene, destination, options: RunOptions) -> RunSummary:
@@ -339,22 +368,40 @@ class _Report:
         return self
 
     def __exit__(self, kind, exc, tb):
-        loop, output, out = self.loop, self.output, self.output.destination.out
+        loop, output, destination = self.loop, self.output, self.output.destination
+        out = destination.kept or destination.out  # where this run's frames are
+        where = _where(output.frames_written, destination)
         if kind is not None and issubclass(kind, KeyboardInterrupt):
             loop.status = "interrupted"
-            frames = output.frames_written
-            where = f"{frames} frames in {out}" if frames else f"no frame written, {out} untouched"
             loop.message = (f"interrupted at step {loop.stepper.step_count}, t = "
                             f"{loop.stepper.time:.6g} s; {where}")
+        elif exc is not None and not isinstance(exc, SimulationError):
+            loop.status = "failed"
+            cause = disk_full_error(exc, destination.out) or exc
+            loop.message = _join(loop.message, f"stopped: {' '.join(str(cause).split())}; "
+                                               f"{where}")
+        elif destination.kept is not None:  # unstable
+            loop.message = _join(loop.message, where)
         loop.close()
         wall0, compile_seconds, nthreads = self.clocks
         self.summary = loop.summary(out, self.options.backend, output.frames_written, wall0,
                                     compile_seconds, nthreads)
+        if exc is not None:
+            exc.summary = self.summary
         if self.options.summary_json is not None:
             self.summary.to_json(self.options.summary_json)
-        if exc is not None and isinstance(exc, (KeyboardInterrupt, SimulationError)):
-            exc.summary = self.summary
         return False
+
+
+def _where(frames, destination) -> str:
+    """Where a run that stopped left its frames, and what became of the old ``out``."""
+    out, kept = destination.out, destination.kept
+    if not frames:
+        return f"no frame written, {out} untouched"
+    if kept is not None:
+        return (f"{frames} frames in {kept}; {out}, which it was to overwrite, is kept as "
+                "it was (the rerun did not complete)")
+    return f"{frames} frames in {out}"
 
 
 def _provisional(stages, resumed_at) -> bool:
@@ -731,9 +778,14 @@ class _Output:
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.writer.close()
-        self.destination.finish(self.writer.path, self.writer.frames_written)
+    def __exit__(self, kind, exc, tb):
+        closed = False
+        try:
+            self.writer.close()
+            closed = True
+        finally:  # a run that did not complete never replaces an existing out
+            self.destination.finish(self.writer.path, self.writer.frames_written,
+                                    complete=kind is None and closed)
         return False
 
 

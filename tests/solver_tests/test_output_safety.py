@@ -61,7 +61,8 @@ def test_existing_output_is_refused_and_left_byte_identical(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2
     assert err.strip().splitlines() == [
-        f"error: {out} exists: pass --overwrite (solver.run(..., overwrite=True)) to replace it"]
+        f"error: --out {out} exists: pass --overwrite (solver.run(..., overwrite=True)) to "
+        "replace it"]
     assert out.read_bytes() == content
     assert _leftovers(out) == []
     with pytest.raises(FileExistsError, match="overwrite=True"):
@@ -76,7 +77,7 @@ def test_second_writer_is_refused_while_the_first_holds_the_lock(tmp_path, capsy
                      *QUICK])
         err = capsys.readouterr().err.strip().splitlines()
         assert code == 2 and len(err) == 1
-        assert "is being written by another run" in err[0] and f"pid {os.getpid()}" in err[0]
+        assert f"{out} is being written by run {os.getpid()} (lock " in err[0]
         with pytest.raises(OutputBusyError):
             Destination(out, overwrite=True).__enter__()
     assert _leftovers(out) == []  # released
@@ -187,21 +188,25 @@ def test_ctrl_c_during_start_up_exits_130_without_a_file(tmp_path):
 
 
 def test_a_rerun_cannot_truncate_a_complete_history(tmp_path):
-    # The issue: Ctrl-C 1.2 s into a rerun left 8 of 151 frames. Now the rerun is refused
-    # without --overwrite, and with it the old history stays whole until the rerun ends.
+    # The issues: Ctrl-C 1.2 s into a rerun left 8 of 151 frames, then (with --overwrite)
+    # 9 of 41. Now the rerun is refused without --overwrite, and with it an interrupted
+    # rerun never replaces the old history: its frames go to db.partial.nc beside it.
     out = tmp_path / "db.nc"
     assert main(["run", "dam_break_2d", "--out", str(out), "--no-progress", *QUICK]) == 0
     before = out.read_bytes()
     proc = _start(out, "--overwrite")
-    _wait_for(tmp_path / ".db.nc.lock", proc)
-    time.sleep(1.2)
+    _wait_for(partial_path(out, proc.pid), proc)  # its history is started
+    time.sleep(random.uniform(0.5, 1.5))
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
-    if "frames in" in err and " 0 frames" not in err:
-        assert open_history(out).sizes["time"] >= 1  # replaced by the interrupted rerun
+    assert out.read_bytes() == before, err  # the complete history, whole
+    kept = tmp_path / "db.partial.nc"
+    if "no frame written" in err:
+        assert not kept.exists(), err
     else:
-        assert out.read_bytes() == before  # interrupted before its first frame
+        assert f"frames in {kept}; {out}, which it was to overwrite, is kept" in err, err
+        assert _assert_valid_or_absent(kept) >= 1
     assert _leftovers(out) == []
 
 

@@ -36,6 +36,7 @@ import numpy as np
 import xarray as xr
 
 from solver.core import limits
+from solver.core.output_guard import atomic_output, check_outputs
 
 from .checks import check_analysis, check_bins
 from .io import HistoryFormatError, open_history
@@ -592,24 +593,23 @@ def _frames_text(frames):
     return ",".join(str(int(k)) for k in np.atleast_1d(frames))
 
 
-def write_netcdf(ds, out, verify=None):
-    """Write ``ds`` to ``out`` atomically: a temporary file beside it, then a rename.
+def write_netcdf(ds, out, verify=None, *, overwrite=True):
+    """Write ``ds`` to ``out`` atomically: a temporary file beside it, then a rename
+    (:func:`solver.core.output_guard.atomic_output`; the folder is created if missing).
 
     A failure (or Ctrl-C) leaves no half-written ``out`` (an older ``out`` stays).
     ``verify(tmp_path)``, if given, runs on the written temporary file before the rename
-    (its exception leaves ``out`` untouched).
+    (its exception leaves ``out`` untouched). Without ``overwrite`` an existing ``out`` is
+    refused (OutputExistsError). A full disk is raised as DiskFullError ("no space left on
+    DEVICE writing FILE") rather than netCDF's "HDF error".
     """
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    try:
+    if not overwrite:
+        check_outputs([out], overwrite=False)
+    with atomic_output(out, overwrite=overwrite) as tmp:
         ds.to_netcdf(tmp)
         if verify is not None:
             verify(tmp)
-        os.replace(tmp, out)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return out
 
 

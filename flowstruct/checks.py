@@ -8,8 +8,10 @@
   ``structures`` through it; :func:`check_dataset` repeats them for a Dataset from
   elsewhere (a reader's, :func:`flowstruct.from_arrays`'), as ``export_vtk`` does.
 - Analysis parameters (:func:`check_analysis`): eps_A, smoothing passes, VGT method.
-- Output paths (:func:`refuse_overwrite`, :func:`safe_name`, :func:`contained`): no
-  output over an input, no name that leaves its folder.
+- Output paths (:func:`refuse_overwrite`, :func:`atomic_file`, :func:`save_figure`,
+  :func:`safe_name`, :func:`contained`): no output over an input or another output, none
+  over an existing file without ``overwrite``, every file written atomically, no name that
+  leaves its folder (:mod:`solver.core.output_guard`).
 
 Every history problem is a :class:`flowstruct.io.HistoryFormatError` (a ValueError) that
 names the file, the variable or attribute and what was expected.
@@ -25,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from solver.core import limits, schema
+from solver.core.output_guard import atomic_output, check_outputs
 
 #: The start of the ``source`` attribute of the solver's own histories
 #: (``solver.core.history``): only those promise that particles stay inside the domain.
@@ -397,22 +400,17 @@ def no_usable_data(source):
 
 
 # -- output paths ---------------------------------------------------------------------------
+# One implementation for every command: solver.core.output_guard (module docstring there).
 
 
-def _same_file(a, b):
-    try:
-        return os.path.samefile(a, b)
-    except OSError:  # one does not exist (yet)
-        return os.path.realpath(a) == os.path.realpath(b)
+def refuse_overwrite(outputs, inputs, *, overwrite=True):
+    """Refuse outputs that are, or resolve to, one of the inputs or one another (aliases,
+    symlinks, hard links: :class:`~solver.core.output_guard.OutputAliasError`, a
+    ValueError), that a live run is writing, or (without ``overwrite``) that exist.
 
-
-def refuse_overwrite(outputs, inputs):
-    """ValueError if an output path is, or resolves to, one of the inputs."""
-    for out in outputs:
-        for given in inputs:
-            if _same_file(out, given):
-                raise ValueError(f"{out}: is the input {given}; refusing to write over an "
-                                 "input (choose another output path)")
+    :func:`solver.core.output_guard.check_outputs`; returns the outputs as Paths.
+    """
+    return check_outputs(outputs, inputs, overwrite=overwrite)
 
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9._+-]+")
@@ -434,16 +432,19 @@ def contained(folder, name):
 
 
 @contextlib.contextmanager
-def atomic_file(path, mode="wb"):
+def atomic_file(path, mode="wb", *, overwrite=True):
     """Write ``path`` through a temporary file beside it, renamed into place only when the
     writing finished: an interrupted or failed write leaves no partial file, and an
-    existing ``path`` stays whole until then."""
-    path = Path(path)
-    temporary = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with open(temporary, mode) as f:
-            yield f
-        os.replace(temporary, path)
-    finally:
-        with contextlib.suppress(OSError):
-            temporary.unlink()
+    existing ``path`` stays whole until then (:func:`solver.core.output_guard.atomic_output`:
+    the folder is created, a full disk is a DiskFullError naming the device and file)."""
+    with atomic_output(path, overwrite=overwrite) as temporary, open(temporary, mode) as f:
+        yield f
+
+
+def save_figure(fig, path, *, overwrite=True, **savefig_kwargs):
+    """``fig.savefig`` to ``path`` atomically (:func:`atomic_file`'s guarantees); the
+    format from ``path``'s suffix. Returns ``path``."""
+    fmt = savefig_kwargs.pop("format", None) or Path(path).suffix.lstrip(".") or None
+    with atomic_output(path, overwrite=overwrite) as temporary:
+        fig.savefig(temporary, format=fmt, **savefig_kwargs)
+    return path

@@ -10,6 +10,8 @@ import os
 import numpy as np
 import xarray as xr
 
+from solver.core.output_guard import atomic_output
+
 from .structure_labels import _vgt, label_structures
 from .structure_properties import structure_properties
 from .structure_tracks import track_structures
@@ -36,7 +38,7 @@ def _per_frame(ds, kind, options):
 
 
 def write_structures(history, out, kind="rotation", *, eps_A=0.5, method="corrected",
-                     min_particles=None, threshold=0.5, figure=True):
+                     min_particles=None, threshold=0.5, figure=True, overwrite=True):
     """Label, measure and track the structures of a history; write them to ``out``.
 
     Parameters
@@ -52,6 +54,11 @@ def write_structures(history, out, kind="rotation", *, eps_A=0.5, method="correc
     figure : bool or path
         Also draw :func:`flowstruct.plot_structures.plot_structure_tracks` to ``out`` with
         the suffix ``.png`` (True) or to the path given.
+    overwrite : bool
+        Replace ``out`` and the figure if they exist (``flowstruct structures`` passes
+        ``--overwrite``, default off there); without it an existing one is refused before
+        any work (OutputExistsError). Neither may be the history (ValueError) or each
+        other. Both are written atomically; a missing folder is created.
 
     Returns
     -------
@@ -62,8 +69,16 @@ def write_structures(history, out, kind="rotation", *, eps_A=0.5, method="correc
         and global attributes ``Conventions``, ``title``, ``source``, ``history`` and the
         options used.
     """
+    from .checks import refuse_overwrite, save_figure
     from .io import open_history
 
+    figure_path = None
+    if figure:
+        figure_path = os.fspath(figure) if not isinstance(figure, bool) else (
+            os.path.splitext(os.fspath(out))[0] + ".png")
+    source = history.encoding.get("source") if isinstance(history, xr.Dataset) else history
+    refuse_overwrite({"out": out, "figure": figure_path}, [source] if source else [],
+                     overwrite=overwrite)
     ds = history if isinstance(history, xr.Dataset) else open_history(history, chunks={"time": 1})
     options = {"eps_A": eps_A, "method": method, "min_particles": min_particles}
     labels, props = _per_frame(ds, kind, options)
@@ -88,21 +103,20 @@ def write_structures(history, out, kind="rotation", *, eps_A=0.5, method="correc
     _clean_attrs(result)
     _describe_coordinates(result)
     # Coordinates carry no fill value (CF 2.5.1); the data keep xarray's NaN fill.
-    result.to_netcdf(out, encoding={name: {"_FillValue": None} for name in result.coords})
-    path = None
-    if figure:
+    with atomic_output(out, overwrite=overwrite) as temporary:
+        result.to_netcdf(temporary,
+                         encoding={name: {"_FillValue": None} for name in result.coords})
+    if figure_path is not None:
         import matplotlib.pyplot as plt
 
         from .plot_structures import plot_structure_tracks
 
-        path = os.fspath(figure) if not isinstance(figure, bool) else (
-            os.path.splitext(os.fspath(out))[0] + ".png")
         fig = plot_structure_tracks(props, tracks)
-        fig.savefig(path, dpi=120)
+        save_figure(fig, figure_path, overwrite=overwrite, dpi=120)
         plt.close(fig)
     if not isinstance(history, xr.Dataset):
         ds.close()
-    return {"structures": os.fspath(out), "figure": path}
+    return {"structures": os.fspath(out), "figure": figure_path}
 
 
 def _describe_coordinates(ds):

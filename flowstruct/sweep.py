@@ -31,6 +31,7 @@ import numpy as np
 import xarray as xr
 
 from .batch import close_client, make_client, reduce_histories
+from .checks import refuse_overwrite, save_figure
 from .io import HistoryFormatError
 
 #: Run facts kept per sweep point (from :class:`solver.RunSummary`).
@@ -100,22 +101,28 @@ def _base_scene(scene, overrides):
     return solver.load_scene(scene, overrides=overrides)
 
 
-def _run_one(scene, out, threads, labels):
-    """One solver run of the sweep (in a worker process): the history and its summary."""
+def _run_one(scene, out, threads, labels, overwrite=True):
+    """One solver run of the sweep (in a worker process): the history and its summary.
+
+    With ``overwrite`` a run replaces its history when it completes; one that does not
+    leaves the old history as it was and its own beside it (``NAME.partial.nc``: the
+    summary's ``out``, which the result's ``history`` then names)."""
     import netCDF4
 
     import solver
     from solver.core.netcdf_lock import NETCDF_LOCK
 
     status, message = "completed", ""
-    try:  # a sweep's histories are its own: a rerun replaces them (run_sweep says so)
-        summary = solver.run(scene, out, progress=False, threads=threads, overwrite=True)
+    try:
+        summary = solver.run(scene, out, progress=False, threads=threads,
+                             overwrite=overwrite)
     except solver.SimulationError as err:  # the history holds the last good state
         summary = err.summary
         status, message = "unstable", str(err)
+    out = summary.out
     # Where the file came from, in the file: the sweep's parameter values. A run that
     # stopped before its first frame has no file.
-    if os.path.exists(out):
+    if summary.frames and os.path.exists(out):
         with NETCDF_LOCK, netCDF4.Dataset(out, "a") as nc:
             nc.setncattr("sweep_parameters", " ".join(f"{k}={v}" for k, v in labels.items()))
     result = {f: getattr(summary, f) for f in _RUN_FIELDS}
@@ -125,7 +132,8 @@ def _run_one(scene, out, threads, labels):
 
 
 def run_sweep(scene, params, out_dir, *, overrides=None, client=None, scheduler_address=None,
-              n_workers=None, threads_per_worker=1, memory_limit="auto", progress=True):
+              n_workers=None, threads_per_worker=1, memory_limit="auto", progress=True,
+              overwrite=True, outputs=()):
     """Run ``scene`` for every combination of the values in ``params``, in parallel.
 
     Parameters
@@ -137,7 +145,7 @@ def run_sweep(scene, params, out_dir, *, overrides=None, client=None, scheduler_
         several keys give their outer product.
     out_dir : path
         Where the histories go, ``<scene>_<dim>_<value>[_<dim>_<value>...].nc``
-        (replaced if they exist).
+        (replaced if they exist, with ``overwrite``).
     overrides : mapping, optional
         Further overrides for every run (``{"spacing": 0.08, "end_time": 2.0}``).
     client : distributed.Client, optional
@@ -151,6 +159,15 @@ def run_sweep(scene, params, out_dir, *, overrides=None, client=None, scheduler_
         Memory limit of each local worker.
     progress : bool, default True
         A progress bar over the runs (tqdm, stderr).
+    overwrite : bool, default True
+        Replace histories that exist (each when its run completes: one that does not
+        leaves the old file and its own ``NAME.partial.nc`` beside it). Without it
+        (``flowstruct sweep`` without ``--overwrite``) an existing history is refused
+        before any run (OutputExistsError).
+    outputs : iterable of paths
+        The caller's further outputs (``sweep.nc``, the figures), checked with the
+        histories before any run: none may be one of them or the scene file, nor exist
+        without ``overwrite``.
 
     Returns
     -------
@@ -165,20 +182,20 @@ def run_sweep(scene, params, out_dir, *, overrides=None, client=None, scheduler_
     ------
     solver.SceneError
         Before any run, for a bad key or value (every combination is checked first).
+    OutputExistsError, ValueError
+        Before any run, for the outputs (:func:`flowstruct.checks.refuse_overwrite`).
     """
-    keys, values = _sweep_values(params)
-    dims = dim_names(keys)
-    base = _base_scene(scene, dict(overrides or {}))
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    jobs = _sweep_jobs(base, keys, values, dims, out_dir)
+    keys, values, dims, base, jobs = _plan(scene, params, out_dir, overrides,
+                                           (overwrite, outputs))
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
     own = client is None
     if own:
         workers = n_workers or max(1, min(len(jobs), (os.cpu_count() or 1)
                                           // max(1, int(threads_per_worker))))
         client = make_client(scheduler_address, workers, threads_per_worker, memory_limit)
     try:
-        results = _run_jobs(client, jobs, int(threads_per_worker), progress, base.name)
+        results = _run_jobs(client, jobs, (int(threads_per_worker), overwrite), progress,
+                            base.name)
     finally:
         if own:
             close_client(client)
@@ -193,6 +210,28 @@ def run_sweep(scene, params, out_dir, *, overrides=None, client=None, scheduler_
         warnings.warn(f"runs not completed (their histories end early): {unstable}",
                       RuntimeWarning, stacklevel=2)
     return runs
+
+
+def check_sweep(scene, params, out_dir, *, overrides=None, overwrite=True, outputs=()):
+    """Every check :func:`run_sweep` makes before any run (the scene for every point, the
+    history names, the outputs), without starting a cluster; returns the history paths."""
+    return [job[1] for job in _plan(scene, params, out_dir, overrides,
+                                    (overwrite, outputs))[4]]
+
+
+def _plan(scene, params, out_dir, overrides, guard):
+    """(keys, values, dims, base scene, jobs) of a sweep, checked; ``guard``: (overwrite,
+    further outputs) for :func:`flowstruct.checks.refuse_overwrite` over the histories
+    and those outputs (none the scene file)."""
+    overwrite, outputs = guard
+    keys, values = _sweep_values(params)
+    dims = dim_names(keys)
+    base = _base_scene(scene, dict(overrides or {}))
+    jobs = _sweep_jobs(base, keys, values, dims, Path(out_dir))
+    scene_file = [base.source] if base.source and os.path.isfile(base.source) else []
+    refuse_overwrite([job[1] for job in jobs] + [Path(p) for p in outputs], scene_file,
+                     overwrite=overwrite)
+    return keys, values, dims, base, jobs
 
 
 def _sweep_values(params):
@@ -225,12 +264,14 @@ def _sweep_jobs(base, keys, values, dims, out_dir):
     return jobs
 
 
-def _run_jobs(client, jobs, threads, progress, name):
-    """Every job's :func:`_run_one` result, in the jobs' order; the first failure cancels
-    the rest and is raised as a RuntimeError naming the point and its file."""
+def _run_jobs(client, jobs, how, progress, name):
+    """Every job's :func:`_run_one` result, in the jobs' order (``how``: numba threads and
+    overwrite); the first failure cancels the rest and is raised as a RuntimeError naming
+    the point and its file."""
     from distributed import as_completed
 
-    futures = [client.submit(_run_one, point, str(out), threads, labels,
+    threads, overwrite = how
+    futures = [client.submit(_run_one, point, str(out), threads, labels, overwrite,
                              key=f"sweep-run-{i}", pure=False)
                for i, (point, out, labels) in enumerate(jobs)]
     bar = None
@@ -402,9 +443,17 @@ def variance_trend(ds, var="R_var", param="alpha", eps_dim="eps_A"):
     return out
 
 
-def sweep_figures(ds, out_dir, param=None, stem="sweep"):
+def figure_paths(out_dir, stem="sweep"):
+    """The files :func:`sweep_figures` writes: ``{name: path}``."""
+    out_dir = Path(out_dir)
+    return {"pdf_grid": out_dir / f"{stem}_qr_pdf_grid.png",
+            "R_var": out_dir / f"{stem}_R_var.png"}
+
+
+def sweep_figures(ds, out_dir, param=None, stem="sweep", *, overwrite=True):
     """Fig. 6 (PDF grid, ``param`` by ``eps_A``) and Fig. 7 (``R_var`` against ``eps_A``,
-    one line per ``param``) as PNG files; returns ``{name: path}``."""
+    one line per ``param``) as PNG files (:func:`figure_paths`, each written atomically;
+    an existing one replaced only with ``overwrite``); returns ``{name: path}``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -417,16 +466,14 @@ def sweep_figures(ds, out_dir, param=None, stem="sweep"):
         if len(params) != 1:
             raise ValueError(f"figures need one sweep parameter besides eps_A, got {params}")
         param = params[0]
-    out_dir = Path(out_dir)
-    paths = {}
+    paths = figure_paths(out_dir, stem)
+    refuse_overwrite(paths, [], overwrite=overwrite)
     fig = plot.plot_pdf_grid(ds.qr_pdf, param, "eps_A")
     fig.suptitle(f"Q-R PDFs of the normalised VGT: {param} (rows) by eps_A (columns)")
-    paths["pdf_grid"] = out_dir / f"{stem}_qr_pdf_grid.png"
-    fig.savefig(paths["pdf_grid"], dpi=110, bbox_inches="tight")
+    save_figure(fig, paths["pdf_grid"], overwrite=overwrite, dpi=110, bbox_inches="tight")
     plt.close(fig)
     fig = plot.plot_variance(ds.R_var, "eps_A", param)
     fig.axes[0].set_title("variance of R of the normalised VGT (Fig. 7)")
-    paths["R_var"] = out_dir / f"{stem}_R_var.png"
-    fig.savefig(paths["R_var"], dpi=110, bbox_inches="tight")
+    save_figure(fig, paths["R_var"], overwrite=overwrite, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return paths

@@ -48,15 +48,18 @@ def _vector3(values):
     return values
 
 
-def write_vtu(path, points, point_data):
+def write_vtu(path, points, point_data, *, overwrite=True):
     """Write one VTK XML UnstructuredGrid of vertex cells with raw appended binary data.
 
     Parameters
     ----------
     path : path
+        Written atomically (:func:`flowstruct.checks.atomic_file`).
     points : ndarray (n, 2 or 3)
     point_data : dict name -> ndarray (n,) or (n, components); float64/float32/int64/
         int32/int8/uint8 (bool is written as UInt8).
+    overwrite : bool
+        Replace an existing ``path`` (else OutputExistsError).
     """
     points = np.ascontiguousarray(_vector3(np.asarray(points, dtype=np.float64)))
     n = points.shape[0]
@@ -110,15 +113,15 @@ def write_vtu(path, points, point_data):
         '  <AppendedData encoding="raw">\n   _')
     from .checks import atomic_file
 
-    with atomic_file(path) as out:
+    with atomic_file(path, overwrite=overwrite) as out:
         out.write(xml.encode())
         out.writelines(blocks)
         out.write(b"\n  </AppendedData>\n</VTKFile>\n")
 
 
-def write_pvd(path, entries):
+def write_pvd(path, entries, *, overwrite=True):
     """Write a ParaView collection: ``entries`` is a list of (time, file name relative to
-    the .pvd)."""
+    the .pvd); atomically, replacing an existing ``path`` only with ``overwrite``."""
     lines = ['<?xml version="1.0"?>',
              '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
              '  <Collection>']
@@ -127,7 +130,7 @@ def write_pvd(path, entries):
     lines += ['  </Collection>', '</VTKFile>', '']
     from .checks import atomic_file
 
-    with atomic_file(path, "w") as out:
+    with atomic_file(path, "w", overwrite=overwrite) as out:
         out.write("\n".join(lines))
 
 
@@ -193,7 +196,7 @@ def _structure_fields(ds, A, wanted, eps_A, method):
 
 
 def export_vtk(ds, out_dir, *, fields=None, eps_A=0.5, method="corrected", stem="frame",
-               frames=None, progress=True):
+               frames=None, progress=True, overwrite=True):
     """Write a history as one VTU file per frame plus a ``.pvd`` time series.
 
     Parameters
@@ -223,14 +226,20 @@ def export_vtk(ds, out_dir, *, fields=None, eps_A=0.5, method="corrected", stem=
         Frame indices to write (default all).
     progress : bool
         A tqdm progress bar on stderr.
+    overwrite : bool
+        Replace files that exist (``flowstruct export-vtk`` passes ``--overwrite``, default
+        off there); without it an existing one is refused before any is written
+        (OutputExistsError). Never over the history the Dataset was read from (ValueError).
 
     Returns
     -------
     pathlib.Path
         The ``.pvd`` file. Particles absent from a frame (NaN position) are left out of
-        that frame's file.
+        that frame's file. Each file is written atomically.
     """
     from tqdm.auto import tqdm
+
+    from solver.core.output_guard import check_folder
 
     from .checks import check_analysis, check_dataset, contained, refuse_overwrite, safe_name
 
@@ -238,19 +247,19 @@ def export_vtk(ds, out_dir, *, fields=None, eps_A=0.5, method="corrected", stem=
     check_analysis([eps_A], 1, method)
     if any(f in DERIVED_FIELDS for f in fields):
         check_dataset(ds)  # the kernel and h the VGT needs, as analyse checks them
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = check_folder(out_dir, "out_dir")
     # The stem often comes from a file name: one plain name, inside out_dir.
     stem = safe_name(stem)
-    pvd = contained(out_dir, f"{stem}.pvd")
     n_time = ds.sizes["time"]
     width = max(4, len(str(n_time - 1)))
-    source = ds.encoding.get("source")
-    if source:  # never over the history it reads
-        refuse_overwrite([pvd, *(out_dir / f"{stem}_{k:0{width}d}.vtu" for k in range(n_time))],
-                         [source])
-    derived = _derived(ds, fields, eps_A, method)
     indices = range(n_time) if frames is None else [int(k) % n_time for k in frames]
+    source = ds.encoding.get("source")  # never over the history it reads
+    refuse_overwrite([out_dir / f"{stem}.pvd", *(out_dir / f"{stem}_{k:0{width}d}.vtu"
+                                               for k in indices)],
+                     [source] if source else [], overwrite=overwrite)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    pvd = contained(out_dir, f"{stem}.pvd")
+    derived = _derived(ds, fields, eps_A, method)
     entries = []
     for k in tqdm(indices, desc="export-vtk", unit="frame", disable=not progress,
                   file=sys.stderr):
@@ -278,16 +287,17 @@ def export_vtk(ds, out_dir, *, fields=None, eps_A=0.5, method="corrected", stem=
                     values = values.astype(np.int8)
                 point_data[name] = values
         file_name = f"{stem}_{k:0{width}d}.vtu"
-        write_vtu(contained(out_dir, file_name), position[exists], point_data)
+        write_vtu(contained(out_dir, file_name), position[exists], point_data,
+                  overwrite=overwrite)
         entries.append((float(ds.time.values[k]), file_name))
-    write_pvd(pvd, entries)
+    write_pvd(pvd, entries, overwrite=overwrite)
     return pvd
 
 
 # -- XDMF beside a history -------------------------------------------------------------------
 
 
-def write_xdmf(history, out=None):
+def write_xdmf(history, out=None, *, overwrite=True):
     """Write an XDMF file that lets ParaView open a particle history in place.
 
     The history's on-disk layout (data_schema.md) is CF trajectories: every per-frame
@@ -302,6 +312,8 @@ def write_xdmf(history, out=None):
         A particle-history netCDF-4 file.
     out : path, optional
         Default: the history's path with ``.xdmf``.
+    overwrite : bool
+        Replace an existing ``out`` (else OutputExistsError, before anything is read).
 
     Returns
     -------
@@ -313,7 +325,7 @@ def write_xdmf(history, out=None):
 
     history = Path(history)
     out = Path(out) if out is not None else history.with_suffix(".xdmf")
-    refuse_overwrite([out], [history])
+    refuse_overwrite([out], [history], overwrite=overwrite)
     with h5py.File(history, "r") as f:
         if "trajectory" not in f or "x" not in f:
             raise ValueError(f"{history}: not a particle history (no 'trajectory' or 'x')")
@@ -358,6 +370,6 @@ def write_xdmf(history, out=None):
     text = ('<?xml version="1.0" ?>\n<Xdmf Version="3.0"><Domain>'
             '<Grid Name="history" GridType="Collection" CollectionType="Temporal">'
             + "\n".join(grids) + "</Grid></Domain></Xdmf>\n")
-    with atomic_file(out, "w") as f:
+    with atomic_file(out, "w", overwrite=overwrite) as f:
         f.write(text)
     return out

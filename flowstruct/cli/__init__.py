@@ -30,6 +30,8 @@ import argparse
 import signal
 import sys
 
+from solver.core.output_guard import OutputError, OutputRefused
+
 from . import analyse, convert, export_vtk, pdf, structures, sweep
 from .inputs import reading
 from .options import check_counts
@@ -73,9 +75,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 #: Errors that mean bad input (exit 2); HistoryFormatError and UnicodeDecodeError are
-#: ValueErrors.
+#: ValueErrors; OutputRefused: an output refused before any work (it exists without
+#: --overwrite, it is an input or another output, a run is writing it).
 BAD_INPUT = (ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError,
-             RecursionError)
+             RecursionError, OutputRefused)
 #: Other failures reported in one line (exit 1).
 FAILURES = (OSError, MemoryError, RuntimeError)
 
@@ -140,9 +143,10 @@ def _python_handles_ctrl_c() -> None:
 
 
 def error_line(err) -> str:
-    """``err`` as one line: its message (with its type unless it is a ValueError or a
-    missing file, whose messages say what was wrong), newlines folded."""
+    """``err`` as one line: its message (with its type unless it is a ValueError, a
+    missing file or an output's error, whose messages say what was wrong, e.g. "no space
+    left on DEVICE writing FILE"), newlines folded."""
     text = " ".join(str(err).split())
-    if isinstance(err, (ValueError, FileNotFoundError)) and text:
+    if isinstance(err, (ValueError, FileNotFoundError, OutputError)) and text:
         return text
     return f"{type(err).__name__}: {text}" if text else type(err).__name__

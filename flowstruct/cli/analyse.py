@@ -18,6 +18,9 @@ def add_arguments(parser) -> None:
                         help="frame shown in the class figure (default: the last; -N to "
                              "N - 1 for a history of N frames, checked before any work)")
     parser.add_argument("--no-figures", action="store_true")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace outputs that exist (without it they are refused "
+                             "before any work)")
 
 
 def command(args) -> int:
@@ -26,7 +29,7 @@ def command(args) -> int:
 
     outputs = analyse_history(args.history, args.out_dir, eps_A=args.eps_A,
                               method=args.method, frame=args.frame,
-                              figures=not args.no_figures)
+                              figures=not args.no_figures, overwrite=args.overwrite)
     for name, path in outputs.items():
         print(f"{name:18s} {path}")
     return 0

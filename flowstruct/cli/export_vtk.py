@@ -26,30 +26,42 @@ def add_arguments(parser) -> None:
                         help="also write HISTORY.xdmf beside the history, for ParaView to "
                              "open the netCDF file directly")
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace files that exist (without it they are refused before "
+                             "any is written)")
 
 
 def command(args) -> int:
-    """Export; print the .pvd (and .xdmf) path. Errors: :func:`flowstruct.cli.main`."""
+    """Export; print the .pvd (and .xdmf) path. Errors: :func:`flowstruct.cli.main`.
+
+    Every output (the .vtu files, the .pvd, the .xdmf) is checked before any is written:
+    none over the history, none over an existing file without ``--overwrite``."""
+    from solver.core.output_guard import check_folder
+
     from ..checks import check_analysis, refuse_overwrite, safe_name
     from ..io import open_history
 
     fields = parse_fields(args.fields)
     check_analysis([args.eps_A], 1, args.method)
+    if Path(args.out).is_file():  # the history itself is named so, any other file below
+        refuse_overwrite([args.out], [args.history])
+    check_folder(args.out, "--out")
     stem = safe_name(Path(args.history).stem)
-    outputs = [Path(args.out), Path(args.out) / f"{stem}.pvd"]
+    outputs = [Path(args.out) / f"{stem}.pvd"]
     if args.xdmf:
         outputs.append(Path(args.history).with_suffix(".xdmf"))
-    refuse_overwrite(outputs, [args.history])
+    refuse_overwrite(outputs, [args.history], overwrite=args.overwrite)
     ds = open_history(args.history, chunks={"time": 1})
     try:
-        refuse_overwrite(_vtu_paths(args.out, stem, ds.sizes["time"]), [args.history])
+        refuse_overwrite(outputs + _vtu_paths(args.out, stem, ds.sizes["time"]),
+                         [args.history], overwrite=args.overwrite)
         pvd = export_vtk(ds, args.out, fields=fields, eps_A=args.eps_A, method=args.method,
-                         stem=stem, progress=not args.no_progress)
+                         stem=stem, progress=not args.no_progress, overwrite=args.overwrite)
     finally:
         ds.close()
     print(f"pvd                {pvd}")
     if args.xdmf:
-        print(f"xdmf               {write_xdmf(args.history)}")
+        print(f"xdmf               {write_xdmf(args.history, overwrite=args.overwrite)}")
     return 0
 
 

@@ -23,6 +23,9 @@ def add_arguments(parser) -> None:
     add_input_arguments(parser, "files", nargs="+", what="3D particle histories")
     parser.add_argument("--out", required=True, metavar="PDF.nc",
                         help="the reduced Dataset to write (netCDF)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace PDF.nc if it exists (without it it is refused "
+                             "before any work)")
     add_analysis_arguments(parser)
     add_cluster_arguments(parser)
 
@@ -31,7 +34,7 @@ def command(args) -> int:
     """Reduce, write ``--out``, print the table. 2: bad input; 1: a frame failed (one
     ``error:`` line, :func:`flowstruct.cli.main`)."""
     options = analysis_options(args)
-    refuse_overwrite([args.out], args.files)
+    refuse_overwrite({"--out": args.out}, args.files, overwrite=args.overwrite)
     client = None
     try:
         client = client_from_args(args)
@@ -42,7 +45,7 @@ def command(args) -> int:
         if client is not None:
             close_client(client)
     require_samples(ds)
-    write_netcdf(ds, args.out)
+    write_netcdf(ds, args.out, overwrite=args.overwrite)
     print(summary_table(ds))
     print(f"wrote {args.out}")
     return 0

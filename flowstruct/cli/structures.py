@@ -29,6 +29,9 @@ def add_arguments(parser) -> None:
                         help="overlap fraction that links structures of consecutive frames "
                              "(shared / smaller; default 0.5)")
     parser.add_argument("--no-figure", action="store_true")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace FILE.nc and FILE.png if they exist (without it they "
+                             "are refused before any work)")
 
 
 def command(args) -> int:
@@ -47,11 +50,14 @@ def command(args) -> int:
         check_count("--min-particles", args.min_particles, MAX_MIN_PARTICLES, 1)
     if not 0.0 < args.threshold <= 1.0:
         raise ValueError(f"--threshold must be in (0, 1], got {args.threshold}")
-    outputs = [Path(args.out)] + ([] if args.no_figure else [Path(args.out).with_suffix(".png")])
-    refuse_overwrite(outputs, [args.history])
+    outputs = {"--out": Path(args.out)}
+    if not args.no_figure:
+        outputs["figure"] = Path(args.out).with_suffix(".png")
+    refuse_overwrite(outputs, [args.history], overwrite=args.overwrite)
     written = write_structures(args.history, args.out, kind=args.kind, eps_A=args.eps_A,
                                method=args.method, min_particles=args.min_particles,
-                               threshold=args.threshold, figure=not args.no_figure)
+                               threshold=args.threshold, figure=not args.no_figure,
+                               overwrite=args.overwrite)
     for name, path in written.items():
         if path is not None:
             print(f"{name:18s} {path}")

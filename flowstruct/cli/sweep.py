@@ -9,9 +9,18 @@ from pathlib import Path
 
 import numpy as np
 
+from solver.core.output_guard import OutputRefused
+
 from ..batch import FrameReductionError, close_client, make_client, summary_table, write_netcdf
 from ..io import HistoryFormatError
-from ..sweep import analyse_sweep, parse_param, run_sweep, sweep_figures
+from ..sweep import (
+    analyse_sweep,
+    check_sweep,
+    figure_paths,
+    parse_param,
+    run_sweep,
+    sweep_figures,
+)
 from .options import add_analysis_arguments, add_cluster_arguments, analysis_options
 
 
@@ -36,6 +45,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-analysis", action="store_true",
                         help="only run the scene (no sweep.nc, no figures)")
     parser.add_argument("--no-figures", action="store_true")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace histories, sweep.nc and figures that exist in DIR "
+                             "(a history when its run completes); without it they are "
+                             "refused before any run")
     add_analysis_arguments(parser)
     add_cluster_arguments(parser)
 
@@ -52,19 +65,23 @@ def command(args) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     client = None
-    try:
+    try:  # the outputs before a cluster is started
+        check_sweep(args.scene, params, args.out_dir, overrides=overrides,
+                    overwrite=args.overwrite, outputs=_outputs(args, params))
         client = make_client(args.scheduler, _workers(args, params), args.threads_per_worker,
                              args.memory_limit)
         runs = run_sweep(args.scene, params, args.out_dir, overrides=overrides, client=client,
                          threads_per_worker=args.threads_per_worker,
-                         progress=options["progress"])
+                         progress=options["progress"], overwrite=args.overwrite,
+                         outputs=_outputs(args, params))
         for p in runs["history"].values.ravel():
             print(f"history  {p}")
         if args.no_analysis:
             return 0
         ds = analyse_sweep(runs, client=client, numba_threads=args.threads_per_worker,
                            **options)
-    except (SceneError, FileNotFoundError, HistoryFormatError, ValueError) as err:
+    except (SceneError, FileNotFoundError, HistoryFormatError, ValueError,
+            OutputRefused) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except (RuntimeError, FrameReductionError) as err:
@@ -77,6 +94,17 @@ def command(args) -> int:
     return 0
 
 
+def _outputs(args, params):
+    """The command's files besides the histories: DIR/sweep.nc and, for one parameter,
+    the figures (none with --no-analysis)."""
+    if args.no_analysis:
+        return []
+    paths = [Path(args.out_dir) / "sweep.nc"]
+    if not args.no_figures and len(params) == 1:
+        paths += list(figure_paths(args.out_dir).values())
+    return paths
+
+
 def _workers(args, params):
     """``--workers``; else, for a local cluster, one per run up to the cores' share."""
     if args.scheduler or args.workers is not None:
@@ -87,10 +115,10 @@ def _workers(args, params):
 
 def _write_results(ds, args):
     """DIR/sweep.nc, the table and, for one parameter, the figures; each path printed."""
-    out = write_netcdf(ds, Path(args.out_dir) / "sweep.nc")
+    out = write_netcdf(ds, Path(args.out_dir) / "sweep.nc", overwrite=args.overwrite)
     params_dims = [d for d in ds.R_var.dims if d != "eps_A"]
     print(summary_table(ds, dims=params_dims))
     print(f"sweep    {out}")
     if not args.no_figures and len(params_dims) == 1:
-        for name, path in sweep_figures(ds, args.out_dir).items():
+        for name, path in sweep_figures(ds, args.out_dir, overwrite=args.overwrite).items():
             print(f"{name:8s} {path}")

@@ -349,9 +349,11 @@ class _CheckedFrames:
         return values
 
 
-def _per_frame_data(raw, name, path, bounds, disk_chunks):
+def _per_frame_data(raw, name, path, bounds, disk_chunks, edges=None):
     """The variable ``name`` as numpy (eager, every frame checked) or as a dask array
-    (lazy: the first and last frames checked now, the others when read)."""
+    (lazy: the first and last frames checked now, the others when read). ``edges``: a dict
+    that gets, lazily, those two frames as read, ``edges[k][name]`` (checked whole later,
+    without reading them again)."""
     if disk_chunks is None:
         values = _read(raw, name, path)
         bounds.check(name, values, 0)
@@ -360,7 +362,10 @@ def _per_frame_data(raw, name, path, bounds, disk_chunks):
 
     n_obs = raw.sizes[schema.OBS_DIM]
     for k in sorted({0, n_obs - 1}):
-        bounds.check(name, _read(raw, name, path, (slice(k, k + 1),)), k)
+        values = _read(raw, name, path, (slice(k, k + 1),))
+        bounds.check(name, values, k)
+        if edges is not None:
+            edges.setdefault(k, {})[name] = values
     source = _CheckedFrames(raw, name, path, bounds)
     return da.from_array(source, chunks=_dask_chunks(raw, name, disk_chunks), lock=False,
                          asarray=True, meta=np.empty((0, 0), dtype=source.dtype),
@@ -400,16 +405,17 @@ def _present(raw, dimension, has_parent, path, disk_chunks, has_energy=False):
     declared = checks.domain_of(attrs, dimension, path)
     bounds = checks.FrameBounds(path, h, declared if solver_made else None, declared)
 
-    def frames(names):
-        parts = [_per_frame_data(raw, n, path, bounds, disk_chunks) for n in names]
+    def frames(names, edges=None):
+        parts = [_per_frame_data(raw, n, path, bounds, disk_chunks, edges) for n in names]
         stack = np.stack if disk_chunks is None else _dask_stack
         return stack(parts, axis=-1)
 
     def particles(name):
         return _per_particle(raw, path, name, disk_chunks)
 
-    position = frames(schema.POSITION_VARIABLES[dimension])
-    _check_whole_frames(position, bounds, disk_chunks is None)
+    edges = {}  # lazy: the first and last frames' components, as read for their checks
+    position = frames(schema.POSITION_VARIABLES[dimension], edges)
+    _check_whole_frames(position, bounds, edges, schema.POSITION_VARIABLES[dimension])
     return _assemble(
         time=times,
         particle=ids,
@@ -426,16 +432,16 @@ def _present(raw, dimension, has_parent, path, disk_chunks, has_energy=False):
     )
 
 
-def _check_whole_frames(position, bounds, eager):
-    """The checks on a frame's whole positions: every frame (eager), else the first and
-    last (read again: two frames; the others as their chunks are read are checked per
-    component only)."""
-    if eager:
+def _check_whole_frames(position, bounds, edges, names):
+    """The checks on frames' whole positions (:meth:`checks.FrameBounds.check_positions`):
+    every frame of an eager ``position``; lazily the first and last, from ``edges`` (as
+    read for the per-component checks: nothing is read again). The other frames of a lazy
+    open get the per-component checks only, when read."""
+    if not edges:
         bounds.check_positions(position, 0)
         return
-    n_time = position.shape[0]
-    for k in sorted({0, n_time - 1}):
-        bounds.check_positions(np.asarray(position[k:k + 1]), k)
+    for k, columns in sorted(edges.items()):
+        bounds.check_positions(np.stack([columns[n] for n in names], axis=-1), k)
 
 
 def _energy(raw, path):

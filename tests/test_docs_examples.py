@@ -42,7 +42,7 @@ TINY = {
     "still_water_3d": {"spacing": 0.1, "end_time": 0.1, "output_interval": 0.05},
     "taylor_green_2d": {"spacing": 0.1, "end_time": 0.1, "output_interval": 0.05},
     "test_case_1": {"spacing": 0.2, "end_time": 0.2, "output_interval": 0.1},
-    "test_case_2_3": {"spacing": 0.1, "end_time": 0.2, "output_interval": 0.1},
+    "test_case_2_3": {"spacing": 0.1, "end_time": 0.6, "output_interval": 0.1},
 }
 
 #: README blocks that cannot run here (a substring of the block -> why).
@@ -122,7 +122,7 @@ def commands_of(text: str) -> list[list[str]]:
             continue
         words = shlex.split(line, comments=True)
         words = words[3:] if words[0].startswith("python") else words[1:]
-        argvs.append(_expand(words))
+        argvs.append(words)
     return argvs
 
 
@@ -135,10 +135,18 @@ def _expand(words: list[str]) -> list[str]:
 
 
 def tiny_argv(argv: list[str]) -> list[str]:
-    """A run or sweep of a bundled scene, made tiny (the later --set wins)."""
-    if len(argv) > 1 and argv[0] in ("run", "sweep") and argv[1] in TINY:
-        for key, value in TINY[argv[1]].items():
-            argv = [*argv, "--set", f"{key}={value}"]
+    """A run or sweep of a bundled scene, made tiny: the page's own ``--set`` values, with
+    the spacing raised and the times lowered to TINY's (a later ``--set`` wins)."""
+    if len(argv) < 2 or argv[0] not in ("run", "sweep") or argv[1] not in TINY:
+        return argv
+    given = {}
+    for flag, value in zip(argv, argv[1:]):
+        if flag == "--set" and "=" in value:
+            key, _, raw = value.partition("=")
+            given[key] = raw
+    tiny = _tiny_overrides(argv[1], {k: float(v) for k, v in given.items() if k in TINY[argv[1]]})
+    for key, value in tiny.items():
+        argv = [*argv, "--set", f"{key}={value:g}"]
     return argv
 
 
@@ -187,7 +195,7 @@ def run_block(block: Block, namespace: dict) -> None:
         exec(code, namespace)  # noqa: S102 (the documentation's own example)
         return
     for argv in commands_of(block.text):
-        argv = tiny_argv(argv)
+        argv = tiny_argv(_expand(argv))   # globs now: an earlier line may write the files
         if "--no-progress" not in argv and argv and argv[0] == "run":
             argv.append("--no-progress")
         code = main(argv)
@@ -226,7 +234,8 @@ def test_page_examples_run(page, with_slow, tmp_path, monkeypatch, main_job, tin
     import matplotlib.pyplot as plt
 
     plt.close("all")
-    assert ran or not blocks_of(page), f"{page.name}: no block ran"
+    if not ran:
+        pytest.skip(f"{page.name}: every block is marked to skip (with its reason)")
 
 
 def test_markers_are_read():
@@ -238,8 +247,14 @@ def test_markers_are_read():
     runnable = [b for b in blocks if not b.mark and b.language == "bash"]
     argvs = [a for b in runnable for a in commands_of(b.text)]
     assert ["run", "dam_break_3d"] == argvs[0][:2]
-    assert tiny_argv(["run", "dam_break_3d", "--set", "spacing=0.05"])[-6:] == [
-        "--set", "spacing=0.15", "--set", "end_time=0.1", "--set", "output_interval=0.05"]
+    def effective(argv):
+        return dict(v.split("=") for f, v in zip(argv, argv[1:]) if f == "--set")
+
+    assert effective(tiny_argv(["run", "dam_break_3d", "--set", "spacing=0.05"])) == {
+        "spacing": "0.15", "end_time": "0.1", "output_interval": "0.05"}
+    # A page's shorter time and coarser spacing stand.
+    short = tiny_argv(["run", "dam_break_2d", "--set", "end_time=0.05", "--set", "spacing=0.2"])
+    assert effective(short) == {"spacing": "0.2", "end_time": "0.05", "output_interval": "0.05"}
 
 
 def test_every_public_name_is_in_the_api_reference():

@@ -321,11 +321,12 @@ def write_xdmf(history, out=None, *, overwrite=True):
     """
     import h5py
 
-    from .checks import atomic_file, refuse_overwrite
+    from .checks import atomic_file, check_input_file, refuse_overwrite
 
     history = Path(history)
     out = Path(out) if out is not None else history.with_suffix(".xdmf")
     refuse_overwrite([out], [history], overwrite=overwrite)
+    check_input_file(history)  # a FIFO would block h5py's open
     with h5py.File(history, "r") as f:
         if "trajectory" not in f or "x" not in f:
             raise ValueError(f"{history}: not a particle history (no 'trajectory' or 'x')")

@@ -15,7 +15,7 @@ import dask
 import dask.array as da
 import numpy as np
 
-from solver.core import schema
+from solver.core import limits, schema
 
 from ..io import HistoryFormatError
 
@@ -38,6 +38,8 @@ def expand_paths(paths_or_glob, what):
         seen.setdefault(os.path.abspath(path), path)
     if not seen:
         raise FileNotFoundError(f"no {what} files given")
+    for path in seen.values():  # a FIFO in a glob would block its reader: refused unopened
+        limits.regular_file(path, what, error=HistoryFormatError)
     return list(seen.values())
 
 

@@ -476,5 +476,32 @@ def test_inputs_that_are_not_regular_files_are_refused_unopened(base, tmp_path):
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").rglob("*.nc"))
 
 
+_API_SCRIPT = r"""
+import sys
+from flowstruct.readers import open_dualsphysics, open_pysph
+from flowstruct.vtk import write_xdmf
+fifo, pattern = sys.argv[1], sys.argv[2]
+for call in (lambda: open_pysph(pattern), lambda: write_xdmf(fifo, fifo + ".xdmf"),
+             lambda: open_dualsphysics(pattern, kernel="wendland_c2", spacing=0.01)):
+    try:
+        call()
+        print("accepted")
+    except ValueError as error:
+        print(type(error).__name__, error)
+"""
+
+
+def test_readers_and_xdmf_refuse_a_fifo_unopened(tmp_path):
+    """The readers' own file lists (a glob) and write_xdmf: the same refusal, at once."""
+    fifo = tmp_path / "out_00000.hdf5"
+    os.mkfifo(fifo)
+    done = subprocess.run([sys.executable, "-c", _API_SCRIPT, str(fifo),
+                           str(tmp_path / "out_*.hdf5")], capture_output=True, text=True,
+                          timeout=120)
+    lines = done.stdout.strip().splitlines()
+    assert done.returncode == 0 and len(lines) == 3, done.stderr[-2000:]
+    assert all(line.startswith(f"HistoryFormatError {fifo}: is a FIFO") for line in lines), lines
+
+
 def test_there_are_at_least_100_hostile_histories():
     assert len(ALL_CASES) + len(FILE_DAMAGE) >= 100

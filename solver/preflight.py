@@ -8,8 +8,10 @@ made) and refuse it with a :class:`~solver.scene.SceneError` naming the key to c
 
 The limits (module constants, documented in the messages):
 
-* memory: particles x :func:`bytes_per_particle` + cells x :data:`BYTES_PER_CELL` must fit
-  in the memory available now (``psutil.virtual_memory().available``);
+* memory: the estimate of :mod:`solver.memory_estimate` (an upper bound of the run's peak
+  resident memory, measured: docs/performance.md, *Memory estimate*) must fit in the
+  memory available now (``MemAvailable`` of /proc/meminfo); a run that does not is refused
+  with the finest spacing that fits (:func:`finest_spacing`);
 * particles: below 2**31 (the neighbour list stores int32 rows);
 * frames: ``end_time / output_interval + 1`` at most :data:`MAX_FRAMES`, and the history
   (frames x particles x values) must fit on the output's disk;
@@ -20,6 +22,7 @@ The limits (module constants, documented in the messages):
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import math
 import os
@@ -27,8 +30,7 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
-from .core.kernels import SUPPORT
-from .core.neighbours import VERLET_SKIN
+from .memory_estimate import BYTES_PER_CELL, bytes_per_particle, cell_count, memory_bytes
 from .scene import SceneError, lattice_count
 
 #: Most frames a history may hold.
@@ -37,8 +39,6 @@ MAX_FRAMES = 1_000_000
 MAX_STEPS_WITHOUT_CAP = 100_000_000
 #: The neighbour list stores particle rows as int32.
 MAX_PARTICLES = 2**31 - 1
-#: Memory of one cell of the cell list (start offsets and counts).
-BYTES_PER_CELL = 24
 
 
 @dataclass(frozen=True)
@@ -53,28 +53,19 @@ class RunSize:
     history_bytes: float
 
 
-def bytes_per_particle(scene) -> int:
-    """Memory per particle: the stepper's state (about 14 vectors and 8 scalars, including
-    the predictor-corrector's copies and an output frame) and its neighbour-list row."""
-    dim = scene.dimension
-    capacity = 1.5 * scene.neighbours * ((SUPPORT + VERLET_SKIN) / SUPPORT) ** dim + 8
-    return int(8 * (14 * dim + 8) + 4 * (capacity + 1))
-
-
 def estimate(scene) -> RunSize:
     """The size of a run of ``scene``, without making a particle."""
-    fluid = float(_fluid_count(scene))
-    particles = fluid + float(_wall_count(scene)) + _inlet_count(scene)
+    inlet = _inlet_count(scene)
+    fluid = float(_fluid_count(scene)) + inlet  # inlet particles become fluid
+    particles = fluid + float(_wall_count(scene))
     if scene.tracers is not None:
         particles += fluid  # at most one tracer per fluid particle
     h = scene.smoothing_length
-    radius = (SUPPORT + VERLET_SKIN) * h
-    dom = scene.domain
-    cells = math.prod(max(1.0, (hi - lo) / radius + 1.0) for lo, hi in zip(dom.lower, dom.upper))
+    cells = cell_count(scene)
     frames = scene.end_time / scene.output_interval + 1.0
     dt = scene.numerics.dt or scene.numerics.cfl * h / scene.fluid.c_s
     steps = scene.end_time / dt
-    memory = particles * bytes_per_particle(scene) + cells * BYTES_PER_CELL
+    memory = memory_bytes(scene, (particles, fluid, cells, frames))
     item = 4 if scene.numerics.precision == "float32" else 8
     history = frames * particles * (2 * scene.dimension + 3) * item
     return RunSize(particles, cells, frames, steps, memory, history)
@@ -137,22 +128,57 @@ def _gib(n: float) -> str:
 
 
 def _check_particles(scene, size: RunSize, where) -> None:
-    available = _available_memory()
     if size.particles > MAX_PARTICLES:
         raise _problem(where, "spacing", f"{scene.spacing!r} gives about {size.particles:.3g} "
                        f"particles, more than the solver's limit {MAX_PARTICLES:.3g}: "
                        "expected a larger spacing")
+    available = _available_memory()
     if size.memory_bytes <= available:
         return
-    particle_bytes = float(size.particles) * bytes_per_particle(scene)
-    if particle_bytes >= size.memory_bytes / 2:
+    fits = finest_spacing(scene, available)
+    hint = (f"expected spacing >= {fits!r} (the finest that fits: --set spacing={fits!r})"
+            if fits is not None else "no spacing fits: expected more free memory")
+    need = (f"needing about {_gib(size.memory_bytes)} of memory at its peak "
+            f"(solver.memory_estimate); {_gib(available)} are available")
+    cell_bytes = size.cells * BYTES_PER_CELL
+    if cell_bytes < float(size.particles) * bytes_per_particle(scene):
         raise _problem(where, "spacing", f"{scene.spacing!r} gives about {size.particles:.3g} "
-                       f"particles, needing about {_gib(size.memory_bytes)} of memory; "
-                       f"{_gib(available)} are available: expected a larger spacing")
+                       f"particles, {need}: {hint}")
     raise _problem(where, "domain", f"the domain at spacing {scene.spacing!r} needs "
-                   f"{size.cells:.3g} neighbour-search cells, about {_gib(size.memory_bytes)} "
-                   f"of memory; {_gib(available)} are available: expected a smaller domain "
-                   "(domain.lower/upper) or a larger spacing")
+                   f"{size.cells:.3g} neighbour-search cells, {need}: expected a smaller "
+                   f"domain (domain.lower/upper) or {hint[len('expected '):]}")
+
+
+def finest_spacing(scene, available: float) -> float | None:
+    """The smallest ``spacing`` (3 significant digits, rounded up) whose estimated memory
+    fits in ``available`` bytes, the scene otherwise unchanged; None if none does (the
+    baseline alone is larger). The estimate falls as the spacing grows (fewer particles,
+    fewer and larger cells), so a bisection on it finds the boundary."""
+    def fits(spacing):
+        trial = dataclasses.replace(scene, spacing=spacing)
+        return estimate(trial).memory_bytes <= available
+
+    lo = hi = float(scene.spacing)
+    for _ in range(64):  # grow until it fits: a few doublings
+        lo, hi = hi, 2.0 * hi
+        if fits(hi):
+            break
+    else:
+        return None
+    for _ in range(48):  # the boundary within 2**-48 of the bracket
+        mid = math.sqrt(lo * hi)
+        lo, hi = (lo, mid) if fits(mid) else (mid, hi)
+    return _round_up_fitting(hi, fits)
+
+
+def _round_up_fitting(spacing: float, fits) -> float:
+    """``spacing`` rounded up to 3 significant digits, stepped up until it fits (the
+    lattice counts jump at some spacings)."""
+    unit = 10.0 ** (math.floor(math.log10(spacing)) - 2)
+    steps = math.ceil(spacing / unit - 1e-9)
+    while not fits(float(f"{steps * unit:.3g}")):
+        steps += 1
+    return float(f"{steps * unit:.3g}")
 
 
 def _check_frames(scene, size: RunSize, where, out) -> None:
@@ -189,6 +215,16 @@ def _check_steps(scene, size: RunSize, where) -> None:
 
 
 def _available_memory() -> float:
+    """The memory a new run can take without swapping: ``MemAvailable`` of /proc/meminfo
+    (free memory plus the page cache the kernel can drop), else psutil's, else the
+    physical memory."""
+    try:
+        with open("/proc/meminfo") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024  # in kB
+    except OSError:
+        pass
     try:
         import psutil
 

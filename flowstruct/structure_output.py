@@ -79,6 +79,10 @@ def write_structures(history, out, kind="rotation", *, eps_A=0.5, method="correc
     source = history.encoding.get("source") if isinstance(history, xr.Dataset) else history
     refuse_overwrite({"out": out, "figure": figure_path}, [source] if source else [],
                      overwrite=overwrite)
+    if isinstance(history, xr.Dataset):
+        from .checks import check_dataset
+
+        check_dataset(history)  # what open_history checks in a file (flowstruct.checks)
     ds = history if isinstance(history, xr.Dataset) else open_history(history, chunks={"time": 1})
     options = {"eps_A": eps_A, "method": method, "min_particles": min_particles}
     labels, props = _per_frame(ds, kind, options)

@@ -113,24 +113,23 @@ def cell_count(scene) -> float:
 def history_cache_bytes(scene, particles: float, frames: float) -> float:
     """The chunk cache of the history's per-frame variables (position and velocity
     components, density, pressure): netCDF keeps each chunk written in the cache of its
-    variable until that is full, at netCDF4's default size (64 MiB) or slot count (1000
-    chunks of :data:`~solver.core.history.CHUNK_PARTICLES` particles), whichever comes
-    first."""
+    variable until that is full, at netCDF4's default size (64 MiB). A frame's last chunk
+    of :data:`~solver.core.history.CHUNK_PARTICLES` particles is a whole chunk, however
+    few particles it holds. (The cache's 1000 slots held it to about 40 MB a variable in
+    the 3D dam break, docs/performance.md; the bound does not count on them.)"""
     item = 4 if "float32" in (scene.numerics.precision, scene.output.precision) else 8
-    size, slots = _chunk_cache()
-    per_variable = min(frames * particles * item, size, slots * CHUNK_PARTICLES * item)
-    return (2 * scene.dimension + 2) * per_variable
+    written = frames * (particles + CHUNK_PARTICLES) * item  # whole chunks, rounded up
+    return (2 * scene.dimension + 2) * min(written, _chunk_cache())
 
 
-def _chunk_cache() -> tuple[float, float]:
-    """netCDF4's default chunk cache of a variable: (bytes, chunk slots)."""
+def _chunk_cache() -> float:
+    """netCDF4's default chunk cache of a variable [bytes]."""
     try:
         import netCDF4
 
-        size, slots, _ = netCDF4.get_chunk_cache()
-        return float(size), float(slots)
+        return float(netCDF4.get_chunk_cache()[0])
     except Exception:  # noqa: BLE001 - no netCDF4 to ask: netCDF-C's default
-        return float(DEFAULT_CHUNK_CACHE), math.inf
+        return float(DEFAULT_CHUNK_CACHE)
 
 
 def memory_bytes(scene, counts) -> float:

@@ -2,8 +2,8 @@
 
 Build: ``.venv/bin/pip install -e ".[docs]"`` then
 ``.venv/bin/sphinx-build -W --keep-going -b html docs docs/_build/html`` (what CI runs).
-``FLOWSTRUCT_DOCS_EXECUTE=0`` renders the notebooks without executing them, for a quick
-local look (the CI build executes them: docs/developer.md, "Documentation").
+The notebooks are rendered with the outputs the test suite's run left in them, or executed
+here when they have none (below, "notebooks"; docs/developer.md, "Documentation").
 """
 
 import os
@@ -44,8 +44,30 @@ exclude_patterns = ["_build", "Thumbs.db", ".DS_Store", "notebooks/README.md",
 myst_enable_extensions = ["dollarmath", "colon_fence", "deflist"]
 myst_heading_anchors = 3
 
-# -- notebooks: executed at their small default size (the same as pytest --nbmake's)
-nb_execution_mode = "force" if os.environ.get("FLOWSTRUCT_DOCS_EXECUTE", "1") != "0" else "off"
+# -- notebooks
+# They are executed once per CI run, by the test suite: .ci/run runs pytest --nbmake with
+# --overwrite in its throwaway clone, so the notebooks there hold their executed outputs,
+# at the small default size, and this build renders them as they are (executing them a
+# second time would add minutes to CI: docs/developer.md, "Documentation"). A notebook
+# without any output (a fresh checkout) is executed here instead, unless
+# FLOWSTRUCT_DOCS_EXECUTE=0 (render without outputs: a quick look) or =1 (always execute).
+NOTEBOOKS = sorted((DOCS.parent / "notebooks").glob("*.ipynb"))
+
+
+def _has_outputs(path: Path) -> bool:
+    import json
+
+    cells = json.loads(path.read_text()).get("cells", [])
+    return any(cell.get("outputs") for cell in cells if cell.get("cell_type") == "code")
+
+
+_execute = os.environ.get("FLOWSTRUCT_DOCS_EXECUTE", "")
+if _execute == "0":
+    nb_execution_mode = "off"
+elif _execute == "1" or not all(_has_outputs(p) for p in NOTEBOOKS):
+    nb_execution_mode = "force"
+else:
+    nb_execution_mode = "off"
 nb_execution_timeout = 900
 nb_execution_raise_on_error = True
 nb_execution_show_tb = True

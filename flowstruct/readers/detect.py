@@ -33,7 +33,6 @@ import contextvars
 import glob
 import inspect
 import os
-import stat
 import zipfile
 from dataclasses import dataclass
 
@@ -76,14 +75,12 @@ class Detected:
 
 
 def _regular(path):
-    """``path``'s status, refusing what is not a regular file (a FIFO would block)."""
-    try:
-        info = os.stat(path)
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: no such file") from None
-    if not stat.S_ISREG(info.st_mode):
-        raise ValueError(f"{path}: not a regular file (a device, FIFO or socket)")
-    return info
+    """``path``'s status, refusing what is not a regular file (a FIFO would block): the one
+    definition, :func:`solver.core.limits.regular_file` (a HistoryFormatError naming what
+    the path is)."""
+    from solver.core.limits import regular_file
+
+    return regular_file(path, "particle-output", error=HistoryFormatError)
 
 
 def _hdf5_format(path):

@@ -22,8 +22,9 @@ import stat
 
 #: Largest scene file read (bytes): the bundled scenes are about 2 kB.
 MAX_SCENE_BYTES = 1_000_000
-#: Smoothing passes of eq. 28 (``--iterations``; each pass costs one neighbour sum).
-MAX_ITERATIONS = 100
+#: Smoothing passes of eq. 28 (``--iterations``; each pass costs one neighbour sum; the
+#: stability tests of tests/flowstruct_tests/test_vgt_extremes.py take 200).
+MAX_ITERATIONS = 1000
 #: Bins along each axis of the Q-R plane (``--bins``; qr_pdf's ``bins``): a 1000 x 1000
 #: histogram is 8 MB of counts per eps_A and history.
 MAX_BINS = 1000

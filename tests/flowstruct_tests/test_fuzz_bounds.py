@@ -22,7 +22,7 @@ ALPHAS = ",".join(str(1e-4 * (k + 1)) for k in range(limits.MAX_SWEEP_RUNS + 1))
 
 CASES = [
     (["pdf", MISSING, "--out", "P", "--iterations", "1000000000"],
-     "--iterations 1000000000: expected an integer from 0 to 100"),
+     f"--iterations 1000000000: expected an integer from 0 to {limits.MAX_ITERATIONS}"),
     (["pdf", MISSING, "--out", "P", "--bins", "1000000000"],
      "--bins 1000000000: expected an integer from 1 to 1000"),
     (["pdf", MISSING, "--out", "P", "--bins", "10", "1001"], "--bins 1001"),

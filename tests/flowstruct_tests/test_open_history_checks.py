@@ -89,7 +89,7 @@ def test_no_usable_data_is_an_error_not_nan(tmp_path, capsys, command):
 
 @pytest.mark.parametrize("args,expected", [
     (["pdf", "H", "--out", "P", "--iterations", "-1"],
-     "--iterations -1: expected an integer from 0 to 100"),
+     "--iterations -1: expected an integer from 0 to"),
     (["pdf", "H", "--out", "P", "--eps-A", "nan"], "eps_A must be finite and >= 0"),
     (["analyse", "H", "--out-dir", "D", "--eps-A", "-1"], "eps_A must be finite and >= 0"),
     (["export-vtk", "H", "--out", "D", "--eps-A", "inf"], "eps_A must be finite and >= 0"),

@@ -168,7 +168,22 @@ def finest_spacing(scene, available: float) -> float | None:
     for _ in range(48):  # the boundary within 2**-48 of the bracket
         mid = math.sqrt(lo * hi)
         lo, hi = (lo, mid) if fits(mid) else (mid, hi)
+    if any(scene.domain.periodic):
+        return _periodic_spacing(scene, hi, fits)
     return _round_up_fitting(hi, fits)
+
+
+def _periodic_spacing(scene, spacing: float, fits) -> float | None:
+    """The smallest spacing >= ``spacing`` that divides every periodic length (a block
+    that fills a periodic axis needs it: :mod:`solver.scene.checks`) and fits."""
+    dom = scene.domain
+    lengths = [hi - lo for lo, hi, p in zip(dom.lower, dom.upper, dom.periodic) if p]
+    first = math.floor(lengths[0] / spacing * (1.0 + 1e-12))
+    for n in range(first, max(0, first - 10_000), -1):
+        dx = lengths[0] / n
+        if all(abs(x / dx - round(x / dx)) <= 1e-9 * x / dx for x in lengths) and fits(dx):
+            return dx
+    return None
 
 
 def _round_up_fitting(spacing: float, fits) -> float:

@@ -89,3 +89,13 @@ def test_available_memory_is_memavailable():
     available = solver.preflight._available_memory()
     physical = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     assert 0 < available <= physical
+
+
+def test_a_periodic_scene_is_offered_a_spacing_that_divides_its_period(monkeypatch):
+    # Taylor-Green's block fills its periodic unit box: the spacing must be 1/n there.
+    monkeypatch.setattr(solver.preflight, "_available_memory", lambda: 2.0**30)
+    with pytest.raises(SceneError, match="'spacing': 0.0005 gives about") as err:
+        solver.preflight.check_size(load_scene("taylor_green_2d", overrides={"spacing": 5e-4}))
+    fits = float(str(err.value).rsplit("--set spacing=", 1)[1].rstrip(")"))
+    assert abs(1.0 / fits - round(1.0 / fits)) < 1e-9
+    solver.preflight.check_size(load_scene("taylor_green_2d", overrides={"spacing": fits}))

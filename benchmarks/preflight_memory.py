@@ -5,6 +5,7 @@ Run by hand (not a test)::
     python benchmarks/preflight_memory.py                      # the whole ladder
     python benchmarks/preflight_memory.py --only dam_break_3d  # the cases of one scene
     python benchmarks/preflight_memory.py --cold               # the smallest rungs, cold JIT
+    python benchmarks/preflight_memory.py --only "dam_break_3d paper float64" --frames 30
 
 Each rung of the ladder runs one scene at one spacing in a subprocess of its own, for a few
 steps only (``end_time`` = ``output_interval`` = a few stable steps: the arrays are all
@@ -26,8 +27,12 @@ its peak includes the JIT compiler's memory, which
 case (a least-squares line through its rungs) is printed too, against the estimate's.
 
 The frames of a long run add the netCDF chunk cache on top (up to 64 MiB per per-frame
-variable, :func:`solver.memory_estimate.history_cache_bytes`); ``--frames N`` writes N frames at
-the largest rung of the first case to measure it (a longer run).
+variable, :func:`solver.memory_estimate.history_cache_bytes`); ``--frames N`` adds a rung
+that writes N frames at the largest spacing of each case (N times longer).
+``--from-csv FILE`` runs nothing: it puts today's estimate beside the peaks of an earlier
+``--out`` CSV (for a change of the estimate's constants).
+
+    python benchmarks/preflight_memory.py --from-csv preflight_memory.csv --out again
 
 Results: docs/performance.md, *Memory estimate*.
 """

@@ -136,24 +136,25 @@ def _check_particles(scene, size: RunSize, where) -> None:
     if size.memory_bytes <= available:
         return
     fits = finest_spacing(scene, available)
-    hint = (f"expected spacing >= {fits!r} (the finest that fits: --set spacing={fits!r})"
-            if fits is not None else "no spacing fits: expected more free memory")
+    larger = (f"spacing >= {fits!r} (the finest that fits: --set spacing={fits!r})"
+              if fits is not None else None)
     need = (f"needing about {_gib(size.memory_bytes)} of memory at its peak "
             f"(solver.memory_estimate); {_gib(available)} are available")
-    cell_bytes = size.cells * BYTES_PER_CELL
-    if cell_bytes < float(size.particles) * bytes_per_particle(scene):
+    if size.cells * BYTES_PER_CELL < float(size.particles) * bytes_per_particle(scene):
+        hint = f"expected {larger}" if larger else "no spacing fits: expected more free memory"
         raise _problem(where, "spacing", f"{scene.spacing!r} gives about {size.particles:.3g} "
                        f"particles, {need}: {hint}")
     raise _problem(where, "domain", f"the domain at spacing {scene.spacing!r} needs "
                    f"{size.cells:.3g} neighbour-search cells, {need}: expected a smaller "
-                   f"domain (domain.lower/upper) or {hint[len('expected '):]}")
+                   "domain (domain.lower/upper)" + (f" or {larger}" if larger else ""))
 
 
 def finest_spacing(scene, available: float) -> float | None:
-    """The smallest ``spacing`` (3 significant digits, rounded up) whose estimated memory
-    fits in ``available`` bytes, the scene otherwise unchanged; None if none does (the
-    baseline alone is larger). The estimate falls as the spacing grows (fewer particles,
-    fewer and larger cells), so a bisection on it finds the boundary."""
+    """The smallest ``spacing`` whose estimated memory fits in ``available`` bytes, the
+    scene otherwise unchanged: rounded up to 3 significant digits, or, with a periodic
+    axis, to a divisor of its length; None if none fits (the baseline alone is larger).
+    The estimate falls as the spacing grows (fewer particles, fewer and larger cells), so
+    a bisection on it finds the boundary."""
     def fits(spacing):
         trial = dataclasses.replace(scene, spacing=spacing)
         return estimate(trial).memory_bytes <= available

@@ -33,6 +33,7 @@ extensions = [
     "sphinx.ext.intersphinx",
     "numpydoc",
     "scene_reference",              # docs/_ext/scene_reference.py: the scene key reference
+    "notebook_figures",             # docs/_ext/notebook_figures.py: the notebooks' figures
 ]
 
 # Pages are Markdown; the notebooks are symlinked in from notebooks/ (docs/notebooks).
@@ -96,4 +97,7 @@ html_theme_options = {
     "secondary_sidebar_items": ["page-toc"],
     "footer_start": ["copyright"],
 }
-html_static_path = []
+html_static_path = ["_static"]
+html_css_files = ["flowstruct.css"]
+# Only the API reference has sub-pages to navigate; elsewhere the left column is empty.
+html_sidebars = {"[!a]**": []}   # every page but api/**

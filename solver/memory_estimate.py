@@ -33,7 +33,7 @@ from .core.neighbours import REACH, VERLET_SKIN
 #: cache), rounded up: 2D and 3D, every scheme (docs/performance.md, *Memory estimate*).
 BASELINE_BYTES = 400 * 2**20
 #: Safety margin over the count of the arrays. The count alone is above the measured
-#: memory per particle in every case measured (0.68-0.91 of it over the ladder, 0.97 for
+#: memory per particle in every case measured (0.71-0.95 of it over the ladder, 0.97 for
 #: a 3D fluid particle: not every transient counted is alive at the peak, and the list
 #: rows of walls that stay dry are never touched); the margin covers what was not measured.
 MEMORY_MARGIN = 1.15
@@ -93,12 +93,14 @@ def _scheme_values(scene) -> int:
 
 
 def bytes_per_fluid_particle(scene) -> int:
-    """Memory per fluid particle besides :func:`bytes_per_particle`: the force pass's
-    :data:`~solver.backends.cpu.PAIR_BLOCKS` layers of acceleration, XSPH and density
-    (and the density rate under the delta scheme), and the energy budget's float64 copies
-    of mass, position, velocity and density."""
+    """Memory per fluid particle besides :func:`bytes_per_particle`: the energy budget's
+    float64 copies of mass, position, velocity and density, and the force pass's
+    :data:`~solver.backends.cpu.PAIR_BLOCKS` layers of acceleration and XSPH with the
+    summation density's (paper) or the density rate's (delta). The corrected scheme
+    allocates those layers but never writes them, and memory never written is not
+    resident (the layers are ``np.zeros``: pages mapped on first touch)."""
     dim, item = scene.dimension, item_size(scene)
-    per_layer = 2 * dim + 1 + (scene.numerics.scheme == "delta")
+    per_layer = 0 if scene.numerics.scheme == "corrected" else 2 * dim + 1
     return PAIR_BLOCKS * per_layer * item + 8 * (2 * dim + 2)
 
 

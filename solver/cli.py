@@ -25,8 +25,8 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
                         help="CPU threads (default: all cores; 1 to this machine's cores, "
                              "NUMBA_NUM_THREADS)")
     parser.add_argument("--summary-json", metavar="FILE",
-                        help="also write the run summary as JSON (refused if it exists, "
-                             "without --overwrite, or is FILE.nc or the scene)")
+                        help="also write the run summary as JSON (an existing FILE is "
+                             "refused without --overwrite; never FILE.nc or the scene)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--resume", action="store_true",
                         help="continue FILE.nc from its last frame to end_time (e.g. with "

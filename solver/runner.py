@@ -387,7 +387,8 @@ class _Report:
         self.summary = loop.summary(out, self.options.backend, output.frames_written, wall0,
                                     compile_seconds, nthreads)
         if exc is not None:
-            exc.summary = self.summary
+            with contextlib.suppress(AttributeError):  # an exception without a __dict__
+                exc.summary = self.summary
         if self.options.summary_json is not None:
             self.summary.to_json(self.options.summary_json)
         return False

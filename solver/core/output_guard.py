@@ -27,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import tempfile
 from pathlib import Path
 
 #: Below this many free bytes on an output's file system, a netCDF/HDF5 write error is
@@ -151,16 +152,25 @@ def check_folder(folder, label="") -> Path:
     if folder.exists() and not folder.is_dir():
         raise OutputNotFolderError(errno.ENOTDIR, f"{_named(label, folder)} is a file: "
                                                 "expected a folder")
-    existing = folder.absolute()
+    _check_writable(folder, _named(label, folder))
+    return folder
+
+
+def _check_writable(folder, named) -> None:
+    """The nearest existing ancestor of ``folder`` is a folder where a file can be made:
+    tried with a hidden folder made and removed at once (``os.access`` says yes to root
+    even in /proc or on a read-only bind)."""
+    existing = Path(folder).absolute()
     while not existing.exists() and existing != existing.parent:
         existing = existing.parent
     if not existing.is_dir():
-        raise OutputNotFolderError(errno.ENOTDIR, f"cannot write {_named(label, folder)}: "
-                                                f"{existing} is not a folder")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise OutputFolderError(errno.EACCES, f"cannot write {_named(label, folder)}: folder "
-                                              f"{existing} is not writable")
-    return folder
+        raise OutputNotFolderError(errno.ENOTDIR, f"cannot write {named}: {existing} is not "
+                                                  "a folder")
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".write-probe-", dir=existing))
+    except OSError as err:
+        raise OutputFolderError(errno.EACCES, f"cannot write {named}: folder {existing} is "
+                                              f"not writable ({err.strerror or err})") from err
 
 
 def check_outputs(outputs, inputs=(), *, overwrite=False, may_exist=(),
@@ -182,10 +192,10 @@ def check_outputs(outputs, inputs=(), *, overwrite=False, may_exist=(),
 
     Raises
     ------
-    OutputAliasError (a ValueError), OutputIsFolderError, OutputNotFolderError,
-    OutputFolderError, OutputBusyError, OutputExistsError
-        Each an :class:`OutputRefused` (an OSError, but the alias error) with one line
-        naming the path.
+    OutputAliasError, OutputIsFolderError, OutputNotFolderError, OutputFolderError,
+    OutputBusyError, OutputExistsError
+        Each an :class:`OutputRefused` (an OSError; the alias error also a ValueError)
+        with one line naming the path.
     """
     outs, ins = _labelled(outputs), _labelled(inputs)
     for k, (label, out) in enumerate(outs):
@@ -199,9 +209,12 @@ def check_outputs(outputs, inputs=(), *, overwrite=False, may_exist=(),
                 raise OutputAliasError(errno.EEXIST, f"{_named(label, out)}: is also the "
                                        f"output {_named(other_label, other)}; refusing to "
                                        "write two outputs to one file (choose another path)")
-    allowed = [Path(p) for p in may_exist]
+    allowed, folders = [Path(p) for p in may_exist], set()
     for label, out in outs:
         _check_one(label, out, overwrite or any(same_file(out, p) for p in allowed), hint)
+        if out.parent.absolute() not in folders:  # once per folder (a VTK series: many)
+            _check_writable(out.parent, _named(label, out))
+            folders.add(out.parent.absolute())
     return [out for _, out in outs]
 
 
@@ -212,7 +225,6 @@ def _check_one(label, out, overwrite, hint):
     if out.parent.exists() and not out.parent.is_dir():
         raise OutputNotFolderError(errno.ENOTDIR, f"cannot write {_named(label, out)}: "
                                                   f"{out.parent} is not a folder")
-    check_folder(out.parent)
     busy = busy_error(out, "wait for it to end or choose another path")
     if busy is not None:
         raise busy

@@ -94,6 +94,10 @@ def test_a_folder_or_a_file_in_the_way_is_refused(tmp_path):
     with pytest.raises(NotADirectoryError, match="is not a folder"):
         check_outputs([tmp_path / "f" / "a.nc"])
     assert check_outputs([tmp_path / "new" / "deeper" / "a.nc"])  # created when written
+    if os.path.isdir("/proc/self"):  # os.access says "writable" to root here; a probe not
+        with pytest.raises(PermissionError, match="folder /proc is not writable"):
+            check_outputs(["/proc/no/such/summary.json"])
+    assert _hidden(tmp_path) == []  # the probe folder is gone
 
 
 def test_an_atomic_write_that_fails_leaves_the_old_file_and_no_other(tmp_path):

@@ -29,9 +29,10 @@ from .core.history import CHUNK_PARTICLES
 from .core.kernels import SUPPORT
 from .core.neighbours import REACH, VERLET_SKIN
 
-#: Peak resident memory of the smallest runs with numba compiling every pass (an empty
-#: cache), rounded up: 2D and 3D, every scheme (docs/performance.md, *Memory estimate*).
-BASELINE_BYTES = 400 * 2**20
+#: The process before its particles, numba compiling every pass (an empty cache): the
+#: largest zero-particle intercept of the cold runs measured, 391 MB (the corrected scheme
+#: with shifting), times the margin, rounded up (docs/performance.md, *Memory estimate*).
+BASELINE_BYTES = 450 * 2**20
 #: Safety margin over the count of the arrays. The count alone is above the measured
 #: memory per particle in every case measured (0.71-0.95 of it over the ladder, 0.97 for
 #: a 3D fluid particle: not every transient counted is alive at the peak, and the list

@@ -22,7 +22,7 @@ except PackageNotFoundError:  # running from a source tree that is not installed
 # as ``solver.core.schema`` (flowstruct's reader does) does not import the whole solver.
 _LAZY = {
     "load_scene": "scene", "list_scenes": "scene", "Scene": "scene", "SceneError": "scene",
-    "scene_from_toml": "scene", "parse_override": "scene",
+    "scene_from_toml": "scene", "parse_override": "scene", "inlet_close_time": "inlet",
     "run": "runner", "RunSummary": "runner", "SimulationError": "integrator",
     "main": "cli", "exit_process": "cli",
     # The output guard of every command (solver.core.output_guard; flowstruct imports it
@@ -53,6 +53,7 @@ __all__ = [
     "atomic_output",
     "check_outputs",
     "exit_process",
+    "inlet_close_time",
     "list_scenes",
     "load_scene",
     "main",

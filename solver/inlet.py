@@ -35,6 +35,7 @@ import numpy as np
 
 from .core.kernels import lattice_volume
 from .core.schema import KIND_FLUID, KIND_INLET
+from .geometry import build_particles
 
 #: Relative tolerance on the layer schedule (``speed t`` against multiples of ``dx``).
 _SCHEDULE_TOL = 1e-9
@@ -213,6 +214,42 @@ class Inlet:
                  else "the end of the run")
         return (f"inlet: {self.per_layer} particles per layer, {self.layers} layers "
                 f"({self.capacity} particles), {spec.speed:g} m/s, closes at {close}")
+
+
+def inlet_close_time(scene) -> float | None:
+    """When a scene's inlet closes [s], known before the run (docs/method.md §6).
+
+    The paper's Test Case I (section III-C) analyses the frames right after the jet that
+    fills its vessel stops; the schedule depends on the scene alone (``speed``, ``dx`` and
+    the fluid the scene starts with), not on the flow, so the time is known without running.
+
+    Parameters
+    ----------
+    scene : solver.Scene
+        A loaded scene with an ``[inlet]`` (:func:`solver.load_scene`).
+
+    Returns
+    -------
+    float or None
+        The inlet's ``close_time``; for a ``close_level``, the time its last layer enters,
+        ``(layers - L) dx / speed`` (:attr:`Inlet.closing_time`); None for an inlet open to
+        the end of the run. The run closes it at the end of the first step at or after
+        this time.
+
+    Raises
+    ------
+    ValueError
+        The scene has no ``[inlet]``.
+    """
+    if scene.inlet is None:
+        raise ValueError(f"scene {scene.name!r} has no [inlet] table, so no inlet closing "
+                         "time; expected a scene with an inlet")
+    if scene.inlet.close_level is None:
+        return scene.inlet.close_time  # no fill level: the particles are not needed
+    # The fill level counts the fluid the scene starts with, as the run does.
+    particles = build_particles(scene)
+    fluid_mass = float(np.sum(particles.mass[particles.kind == KIND_FLUID]))
+    return Inlet(scene, first_id=particles.id.size, initial_fluid_mass=fluid_mass).closing_time
 
 
 class InletStage:

@@ -237,3 +237,37 @@ def test_inlet_stage_reserves_every_particle_it_will_inject(tmp_path):
     assert np.all(table.mass[len(particles):] == inlet.particle_mass)
     assert inlet.created == min(inlet.buffer_layers, inlet.layers)
     assert "still open" in stage.report(None)
+
+
+def test_inlet_close_time_is_the_fill_level_the_run_closes_on(filled):
+    """solver.inlet_close_time, public: the time the notebooks read before running."""
+    scene, ds, summary = filled
+    assert "inlet_close_time" in solver.__all__
+    t_close = solver.inlet_close_time(scene)
+    # Mass balance, from the history rather than the schedule: the particles born by
+    # t_close (the first frame at or after it) make the water stand 0.2 m high at rest on
+    # the 1 m floor, to within one layer (4 particles of rho0 dx^2 each).
+    def level(t):
+        frame = ds.sel(time=t, method="bfill")
+        exists = np.isfinite(frame.position.values[:, 0]) & (frame.kind.values == 0)
+        return float(frame.mass.values[exists].sum()) / scene.fluid.rho0 / 1.0
+
+    layer = 4 * scene.spacing**2
+    assert 0.2 <= level(t_close) < 0.2 + layer * (1 + 1e-6)
+    # One layer earlier (one frame: output_interval = dx / speed) it is not yet full.
+    assert level(t_close - scene.spacing / scene.inlet.speed) < 0.2
+    # The schedule's times are whole layers: speed t / dx is an integer.
+    steps = t_close * scene.inlet.speed / scene.spacing
+    assert steps == pytest.approx(round(steps), abs=1e-9)
+    # The run closes the inlet at the end of the first step at or after it (steps are
+    # well under 0.02 s here).
+    closed_at = float(summary.message.split("closed at t = ")[1].split(" s")[0])
+    assert t_close <= closed_at < t_close + 0.02
+
+
+def test_inlet_close_time_of_timed_open_and_no_inlet(tmp_path):
+    assert solver.inlet_close_time(_scene(tmp_path, close="close_time = 0.12",
+                                          name="timed")) == 0.12
+    assert solver.inlet_close_time(_scene(tmp_path, close="", name="open")) is None
+    with pytest.raises(ValueError, match=r"scene 'still_water_2d' has no \[inlet\]"):
+        solver.inlet_close_time(solver.load_scene("still_water_2d", spacing=0.1))

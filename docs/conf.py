@@ -16,12 +16,13 @@ sys.path.insert(0, str(DOCS.parent))    # the packages, when not installed
 
 project = "flowstruct"
 author = "the flowstruct developers"
-copyright = "2026, the flowstruct developers"  # noqa: A001 (Sphinx's name)
-try:
-    from importlib.metadata import version as _version
+copyright = "2026, the flowstruct developers"
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as _version
 
+try:
     release = _version("flowstruct")
-except Exception:  # a source tree that is not installed
+except PackageNotFoundError:  # a source tree that is not installed
     release = "0.1.0"
 version = release
 

@@ -19,6 +19,7 @@ in :data:`README_SKIPS` (the README carries no markers).
 from __future__ import annotations
 
 import glob
+import itertools
 import re
 import shlex
 import shutil
@@ -140,7 +141,7 @@ def tiny_argv(argv: list[str]) -> list[str]:
     if len(argv) < 2 or argv[0] not in ("run", "sweep") or argv[1] not in TINY:
         return argv
     given = {}
-    for flag, value in zip(argv, argv[1:]):
+    for flag, value in itertools.pairwise(argv):
         if flag == "--set" and "=" in value:
             key, _, raw = value.partition("=")
             given[key] = raw
@@ -248,7 +249,7 @@ def test_markers_are_read():
     argvs = [a for b in runnable for a in commands_of(b.text)]
     assert ["run", "dam_break_3d"] == argvs[0][:2]
     def effective(argv):
-        return dict(v.split("=") for f, v in zip(argv, argv[1:]) if f == "--set")
+        return dict(v.split("=") for f, v in itertools.pairwise(argv) if f == "--set")
 
     assert effective(tiny_argv(["run", "dam_break_3d", "--set", "spacing=0.05"])) == {
         "spacing": "0.15", "end_time": "0.1", "output_interval": "0.05"}
@@ -263,8 +264,8 @@ def test_every_public_name_is_in_the_api_reference():
     import solver
 
     text = (ROOT / "docs" / "api" / "flowstruct.md").read_text()
-    listed = set(re.findall(r"^   (\w+)$", text, re.M))
+    listed = set(re.findall(r"^   (\w+)$", text, re.MULTILINE))
     assert set(flowstruct.__all__) <= listed, set(flowstruct.__all__) - listed
     text = (ROOT / "docs" / "api" / "solver.md").read_text()
-    listed = set(re.findall(r"^   (\w+)$", text, re.M))
+    listed = set(re.findall(r"^   (\w+)$", text, re.MULTILINE))
     assert set(solver.__all__) - {"__version__"} <= listed

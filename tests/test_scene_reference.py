@@ -121,7 +121,7 @@ def test_units_come_from_the_phrases(page):
 def test_every_cross_key_check_is_listed(page):
     called = set(re.findall(r"(_check_\w+)\(", inspect.getsource(checks.check_scene)))
     called |= {"check_inlet_values", "check_tracer_values"}
-    listed = set(re.findall(r"\(`(\w+)`\)$", page, re.M))
+    listed = set(re.findall(r"\(`(\w+)`\)$", page, re.MULTILINE))
     assert called == listed
     for name in called:
         assert getattr(checks, name).__doc__, f"solver/scene/checks.py: {name} has no docstring"
@@ -130,7 +130,7 @@ def test_every_cross_key_check_is_listed(page):
 def test_the_generated_page_is_not_committed():
     """It is written at build time; a committed copy could go stale unseen."""
     out = subprocess.run(["git", "check-ignore", "-q", "docs/reference/scene_keys.md"],
-                         cwd=ROOT, capture_output=True)
+                         cwd=ROOT, capture_output=True, check=False)
     if out.returncode == 128:
         pytest.skip("not a git checkout")
     assert out.returncode == 0, "docs/reference/scene_keys.md must be git-ignored (generated)"

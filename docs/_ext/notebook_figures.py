@@ -14,6 +14,7 @@ the build on a missing image::
 from __future__ import annotations
 
 from pathlib import Path
+from typing import ClassVar
 
 from docutils import nodes
 from docutils.parsers.rst import Directive, directives
@@ -26,7 +27,7 @@ class NotebookFigure(Directive):
 
     required_arguments = 1
     has_content = True
-    option_spec = {"width": directives.unchanged}
+    option_spec: ClassVar[dict] = {"width": directives.unchanged}
 
     def run(self):
         path = NOTEBOOKS / self.arguments[0]

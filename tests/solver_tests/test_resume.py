@@ -1,5 +1,7 @@
 """--resume (solver.resume): a history continued from its last frame has the frames of the
-uninterrupted run, to 1e-9 of the spacing; what cannot be resumed is refused before any work.
+uninterrupted run, bit for bit (to 1e-9 of the spacing where the resumed run is another
+backend's); what cannot be resumed is refused before any work. test_resume_exact.py resumes
+1, 5 and 50 frames and after kills, per scheme and backend.
 """
 
 from __future__ import annotations
@@ -30,14 +32,15 @@ core = [0.5, 0.5]
 """
 
 
-def _assert_same_frames(full, resumed, spacing):
+def _assert_same_frames(full, resumed, spacing, tolerance=0.0):
+    """Positions and velocities equal to ``tolerance`` x ``spacing`` (0: bitwise)."""
     a, b = open_history(full), open_history(resumed)
     assert a.sizes == b.sizes
     np.testing.assert_array_equal(a.time.values, b.time.values)
     for name in ("position", "velocity"):
         diff = np.abs(a[name].values - b[name].values)
         assert np.isnan(a[name].values).sum() == np.isnan(b[name].values).sum(), name
-        assert np.nanmax(diff) <= 1e-9 * spacing, name
+        assert np.nanmax(diff) <= tolerance * spacing, name
     np.testing.assert_array_equal(a.kind.values, b.kind.values)
 
 
@@ -138,7 +141,7 @@ def test_resumed_delta_scheme_equals_the_uninterrupted_run(tmp_path):
     full, resumed = _resume_in_two(scene_of, tmp_path, 0.04, 0.08)
     _assert_same_frames(full, resumed, SPACING)
     a, b = open_history(full), open_history(resumed)
-    assert np.nanmax(np.abs(a.density.values - b.density.values)) <= 1e-9 * 1000.0
+    np.testing.assert_array_equal(a.density.values, b.density.values)
 
 
 def test_a_float32_output_of_a_float64_run_is_refused(tmp_path):
@@ -196,4 +199,4 @@ def test_resumed_cuda_run_equals_the_uninterrupted_run(tmp_path):
     proc = subprocess.run([sys.executable, "-c", CUDA_RESUME, str(resumed), json.dumps(CUDA_SCENE)],
                           check=False, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    _assert_same_frames(full, resumed, 0.125)
+    _assert_same_frames(full, resumed, 0.125, tolerance=1e-9)

@@ -29,7 +29,6 @@ import dataclasses
 import datetime
 import importlib.metadata
 import os
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -369,8 +368,9 @@ def reduce_histories(paths, eps_A=(0.0, 0.25, 0.5), *, method="corrected", frame
     client : distributed.Client, optional
         Compute on this client's cluster; default dask's threaded scheduler.
     progress : bool, default True
-        A progress bar over the frames (tqdm, on stderr; threaded scheduler) or
-        :func:`distributed.progress` (with a client).
+        The progress on stderr over the frames (threaded scheduler) or over the tasks
+        (with a client): tqdm on a terminal, a plain line every 10% or 30 s in a log
+        (:func:`solver.core.progress.progress_bar`).
     numba_threads : int, optional
         numba threads inside each task (e.g. 1 for single-threaded distributed workers).
     num_workers : int, optional
@@ -418,10 +418,7 @@ def reduce_histories(paths, eps_A=(0.0, 0.25, 0.5), *, method="corrected", frame
         if client is not None:
             futures = client.compute(totals)
             if progress:
-                from distributed import progress as dist_progress
-
-                dist_progress(futures)
-                print(file=sys.stderr)
+                _client_progress(futures)
             results = client.gather(futures)
         else:
             results = _compute_threaded(totals, n_frames, num_workers, progress)
@@ -452,7 +449,8 @@ def _compute_threaded(totals, n_frames, num_workers, progress):
         pool.shutdown(wait=True, cancel_futures=True)
 
 class _FrameBar:
-    """A tqdm bar over the frame tasks of the threaded scheduler (a dask callback)."""
+    """The progress over the frame tasks of the threaded scheduler (a dask callback):
+    :func:`solver.core.progress.progress_bar`, tqdm on a terminal, plain lines in a log."""
 
     def __init__(self, total, enabled):
         self.total, self.enabled = total, enabled
@@ -461,9 +459,10 @@ class _FrameBar:
         if not self.enabled:
             return self
         from dask.callbacks import Callback
-        from tqdm.auto import tqdm
 
-        bar = tqdm(total=self.total, unit="frame", desc="Q-R PDFs", file=sys.stderr)
+        from solver.core.progress import progress_bar
+
+        bar = progress_bar(self.total, "Q-R PDFs", "frame")
 
         def posttask(key, result, dsk, state, worker_id):
             name = key[0] if isinstance(key, tuple) else key
@@ -480,6 +479,30 @@ class _FrameBar:
             self.callback.__exit__(*exc)
             self.bar.close()
         return False
+
+
+def _client_progress(futures):
+    """Wait for ``futures`` on a dask.distributed cluster, showing the progress over all
+    their tasks (the frames and the merges) through
+    :func:`solver.core.progress.progress_bar`: distributed's own text bar writes carriage
+    returns to stdout, which would mix with the command's output and pile up in a log."""
+    from distributed.diagnostics.progressbar import TextProgressBar
+
+    from solver.core.progress import progress_bar
+
+    class _Bar(TextProgressBar):
+        reporter = None  # made at the first report, which gives the number of tasks
+
+        def _draw_bar(self, remaining, all, **kwargs):
+            if self.reporter is None:
+                self.reporter = progress_bar(all, "Q-R PDFs", "task")
+            self.reporter.update(all - remaining - self.reporter.n)
+
+        def _draw_stop(self, **kwargs):
+            if self.reporter is not None:
+                self.reporter.close()
+
+    _Bar(futures)  # blocks until every future is done (or one fails)
 
 
 def _assemble(infos, results, chain, frames, time_range):

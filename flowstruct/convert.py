@@ -25,6 +25,7 @@ import numpy as np
 
 from solver.core import schema
 from solver.core.history import HistoryWriter
+from solver.core.progress import progress_bar
 
 from .readers.detect import code_version
 
@@ -103,13 +104,15 @@ def _extent(lower, upper, position):
 def _write(ds, path, attrs, static_kinds, names):
     """Write every frame (``static_kinds``: boundary particles stored once); raise
     :class:`_Moved` where a static particle moves. ``names``: the file's title, source
-    and compression. Returns the domain's corners."""
+    and compression, ``progress``: whether to show the frames written
+    (:func:`solver.core.progress.progress_bar`). Returns the domain's corners."""
     dimension = int(attrs["dimension"])
     kind = np.asarray(ds["kind"].values)
     static = np.isin(kind, static_kinds)
     lower, upper = np.full(dimension, np.inf), np.full(dimension, -np.inf)
     first_static = None
-    with HistoryWriter(path, particle_id=np.asarray(ds["particle"].values, dtype=np.int64),
+    bar = progress_bar(ds.sizes["time"], "convert", "frame", enabled=names["progress"])
+    with bar, HistoryWriter(path, particle_id=np.asarray(ds["particle"].values, dtype=np.int64),
                        mass=ds["mass"].values, kind=kind, dimension=dimension, attrs=attrs,
                        title=names["title"], dtype="float64", static_kinds=static_kinds,
                        compression=names["compression"]) as writer:
@@ -130,6 +133,7 @@ def _write(ds, path, attrs, static_kinds, names):
             writer.write_frame(float(frame["time"]), position, velocity,
                                frame["density"].values, frame["pressure"].values,
                                exists=exists)
+            bar.update(1)
         # Not the solver's source line (the writer's): checks.SOLVER_SOURCE promises a
         # domain the particles stay in, which another code's run never declared.
         extent = {} if names["domain_given"] else {"domain_lower": lower,
@@ -138,7 +142,7 @@ def _write(ds, path, attrs, static_kinds, names):
     return lower, upper
 
 
-def write_history(ds, out, *, compression="zlib"):
+def write_history(ds, out, *, compression="zlib", progress=False):
     """Write a reader's Dataset (any ``open_history``-shaped Dataset) as a history file.
 
     Parameters
@@ -149,6 +153,10 @@ def write_history(ds, out, *, compression="zlib"):
         The history to write (replaced if it exists: the caller guards it).
     compression : {"zlib", "zstd", None}
         As :class:`solver.core.history.HistoryWriter`.
+    progress : bool, default False
+        The frames written, on stderr: tqdm on a terminal, a plain line every 10% or 30 s
+        in a log (:func:`solver.core.progress.progress_bar`; ``flowstruct convert`` shows
+        it unless ``--no-progress``).
 
     Returns
     -------
@@ -168,7 +176,8 @@ def write_history(ds, out, *, compression="zlib"):
     names = {"title": f"{attrs['code']} run {attrs['scene']}",
              "source": f"{attrs['code']} output {origin}, converted to a particle history "
                        "by flowstruct convert", "compression": compression,
-             "domain_given": "domain_lower" in ds.attrs and "domain_upper" in ds.attrs}
+             "domain_given": "domain_lower" in ds.attrs and "domain_upper" in ds.attrs,
+             "progress": progress}
     attrs["converted_from"] = str(origin)
     attrs["source_format"] = fmt
     for static_kinds in (schema.STATIC_KINDS, ()):
@@ -180,14 +189,15 @@ def write_history(ds, out, *, compression="zlib"):
     return out
 
 
-def convert(inputs, out, *, format=None, compression="zlib", **reader_options):
+def convert(inputs, out, *, format=None, compression="zlib", progress=False,
+            **reader_options):
     """Open any particle output and write it as a history: :func:`write_history` of
     :func:`flowstruct.open_history` ``(inputs, chunks={"time": 1}, format=...,
-    **reader_options)``. Returns ``out``."""
+    **reader_options)``; ``progress`` as for :func:`write_history`. Returns ``out``."""
     from .io import open_history
 
     ds = open_history(inputs, chunks={"time": 1}, format=format, **reader_options)
     try:
-        return write_history(ds, out, compression=compression)
+        return write_history(ds, out, compression=compression, progress=progress)
     finally:
         ds.close()

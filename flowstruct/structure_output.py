@@ -11,6 +11,7 @@ import numpy as np
 import xarray as xr
 
 from solver.core.output_guard import atomic_output
+from solver.core.progress import progress_bar
 
 from .structure_labels import _vgt, label_structures
 from .structure_properties import structure_properties
@@ -19,15 +20,16 @@ from .structure_tracks import track_structures
 
 def _per_frame(ds, kind, options):
     """Labels and properties frame by frame: each frame's VGT is estimated once and serves
-    the classification, the sense of rotation and the measurements."""
+    the classification, the sense of rotation and the measurements. ``options["progress"]``:
+    show the frames done (:func:`solver.core.progress.progress_bar`)."""
     labels, props = [], []
-    for t in range(ds.sizes["time"]):
-        frame = ds.isel(time=[t]).load()
-        A = _vgt(frame, options["eps_A"], options["method"])
-        lab = label_structures(frame, kind, eps_A=options["eps_A"], method=options["method"],
-                               vgt=A, min_particles=options["min_particles"]).compute()
-        labels.append(lab)
-        props.append(structure_properties(frame, lab, vgt=A))
+    bar = progress_bar(ds.sizes["time"], "structures", "frame", enabled=options["progress"])
+    with bar:
+        for t in range(ds.sizes["time"]):
+            labels_t, props_t = _one_frame(ds.isel(time=[t]).load(), kind, options)
+            labels.append(labels_t)
+            props.append(props_t)
+            bar.update(1)
     labels = xr.concat(labels, dim="time")
     props = xr.concat(props, dim="time", join="outer", data_vars="all",
                       combine_attrs="override")
@@ -37,8 +39,17 @@ def _per_frame(ds, kind, options):
     return labels, props
 
 
+def _one_frame(frame, kind, options):
+    """(labels, properties) of one loaded frame, from one VGT estimate."""
+    A = _vgt(frame, options["eps_A"], options["method"])
+    lab = label_structures(frame, kind, eps_A=options["eps_A"], method=options["method"],
+                           vgt=A, min_particles=options["min_particles"]).compute()
+    return lab, structure_properties(frame, lab, vgt=A)
+
+
 def write_structures(history, out, kind="rotation", *, eps_A=0.5, method="corrected",
-                     min_particles=None, threshold=0.5, figure=True, overwrite=True):
+                     min_particles=None, threshold=0.5, figure=True, overwrite=True,
+                     progress=True):
     """Label, measure and track the structures of a history; write them to ``out``.
 
     Parameters
@@ -59,6 +70,9 @@ def write_structures(history, out, kind="rotation", *, eps_A=0.5, method="correc
         ``--overwrite``, default off there); without it an existing one is refused before
         any work (OutputExistsError). Neither may be the history (ValueError) or each
         other. Both are written atomically; a missing folder is created.
+    progress : bool
+        The frames labelled, on stderr: tqdm on a terminal, a plain line every 10% or 30 s
+        in a log (:func:`solver.core.progress.progress_bar`; ``--no-progress``).
 
     Returns
     -------
@@ -84,7 +98,8 @@ def write_structures(history, out, kind="rotation", *, eps_A=0.5, method="correc
 
         check_dataset(history)  # what open_history checks in a file (flowstruct.checks)
     ds = history if isinstance(history, xr.Dataset) else open_history(history, chunks={"time": 1})
-    options = {"eps_A": eps_A, "method": method, "min_particles": min_particles}
+    options = {"eps_A": eps_A, "method": method, "min_particles": min_particles,
+               "progress": progress}
     labels, props = _per_frame(ds, kind, options)
     tracks = track_structures(ds, labels, threshold=threshold)
     # "override": each variable keeps its own attributes ("drop" would drop those too).

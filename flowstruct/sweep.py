@@ -23,7 +23,6 @@ from __future__ import annotations
 import itertools
 import os
 import re
-import sys
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -158,7 +157,8 @@ def run_sweep(scene, params, out_dir, *, overrides=None, client=None, scheduler_
     memory_limit : str or float, default "auto"
         Memory limit of each local worker.
     progress : bool, default True
-        A progress bar over the runs (tqdm, stderr).
+        The progress over the runs on stderr (tqdm on a terminal, a plain line every 10%
+        or 30 s in a log: :func:`solver.core.progress.progress_bar`).
     overwrite : bool, default True
         Replace histories that exist (each when its run completes: one that does not
         leaves the old file and its own ``NAME.partial.nc`` beside it). Without it
@@ -274,11 +274,10 @@ def _run_jobs(client, jobs, how, progress, name):
     futures = [client.submit(_run_one, point, str(out), threads, labels, overwrite,
                              key=f"sweep-run-{i}", pure=False)
                for i, (point, out, labels) in enumerate(jobs)]
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
+    from solver.core.progress import progress_bar
 
-        bar = tqdm(total=len(futures), unit="run", desc=f"sweep {name}", file=sys.stderr)
+    # tqdm on a terminal, plain lines in a log (solver.core.progress), nothing without it
+    bar = progress_bar(len(futures), f"sweep {name}", "run", enabled=progress)
     results = {}
     for future in as_completed(futures):
         i = futures.index(future)
@@ -289,11 +288,9 @@ def _run_jobs(client, jobs, how, progress, name):
                 f.cancel()
             raise RuntimeError(f"sweep run {jobs[i][2]} -> {jobs[i][1]}: "
                                f"{type(err).__name__}: {err}") from err
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix_str(f"{jobs[i][1].name}: {results[i]['status']}")
-    if bar is not None:
-        bar.close()
+        bar.set_postfix_str(f"{jobs[i][1].name}: {results[i]['status']}")
+        bar.update(1)
+    bar.close()
     return [results[i] for i in range(len(jobs))]
 
 

@@ -489,6 +489,8 @@ class _StepLoop:
             self._write(output)
         else:
             self.last_written_step = stepper.step_count
+            if self.bar is not None:  # the simulated time already done counts as done
+                self.bar.update(stepper.time)
             stops = [t for t in stops if t > resumed_at + 1e-9 * max(1.0, resumed_at)]
         for t_next in stops:
             self._step_to(t_next, output, interrupted)
@@ -928,11 +930,15 @@ def _sigint_latch():
 
 
 def _progress_bar(progress, scene, end_time):
+    """The run's progress over simulated time (:func:`solver.core.progress.progress_bar`):
+    a tqdm bar on a terminal; plain lines every 10% or 30 s when stderr is a log (a CI job,
+    a batch system), where a carriage-return bar would pile hundreds of updates on one
+    line; None with ``--no-progress``."""
     if not progress:
         return None
-    from tqdm.auto import tqdm
+    from .core.progress import progress_bar
 
-    return tqdm(total=end_time, desc=scene.name, unit="s(sim)", dynamic_ncols=True,
-                bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.4g}/{total:.4g} s "
-                           "[{elapsed}<{remaining}] {postfix}",
-                disable=None if os.environ.get("CI") else False, mininterval=0.5)
+    return progress_bar(end_time, scene.name, "s(sim)", value_format="{:.4g}",
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.4g}/{total:.4g} s "
+                                   "[{elapsed}<{remaining}] {postfix}",
+                        mininterval=0.5)

@@ -19,6 +19,8 @@ def add_arguments(parser) -> None:
                         help="replace --out if it exists (without it, it is refused)")
     parser.add_argument("--compression", choices=["zlib", "zstd", "none"], default="zlib",
                         help="the history's compression filter (default zlib, as the solver's)")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress (by default: the frames written, on stderr)")
 
 
 def command(args) -> int:
@@ -36,7 +38,8 @@ def command(args) -> int:
     try:
         compression = None if args.compression == "none" else args.compression
         with atomic_output(args.out, overwrite=args.overwrite) as temporary:
-            write_history(ds, temporary, compression=compression)
+            write_history(ds, temporary, compression=compression,
+                          progress=not args.no_progress)
     finally:
         ds.close()
     print(f"{'history':18s} {args.out}")

@@ -32,6 +32,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--overwrite", action="store_true",
                         help="replace FILE.nc and FILE.png if they exist (without it they "
                              "are refused before any work)")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress (by default: the frames labelled, on stderr)")
 
 
 def command(args) -> int:
@@ -57,7 +59,7 @@ def command(args) -> int:
     written = write_structures(args.history, args.out, kind=args.kind, eps_A=args.eps_A,
                                method=args.method, min_particles=args.min_particles,
                                threshold=args.threshold, figure=not args.no_figure,
-                               overwrite=args.overwrite)
+                               overwrite=args.overwrite, progress=not args.no_progress)
     for name, path in written.items():
         if path is not None:
             print(f"{name:18s} {path}")

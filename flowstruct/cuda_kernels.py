@@ -3,8 +3,8 @@
 
 Used by ``flowstruct.velocity_gradient``, ``smooth_vgt`` and ``invariants`` with
 ``backend="cuda"``. The per-particle loop bodies are not transcribed here: they are the
-Python sources of :mod:`flowstruct.vgt_loops` (and the solver's ``kernel_shape``,
-``kernel_shape_dq_over_q``, ``minimum_image`` they call), recompiled with
+Python sources of :mod:`flowstruct.vgt_loops` (and the ``kernel_shape_any``,
+``kernel_shape_dq_over_q_any``, ``minimum_image`` of ``solver.core`` they call), recompiled with
 ``numba.cuda.jit(device=True)`` by :func:`solver.core.jit.cuda_device_functions`; the CPU
 prange loops of :mod:`flowstruct.vgt` call the same bodies, so both do the same operations
 in the same order. The kernels below are only the grid shells. The neighbour list comes

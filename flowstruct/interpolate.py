@@ -69,7 +69,7 @@ import numpy as np
 import xarray as xr
 
 from solver.core import schema
-from solver.core.kernels import KernelConstants, kernel_shape, kernel_shape_dq
+from solver.core.kernels import KernelConstants, kernel_shape_any, kernel_shape_dq_any
 from solver.core.neighbours import REACH, build_cells, make_grid, minimum_image
 
 from .vgt import _geometry, _labels, grid_bounds, wrap_into_period
@@ -142,11 +142,11 @@ def _add_particle(p, b, points, particles, kernel, box, sums, scratch):
     r = math.sqrt(r2)
     q = r * kernel.inv_h
     vb = particles.volume[b]
-    phi[0] = vb * kernel.w_factor * kernel_shape(kernel.kernel_id, q)
+    phi[0] = vb * kernel.w_factor * kernel_shape_any(kernel.kernel_id, q)
     # d W(x - x_b) / d x_k = dW/dr (x - x_b)_k / r = -dW/dr d_k / r
     g = 0.0
     if r > 0.0:
-        g = -vb * kernel.dw_factor * kernel_shape_dq(kernel.kernel_id, q) * kernel.h / r
+        g = -vb * kernel.dw_factor * kernel_shape_dq_any(kernel.kernel_id, q) * kernel.h / r
     row[0] = 1.0
     for k in range(dim):
         phi[1 + k] = g * d[k]

@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from solver.core.jit import sph_function
-from solver.core.kernels import KernelConstants, kernel_shape, kernel_shape_dq_over_q
+from solver.core.kernels import KernelConstants, kernel_shape_any, kernel_shape_dq_over_q_any
 from solver.core.neighbours import minimum_image
 from solver.core.schema import KIND_BOUNDARY, KIND_FLUID
 
@@ -189,7 +189,7 @@ def vgt_gradient_sums(a, pairs, velocity, use_boundary, sph):
             continue
         # grad_a W_ab = dW/dr (x_a - x_b) / r = dw_factor/h f'(q)/q (x_a - x_b): no division
         # per pair; weighted by the neighbour's volume.
-        g = volume[b] * dw_over_h * kernel_shape_dq_over_q(kernel_id, math.sqrt(r2) * inv_h)
+        g = volume[b] * dw_over_h * kernel_shape_dq_over_q_any(kernel_id, math.sqrt(r2) * inv_h)
         g0 = g * d0
         g1 = g * d1
         dv0 = velocity[b, 0] - va0
@@ -257,7 +257,7 @@ def vgt_smoothing_sums(a, old, usable, pairs):
             r2 += dk * dk
         if r2 >= support2:
             continue
-        w = volume[b] * kernel_shape(kernel_id, math.sqrt(r2) * inv_h)
+        w = volume[b] * kernel_shape_any(kernel_id, math.sqrt(r2) * inv_h)
         wsum += w
         s00 += w * old[b, 0, 0]
         s01 += w * old[b, 0, 1]

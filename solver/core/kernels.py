@@ -361,27 +361,26 @@ def other_shape_dq(kernel_id, q):
     return q * other_shape_dq_over_q(kernel_id, q)
 
 
-# -- dispatch on the kernel id
+# -- dispatch on the kernel id: the solver's two kernels, and every kernel
 
 
 @sph_function
 def kernel_shape(kernel_id, q):
-    """``f(q)`` of the kernel with id ``kernel_id`` (see ``KERNEL_IDS``, :func:`shape_id`)."""
+    """``f(q)`` of the solver's kernel with id ``kernel_id`` (``SOLVER_KERNELS``: 0 Wendland
+    C2, else the cubic spline). Its pair loops call these two-kernel forms, whose compiled
+    code is what it was before the other kernels came; :func:`kernel_shape_any` takes
+    every id."""
     if kernel_id == 0:
         return wendland_c2(q)
-    if kernel_id == 1:
-        return cubic_spline(q)
-    return other_shape(kernel_id, q)
+    return cubic_spline(q)
 
 
 @sph_function
 def kernel_shape_dq(kernel_id, q):
-    """``f'(q)`` of the kernel with id ``kernel_id`` (see ``KERNEL_IDS``, :func:`shape_id`)."""
+    """``f'(q)`` of the solver's kernel with id ``kernel_id`` (as :func:`kernel_shape`)."""
     if kernel_id == 0:
         return wendland_c2_dq(q)
-    if kernel_id == 1:
-        return cubic_spline_dq(q)
-    return other_shape_dq(kernel_id, q)
+    return cubic_spline_dq(q)
 
 
 @sph_function
@@ -407,12 +406,10 @@ def cubic_spline_dq_over_q(q):
 def kernel_shape_dq_over_q(kernel_id, q):
     """``f'(q) / q``, so that ``grad_a W_ab = dw_factor / h f'(q)/q (x_a - x_b)``
     needs no division by ``r`` per pair (Wendland C2's is a polynomial: 0.5 -> 0.42 s for
-    the VGT sums of 1M particles)."""
+    the VGT sums of 1M particles). The solver's kernels (as :func:`kernel_shape`)."""
     if kernel_id == 0:
         return wendland_c2_dq_over_q(q)
-    if kernel_id == 1:
-        return cubic_spline_dq_over_q(q)
-    return other_shape_dq_over_q(kernel_id, q)
+    return cubic_spline_dq_over_q(q)
 
 
 @sph_function
@@ -427,11 +424,49 @@ def wendland_c2_value_and_slope(q):
 def kernel_value_and_slope(kernel_id, q):
     """``(f(q), f'(q) / q)`` of the kernel with id ``kernel_id``: what a pair that needs
     both ``W`` and ``grad W`` (the force pass's XSPH and pressure terms) computes once.
-    ``grad_a W_ab = dw_factor / h f'(q)/q x_ab``, with no division by ``r``."""
+    ``grad_a W_ab = dw_factor / h f'(q)/q x_ab``, with no division by ``r``. The solver's
+    kernels (as :func:`kernel_shape`)."""
     if kernel_id == 0:
         return wendland_c2_value_and_slope(q)
+    return cubic_spline(q), cubic_spline_dq_over_q(q)
+
+
+@sph_function
+def kernel_shape_any(kernel_id, q):
+    """``f(q)`` of any kernel: ``kernel_id`` from :func:`shape_id` (``KernelConstants``).
+    What the analysis' pair loops call (flowstruct.vgt_loops, flowstruct.interpolate)."""
+    if kernel_id == 0:
+        return wendland_c2(q)
     if kernel_id == 1:
-        return cubic_spline(q), cubic_spline_dq_over_q(q)
+        return cubic_spline(q)
+    return other_shape(kernel_id, q)
+
+
+@sph_function
+def kernel_shape_dq_any(kernel_id, q):
+    """``f'(q)`` of any kernel (as :func:`kernel_shape_any`)."""
+    if kernel_id == 0:
+        return wendland_c2_dq(q)
+    if kernel_id == 1:
+        return cubic_spline_dq(q)
+    return other_shape_dq(kernel_id, q)
+
+
+@sph_function
+def kernel_shape_dq_over_q_any(kernel_id, q):
+    """``f'(q) / q`` of any kernel (as :func:`kernel_shape_any`), finite at ``q = 0``."""
+    if kernel_id == 0:
+        return wendland_c2_dq_over_q(q)
+    if kernel_id == 1:
+        return cubic_spline_dq_over_q(q)
+    return other_shape_dq_over_q(kernel_id, q)
+
+
+@sph_function
+def kernel_value_and_slope_any(kernel_id, q):
+    """``(f(q), f'(q) / q)`` of any kernel (as :func:`kernel_shape_any`)."""
+    if kernel_id < 2:
+        return kernel_value_and_slope(kernel_id, q)
     return other_shape(kernel_id, q), other_shape_dq_over_q(kernel_id, q)
 
 
@@ -477,7 +512,7 @@ class KernelConstants:
         import numpy as np
 
         q = np.asarray(r, dtype=float) / self.h
-        f = np.vectorize(lambda x: kernel_shape(self.kernel_id, x), otypes=[float])
+        f = np.vectorize(lambda x: kernel_shape_any(self.kernel_id, x), otypes=[float])
         return self.w_factor * f(q)
 
     def gradient_magnitude(self, r):
@@ -485,5 +520,5 @@ class KernelConstants:
         import numpy as np
 
         q = np.asarray(r, dtype=float) / self.h
-        f = np.vectorize(lambda x: kernel_shape_dq(self.kernel_id, x), otypes=[float])
+        f = np.vectorize(lambda x: kernel_shape_dq_any(self.kernel_id, x), otypes=[float])
         return self.dw_factor * f(q)

@@ -104,15 +104,15 @@ def test_gradient_over_q_matches_gradient(kernel, dim):
     # of max |f'|: the quintic spline's expanded form and its three brackets differ by the
     # brackets' cancellation, 405 eps) on (0, 1.25 x support], vanishes outside the
     # support, and is finite at q = 0, where it is the limit of f'(q)/q.
-    from solver.core.kernels import kernel_shape_dq, kernel_shape_dq_over_q
+    from solver.core.kernels import kernel_shape_dq_any, kernel_shape_dq_over_q_any
 
     kid = shape_id(kernel, dim)
     q = np.linspace(1e-6, 1.25 * RADIUS_SCALE[kernel], 5001)
-    over_q = np.array([kernel_shape_dq_over_q(kid, x) for x in q])
-    dq = np.array([kernel_shape_dq(kid, x) for x in q])
+    over_q = np.array([kernel_shape_dq_over_q_any(kid, x) for x in q])
+    dq = np.array([kernel_shape_dq_any(kid, x) for x in q])
     np.testing.assert_allclose(q * over_q, dq, rtol=1e-12, atol=1e-12 * np.abs(dq).max())
     assert np.all(over_q[q >= RADIUS_SCALE[kernel]] == 0.0)
-    at_zero = kernel_shape_dq_over_q(kid, 0.0)
+    at_zero = kernel_shape_dq_over_q_any(kid, 0.0)
     assert math.isfinite(at_zero)
     assert at_zero == pytest.approx(over_q[0], rel=1e-5)
 
@@ -123,15 +123,15 @@ def test_value_and_slope_is_the_shape_and_its_gradient_over_q(kernel, dim):
     # functions' f(q) and f'(q)/q on [0, 1.25 x support] to round-off (a product taken in
     # another order: a unit in the last place, 2.2e-16 relative), and 0 for both outside
     # the support (the branch-free Wendland form takes max(1 - q/2, 0) there).
-    from solver.core.kernels import kernel_shape, kernel_shape_dq_over_q, kernel_value_and_slope
+    from solver.core import kernels as K
 
     kid = shape_id(kernel, dim)
     scale = RADIUS_SCALE[kernel]
     q = np.linspace(0.0, 1.25 * scale, 2501)
-    both = np.array([kernel_value_and_slope(kid, x) for x in q])
-    np.testing.assert_allclose(both[:, 0], [kernel_shape(kid, x) for x in q],
+    both = np.array([K.kernel_value_and_slope_any(kid, x) for x in q])
+    np.testing.assert_allclose(both[:, 0], [K.kernel_shape_any(kid, x) for x in q],
                                rtol=1e-15, atol=0.0)
-    np.testing.assert_allclose(both[:, 1], [kernel_shape_dq_over_q(kid, x) for x in q],
+    np.testing.assert_allclose(both[:, 1], [K.kernel_shape_dq_over_q_any(kid, x) for x in q],
                                rtol=1e-15, atol=0.0)
     assert np.all(both[q >= scale] == 0.0)
     if kernel != "super_gaussian":  # negative beyond q^2 = 1 + d/2
@@ -182,3 +182,18 @@ def test_the_table_holds_every_pysph_kernel_and_the_solver_only_2h_ones():
     assert all(RADIUS_SCALE[k] == SUPPORT for k in SOLVER_KERNELS)
     # The existing ids are kept (compiled loops and cached code depend on them).
     assert KERNEL_IDS["wendland_c2"] == 0 and KERNEL_IDS["cubic_spline"] == 1
+
+
+@pytest.mark.parametrize("kernel", ["wendland_c2", "cubic_spline"])
+def test_the_solvers_two_kernel_forms_are_the_general_ones(kernel):
+    # The solver's pair loops call kernel_shape, kernel_shape_dq, kernel_shape_dq_over_q and
+    # kernel_value_and_slope (two kernels; their compiled code unchanged by the others);
+    # for its kernels they return the *_any forms' numbers exactly.
+    from solver.core import kernels as K
+
+    kid = K.KERNEL_IDS[kernel]
+    for x in np.linspace(0.0, 2.5, 1001):
+        assert K.kernel_shape(kid, x) == K.kernel_shape_any(kid, x)
+        assert K.kernel_shape_dq(kid, x) == K.kernel_shape_dq_any(kid, x)
+        assert K.kernel_shape_dq_over_q(kid, x) == K.kernel_shape_dq_over_q_any(kid, x)
+        assert K.kernel_value_and_slope(kid, x) == K.kernel_value_and_slope_any(kid, x)

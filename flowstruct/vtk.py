@@ -1,31 +1,33 @@
-"""VTK export for ParaView: one binary VTU point file per frame and a ``.pvd`` time series.
+"""VTK export for ParaView: compressed VTU point files per frame, the walls once, a ``.pvd``.
 
 :func:`export_vtk` writes every frame of a history (any Dataset shaped like
 :func:`flowstruct.open_history`'s, so also :func:`flowstruct.open_pysph` and
 :func:`flowstruct.open_dualsphysics` output) as a VTK XML UnstructuredGrid
-(``<stem>_NNNN.vtu``: the particles as vertex cells, data as raw appended binary,
-little-endian, UInt64 headers) plus ``<stem>.pvd``, the collection ParaView opens as one
-time series. Derived fields are computed on the way, frame by frame, with the chain of
-``flowstruct analyse`` (:mod:`flowstruct.analyse`): the VGT (eq. 27 or its corrected
-form), smoothed (eq. 28) and normalised (eq. 29), its invariants P, Q, R and Delta
-(eqs. 3-20) and the flow class (Fig. 9); vorticity is that of the unnormalised,
-unsmoothed VGT (s-1).
+(``<stem>_NNNN.vtu``: the particles as vertex cells, zlib-compressed appended binary in
+the history's precision, :mod:`flowstruct.vtu`) plus ``<stem>.pvd``, the collection
+ParaView opens as one time series. The static particles of a compact history (the walls,
+``static_kinds``, ``data_schema.md``) are written once, to ``<stem>_walls.vtu``, listed in
+the ``.pvd`` as a second part at every time. Derived fields are computed on the way, frame
+by frame, with the chain of ``flowstruct analyse`` (:mod:`flowstruct.analyse`): the VGT
+(eq. 27 or its corrected form), smoothed (eq. 28) and normalised (eq. 29), its invariants
+P, Q, R and Delta (eqs. 3-20) and the flow class (Fig. 9); vorticity is that of the
+unnormalised, unsmoothed VGT (s-1). See ``docs/method.md`` and ``docs/guide/paraview.md``.
 
-:func:`write_xdmf` writes an XDMF description beside a history so that ParaView's XDMF
-reader opens the netCDF-4 (HDF5) file itself, without a copy.
+:func:`write_xdmf` (:mod:`flowstruct.xdmf`) writes an XDMF description beside a history so
+that ParaView's XDMF reader opens the netCDF-4 (HDF5) file itself, without a copy;
+:func:`flowstruct.vtkhdf.write_vtkhdf` one VTKHDF time-series file.
 
-The writer is numpy and the standard library only; ``tests/flowstruct_tests/test_vtk.py`` reads the files
-back with meshio.
+The writers are numpy and the standard library only; ``tests/flowstruct_tests/test_vtk.py``
+and ``test_vtk_lean.py`` read the files back with meshio.
 """
 
 from __future__ import annotations
 
-import os
-import sys
-from pathlib import Path
-from xml.sax.saxutils import escape, quoteattr
-
 import numpy as np
+
+from .vtu import vector3 as _vector3  # noqa: F401  (the old private name)
+from .vtu import write_pvd, write_vtu  # noqa: F401  (public here since the first version)
+from .xdmf import write_xdmf  # noqa: F401  (public here since the first version)
 
 #: Fields --fields can name. Plain fields come from the history; the others are derived.
 PLAIN_FIELDS = ("velocity", "density", "pressure", "mass", "kind", "particle")
@@ -33,105 +35,8 @@ DERIVED_FIELDS = ("P", "Q", "R", "Delta", "class", "vorticity", "vgt_valid", "st
                   "track")
 DEFAULT_FIELDS = ("velocity", "density", "pressure", "kind", "particle", "P", "Q", "R",
                   "Delta", "class", "vorticity")
-
-_VTK_TYPES = {np.dtype(np.float64): "Float64", np.dtype(np.float32): "Float32",
-              np.dtype(np.int64): "Int64", np.dtype(np.int32): "Int32",
-              np.dtype(np.int8): "Int8", np.dtype(np.uint8): "UInt8"}
-
-
-def _vector3(values):
-    """(n, d) -> (n, 3): ParaView's vectors have three components (2D: z = 0)."""
-    values = np.asarray(values)
-    if values.ndim == 2 and values.shape[1] < 3:
-        values = np.concatenate([values, np.zeros((values.shape[0], 3 - values.shape[1]),
-                                                  dtype=values.dtype)], axis=1)
-    return values
-
-
-def write_vtu(path, points, point_data, *, overwrite=True):
-    """Write one VTK XML UnstructuredGrid of vertex cells with raw appended binary data.
-
-    Parameters
-    ----------
-    path : path
-        Written atomically (:func:`flowstruct.checks.atomic_file`).
-    points : ndarray (n, 2 or 3)
-    point_data : dict name -> ndarray (n,) or (n, components); float64/float32/int64/
-        int32/int8/uint8 (bool is written as UInt8).
-    overwrite : bool
-        Replace an existing ``path`` (else OutputExistsError).
-    """
-    points = np.ascontiguousarray(_vector3(np.asarray(points, dtype=np.float64)))
-    n = points.shape[0]
-    blocks, headers = [], []
-    offset = 0
-
-    def add(values, attributes):
-        nonlocal offset
-        values = np.asarray(values)
-        if values.dtype == bool:
-            values = values.astype(np.uint8)
-        if values.dtype not in _VTK_TYPES:
-            values = values.astype(np.float64)
-        raw = np.ascontiguousarray(values).astype(values.dtype.newbyteorder("<"),
-                                                  copy=False).tobytes()
-        components = 1 if values.ndim == 1 else values.shape[1]
-        headers.append(
-            f'<DataArray type="{_VTK_TYPES[np.dtype(values.dtype.name)]}" {attributes}'
-            f'NumberOfComponents="{components}" format="appended" offset="{offset}"/>')
-        blocks.append(np.uint64(len(raw)).tobytes() + raw)
-        offset += 8 + len(raw)
-
-    point_headers = []
-    for name, values in point_data.items():
-        values = np.asarray(values)
-        if values.shape[0] != n:
-            raise ValueError(f"point data {name!r} has {values.shape[0]} rows, points {n}")
-        add(_vector3(values) if values.ndim == 2 else values, f"Name={quoteattr(name)} ")
-        point_headers.append(headers.pop())
-    add(points, 'Name="Points" ')
-    points_header = headers.pop()
-    add(np.arange(n, dtype=np.int64), 'Name="connectivity" ')
-    add(np.arange(1, n + 1, dtype=np.int64), 'Name="offsets" ')
-    add(np.ones(n, dtype=np.uint8), 'Name="types" ')  # VTK_VERTEX
-    cell_headers = headers[-3:]
-    xml = (
-        '<?xml version="1.0"?>\n'
-        '<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" '
-        'header_type="UInt64">\n'
-        '  <UnstructuredGrid>\n'
-        f'    <Piece NumberOfPoints="{n}" NumberOfCells="{n}">\n'
-        '      <PointData>\n' + "".join(f"        {h}\n" for h in point_headers)
-        + '      </PointData>\n'
-        '      <Points>\n'
-        f'        {points_header}\n'
-        '      </Points>\n'
-        '      <Cells>\n' + "".join(f"        {h}\n" for h in cell_headers)
-        + '      </Cells>\n'
-        '    </Piece>\n'
-        '  </UnstructuredGrid>\n'
-        '  <AppendedData encoding="raw">\n   _')
-    from .checks import atomic_file
-
-    with atomic_file(path, overwrite=overwrite) as out:
-        out.write(xml.encode())
-        out.writelines(blocks)
-        out.write(b"\n  </AppendedData>\n</VTKFile>\n")
-
-
-def write_pvd(path, entries, *, overwrite=True):
-    """Write a ParaView collection: ``entries`` is a list of (time, file name relative to
-    the .pvd); atomically, replacing an existing ``path`` only with ``overwrite``."""
-    lines = ['<?xml version="1.0"?>',
-             '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
-             '  <Collection>']
-    lines += [f'    <DataSet timestep="{time!r}" group="" part="0" file={quoteattr(name)}/>'
-              for time, name in entries]
-    lines += ['  </Collection>', '</VTKFile>', '']
-    from .checks import atomic_file
-
-    with atomic_file(path, "w", overwrite=overwrite) as out:
-        out.write("\n".join(lines))
+#: How the static particles are written: once (``<stem>_walls.vtu``) or in every frame.
+WALLS = ("once", "frames")
 
 
 def parse_fields(fields):
@@ -195,8 +100,100 @@ def _structure_fields(ds, A, wanted, eps_A, method):
     return {name: value for name, value in out.items() if name in wanted}
 
 
+def cli_fields(fields=None, only_fields=None):
+    """The fields of ``export-vtk``: ``--fields`` adds to :data:`DEFAULT_FIELDS`,
+    ``--only-fields`` replaces them (giving both is refused)."""
+    if fields is not None and only_fields is not None:
+        raise ValueError("give --fields (added to the defaults) or --only-fields (instead "
+                         "of them), not both")
+    if only_fields is not None:
+        chosen = parse_fields(only_fields)
+        if not chosen:
+            raise ValueError("--only-fields names no field")
+        return chosen
+    return parse_fields(list(DEFAULT_FIELDS) + (parse_fields(fields) if fields else []))
+
+
+def float_dtype(ds):
+    """The history's precision: float32 where its positions are float32, else float64."""
+    return np.dtype(np.float32) if ds.position.dtype == np.float32 else np.dtype(np.float64)
+
+
+def static_mask(ds):
+    """The static particles (kinds in the ``static_kinds`` attribute of a compact history,
+    stored once: data_schema.md, *Static particles*); all False without the attribute."""
+    kinds = np.atleast_1d(ds.attrs.get("static_kinds", ())).astype(np.int64)
+    if kinds.size == 0 or "kind" not in ds:
+        return np.zeros(ds.sizes["particle"], dtype=bool)
+    return np.isin(np.asarray(ds.kind.values), kinds)
+
+
+def output_names(stem, n_time, indices=None, *, walls=False):
+    """The file names :func:`export_vtk` writes in its folder: frames (``indices``,
+    default all), the walls' file where there is one, and the ``.pvd`` last."""
+    width = max(4, len(str(n_time - 1)))
+    indices = range(n_time) if indices is None else indices
+    names = [f"{stem}_{k:0{width}d}.vtu" for k in indices]
+    return names + ([f"{stem}_walls.vtu"] if walls else []) + [f"{stem}.pvd"]
+
+
+def _frame_point_data(ds, k, fields, derived, dtype, rows):
+    """Frame k's position and point data for the particles ``rows`` (a boolean mask ANDed
+    with "exists": a finite position), floats in ``dtype``; returns (position, data)."""
+    import dask
+
+    frame = ds.isel(time=k)
+    arrays = {"position": frame.position}
+    for name in fields:
+        if name in ("velocity", "density", "pressure"):
+            arrays[name] = frame[name]
+        elif name in ("mass", "kind"):
+            arrays[name] = ds[name]
+        elif name in derived:
+            arrays[name] = derived[name].isel(time=k)
+    computed = dask.compute({n: a.data for n, a in arrays.items()})[0]
+    position = np.asarray(computed.pop("position"))
+    keep = rows & np.all(np.isfinite(position), axis=1)
+    point_data = {}
+    for name in fields:
+        if name == "particle":
+            point_data[name] = np.asarray(ds.particle.values, dtype=np.int64)[keep]
+        elif name in computed:
+            values = np.asarray(computed[name])[keep]
+            if name == "class":
+                values = values.astype(np.int8)
+            elif values.dtype.kind == "f":
+                values = values.astype(dtype, copy=False)
+            point_data[name] = values
+    return position[keep].astype(dtype, copy=False), point_data
+
+
+def frames_point_data(ds, fields, *, eps_A=0.5, method="corrected", indices=None,
+                      rows=None):
+    """Yield (k, position, point data) of each frame ``indices`` (default all) for the
+    particles ``rows`` (default all), derived fields computed lazily frame by frame
+    (:func:`export_vtk`'s fields); floats in the history's precision (:func:`float_dtype`).
+    """
+    fields = parse_fields(fields)
+    derived = _derived(ds, fields, eps_A, method)
+    dtype = float_dtype(ds)
+    rows = np.ones(ds.sizes["particle"], dtype=bool) if rows is None else rows
+    indices = range(ds.sizes["time"]) if indices is None else indices
+    for k in indices:
+        yield (k, *_frame_point_data(ds, k, fields, derived, dtype, rows))
+
+
+def _write_walls(ds, path, fields, static, *, overwrite, compress):
+    """The static particles once: frame 0's position and their plain fields (their
+    density and pressure are frame 0's: the per-frame values need ``walls="frames"``);
+    derived fields are left out (undefined outside the fluid)."""
+    plain = [f for f in fields if f in PLAIN_FIELDS]
+    _, position, point_data = next(frames_point_data(ds, plain, indices=[0], rows=static))
+    write_vtu(path, position, point_data, overwrite=overwrite, compress=compress)
+
+
 def export_vtk(ds, out_dir, *, fields=None, eps_A=0.5, method="corrected", stem="frame",
-               frames=None, progress=True, overwrite=True):
+               frames=None, progress=True, overwrite=True, walls="once", compress=True):
     """Write a history as one VTU file per frame plus a ``.pvd`` time series.
 
     Parameters
@@ -205,19 +202,21 @@ def export_vtk(ds, out_dir, *, fields=None, eps_A=0.5, method="corrected", stem=
         A history (:func:`flowstruct.open_history`, ideally lazy with
         ``chunks={"time": 1}``, or a reader's Dataset).
     out_dir : path
-        Created if needed; gets ``<stem>_NNNN.vtu`` and ``<stem>.pvd``.
+        Created if needed; gets ``<stem>_NNNN.vtu``, ``<stem>_walls.vtu`` (static
+        particles, see ``walls``) and ``<stem>.pvd``.
     stem : str
         File-name stem; made one plain name (characters other than letters, digits and
         ``._+-`` become ``_``, no ``..``, no leading dot), so the files stay in ``out_dir``.
     fields : str or list of str, optional
-        Point data to write (comma-separated or a list), from :data:`PLAIN_FIELDS`
-        (velocity, density, pressure, mass, kind, particle: the id) and
-        :data:`DERIVED_FIELDS` (P, Q, R (3D), Delta of the smoothed, normalised VGT as
+        Exactly the point data to write (comma-separated or a list), from
+        :data:`PLAIN_FIELDS` (velocity, density, pressure, mass, kind, particle: the id)
+        and :data:`DERIVED_FIELDS` (P, Q, R (3D), Delta of the smoothed, normalised VGT as
         ``flowstruct analyse`` computes them; ``class``, the Fig. 9 flow class, -1 where
         undefined; vorticity (a vector in 3D, omega_z in 2D); vgt_valid; ``structure``, the
         rotation structure a particle is in, and ``track``, that structure's track, -1
         for none, see :func:`flowstruct.label_structures`). Default
-        :data:`DEFAULT_FIELDS`.
+        :data:`DEFAULT_FIELDS`. (The command line's ``--fields`` adds to the defaults,
+        ``--only-fields`` replaces them: :func:`cli_fields`.)
     eps_A : float
         Smoothing coefficient of eq. 28.
     method : {"corrected", "sph"}
@@ -225,152 +224,65 @@ def export_vtk(ds, out_dir, *, fields=None, eps_A=0.5, method="corrected", stem=
     frames : sequence of int, optional
         Frame indices to write (default all).
     progress : bool
-        A tqdm progress bar on stderr.
+        A progress bar on stderr (:func:`solver.core.progress.progress_bar`: tqdm on a
+        terminal, plain lines in a log).
     overwrite : bool
         Replace files that exist (``flowstruct export-vtk`` passes ``--overwrite``, default
         off there); without it an existing one is refused before any is written
         (OutputExistsError). Never over the history the Dataset was read from (ValueError).
+    walls : {"once", "frames"}
+        "once" (default): the static particles of a compact history (``static_kinds``)
+        go to ``<stem>_walls.vtu``, written once and listed at every time as part 1 of the
+        ``.pvd`` (with frame 0's density and pressure); "frames": in every frame's file,
+        with each frame's density and pressure. A Dataset without ``static_kinds`` has
+        every particle in every frame either way.
+    compress : bool
+        zlib-compressed arrays (default); False: raw.
 
     Returns
     -------
     pathlib.Path
         The ``.pvd`` file. Particles absent from a frame (NaN position) are left out of
-        that frame's file. Each file is written atomically.
+        that frame's file. Floats are written in the history's precision (float32 for a
+        float32 history). Each file is written atomically.
     """
-    from tqdm.auto import tqdm
-
     from solver.core.output_guard import check_folder
+    from solver.core.progress import progress_bar
 
     from .checks import check_analysis, check_dataset, contained, refuse_overwrite, safe_name
 
     fields = parse_fields(fields)
     check_analysis([eps_A], 1, method)
+    if walls not in WALLS:
+        raise ValueError(f"walls={walls!r}: expected one of {', '.join(WALLS)}")
     if any(f in DERIVED_FIELDS for f in fields):
         check_dataset(ds)  # the kernel and h the VGT needs, as analyse checks them
     out_dir = check_folder(out_dir, "out_dir")
     # The stem often comes from a file name: one plain name, inside out_dir.
     stem = safe_name(stem)
     n_time = ds.sizes["time"]
-    width = max(4, len(str(n_time - 1)))
     indices = range(n_time) if frames is None else [int(k) % n_time for k in frames]
+    static = static_mask(ds) if walls == "once" else np.zeros(ds.sizes["particle"], bool)
+    names = output_names(stem, n_time, indices, walls=bool(static.any()))
     source = ds.encoding.get("source")  # never over the history it reads
-    refuse_overwrite([out_dir / f"{stem}.pvd", *(out_dir / f"{stem}_{k:0{width}d}.vtu"
-                                               for k in indices)],
-                     [source] if source else [], overwrite=overwrite)
+    refuse_overwrite([out_dir / name for name in names], [source] if source else [],
+                     overwrite=overwrite)
     out_dir.mkdir(parents=True, exist_ok=True)
-    pvd = contained(out_dir, f"{stem}.pvd")
-    derived = _derived(ds, fields, eps_A, method)
+    if static.any():
+        _write_walls(ds, contained(out_dir, names[-2]), fields, static,
+                     overwrite=overwrite, compress=compress)
     entries = []
-    for k in tqdm(indices, desc="export-vtk", unit="frame", disable=not progress,
-                  file=sys.stderr):
-        frame = ds.isel(time=k)
-        arrays = {"position": frame.position}
-        for name in fields:
-            if name in ("velocity", "density", "pressure"):
-                arrays[name] = frame[name]
-            elif name in ("mass", "kind"):
-                arrays[name] = ds[name]
-            elif name in derived:
-                arrays[name] = derived[name].isel(time=k)
-        import dask
-
-        computed = dask.compute({n: a.data for n, a in arrays.items()})[0]
-        position = np.asarray(computed.pop("position"))
-        exists = np.all(np.isfinite(position), axis=1)
-        point_data = {}
-        for name in fields:
-            if name == "particle":
-                point_data[name] = np.asarray(ds.particle.values, dtype=np.int64)[exists]
-            elif name in computed:
-                values = np.asarray(computed[name])[exists]
-                if name == "class":
-                    values = values.astype(np.int8)
-                point_data[name] = values
-        file_name = f"{stem}_{k:0{width}d}.vtu"
-        write_vtu(contained(out_dir, file_name), position[exists], point_data,
-                  overwrite=overwrite)
-        entries.append((float(ds.time.values[k]), file_name))
+    with progress_bar(len(indices), "export-vtk", "frame", enabled=progress) as bar:
+        for (k, position, point_data), name in zip(
+                frames_point_data(ds, fields, eps_A=eps_A, method=method, indices=indices,
+                                  rows=~static), names):
+            write_vtu(contained(out_dir, name), position, point_data, overwrite=overwrite,
+                      compress=compress)
+            time = float(ds.time.values[k])
+            entries.append((time, name, 0, "particles"))
+            if static.any():
+                entries.append((time, names[-2], 1, "walls"))
+            bar.update(1)
+    pvd = contained(out_dir, names[-1])
     write_pvd(pvd, entries, overwrite=overwrite)
     return pvd
-
-
-# -- XDMF beside a history -------------------------------------------------------------------
-
-
-def write_xdmf(history, out=None, *, overwrite=True):
-    """Write an XDMF file that lets ParaView open a particle history in place.
-
-    The history's on-disk layout (data_schema.md) is CF trajectories: every per-frame
-    variable is an HDF5 dataset ``(obs, trajectory)``. The XDMF describes each frame as a
-    Polyvertex grid whose coordinates and attributes are hyperslabs (row ``obs = k``) of
-    those datasets, so nothing is copied. Particles absent from a frame have NaN
-    coordinates there.
-
-    Parameters
-    ----------
-    history : path
-        A particle-history netCDF-4 file.
-    out : path, optional
-        Default: the history's path with ``.xdmf``.
-    overwrite : bool
-        Replace an existing ``out`` (else OutputExistsError, before anything is read).
-
-    Returns
-    -------
-    pathlib.Path
-    """
-    import h5py
-
-    from .checks import atomic_file, check_input_file, refuse_overwrite
-
-    history = Path(history)
-    out = Path(out) if out is not None else history.with_suffix(".xdmf")
-    refuse_overwrite([out], [history], overwrite=overwrite)
-    check_input_file(history)  # a FIFO would block h5py's open
-    with h5py.File(history, "r") as f:
-        if "trajectory" not in f or "x" not in f:
-            raise ValueError(f"{history}: not a particle history (no 'trajectory' or 'x')")
-        n_obs, n_particle = f["x"].shape
-        three_d = "z" in f
-        if "time" in f:  # time(obs), or time(obs, trajectory) in legacy files
-            time = f["time"][:]
-            time = time[:, 0] if time.ndim == 2 else time
-        else:
-            time = np.arange(n_obs, dtype=float)
-        dtype = {4: "4", 8: "8"}[f["x"].dtype.itemsize]
-        attributes = [name for name in ("density", "pressure") if name in f]
-        vectors = ["vx", "vy", "vz"] if three_d else ["vx", "vy"]
-    # The path is text of an XML element: escaped (a name may hold <, & or ").
-    ref = escape(os.path.relpath(history, out.parent))
-
-    def slab(name, k):
-        return (
-            f'<DataItem ItemType="HyperSlab" Dimensions="1 {n_particle}" Type="HyperSlab">'
-            f'<DataItem Dimensions="3 2" Format="XML">{k} 0 1 1 1 {n_particle}</DataItem>'
-            f'<DataItem Dimensions="{n_obs} {n_particle}" NumberType="Float" '
-            f'Precision="{dtype}" Format="HDF">{ref}:/{name}</DataItem></DataItem>')
-
-    grids = []
-    for k in range(n_obs):
-        t = float(time[k]) if np.isfinite(time[k]) else float(k)
-        coords = ["x", "y", "z"] if three_d else ["x", "y"]
-        geometry = "X_Y_Z" if three_d else "X_Y"
-        attrs = "".join(
-            f'<Attribute Name="{name}" AttributeType="Scalar" Center="Node">'
-            f"{slab(name, k)}</Attribute>" for name in attributes)
-        attrs += (
-            '<Attribute Name="velocity" AttributeType="Vector" Center="Node">'
-            f'<DataItem ItemType="Function" Function="JOIN({", ".join(f"${i}" for i in range(len(vectors)))})" '
-            f'Dimensions="{n_particle} {len(vectors)}">'
-            + "".join(slab(v, k) for v in vectors) + "</DataItem></Attribute>")
-        grids.append(
-            f'<Grid Name="frame_{k}" GridType="Uniform"><Time Value="{t!r}"/>'
-            f'<Topology TopologyType="Polyvertex" NumberOfElements="{n_particle}"/>'
-            f'<Geometry GeometryType="{geometry}">' + "".join(slab(c, k) for c in coords)
-            + f"</Geometry>{attrs}</Grid>")
-    text = ('<?xml version="1.0" ?>\n<Xdmf Version="3.0"><Domain>'
-            '<Grid Name="history" GridType="Collection" CollectionType="Temporal">'
-            + "\n".join(grids) + "</Grid></Domain></Xdmf>\n")
-    with atomic_file(out, "w", overwrite=overwrite) as f:
-        f.write(text)
-    return out

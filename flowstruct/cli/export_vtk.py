@@ -1,11 +1,13 @@
-"""``flowstruct export-vtk HISTORY --out DIR``: VTU point files and a ``.pvd`` time series
-for ParaView, with derived fields (:func:`flowstruct.vtk.export_vtk`)."""
+"""``flowstruct export-vtk HISTORY --out DIR``: compressed VTU point files and a ``.pvd``
+time series for ParaView, with derived fields (:func:`flowstruct.vtk.export_vtk`); the
+walls once; optionally an XDMF beside the history and one VTKHDF file."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from ..vtk import DEFAULT_FIELDS, DERIVED_FIELDS, PLAIN_FIELDS, export_vtk, parse_fields, write_xdmf
+from ..vtk import (DEFAULT_FIELDS, DERIVED_FIELDS, PLAIN_FIELDS, cli_fields, export_vtk,
+                   output_names, static_mask, write_xdmf)
 from .inputs import add_input_arguments
 
 
@@ -13,18 +15,27 @@ def add_arguments(parser) -> None:
     """The command-line arguments of ``flowstruct export-vtk``."""
     add_input_arguments(parser)  # any format, --format, --reader-option (.inputs)
     parser.add_argument("--out", required=True, metavar="DIR",
-                        help="output directory (gets <stem>_NNNN.vtu and <stem>.pvd)")
-    parser.add_argument("--fields", default=",".join(DEFAULT_FIELDS),
-                        help="comma-separated point data, from "
-                             f"{','.join(PLAIN_FIELDS + DERIVED_FIELDS)} "
-                             f"(default: {','.join(DEFAULT_FIELDS)})")
+                        help="output directory (gets <stem>_NNNN.vtu, <stem>_walls.vtu and "
+                             "<stem>.pvd)")
+    known = ",".join(PLAIN_FIELDS + DERIVED_FIELDS)
+    parser.add_argument("--fields", default=None,
+                        help=f"comma-separated point data added to the defaults "
+                             f"({','.join(DEFAULT_FIELDS)}), from {known}")
+    parser.add_argument("--only-fields", default=None, dest="only_fields",
+                        help="comma-separated point data written instead of the defaults")
     parser.add_argument("--eps-A", type=float, default=0.5, dest="eps_A",
                         help="VGT smoothing coefficient of eq. 28 (default 0.5)")
     parser.add_argument("--method", choices=["corrected", "sph"], default="corrected",
                         help="VGT estimate (default: corrected)")
+    parser.add_argument("--walls-in-frames", action="store_true", dest="walls_in_frames",
+                        help="write the static walls in every frame's file, with each "
+                             "frame's density and pressure (default: once, <stem>_walls.vtu)")
     parser.add_argument("--xdmf", action="store_true",
                         help="also write HISTORY.xdmf beside the history, for ParaView to "
                              "open the netCDF file directly")
+    parser.add_argument("--vtkhdf", action="store_true",
+                        help="also write DIR/<stem>.vtkhdf, the same fields as one VTKHDF "
+                             "time-series file (ParaView 5.12 or later)")
     parser.add_argument("--no-progress", action="store_true")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace files that exist (without it they are refused before "
@@ -32,16 +43,16 @@ def add_arguments(parser) -> None:
 
 
 def command(args) -> int:
-    """Export; print the .pvd (and .xdmf) path. Errors: :func:`flowstruct.cli.main`.
+    """Export; print the .pvd (and .xdmf, .vtkhdf) path. Errors: :func:`flowstruct.cli.main`.
 
-    Every output (the .vtu files, the .pvd, the .xdmf) is checked before any is written:
-    none over the history, none over an existing file without ``--overwrite``."""
+    Every output (the .vtu files, the .pvd, the .xdmf, the .vtkhdf) is checked before any
+    is written: none over the history, none over an existing file without ``--overwrite``."""
     from solver.core.output_guard import check_folder
 
     from ..checks import check_analysis, refuse_overwrite, safe_name
     from ..io import open_history
 
-    fields = parse_fields(args.fields)
+    fields = cli_fields(args.fields, args.only_fields)
     check_analysis([args.eps_A], 1, args.method)
     if Path(args.out).is_file():  # the history itself is named so, any other file below
         refuse_overwrite([args.out], [args.history])
@@ -50,22 +61,31 @@ def command(args) -> int:
     outputs = [Path(args.out) / f"{stem}.pvd"]
     if args.xdmf:
         outputs.append(Path(args.history).with_suffix(".xdmf"))
+    if args.vtkhdf:
+        outputs.append(Path(args.out) / f"{stem}.vtkhdf")
     refuse_overwrite(outputs, [args.history], overwrite=args.overwrite)
+    walls = "frames" if args.walls_in_frames else "once"
     ds = open_history(args.history, chunks={"time": 1})
     try:
-        refuse_overwrite(outputs + _vtu_paths(args.out, stem, ds.sizes["time"]),
+        once = walls == "once" and bool(static_mask(ds).any())
+        names = output_names(stem, ds.sizes["time"], walls=once)[:-1]  # and the .pvd
+        refuse_overwrite(outputs + [Path(args.out) / name for name in names],
                          [args.history], overwrite=args.overwrite)
         pvd = export_vtk(ds, args.out, fields=fields, eps_A=args.eps_A, method=args.method,
-                         stem=stem, progress=not args.no_progress, overwrite=args.overwrite)
+                         stem=stem, progress=not args.no_progress, overwrite=args.overwrite,
+                         walls=walls)
+        if args.vtkhdf:
+            from ..vtkhdf import write_vtkhdf
+
+            vtkhdf = write_vtkhdf(ds, outputs[-1], fields=fields, eps_A=args.eps_A,
+                                  method=args.method, progress=not args.no_progress,
+                                  overwrite=args.overwrite)
     finally:
         ds.close()
     print(f"pvd                {pvd}")
     if args.xdmf:
         print(f"xdmf               {write_xdmf(args.history, overwrite=args.overwrite)}")
+    if args.vtkhdf:
+        print(f"vtkhdf             {vtkhdf}")
     return 0
 
-
-def _vtu_paths(out, stem, n_time):
-    """The frame files export_vtk writes (names as in :func:`flowstruct.vtk.export_vtk`)."""
-    width = max(4, len(str(n_time - 1)))
-    return [Path(out) / f"{stem}_{k:0{width}d}.vtu" for k in range(n_time)]

@@ -1,37 +1,30 @@
 """The whole Eulerian chain on one history, as the ``flowstruct analyse`` command runs it.
 
-    open_history -> velocity_gradient -> smooth_vgt -> normalise_vgt -> invariants
-                 -> classify_flow -> qr_pdf (3D) -> figures
+    open_history -> for each frame, once: velocity_gradient -> smooth_vgt -> normalise_vgt
+                 -> invariants -> classify_flow -> classes file, Q-R counts and moments
+                 -> qr_pdf (3D) -> figures
 
-Everything is computed frame by frame on the dask-backed history, so a history larger than
-memory is fine; the outputs are small.
+One pass over the frames (:mod:`flowstruct.analyse_pass`): each frame's VGT is computed
+once and feeds the classes file, the Q-R PDF and its moments, so a history larger than
+memory is fine (one frame at a time); the outputs are small (``data_schema.md``, "Classes
+and PDF files").
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-import xarray as xr
+from solver.core.output_guard import atomic_output
 
+from .analyse_pass import Chain, one_pass
 from .batch import write_netcdf
-from .checks import (
-    check_analysis,
-    contained,
-    no_usable_data,
-    refuse_overwrite,
-    safe_name,
-    save_figure,
-)
-from .classify import classify_flow
-from .invariants import invariants
+from .checks import check_analysis, check_bins, contained, refuse_overwrite, safe_name, save_figure
 from .io import open_history
-from .pdf import qr_moments, qr_pdf
-from .vgt import normalise_vgt, smooth_vgt, velocity_gradient
+from .pdf import _is_auto
 
 
 def analyse_history(path, out_dir, *, eps_A=0.5, method="corrected", frame=-1,
-                    figures=True, overwrite=True):
+                    figures=True, overwrite=True, progress=False, bins="auto"):
     """Classify a history's flow and write its invariants, classes, Q-R PDF and figures.
 
     Parameters
@@ -52,17 +45,27 @@ def analyse_history(path, out_dir, *, eps_A=0.5, method="corrected", frame=-1,
         Replace outputs that exist (``flowstruct analyse`` passes ``--overwrite``,
         default off there); without it an existing one is refused before any work
         (OutputExistsError). Never over the history (a ValueError).
+    progress : bool, default False
+        A progress bar over the frames on stderr (:func:`solver.core.progress.progress_bar`:
+        tqdm on a terminal, a plain line every 10% or 30 s in a log); ``flowstruct
+        analyse`` shows it unless ``--no-progress``.
+    bins : "auto", int or (int, int), default "auto"
+        The Q-R histogram's bins over the default ranges (:func:`flowstruct.qr_pdf`);
+        "auto" follows the sample count (:func:`flowstruct.pdf.auto_bins`).
 
     Returns
     -------
     dict
         Output name -> path: ``classes`` (netCDF: P, Q[, R], Delta and ``flow_class`` per
-        frame and particle), and for 3D histories ``qr_pdf`` (netCDF: the Q-R PDF over
-        all frames, with its moments), plus ``qr_pdf_png`` and ``flow_classes_png``.
+        frame and fluid particle: :mod:`flowstruct.classes_file`), and for 3D histories
+        ``qr_pdf`` (netCDF: the Q-R PDF over all frames, its counts and its moments), plus
+        ``qr_pdf_png`` and ``flow_classes_png``.
         Each is written atomically (a temporary file renamed when complete); the folder
         is created if missing.
     """
     check_analysis([eps_A], 1, method)
+    if not _is_auto(bins):
+        check_bins(bins)
     out_dir = Path(out_dir)
     stem = safe_name(Path(path).stem, default="history")
     names = {"classes": f"{stem}_classes.nc", "qr_pdf": f"{stem}_qr_pdf.nc",
@@ -75,7 +78,8 @@ def analyse_history(path, out_dir, *, eps_A=0.5, method="corrected", frame=-1,
         refuse_overwrite([out_dir / names[k] for k in wanted], [path], overwrite=overwrite)
         out_dir.mkdir(parents=True, exist_ok=True)
         paths = {key: contained(out_dir, n) for key, n in names.items()}
-        return _outputs(ds, path, paths, (eps_A, method, frame, figures, overwrite))
+        return _outputs(ds, path, paths,
+                        (eps_A, method, frame, figures, overwrite, progress, bins))
     finally:
         ds.close()
 
@@ -92,63 +96,55 @@ def _frame_index(frame, n_time):
     return int(frame)
 
 
-def _has_samples(source):
-    """The verify step of the classes file: at least one finite Q (a usable VGT)."""
-    def verify(tmp):
-        with xr.open_dataset(tmp, chunks={"time": 1}) as written:
-            if not bool(np.isfinite(written["Q"]).any()):
-                raise no_usable_data(source)
-    return verify
-
-
 def _outputs(ds, path, paths, options):
-    """Compute and write the outputs of :func:`analyse_history` (each atomically);
-    ``options``: (eps_A, method, frame, figures, overwrite)."""
-    eps_A, method, frame, figures, overwrite = options
+    """Compute and write the outputs of :func:`analyse_history` (each atomically) in one
+    pass over the frames (:func:`flowstruct.analyse_pass.one_pass`); ``options``: (eps_A,
+    method, frame, figures, overwrite, progress, bins)."""
+    eps_A, method, frame, figures, overwrite, progress, bins = options
     stem = Path(path).stem
-    A = velocity_gradient(ds, method=method)
-    A = normalise_vgt(smooth_vgt(A, ds, eps_A))
-    inv = invariants(A)
-    classes = classify_flow(inv)
-    result = inv.assign(flow_class=classes)
-    result.attrs = {"source_history": str(path), "eps_A": eps_A, "vgt_method": method,
-                    "Conventions": "CF-1.11"}
-    # Coordinates that are flags of the tensor are not needed beside the classes.
-    result = result.drop_vars([c for c in ("vgt_valid", "vgt_normalised") if c in result.coords])
+    attrs = {"source_history": str(path), "eps_A": eps_A, "vgt_method": method,
+             "Conventions": "CF-1.11"}
+    pass_options = {"source": path, "shown": frame % ds.sizes["time"], "progress": progress,
+                    "attrs": {"title": f"flow classes of {stem} (flowstruct analyse)",
+                              **attrs}}
     outputs = {"classes": paths["classes"]}
-    write_netcdf(result, outputs["classes"], verify=_has_samples(path), overwrite=overwrite)
-
-    dimension = int(ds.attrs["dimension"])
-    pdf = None
-    if dimension == 3:
-        pdf = qr_pdf(inv, dims=("time", "particle")).compute()
-        moments = qr_moments(inv, dims=("time", "particle")).compute()
-        pdf_ds = xr.merge([pdf.to_dataset(), moments])
-        pdf_ds.attrs = {k: v for k, v in pdf.attrs.items() if not isinstance(v, np.ndarray)}
-        pdf_ds["Q_edges"] = ("Q_edge", np.asarray(pdf.attrs["Q_edges"]))
-        pdf_ds["R_edges"] = ("R_edge", np.asarray(pdf.attrs["R_edges"]))
+    # The classes file is written as the frames go by; renamed into place when complete.
+    with atomic_output(outputs["classes"], overwrite=overwrite) as tmp:
+        result = one_pass(ds, Chain(eps_A, method, bins), tmp, pass_options)
+    if result.pdf_dataset is not None:
+        pdf_ds = result.pdf_dataset
+        rule = {k: v for k, v in result.pdf.attrs.items() if k == "bins_rule"}
+        pdf_ds.attrs = {"title": f"Q-R joint PDF of {stem} (flowstruct analyse)", **attrs,
+                        "reduced_dims": "time particle", **rule}
         outputs["qr_pdf"] = paths["qr_pdf"]
         write_netcdf(pdf_ds, outputs["qr_pdf"], overwrite=overwrite)
-
     if figures:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        from . import plot
-
-        if pdf is not None:
-            fig = plot.plot_qr_pdf(pdf, colorbar=True)
-            fig.axes[0].set_title(f"{stem}: Q-R PDF of the normalised VGT, all frames "
-                                  f"(eps_A = {eps_A:g})")
-            outputs["qr_pdf_png"] = paths["qr_pdf_png"]
-            save_figure(fig, outputs["qr_pdf_png"], overwrite=overwrite, dpi=120,
-                        bbox_inches="tight")
-        frame_ds = ds.isel(time=frame).load()
-        frame_classes = classes.isel(time=frame).load()
-        fig = plot.plot_flow_classes(frame_ds, frame_classes,
-                                     axis="y" if dimension == 3 else "z")
-        fig.axes[0].set_title(f"{stem}: flow classes at t = {float(frame_ds.time):.3g} s")
-        outputs["flow_classes_png"] = paths["flow_classes_png"]
-        save_figure(fig, outputs["flow_classes_png"], overwrite=overwrite, dpi=120,
-                    bbox_inches="tight")
+        outputs.update(_figures(ds, result, paths, (stem, eps_A, frame, overwrite)))
     return outputs
+
+
+def _figures(ds, result, paths, options):
+    """The Q-R PDF figure (3D) and the class figure of the chosen frame; ``options``:
+    (stem, eps_A, frame, overwrite). Returns their names and paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from . import plot
+
+    stem, eps_A, frame, overwrite = options
+    written = {}
+    if result.pdf is not None:
+        fig = plot.plot_qr_pdf(result.pdf, colorbar=True)
+        fig.axes[0].set_title(f"{stem}: Q-R PDF of the normalised VGT, all frames "
+                              f"(eps_A = {eps_A:g})")
+        written["qr_pdf_png"] = save_figure(fig, paths["qr_pdf_png"], overwrite=overwrite,
+                                            dpi=120, bbox_inches="tight")
+    frame_ds = ds.isel(time=frame).load()
+    dimension = int(ds.attrs["dimension"])
+    fig = plot.plot_flow_classes(frame_ds, result.shown_classes,
+                                 axis="y" if dimension == 3 else "z")
+    fig.axes[0].set_title(f"{stem}: flow classes at t = {float(frame_ds.time):.3g} s")
+    written["flow_classes_png"] = save_figure(fig, paths["flow_classes_png"],
+                                              overwrite=overwrite, dpi=120,
+                                              bbox_inches="tight")
+    return written

@@ -616,9 +616,25 @@ def _frames_text(frames):
     return ",".join(str(int(k)) for k in np.atleast_1d(frames))
 
 
+def _zlib_encoding(ds):
+    """The history's codec (zlib, level :data:`solver.core.history.COMPLEVEL`, byte shuffle)
+    for every numeric variable of ``ds`` that has no filter of its own (strings: none)."""
+    from solver.core.history import COMPLEVEL
+
+    encoding = {}
+    for name, var in ds.variables.items():
+        given = var.encoding
+        if var.ndim == 0 or var.dtype.kind not in "biuf" or "zlib" in given \
+                or "compression" in given:
+            continue
+        encoding[name] = {"zlib": True, "complevel": COMPLEVEL, "shuffle": True}
+    return encoding
+
+
 def write_netcdf(ds, out, verify=None, *, overwrite=True):
     """Write ``ds`` to ``out`` atomically: a temporary file beside it, then a rename
-    (:func:`solver.core.output_guard.atomic_output`; the folder is created if missing).
+    (:func:`solver.core.output_guard.atomic_output`; the folder is created if missing),
+    compressed as the history is (zlib with byte shuffle, :func:`_zlib_encoding`).
 
     A failure (or Ctrl-C) leaves no half-written ``out`` (an older ``out`` stays).
     ``verify(tmp_path)``, if given, runs on the written temporary file before the rename
@@ -630,7 +646,7 @@ def write_netcdf(ds, out, verify=None, *, overwrite=True):
     if not overwrite:
         check_outputs([out], overwrite=False)
     with atomic_output(out, overwrite=overwrite) as tmp:
-        ds.to_netcdf(tmp)
+        ds.to_netcdf(tmp, encoding=_zlib_encoding(ds))
         if verify is not None:
             verify(tmp)
     return out

@@ -34,13 +34,21 @@ from .checks import check_bins
 from .invariants import invariants
 from .vgt import normalise_vgt
 
+range_ = range  # the builtin, shadowed by qr_pdf's ``range`` argument
+
 #: Default ranges of the normalised (eq. 29) 3D invariants (see the module docstring).
 Q_RANGE = (-0.5, 1.0)
 R_RANGE = (-0.2, 0.2)
 #: Round-off allowed beyond a default bound (values there are put in the edge bin).
 _ROUND_OFF = 1e-9
-
-range_ = range  # the builtin, shadowed by qr_pdf's ``range`` argument
+#: ``bins="auto"``: counts are taken on this many equal bins per axis in one pass, then
+#: merged into :func:`auto_bins`' count, one of :data:`AUTO_BIN_COUNTS` (its divisors).
+FINE_BINS = 600
+AUTO_BIN_COUNTS = tuple(k for k in range_(20, 101) if FINE_BINS % k == 0)
+#: :func:`auto_bins`: bins per axis ``AUTO_BINS_FACTOR * N^(1/4)``, clipped to [20, 100].
+AUTO_BINS_FACTOR = 1.3
+AUTO_BINS_RULE = ("bins per axis 1.3 N^(1/4) of the fewest samples N of a PDF, clipped to "
+                  "[20, 100], the nearest divisor of 600 (flowstruct.pdf.auto_bins)")
 
 
 def _invariants_of(data):
@@ -110,6 +118,95 @@ def _counts(q, r, q_edges, r_edges, q_clip, r_clip, n_reduced):
     return out.reshape(keep + (1,) * n_reduced + (nq, nr))
 
 
+def auto_bins(n_samples):
+    """Bins per axis of a Q-R histogram of ``n_samples`` samples (``bins="auto"``).
+
+    The rule: ``1.3 N^(1/4)``, clipped to [20, 100] and rounded to the nearest (in ratio)
+    of :data:`AUTO_BIN_COUNTS` (the divisors of :data:`FINE_BINS` in that interval, so that
+    counts taken on the fine grid in one pass can be merged into it). The exponent is the
+    MISE-optimal one of a 2D histogram (bin width ~ N^(-1/(d+2)), Scott 1979, 1992). The
+    constant is set by the main job's PDF (3,600 fluid particles x 41 frames: 144,000
+    samples, docs/method.md §4): at 25 bins per axis the lowest isoline of
+    :func:`flowstruct.plot.plot_qr_pdf` (three decades below the peak: 14,508 samples in
+    the peak bin) runs through bins of about ten samples and is smooth; at 40 bins (two
+    to six samples) it is speckled, at 100 (one or two) it breaks up. 1M samples give 40
+    bins, 10M 75, 35M and more 100.
+
+    Parameters
+    ----------
+    n_samples : int
+        The samples counted (finite Q and R in the range).
+
+    Returns
+    -------
+    int
+    """
+    target = min(max(AUTO_BINS_FACTOR * float(max(n_samples, 0)) ** 0.25, 20.0), 100.0)
+    return min(AUTO_BIN_COUNTS, key=lambda k: (abs(np.log(k / target)), k))
+
+
+def _is_auto(bins):
+    return isinstance(bins, str) and bins == "auto"
+
+
+def _qr_arrays(inv, dims):
+    """``Q`` and ``R`` as bare arrays, the kept dims first: ``(q, r, keep)``."""
+    q, r = xr.broadcast(inv["Q"], inv["R"])
+    q = q.reset_coords(drop=True)
+    r = r.reset_coords(drop=True)
+    keep = [d for d in q.dims if d not in dims]
+    return q.transpose(*keep, *dims), r.transpose(*keep, *dims), keep
+
+
+def _histogram(q, r, keep, edges):
+    """Counts of shape ``keep + (nQ, nR)`` (dask-backed if the data are), summed over the
+    reduced dims. ``edges``: ``(q_edges, r_edges, q_clip, r_clip)``."""
+    import dask.array as dsa
+
+    q_edges, r_edges = edges[0], edges[1]
+    nq, nr, nk = len(q_edges) - 1, len(r_edges) - 1, len(keep)
+    n_red = q.ndim - nk
+    args = (*edges, n_red)
+    qd, rd = q.data, r.data
+    if not (isinstance(qd, dsa.Array) or isinstance(rd, dsa.Array)):
+        return _counts(np.asarray(qd), np.asarray(rd), *args).sum(
+            axis=tuple(range_(nk, nk + n_red)))
+    qd = dsa.asarray(qd)
+    rd = dsa.asarray(rd).rechunk(qd.chunks)
+    # One task per chunk, counts (keep chunk, 1 per reduced block, nQ, nR); then a
+    # tree-reduced sum over the block axes: memory is bounded by a chunk.
+    chunks = (qd.chunks[:nk] + tuple((1,) * len(c) for c in qd.chunks[nk:])
+              + ((nq,), (nr,)))
+    blocks = dsa.map_blocks(_counts, qd, rd, *args, dtype=np.int64, chunks=chunks,
+                            new_axis=[qd.ndim, qd.ndim + 1])
+    return blocks.sum(axis=tuple(range_(nk, nk + n_red)))
+
+
+def coarsen_counts(counts, q_edges, r_edges, bins):
+    """Counts on :data:`FINE_BINS` equal bins per axis merged into ``bins`` per axis.
+
+    ``bins`` divides :data:`FINE_BINS`; the coarse edges are every ``FINE_BINS // bins``-th
+    fine edge, so the merged counts are exactly those of a histogram on the coarse edges.
+    Returns ``(counts, q_edges, r_edges)``; ``counts`` has shape ``(..., nQ, nR)``.
+    """
+    counts = np.asarray(counts)
+    if counts.shape[-2:] != (FINE_BINS, FINE_BINS) or FINE_BINS % int(bins):
+        raise ValueError(f"coarsen_counts: counts of shape (..., {FINE_BINS}, {FINE_BINS}) "
+                         f"into a divisor of {FINE_BINS}, got {counts.shape} into {bins}")
+    step = FINE_BINS // int(bins)
+    shape = counts.shape[:-2] + (int(bins), step, int(bins), step)
+    return (counts.reshape(shape).sum(axis=(-3, -1)), np.asarray(q_edges)[::step],
+            np.asarray(r_edges)[::step])
+
+
+def _fewest_samples(counts):
+    """The smallest positive sample count over the kept dims (0 if none): the sample count
+    that ``bins="auto"`` serves, so that every kept PDF (every frame's) is smooth."""
+    n = np.asarray(counts).sum(axis=(-2, -1)).ravel()
+    n = n[n > 0]
+    return int(n.min()) if n.size else 0
+
+
 def qr_pdf(data, bins=100, dims=("particle",), range=None, density=True):
     """Empirical joint PDF of the normalised invariants in the Q-R plane (Figs. 4-6).
 
@@ -126,10 +223,14 @@ def qr_pdf(data, bins=100, dims=("particle",), range=None, density=True):
         normalised 3D VGT), or a VGT DataArray with dims ``(..., i, j)``: then
         ``invariants(normalise_vgt(A))`` is computed first (compressible forms; a tensor
         already carrying the ``vgt_normalised`` coordinate is not normalised again).
-    bins : int, (int, int) or (array, array), default 100
+    bins : int, (int, int), (array, array) or "auto", default 100
         Bins along ``Q`` and ``R`` (as for ``np.histogram2d``, but in the order Q, R): a
         number of equal bins over ``range`` or explicit bin edges; at most
         ``solver.core.limits.MAX_BINS`` bins per axis (a ValueError before any work).
+        ``"auto"``: the bin count follows the sample count (:func:`auto_bins`, of the
+        fewest samples of a kept PDF), found in the same pass: the counts are taken on
+        :data:`FINE_BINS` bins per axis and merged. The result is then computed (its
+        shape depends on the data), not lazy.
     dims : str or sequence of str, default ("particle",)
         Dims reduced over.
     range : ((float, float), (float, float)), optional
@@ -147,65 +248,59 @@ def qr_pdf(data, bins=100, dims=("particle",), range=None, density=True):
         ``qr_pdf`` with dims ``(..., "Q", "R")`` (the kept dims of the invariants first,
         ``Q`` the rows, so ``ax.contour(pdf.R, pdf.Q, pdf)`` draws the paper's axes), bin
         centre coordinates ``Q`` and ``R``, the coordinate ``n_samples`` (kept dims: samples
-        in range) and attributes ``Q_edges``, ``R_edges``. All-NaN frames give NaN with
-        ``density=True``.
+        in range) and attributes ``Q_edges``, ``R_edges`` (and ``bins_rule`` for "auto").
+        All-NaN frames give NaN with ``density=True``.
     """
-    import dask.array as dsa
-
     inv = _invariants_of(data)
     dims = _check_dims(inv, dims)
-    q, r = xr.broadcast(inv["Q"], inv["R"])
-    q = q.reset_coords(drop=True)
-    r = r.reset_coords(drop=True)
-    keep = [d for d in q.dims if d not in dims]
-    q = q.transpose(*keep, *dims)
-    r = r.transpose(*keep, *dims)
-
-    check_bins(bins)
-    qbins, rbins = (bins, bins) if isinstance(bins, (int, np.integer)) else bins
+    q, r, keep = _qr_arrays(inv, dims)
+    auto = _is_auto(bins)
+    if not auto:
+        check_bins(bins)
+    qbins, rbins = ((FINE_BINS, FINE_BINS) if auto else (bins, bins)
+                    if isinstance(bins, (int, np.integer)) else bins)
     qrange, rrange = (None, None) if range is None else range
     q_edges, q_clip = _edges(qbins, qrange, Q_RANGE, "Q", inv["Q"].attrs.get("units"))
     r_edges, r_clip = _edges(rbins, rrange, R_RANGE, "R", inv["R"].attrs.get("units"))
-    nq, nr, n_red = len(q_edges) - 1, len(r_edges) - 1, len(dims)
-    args = (q_edges, r_edges, q_clip, r_clip, n_red)
+    counts = _histogram(q, r, keep, (q_edges, r_edges, q_clip, r_clip))
+    if auto:
+        import dask
 
-    qd, rd = q.data, r.data
-    if isinstance(qd, dsa.Array) or isinstance(rd, dsa.Array):
-        qd = dsa.asarray(qd)
-        rd = dsa.asarray(rd).rechunk(qd.chunks)
-        nk = len(keep)
-        # One task per chunk, counts (keep chunk, 1 per reduced block, nQ, nR); then a
-        # tree-reduced sum over the block axes: memory is bounded by a chunk.
-        chunks = (qd.chunks[:nk] + tuple((1,) * len(c) for c in qd.chunks[nk:])
-                  + ((nq,), (nr,)))
-        blocks = dsa.map_blocks(_counts, qd, rd, *args, dtype=np.int64, chunks=chunks,
-                                new_axis=[qd.ndim, qd.ndim + 1])
-        counts = blocks.sum(axis=tuple(range_(nk, nk + n_red)))
-    else:
-        counts = _counts(np.asarray(qd), np.asarray(rd), *args).sum(
-            axis=tuple(range_(len(keep), len(keep) + n_red)))
-
+        (counts,) = dask.compute(counts)
+        counts, q_edges, r_edges = coarsen_counts(counts, q_edges, r_edges,
+                                                  auto_bins(_fewest_samples(counts)))
     out = xr.DataArray(counts, dims=(*keep, "Q", "R"),
                        coords={d: q.coords[d] for d in keep if d in q.coords})
-    n = out.sum(("Q", "R"))
+    out = pdf_from_counts(out, q_edges, r_edges, density)
+    out.attrs["reduced_dims"] = " ".join(dims)
+    if auto:
+        out.attrs["bins_rule"] = AUTO_BINS_RULE
+    return out
+
+
+def pdf_from_counts(counts, q_edges, r_edges, density=True):
+    """The ``qr_pdf`` DataArray (:func:`qr_pdf`'s Returns) of histogram ``counts`` with
+    dims ``(..., "Q", "R")`` on the bins ``q_edges``, ``r_edges``."""
+    n = counts.sum(("Q", "R"))
+    out = counts
     if density:
         area = np.outer(np.diff(q_edges), np.diff(r_edges))
-        out = out / (n.where(n > 0) * xr.DataArray(area, dims=("Q", "R")))
+        out = counts / (n.where(n > 0) * xr.DataArray(area, dims=("Q", "R")))
     out = out.assign_coords(Q=0.5 * (q_edges[1:] + q_edges[:-1]),
                             R=0.5 * (r_edges[1:] + r_edges[:-1]), n_samples=n)
     out.coords["Q"].attrs = {"long_name": "second invariant Q of the normalised VGT "
                              "(bin centre)", "units": "1"}
     out.coords["R"].attrs = {"long_name": "third invariant R of the normalised VGT "
                              "(bin centre)", "units": "1"}
-    out.coords["n_samples"].attrs = {"long_name": "particles in the histogram range"}
+    out.coords["n_samples"].attrs = {"long_name": "particles in the histogram range",
+                                     "units": "1"}
     out.name = "qr_pdf"
     out.attrs = {
         "long_name": ("joint PDF of the normalised invariants Q, R (Figs. 4-6)" if density
                       else "joint histogram counts of the normalised invariants Q, R"),
         "units": "1",
-        "reduced_dims": " ".join(dims),
-        "Q_edges": q_edges,
-        "R_edges": r_edges,
+        "Q_edges": np.asarray(q_edges),
+        "R_edges": np.asarray(r_edges),
     }
     return out
 

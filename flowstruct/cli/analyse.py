@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import argparse
+
 from .inputs import add_input_arguments
 
 
@@ -17,10 +19,36 @@ def add_arguments(parser) -> None:
     parser.add_argument("--frame", type=int, default=-1,
                         help="frame shown in the class figure (default: the last; -N to "
                              "N - 1 for a history of N frames, checked before any work)")
+    parser.add_argument("--bins", type=_bins_value, nargs="+", default=["auto"],
+                        metavar="N",
+                        help="Q-R PDF bins along Q and R: auto, N, or NQ NR (default auto: "
+                             "the bin count follows the sample count, "
+                             "flowstruct.pdf.auto_bins)")
     parser.add_argument("--no-figures", action="store_true")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress bar (by default one on stderr: a bar on a "
+                             "terminal, a line every 10%% or 30 s in a log)")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace outputs that exist (without it they are refused "
                              "before any work)")
+
+
+def _bins_value(text):
+    """``auto`` or a whole number (its bound: :func:`flowstruct.cli.options.check_counts`)."""
+    if text == "auto":
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected auto or a whole number, got {text!r}") \
+            from None
+
+
+def _bins(values):
+    """``--bins``' values as :func:`flowstruct.analyse.analyse_history` takes them."""
+    if len(values) not in (1, 2) or ("auto" in values and len(values) != 1):
+        raise ValueError(f"--bins takes auto, N or NQ NR, got {' '.join(map(str, values))}")
+    return values[0] if len(values) == 1 else tuple(values)
 
 
 def command(args) -> int:
@@ -29,7 +57,8 @@ def command(args) -> int:
 
     outputs = analyse_history(args.history, args.out_dir, eps_A=args.eps_A,
                               method=args.method, frame=args.frame,
-                              figures=not args.no_figures, overwrite=args.overwrite)
+                              figures=not args.no_figures, overwrite=args.overwrite,
+                              progress=not args.no_progress, bins=_bins(args.bins))
     for name, path in outputs.items():
         print(f"{name:18s} {path}")
     return 0

@@ -118,16 +118,28 @@ def test_analyse_writes_classes_pdf_and_figures(tmp_path):
     classes = xr.open_dataset(tmp_path / "an" / "db3_classes.nc")
     assert set(classes.data_vars) >= {"P", "Q", "R", "Delta", "flow_class"}
     assert classes.flow_class.sizes["time"] == 4
-    fluid = open_history(nc).kind.values == 0
+    history = open_history(nc)
+    fluid = history.kind.values == 0
+    # Only the fluid is listed (walls have no VGT, so no class), by particle id.
+    np.testing.assert_array_equal(classes.particle.values, history.particle.values[fluid])
+    assert "fluid particles only" in classes.attrs["particles"]
     codes = classes.flow_class.values
     # At rest (frame 0) A = 0: nothing to classify, every particle undefined (-1). Once the
-    # column moves, fluid particles are classed and walls stay undefined.
+    # column moves, fluid particles are classed.
     assert np.all(codes[0] == -1)
-    assert np.mean(np.isin(codes[-1, fluid], [0, 1, 2])) > 0.9
-    assert np.all(codes[:, ~fluid] == -1)
+    assert np.mean(np.isin(codes[-1], [0, 1, 2])) > 0.9
+    # As lean as the history: float32 invariants, int8 classes, zlib, chunked by frame,
+    # time in seconds (not decoded to dates).
+    assert classes.Q.encoding["dtype"] == np.float32 and classes.flow_class.dtype == np.int8
+    assert classes.Q.encoding["zlib"] and classes.Q.encoding["chunksizes"][0] == 1
+    assert classes.time.attrs["units"] == "s" and classes.time.dtype == np.float64
+    np.testing.assert_allclose(classes.time.values, history.time.values)
+    assert (tmp_path / "an" / "db3_classes.nc").stat().st_size <= nc.stat().st_size
     pdf = xr.open_dataset(tmp_path / "an" / "db3_qr_pdf.nc")
     area = np.diff(pdf.Q_edges.values)[:, None] * np.diff(pdf.R_edges.values)[None, :]
     assert float((pdf.qr_pdf * area).sum()) == pytest.approx(1.0, rel=1e-9)
+    assert pdf.sizes["Q"] == 20  # auto_bins: a few thousand samples, the fewest bins
+    assert all("units" in pdf[c].attrs for c in ("Q", "R", "n_samples"))
     for png in ("db3_qr_pdf.png", "db3_flow_classes.png"):
         assert (tmp_path / "an" / png).stat().st_size > 1000
 

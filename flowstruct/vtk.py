@@ -115,7 +115,14 @@ def cli_fields(fields=None, only_fields=None):
 
 
 def float_dtype(ds):
-    """The history's precision: float32 where its positions are float32, else float64."""
+    """The fields' precision: float32 where the history stores its fields (velocity,
+    density, pressure: ``output_precision``, data_schema.md) as float32, else float64.
+    Positions keep their own dtype (:func:`_position_dtype`)."""
+    stored = ds.velocity.dtype if "velocity" in ds else ds.position.dtype
+    return np.dtype(np.float32) if stored == np.float32 else np.dtype(np.float64)
+
+
+def _position_dtype(ds):
     return np.dtype(np.float32) if ds.position.dtype == np.float32 else np.dtype(np.float64)
 
 
@@ -165,14 +172,15 @@ def _frame_point_data(ds, k, fields, derived, dtype, rows):
             elif values.dtype.kind == "f":
                 values = values.astype(dtype, copy=False)
             point_data[name] = values
-    return position[keep].astype(dtype, copy=False), point_data
+    return position[keep].astype(_position_dtype(ds), copy=False), point_data
 
 
 def frames_point_data(ds, fields, *, eps_A=0.5, method="corrected", indices=None,
                       rows=None):
     """Yield (k, position, point data) of each frame ``indices`` (default all) for the
     particles ``rows`` (default all), derived fields computed lazily frame by frame
-    (:func:`export_vtk`'s fields); floats in the history's precision (:func:`float_dtype`).
+    (:func:`export_vtk`'s fields); positions in their stored dtype, the other floats in
+    the fields' (:func:`float_dtype`).
     """
     fields = parse_fields(fields)
     derived = _derived(ds, fields, eps_A, method)
@@ -243,8 +251,10 @@ def export_vtk(ds, out_dir, *, fields=None, eps_A=0.5, method="corrected", stem=
     -------
     pathlib.Path
         The ``.pvd`` file. Particles absent from a frame (NaN position) are left out of
-        that frame's file. Floats are written in the history's precision (float32 for a
-        float32 history). Each file is written atomically.
+        that frame's file. Floats are written in the history's precision: positions in
+        theirs (``precision``), velocity, density, pressure and the derived fields in the
+        fields' (``output_precision``: float32 for ``output.precision = "float32"``).
+        Each file is written atomically.
     """
     from solver.core.output_guard import check_folder
     from solver.core.progress import progress_bar

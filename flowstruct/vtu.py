@@ -24,8 +24,9 @@ import numpy as np
 #: Uncompressed bytes per zlib block (VTK's writer uses 32 KiB; larger blocks compress a
 #: little better and every VTK reader takes any size from the header).
 BLOCK_SIZE = 1 << 20
-#: zlib level: 6 (zlib's default) costs about twice level 1's time for a few percent less.
-ZLIB_LEVEL = 6
+#: zlib level: the float bits of positions and fields barely compress further at higher
+#: levels (docs/performance.md, *ParaView export*), so the fastest.
+ZLIB_LEVEL = 1
 
 _VTK_TYPES = {np.dtype(np.float64): "Float64", np.dtype(np.float32): "Float32",
               np.dtype(np.int64): "Int64", np.dtype(np.int32): "Int32",

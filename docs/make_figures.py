@@ -2,6 +2,7 @@
 
     .venv/bin/python docs/make_figures.py                      # the speed-accuracy figures
     .venv/bin/python docs/make_figures.py --main-job out/dam_break_3d.nc   # + the README's
+    .venv/bin/python docs/make_figures.py --check    # exit 1 if a committed one is stale
 
 - ``speed_accuracy_<case>.png``: from ``docs/speed_accuracy_quick.csv`` (the quick
   benchmark);
@@ -74,6 +75,18 @@ def main_job_figures(history, out_dir=FIGURES):
     return written
 
 
+def check() -> int:
+    """0 where every committed speed-accuracy figure is what :func:`speed_accuracy_figures`
+    draws now; else 1, each stale one named."""
+    with tempfile.TemporaryDirectory(prefix="make_figures_") as scratch:
+        stale = [Path(p).name for p in speed_accuracy_figures(Path(scratch))
+                 if not (FIGURES / Path(p).name).is_file()
+                 or (FIGURES / Path(p).name).read_bytes() != Path(p).read_bytes()]
+    for name in stale:
+        print(f"stale: docs/figures/{name} (run docs/make_figures.py)")
+    return 1 if stale else 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--main-job", metavar="HISTORY",
@@ -81,7 +94,13 @@ def main(argv=None) -> int:
                              "(out/dam_break_3d.nc of the README's first command)")
     parser.add_argument("--out-dir", default=str(FIGURES), metavar="DIR",
                         help="where the figures go (default docs/figures)")
+    parser.add_argument("--check", action="store_true",
+                        help="write nothing: draw the speed-accuracy figures into a scratch "
+                             "folder and exit 1 naming each one that differs from "
+                             "docs/figures (byte for byte; the same matplotlib)")
     args = parser.parse_args(argv)
+    if args.check:
+        return check()
     out_dir = Path(args.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     if args.main_job is not None and not Path(args.main_job).is_file():

@@ -266,7 +266,9 @@ def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None
         Where to compute. ``"cuda"`` needs an NVIDIA GPU and numba-cuda (or the CUDA
         simulator, ``NUMBA_ENABLE_CUDASIM=1``) and fails at once without them.
     progress : bool
-        Show a progress bar (simulated time, dt, particle-steps per second).
+        Show the progress over simulated time (dt, particle-steps per second) on stderr:
+        a tqdm bar on a terminal, a plain line every 10% or 30 s in a log
+        (:func:`solver.core.progress.progress_bar`).
     threads : int, optional
         numba threads for the CPU backend (default: numba's, i.e. all cores).
     summary_json : path, optional

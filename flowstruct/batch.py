@@ -39,7 +39,17 @@ from solver.core.output_guard import atomic_output, check_outputs
 
 from .checks import check_analysis, check_bins
 from .io import HistoryFormatError, open_history
-from .pdf import Q_RANGE, R_RANGE, _counts, _edges
+from .pdf import (
+    AUTO_BINS_RULE,
+    FINE_BINS,
+    Q_RANGE,
+    R_RANGE,
+    _counts,
+    _edges,
+    _is_auto,
+    auto_bins,
+    coarsen_counts,
+)
 
 #: Moment partials of one (frame, eps_A): count, mean and sum of squared deviations.
 _MOMENT_FIELDS = ("n", "Q_mean", "Q_m2", "R_mean", "R_m2")
@@ -48,12 +58,14 @@ _MOMENT_FIELDS = ("n", "Q_mean", "Q_m2", "R_mean", "R_m2")
 @dataclasses.dataclass(frozen=True, eq=False)
 class _Bins:
     """The Q-R histogram's edges, and whether samples outside are clipped into the end
-    bins (:func:`flowstruct.pdf._edges`)."""
+    bins (:func:`flowstruct.pdf._edges`); ``auto``: the fine grid of ``bins="auto"``,
+    merged at the end (:func:`_coarsened`)."""
 
     q_edges: np.ndarray
     r_edges: np.ndarray
     q_clip: bool
     r_clip: bool
+    auto: bool = False
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -320,6 +332,9 @@ def _inspect(path, frames, time_range):
 
 
 def _bin_edges(bins, range):
+    auto = _is_auto(bins)
+    if auto:
+        bins = FINE_BINS
     qbins, rbins = (bins, bins) if isinstance(bins, (int, np.integer)) else bins
     qrange, rrange = (None, None) if range is None else range
     q_edges, q_clip = _edges(qbins, qrange, Q_RANGE, "Q", "1")
@@ -327,7 +342,22 @@ def _bin_edges(bins, range):
     for name, e in (("Q", q_edges), ("R", r_edges)):
         if e.ndim != 1 or e.size < 2 or not np.all(np.diff(e) > 0):
             raise ValueError(f"bins for {name}: need increasing edges (at least 2), got {e}")
-    return _Bins(q_edges, r_edges, q_clip, r_clip)
+    return _Bins(q_edges, r_edges, q_clip, r_clip, auto)
+
+
+def _coarsened(results, chain):
+    """``bins="auto"``: the fine-grid counts of every run merged into
+    :func:`flowstruct.pdf.auto_bins` of the fewest samples of a (run, eps_A) PDF, the
+    same edges for every run (so that their counts can be pooled)."""
+    n = np.array([res["counts"].sum((1, 2)) for res in results]).ravel()
+    k = auto_bins(int(n[n > 0].min()) if (n > 0).any() else 0)
+    out = []
+    for res in results:
+        counts, q_edges, r_edges = coarsen_counts(res["counts"], chain.bins.q_edges,
+                                                  chain.bins.r_edges, k)
+        out.append({**res, "counts": counts})
+    bins = _Bins(q_edges, r_edges, chain.bins.q_clip, chain.bins.r_clip)
+    return out, dataclasses.replace(chain, bins=bins)
 
 
 # -- the reduction --------------------------------------------------------------------------
@@ -362,7 +392,8 @@ def reduce_histories(paths, eps_A=(0.0, 0.25, 0.5), *, method="corrected", frame
         that a bound equal to an output time includes that frame).
     bins, range
         As for :func:`flowstruct.qr_pdf` (default 100 bins over ``Q_RANGE`` and
-        ``R_RANGE``).
+        ``R_RANGE``); ``bins="auto"`` (:func:`flowstruct.pdf.auto_bins`) takes the fewest
+        samples of a run's PDF, the same bins for every run.
     iterations : int, default 1
         Smoothing passes (:func:`flowstruct.smooth_vgt`).
     client : distributed.Client, optional
@@ -403,7 +434,8 @@ def reduce_histories(paths, eps_A=(0.0, 0.25, 0.5), *, method="corrected", frame
     if not paths:
         raise ValueError("no history given")
     eps = check_analysis(eps_A, iterations, method)
-    check_bins(bins)
+    if not _is_auto(bins):
+        check_bins(bins)
     chain = _Chain(eps, method, int(iterations), _bin_edges(bins, range), numba_threads)
     infos = [_inspect(p, frames, time_range) for p in paths]
 
@@ -427,6 +459,11 @@ def reduce_histories(paths, eps_A=(0.0, 0.25, 0.5), *, method="corrected", frame
     except Exception as err:  # e.g. a worker lost: no single frame to blame
         raise RuntimeError(f"{', '.join(paths)}: the reduction failed: "
                            f"{type(err).__name__}: {err}") from err
+    if chain.bins.auto:
+        results, chain = _coarsened(results, chain)
+        out = _assemble(infos, results, chain, frames, time_range)
+        out.attrs["bins_rule"] = AUTO_BINS_RULE
+        return out
     return _assemble(infos, results, chain, frames, time_range)
 
 

@@ -137,3 +137,17 @@ def test_bad_bins_are_refused_before_any_work(history, tmp_path, capsys):
                      *bins]) == 2
         assert "--bins" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+def test_batch_auto_bins_equal_analyse(history, analysed):
+    # flowstruct pdf's reduction with bins="auto" over the same samples (every fluid
+    # particle of every frame, eps_A = 0.5): the same bins and exactly the same counts.
+    from flowstruct.batch import reduce_histories
+
+    outputs, _ = analysed
+    pdf = xr.load_dataset(outputs["qr_pdf"])
+    batch = reduce_histories(history, eps_A=0.5, bins="auto", progress=False)
+    np.testing.assert_array_equal(batch.Q_edges.values, pdf.Q_edges.values)
+    np.testing.assert_array_equal(batch.qr_counts.values[0, 0], pdf.qr_counts.values)
+    assert batch.attrs["bins_rule"] == pdf.attrs["bins_rule"]
+    assert float(batch.R_var[0, 0]) == pytest.approx(float(pdf.R_var), rel=1e-12)

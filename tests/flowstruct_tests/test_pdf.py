@@ -15,7 +15,16 @@ import matplotlib.pyplot as plt
 
 import flowstruct
 from flowstruct import plot
-from flowstruct.pdf import Q_RANGE, R_RANGE, delta_zero_curve, qr_moments, qr_pdf
+from flowstruct.pdf import (
+    AUTO_BIN_COUNTS,
+    FINE_BINS,
+    Q_RANGE,
+    R_RANGE,
+    auto_bins,
+    delta_zero_curve,
+    qr_moments,
+    qr_pdf,
+)
 
 
 def _normalised(rng, n):
@@ -107,6 +116,32 @@ def test_dask_equals_in_memory(random_inv):
     np.testing.assert_array_equal(lazy.values, eager.values)
     per_frame = qr_pdf(random_inv.chunk({"time": 2}), bins=25)
     np.testing.assert_array_equal(per_frame.values, qr_pdf(random_inv, bins=25).values)
+
+
+def test_auto_bins_follow_the_sample_count():
+    # The rule 1.3 N^(1/4), clipped to [20, 100], the nearest divisor of FINE_BINS.
+    assert [auto_bins(n) for n in (0, 3_600, 144_000, 1_000_000, 10**7, 10**9)] == \
+        [20, 20, 25, 40, 75, 100]
+    assert all(FINE_BINS % k == 0 for k in AUTO_BIN_COUNTS)
+    sizes = [auto_bins(n) for n in np.geomspace(1, 1e9, 200)]
+    assert sizes == sorted(sizes)  # more samples, never fewer bins
+
+
+def test_auto_bins_equal_the_histogram_on_their_edges(random_inv):
+    # Counted on the fine grid and merged: exactly the histogram on the merged edges, for
+    # numpy and dask data alike; per frame, the fewest samples of a frame set the count.
+    for data in (random_inv, random_inv.chunk({"time": 2, "particle": 1000})):
+        auto = qr_pdf(data, bins="auto", dims=("time", "particle"), density=False)
+        n = int(np.isfinite(random_inv.Q).sum())
+        k = auto_bins(n)
+        assert auto.shape == (k, k) and "bins_rule" in auto.attrs
+        edges = (auto.attrs["Q_edges"], auto.attrs["R_edges"])
+        np.testing.assert_allclose(edges[0], np.linspace(*Q_RANGE, k + 1), atol=1e-15)
+        ref = qr_pdf(random_inv, bins=edges, dims=("time", "particle"), density=False)
+        np.testing.assert_array_equal(auto.values, ref.values)
+    per_frame = qr_pdf(random_inv, bins="auto")
+    fewest = int(np.isfinite(random_inv.Q).sum("particle").min())
+    assert per_frame.sizes["Q"] == auto_bins(fewest)
 
 
 def test_moments_equal_numpy_nan_reductions(random_inv):

@@ -15,8 +15,8 @@ and codec (``data_schema.md``, "Classes and PDF files"):
   the history's per-frame variables;
 * the invariants as float32 and the class as int8. The invariants are those of the
   normalised (eq. 29) tensor, dimensionless and bounded (``|Q| <= 1``, ``|R| <= 0.2``),
-  whose accuracy is the SPH estimate's (eq. 27: a few per cent), far coarser than
-  float32's 6e-8; the class is computed in float64 before it is stored, so it can differ
+  whose accuracy is the SPH estimate's (eq. 27, docs/method.md §2), far coarser than
+  float32's relative 6e-8; the class is computed in float64 before it is stored, so it can differ
   from a class recomputed from the stored float32 values only where ``|Delta|`` is below
   1e-8 (:mod:`flowstruct.classify`);
 * ``time`` in seconds (``units = "s"``, ``standard_name = "time"``), one value per frame.

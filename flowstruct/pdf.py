@@ -10,6 +10,11 @@ Both reductions work on dask-backed data in bounded memory: the histogram is tak
 chunk (one task per chunk, counts of shape ``(n_Q, n_R)``) and the counts are summed by a
 dask tree reduction, so no task ever holds more than one chunk of the invariants.
 
+Bins: ``bins="auto"`` makes the bin count follow the sample count (:func:`auto_bins`:
+``1.3 N^(1/4)`` per axis, clipped to [20, 100]), so that the isolines stay smooth for few
+samples and resolve more for many; the range stays the fixed default below, so that runs
+of the same size give the same edges and their counts can be pooled.
+
 Default ranges (``range=None``), for a tensor of unit Frobenius norm (eq. 29), 3D:
 
 * ``R = -det A``: ``|det A|`` is the product of the singular values, at most

@@ -234,3 +234,26 @@ def test_vtk_itself_reads_the_walls_part_and_the_vtkhdf(compact, tmp_path):
     grid = hdf.GetOutputDataObject(0)
     np.testing.assert_array_equal(vtk_to_numpy(grid.GetPoints().GetData()),
                                   ds.position.isel(time=2).values)
+
+
+def test_float32_fields_with_float64_positions(compact, tmp_path):
+    """``output.precision = "float32"`` stores the fields float32 and the positions
+    float64: each keeps its own precision in the VTU (no rounding of either)."""
+    ds = flowstruct.open_history(compact).load()
+    ds["position"] = ds.position.astype(np.float64)
+    vtk.export_vtk(ds, tmp_path, fields="velocity,density,Q", progress=False)
+    mesh = meshio.read(tmp_path / "frame_0001.vtu")
+    walls = ds.kind.values == 1
+    assert mesh.points.dtype == np.float64
+    assert {n: a.dtype for n, a in mesh.point_data.items()} == {
+        "velocity": np.float32, "density": np.float32, "Q": np.float32}
+    np.testing.assert_array_equal(np.squeeze(mesh.point_data["density"]),
+                                  ds.density.isel(time=1).values[~walls])
+
+
+def test_xdmf_with_scattered_walls_falls_back_to_one_grid(compact, tmp_path, monkeypatch):
+    monkeypatch.setattr("flowstruct.xdmf.MAX_RUNS", 1)
+    with pytest.warns(UserWarning, match="frame 0 only"):
+        xdmf = flowstruct.write_xdmf(compact, tmp_path / "c.xdmf")
+    frames = ET.parse(xdmf).getroot().findall("./Domain/Grid/Grid")
+    assert all(f.get("GridType") == "Uniform" for f in frames)

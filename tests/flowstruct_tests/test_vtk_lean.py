@@ -213,27 +213,41 @@ def test_vtkhdf_steps_hold_what_the_vtu_files_hold(compact, tmp_path):
         np.testing.assert_array_equal(root["Offsets"][cells:cells + n + 1], np.arange(n + 1))
 
 
-def test_vtk_itself_reads_the_walls_part_and_the_vtkhdf(compact, tmp_path):
-    """VTK's own readers, where the vtk package is installed (not a test dependency)."""
+def test_vtk_itself_reads_the_walls_the_xdmf_and_the_vtkhdf(compact, tmp_path):
+    """VTK's own readers (ParaView's), where the vtk package is installed (not a test
+    dependency: checked by hand with vtk 9.7.2 from PyPI, where this passes; that wheel
+    has no PVD reader, which is ParaView's)."""
     vtk_module = pytest.importorskip("vtk")
     from vtk.util.numpy_support import vtk_to_numpy
 
     ds = flowstruct.open_history(compact)
-    pvd = vtk.export_vtk(ds, tmp_path, progress=False)
-    reader = vtk_module.vtkPVDReader() if hasattr(vtk_module, "vtkPVDReader") else None
-    if reader is not None:
-        reader.SetFileName(str(pvd))
-        reader.UpdateTimeStep(float(ds.time.values[2]))
-        assert reader.GetOutputDataObject(0).GetNumberOfBlocks() == 2
+    walls, k = ds.kind.values == 1, 2
+    vtk.export_vtk(ds, tmp_path, progress=False)
+    reader = vtk_module.vtkXMLUnstructuredGridReader()
+    reader.SetFileName(str(tmp_path / "frame_walls.vtu"))
+    reader.Update()
+    np.testing.assert_array_equal(vtk_to_numpy(reader.GetOutput().GetPoints().GetData()),
+                                  ds.position.isel(time=0).values[walls])
+    xdmf = vtk_module.vtkXdmfReader()
+    xdmf.SetFileName(str(flowstruct.write_xdmf(compact, tmp_path / "c.xdmf")))
+    xdmf.UpdateInformation()
+    xdmf.UpdateTimeStep(float(ds.time.values[k]))
+    blocks = xdmf.GetOutputDataObject(0)
+    points = [vtk_to_numpy(blocks.GetBlock(b).GetPoints().GetData())
+              for b in range(blocks.GetNumberOfBlocks())]
+    np.testing.assert_array_equal(np.concatenate(points), ds.position.isel(time=k).values)
     from flowstruct.vtkhdf import write_vtkhdf
 
     hdf = vtk_module.vtkHDFReader()
     hdf.SetFileName(str(write_vtkhdf(ds, tmp_path / "c.vtkhdf", progress=False)))
     hdf.UpdateInformation()
-    hdf.UpdateTimeStep(float(ds.time.values[2]))
+    hdf.UpdateTimeStep(float(ds.time.values[k]))
     grid = hdf.GetOutputDataObject(0)
     np.testing.assert_array_equal(vtk_to_numpy(grid.GetPoints().GetData()),
-                                  ds.position.isel(time=2).values)
+                                  ds.position.isel(time=k).values)
+    np.testing.assert_array_equal(vtk_to_numpy(grid.GetPointData().GetArray("pressure")),
+                                  ds.pressure.isel(time=k).values)
+    assert grid.GetNumberOfCells() == ds.sizes["particle"]
 
 
 def test_float32_fields_with_float64_positions(compact, tmp_path):

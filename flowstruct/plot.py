@@ -76,7 +76,7 @@ def plot_qr_pdf(pdf, ax=None, levels=7, delta_curve=True, cmap="viridis", colorb
     colorbar : bool, default False
         A colour bar numbered at each decade (:func:`flowstruct.plot_style.decade_colorbar`).
     fit_range : bool, default True
-        Axis limits around the non-zero bins with a margin
+        Axis limits around the bins at or above the lowest isoline, with a margin
         (:func:`flowstruct.plot_style.fitted_limits`), so that an isoline at the PDF's edge
         (the pile-up of pure strain at the normalised bound Q = -1/2) is not drawn on the
         frame; False: the PDF's own range.
@@ -105,7 +105,8 @@ def plot_qr_pdf(pdf, ax=None, levels=7, delta_curve=True, cmap="viridis", colorb
             decade_colorbar(fig, cs, ax, lv, "joint PDF of (R, Q)")
     limits = ((r_edges[0], r_edges[-1]), (q_edges[0], q_edges[-1]))
     if fit_range and peak > 0 and q_edges.size == values.shape[0] + 1:
-        limits = (fitted_limits(values, r_edges, 1), fitted_limits(values, q_edges, 0))
+        drawn = np.where(values >= lv[0], values, 0.0)  # the bins the isolines enclose
+        limits = (fitted_limits(drawn, r_edges, 1), fitted_limits(drawn, q_edges, 0))
     if delta_curve:
         R, Q = delta_zero_curve(np.linspace(*limits[0], 401))
         ax.plot(R, Q, "k--", lw=1, label=r"$\Delta = 0$")

@@ -119,31 +119,25 @@ def test_compressed_and_raw_files_hold_the_same_arrays(compact, tmp_path):
     assert zsize < rsize  # zlib's connectivity, ids and lattice walls shrink
 
 
-def test_cli_fields_add_and_only_fields_replace(compact, tmp_path):
+def test_cli_fields_add_only_fields_replace_and_progress_lines(compact, tmp_path):
     def run(*options):
-        return subprocess.run([str(FLOWSTRUCT), "export-vtk", str(compact), "--no-progress",
-                               *options], check=False, capture_output=True, text=True,
-                              timeout=120)
+        return subprocess.run([str(FLOWSTRUCT), "export-vtk", str(compact), *options],
+                              check=False, capture_output=True, text=True, timeout=120)
 
-    result = run("--out", str(tmp_path / "a"), "--fields", "mass,vgt_valid")
+    result = run("--out", str(tmp_path / "a"), "--fields", "mass,vgt_valid", "--no-progress")
     assert result.returncode == 0, result.stderr
+    assert "export-vtk" not in result.stderr
     names = set(meshio.read(tmp_path / "a" / "c32_0000.vtu").point_data)
     assert names == set(vtk.DEFAULT_FIELDS) | {"mass", "vgt_valid"}
     result = run("--out", str(tmp_path / "b"), "--only-fields", "Q")
     assert result.returncode == 0, result.stderr
     assert set(meshio.read(tmp_path / "b" / "c32_0000.vtu").point_data) == {"Q"}
+    # stderr is a pipe, not a terminal: plain progress lines (solver.core.progress), no \r.
+    assert "export-vtk: 100% (3/3 frame)" in result.stderr and "\r" not in result.stderr
     with pytest.raises(ValueError, match="not both"):
         vtk.cli_fields("Q", "Q")  # the command's check, before it opens anything
     with pytest.raises(ValueError, match="names no field"):
         vtk.cli_fields(None, " , ")
-
-
-def test_cli_progress_is_plain_lines_in_a_log(compact, tmp_path):
-    result = subprocess.run([str(FLOWSTRUCT), "export-vtk", str(compact), "--out",
-                             str(tmp_path), "--only-fields", "density"], check=False,
-                            capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stderr
-    assert "export-vtk: 100% (3/3 frame)" in result.stderr and "\r" not in result.stderr
 
 
 def _resolve(item, folder):

@@ -27,8 +27,10 @@ def analyses(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("agree")
     history = tmp / "dam_break_3d.nc"
     assert main(["convert", str(RUN), "--out", str(history)]) == 0
+    # The walls in every frame: their file written once holds frame 0's density only.
     assert main(["export-vtk", str(history), "--out", str(tmp / "vtk"), "--no-progress",
-                 "--fields", "velocity,density,pressure,mass,kind,particle"]) == 0
+                 "--walls-in-frames",
+                 "--only-fields", "velocity,density,pressure,mass,kind,particle"]) == 0
     pvd = tmp / "vtk" / "dam_break_3d.pvd"
     ways = {"pysph": [str(RUN)], "history": [str(history)],
             "vtu": [str(pvd), "--reader-option", "kernel=wendland_c2",

@@ -275,8 +275,9 @@ def export_vtk(ds, out_dir, *, fields=None, eps_A=0.5, method="corrected", stem=
     static = static_mask(ds) if walls == "once" else np.zeros(ds.sizes["particle"], bool)
     names = output_names(stem, n_time, indices, walls=bool(static.any()))
     source = ds.encoding.get("source")  # never over the history it reads
-    refuse_overwrite([out_dir / name for name in names], [source] if source else [],
-                     overwrite=overwrite)
+    # The .pvd first: a refusal names the file ParaView opens.
+    refuse_overwrite([out_dir / name for name in names[-1:] + names[:-1]],
+                     [source] if source else [], overwrite=overwrite)
     out_dir.mkdir(parents=True, exist_ok=True)
     if static.any():
         _write_walls(ds, contained(out_dir, names[-2]), fields, static,

@@ -129,9 +129,12 @@ def test_cli_fields_add_only_fields_replace_and_progress_lines(compact, tmp_path
     assert "export-vtk" not in result.stderr
     names = set(meshio.read(tmp_path / "a" / "c32_0000.vtu").point_data)
     assert names == set(vtk.DEFAULT_FIELDS) | {"mass", "vgt_valid"}
-    result = run("--out", str(tmp_path / "b"), "--only-fields", "Q")
+    result = run("--out", str(tmp_path / "b"), "--only-fields", "Q", "--vtkhdf")
     assert result.returncode == 0, result.stderr
     assert set(meshio.read(tmp_path / "b" / "c32_0000.vtu").point_data) == {"Q"}
+    assert f"vtkhdf             {tmp_path / 'b' / 'c32.vtkhdf'}" in result.stdout
+    with h5py.File(tmp_path / "b" / "c32.vtkhdf") as f:
+        assert set(f["VTKHDF/PointData"]) == {"Q"}
     # stderr is a pipe, not a terminal: plain progress lines (solver.core.progress), no \r.
     assert "export-vtk: 100% (3/3 frame)" in result.stderr and "\r" not in result.stderr
     with pytest.raises(ValueError, match="not both"):

@@ -19,7 +19,8 @@ and codec (``data_schema.md``, "Classes and PDF files"):
   float32's relative 6e-8; the class is computed in float64 before it is stored, so it can differ
   from a class recomputed from the stored float32 values only where ``|Delta|`` is below
   1e-8 (:mod:`flowstruct.classify`);
-* ``time`` in seconds (``units = "s"``, ``standard_name = "time"``), one value per frame.
+* ``time`` in seconds (``units = "s"``, a duration as in the history: data_schema.md,
+  "Time"), one value per frame.
 """
 
 from __future__ import annotations
@@ -69,8 +70,7 @@ class ClassesFile:
             nc.createDimension("time", None)
             nc.createDimension("particle", len(ids))
             time = nc.createVariable("time", "f8", ("time",))
-            time.setncatts({"units": "s", "standard_name": "time", "axis": "T",
-                            "long_name": "simulated time"})
+            time.setncatts({"units": schema.TIME_UNITS, "long_name": "simulated time"})
             particle = nc.createVariable("particle", "i8", ("particle",))
             particle.setncatts({"long_name": "particle id (the history's trajectory id)",
                                 "cf_role": "trajectory_id"})

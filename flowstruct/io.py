@@ -273,7 +273,8 @@ def _variable_problems(raw, spec, dimension):
         expected = "float32 or float64" if spec.dtype == schema.PRECISION else spec.dtype
         problems.append(f"variable {spec.name!r} has dtype {var.dtype}, expected {expected}")
     units = spec.units_for(dimension)
-    if units is not None and var.attrs.get("units") != units:
+    accepted = {units, schema.LEGACY_TIME_UNITS} if spec.name == "time" else {units}
+    if units is not None and var.attrs.get("units") not in accepted:
         problems.append(
             f"variable {spec.name!r} has units {var.attrs.get('units')!r}, expected {units!r}"
         )

@@ -10,6 +10,7 @@ import os
 import numpy as np
 import xarray as xr
 
+from solver.core import schema
 from solver.core.output_guard import atomic_output
 from solver.core.progress import progress_bar
 
@@ -140,10 +141,8 @@ def write_structures(history, out, kind="rotation", *, eps_A=0.5, method="correc
 
 def _describe_coordinates(ds):
     """CF attributes of the coordinates; time as the history writes it (data_schema.md)."""
-    ds["time"].attrs = {"standard_name": "time", "long_name": "simulated time of the frame",
-                        "units": "seconds since 1970-01-01 00:00:00", "calendar": "standard",
-                        "units_metadata": "leap_seconds: none", "axis": "T",
-                        "comment": "seconds since the start of the run"}
+    ds["time"].attrs = {"long_name": "simulated time of the frame", "units": schema.TIME_UNITS,
+                        "comment": "seconds since the start of the run (a duration)"}
     names = {"structure": "structure index in the frame (labels by decreasing size)",
              "axis": "principal axis index (largest first)", "track_id": "track id",
              "space": "spatial component", "particle": "particle id"}

@@ -51,14 +51,15 @@ NO_PARENT = -1
 CONVENTIONS = "CF-1.11"
 FEATURE_TYPE = "trajectory"
 
-# The simulation clock starts at the reference epoch, so a time value is the number of
-# simulated seconds since the start of the run. CF needs a "since" reference; the epoch
-# is arbitrary but fixed, and decoding it to dates is meaningless (readers keep floats).
-TIME_UNITS = "seconds since 1970-01-01 00:00:00"
-TIME_CALENDAR = "standard"
-# CF-1.11 asks which leap-second handling the time values follow; a simulated clock
-# has none.
-TIME_UNITS_METADATA = "leap_seconds: none"
+# Time is simulated seconds since the start of the run, stored as a duration ("s"), not as
+# a CF reference time ("seconds since <epoch>"): every CF reader, plain xarray among them,
+# decodes a reference time into calendar dates, and 1970 dates mean nothing for a
+# simulation. Without standard_name "time" or axis "T" (which CF ties to a reference
+# time) the file stays CF-1.11 compliant (data_schema.md, "Time").
+TIME_UNITS = "s"
+#: The units of histories written before 2026-12-25; they still open (flowstruct reads
+#: time undecoded).
+LEGACY_TIME_UNITS = "seconds since 1970-01-01 00:00:00"
 
 # --- dimensions -----------------------------------------------------------------------
 OBS_DIM = "obs"  # on disk: output frame index (UNLIMITED, appended one frame at a time)
@@ -178,12 +179,10 @@ VARIABLES = (
     ),
     VariableSpec(
         "time", _FRAME, "float64", TIME_UNITS, "simulated time",
-        "Simulated time of the frame in seconds since the start of the run "
-        "(the run starts at the reference epoch). NaN where the particle does not exist. "
-        "Compact layout: time(obs), one per frame.",
-        presented_as="time", standard_name="time", axis="T",
-        extra_attrs=(("calendar", TIME_CALENDAR), ("units_metadata", TIME_UNITS_METADATA)),
-        fill_nan=True,
+        "Simulated time of the frame in seconds since the start of the run, a duration "
+        "(plain xarray reads floats, not dates; see Time). NaN where the particle does not "
+        "exist. Compact layout: time(obs), one per frame.",
+        presented_as="time", fill_nan=True,
     ),
     VariableSpec(
         "x", _FRAME, PRECISION, "m", "particle position x",

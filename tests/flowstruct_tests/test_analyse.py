@@ -104,7 +104,7 @@ def test_files_are_lean(history, analysed):
             assert var.filters()["zlib"] and var.filters()["shuffle"], name
             assert var.chunking()[0] == 1, name  # by frame
         assert nc["Q"].dtype == np.float32 and nc["flow_class"].dtype == np.int8
-        assert nc["time"].units == "s" and nc["time"].standard_name == "time"
+        assert nc["time"].units == "s" and "standard_name" not in nc["time"].ncattrs()
     with netCDF4.Dataset(outputs["qr_pdf"]) as nc:
         assert nc["qr_pdf"].filters()["zlib"]
         for name in ("Q", "R", "Q_edges", "R_edges"):

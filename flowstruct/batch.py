@@ -653,7 +653,7 @@ def _frames_text(frames):
     return ",".join(str(int(k)) for k in np.atleast_1d(frames))
 
 
-def _zlib_encoding(ds):
+def zlib_encoding(ds):
     """The history's codec (zlib, level :data:`solver.core.history.COMPLEVEL`, byte shuffle)
     for every numeric variable of ``ds`` that has no filter of its own (strings: none)."""
     from solver.core.history import COMPLEVEL
@@ -671,7 +671,7 @@ def _zlib_encoding(ds):
 def write_netcdf(ds, out, verify=None, *, overwrite=True):
     """Write ``ds`` to ``out`` atomically: a temporary file beside it, then a rename
     (:func:`solver.core.output_guard.atomic_output`; the folder is created if missing),
-    compressed as the history is (zlib with byte shuffle, :func:`_zlib_encoding`).
+    compressed as the history is (zlib with byte shuffle, :func:`zlib_encoding`).
 
     A failure (or Ctrl-C) leaves no half-written ``out`` (an older ``out`` stays).
     ``verify(tmp_path)``, if given, runs on the written temporary file before the rename
@@ -683,7 +683,7 @@ def write_netcdf(ds, out, verify=None, *, overwrite=True):
     if not overwrite:
         check_outputs([out], overwrite=False)
     with atomic_output(out, overwrite=overwrite) as tmp:
-        ds.to_netcdf(tmp, encoding=_zlib_encoding(ds))
+        ds.to_netcdf(tmp, encoding=zlib_encoding(ds))
         if verify is not None:
             verify(tmp)
     return out

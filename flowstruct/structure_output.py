@@ -14,6 +14,7 @@ from solver.core import schema
 from solver.core.output_guard import atomic_output
 from solver.core.progress import progress_bar
 
+from .batch import zlib_encoding
 from .structure_labels import _vgt, label_structures
 from .structure_properties import structure_properties
 from .structure_tracks import track_structures
@@ -123,9 +124,11 @@ def write_structures(history, out, kind="rotation", *, eps_A=0.5, method="correc
     _clean_attrs(result)
     _describe_coordinates(result)
     # Coordinates carry no fill value (CF 2.5.1); the data keep xarray's NaN fill.
+    encoding = zlib_encoding(result)  # the history's codec (data_schema.md)
+    for name in result.coords:
+        encoding[name] = {**encoding.get(name, {}), "_FillValue": None}
     with atomic_output(out, overwrite=overwrite) as temporary:
-        result.to_netcdf(temporary,
-                         encoding={name: {"_FillValue": None} for name in result.coords})
+        result.to_netcdf(temporary, encoding=encoding)
     if figure_path is not None:
         import matplotlib.pyplot as plt
 

@@ -168,8 +168,11 @@ def test_write_structures_from_a_history_file(tmp_path):
 
 
 def test_structures_file_passes_cf_checker(tmp_path, merging):
-    """compliance-checker cf:1.11 finds no error in write_structures' file (its one
-    warning, the recommended order of dims, would put structure before time)."""
+    """compliance-checker cf:1.11 finds no error in write_structures' file but one that is
+    chosen (its one warning, the recommended order of dims, would put structure before
+    time): the frame coordinate ``time`` is a duration in s, so that plain xarray reads
+    seconds, not 1970 dates, and the checker's §5.1 wants a coordinate variable named time
+    to be a reference time (data_schema.md, "Time")."""
     import json
     import subprocess
     import sys
@@ -187,4 +190,6 @@ def test_structures_file_passes_cf_checker(tmp_path, merging):
     (entry,) = json.loads(report.read_text()).values()
     errors = [(c["name"], c["msgs"]) for c in entry["cf:1.11"].get("high_priorities", [])
               if c["value"][0] < c["value"][1] or c["msgs"]]
-    assert errors == []
+    chosen = "Coordinate variable 'time' should have standard_name='time'"
+    errors = [(name, [m for m in msgs if not m.startswith(chosen)]) for name, msgs in errors]
+    assert [(name, msgs) for name, msgs in errors if msgs] == []

@@ -119,31 +119,33 @@ def _outputs(ds, path, paths, options):
         outputs["qr_pdf"] = paths["qr_pdf"]
         write_netcdf(pdf_ds, outputs["qr_pdf"], overwrite=overwrite)
     if figures:
-        outputs.update(_figures(ds, result, paths, (stem, eps_A, frame, overwrite)))
+        outputs.update(_figures(ds, result, paths, (stem, eps_A, method, frame, overwrite)))
     return outputs
 
 
 def _figures(ds, result, paths, options):
     """The Q-R PDF figure (3D) and the class figure of the chosen frame; ``options``:
-    (stem, eps_A, frame, overwrite). Returns their names and paths."""
+    (stem, eps_A, method, frame, overwrite). Each title says what was plotted: the run, the
+    time (window), the VGT method and eps_A. Returns their names and paths."""
     import matplotlib
 
     matplotlib.use("Agg")
     from . import plot
 
-    stem, eps_A, frame, overwrite = options
+    stem, eps_A, method, frame, overwrite = options
+    how = f"{method} VGT, eps_A = {eps_A:g}"
+    times = ds["time"].values
     written = {}
     if result.pdf is not None:
         fig = plot.plot_qr_pdf(result.pdf, colorbar=True)
-        fig.axes[0].set_title(f"{stem}: Q-R PDF of the normalised VGT, all frames "
-                              f"(eps_A = {eps_A:g})")
+        fig.axes[0].set_title(f"{stem}: Q-R PDF over t = {times[0]:.3g}-{times[-1]:.3g} s "
+                              f"({times.size} frames)\n{how}", fontsize="medium")
         written["qr_pdf_png"] = save_figure(fig, paths["qr_pdf_png"], overwrite=overwrite,
                                             dpi=120, bbox_inches="tight")
     frame_ds = ds.isel(time=frame).load()
-    dimension = int(ds.attrs["dimension"])
-    fig = plot.plot_flow_classes(frame_ds, result.shown_classes,
-                                 axis="y" if dimension == 3 else "z")
-    fig.axes[0].set_title(f"{stem}: flow classes at t = {float(frame_ds.time):.3g} s")
+    fig = plot.plot_flow_classes(frame_ds, result.shown_classes)  # 3D: the side view
+    fig.axes[0].set_title(f"{stem}: flow classes at t = {float(frame_ds.time):.3g} s "
+                          f"({how})", fontsize="medium")
     written["flow_classes_png"] = save_figure(fig, paths["flow_classes_png"],
                                               overwrite=overwrite, dpi=120,
                                               bbox_inches="tight")

@@ -23,6 +23,7 @@ import copy
 import hashlib
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -333,6 +334,10 @@ def _digest(path):
     return hashlib.sha256(open(path, "rb").read()).hexdigest() if os.path.exists(path) else None
 
 
+#: A plain progress line (solver.core.progress.LogProgress): "analyse:  33% (1/3 frame), ...".
+PROGRESS_LINE = re.compile(r"^[\w-]+: +\d+% \(")
+
+
 def run_cli(command, path, out_dir, capsys):
     """``flowstruct COMMAND`` on ``path`` in-process: (status, stderr lines)."""
     args = {"analyse": ["analyse", str(path), "--out-dir", str(out_dir), "--no-figures"],
@@ -342,7 +347,10 @@ def run_cli(command, path, out_dir, capsys):
                            "--fields", "velocity,Q"]}[command]
     capsys.readouterr()
     status = main(args)
-    return status, capsys.readouterr().err.strip().splitlines()
+    # A command's progress lines (solver.core.progress, plain in a log) may come before
+    # the error: the refusal itself is still one line.
+    return status, [line for line in capsys.readouterr().err.strip().splitlines()
+                    if not PROGRESS_LINE.match(line)]
 
 
 def assert_refused(path, expected, command, tmp_path, capsys):

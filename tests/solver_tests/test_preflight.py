@@ -15,24 +15,27 @@ from solver.core.kernels import SUPPORT
 from solver.core.neighbours import VERLET_SKIN, make_grid
 from solver.scene import SceneError, load_scene
 
-#: A run in a subprocess of its own, so that its peak resident memory is its alone.
+#: A run in a subprocess of its own, so that its peak resident memory is its alone: the
+#: child reports its own high-water mark (VmHWM). Not ``ru_maxrss``: Linux carries that
+#: across exec, so a child forked from a large test process would report the parent's size.
 CHILD = """
 import json, sys
 import solver
 from solver.scene import load_scene
 scene = load_scene(sys.argv[1], overrides=json.loads(sys.argv[2]))
 solver.run(scene, sys.argv[3], progress=False, overwrite=True)
+hwm = next(line for line in open("/proc/self/status") if line.startswith("VmHWM:"))
+print("VmHWM", int(hwm.split()[1]) * 1024)
 """
 
 
 def peak_memory(name, overrides, out):
-    """Peak resident memory [bytes] of a run of ``name`` (``ru_maxrss`` of its process)."""
-    proc = subprocess.Popen([sys.executable, "-c", CHILD, name, json.dumps(overrides),
-                             str(out)])
-    _, status, usage = os.wait4(proc.pid, 0)
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    assert proc.returncode == 0, f"the run of {name} {overrides} failed"
-    return usage.ru_maxrss * 1024
+    """Peak resident memory [bytes] of a run of ``name`` (the child's own VmHWM)."""
+    proc = subprocess.run([sys.executable, "-c", CHILD, name, json.dumps(overrides),
+                           str(out)], capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, f"the run of {name} {overrides} failed: {proc.stderr}"
+    line = next(x for x in proc.stdout.splitlines() if x.startswith("VmHWM "))
+    return int(line.split()[1])
 
 
 def few_steps(name, spacing):

@@ -289,6 +289,7 @@ def _cuda_resumes(tmp_path, cases):
     assert proc.returncode == 0 and proc.stdout.strip().endswith("ok"), proc.stderr[-3000:]
 
 
+@pytest.mark.slow  # about 4 min under the CUDA simulator on 2 cores
 def test_a_cuda_run_resumed_for_one_frame_equals_the_uninterrupted_run(tmp_path):
     # The smallest case: two steps, resumed for the second (walls, gravity, paper scheme).
     _cuda_resumes(tmp_path, [{"scene": {}, "first": {}, "legs": [0.001, 0.002], "frames": 3}])

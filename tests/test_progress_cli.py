@@ -131,6 +131,7 @@ SWEEP = ["sweep", "dam_break_3d", "--param", "numerics.alpha=0.1,0.3", "--eps-A"
          "--set", "end_time=0.02", "--set", "output_interval=0.01"]
 
 
+@pytest.mark.slow  # a dask.distributed cluster's start and stop: 15 s on 2 cores
 def test_sweep_progress_is_plain_in_a_log(tmp_path):
     """The runs, then the reduction on the sweep's dask.distributed cluster, whose own text
     bar would write carriage returns to stdout: ours counts the cluster's tasks."""

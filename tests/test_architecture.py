@@ -4,7 +4,11 @@
   compilation targets) imports nothing else of ``solver``;
 - ``flowstruct`` imports only ``solver.core`` and ``solver``'s public API (``import
   solver`` / ``from solver import ...``);
-- ``solver`` never imports ``flowstruct``.
+- ``solver`` never imports ``flowstruct``;
+- no import cycle among the two packages' modules, counting the imports inside functions too
+  (a cycle broken only by a deferred import is still two modules that need each other);
+- the backends (``solver.backends``) import only the core and each other: nothing runs back
+  up into the stepper, the runner or the scene.
 """
 
 import ast
@@ -64,6 +68,98 @@ def test_flowstruct_uses_only_the_core_and_the_public_api(path):
 def test_solver_never_imports_flowstruct(path):
     bad = [m for m in imported_modules(path) if m.split(".")[0] == "flowstruct"]
     assert not bad, f"{path.relative_to(ROOT)} imports {bad}"
+
+
+# -- layers and cycles ------------------------------------------------------------------------
+
+
+def module_name(path):
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def package_modules():
+    """Every module of both packages, by dotted name."""
+    return {module_name(p): p for package in ("solver", "flowstruct") for p in sources(package)}
+
+
+def imported_targets(path, modules):
+    """The modules of ``modules`` that ``path`` imports anywhere in its source.
+
+    ``from pkg import name`` counts as an import of ``pkg.name`` where that is a module, and of
+    ``pkg`` (its ``__init__``) otherwise, as Python resolves it.
+    """
+    name = module_name(path)
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    targets = set()
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Import):
+            candidates = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join(parts + ([base] if base else []))
+            candidates = [f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base
+                          for a in node.names]
+        else:
+            continue
+        for candidate in candidates:
+            while candidate and candidate not in modules:
+                candidate = candidate.rpartition(".")[0]
+            if candidate and candidate != name:
+                targets.add(candidate)
+    return targets
+
+
+def import_cycles(graph):
+    """The strongly connected components of more than one module (Tarjan's algorithm)."""
+    index, low, stack, on_stack, cycles = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while not component or component[-1] != v:
+                component.append(stack.pop())
+                on_stack.discard(component[-1])
+            if len(component) > 1:
+                cycles.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return cycles
+
+
+def test_no_import_cycles():
+    modules = package_modules()
+    graph = {name: imported_targets(path, modules) for name, path in modules.items()}
+    cycles = import_cycles(graph)
+    assert not cycles, "modules that import each other (directly or round a loop): " + \
+        "; ".join(" <-> ".join(c) for c in cycles)
+
+
+def test_the_cycle_check_finds_a_cycle():
+    assert import_cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert import_cycles({"a": {"b"}, "b": set()}) == []
+
+
+@pytest.mark.parametrize("path", sources("solver/backends"), ids=lambda p: p.name)
+def test_backends_import_only_the_core_and_each_other(path):
+    modules = package_modules()
+    bad = [m for m in imported_targets(path, modules)
+           if m.split(".")[0] == "solver"
+           and not m.startswith(("solver.core", "solver.backends"))]
+    assert not bad, f"{path.relative_to(ROOT)} imports {bad}, a layer above the backends"
 
 
 # -- each loop written once --------------------------------------------------------------------

@@ -23,6 +23,7 @@ id of its own (:func:`shape_id`, which :class:`KernelConstants` uses).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 from .jit import sph_function
 
@@ -431,34 +432,28 @@ def kernel_value_and_slope(kernel_id, q):
     return cubic_spline(q), cubic_spline_dq_over_q(q)
 
 
+# The analysis' forms take every id: the solver's two kernels through the forms above (the
+# same compiled code), the others through ``other_*``.
+
+
 @sph_function
 def kernel_shape_any(kernel_id, q):
     """``f(q)`` of any kernel: ``kernel_id`` from :func:`shape_id` (``KernelConstants``).
-    What the analysis' pair loops call (flowstruct.vgt_loops, flowstruct.interpolate)."""
-    if kernel_id == 0:
-        return wendland_c2(q)
-    if kernel_id == 1:
-        return cubic_spline(q)
-    return other_shape(kernel_id, q)
+    What the analysis' pair loops call (flowstruct's VGT and interpolation)."""
+    return kernel_shape(kernel_id, q) if kernel_id < 2 else other_shape(kernel_id, q)
 
 
 @sph_function
 def kernel_shape_dq_any(kernel_id, q):
     """``f'(q)`` of any kernel (as :func:`kernel_shape_any`)."""
-    if kernel_id == 0:
-        return wendland_c2_dq(q)
-    if kernel_id == 1:
-        return cubic_spline_dq(q)
-    return other_shape_dq(kernel_id, q)
+    return kernel_shape_dq(kernel_id, q) if kernel_id < 2 else other_shape_dq(kernel_id, q)
 
 
 @sph_function
 def kernel_shape_dq_over_q_any(kernel_id, q):
     """``f'(q) / q`` of any kernel (as :func:`kernel_shape_any`), finite at ``q = 0``."""
-    if kernel_id == 0:
-        return wendland_c2_dq_over_q(q)
-    if kernel_id == 1:
-        return cubic_spline_dq_over_q(q)
+    if kernel_id < 2:
+        return kernel_shape_dq_over_q(kernel_id, q)
     return other_shape_dq_over_q(kernel_id, q)
 
 
@@ -522,3 +517,32 @@ class KernelConstants:
         q = np.asarray(r, dtype=float) / self.h
         f = np.vectorize(lambda x: kernel_shape_dq_any(self.kernel_id, x), otypes=[float])
         return self.dw_factor * f(q)
+
+
+class PairKernel(NamedTuple):
+    """The one kernel record compiled pair loops take (the solver's passes, flowstruct's
+    VGT, smoothing and interpolation): :class:`KernelConstants` as scalars.
+
+    ``W = w_factor f(q)``, ``dW/dr = dw_factor f'(q)`` and ``dW/dr / r = dw_over_h
+    f'(q)/q`` with ``q = r inv_h``; ``support2 = (radius_scale h)^2``. Built by
+    :func:`pair_kernel`.
+    """
+
+    kernel_id: int
+    h: float
+    inv_h: float
+    support2: float
+    w_factor: float
+    dw_factor: float
+    dw_over_h: float
+
+
+def pair_kernel(k: KernelConstants, gradient_moment: float = 1.0) -> PairKernel:
+    """The :class:`PairKernel` of ``k``; ``dW/dr`` divided by ``gradient_moment`` (the
+    solver's lattice normalisation, :func:`lattice_gradient_moment`; 1 for the analysis).
+    Each constant is the expression its loops formed before (``dw_factor / h`` as
+    ``dw_factor * (1 / h)``), so their sums are unchanged to the bit."""
+    inv_h = 1.0 / k.h
+    dw_factor = float(k.dw_factor) if gradient_moment == 1.0 else k.dw_factor / gradient_moment
+    return PairKernel(int(k.kernel_id), float(k.h), inv_h, float(k.support2),
+                      float(k.w_factor), dw_factor, dw_factor * inv_h)

@@ -518,3 +518,137 @@ def neighbour_list(position, kind, grid: CellGrid, radius: float, capacity: int 
         if needed <= capacity:
             return cell, order, cell_start, nbr, count, capacity
         capacity = int(1.25 * needed) + 8  # clustered particles: grow and redo
+
+
+# -- the pairs API: records, the search box and the searches of particles and points ------
+
+
+class NeighbourList(NamedTuple):
+    """A Verlet list and its box, as the solver's passes take it: ``nbr`` (read through
+    :func:`neighbour`), ``count`` (N,) and the domain's ``periodic`` and ``length`` (3,)
+    for :func:`minimum_image`."""
+
+    nbr: object
+    count: object
+    periodic: object
+    length: object
+
+
+class PairList(NamedTuple):
+    """A list without its box: ``index[a, :count[a]]`` are the neighbours of row ``a`` (a
+    particle, or a point of :func:`point_pairs`), read ``index[a, m]`` in any memory order
+    (flowstruct's GPU copy is Fortran-ordered). Was flowstruct's ``NeighbourList``, renamed
+    so that no two records share that name with other fields."""
+
+    index: object
+    count: object
+
+
+class PairBox(NamedTuple):
+    """The periodic axes and lengths of a cell grid, padded to 3 entries: what
+    :func:`minimum_image` needs per axis."""
+
+    periodic: object
+    length: object
+
+
+def search_bounds(position, periodic, radius, lower=None, upper=None):
+    """``(lower, upper)`` of a cell grid over ``position`` (rows of present particles): the
+    domain ``lower, upper`` where given, else the particles' bounding box (the unit box
+    without particles). Non-periodic axes take the union with the data, since the grid
+    must cover every particle (one clamped into an edge cell from far outside would miss
+    neighbours); an empty extent gets one ``radius``."""
+    periodic = np.asarray(periodic, dtype=bool)
+    dim = periodic.size
+    if lower is not None:
+        lower, upper = np.array(lower, dtype=np.float64), np.array(upper, dtype=np.float64)
+    elif position.size:
+        lower, upper = position.min(axis=0), position.max(axis=0)
+    else:
+        lower, upper = np.zeros(dim), np.ones(dim)
+    if position.size:
+        lower = np.where(periodic, lower, np.minimum(lower, position.min(axis=0)))
+        upper = np.where(periodic, upper, np.maximum(upper, position.max(axis=0)))
+    return lower, np.where(upper > lower, upper, lower + radius)
+
+
+def wrap_into_period(position, lower, length, periodic):
+    """Positions wrapped into ``[lower, lower + length)`` on the periodic axes (the cell
+    search assumes positions inside the period); ``position`` itself where none is."""
+    if not np.any(periodic):
+        return position
+    return np.where(periodic, lower + np.mod(position - lower, length), position)
+
+
+@sph_function(inline=True)
+def wrapped_cell(j, n, periodic):
+    """Cell index ``j`` along an axis of ``n`` cells, wrapped on a periodic axis; -1 where
+    it lies outside a non-periodic one."""
+    if 0 <= j < n:
+        return j
+    if not periodic:
+        return -1
+    return j % n
+
+
+@sph_function(inline=True)
+def _point_candidates(p, points, c, position, order, cell_start, box, radius2, nbr):
+    """List into row ``p`` of ``nbr`` the particles within ``sqrt(radius2)`` of point
+    ``p`` (in cell ``c``; ``box`` a :class:`CellList`-like record with ``ncell``,
+    ``periodic`` and ``length``), visiting the ``(2 REACH + 1)^d`` cells around ``c``;
+    branch free as :func:`neighbours_of`. Returns how many it found."""
+    dim = points.shape[1]
+    capacity = nbr.shape[1] - 1
+    ncell, periodic, length = box.ncell, box.periodic, box.length
+    ix, iy, iz = cell_coordinates(c, ncell)
+    width = 2 * REACH + 1
+    m = 0
+    for oz in range(width if dim == 3 else 1):
+        jz = wrapped_cell(iz + oz - REACH if dim == 3 else 0, ncell[2], periodic[2])
+        for oy in range(width):
+            jy = wrapped_cell(iy + oy - REACH, ncell[1], periodic[1])
+            for ox in range(width):
+                jx = wrapped_cell(ix + ox - REACH, ncell[0], periodic[0])
+                if jx < 0 or jy < 0 or jz < 0:
+                    continue
+                cell = jx + ncell[0] * (jy + ncell[1] * jz)
+                for s in range(cell_start[cell], cell_start[cell + 1]):
+                    b = order[s]
+                    r2 = 0.0
+                    for k in range(dim):
+                        d = minimum_image(position[b, k] - points[p, k], periodic[k], length[k])
+                        r2 += d * d
+                    nbr[p, min(m, capacity)] = b
+                    m += r2 < radius2
+    return m
+
+
+@numba.njit(cache=True, parallel=True)
+def _point_list(points, point_cell, position, order, cell_start, box, radius2, nbr):
+    n = points.shape[0]
+    count = np.zeros(n, dtype=np.int32)
+    for p in numba.prange(n):
+        count[p] = _point_candidates(p, points, point_cell[p], position, order, cell_start,
+                                     box, radius2, nbr)
+    return count
+
+
+def point_pairs(points, position, grid: CellGrid, radius: float, capacity: int = 64):
+    """The particles within ``radius`` of each point: a :class:`PairList` whose row ``p``
+    holds indices into ``position`` (any order), ``count[p]`` of them, with the grid's
+    periodic images (:func:`minimum_image`). ``points`` and ``position`` must lie in the
+    grid (:func:`search_bounds`, :func:`wrap_into_period`); the grid made for at least
+    ``radius``. The capacity grows until every point's list fits."""
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    position = np.ascontiguousarray(position, dtype=np.float64)
+    _, order, cell_start = build_cells(position, grid)
+    point_cell = _bin(points, grid.lower, grid.cell_size, grid.ncell)
+    box = CellList(point_cell, cell_start, cell_start, grid.ncell, grid.periodic, grid.length)
+    while True:
+        nbr = np.empty((points.shape[0], capacity + 1), dtype=np.int32)
+        count = _point_list(points, point_cell, position, order, cell_start, box,
+                            float(radius) * float(radius), nbr)
+        needed = int(count.max()) if count.size else 0
+        if needed <= capacity:
+            return PairList(nbr, count)
+        capacity = int(1.25 * needed) + 8

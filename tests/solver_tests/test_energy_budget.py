@@ -22,7 +22,7 @@ import pytest
 
 import solver
 from flowstruct import open_history
-from solver import runner
+from solver import run_energy
 from solver.core import schema
 
 NU = 0.01  # taylor_green_2d's viscosity [m2 s-1]
@@ -95,7 +95,7 @@ def test_resume_continues_the_budget(tmp_path, monkeypatch):
 
     old = tmp_path / "old.nc"
     with monkeypatch.context() as patch:  # as a solver without the budget wrote it
-        patch.setattr(runner.EnergyBudget, "of", classmethod(lambda cls, scene, stepper: None))
+        patch.setattr(run_energy.EnergyBudget, "of", classmethod(lambda cls, scene, stepper: None))
         solver.run(solver.load_scene("dam_break_2d", spacing=0.1, end_time=0.06), old,
                    progress=False)
     with netCDF4.Dataset(old) as nc:
@@ -118,15 +118,15 @@ def test_legacy_history_still_opens():
 
 def test_specific_internal_energy():
     """e(rho) of the Tait fluid: de/drho = p / rho^2, e(rho0) = 0, clamped below p = 0."""
-    budget = runner.EnergyBudget(1000.0, 1000.0 * 20.0**2 / 7.0, 7.0, 50.0, False, None, 2)
+    budget = run_energy.EnergyBudget(1000.0, 1000.0 * 20.0**2 / 7.0, 7.0, 50.0, False, None, 2)
     rho = np.linspace(900.0, 1100.0, 2001)
     e = budget.specific_internal_energy(rho)
     p = budget.b * ((rho / 1000.0) ** 7 - 1.0) + 50.0
     assert budget.specific_internal_energy(1000.0) == 0.0
     slope = np.gradient(e, rho)[1:-1]  # central differences: second order inside
     np.testing.assert_allclose(slope, (p / rho**2)[1:-1], rtol=1e-5, atol=1e-8)
-    clamped = runner.EnergyBudget(1000.0, budget.b, 7.0, 0.0, True, None, 2)
+    clamped = run_energy.EnergyBudget(1000.0, budget.b, 7.0, 0.0, True, None, 2)
     np.testing.assert_array_equal(clamped.specific_internal_energy(rho[rho <= 1000.0]), 0.0)
-    one = runner.EnergyBudget(1000.0, 1e5, 1.0, 0.0, False, None, 2)  # gamma = 1: log
+    one = run_energy.EnergyBudget(1000.0, 1e5, 1.0, 0.0, False, None, 2)  # gamma = 1: log
     assert one.specific_internal_energy(1100.0) == pytest.approx(
         1e5 / 1000.0 * (math.log(1.1) + 1000.0 / 1100.0 - 1.0))

@@ -173,13 +173,13 @@ def test_bad_inlet_is_refused_with_its_key(tmp_path, close, message):
 
 
 def test_scene_without_inlet_runs_no_inlet_code(tmp_path, monkeypatch):
-    import solver.runner
+    import solver.run_setup
 
     def refuse(*args, **kwargs):
         raise AssertionError("inlet code ran in a scene without an inlet")
 
-    monkeypatch.setattr(solver.runner, "Inlet", refuse)
-    monkeypatch.setattr(solver.runner, "InletStage", refuse)
+    monkeypatch.setattr(solver.run_setup, "Inlet", refuse)
+    monkeypatch.setattr(solver.run_setup, "InletStage", refuse)
     scene = solver.load_scene("still_water_2d",
                               overrides={"spacing": 0.1, "end_time": 0.02,
                                          "output_interval": 0.01})
@@ -203,12 +203,12 @@ def test_open_inlet_runs_to_the_end(tmp_path):
 
 def test_run_stages_are_what_the_scene_declares(tmp_path):
     from solver.inlet import InletStage
-    from solver.runner import _ParticleTable, run_stages
+    from solver.run_setup import ParticleTable, run_stages
     from solver.tracers import TracerSeeding
 
     def stages(scene):
         particles = build_particles(scene)
-        return run_stages(scene, particles, _ParticleTable(particles))
+        return run_stages(scene, particles, ParticleTable(particles))
 
     assert stages(solver.load_scene("still_water_2d", spacing=0.1)) == []
     level = stages(_scene(tmp_path))
@@ -225,11 +225,12 @@ def test_run_stages_are_what_the_scene_declares(tmp_path):
 
 def test_inlet_stage_reserves_every_particle_it_will_inject(tmp_path):
     from solver.inlet import InletStage
-    from solver.runner import _ParticleTable, make_stepper
+    from solver.run_setup import ParticleTable
+    from solver.runner import make_stepper
 
     scene = _scene(tmp_path)
     particles = build_particles(scene)
-    table = _ParticleTable(particles)
+    table = ParticleTable(particles)
     stage = InletStage(Inlet(scene, first_id=table.size, initial_fluid_mass=0.0))
     stage.prepare(make_stepper(scene, particles), table)
     inlet = stage.inlet

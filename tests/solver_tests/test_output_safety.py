@@ -171,7 +171,7 @@ def test_a_run_killed_at_a_random_point_leaves_a_valid_history(tmp_path, signum)
 
 
 def test_ctrl_c_during_start_up_exits_130_without_a_file(tmp_path):
-    # Two races were here (solver.cli.exit_process, solver.runner._sigint_latch): an
+    # Two races were here (solver.cli.exit_process, solver.run_interrupt.sigint_latch): an
     # interrupt that passed through numba's exec'd code made `python -m` end by SIGINT
     # (-2) after printing "interrupted"; one inside llvmlite's ctypes callback was lost
     # and the run went on.

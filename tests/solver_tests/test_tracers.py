@@ -146,13 +146,13 @@ def test_scene_without_tracers_has_no_tracer_stage():
 
 
 def test_scene_without_tracers_runs_no_tracer_code(tmp_path, monkeypatch):
-    import solver.runner
+    import solver.run_setup
     import solver.tracers
 
     def refuse(*args, **kwargs):
         raise AssertionError("tracer code ran in a scene without tracers")
 
-    monkeypatch.setattr(solver.runner, "TracerSeeding", refuse)
+    monkeypatch.setattr(solver.run_setup, "TracerSeeding", refuse)
     monkeypatch.setattr(solver.tracers, "seed", refuse)
     scene = solver.load_scene("still_water_2d", overrides={"spacing": 0.1, "end_time": 0.02,
                                                            "output_interval": 0.01})

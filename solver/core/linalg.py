@@ -7,10 +7,10 @@ for the GPU's (:func:`solver.core.jit.sph_function`), and a loop keeps its sums 
 Two layouts, both padded to 3x3 so that one source serves 2D and 3D (``dim`` says which
 part is used):
 
-* a symmetric matrix (the moment matrix ``M_a`` and its inverse ``L_a``, docs/method.md
-  §9) is the 6-tuple ``(s00, s01, s02, s11, s12, s22)`` of its upper triangle; in 2D the
-  entries of z are those of the identity (``s02 = s12 = 0``, ``s22 = 1``), the solver's
-  layout of ``L_a``;
+* a symmetric matrix (the moment matrix ``M_a`` and its inverse ``L_a``, docs/method.md,
+  "SPH operators") is the 6-tuple ``(s00, s01, s02, s11, s12, s22)`` of its upper
+  triangle; in 2D the entries of z are those of the identity (``s02 = s12 = 0``,
+  ``s22 = 1``), the solver's layout of ``L_a``;
 * a general matrix (the velocity gradient ``A_a``) is the row-major 9-tuple
   ``(t00, t01, t02, t10, ..., t22)``; in 2D its upper-left 2x2, zeros elsewhere.
 

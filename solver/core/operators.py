@@ -1,4 +1,6 @@
-"""The SPH operators, written once for the solver and the analysis (docs/method.md §9).
+"""The SPH operators, written once for the solver and the analysis.
+
+docs/method.md, "SPH operators", defines them and the correction's validity rule.
 
 With ``V_b = m_b / rho_b``, ``x_ab = x_a - x_b`` and ``grad_a W_ab = dW/dr x_ab / r``:
 
@@ -69,8 +71,8 @@ def moment_pair(m, volume_dwdr_over_r, d0, d1, d2):
 
 @sph_function(inline=True)
 def moment_valid(m, det, dim):
-    """The one validity rule of the correction (docs/method.md §9): whether ``M_a`` (the
-    symmetric 6-tuple ``m`` with determinant ``det``) is inverted.
+    """The one validity rule of the correction (docs/method.md, "SPH operators"): whether
+    ``M_a`` (the symmetric 6-tuple ``m`` with determinant ``det``) is inverted.
 
     ``det M > MOMENT_SHAPE_MIN (tr M / d)^d``. Invariant under ``M -> c M`` (a scaled
     volume or kernel) and, ``M`` being dimensionless, under any change of length unit; it

@@ -1,5 +1,5 @@
 """solver.core.operators: the corrected gradient and its one validity rule on known answers
-(docs/method.md §9).
+(docs/method.md, "SPH operators").
 
 Particles on a lattice jittered by 0.2 dx (Wendland C2, the solvers' default neighbour
 counts), in a block whose six (four) faces are free surfaces, so that the interior and the

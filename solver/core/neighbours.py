@@ -166,6 +166,25 @@ def minimum_image(d, periodic, length):
     return d
 
 
+@numba.njit(cache=True)
+def _minimum_image_rows(delta, period, out):
+    for i in range(delta.shape[0]):
+        for k in range(delta.shape[1]):
+            out[i, k] = minimum_image(delta[i, k], period[k] > 0.0, period[k])
+
+
+def minimum_image_array(delta, period):
+    """:func:`minimum_image` of every row of ``delta`` (``(..., d)``) for numpy callers:
+    ``period`` per axis, 0 on a non-periodic axis (flowstruct's ``PeriodicBox.period``).
+    Returns a new float64 array; the same formula, so the same bits, as the pair loops'."""
+    delta = np.asarray(delta, dtype=np.float64)
+    period = np.ascontiguousarray(period, dtype=np.float64).reshape(-1)
+    rows = np.ascontiguousarray(delta.reshape(-1, delta.shape[-1]))
+    out = np.empty_like(rows)
+    _minimum_image_rows(rows, period, out)
+    return out.reshape(delta.shape)
+
+
 @sph_function(inline=True)
 def cell_coordinates(c, ncell):
     """The ``(ix, iy, iz)`` of flat cell index ``c`` (x fastest). The search computes it

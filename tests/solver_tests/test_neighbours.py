@@ -168,3 +168,57 @@ def test_walls_lists_are_their_own_searches_entry_for_entry(dim):
     np.testing.assert_array_equal(count, own)
     for a in walls:
         np.testing.assert_array_equal(nbr[a, :count[a]], searched[a, :own[a]])
+
+
+# -- the pairs API: point searches, the search box, the minimum image for numpy callers ------
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("periodic", [False, True])
+def test_point_pairs_match_kdtree(dim, periodic):
+    """Every particle within the radius of each point, periodic images included, and no
+    other (scipy's periodic KD-tree as the reference); the capacity grows to fit."""
+    from solver.core.neighbours import point_pairs, search_bounds, wrap_into_period
+
+    rng = np.random.default_rng(dim)
+    flags = np.array([periodic] + [False] * (dim - 1))
+    x = rng.uniform(0, 1, size=(3000 if dim == 2 else 4000, dim))
+    points = rng.uniform(-0.05, 1.05, size=(200, dim))
+    radius = 0.12 if dim == 2 else 0.2
+    lower, upper = search_bounds(np.vstack([x, points]), flags, radius,
+                                 np.zeros(dim) if periodic else None,
+                                 np.ones(dim) if periodic else None)
+    points = wrap_into_period(points, lower, upper - lower, flags)
+    grid = make_grid(lower, upper, flags, radius)
+    pairs = point_pairs(points, x, grid, radius, capacity=4)
+    box = np.where(flags, 1.0, 1e9) if periodic else None
+    tree = cKDTree(x - (lower if periodic else 0.0), boxsize=box)
+    for p in range(len(points)):
+        expected = tree.query_ball_point(points[p] - (lower if periodic else 0.0), radius)
+        assert sorted(pairs.index[p, :pairs.count[p]]) == sorted(expected)
+    assert pairs.count.max() > 4  # the list was regrown
+
+
+def test_search_bounds_cover_the_particles_and_keep_a_periodic_domain():
+    from solver.core.neighbours import search_bounds
+
+    x = np.array([[0.2, -0.5], [0.8, 2.0]])
+    lower, upper = search_bounds(x, [True, False], 0.1, [0.0, 0.0], [1.0, 1.0])
+    np.testing.assert_array_equal(lower, [0.0, -0.5])  # periodic: the period, as given
+    np.testing.assert_array_equal(upper, [1.0, 2.0])  # walled: widened to the particles
+    lower, upper = search_bounds(np.array([[0.3, 0.3]]), [False, False], 0.1)
+    np.testing.assert_allclose(upper - lower, [0.1, 0.1], rtol=1e-15)  # empty extent: a radius
+
+
+def test_minimum_image_array_is_the_scalar_formula():
+    from solver.core.neighbours import minimum_image, minimum_image_array
+
+    rng = np.random.default_rng(5)
+    delta = rng.uniform(-3.0, 3.0, size=(50, 3))
+    period = np.array([1.0, 0.0, 2.5])
+    out = minimum_image_array(delta, period)
+    expected = [[minimum_image(d[k], period[k] > 0, period[k]) for k in range(3)]
+                for d in delta]
+    np.testing.assert_array_equal(out, expected)
+    assert np.all(np.abs(out[:, [0, 2]]) <= period[[0, 2]] / 2)
+    np.testing.assert_array_equal(out[:, 1], delta[:, 1])

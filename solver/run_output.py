@@ -82,8 +82,9 @@ class Output:
             self.writer = self._reopen(spec.resume_from, path)
 
     def _reopen(self, history, path):
-        """A copy of ``history`` at ``path`` to append to; with room for more particles
-        when the resumed run has more (an inlet open to a later end_time)."""
+        """A copy of ``history`` at ``path`` to append to, its scene attributes the resumed
+        run's; with room for more particles when the resumed run has more (an inlet open
+        to a later end_time)."""
         shutil.copyfile(history, path)
         writer = HistoryWriter.reopen(path)
         if writer.n_particles < self.table.size:
@@ -93,7 +94,9 @@ class Output:
             writer = self._open(path)
             copy_frames(smaller, writer)
             os.remove(smaller)
-        writer.set_attributes({"scene_toml": self.attrs["scene_toml"]})
+        # The resumed scene's record: it differs from the file's in end_time and
+        # numerics.max_steps at most (solver.resume), the rest is rewritten as it was.
+        writer.set_attributes(self.attrs)
         if self.energy is not None:
             self._continue_energy(writer)
         return writer

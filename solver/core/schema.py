@@ -12,9 +12,9 @@ a particle that does not exist in a frame (born later, or removed) is NaN there.
 The variable table below is written for the ``"frames"`` layout: every value of every
 frame, and ``time(obs, trajectory)``. The ``"compact"`` layout (:data:`LAYOUTS`, the
 solver's default since 2026-12) differs in two ways: ``time(obs)``, one value per frame
-(CF 9.3.1 / H.4: trajectories sharing their times), and static particles (the kinds of the ``static_kinds`` attribute; the solver's
-fixed walls, :data:`STATIC_KINDS`) with their position and velocity in frame 0 only, the
-fill value in later frames. :mod:`solver.core.layout` reads both.
+(CF 9.3.1 / H.4: trajectories sharing their times), and static particles (the kinds of
+the ``static_kinds`` attribute; the solver's fixed walls, :data:`STATIC_KINDS`) with their
+position and velocity in frame 0 only, the fill value in later frames. :mod:`solver.core.layout` reads both.
 
 This module is pure Python on purpose (no numpy, no netCDF) so that it can be
 imported anywhere, cheaply.
@@ -243,38 +243,26 @@ VARIABLES = (
         "Only in files whose writer was given parents.",
         presented_as="parent", when=ONLY_WITH_PARENT,
     ),
+) + tuple(
     VariableSpec(
-        "kinetic_energy", _SERIES, "float64", "J", "fluid kinetic energy" + _PER_DEPTH,
-        "Kinetic energy of the fluid, sum of 1/2 m |v|^2 over the fluid particles.",
-        presented_as="kinetic_energy", when=ONLY_WITH_ENERGY, units_2d="J m-1",
-        fill_nan=True,
-    ),
-    VariableSpec(
-        "potential_energy", _SERIES, "float64", "J",
-        "fluid gravitational potential energy" + _PER_DEPTH,
-        "Gravitational potential energy of the fluid, -sum of m g . x over the fluid "
-        "particles (origin of the scene's coordinates); 0 without gravity.",
-        presented_as="potential_energy", when=ONLY_WITH_ENERGY, units_2d="J m-1",
-        fill_nan=True,
-    ),
-    VariableSpec(
-        "compressional_energy", _SERIES, "float64", "J",
-        "fluid compressional (elastic) energy" + _PER_DEPTH,
-        "Elastic energy of the weakly compressible fluid, sum of m e(rho) over the fluid "
-        "particles, e the specific internal energy of the equation of state "
-        "(de = p / rho^2 drho, e(rho0) = 0; with clamp_negative_pressure, the clamped p).",
-        presented_as="compressional_energy", when=ONLY_WITH_ENERGY, units_2d="J m-1",
-        fill_nan=True,
-    ),
-    VariableSpec(
-        "dissipated_energy", _SERIES, "float64", "J",
-        "fluid energy dissipated since the first frame" + _PER_DEPTH,
-        "E(first frame) - E(t), E the sum of the kinetic, potential and compressional "
-        "energy: what the scheme (viscosity, shifting, ...) dissipated so far; negative "
-        "where energy was gained (an inlet's fluid, energy errors of the time stepping).",
-        presented_as="dissipated_energy", when=ONLY_WITH_ENERGY, units_2d="J m-1",
-        fill_nan=True,
-    ),
+        name, _SERIES, "float64", "J", long_name + _PER_DEPTH, meaning, presented_as=name,
+        when=ONLY_WITH_ENERGY, units_2d="J m-1", fill_nan=True,
+    )
+    for name, (long_name, meaning) in zip(ENERGY_VARIABLES, (
+        ("fluid kinetic energy",
+         "Kinetic energy of the fluid, sum of 1/2 m |v|^2 over the fluid particles."),
+        ("fluid gravitational potential energy",
+         "Gravitational potential energy of the fluid, -sum of m g . x over the fluid "
+         "particles (origin of the scene's coordinates); 0 without gravity."),
+        ("fluid compressional (elastic) energy",
+         "Elastic energy of the weakly compressible fluid, sum of m e(rho) over the fluid "
+         "particles, e the specific internal energy of the equation of state "
+         "(de = p / rho^2 drho, e(rho0) = 0; with clamp_negative_pressure, the clamped p)."),
+        ("fluid energy dissipated since the first frame",
+         "E(first frame) - E(t), E the sum of the kinetic, potential and compressional "
+         "energy: what the scheme (viscosity, shifting, ...) dissipated so far; negative "
+         "where energy was gained (an inlet's fluid, energy errors of the time stepping)."),
+    ))
 )
 
 VARIABLES_BY_NAME = {spec.name: spec for spec in VARIABLES}
@@ -392,6 +380,10 @@ class AttributeSpec:
         A sentence for the documentation.
     required : bool
         Whether open_history refuses a file without it.
+    scene_key : str or None
+        The scene key whose value it records, dotted as in an override (``fluid.c_s``;
+        :mod:`solver.scene.keys`), :data:`EVERY_SCENE_KEY` for the whole scene, None for
+        none. The solver derives the attribute from it (:mod:`solver.run_attributes`).
     """
 
     name: str
@@ -399,6 +391,17 @@ class AttributeSpec:
     units: str | None
     meaning: str
     required: bool = True
+    scene_key: str | None = None
+
+
+#: ``scene_key`` of the attribute that records every scene key (``scene_full_toml``).
+EVERY_SCENE_KEY = "*"
+
+
+def _scene(name, key, type_, units, meaning):
+    """An attribute that records scene key ``key`` (optional: older and other codes'
+    files lack it)."""
+    return AttributeSpec(name, type_, units, meaning, required=False, scene_key=key)
 
 
 # Written by the writer itself (CF identity and provenance).
@@ -416,61 +419,111 @@ CF_ATTRIBUTES = (
     ),
 )
 
-# Physical and numerical parameters of the run, given to the writer in ``attrs``.
+# Physical and numerical parameters of the run, given to the writer in ``attrs``. Those
+# with a ``scene_key`` record the scene: every key of a top-level value or a table has its
+# own attribute, and ``scene_full_toml`` holds them all (the arrays of tables too).
 PARAMETER_ATTRIBUTES = (
     AttributeSpec("scene", "str", None, "Scene name."),
-    AttributeSpec("kernel", "str", None, 'SPH kernel: "wendland_c2" or "cubic_spline".'),
-    AttributeSpec("dimension", "int", "1", "Spatial dimension, 2 or 3."),
-    AttributeSpec("spacing", "float", "m", "Initial particle spacing dx."),
+    AttributeSpec("kernel", "str", None, 'SPH kernel: "wendland_c2" or "cubic_spline".',
+                  scene_key="kernel"),
+    AttributeSpec("dimension", "int", "1", "Spatial dimension, 2 or 3.", scene_key="dimension"),
+    AttributeSpec("spacing", "float", "m", "Initial particle spacing dx.", scene_key="spacing"),
     AttributeSpec("smoothing_length", "float", "m", "Smoothing length h (support radius 2 h)."),
-    AttributeSpec("neighbours", "float", "1", "Target neighbour count used to choose h."),
-    AttributeSpec("rho0", "float", "kg m-3", "Reference density of the fluid."),
-    AttributeSpec("c_s", "float", "m s-1", "Numerical speed of sound."),
-    AttributeSpec("gamma", "float", "1", "Tait equation-of-state exponent."),
-    AttributeSpec("alpha", "float", "1", "Artificial viscosity coefficient alpha."),
-    AttributeSpec("beta", "float", "1", "Artificial viscosity coefficient beta."),
-    AttributeSpec("xsph_eps", "float", "1", "XSPH velocity-smoothing coefficient."),
-    AttributeSpec(
-        "shifting", "float", "1",
-        "Particle-shifting coefficient A (0: no shifting); absent in files from elsewhere.",
-        required=False,
-    ),
+    AttributeSpec("neighbours", "float", "1", "Target neighbour count used to choose h.",
+                  scene_key="neighbours"),
+    AttributeSpec("rho0", "float", "kg m-3", "Reference density of the fluid.",
+                  scene_key="fluid.rho0"),
+    AttributeSpec("c_s", "float", "m s-1", "Numerical speed of sound.", scene_key="fluid.c_s"),
+    AttributeSpec("gamma", "float", "1", "Tait equation-of-state exponent.",
+                  scene_key="fluid.gamma"),
+    AttributeSpec("alpha", "float", "1", "Artificial viscosity coefficient alpha.",
+                  scene_key="numerics.alpha"),
+    AttributeSpec("beta", "float", "1", "Artificial viscosity coefficient beta.",
+                  scene_key="numerics.beta"),
+    AttributeSpec("xsph_eps", "float", "1", "XSPH velocity-smoothing coefficient.",
+                  scene_key="numerics.xsph_eps"),
+    _scene("shifting", "numerics.shifting", "float", "1",
+           "Particle-shifting coefficient A (0: no shifting); absent in files from elsewhere."),
     AttributeSpec(
         "kernel_gradient_moment", "float", "1",
         "Lattice moment M the solver divided dW/dr by (1: none); absent in files from elsewhere.",
         required=False,
     ),
-    AttributeSpec("viscosity", "float", "m2 s-1", "Kinematic viscosity (0: no laminar term)."),
-    AttributeSpec("background_pressure", "float", "Pa", "Background pressure added to Tait."),
-    AttributeSpec(
-        "clamp_negative_pressure", "int", None, "1 if negative pressures are clamped to 0, else 0."
-    ),
-    AttributeSpec(
-        "gravity", "float array", "m s-2",
-        "Gravity vector (length dimension); absent when the scene has no gravity.",
-        required=False,
-    ),
-    AttributeSpec(
-        "gravity_ramp_time", "float", "s",
-        "Time over which gravity grew smoothly from 0 to gravity at the start (0: full from "
-        "t = 0); absent without gravity and in files from elsewhere.",
-        required=False,
-    ),
-    AttributeSpec("periodic", "int array", None, "Per axis: 1 if periodic, else 0."),
-    AttributeSpec("domain_lower", "float array", "m", "Lower corner of the domain."),
-    AttributeSpec("domain_upper", "float array", "m", "Upper corner of the domain."),
-    AttributeSpec("precision", "str", None, 'Floating-point precision: "float32" or "float64".'),
-    AttributeSpec(
-        "output_precision", "str", None,
-        'Precision of the stored fields (velocity, density, pressure): "float32" or '
-        '"float64"; absent: precision.', required=False,
-    ),
+    AttributeSpec("viscosity", "float", "m2 s-1", "Kinematic viscosity (0: no laminar term).",
+                  scene_key="fluid.viscosity"),
+    AttributeSpec("background_pressure", "float", "Pa", "Background pressure added to Tait.",
+                  scene_key="fluid.background_pressure"),
+    AttributeSpec("clamp_negative_pressure", "int", None,
+                  "1 if negative pressures are clamped to 0, else 0.",
+                  scene_key="fluid.clamp_negative_pressure"),
+    _scene("gravity", "gravity.g", "float array", "m s-2",
+           "Gravity vector (length dimension); absent when the scene has no gravity."),
+    _scene("gravity_ramp_time", "numerics.gravity_ramp_time", "float", "s",
+           "Time over which gravity grew smoothly from 0 to gravity at the start (0: full "
+           "from t = 0); absent in files from elsewhere, and without gravity in files written "
+           "before 2026-12-25."),
+    AttributeSpec("periodic", "int array", None, "Per axis: 1 if periodic, else 0.",
+                  scene_key="domain.periodic"),
+    AttributeSpec("domain_lower", "float array", "m", "Lower corner of the domain.",
+                  scene_key="domain.lower"),
+    AttributeSpec("domain_upper", "float array", "m", "Upper corner of the domain.",
+                  scene_key="domain.upper"),
+    AttributeSpec("precision", "str", None, 'Floating-point precision: "float32" or "float64".',
+                  scene_key="numerics.precision"),
+    _scene("output_precision", "output.precision", "str", None,
+           'Precision of the stored fields (velocity, density, pressure): "float32" or '
+           '"float64" (float32 when numerics.precision or output.precision is); absent: '
+           "precision."),
     AttributeSpec(
         "dt_mode", "str", None, 'Time-step mode ("fixed" or "adaptive"), when the solver gives it.',
         required=False,
     ),
+    # Added 2026-12-25, so that every scene key is recorded (absent from older files).
+    _scene("description", "description", "str", None, "The scene's one-line description."),
+    _scene("end_time", "end_time", "float", "s",
+           "Simulated time the run was to reach (a resumed run's, after --resume)."),
+    _scene("output_interval", "output_interval", "float", "s", "Time between output frames."),
+    _scene("cfl", "numerics.cfl", "float", "1", "CFL factor of the adaptive time step."),
+    _scene("force_factor", "numerics.force_factor", "float", "1",
+           "Force factor of the adaptive time step."),
+    _scene("viscous_factor", "numerics.viscous_factor", "float", "1",
+           "Viscous factor of the adaptive time step."),
+    _scene("dt", "numerics.dt", "float", "s", "Fixed time step; absent: adaptive (dt_mode)."),
+    _scene("scheme", "numerics.scheme", "str", None,
+           'Discretisation: "paper", "delta" or "corrected" (solver.scene.Numerics).'),
+    _scene("max_steps", "numerics.max_steps", "int", "1",
+           "Cap on the number of steps; 0: none (a resumed run's, after --resume)."),
+    _scene("max_density_deviation", "numerics.max_density_deviation", "float", "1",
+           "Largest fluid compression rho/rho0 - 1 (and, for a scheme that carries its "
+           "density, expansion 1 - rho/rho0) at a frame before the run stops; 0 or inf: no "
+           "check."),
+    _scene("output_layout", "output.layout", "str", None,
+           'The history layout the scene asked for: "compact" or "frames" (Layouts).'),
+    _scene("inlet_centre", "inlet.centre", "float array", "m",
+           "Scenes with an [inlet]: centre of the nozzle exit."),
+    _scene("inlet_direction", "inlet.direction", "float array", "1",
+           "Scenes with an [inlet]: the jet's unit direction."),
+    _scene("inlet_diameter", "inlet.diameter", "float", "m",
+           "Scenes with an [inlet]: nozzle diameter (3D) or slot width (2D)."),
+    _scene("inlet_speed", "inlet.speed", "float", "m s-1", "Scenes with an [inlet]: jet speed."),
+    _scene("inlet_close_level", "inlet.close_level", "float", "m",
+           "Scenes with an [inlet]: fill level that closes it; absent: none."),
+    _scene("inlet_close_time", "inlet.close_time", "float", "s",
+           "Scenes with an [inlet]: time that closes it; absent: none."),
+    _scene("tracers_radius", "tracers.radius", "float", "m",
+           "Scenes with [tracers]: radius of the marked region around the core."),
+    _scene("tracers_start", "tracers.start", "float", "s",
+           "Scenes with [tracers]: time the tracers were seeded."),
+    _scene("tracers_core", "tracers.core", "float array", "m",
+           "Scenes with [tracers]: the core point; absent: the core is a particle."),
+    _scene("tracers_core_particle", "tracers.core_particle", "int", None,
+           "Scenes with [tracers]: the core particle's id; absent: the core is a point."),
     AttributeSpec("code_version", "str", None, "Version of the solver that wrote the file."),
     AttributeSpec("scene_toml", "str", None, "Scene TOML text after overrides (provenance)."),
+    _scene("scene_full_toml", EVERY_SCENE_KEY, "str", None,
+           "The scene as TOML with every key, defaults filled in (the arrays of tables "
+           "[[block]] and [[wall]] are recorded here only); solver.scene.scene_from_toml "
+           "reads it back to the scene the run used."),
     # The state a resumed run (python -m solver run --resume) continues from, besides the
     # last frame: updated with every frame.
     AttributeSpec("resume_step", "int", "1", "Steps taken up to the last frame (solver "

@@ -41,6 +41,15 @@ def example_attrs(dimension, precision="float64", gravity=True):
         "code_version": "0.1.0-test", "scene_toml": 'name = "test_box"\nspacing = 0.1\n',
         "resume_step": 12, "resume_vmax": 0.5, "resume_amax": 9.81, "resume_time": 0.1,
         "resume_version": 2, "resume_inlet": (3.0, float("nan")), "resume_inlet_nozzle": (0, 0),
+        # The rest of the scene's record (data_schema.md, "Scene key").
+        "description": "a small box", "end_time": 1.0, "output_interval": 0.05, "cfl": 0.25,
+        "force_factor": 0.25, "viscous_factor": 0.125, "dt": 1e-4, "scheme": "delta",
+        "max_steps": 0, "max_density_deviation": float("inf"), "output_layout": "frames",
+        "inlet_centre": (0.5,) * dimension, "inlet_direction": (0.0,) * (dimension - 1) + (-1.0,),
+        "inlet_diameter": 0.1, "inlet_speed": 1.0, "inlet_close_level": 0.4,
+        "inlet_close_time": 2.0, "tracers_radius": 0.05, "tracers_start": 0.5,
+        "tracers_core": (0.5,) * dimension, "tracers_core_particle": 3,
+        "scene_full_toml": 'dimension = 2\nspacing = 0.1\n',
     }
     if gravity:
         attrs["gravity"] = (0.0,) * (dimension - 1) + (-9.81,)

@@ -10,6 +10,7 @@ from test_history import write_example
 
 from flowstruct import open_history
 from solver.core import schema
+from solver.scene import keys
 
 DOC = Path(__file__).resolve().parents[2] / "data_schema.md"
 
@@ -20,6 +21,8 @@ KINDS = "Particle kinds"
 
 # How the doc writes the schema's placeholders.
 DOC_DTYPE = {"float (precision)": schema.PRECISION}
+# How the doc writes an attribute that records no scene key, or all of them.
+DOC_SCENE_KEY = {"-": "-", "every key": schema.EVERY_SCENE_KEY}
 DOC_WHEN = {"always": schema.ALWAYS, "3D only": schema.ONLY_3D, "with parent": schema.ONLY_WITH_PARENT,
             "with energy": schema.ONLY_WITH_ENERGY}
 
@@ -78,30 +81,28 @@ def rows_by_name(tables, heading):
     return {name_of(row[next(iter(row))]): row for row in tables[heading]}
 
 
-def test_on_disk_table_matches_schema(tables):
-    rows = rows_by_name(tables, ON_DISK)
-    assert set(rows) == set(schema.VARIABLES_BY_NAME), "documented vs schema variables"
-    for name, spec in schema.VARIABLES_BY_NAME.items():
+def _check_variable_rows(rows, specs):
+    """Each documented variable has the schema's dims, dtype, presence and units."""
+    assert set(rows) == set(specs), "documented vs schema variables"
+    for name, spec in specs.items():
         row = rows[name]
         assert dims_of(row["Dims"]) == spec.dims, name
         assert DOC_DTYPE.get(row["dtype"], row["dtype"]) == spec.dtype, name
         assert DOC_WHEN[row["When"]] == spec.when, name
         for dimension in (2, 3):
             assert units_of(row["Units"], dimension) == spec.units_for(dimension), name
+
+
+def test_on_disk_table_matches_schema(tables):
+    _check_variable_rows(rows_by_name(tables, ON_DISK), schema.VARIABLES_BY_NAME)
 
 
 def test_presented_table_matches_schema(tables):
     rows = rows_by_name(tables, PRESENTED)
-    assert set(rows) == set(schema.PRESENTED_BY_NAME), "documented vs schema variables"
+    _check_variable_rows(rows, schema.PRESENTED_BY_NAME)
     for name, spec in schema.PRESENTED_BY_NAME.items():
-        row = rows[name]
-        assert dims_of(row["Dims"]) == spec.dims, name
-        assert DOC_DTYPE.get(row["dtype"], row["dtype"]) == spec.dtype, name
-        assert DOC_WHEN[row["When"]] == spec.when, name
-        sources = tuple(s.strip() for s in row["Built from"].split(",") if s.strip())
+        sources = tuple(s.strip() for s in rows[name]["Built from"].split(",") if s.strip())
         assert sources == spec.sources, name
-        for dimension in (2, 3):
-            assert units_of(row["Units"], dimension) == spec.units_for(dimension), name
 
 
 def test_attribute_table_matches_schema(tables):
@@ -112,6 +113,8 @@ def test_attribute_table_matches_schema(tables):
         assert row["Type"] == spec.type, name
         assert (row["Units"] if row["Units"] != "-" else None) == spec.units, name
         assert row["Required"] == ("yes" if spec.required else "no"), name
+        assert DOC_SCENE_KEY.get(row["Scene key"], row["Scene key"].strip("`")) == \
+            (spec.scene_key or "-"), name
     documented_required = {name for name, row in rows.items() if row["Required"] == "yes"}
     assert documented_required == set(schema.REQUIRED_FILE_ATTRIBUTES)
     assert set(schema.REQUIRED_ATTRIBUTES) <= documented_required
@@ -169,3 +172,24 @@ def test_reading_examples_run(tmp_path, monkeypatch):
     namespace = {}
     for block in blocks:
         exec(block, namespace)  # noqa: S102 - the documentation's own examples
+
+
+def test_every_scene_key_is_recorded(tables):
+    """Each key of the top level and of the tables has the one attribute that records it
+    (numerics.scheme too, which histories lacked), documented as such; the arrays of
+    tables are recorded by the attribute that holds every key."""
+    recorded = {}
+    for spec in schema.PARAMETER_ATTRIBUTES:
+        if spec.scene_key is not None:
+            assert spec.scene_key not in recorded, f"{spec.scene_key} recorded twice"
+            recorded[spec.scene_key] = spec.name
+    expected = set(keys.TOP) | {f"{table}.{key}" for table, section in keys.TABLES.items()
+                                for key in section.keys}
+    assert set(recorded) - {schema.EVERY_SCENE_KEY} == expected
+    assert recorded["numerics.scheme"] == "scheme"
+    assert recorded[schema.EVERY_SCENE_KEY] == "scene_full_toml"
+    assert keys.ARRAYS, "the arrays of tables are recorded in scene_full_toml alone"
+    documented = rows_by_name(tables, ATTRIBUTES)
+    for key, name in recorded.items():
+        cell = documented[name]["Scene key"]
+        assert cell == ("every key" if key == schema.EVERY_SCENE_KEY else f"`{key}`"), name

@@ -1,5 +1,5 @@
-"""Checks before a run allocates anything: its size against this machine, its step count,
-its threads and its summary file.
+"""Checks before a run allocates anything: its size against this machine, its step count
+and its threads (its output files: :func:`solver.core.output_guard.check_outputs`).
 
 A scene can be valid key by key and still be impossible here: a spacing that needs
 terabytes, an output interval that asks for billions of frames, a fixed ``numerics.dt`` that
@@ -23,7 +23,6 @@ The limits (module constants, documented in the messages):
 from __future__ import annotations
 
 import dataclasses
-import errno
 import math
 import os
 import shutil
@@ -266,20 +265,3 @@ def check_threads(threads) -> None:
     if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= top:
         raise ValueError(f"--threads {threads!r}: expected an integer from 1 to {top} "
                          "(this machine's cores, or NUMBA_NUM_THREADS)")
-
-
-def check_summary_path(path) -> None:
-    """The summary JSON can be written: not a folder, in a writable folder."""
-    if path is None:
-        return
-    path = Path(path)
-    if path.is_dir():
-        raise IsADirectoryError(errno.EISDIR, f"--summary-json {path} is a folder: expected "
-                                              "a file path such as summary.json")
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise FileNotFoundError(errno.ENOENT, f"--summary-json {path}: folder {folder} "
-                                              "does not exist")
-    target = path if path.exists() else folder
-    if not os.access(target, os.W_OK):
-        raise PermissionError(errno.EACCES, f"--summary-json {path}: {target} is not writable")

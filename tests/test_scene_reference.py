@@ -118,6 +118,29 @@ def test_units_come_from_the_phrases(page):
     assert found["[numerics]"]["dt"]["unit"] == "s"
 
 
+def test_every_key_has_its_meaning_from_the_table(page):
+    """The meaning column is the key table's: the rule's own, else the phrase's closing
+    parenthesis without its unit; no key is left without one."""
+    found = tables(page)
+    for heading, table, _ in sections():
+        for name, k in table.items():
+            assert k.meaning, f"{heading} {name}: no meaning (give key(..., meaning=...))"
+            assert found[heading][name]["meaning"] == k.meaning, (heading, name)
+    assert found["[fluid]"]["c_s"]["meaning"] == "speed of sound"   # "[m/s]" dropped
+    assert found["[numerics]"]["scheme"]["meaning"] == "the discretisation (above)"
+    assert found["Top-level keys"]["neighbours"]["meaning"] == "target neighbour count"
+
+
+def test_the_scene_docstring_points_to_the_reference_instead_of_a_copy():
+    """solver.scene's docstring names the generated page and lists no key of its own."""
+    import solver.scene
+
+    doc = solver.scene.__doc__
+    assert "docs/reference/scene_keys.md" in doc
+    assert not re.search(r"^\s*\w+ = ", doc, re.MULTILINE), "a TOML key = value line"
+    assert "[numerics]" not in doc and "[[block]]" not in doc
+
+
 def test_every_cross_key_check_is_listed(page):
     called = set(re.findall(r"(_check_\w+)\(", inspect.getsource(checks.check_scene)))
     called |= {"check_inlet_values", "check_tracer_values"}

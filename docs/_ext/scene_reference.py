@@ -3,8 +3,10 @@
 Every key of a scene file is a field of a dataclass of :mod:`solver.scene.model`;
 :mod:`solver.scene.keys` derives the table the reader uses (:data:`~solver.scene.keys.TOP`,
 :data:`~solver.scene.keys.SECTIONS`). This module writes that same table as Markdown:
-every key with its type, whether it is required, its default, its unit and what it
-accepts (the phrase of the error messages, which states the range check), then the checks
+every key with its type, whether it is required, its default, its unit, its meaning and
+what it accepts (the phrase of the error messages, which states the range check), each
+taken from the key table (:func:`solver.scene.keys.unit_of`,
+:attr:`solver.scene.keys.Key.meaning`) and nothing written here, then the checks
 that involve several keys (:mod:`solver.scene.checks`, from their docstrings).
 
 As a Sphinx extension it writes ``docs/reference/scene_keys.md`` before the sources are
@@ -35,15 +37,15 @@ KIND_WORDS = {
     "faces": "list of face names",
 }
 
-HEADER = ("| key | type | required | default | unit | accepts |\n"
-          "|---|---|---|---|---|---|")
+HEADER = ("| key | type | required | default | unit | meaning | accepts |\n"
+          "|---|---|---|---|---|---|---|")
 
 
 def unit_of(expected: str) -> str:
-    """The unit a key's phrase states in square brackets (``[m/s]`` -> ``m/s``), or '-'."""
-    # A unit starts with a letter: "[4, 1000]" is a range, not a unit.
-    match = re.search(r"\[([A-Za-z][^\]]*)\]", expected)
-    return match.group(1) if match else "-"
+    """The unit a key's phrase states (:func:`solver.scene.keys.unit_of`), or '-'."""
+    from solver.scene.keys import unit_of as from_the_table
+
+    return from_the_table(expected)
 
 
 def _fields(cls) -> dict[str, dataclasses.Field]:
@@ -113,7 +115,7 @@ def key_rows(cls, keys: dict) -> list[str]:
         required = "yes" if k.required else "no"
         rows.append(f"| `{name}` | {_cell(kind)} | {required} | "
                     f"{_cell(default_of(cls, by_toml[name]))} | {_cell(unit_of(k.expected))} | "
-                    f"{_cell(k.expected)} |")
+                    f"{_cell(k.meaning)} | {_cell(k.expected)} |")
     return rows
 
 
@@ -168,7 +170,9 @@ def scene_reference_markdown() -> str:
          "(`solver/scene/keys.py`, derived from the dataclasses of `solver/scene/model.py`) "
          "when the documentation is built, so it lists exactly what the reader accepts. "
          "*accepts* is the phrase an error message prints for a wrong type or a value out "
-         "of range: it states the range check. The same dotted keys work as overrides: "
+         "of range: it states the range check; *meaning* says what the key is. A run records "
+         "every key in its history (data_schema.md, *Global attributes*, the *Scene key* "
+         "column). The same dotted keys work as overrides: "
          "`--set numerics.alpha=0.1`, `--set block.0.velocity=[1, 0]` "
          "({doc}`../guide/writing_scenes`)."),
         "",

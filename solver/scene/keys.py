@@ -11,6 +11,7 @@ A key is required when its field has no default (unless the rule says otherwise)
 from __future__ import annotations
 
 import dataclasses
+import re
 import types
 import typing
 from collections.abc import Callable
@@ -37,7 +38,8 @@ class Key:
 
     ``kind`` is one of "number", "int", "bool", "str", "choice", "vector" (one number per
     dimension), "bools" (one bool per dimension) or "faces". ``expected`` is the phrase used
-    in error messages, for wrong types and out-of-range values alike.
+    in error messages, for wrong types and out-of-range values alike; ``meaning`` says what
+    the key is (:func:`meaning_of`).
     """
 
     kind: str
@@ -46,6 +48,7 @@ class Key:
     check: Callable[[Any], bool] | None = None
     choices: tuple[str, ...] = ()
     infinite: bool = False  # a number that may be inf
+    meaning: str = ""
 
 
 @dataclass(frozen=True)
@@ -98,6 +101,27 @@ def _keyed_fields(cls):
             yield f, rule, hints[f.name]
 
 
+# A unit in a key's phrase, in square brackets: "[m/s]". It starts with a letter, so
+# "[4, 1000]" is a range, not a unit.
+_UNIT = re.compile(r"\s*\[([A-Za-z][^\]]*)\]")
+
+
+def unit_of(expected: str) -> str:
+    """The unit a key's phrase states (``"... (speed of sound [m/s])"`` -> ``"m/s"``), or
+    '-' for none."""
+    match = _UNIT.search(expected)
+    return match.group(1) if match else "-"
+
+
+def meaning_of(rule) -> str:
+    """What a key is: its rule's ``meaning``, else the closing parenthesis of its phrase
+    without the unit ("a number > 0 (speed of sound [m/s])" -> "speed of sound")."""
+    if rule.meaning:
+        return rule.meaning
+    match = re.search(r"\(([^()]*)\)\s*$", rule.expected)
+    return _UNIT.sub("", match.group(1)).strip() if match else ""
+
+
 def _required(f, rule) -> bool:
     return not has_default(f) if rule.required is None else rule.required
 
@@ -110,7 +134,7 @@ def keys_of(cls) -> dict[str, Key]:
             continue
         kind = "choice" if rule.choices and annotation is str else _KINDS[_without_none(annotation)]
         keys[rule.toml_name or f.name] = Key(kind, rule.expected, _required(f, rule), rule.check,
-                                             rule.choices, rule.infinite)
+                                             rule.choices, rule.infinite, meaning_of(rule))
     return keys
 
 

@@ -4,7 +4,12 @@ A field that is a scene key carries its :class:`KeyRule` (what the error message
 expected, the range check, the choices) in its dataclass metadata (:func:`key`); its type
 and whether it is required follow from the annotation and the default.
 :mod:`solver.scene.keys` derives the table of every valid key from these classes, so a key
-is added, renamed or documented here and nowhere else.
+is added, renamed or documented here and nowhere else: the documentation's scene key
+reference (docs/_ext/scene_reference.py) and a history's record of the scene
+(:mod:`solver.run_attributes`) are derived from that table too. A new key of the top level
+or of a table also needs the attribute that records it, one entry with its ``scene_key``
+in :data:`solver.core.schema.PARAMETER_ATTRIBUTES` and its row in data_schema.md
+(tests/solver_tests/test_schema_doc.py fails until both exist).
 """
 
 from __future__ import annotations
@@ -22,9 +27,7 @@ VELOCITY_FIELDS = ("uniform", "taylor_green")
 PRESSURE_FIELDS = ("zero", "hydrostatic", "taylor_green")
 PRECISIONS = ("float64", "float32")
 LAYOUTS = ("frames", "compact")  # solver.core.schema.LAYOUTS
-#: Discretisations of numerics.scheme (solver.integrator: "paper" summation density + Monaghan
-#: viscosity + XSPH; "delta" continuity density with delta-SPH density diffusion;
-#: "corrected" kernel-gradient-corrected operators with Taylor-corrected shifting).
+#: Discretisations of numerics.scheme (:mod:`solver.integrator`; each one: :class:`Numerics`).
 SCHEMES = ("paper", "delta", "corrected")
 FACE_NAMES = ("-x", "+x", "-y", "+y", "-z", "+z")
 AXES = "xyz"
@@ -68,7 +71,8 @@ class KeyRule:
     is the key when it differs from the field's name (``[[block]]`` for ``blocks``);
     ``table`` is the dataclass that declares a table's keys when the field stores something
     else (``[gravity]`` stores its ``g`` itself), ``unwrap`` that key. ``hint`` follows
-    "a table [name]" when a table is mistyped.
+    "a table [name]" when a table is mistyped. ``meaning`` says what the key is, where
+    ``expected`` does not (in its closing parenthesis): :attr:`solver.scene.keys.Key.meaning`.
     """
 
     expected: str = ""
@@ -80,12 +84,13 @@ class KeyRule:
     unwrap: str | None = None
     hint: str = ""
     infinite: bool = False  # a number key that also accepts inf (every other one is finite)
+    meaning: str = ""
 
 
-def key(expected: str, check=None, *, choices=(), required=None, infinite=False,
+def key(expected: str, check=None, *, choices=(), required=None, infinite=False, meaning="",
         **field_options) -> Any:
     """A dataclass field that is a scene value key (``field_options`` go to :func:`field`)."""
-    rule = KeyRule(expected, check, tuple(choices), required, infinite=infinite)
+    rule = KeyRule(expected, check, tuple(choices), required, infinite=infinite, meaning=meaning)
     return field(metadata={SCENE_KEY: rule}, **field_options)
 
 
@@ -96,10 +101,10 @@ def section(expected: str = "", *, required=None, toml_name=None, table=None, un
     return {SCENE_KEY: KeyRule(expected, None, (), required, toml_name, table, unwrap, hint)}
 
 
-def choice(choices: tuple[str, ...], what: str, default: str) -> Any:
+def choice(choices: tuple[str, ...], what: str, default: str, meaning: str) -> Any:
     """A key whose value is one of ``choices``; ``what`` names it in messages."""
     listed = ", ".join(repr(c) for c in choices)
-    return key(f"{what}: one of {listed}", choices=choices, default=default)
+    return key(f"{what}: one of {listed}", choices=choices, default=default, meaning=meaning)
 
 
 def positive(v) -> bool:
@@ -127,7 +132,8 @@ class Fluid:
     viscosity: float = key("a number >= 0 (kinematic viscosity [m^2/s])", non_negative,
                            default=0.0)
     background_pressure: float = key("a number (background pressure [Pa])", default=0.0)
-    clamp_negative_pressure: bool = key("true or false", default=False)
+    clamp_negative_pressure: bool = key("true or false", default=False,
+                                        meaning="negative pressures clamped to 0")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -143,13 +149,15 @@ class Numerics:
     compressed beyond ``rho/rho0 - 1 > max_density_deviation`` (docs/method.md §1: weak
     compressibility; under summation density only compression counts, because it drops at
     a free surface without any error; the schemes that carry their density also stop on
-    ``1 - rho/rho0 > max_density_deviation``); 0 or ``inf`` switches the check off. The default, 0.25,
-    lets through the local spikes of an impact (15 % where the bundled dam break's surge
-    hits the far wall at c_s = 10 sqrt(2 g H)) and stops a c_s far too small (66 % at once
-    for the dam break at c_s = 2 m/s, Mach 7). A run also warns once
-    when ``|v|max > c_s / 10`` (Mach 0.1). ``scheme`` selects the discretisation
-    (:mod:`solver.integrator`): ``"paper"`` (summation density, docs/method.md §1) or
-    ``"delta"`` (continuity density with delta-SPH density diffusion).
+    ``1 - rho/rho0 > max_density_deviation``); 0 or ``inf`` switches the check off. The
+    default, 0.25, lets through the local spikes of an impact (15 % where the bundled dam
+    break's surge hits the far wall at c_s = 10 sqrt(2 g H)) and stops a c_s far too small
+    (66 % at once for the dam break at c_s = 2 m/s, Mach 7). A run also warns once when
+    ``|v|max > c_s / 10`` (Mach 0.1). ``scheme`` selects the discretisation
+    (:mod:`solver.integrator`): ``"paper"`` (summation density, Monaghan viscosity and
+    XSPH, docs/method.md §1), ``"delta"`` (continuity density with delta-SPH density
+    diffusion) or ``"corrected"`` (kernel-gradient-corrected operators with
+    Taylor-corrected shifting).
     ``gravity_ramp_time`` > 0 switches gravity on smoothly, ``g (1 - cos(pi t / t_r)) / 2``
     for ``t < t_r``, from water at rest and uncompressed (docs/method.md §1, "Starting
     still water"); its blocks then start at ``pressure = "zero"``.
@@ -165,8 +173,9 @@ class Numerics:
     viscous_factor: float = key("a number > 0 (viscous time-step factor)", positive,
                                 default=0.125)
     dt: float | None = key("a number > 0 (fixed time step [s])", positive, default=None)
-    precision: str = choice(PRECISIONS, "a precision", "float64")
-    scheme: str = choice(SCHEMES, "a scheme", "paper")
+    precision: str = choice(PRECISIONS, "a precision", "float64",
+                            "floating-point precision of the run")
+    scheme: str = choice(SCHEMES, "a scheme", "paper", "the discretisation (above)")
     max_steps: int | None = key("an integer >= 1 (step cap)", lambda v: v >= 1, default=None)
     max_density_deviation: float = key(
         "a number >= 0 (largest fluid compression rho/rho0 - 1; 0 or inf: no check)",
@@ -189,8 +198,9 @@ class Output:
     frame (for tools that read the raw file, such as ParaView through an XDMF file).
     """
 
-    precision: str = choice(PRECISIONS, "an output precision", "float64")
-    layout: str = choice(LAYOUTS, "a history layout", "compact")
+    precision: str = choice(PRECISIONS, "an output precision", "float64",
+                            "precision of the stored velocity, density and pressure")
+    layout: str = choice(LAYOUTS, "a history layout", "compact", "the history's layout")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -206,7 +216,8 @@ class Domain:
 
     lower: tuple[float, ...] = key(_vector("lower corner [m]"))
     upper: tuple[float, ...] = key(_vector("upper corner [m]"))
-    periodic: tuple[bool, ...] = key("a list of one true/false per dimension", default=())
+    periodic: tuple[bool, ...] = key("a list of one true/false per dimension", default=(),
+                                     meaning="which axes are periodic")
 
     def __post_init__(self):
         if not self.periodic:
@@ -220,9 +231,11 @@ class Block:
     lower: tuple[float, ...] = key(_vector("lower corner [m]"))
     upper: tuple[float, ...] = key(_vector("upper corner [m]"))
     velocity: tuple[float, ...] = key(_vector("velocity [m/s]"), default=())
-    velocity_field: str = choice(VELOCITY_FIELDS, "a velocity field", "uniform")
+    velocity_field: str = choice(VELOCITY_FIELDS, "a velocity field", "uniform",
+                                 "initial velocity field (taylor_green: of amplitude U)")
     amplitude: float = key("a number (velocity amplitude U [m/s])", default=1.0)
-    pressure: str = choice(PRESSURE_FIELDS, "an initial pressure", "zero")
+    pressure: str = choice(PRESSURE_FIELDS, "an initial pressure", "zero",
+                           "initial pressure field")
 
     def __post_init__(self):
         if not self.velocity:
@@ -237,7 +250,7 @@ class Wall:
     upper: tuple[float, ...] = key(_vector("inner upper face [m]"))
     layers: int = key("an integer >= 1 (wall layers)", lambda v: v >= 1, default=3)
     faces: tuple[str, ...] = key("a non-empty list of distinct faces", choices=FACE_NAMES,
-                                 default=())
+                                 default=(), meaning="the faces of the box that are walls")
 
     def __post_init__(self):
         if not self.faces:
@@ -291,13 +304,14 @@ class Scene:
     """
 
     name: str
-    description: str = key("a string", default="")
-    dimension: int = key("2 or 3", lambda v: v in (2, 3))
+    description: str = key("a string", default="", meaning="what the scene is, one line")
+    dimension: int = key("2 or 3", lambda v: v in (2, 3), meaning="spatial dimension")
     spacing: float = key("a number > 0 (particle spacing [m])", positive)
     # Optional in the file: its default depends on the dimension (DEFAULT_NEIGHBOURS).
     neighbours: float = key("a number in [4, 1000] (target neighbour count)",
                             lambda v: 4 <= v <= 1000, required=False)
-    kernel: str = choice(KERNEL_NAMES, "a kernel name", "wendland_c2")
+    kernel: str = choice(KERNEL_NAMES, "a kernel name", "wendland_c2",
+                         "SPH kernel (docs/method.md §1)")
     end_time: float = key("a number > 0 (end time [s])", positive)
     output_interval: float = key("a number > 0 (output interval [s])", positive)
     fluid: Fluid = field(metadata=section())

@@ -106,7 +106,7 @@ def scene_from_toml(
     Parameters
     ----------
     text : str
-        The scene in the TOML layout of this module.
+        The scene as TOML (its keys: the scene key reference, :mod:`solver.scene`).
     name, source : str
         Stored on the scene; ``where`` (default: ``source``) names it in error messages.
     overrides : mapping, optional

@@ -385,8 +385,20 @@ def test_a_new_dataclass_field_is_a_key():
     table = keys.keys_of(Probe)
     assert list(table) == ["height", "every"]
     assert table["height"] == keys.Key("number", "a number > 0 (probe height [m])", True,
-                                       model.positive)
+                                       model.positive, meaning="probe height")
     assert table["every"].kind == "int" and not table["every"].required
+    assert table["every"].meaning == ""  # no parenthesis, no meaning given
+
+
+def test_a_key_s_unit_and_meaning_come_from_its_phrase_or_its_rule():
+    from solver.scene import keys, model
+
+    assert keys.unit_of("a number > 0 (speed of sound [m/s])") == "m/s"
+    assert keys.unit_of("a number in [4, 1000] (target neighbour count)") == "-"
+    rule = model.KeyRule("a number >= 0 (time of the ramp [s]; 0: none)")
+    assert keys.meaning_of(rule) == "time of the ramp; 0: none"
+    assert keys.meaning_of(model.KeyRule("true or false", meaning="a flag")) == "a flag"
+    assert keys.TABLES["numerics"].keys["scheme"].meaning == "the discretisation (above)"
 
 
 # --------------------------------------------------------------------------- geometry

@@ -14,7 +14,7 @@ after a small warm-up of both (numba's cache loaded, the first touch of memory p
   (eq. 28, eps_A = 0.5), ``normalise_vgt`` (eq. 29), ``invariants``, ``classify_flow`` and
   ``qr_pdf`` of the frame (counts summed over the frames): the least work that gives the
   classes and the PDF, nothing written;
-* :func:`flowstruct.analyse.analyse_history` on the same history (``figures=False``): the
+* :func:`flowstruct.batch.analyse.analyse_history` on the same history (``figures=False``): the
   same chain, plus the classes file written and compressed, the moments, the PDF file.
 
 Each is timed ``--repeat`` times (default 1: the machine is shared), alternating, and the
@@ -65,7 +65,7 @@ def synthesise(path, n_target, frames):
 def chain_by_hand(path):
     """One pass of the chain, frame by frame, nothing written: (classes, PDF counts)."""
     import flowstruct
-    from flowstruct.pdf import auto_bins
+    from flowstruct.eulerian.pdf import auto_bins
 
     ds = flowstruct.open_history(path, chunks={"time": 1})
     counts, classes = 0, []
@@ -95,7 +95,7 @@ def main(argv=None):
     parser.add_argument("--repeat", type=int, default=1)
     args = parser.parse_args(argv)
 
-    from flowstruct.analyse import analyse_history
+    from flowstruct.batch.analyse import analyse_history
 
     with tempfile.TemporaryDirectory(prefix="analyse_one_pass_") as tmp:
         tmp = Path(tmp)

@@ -117,10 +117,10 @@ def one_run(n_target, threads, repeat):
     inv, t_inv = timed(lambda: flowstruct.invariants(An))
     _cls, t_cls = timed(lambda: flowstruct.classify_flow(inv))
 
-    from flowstruct import vgt
+    from flowstruct.gradients import search
 
     # The neighbour counts of the last search (the frames differ by 1e-9 m: the same).
-    count = vgt.NEIGHBOUR_CACHE.newest().count
+    count = search.NEIGHBOUR_CACHE.newest().count
     pairs = float(count.sum())
     t_chain = t_corr + t_smooth + t_norm + t_inv + t_cls
     print(json.dumps({

@@ -11,7 +11,8 @@ compilation and the interpreter are not counted). Every stage is run once to com
 load numba's cache) and then timed.
 
 * ``gyre``: the 401 x 201 seeding of [0, 2] x [0, 1], T = 10, RK4 at dt = 0.05 (200 steps;
-  ``flowstruct.analytic_flows.advect``, re-exported as ``flowstruct.ftle.advect``), then
+  ``flowstruct.lagrangian.analytic_flows.advect``, re-exported as
+  ``flowstruct.lagrangian.ftle.advect``), then
   ``ftle_from_flow_map`` on the flattened seeds with the default 8 neighbours, and with the
   4 axis neighbours (the central difference).
 * ``3d``: 1M particles (100^3, jittered lattice 0.2 dx, random storage order) and a smooth
@@ -19,7 +20,7 @@ load numba's cache) and then timed.
   within the 2 h support).
 * baselines, in the same run, as ratios: the same RK4 written as plain vectorised numpy
   (four velocity evaluations of all seeds per step), and the grid central-difference FTLE
-  (``numpy.gradient`` + ``eigvalsh``, :func:`flowstruct.ftle.grid_ftle`). For scale, the
+  (``numpy.gradient`` + ``eigvalsh``, :func:`flowstruct.lagrangian.ftle.grid_ftle`). For scale, the
   issue quotes numbacs 0.2 at about 1.2 CPU-s for this flow map and under 20 ms for its
   FTLE; numbacs is not measured here (its numbalsoda dependency builds only with a
   Fortran compiler, which this machine lacks).
@@ -44,7 +45,7 @@ def run_gyre(threads):
     import numba
     import numpy as np
 
-    from flowstruct import ftle as F
+    from flowstruct.lagrangian import ftle as F
 
     numba.set_num_threads(threads)
     x = np.linspace(0, 2, 401)
@@ -97,7 +98,7 @@ def run_3d(threads, n_target=1_000_000):
     import numpy as np
 
     import flowstruct
-    from flowstruct import ftle as F
+    from flowstruct.lagrangian import ftle as F
     from solver.core.kernels import smoothing_length
 
     numba.set_num_threads(threads)

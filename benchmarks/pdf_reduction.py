@@ -13,7 +13,7 @@ an evolved solver history is. Then, each in its own process (so that each peak m
 that run's own, read from Linux's VmHWM, the high-water mark of the process's resident
 memory):
 
-* ``batch``: :func:`flowstruct.batch.reduce_histories` over every frame and ``--eps-A``,
+* ``batch``: :func:`flowstruct.batch.reduce.reduce_histories` over every frame and ``--eps-A``,
   on dask's threads (``--threads``) or, with ``--workers N``, on a distributed LocalCluster
   of N single-threaded worker processes (``--memory-limit`` each); the peak is the
   largest over the client and the workers;
@@ -85,7 +85,7 @@ def write_history(path, n_frames, n_particles, seed=0):
 
 def _warm_up(tmp):
     """Compile (or load) numba's functions on a small history, outside the timing."""
-    from flowstruct.batch import reduce_histories
+    from flowstruct.batch.reduce import reduce_histories
 
     small = os.path.join(tmp, "warm.nc")
     if not os.path.exists(small):

@@ -7,8 +7,8 @@ returns a dict with ``error`` and ``error_measure`` (the primary error, named), 
 set-up and numba cache load included, as a user waits for it); analysis cases time the
 analysis call after one warm-up call on a small input (compilation excluded).
 
-Known answers come from the package (:mod:`flowstruct.analytic_flows`) and from the tests'
-helpers (``tests/solver_tests/test_validation.py``, ``tests/flowstruct_tests/test_vgt_accuracy.py``, the reference
+Known answers come from the package (:mod:`flowstruct.lagrangian.analytic_flows`) and from the
+tests' helpers (``tests/solver_tests/test_validation.py``, ``tests/flowstruct_tests/test_vgt_accuracy.py``, the reference
 reader in ``tests/conftest.py``), imported rather than copied.
 """
 

@@ -8,9 +8,9 @@ Run by hand (not a test); the coarse version runs in CI through notebooks/test_c
     python benchmarks/test_case_1.py --spacing 0.1 --scheme delta        # another scheme
 
 Runs the scene ``test_case_1`` once per alpha (in parallel, one process each, through
-:func:`flowstruct.sweep.run_sweep`) until ``--after`` seconds after the inlet closes, then
+:func:`flowstruct.batch.sweep.run_sweep`) until ``--after`` seconds after the inlet closes, then
 reduces the frames from the closing time on to Q-R PDFs over eps_A
-(:func:`flowstruct.sweep.analyse_sweep`). Prints, per run, the particles, steps, wall time
+(:func:`flowstruct.batch.sweep.analyse_sweep`). Prints, per run, the particles, steps, wall time
 and particle-steps per second; the variance of R over (alpha, eps_A) (Fig. 7) and whether
 it falls along each axis; the reduction's wall time and the peak memory of this process.
 The paper's size is about 200,000 fluid particles: ``--spacing 0.027``. Under
@@ -44,7 +44,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     import solver
-    from flowstruct.sweep import analyse_sweep, run_sweep, variance_trend
+    from flowstruct.batch.sweep import analyse_sweep, run_sweep, variance_trend
     from solver.geometry import build_particles
     from solver.inlet import Inlet
 

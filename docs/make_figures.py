@@ -60,7 +60,7 @@ def main_job_figures(history, out_dir=FIGURES):
     """The README's figures of a main-job history: ``flowstruct analyse HISTORY``'s (the
     README's command, default options: eps_A 0.5, corrected VGT, the last frame), copied
     to their names under ``out_dir``; the paths written."""
-    from flowstruct.analyse import analyse_history
+    from flowstruct.batch.analyse import analyse_history
 
     with tempfile.TemporaryDirectory(prefix="make_figures_") as scratch:
         made = analyse_history(history, scratch, figures=True, progress=True)

@@ -10,14 +10,15 @@ correction), :func:`smooth_vgt` (eq. 28), :func:`normalise_vgt` (eq. 29),
 :func:`invariants` (P, Q, R and Delta, eqs. 3-20), :func:`classify_flow` (Fig. 9) and
 :func:`classify_topology` (Table I, Fig. 1); vortex criteria :func:`vorticity`,
 :func:`q_criterion`, :func:`lambda2`, :func:`swirling_strength` and :func:`okubo_weiss`
-(:mod:`flowstruct.criteria`); :func:`velocity_gradient_at`, the velocity and VGT
-interpolated at arbitrary points such as passive tracers (:mod:`flowstruct.interpolate`);
+(:mod:`flowstruct.eulerian.criteria`); :func:`velocity_gradient_at`, the velocity and VGT
+interpolated at arbitrary points such as passive tracers
+(:mod:`flowstruct.gradients.interpolate`);
 :func:`pick_core`, the core of a candidate structure chosen from the classification.
 
 Lagrangian measures (section IV): :func:`make_pairs`, :func:`relative_dispersion`
 (eq. 30), :func:`pair_ftle` (eq. 31), :func:`group_invariants` (Figs. 12, 14) and FTLE fields
-from the particles' own flow map, :func:`ftle_field` (:mod:`flowstruct.ftle`), validated on
-the closed-form flows of :mod:`flowstruct.analytic_flows` (:func:`advect` through the
+from the particles' own flow map, :func:`ftle_field` (:mod:`flowstruct.lagrangian.ftle`),
+validated on the closed-form flows of :mod:`flowstruct.lagrangian.analytic_flows` (:func:`advect` through the
 :func:`double_gyre` or a :func:`linear_flow`).
 
 Batch and sweeps: :func:`reduce_histories` (many histories -> Q-R PDFs and moments over
@@ -30,6 +31,13 @@ calls :func:`open_pysph` (PySPH HDF5/npz), :func:`open_dualsphysics` (DualSPHysi
 PartVTK VTK/CSV) or :func:`open_vtk_xml` (VTK XML series); :func:`write_history` writes
 any of them as a history (``flowstruct convert``); ParaView: :func:`export_vtk` (VTU + .pvd),
 :func:`write_xdmf`.
+
+The parts are subpackages, each importable on its own: :mod:`flowstruct.io` (reading,
+checking and converting histories), :mod:`flowstruct.gradients` (the VGT),
+:mod:`flowstruct.eulerian` (invariants, classes, criteria, PDFs),
+:mod:`flowstruct.lagrangian`, :mod:`flowstruct.structures`, :mod:`flowstruct.batch`
+(reductions, sweeps, ``analyse``), :mod:`flowstruct.plot`, :mod:`flowstruct.export`
+(ParaView) and :mod:`flowstruct.cli`.
 Importing the package also registers the
 ``ds.flowstruct`` accessor (:mod:`flowstruct.accessor`).
 """
@@ -63,36 +71,51 @@ def _started_as_program() -> bool:
 if _started_as_program() and _signal.getsignal(_signal.SIGINT) is _signal.default_int_handler:
     _signal.signal(_signal.SIGINT, _interrupted_at_start_up)
 
-from . import (  # noqa: F401  (modules)
-    accessor,
-    analytic_flows,
-    ftle,
-    lagrangian,
-    plot_lagrangian,
+from . import accessor  # noqa: F401  (registers ds.flowstruct)
+from .batch import analyse_sweep, reduce_histories, run_sweep, variance_trend
+from .eulerian import (
+    classify_flow,
+    classify_topology,
+    delta_zero_curve,
+    invariants,
+    lambda2,
+    okubo_weiss,
+    q_criterion,
+    qr_moments,
+    qr_pdf,
+    swirling_strength,
+    trapping_region,
+    vorticity,
 )
-from .analytic_flows import advect, double_gyre, linear_flow
-from .batch import reduce_histories
-from .classify import classify_flow, classify_topology, trapping_region
-from .criteria import lambda2, okubo_weiss, q_criterion, swirling_strength, vorticity
-from .ftle import ftle_field, ftle_from_flow_map
-from .interpolate import velocity_gradient_at
-from .invariants import invariants
-from .io import HistoryFormatError, from_arrays, open_history
-from .lagrangian import (
+from .export import export_vtk, write_xdmf
+from .gradients import normalise_vgt, smooth_vgt, velocity_gradient, velocity_gradient_at
+from .io import HistoryFormatError, from_arrays, open_history, write_history
+from .io.readers import IncompleteOutputError, open_dualsphysics, open_pysph, open_vtk_xml
+from .lagrangian import (  # noqa: F401  (the modules ftle and analytic_flows, as before)
+    advect,
+    analytic_flows,
+    double_gyre,
+    ftle,
+    ftle_field,
+    ftle_from_flow_map,
     group_invariants,
     group_vgt,
+    lavd,
+    lavd_eddies,
+    linear_flow,
     make_pairs,
     pair_ftle,
     pair_separation,
     relative_dispersion,
 )
-from .pdf import delta_zero_curve, qr_moments, qr_pdf
-from .convert import write_history
-from .readers import IncompleteOutputError, open_dualsphysics, open_pysph, open_vtk_xml
-from .structures import pick_core
-from .sweep import analyse_sweep, run_sweep, variance_trend
-from .vgt import normalise_vgt, smooth_vgt, velocity_gradient
-from .vtk import export_vtk, write_xdmf
+from .plot import lagrangian as plot_lagrangian  # noqa: F401  (the module's old name)
+from .structures import (
+    label_structures,
+    pick_core,
+    structure_properties,
+    track_structures,
+    write_structures,
+)
 
 __all__ = [
     "HistoryFormatError",
@@ -138,15 +161,5 @@ __all__ = [
     "write_history",
     "write_xdmf",
 ]
-
-# -- flow structures as objects: labels, properties, tracks and LAVD eddies
-# (structure_labels.py, structure_properties.py, structure_tracks.py, lavd.py,
-# structure_output.py; plot_structures.py holds plot_structure_tracks)
-from .lavd import lavd, lavd_eddies
-from .structure_labels import label_structures
-from .structure_output import write_structures
-from .structure_properties import structure_properties
-from .structure_tracks import track_structures
-
 __all__ += ["label_structures", "lavd", "lavd_eddies", "structure_properties",
             "track_structures", "write_structures"]

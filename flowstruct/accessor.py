@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import xarray as xr
 
-from . import criteria
-from .classify import classify_flow, classify_topology, trapping_region
-from .interpolate import velocity_gradient_at
-from .invariants import invariants
-from .pdf import qr_moments, qr_pdf
-from .vgt import smooth_vgt, velocity_gradient
+from .eulerian import criteria
+from .eulerian.classify import classify_flow, classify_topology, trapping_region
+from .gradients.interpolate import velocity_gradient_at
+from .eulerian.invariants import invariants
+from .eulerian.pdf import qr_moments, qr_pdf
+from .gradients.vgt import smooth_vgt, velocity_gradient
 
 
 @xr.register_dataset_accessor("flowstruct")
@@ -60,7 +60,7 @@ class FlowstructAccessor:
         """:func:`flowstruct.trapping_region` (Okubo, eq. 10) of this Dataset's VGT."""
         return trapping_region(self.invariants(A, **kwargs))
 
-    # -- vortex criteria (flowstruct.criteria): A given, or this Dataset's VGT -----------
+    # -- vortex criteria (flowstruct.eulerian.criteria): A given, or this Dataset's VGT -----------
 
     def _vgt(self, A, kwargs):
         return self.velocity_gradient(**kwargs) if A is None else A
@@ -86,14 +86,14 @@ class FlowstructAccessor:
         """:func:`flowstruct.okubo_weiss` (2D) of this Dataset's VGT."""
         return criteria.okubo_weiss(self._vgt(A, kwargs))
 
-    # -- interpolation at arbitrary points (flowstruct.interpolate) ----------------------
+    # -- interpolation at arbitrary points (flowstruct.gradients.interpolate) ----------------------
 
     def velocity_gradient_at(self, points, method="corrected", **kwargs):
         """:func:`flowstruct.velocity_gradient_at` of ``points`` in this (one-frame)
         Dataset."""
         return velocity_gradient_at(points, self._ds, method=method, **kwargs)
 
-    # -- Q-R joint PDFs and moments (flowstruct.pdf) --------------------------------------
+    # -- Q-R joint PDFs and moments (flowstruct.eulerian.pdf) --------------------------------------
 
     def qr_pdf(self, A=None, bins=100, dims=("particle",), range=None, density=True,
                **kwargs):
@@ -108,62 +108,62 @@ class FlowstructAccessor:
 
     def pick_core(self, structure="elliptic", **kwargs):
         """:func:`flowstruct.pick_core`: the core of a candidate structure in one frame."""
-        from .structures import pick_core
+        from .structures.cores import pick_core
 
         return pick_core(self._ds, structure, **kwargs)
 
     def export_vtk(self, out_dir, **kwargs):
         """:func:`flowstruct.export_vtk`: VTU files and a .pvd time series for ParaView."""
-        from .vtk import export_vtk
+        from .export.vtk import export_vtk
 
         return export_vtk(self._ds, out_dir, **kwargs)
 
-    # -- Lagrangian measures (flowstruct.lagrangian, flowstruct.ftle) -------------------
+    # -- Lagrangian measures (flowstruct.lagrangian, flowstruct.lagrangian.ftle) -------------------
 
     def make_pairs(self, particles=None, **kwargs):
         """:func:`flowstruct.make_pairs`: couples for eqs. 30-31."""
-        from .lagrangian import make_pairs
+        from .lagrangian.pairs import make_pairs
         return make_pairs(self._ds, particles, **kwargs)
 
     def relative_dispersion(self, pairs, squared=False):
         """:func:`flowstruct.relative_dispersion` (eq. 30) of ``pairs``."""
-        from .lagrangian import relative_dispersion
+        from .lagrangian.pairs import relative_dispersion
         return relative_dispersion(self._ds, pairs, squared=squared)
 
     def pair_ftle(self, pairs):
         """:func:`flowstruct.pair_ftle` (eq. 31) of ``pairs``."""
-        from .lagrangian import pair_ftle
+        from .lagrangian.pairs import pair_ftle
         return pair_ftle(self._ds, pairs)
 
     def group_invariants(self, particles, **kwargs):
         """:func:`flowstruct.group_invariants`: group-mean invariants over time (Figs. 12, 14)."""
-        from .lagrangian import group_invariants
+        from .lagrangian.pairs import group_invariants
         return group_invariants(self._ds, particles, **kwargs)
 
     def ftle_field(self, t0, t1, **kwargs):
         """:func:`flowstruct.ftle_field`: FTLE of the particles' flow map from t0 to t1."""
-        from .ftle import ftle_field
+        from .lagrangian.ftle import ftle_field
         return ftle_field(self._ds, t0, t1, **kwargs)
 
     # -- flow structures as objects (flowstruct.structure_*, flowstruct.lavd) -------------
 
     def label_structures(self, kind="rotation", **kwargs):
         """:func:`flowstruct.label_structures`: connected structures of one flow class."""
-        from .structure_labels import label_structures
+        from .structures.labels import label_structures
         return label_structures(self._ds, kind, **kwargs)
 
     def structure_properties(self, labels, **kwargs):
         """:func:`flowstruct.structure_properties` of ``labels`` on this Dataset."""
-        from .structure_properties import structure_properties
+        from .structures.properties import structure_properties
         return structure_properties(self._ds, labels, **kwargs)
 
     def track_structures(self, labels, **kwargs):
         """:func:`flowstruct.track_structures`: tracks and events of ``labels``."""
-        from .structure_tracks import track_structures
+        from .structures.tracks import track_structures
         return track_structures(self._ds, labels, **kwargs)
 
     def lavd(self, t0, t1, **kwargs):
         """:func:`flowstruct.lavd`: LAVD of every particle over [t0, t1] (Haller et al.
         2016)."""
-        from .lavd import lavd
+        from .lagrangian.lavd import lavd
         return lavd(self._ds, t0, t1, **kwargs)

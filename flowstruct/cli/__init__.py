@@ -6,13 +6,13 @@ one per module here, each with ``add_arguments(parser)`` and ``command(args) -> 
 status``:
 
 - ``flowstruct analyse HISTORY --out-dir DIR`` (:mod:`.analyse`): the Eulerian chain on a
-  history (:func:`flowstruct.analyse.analyse_history`);
+  history (:func:`flowstruct.batch.analyse.analyse_history`);
 - ``flowstruct pdf FILE... --out PDF.nc`` (:mod:`.pdf`): many histories to Q-R PDFs and
-  moments (:func:`flowstruct.batch.reduce_histories`);
+  moments (:func:`flowstruct.batch.reduce.reduce_histories`);
 - ``flowstruct sweep SCENE --param KEY=V1,V2 --out-dir DIR`` (:mod:`.sweep`): solver runs
-  over parameters, analysed over eps_A (:mod:`flowstruct.sweep`);
+  over parameters, analysed over eps_A (:mod:`flowstruct.batch.sweep`);
 - ``flowstruct export-vtk HISTORY --out DIR`` (:mod:`.export_vtk`): VTU files and a
-  ``.pvd`` for ParaView (:mod:`flowstruct.vtk`);
+  ``.pvd`` for ParaView (:mod:`flowstruct.export.vtk`);
 - ``flowstruct structures HISTORY --out FILE.nc`` (:mod:`.structures`): labelled,
   measured and tracked flow structures (:func:`flowstruct.write_structures`).
 - ``flowstruct convert INPUT... --out FILE.nc`` (:mod:`.convert`): any code's output as a

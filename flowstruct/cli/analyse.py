@@ -1,5 +1,5 @@
 """``flowstruct analyse HISTORY --out-dir DIR``: classify a history's flow
-(:func:`flowstruct.analyse.analyse_history`)."""
+(:func:`flowstruct.batch.analyse.analyse_history`)."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ def add_arguments(parser) -> None:
                         metavar="N",
                         help="Q-R PDF bins along Q and R: auto, N, or NQ NR (default auto: "
                              "the bin count follows the sample count, "
-                             "flowstruct.pdf.auto_bins)")
+                             "flowstruct.eulerian.pdf.auto_bins)")
     parser.add_argument("--no-figures", action="store_true")
     parser.add_argument("--no-progress", action="store_true",
                         help="no progress bar (by default one on stderr: a bar on a "
@@ -45,7 +45,7 @@ def _bins_value(text):
 
 
 def _bins(values):
-    """``--bins``' values as :func:`flowstruct.analyse.analyse_history` takes them."""
+    """``--bins``' values as :func:`flowstruct.batch.analyse.analyse_history` takes them."""
     if len(values) not in (1, 2) or ("auto" in values and len(values) != 1):
         raise ValueError(f"--bins takes auto, N or NQ NR, got {' '.join(map(str, values))}")
     return values[0] if len(values) == 1 else tuple(values)
@@ -53,7 +53,7 @@ def _bins(values):
 
 def command(args) -> int:
     """Run the chain; print each output's name and path. Errors: :func:`flowstruct.cli.main`."""
-    from ..analyse import analyse_history
+    from ..batch.analyse import analyse_history
 
     outputs = analyse_history(args.history, args.out_dir, eps_A=args.eps_A,
                               method=args.method, frame=args.frame,

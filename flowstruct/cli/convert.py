@@ -1,5 +1,5 @@
 """``flowstruct convert INPUT... --out FILE.nc``: another code's output (or a history) as a
-CF-1.11 particle history with the solver's layout (:mod:`flowstruct.convert`)."""
+CF-1.11 particle history with the solver's layout (:mod:`flowstruct.io.convert`)."""
 
 from __future__ import annotations
 
@@ -28,9 +28,9 @@ def command(args) -> int:
     :func:`flowstruct.cli.main`."""
     from solver.core.output_guard import atomic_output
 
-    from ..checks import refuse_overwrite
-    from ..convert import write_history
-    from ..io import open_history
+    from ..io.checks import refuse_overwrite
+    from ..io.convert import write_history
+    from ..io.history import open_history
 
     spec = args.inputs[0] if len(args.inputs) == 1 else args.inputs
     refuse_overwrite([args.out], _existing(args.inputs), overwrite=args.overwrite)

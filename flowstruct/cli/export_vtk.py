@@ -1,12 +1,12 @@
 """``flowstruct export-vtk HISTORY --out DIR``: compressed VTU point files and a ``.pvd``
-time series for ParaView, with derived fields (:func:`flowstruct.vtk.export_vtk`); the
+time series for ParaView, with derived fields (:func:`flowstruct.export.vtk.export_vtk`); the
 walls once; optionally an XDMF beside the history and one VTKHDF file."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from ..vtk import (DEFAULT_FIELDS, DERIVED_FIELDS, PLAIN_FIELDS, cli_fields, export_vtk,
+from ..export.vtk import (DEFAULT_FIELDS, DERIVED_FIELDS, PLAIN_FIELDS, cli_fields, export_vtk,
                    output_names, static_mask, write_xdmf)
 from .inputs import add_input_arguments
 
@@ -49,8 +49,8 @@ def command(args) -> int:
     is written: none over the history, none over an existing file without ``--overwrite``."""
     from solver.core.output_guard import check_folder
 
-    from ..checks import check_analysis, refuse_overwrite, safe_name
-    from ..io import open_history
+    from ..io.checks import check_analysis, refuse_overwrite, safe_name
+    from ..io.history import open_history
 
     fields = cli_fields(args.fields, args.only_fields)
     check_analysis([args.eps_A], 1, args.method)
@@ -75,7 +75,7 @@ def command(args) -> int:
                          stem=stem, progress=not args.no_progress, overwrite=args.overwrite,
                          walls=walls)
         if args.vtkhdf:
-            from ..vtkhdf import write_vtkhdf
+            from ..export.vtkhdf import write_vtkhdf
 
             vtkhdf = write_vtkhdf(ds, outputs[-1], fields=fields, eps_A=args.eps_A,
                                   method=args.method, progress=not args.no_progress,

@@ -1,15 +1,15 @@
 """The input of every analysis command: any format, ``--format``, ``--reader-option``.
 
 Each command that reads histories takes a file, a folder or a glob of any format that
-:mod:`flowstruct.readers.detect` recognises (our histories, PySPH, DualSPHysics, VTK XML),
+:mod:`flowstruct.io.readers.detect` recognises (our histories, PySPH, DualSPHysics, VTK XML),
 and prints one line saying what it found ("input  PySPH run, 3 frames, ..."). Keywords
 that the files lack (a VTK series' kernel, PartVTK's spacing, ...) are given as
 ``--reader-option KEY=VALUE`` (repeated; ``KEY.SUB=VALUE`` builds a mapping, e.g.
 ``fields.velocity=Vel``), and reach :func:`flowstruct.open_history` through
-:func:`flowstruct.readers.detect.reader_options` while the command runs.
+:func:`flowstruct.io.readers.detect.reader_options` while the command runs.
 
 ``flowstruct pdf`` reads its histories frame by frame with netCDF alone (on dask workers
-too), so other codes' output is first converted (:func:`flowstruct.convert.write_history`)
+too), so other codes' output is first converted (:func:`flowstruct.io.convert.write_history`)
 into a temporary folder beside ``--out``, removed when the command ends.
 """
 
@@ -23,7 +23,7 @@ import shutil
 import sys
 from pathlib import Path
 
-from ..readers.detect import FORMATS
+from ..io.readers.detect import FORMATS
 
 #: The column width of the lines the commands print (``name  path``).
 _LABEL = 18
@@ -81,7 +81,7 @@ def reading(args):
     """While a command runs: its ``--format`` / ``--reader-option`` for every
     :func:`flowstruct.open_history` it calls, which prints each input's detection line;
     ``pdf``'s inputs of other formats converted first (module docstring)."""
-    from ..readers.detect import reader_options
+    from ..io.readers.detect import reader_options
 
     if not hasattr(args, "reader_options"):  # a command that reads no history (sweep)
         yield
@@ -108,7 +108,7 @@ def _nothing():
 def _with_option_hint(err):
     """A reader's "pass kernel=..." / "give spacing=..." with the command line's way to
     give it; other errors as they are."""
-    from ..io import HistoryFormatError
+    from ..io.history import HistoryFormatError
 
     text = str(err)
     if not (type(err) is ValueError or isinstance(err, HistoryFormatError)) \
@@ -118,7 +118,7 @@ def _with_option_hint(err):
 
 
 def _refuse_xdmf_of_other_formats(args):
-    from ..readers.detect import detect
+    from ..io.readers.detect import detect
 
     found = detect(args.history, args.format)
     if found.format != "history":
@@ -131,10 +131,10 @@ def _refuse_xdmf_of_other_formats(args):
 def _converted(args, options):
     """``args.files`` with every input that is not a netCDF history replaced by its
     conversion, in a temporary folder beside ``--out`` (removed afterwards)."""
-    from ..checks import safe_name
-    from ..convert import write_history
-    from ..io import open_history
-    from ..readers.detect import detect
+    from ..io.checks import safe_name
+    from ..io.convert import write_history
+    from ..io.history import open_history
+    from ..io.readers.detect import detect
 
     folder = Path(args.out).resolve().parent / f".flowstruct-inputs-{os.getpid()}"
     files = []

@@ -10,9 +10,9 @@ from __future__ import annotations
 from solver.core import limits
 from solver.core.limits import bound_text
 
-from ..batch import make_client, parse_frames
-from ..checks import check_analysis, check_bins, check_eps_count, check_iterations
-from ..pdf import Q_RANGE, R_RANGE
+from ..batch.reduce import make_client, parse_frames
+from ..io.checks import check_analysis, check_bins, check_eps_count, check_iterations
+from ..eulerian.pdf import Q_RANGE, R_RANGE
 
 
 def add_cluster_arguments(parser) -> None:
@@ -32,7 +32,7 @@ def add_cluster_arguments(parser) -> None:
 
 
 def add_analysis_arguments(parser) -> None:
-    """The reduction's options (:func:`flowstruct.batch.reduce_histories`)."""
+    """The reduction's options (:func:`flowstruct.batch.reduce.reduce_histories`)."""
     parser.add_argument("--eps-A", dest="eps_A", type=float, nargs="+",
                         default=[0.0, 0.25, 0.5], metavar="EPS",
                         help="VGT smoothing coefficients of eq. 28 (default: 0 0.25 0.5; "
@@ -59,7 +59,7 @@ def add_analysis_arguments(parser) -> None:
 
 def analysis_options(args) -> dict:
     """``reduce_histories`` keywords from the parsed ``add_analysis_arguments`` options,
-    checked (:func:`flowstruct.checks.check_analysis`: ``--iterations -1`` is refused),
+    checked (:func:`flowstruct.io.checks.check_analysis`: ``--iterations -1`` is refused),
     every count against its bound (:mod:`solver.core.limits`) before any work."""
     check_analysis(args.eps_A, args.iterations, args.method, names=("--eps-A", "--iterations"))
     if len(args.bins) not in (1, 2):
@@ -95,7 +95,7 @@ def check_counts(args):
         limits.check_count("--threads-per-worker", args.threads_per_worker,
                            limits.MAX_THREADS, 1)
     if getattr(args, "param", None):
-        from ..sweep import parse_param
+        from ..batch.sweep import parse_param
 
         runs = 1
         for text in args.param:

@@ -1,10 +1,10 @@
 """``flowstruct pdf FILE... --out PDF.nc``: many histories to Q-R joint PDFs and moments
-over eps_A, frame by frame in bounded memory (:func:`flowstruct.batch.reduce_histories`)."""
+over eps_A, frame by frame in bounded memory (:func:`flowstruct.batch.reduce.reduce_histories`)."""
 
 from __future__ import annotations
 
-from ..batch import close_client, reduce_histories, summary_table, write_netcdf
-from ..checks import no_usable_data, refuse_overwrite
+from ..batch.reduce import close_client, reduce_histories, summary_table, write_netcdf
+from ..io.checks import no_usable_data, refuse_overwrite
 from .inputs import add_input_arguments
 from .options import (
     add_analysis_arguments,

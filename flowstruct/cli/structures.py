@@ -40,8 +40,8 @@ def command(args) -> int:
     """Label, measure, track; print the outputs. Errors: :func:`flowstruct.cli.main`."""
     from pathlib import Path
 
-    from ..checks import check_analysis, refuse_overwrite
-    from ..structure_output import write_structures
+    from ..io.checks import check_analysis, refuse_overwrite
+    from ..structures.output import write_structures
 
     check_analysis([args.eps_A], 1, args.method)
     if args.min_particles is not None and args.min_particles < 1:

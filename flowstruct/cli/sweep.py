@@ -1,5 +1,5 @@
 """``flowstruct sweep SCENE --param KEY=V1,V2,... --out-dir DIR``: a scene run over
-solver parameters in parallel, the runs reduced over eps_A (:mod:`flowstruct.sweep`)."""
+solver parameters in parallel, the runs reduced over eps_A (:mod:`flowstruct.batch.sweep`)."""
 
 from __future__ import annotations
 
@@ -11,9 +11,10 @@ import numpy as np
 
 from solver.core.output_guard import OutputRefused
 
-from ..batch import FrameReductionError, close_client, make_client, summary_table, write_netcdf
-from ..io import HistoryFormatError
-from ..sweep import (
+from ..batch.reduce import (FrameReductionError, close_client, make_client, summary_table,
+                            write_netcdf)
+from ..io.history import HistoryFormatError
+from ..batch.sweep import (
     analyse_sweep,
     check_sweep,
     figure_paths,

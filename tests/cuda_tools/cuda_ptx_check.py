@@ -2,10 +2,11 @@
 
 The CUDA simulator runs the kernels as Python, so it cannot catch what only the real
 compiler rejects (typing of device functions, unsupported operations). This check drives
-:class:`solver.backends.cuda.CudaStepper` through start-up and a few steps on the parity
-scenes with every launch replaced by ``numba.cuda.compile_ptx`` of that kernel for the
-argument types the launch would have had (so the signatures are exactly the real ones,
-float32 and float64, 2D and 3D). Kernels are compiled, not run: the state stays as set up.
+a stepper of backend ``cuda`` (:class:`solver.backends.cuda.CudaOps`) through start-up and
+a few steps on the parity scenes with every launch replaced by ``numba.cuda.compile_ptx``
+of that kernel for the argument types the launch would have had (so the signatures are
+exactly the real ones, float32 and float64, 2D and 3D). Kernels are compiled, not run:
+the state stays as set up.
 
 Needs numba's CUDA target and NVVM, but no driver or device::
 
@@ -82,20 +83,21 @@ def main(argv=None) -> int:
         assert result["position"].shape[0] > 0
     # Kernels the parity cases do not launch: pair counting, row gathers, long scans.
     from solver.geometry import build_particles
+    from solver.runner import make_stepper
 
     scene, _ = cuda_parity.load_case("still_water_3d")
-    s = backend.CudaStepper(scene, build_particles(scene))
+    s = make_stepper(scene, build_particles(scene), "cuda")
     s.initialise()
     s.pair_count()
     s.rows_of_kind(0)  # gather_rows_2d (the inlet watches its rows this way)
     cuda_kernels.Scan(1000)(cuda.to_device(np.zeros(1000, np.int32)))  # multi-level scan
 
     # flowstruct's analysis kernels (backend="cuda"), through their host wrappers.
-    from flowstruct import cuda_kernels as cuda_analysis
+    from flowstruct.gradients import cuda_kernels as cuda_analysis
 
     cuda.device_array_like = lambda a: np.zeros_like(a).view(_HostArray)
     cuda_analysis.launch = compile_launch
-    from flowstruct.vgt_loops import Frame, NeighbourList, PairBox, PairKernel
+    from flowstruct.gradients.vgt_loops import Frame, NeighbourList, PairBox, PairKernel
 
     kernel = PairKernel(0, 10.0, 0.04, 1.0, 1.0)
     box = PairBox(np.zeros(3, bool), np.ones(3))

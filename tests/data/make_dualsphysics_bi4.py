@@ -1,6 +1,6 @@
 """Write DualSPHysics ``Part_XXXX.bi4`` / ``Part_Head.ibi4`` files (JBinaryData) for tests.
 
-A small, independent writer of the format that ``flowstruct.readers.bi4`` reads, written
+A small, independent writer of the format that ``flowstruct.io.readers.bi4`` reads, written
 from the DualSPHysics sources (<https://github.com/DualSPHysics/DualSPHysics>, LGPL 2.1; no
 code copied): ``src/source/JBinaryData.cpp`` (``MakeFileHead``, ``InItemBase``,
 ``SaveValues``/``InValue``, ``InArrayBase``, ``InStr``, ``InBool``, ``WriteItem``: an item

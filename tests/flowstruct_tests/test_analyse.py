@@ -6,10 +6,10 @@ import pytest
 import xarray as xr
 
 import flowstruct
-from flowstruct import vgt
-from flowstruct.analyse import analyse_history
+from flowstruct.gradients import vgt
+from flowstruct.batch.analyse import analyse_history
 from flowstruct.cli import main
-from flowstruct.pdf import qr_moments, qr_pdf
+from flowstruct.eulerian.pdf import qr_moments, qr_pdf
 
 FRAMES = 3
 
@@ -142,7 +142,7 @@ def test_bad_bins_are_refused_before_any_work(history, tmp_path, capsys):
 def test_batch_auto_bins_equal_analyse(history, analysed):
     # flowstruct pdf's reduction with bins="auto" over the same samples (every fluid
     # particle of every frame, eps_A = 0.5): the same bins and exactly the same counts.
-    from flowstruct.batch import reduce_histories
+    from flowstruct.batch.reduce import reduce_histories
 
     outputs, _ = analysed
     pdf = xr.load_dataset(outputs["qr_pdf"])

@@ -1,4 +1,5 @@
-"""Batch reductions of histories to Q-R PDFs and moments (flowstruct.batch, ``flowstruct pdf``).
+"""Batch reductions of histories to Q-R PDFs and moments (flowstruct.batch.reduce,
+``flowstruct pdf``).
 
 What is checked, against an independent computation each time:
 
@@ -22,8 +23,8 @@ import pytest
 import xarray as xr
 
 import flowstruct
-from flowstruct import batch
-from flowstruct.batch import reduce_histories
+from flowstruct.batch import reduce as batch
+from flowstruct.batch.reduce import reduce_histories
 from solver.core.history import HistoryWriter
 
 FLOWSTRUCT = Path(sys.executable).with_name("flowstruct")

@@ -18,10 +18,10 @@ import numpy as np
 import pytest
 
 import flowstruct
-from flowstruct import readers
-from flowstruct.io import HistoryFormatError
-from flowstruct.readers import IncompleteOutputError, is_bi4, open_dualsphysics
-from flowstruct.readers.bi4 import read_bi4_array, read_bi4_structure
+from flowstruct.io import readers
+from flowstruct.io.history import HistoryFormatError
+from flowstruct.io.readers import IncompleteOutputError, is_bi4, open_dualsphysics
+from flowstruct.io.readers.bi4 import read_bi4_array, read_bi4_structure
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 sys.path.insert(0, str(DATA))

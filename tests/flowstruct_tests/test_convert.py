@@ -12,7 +12,7 @@ import pytest
 
 from flowstruct import open_history, open_pysph
 from flowstruct.cli import main
-from flowstruct.convert import convert
+from flowstruct.io.convert import convert
 from solver.core import schema
 
 DATA = Path(__file__).resolve().parents[1] / "data"

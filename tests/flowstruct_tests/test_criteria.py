@@ -1,5 +1,5 @@
-"""Vortex criteria (flowstruct.criteria) on analytic tensors, against numpy's eigenvalues on
-random tensors, lazily on dask, and through the ds.flowstruct accessor."""
+"""Vortex criteria (flowstruct.eulerian.criteria) on analytic tensors, against numpy's eigenvalues
+on random tensors, lazily on dask, and through the ds.flowstruct accessor."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Format detection (flowstruct.readers.detect) and open_history on every format.
+"""Format detection (flowstruct.io.readers.detect) and open_history on every format.
 
 The format is told from the bytes, so each fixture is also copied under a wrong name;
 open_history must then give what the format's own reader gives (open_pysph,
@@ -15,8 +15,8 @@ import pytest
 import flowstruct
 from flowstruct import HistoryFormatError, open_history
 from flowstruct.cli.inputs import parse_reader_options
-from flowstruct.readers import detect as det
-from flowstruct.readers import open_dualsphysics, open_pysph
+from flowstruct.io.readers import detect as det
+from flowstruct.io.readers import open_dualsphysics, open_pysph
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 DSPH_3D = {"kernel": "wendland_c2", "spacing": 0.1, "coefh": 0.7, "time_out": 0.05}

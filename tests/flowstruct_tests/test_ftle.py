@@ -1,4 +1,4 @@
-"""FTLE fields and advection (flowstruct.ftle) against known answers.
+"""FTLE fields and advection (flowstruct.lagrangian.ftle) against known answers.
 
 Synthetic flow maps with exact FTLEs (linear strain, solid rotation, simple shear), RK4
 advection against exact solutions, degenerate neighbourhoods, periodic wrapping, the FTLE
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import flowstruct
-from flowstruct import ftle as F
+from flowstruct.lagrangian import ftle as F
 
 
 def _scattered(n, d, seed=0):
@@ -315,7 +315,7 @@ def test_nonlinear_map_on_jittered_3d_particles_converges():
 
 
 def test_analytic_flows_keep_their_import_paths():
-    from flowstruct import analytic_flows
+    from flowstruct.lagrangian import analytic_flows
 
     for name in ("AnalyticFlow", "advect", "double_gyre", "linear_flow"):
         assert getattr(F, name) is getattr(analytic_flows, name)

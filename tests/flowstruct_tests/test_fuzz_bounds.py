@@ -64,7 +64,7 @@ def _invariants():
 
 def test_the_python_functions_check_the_same_bounds():
     from flowstruct import qr_pdf, smooth_vgt
-    from flowstruct.batch import make_client, reduce_histories
+    from flowstruct.batch.reduce import make_client, reduce_histories
 
     with pytest.raises(ValueError, match="bins 1000000000: expected an integer from 1 to 1000"):
         reduce_histories(MISSING, bins=10**9)  # before the missing file is looked at

@@ -414,7 +414,7 @@ def test_datasets_from_elsewhere_get_the_same_checks(tmp_path):
     """from_arrays' and readers' Datasets: export_vtk's derived fields refuse what
     open_history refuses (here without a declared domain: the grid over the particles)."""
     from flowstruct import from_arrays
-    from flowstruct.vtk import export_vtk
+    from flowstruct.export.vtk import export_vtk
 
     points = np.random.default_rng(1).random((2, 50, 3))
     cases = [({"smoothing_length": 1e-9}, "MAX_GRID_CELLS"),
@@ -486,8 +486,8 @@ def test_inputs_that_are_not_regular_files_are_refused_unopened(base, tmp_path):
 
 _API_SCRIPT = r"""
 import sys
-from flowstruct.readers import open_dualsphysics, open_pysph
-from flowstruct.vtk import write_xdmf
+from flowstruct.io.readers import open_dualsphysics, open_pysph
+from flowstruct.export.vtk import write_xdmf
 fifo, pattern = sys.argv[1], sys.argv[2]
 for call in (lambda: open_pysph(pattern), lambda: write_xdmf(fifo, fifo + ".xdmf"),
              lambda: open_dualsphysics(pattern, kernel="wendland_c2", spacing=0.01)):

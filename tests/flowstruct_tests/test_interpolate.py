@@ -1,5 +1,5 @@
-"""Velocity and VGT at arbitrary points (flowstruct.interpolate): exact for linear fields on
-a jittered lattice (2D, 3D), invalid far from the fluid, periodic images, accessor."""
+"""Velocity and VGT at arbitrary points (flowstruct.gradients.interpolate): exact for linear
+fields on a jittered lattice (2D, 3D), invalid far from the fluid, periodic images, accessor."""
 
 import numpy as np
 import pytest

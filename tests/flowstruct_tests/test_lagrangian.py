@@ -10,7 +10,7 @@ import pytest
 
 import flowstruct
 from flowstruct import lagrangian as L
-from flowstruct import plot_lagrangian as PL
+from flowstruct.plot import lagrangian as PL
 
 matplotlib.use("Agg")
 
@@ -244,7 +244,7 @@ def test_figures_are_returned():
         PL.plot_trajectories(ds, {"SPH": pairs.first.values, "passive": pairs.second.values}),
         PL.plot_trajectories(ds, pairs.first.values, side_by_side=False),
         PL.plot_dispersion({"SPH": D, "mixed": D * 0.01}, {"SPH": lam, "mixed": lam}),
-        PL.plot_ftle_field(flowstruct.ftle.ftle_field(ds, 0.0, 2.0), ds=ds),
+        PL.plot_ftle_field(flowstruct.lagrangian.ftle.ftle_field(ds, 0.0, 2.0), ds=ds),
         PL.plot_ftle_field(np.arange(6.0), np.column_stack([np.arange(6.0) % 3,
                                                             np.arange(6) // 3]), shape=(2, 3)),
     ]
@@ -274,5 +274,5 @@ def test_dask_backed_histories_give_the_same_answers():
     np.testing.assert_allclose(L.relative_dispersion(ds.chunk({"time": 1}), pairs).values,
                                L.relative_dispersion(ds, L.make_pairs(ds)).values)
     # 30 scattered points are sparser than the default radius (2 h = 0.2): lift it.
-    field = flowstruct.ftle.ftle_field(ds.chunk({"time": 1}), 0.0, 1.0, radius=10.0)
+    field = flowstruct.lagrangian.ftle.ftle_field(ds.chunk({"time": 1}), 0.0, 1.0, radius=10.0)
     np.testing.assert_allclose(field.values, 0.5, atol=1e-12)

@@ -1,4 +1,4 @@
-"""flowstruct.neighbour_cache.NeighbourCache: memoisation, eviction, safe recycling of
+"""flowstruct.gradients.neighbour_cache.NeighbourCache: memoisation, eviction, safe recycling of
 list memory, and many threads at once (dask's threaded scheduler)."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import flowstruct
-from flowstruct import vgt
-from flowstruct.neighbour_cache import NeighbourCache
+from flowstruct.gradients import search
+from flowstruct.gradients.neighbour_cache import NeighbourCache
 
 
 def builder(calls, n=4):
@@ -105,7 +105,7 @@ def test_threads_computing_vgts_agree_with_one_thread():
     v = rng.normal(size=x.shape)
     frames = [flowstruct.from_arrays(x + k * 1e-9, v, 1000.0 * dx**3, np.full(len(x), 1e3),
                                      1.2 * dx) for k in range(4)]
-    vgt.NEIGHBOUR_CACHE.clear()
+    search.NEIGHBOUR_CACHE.clear()
     expected = [flowstruct.smooth_vgt(flowstruct.velocity_gradient(ds), ds, 0.5).values
                 for ds in frames]
     results, errors = {}, []

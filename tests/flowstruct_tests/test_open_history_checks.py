@@ -18,9 +18,9 @@ from test_fuzz_histories import (
 
 import flowstruct
 from flowstruct import HistoryFormatError, open_history
-from flowstruct.batch import write_netcdf
+from flowstruct.batch.reduce import write_netcdf
 from flowstruct.cli import main
-from flowstruct.vtk import export_vtk, write_xdmf
+from flowstruct.export.vtk import export_vtk, write_xdmf
 from solver.core import schema
 
 

@@ -14,7 +14,7 @@ from _structure_flows import abc_history
 from test_fuzz_histories import write_solver_history
 
 import flowstruct
-from flowstruct import sweep
+from flowstruct.batch import sweep
 from flowstruct.cli import main
 from solver.core import output_guard
 from solver.core.output_guard import OutputExistsError

@@ -1,4 +1,5 @@
-"""Q-R joint PDFs, moments and their figures (flowstruct.pdf, flowstruct.plot; Figs. 4-9)."""
+"""Q-R joint PDFs, moments and their figures (flowstruct.eulerian.pdf, flowstruct.plot;
+Figs. 4-9)."""
 
 import tracemalloc
 
@@ -15,7 +16,7 @@ import matplotlib.pyplot as plt
 
 import flowstruct
 from flowstruct import plot
-from flowstruct.pdf import (
+from flowstruct.eulerian.pdf import (
     AUTO_BIN_COUNTS,
     FINE_BINS,
     Q_RANGE,
@@ -54,7 +55,7 @@ def random_inv():
 
 
 def test_default_range_holds_every_normalised_tensor():
-    # The bounds derived in flowstruct.pdf's docstring: -1/2 <= Q <= 1, |R| <= 3^(-3/2).
+    # The bounds derived in flowstruct.eulerian.pdf's docstring: -1/2 <= Q <= 1, |R| <= 3^(-3/2).
     rng = np.random.default_rng(1)
     A = _normalised(rng, 200_000)
     S = rng.standard_normal((1000, 3, 3))

@@ -1,4 +1,4 @@
-"""The figure style (flowstruct.plot_style) and the figures that use it: the side view
+"""The figure style (flowstruct.plot.style) and the figures that use it: the side view
 chosen from gravity, colour bars numbered at each decade, ranges fitted to the data, a
 legend for the Delta = 0 curve, fluid-only flow classes."""
 
@@ -12,7 +12,7 @@ import xarray as xr  # noqa: E402
 
 import flowstruct  # noqa: E402
 from flowstruct import plot  # noqa: E402
-from flowstruct.plot_style import fitted_limits, view_plane  # noqa: E402
+from flowstruct.plot.style import fitted_limits, view_plane  # noqa: E402
 from solver.core import schema  # noqa: E402
 
 

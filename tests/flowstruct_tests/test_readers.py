@@ -23,9 +23,9 @@ import pytest
 import xarray as xr
 
 import flowstruct
-from flowstruct import readers
-from flowstruct.io import HistoryFormatError
-from flowstruct.readers import IncompleteOutputError, open_dualsphysics, open_pysph
+from flowstruct.io import readers
+from flowstruct.io.history import HistoryFormatError
+from flowstruct.io.readers import IncompleteOutputError, open_dualsphysics, open_pysph
 from solver.core.kernels import KernelConstants
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -607,7 +607,7 @@ def test_chain_2d_pysph():
 
 
 def test_public_names_of_the_readers_package():
-    from flowstruct.readers import (  # noqa: F401  (importable from the package)
+    from flowstruct.io.readers import (  # noqa: F401  (importable from the package)
         DSPH_TYPE_FLUID,
         PYSPH_DEFAULT_KERNEL,
         PYSPH_KERNELS,

@@ -9,8 +9,8 @@ from scipy.sparse.csgraph import connected_components as csgraph_components
 from scipy.spatial import cKDTree
 
 import flowstruct
-from flowstruct.periodic import minimum_image, periodic_box
-from flowstruct.structure_labels import connected_components, kind_codes
+from flowstruct.gradients.periodic import minimum_image, periodic_box
+from flowstruct.structures.labels import connected_components, kind_codes
 
 CENTRES = np.array([[0.0, 0.0], [0.5, 0.0], [0.0, 0.5], [0.5, 0.5]])
 SIGNS = np.array([1, -1, -1, 1])

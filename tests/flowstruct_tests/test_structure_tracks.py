@@ -11,7 +11,7 @@ from _structure_flows import (
 )
 
 import flowstruct
-from flowstruct.structure_tracks import events_table, overlap_links
+from flowstruct.structures.tracks import events_table, overlap_links
 
 
 def test_lamb_oseen_circulation_within_two_percent():
@@ -138,7 +138,7 @@ def test_3d_vortex_tube_axis_and_core():
 
 
 def test_particle_tracks(merging):
-    from flowstruct.structure_tracks import particle_tracks
+    from flowstruct.structures.tracks import particle_tracks
 
     ds, labels = merging
     tracks = flowstruct.track_structures(ds, labels)

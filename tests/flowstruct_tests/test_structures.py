@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import flowstruct
-from flowstruct.structures import pick_core
+from flowstruct.structures.cores import pick_core
 
 RHO0 = 1000.0
 

@@ -1,8 +1,8 @@
-"""Parameter sweeps (flowstruct.sweep, ``flowstruct sweep``): runs over alpha in parallel
+"""Parameter sweeps (flowstruct.batch.sweep, ``flowstruct sweep``): runs over alpha in parallel
 through dask.distributed, reduction over eps_A, the Fig. 6/7 Dataset and figures.
 
 Checked against independent computations: the sweep's Dataset equals
-:func:`flowstruct.batch.reduce_histories` of the same files (exact counts; that function
+:func:`flowstruct.batch.reduce.reduce_histories` of the same files (exact counts; that function
 is itself checked against ``np.histogram2d`` in test_batch.py), every history carries the
 parameter value it was run with, and the trend helper against hand-made numbers.
 """
@@ -17,8 +17,8 @@ import xarray as xr
 
 import flowstruct
 import solver
-from flowstruct import sweep
-from flowstruct.batch import reduce_histories
+from flowstruct.batch import sweep
+from flowstruct.batch.reduce import reduce_histories
 
 FLOWSTRUCT = Path(sys.executable).with_name("flowstruct")
 TINY = ["--set", "spacing=0.1", "--set", "end_time=0.05", "--set", "output_interval=0.025"]

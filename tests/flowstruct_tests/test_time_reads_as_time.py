@@ -7,7 +7,7 @@ import pytest
 import xarray as xr
 
 import flowstruct
-from flowstruct.analyse import analyse_history
+from flowstruct.batch.analyse import analyse_history
 import solver
 
 

@@ -1,5 +1,5 @@
 """No silent truncation: a time or a time window outside a history is refused, with its
-time range named (flowstruct.time_window), by every function that takes one."""
+time range named (flowstruct.lagrangian.time_window), by every function that takes one."""
 
 import math
 
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import flowstruct
-from flowstruct.time_window import frame_index
+from flowstruct.lagrangian.time_window import frame_index
 
 TIMES = (0.0, 0.1, 0.2, 0.3)
 

@@ -1,4 +1,4 @@
-"""Velocity gradient tensor, invariants and flow classes (flowstruct.vgt, .invariants,
+"""Velocity gradient tensor, invariants and flow classes (flowstruct.gradients.vgt, .invariants,
 .classify): exactness on linear fields, invariants against eigenvalues, the constructed
 topology cases in tests/data/reference, and lazy (dask) against eager evaluation."""
 
@@ -16,7 +16,7 @@ from flowstruct import (
     smooth_vgt,
     velocity_gradient,
 )
-from flowstruct.classify import ROTATION, STRAIN
+from flowstruct.eulerian.classify import ROTATION, STRAIN
 from solver.core.kernels import smoothing_length
 
 RHO0 = 1000.0
@@ -238,33 +238,33 @@ def test_recycled_neighbour_lists_give_the_same_results():
     # Frames evicted from the neighbour cache hand their list memory to the next search;
     # the results must not depend on that, and a list a caller still holds is never
     # handed on (it would be overwritten under the caller).
-    from flowstruct import vgt
+    from flowstruct.gradients import search
 
     rng = np.random.default_rng(5)
     x = lattice(3, jitter=0.25)
     v = rng.normal(size=x.shape)
     frames = [dataset(x + k * 1e-9, v).isel(time=0) for k in range(3)]
-    vgt.NEIGHBOUR_CACHE.clear()
+    search.NEIGHBOUR_CACHE.clear()
     first = velocity_gradient(frames[0]).values
-    held = vgt.NEIGHBOUR_CACHE.newest().nbr
+    held = search.NEIGHBOUR_CACHE.newest().nbr
     held_copy = held.copy()
     for ds in frames[1:] * 2:  # frame 0 is evicted while its list is held, then others
         velocity_gradient(ds)
-        assert vgt.NEIGHBOUR_CACHE.spare() is not held
+        assert search.NEIGHBOUR_CACHE.spare() is not held
     np.testing.assert_array_equal(held, held_copy)  # not overwritten by later searches
     del held
     # A view of a list keeps it as reachable as the list itself: frame 2's (the newest).
-    view = vgt.NEIGHBOUR_CACHE.newest().nbr[::2]
+    view = search.NEIGHBOUR_CACHE.newest().nbr[::2]
     view_copy = view.copy()
     velocity_gradient(frames[0])  # evicts frame 1's list, unheld: the spare
     velocity_gradient(frames[1])  # fills that spare; evicts frame 2's, held by the view
-    assert vgt.NEIGHBOUR_CACHE.spare() is not view.base
+    assert search.NEIGHBOUR_CACHE.spare() is not view.base
     velocity_gradient(frames[2])  # a miss, with no spare to overwrite the view's list
     np.testing.assert_array_equal(view, view_copy)
     del view
     for ds in frames * 2:  # every search a miss that evicts an unheld list
         velocity_gradient(ds)
-    assert vgt.NEIGHBOUR_CACHE.spare() is not None  # recycling did happen
+    assert search.NEIGHBOUR_CACHE.spare() is not None  # recycling did happen
     np.testing.assert_array_equal(velocity_gradient(frames[0]).values, first)
 
 

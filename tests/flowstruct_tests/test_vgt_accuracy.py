@@ -1,4 +1,4 @@
-"""Accuracy of the VGT estimates (flowstruct.vgt) on analytic non-linear fields.
+"""Accuracy of the VGT estimates (flowstruct.gradients.vgt) on analytic non-linear fields.
 
 Fields (exact ``A = dv/dx`` written out below and checked against central differences):
 

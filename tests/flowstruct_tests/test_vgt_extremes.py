@@ -1,4 +1,4 @@
-"""Extreme and degenerate input to the VGT chain (flowstruct.vgt, .invariants, .classify),
+"""Extreme and degenerate input to the VGT chain (flowstruct.gradients.vgt, .invariants, .classify),
 and the stable range of the smoothing (eq. 28).
 
 Measured here (the numbers the assertions are built on):
@@ -35,8 +35,8 @@ from flowstruct import (
     smooth_vgt,
     velocity_gradient,
 )
-from flowstruct.classify import NEITHER, UNDEFINED
-from flowstruct.vgt import LATTICE_STABLE_EPS_A
+from flowstruct.eulerian.classify import NEITHER, UNDEFINED
+from flowstruct.gradients.smoothing import LATTICE_STABLE_EPS_A
 from solver.core.kernels import KernelConstants, smoothing_length
 
 RHO0 = 1000.0

@@ -1,6 +1,6 @@
 """flowstruct export-vtk: VTU frames and a .pvd time series, read back with meshio.
 
-The writer (flowstruct.vtk.write_vtu) is numpy + the standard library; meshio's VTU reader
+The writer (flowstruct.export.vtk.write_vtu) is numpy + the standard library; meshio's VTU reader
 is an independent implementation of the format, so a file it reads back correctly is a
 file ParaView (VTK's own reader, which meshio follows) can open.
 """
@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 import flowstruct
-from flowstruct import vtk
-from flowstruct.readers import open_dualsphysics, open_pysph
+from flowstruct.export import vtk
+from flowstruct.io.readers import open_dualsphysics, open_pysph
 from solver.core.history import HistoryWriter
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -229,7 +229,7 @@ def test_an_interrupted_export_leaves_no_partial_file(history, tmp_path, monkeyp
             interrupted(blocks)
             return self.f.writelines(blocks)
 
-    monkeypatch.setattr("flowstruct.checks.open", lambda *a: Writer(real_open(*a)),
+    monkeypatch.setattr("flowstruct.io.checks.open", lambda *a: Writer(real_open(*a)),
                         raising=False)
     with pytest.raises(KeyboardInterrupt):
         vtk.export_vtk(ds, out, stem="tg3d", fields=["density"], progress=False)

@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 
 import flowstruct
-from flowstruct import vtk
-from flowstruct.readers import open_dualsphysics
-from flowstruct.xdmf import column_runs
+from flowstruct.export import vtk
+from flowstruct.io.readers import open_dualsphysics
+from flowstruct.export.xdmf import column_runs
 from solver.core import schema
 from solver.core.history import HistoryWriter
 
@@ -185,7 +185,7 @@ def test_column_runs():
 
 def test_vtkhdf_steps_hold_what_the_vtu_files_hold(compact, tmp_path):
     ds = flowstruct.open_history(compact)
-    from flowstruct.vtkhdf import write_vtkhdf
+    from flowstruct.export.vtkhdf import write_vtkhdf
 
     path = write_vtkhdf(ds, tmp_path / "c.vtkhdf", progress=False)
     vtk.export_vtk(ds, tmp_path, progress=False, walls="frames")
@@ -233,7 +233,7 @@ def test_vtk_itself_reads_the_walls_the_xdmf_and_the_vtkhdf(compact, tmp_path):
     points = [vtk_to_numpy(blocks.GetBlock(b).GetPoints().GetData())
               for b in range(blocks.GetNumberOfBlocks())]
     np.testing.assert_array_equal(np.concatenate(points), ds.position.isel(time=k).values)
-    from flowstruct.vtkhdf import write_vtkhdf
+    from flowstruct.export.vtkhdf import write_vtkhdf
 
     hdf = vtk_module.vtkHDFReader()
     hdf.SetFileName(str(write_vtkhdf(ds, tmp_path / "c.vtkhdf", progress=False)))
@@ -263,7 +263,7 @@ def test_float32_fields_with_float64_positions(compact, tmp_path):
 
 
 def test_xdmf_with_scattered_walls_falls_back_to_one_grid(compact, tmp_path, monkeypatch):
-    monkeypatch.setattr("flowstruct.xdmf.MAX_RUNS", 1)
+    monkeypatch.setattr("flowstruct.export.xdmf.MAX_RUNS", 1)
     with pytest.warns(UserWarning, match="frame 0 only"):
         xdmf = flowstruct.write_xdmf(compact, tmp_path / "c.xdmf")
     frames = ET.parse(xdmf).getroot().findall("./Domain/Grid/Grid")

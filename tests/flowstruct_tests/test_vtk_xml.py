@@ -1,4 +1,4 @@
-"""The generic VTK XML reader (flowstruct.readers.vtk_xml): every encoding VTK writes, the
+"""The generic VTK XML reader (flowstruct.io.readers.vtk_xml): every encoding VTK writes, the
 field-name map, series without a .pvd, particles aligned by id, and its refusals.
 
 meshio (an independent writer) makes the ascii and inline base64 (raw, zlib, lzma)
@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from flowstruct import HistoryFormatError, open_history
-from flowstruct.readers.vtk_xml import open_vtk_xml
-from flowstruct.readers.vtk_xml_file import read_vtk_xml
+from flowstruct.io.readers.vtk_xml import open_vtk_xml
+from flowstruct.io.readers.vtk_xml_file import read_vtk_xml
 
 RNG = np.random.default_rng(7)
 N = 12

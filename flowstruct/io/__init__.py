@@ -1,0 +1,16 @@
+"""Reading and writing particle histories (``data_schema.md``).
+
+- :mod:`~flowstruct.io.history`: :func:`open_history` (any supported format, checked on
+  opening) and :func:`from_arrays` (a history built from in-memory arrays);
+- :mod:`~flowstruct.io.history_layout`: the lazy view of a history's on-disk layout;
+- :mod:`~flowstruct.io.checks`: the checks of inputs (files, runs, analysis parameters)
+  and the guarded writing of outputs;
+- :mod:`~flowstruct.io.readers`: other codes' output (PySPH, DualSPHysics, VTK XML);
+- :mod:`~flowstruct.io.convert`: :func:`write_history`, any readable input as a history;
+- :mod:`~flowstruct.io.classes_file`: the per-particle classes file of ``flowstruct analyse``.
+"""
+
+from .convert import write_history
+from .history import HistoryFormatError, from_arrays, open_history
+
+__all__ = ["HistoryFormatError", "from_arrays", "open_history", "write_history"]

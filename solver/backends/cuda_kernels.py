@@ -6,12 +6,15 @@ functions (:func:`solver.core.jit.cuda_device_functions`). The neighbour search,
 loops and the integration loops are not written here: each kernel is a thread shell around
 the per-particle body the CPU's loop calls (:func:`solver.core.neighbours.neighbours_of`,
 the functions of :mod:`solver.backends.passes` and of
-:mod:`solver.backends.integration_bodies`), so that CPU and GPU run the same operations in
-the same order (bitwise equal under the simulator, see
-tests/solver_tests/test_cuda_backend.py). The exception is the symmetric force pass: the
-CPU visits each fluid pair once (:func:`passes.forces_half_at`), which would need atomic
-adds here, so the device gathers (:func:`passes.forces_at`), from the same pair formula
-(:func:`passes.momentum_pair`), summed in another order: equal to round-off.
+:mod:`solver.backends.integration_bodies`; the per-particle shells are generated from one
+table, :data:`THREAD_SHELLS`), so that CPU and GPU run the same operations in the same
+order (bitwise equal under the simulator, see tests/solver_tests/test_cuda_backend.py).
+The exception is the symmetric force pass: the CPU visits each fluid pair once (the
+scatter form of :mod:`solver.backends.sweeps`), which would need atomic adds here, so the
+device gathers (:func:`passes.forces_at`), from the same pair terms
+(:mod:`solver.core.pair_terms`), summed in another order: equal to round-off, and bitwise
+to the CPU's parity mode (:mod:`solver.backends.cpu_gather`,
+tests/solver_tests/test_pair_terms.py).
 
 Layout choices for the device:
 
@@ -41,6 +44,7 @@ from ..core.cuda_target import BLOCK, blocks, launch
 from ..core.jit import cuda_device_functions
 from ..core.schema import KIND_FLUID
 from . import integration_bodies, passes  # noqa: F401  (register the bodies and the physics)
+from .sweeps import load_module
 
 _dev = cuda_device_functions()
 minimum_image = _dev["minimum_image"]
@@ -221,86 +225,6 @@ def build_neighbour_list(position, kind, order, cells, radius, nbr, count, resul
 
 
 @cuda.jit(cache=True)
-def density_pass(particles, fluid, kernel, neighbours):
-    """Summation density (24), Tait (25): :func:`solver.backends.passes.density_at`."""
-    a = cuda.grid(1)
-    if a < particles.kind.shape[0]:
-        density_at(a, particles, fluid, kernel, neighbours)
-
-
-@cuda.jit(cache=True)
-def equation_of_state_pass(particles, fluid):
-    """Tait (25) of the carried density: :func:`solver.backends.passes.equation_of_state_at`."""
-    a = cuda.grid(1)
-    if a < particles.kind.shape[0]:
-        equation_of_state_at(a, particles, fluid)
-
-
-@cuda.jit(cache=True)
-def continuity_pass(particles, fluid, kernel, diffusion, neighbours, drho):
-    """Continuity and delta-SPH diffusion: :func:`solver.backends.passes.continuity_at`."""
-    a = cuda.grid(1)
-    if a < particles.kind.shape[0]:
-        continuity_at(a, particles, fluid, kernel, diffusion, neighbours, drho)
-
-
-@cuda.jit(cache=True)
-def wall_pass(particles, fluid, kernel, neighbours):
-    """Wall pressure from the fluid: :func:`solver.backends.passes.wall_state_at`."""
-    a = cuda.grid(1)
-    if a < particles.kind.shape[0]:
-        wall_state_at(a, particles, fluid, kernel, neighbours)
-
-
-@cuda.jit(cache=True)
-def force_pass(particles, kernel, terms, neighbours, acceleration, xsph):
-    """Momentum equation and XSPH (26): :func:`solver.backends.passes.forces_at`."""
-    a = cuda.grid(1)
-    if a < particles.kind.shape[0]:
-        forces_at(a, particles, kernel, terms, neighbours, acceleration, xsph)
-
-
-@cuda.jit(cache=True)
-def correction_pass(particles, kernel, neighbours, correction):
-    """Kernel-gradient correction: :func:`solver.backends.passes.correction_matrix_at`."""
-    a = cuda.grid(1)
-    if a < particles.kind.shape[0]:
-        correction_matrix_at(a, particles, kernel, neighbours, correction)
-
-
-@cuda.jit(cache=True)
-def corrected_force_pass(particles, fluid, kernel, terms, neighbours, correction, rates):
-    """The "corrected" scheme's forces: :func:`solver.backends.passes.corrected_forces_at`."""
-    a = cuda.grid(1)
-    if a < particles.kind.shape[0]:
-        corrected_forces_at(a, particles, fluid, kernel, terms, neighbours, correction, rates)
-
-
-@cuda.jit(cache=True)
-def shifting_gradients_pass(particles, kernel, neighbours, correction, gradients):
-    """The corrected shift's gradients: :func:`solver.backends.passes.shifting_gradients_at`."""
-    a = cuda.grid(1)
-    if a < particles.kind.shape[0]:
-        shifting_gradients_at(a, particles, kernel, neighbours, correction, gradients)
-
-
-@cuda.jit(cache=True)
-def concentration_gradient(particles, kernel, neighbours, grad_c):
-    """Shifting's ``grad C``: :func:`solver.backends.passes.concentration_gradient_at`."""
-    a = cuda.grid(1)
-    if a < particles.kind.shape[0]:
-        concentration_gradient_at(a, particles, kernel, neighbours, grad_c)
-
-
-@cuda.jit(cache=True)
-def tracer_velocity_pass(particles, kernel, neighbours, transport):
-    """Tracer velocities: :func:`solver.backends.passes.tracer_velocity_at`."""
-    a = cuda.grid(1)
-    if a < particles.kind.shape[0]:
-        tracer_velocity_at(a, particles, kernel, neighbours, transport)
-
-
-@cuda.jit(cache=True)
 def count_pairs(position, kind, nbr, count, periodic, length, h, result):
     """Neighbour pairs within the kernel support of fluid particles (self excluded): the
     pair interactions one density or force pass evaluates, summed into ``result[R_PAIRS]``."""
@@ -329,6 +253,57 @@ def count_pairs(position, kind, nbr, count, periodic, length, h, result):
         s //= 2
     if tid == 0:
         cuda.atomic.add(result, R_PAIRS, tile[0])
+
+
+# ---- the thread shells: one thread per particle around a body of the same source ---------
+
+#: kernel -> (body, arguments, what it computes): ``kernel(arguments)`` runs ``body(a,
+#: arguments)`` for every particle ``a``, the body being the one the CPU's loop inlines
+#: (solver.backends.passes).
+THREAD_SHELLS = {
+    "density_pass": ("density_at", "particles, fluid, kernel, neighbours",
+                     "Summation density (24), Tait (25)"),
+    "equation_of_state_pass": ("equation_of_state_at", "particles, fluid",
+                               "Tait (25) of the carried density"),
+    "continuity_pass": ("continuity_at",
+                        "particles, fluid, kernel, diffusion, neighbours, drho",
+                        "Continuity and delta-SPH diffusion"),
+    "wall_pass": ("wall_state_at", "particles, fluid, kernel, neighbours",
+                  "Wall pressure from the fluid"),
+    "force_pass": ("forces_at", "particles, kernel, terms, neighbours, acceleration, xsph",
+                   "Momentum equation and XSPH (26)"),
+    "correction_pass": ("correction_matrix_at", "particles, kernel, neighbours, correction",
+                        "Kernel-gradient correction"),
+    "corrected_force_pass": ("corrected_forces_at",
+                             "particles, fluid, kernel, terms, neighbours, correction, rates",
+                             "The corrected scheme's forces and density rate"),
+    "shifting_gradients_pass": ("shifting_gradients_at",
+                                "particles, kernel, neighbours, correction, gradients",
+                                "The corrected shift's gradients"),
+    "concentration_gradient": ("concentration_gradient_at",
+                               "particles, kernel, neighbours, grad_c", "Shifting's grad C"),
+    "tracer_velocity_pass": ("tracer_velocity_at", "particles, kernel, neighbours, transport",
+                             "Tracer velocities"),
+}
+
+
+def thread_shell_source():
+    """The source of the module of :data:`THREAD_SHELLS`' kernels (written and imported
+    as the generated sweeps are: :func:`solver.backends.sweeps.load_module`)."""
+    bodies = ", ".join(sorted({body for body, *_ in THREAD_SHELLS.values()}))
+    lines = ['"""Generated by solver.backends.cuda_kernels (THREAD_SHELLS): do not edit."""',
+             "from numba import cuda", "",
+             f"from solver.backends.cuda_kernels import {bodies}"]
+    for name, (body, arguments, what) in THREAD_SHELLS.items():
+        lines += ["", "", "@cuda.jit(cache=True)", f"def {name}({arguments}):",
+                  f'    """{what}: ``{body}`` per thread."""', "    a = cuda.grid(1)",
+                  "    if a < particles.kind.shape[0]:", f"        {body}(a, {arguments})"]
+    return "\n".join(lines) + "\n"
+
+
+# the kernels by name, as the backend launches them (k.force_pass, ...)
+_shells = load_module("solver_cuda_shells", thread_shell_source())
+globals().update({name: getattr(_shells, name) for name in THREAD_SHELLS})
 
 
 # ---- integration: thread shells around solver.backends.integration_bodies --------------------

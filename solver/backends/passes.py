@@ -44,22 +44,33 @@ from typing import NamedTuple
 import numpy as np
 
 from ..core.jit import sph_function
-from ..core.kernels import kernel_shape, kernel_shape_dq, kernel_value_and_slope
-from ..core.neighbours import minimum_image, neighbour
+from ..core.kernels import kernel_shape, kernel_shape_dq
+from ..core.neighbours import neighbour
+from ..core.pair_terms import (
+    CORRECTED,
+    DELTA,
+    DELTA_RATE,
+    PAPER,
+    Coefficients,
+    corrected_pair_gradient,
+    separation,
+)
 from ..core.physics import (
-    artificial_viscosity_pair,
-    continuity_pair,
-    density_diffusion_pair,
     interpolation_weight,
-    inverse_mean_density,
-    laminar_viscosity_pair,
-    pressure_pair,
     sound_speed,
     tait_density,
     tait_pressure,
-    xsph_pair,
 )
 from ..core.schema import KIND_BOUNDARY, KIND_FLUID, KIND_TRACER
+from .sweeps import sweep
+
+# The schemes' fused pair sweeps (solver.backends.sweeps), compiled for both targets.
+paper_gather = sweep("paper_gather", PAPER, outputs=("acceleration", "xsph", None))
+delta_rate_gather = sweep("delta_rate_gather", DELTA_RATE, outputs=(None, None, "drho"))
+delta_scatter = sweep("delta_scatter", DELTA, "scatter")
+#: written into a Rates record (acceleration, drho, xsph)
+corrected_gather = sweep("corrected_gather", CORRECTED,
+                         outputs=("rates[0]", "rates[2]", "rates[1]"))
 
 
 class Particles(NamedTuple):
@@ -130,20 +141,6 @@ class PairTerms(NamedTuple):
     beta: float
     nu: float
     xsph_eps: float
-
-
-@sph_function(inline=True)
-def separation(position, a, b, periodic, length):
-    """``(d0, d1, d2, r2)``: the minimum-image ``x_a - x_b`` (``d2 = 0`` in 2D) and its
-    squared length."""
-    d0 = minimum_image(position[a, 0] - position[b, 0], periodic[0], length[0])
-    d1 = minimum_image(position[a, 1] - position[b, 1], periodic[1], length[1])
-    d2 = 0.0
-    r2 = d0 * d0 + d1 * d1
-    if position.shape[1] == 3:
-        d2 = minimum_image(position[a, 2] - position[b, 2], periodic[2], length[2])
-        r2 += d2 * d2
-    return d0, d1, d2, r2
 
 
 @sph_function(inline=True)
@@ -258,43 +255,16 @@ def continuity_at(a, particles, fluid, kernel, diffusion, neighbours, drho):
     ``drho_a/dt = sum_b m_b v_ab . grad_a W_ab
     + delta h c_s sum_{b fluid} psi_ab . grad_a W_ab m_b / rho_b``
 
-    (:func:`solver.core.physics.continuity_pair`,
-    :func:`solver.core.physics.density_diffusion_pair`), with ``diffusion = delta h c_s``.
-    Walls enter the continuity sum with their effective mass and zero velocity, but not
-    the diffusion, whose hydrostatic correction ``rho_ba^H = -rho0 g . x_ab / c_s^2``
-    (Tait linearised, exact to O(g h / c_s^2)) needs a fluid on both sides.
+    the gather of :data:`solver.core.pair_terms.DELTA_RATE`, with ``diffusion = delta h
+    c_s``. Walls enter the continuity sum with their effective mass and zero velocity,
+    but not the diffusion, whose hydrostatic correction ``rho_ba^H = -rho0 g . x_ab /
+    c_s^2`` needs a fluid on both sides.
     """
-    kind = particles.kind
-    if kind[a] != KIND_FLUID:
-        return
-    position, velocity = particles.position, particles.velocity
-    mass, density = particles.mass, particles.density
-    nbr, count, periodic, length = neighbours
+    scale = -fluid.rho0 / (fluid.c_s * fluid.c_s)
     g = fluid.gravity
-    three_d = position.shape[1] == 3
-    support2 = 4.0 * kernel.h * kernel.h
-    inv_h = 1.0 / kernel.h
-    hydro_scale = -fluid.rho0 / (fluid.c_s * fluid.c_s)
-    rho_a = density[a]
-    rate = 0.0
-    for j in range(count[a]):
-        b = neighbour(nbr, a, j)
-        d0, d1, d2, r2 = separation(position, a, b, periodic, length)
-        if r2 >= support2 or r2 == 0.0:
-            continue
-        r = math.sqrt(r2)
-        grad = kernel.dw_factor * kernel_shape_dq(kernel.kernel_id, r * inv_h) / r
-        vdotx = ((velocity[a, 0] - velocity[b, 0]) * d0
-                 + (velocity[a, 1] - velocity[b, 1]) * d1)
-        gdotx = g[0] * d0 + g[1] * d1
-        if three_d:
-            vdotx += (velocity[a, 2] - velocity[b, 2]) * d2
-            gdotx += g[2] * d2
-        rate += continuity_pair(mass[b], vdotx, grad)
-        if kind[b] == KIND_FLUID:
-            rate += density_diffusion_pair(mass[b], rho_a, density[b], hydro_scale * gdotx,
-                                           grad, diffusion)
-    drho[a] = rate
+    c = Coefficients(kernel.h, 0.0, 0.0, 0.0, 0.0, 0.0, diffusion,
+                     (scale * g[0], scale * g[1], scale * g[2]), True)
+    delta_rate_gather(a, particles, kernel, c, None, neighbours, drho)
 
 
 @sph_function(inline=True)
@@ -340,199 +310,55 @@ def wall_state_at(a, particles, fluid, kernel, neighbours):
 
 
 @sph_function(inline=True)
-def pair_state(particles, a):
-    """What :func:`momentum_pair` reads of particle ``a``: ``(rho, c, p / rho^2)``."""
-    return particles.density[a], particles.sound[a], particles.pressure_term[a]
-
-
-@sph_function(inline=True)
-def momentum_pair(kernel, terms, state_a, state_b, vdotx, r2, fluid_b):
-    """The terms of the momentum equation and XSPH (26) between fluid particle ``a`` and
-    neighbour ``b`` inside the support (``r2 = |x_ab|^2``, ``vdotx = v_ab . x_ab``; the
-    states are :func:`pair_state`'s), per unit mass of the partner, whose mass multiplies
-    them:
-
-    ``dv_a/dt += m_b (g x_ab + lv v_ab)``, ``xsph_a -= m_b xw v_ab`` (before ``eps``).
-
-    ``g`` is the symmetric pressure term plus Monaghan's artificial viscosity times
-    ``dW/dr / r`` (Monaghan 1992), ``lv`` Morris's laminar viscosity (Morris et al. 1997)
-    and ``xw = W_ab / rho_ab`` for a fluid ``b`` (XSPH smooths among the fluid only). All
-    three are symmetric in ``a <-> b`` while ``x_ab`` and ``v_ab`` change sign, so ``b``
-    receives ``m_a`` times the same terms with the other sign (:func:`forces_half_at`).
-    Returns ``(g, lv, xw, grad)``, ``grad = dW/dr / r`` for the continuity terms of
-    :func:`forces_half_at`; ``lv`` and ``xw`` are zero when ``nu`` and ``xsph_eps`` are.
-
-    The pressure term reads ``p / rho^2`` of both particles, which the density,
-    equation-of-state and wall passes store with the pressure: one division per particle
-    instead of one per pair. The kernel gives ``W`` and ``grad W`` from one evaluation,
-    with ``grad_a W_ab = dW/dr / r x_ab`` as ``f'(q)/q``
-    (:func:`solver.core.kernels.kernel_value_and_slope`): no division by ``r`` per pair.
-    """
-    rho_a, c_a, pt_a = state_a
-    rho_b, c_b, pt_b = state_b
+def paper_coefficients(kernel, terms, continuity):
+    """The :class:`solver.core.pair_terms.Coefficients` of the paper and delta schemes'
+    sweeps: Morris's ``eta^2 = 0.01 h^2``, and the density rate where ``continuity`` is
+    enabled (a :class:`ContinuityTerms`)."""
+    hg = continuity.hydrostatic
     h = kernel.h
-    alpha, beta, nu, xsph_eps = terms
-    inv_h = 1.0 / h  # loop-invariant: hoisted out of the caller's pair loop
-    f, slope = kernel_value_and_slope(kernel.kernel_id, math.sqrt(r2) * inv_h)
-    grad = kernel.dw_factor * inv_h * slope  # dW/dr / r
-    coef = -(pt_a + pt_b)  # pressure_pair(1, p_a, rho_a, p_b, rho_b)
-    inv_rho_ab = inverse_mean_density(rho_a, rho_b)  # one division for AV and XSPH
-    if alpha > 0.0 or beta > 0.0:
-        coef += artificial_viscosity_pair(1.0, vdotx, r2, h, c_a, c_b, inv_rho_ab, alpha,
-                                          beta)
-    lv = 0.0
-    if nu > 0.0:
-        lv = laminar_viscosity_pair(1.0, rho_a, rho_b, nu, r2, grad * r2, 0.01 * h * h)
-    xw = 0.0
-    if xsph_eps > 0.0 and fluid_b:
-        xw = xsph_pair(1.0, inv_rho_ab, kernel.w_factor * f)
-    return coef * grad, lv, xw, grad
+    return Coefficients(h, terms.alpha, terms.beta, terms.nu, 0.01 * h * h, terms.xsph_eps,
+                        continuity.diffusion, (hg[0], hg[1], hg[2]), continuity.enabled)
 
 
 @sph_function(inline=True)
 def forces_at(a, particles, kernel, terms, neighbours, acceleration, xsph):
     """Momentum equation and XSPH velocity correction (26) of fluid particle ``a``, gathered
-    from all its neighbours (the CUDA backend's form; the CPU visits each fluid pair once,
-    :func:`forces_half_at`).
+    from all its neighbours: the gather of :data:`solver.core.pair_terms.PAPER` (the
+    CUDA backend's form; the CPU visits each fluid pair once, :func:`forces_half_at`).
 
     ``dv_a/dt = sum_b [pressure (symmetric) + artificial viscosity] grad_a W_ab
-    + sum_b laminar viscosity v_ab`` (:func:`momentum_pair`), over fluid and boundary
-    neighbours (boundary particles have zero velocity: no-slip). Body forces are added by
-    the caller. ``xsph`` receives ``eps sum_b m_b/rho_ab (v_b - v_a) W_ab`` over fluid
-    neighbours, the correction added to ``v_a`` in the position update; zero when
-    ``xsph_eps == 0``.
+    + sum_b laminar viscosity v_ab``, over fluid and boundary neighbours (boundary
+    particles have zero velocity: no-slip). Body forces are added by the caller. ``xsph``
+    receives ``eps sum_b m_b/rho_ab (v_b - v_a) W_ab`` over fluid neighbours, the
+    correction added to ``v_a`` in the position update; zero when ``xsph_eps == 0``.
     """
-    kind = particles.kind
-    if kind[a] != KIND_FLUID:
-        return
-    position, velocity, mass = particles.position, particles.velocity, particles.mass
-    nbr, count, periodic, length = neighbours
-    three_d = position.shape[1] == 3
-    support2 = 4.0 * kernel.h * kernel.h
-    state_a = pair_state(particles, a)
-    va0, va1 = velocity[a, 0], velocity[a, 1]
-    va2 = velocity[a, 2] if three_d else 0.0
-    f0 = f1 = f2 = 0.0
-    s0 = s1 = s2 = 0.0
-    for j in range(count[a]):
-        b = neighbour(nbr, a, j)
-        d0, d1, d2, r2 = separation(position, a, b, periodic, length)
-        if r2 >= support2 or r2 == 0.0:
-            continue
-        u0, u1 = va0 - velocity[b, 0], va1 - velocity[b, 1]
-        u2 = va2 - velocity[b, 2] if three_d else 0.0
-        g, lv, xw, _ = momentum_pair(kernel, terms, state_a, pair_state(particles, b),
-                                     u0 * d0 + u1 * d1 + u2 * d2, r2, kind[b] == KIND_FLUID)
-        m_b = mass[b]
-        f0 += m_b * (g * d0 + lv * u0)
-        f1 += m_b * (g * d1 + lv * u1)
-        f2 += m_b * (g * d2 + lv * u2)
-        s0 -= m_b * xw * u0
-        s1 -= m_b * xw * u1
-        s2 -= m_b * xw * u2
-    xsph_eps = terms.xsph_eps
-    acceleration[a, 0] = f0
-    acceleration[a, 1] = f1
-    xsph[a, 0] = xsph_eps * s0
-    xsph[a, 1] = xsph_eps * s1
-    if three_d:
-        acceleration[a, 2] = f2
-        xsph[a, 2] = xsph_eps * s2
+    hg = (0.0, 0.0, 0.0)
+    h = kernel.h
+    c = Coefficients(h, terms.alpha, terms.beta, terms.nu, 0.01 * h * h, terms.xsph_eps,
+                     0.0, hg, False)
+    paper_gather(a, particles, kernel, c, None, neighbours, acceleration, xsph)
 
 
 @sph_function(inline=True)
 def forces_half_at(a, particles, kernel, terms, continuity, neighbours, blocks, layer):
-    """:func:`forces_at` with each fluid pair visited once: fluid particle ``a`` takes the
-    terms of :func:`momentum_pair` from its boundary neighbours and from its fluid
-    neighbours ``b > a``, and adds those of each such ``b`` to ``b``'s rows with the
-    other sign and ``m_a`` for ``m_b`` (the terms are antisymmetric: Newton's third law).
-    The fluid pair ``b < a`` is done from ``b``'s row, so every term of the gather is
-    there once, summed in another order (equal to round-off).
-
-    With ``continuity.enabled`` (the "delta" scheme) the same visit also sums
-    :func:`continuity_at`'s rate of the carried density, whose pair terms are symmetric
-    (:func:`solver.core.physics.continuity_pair`,
-    :func:`solver.core.physics.density_diffusion_pair`): one sweep instead of two.
+    """:func:`forces_at` with each fluid pair visited once: the scatter of
+    :data:`solver.core.pair_terms.DELTA` (:mod:`solver.backends.sweeps`). Fluid particle
+    ``a`` takes the terms from its boundary neighbours and from its fluid neighbours
+    ``b > a``, and adds those of each such ``b`` to ``b``'s rows (antisymmetric terms:
+    with the other sign and ``m_a`` for ``m_b``, Newton's third law; symmetric ones
+    evaluated with the roles swapped). The fluid pair ``b < a`` is done from ``b``'s row,
+    so every term of the gather is there once, summed in another order (equal to
+    round-off). With ``continuity.enabled`` (the "delta" scheme) the same visit also sums
+    :func:`continuity_at`'s rate of the carried density: one sweep instead of two.
 
     ``blocks`` is the CPU shell's :class:`solver.backends.cpu.PairBlocks`: the pass adds
     (``+=``) into its ``layer`` of ``acceleration``, ``xsph`` and ``drho``, which have one
     row per fluid particle, row ``rank[a]`` for particle ``a``; ``xsph`` gets the sum
-    without ``eps``. They are written through the record's tuple index
-    (``blocks[0][layer, row, k]``): numba drops writes to arrays taken from a tuple
-    inside a prange loop (module docstring). The CPU shell gives each block of rows its own arrays, so that no
+    without ``eps``. The CPU shell gives each block of rows its own arrays, so that no
     two threads add into one row, and sums them (:func:`solver.backends.cpu.force_pass`).
     """
-    kind = particles.kind
-    if kind[a] != KIND_FLUID:
-        return
-    position, velocity, mass = particles.position, particles.velocity, particles.mass
-    rank = blocks.rank
-    nbr, count, periodic, length = neighbours
-    three_d = position.shape[1] == 3
-    support2 = 4.0 * kernel.h * kernel.h
-    with_rate, diffusion = continuity.enabled, continuity.diffusion
-    hg0, hg1, hg2 = continuity.hydrostatic[0], continuity.hydrostatic[1], \
-        continuity.hydrostatic[2]
-    # a's values in locals: the stores into b's rows below could alias them for LLVM,
-    # which would then load them again for every pair
-    state_a, m_a = pair_state(particles, a), mass[a]
-    rho_a = state_a[0]
-    va0, va1 = velocity[a, 0], velocity[a, 1]
-    va2 = velocity[a, 2] if three_d else 0.0
-    f0 = f1 = f2 = 0.0
-    s0 = s1 = s2 = 0.0
-    rate = 0.0
-    for j in range(count[a]):
-        b = neighbour(nbr, a, j)
-        fluid_b, skip = lower_fluid_partner(kind, a, b)
-        if skip:
-            continue
-        d0, d1, d2, r2 = separation(position, a, b, periodic, length)
-        if r2 >= support2 or r2 == 0.0:
-            continue
-        u0, u1 = va0 - velocity[b, 0], va1 - velocity[b, 1]
-        u2 = va2 - velocity[b, 2] if three_d else 0.0
-        vdotx = u0 * d0 + u1 * d1 + u2 * d2
-        state_b = pair_state(particles, b)
-        g, lv, xw, grad = momentum_pair(kernel, terms, state_a, state_b, vdotx, r2, fluid_b)
-        m_b = mass[b]
-        f0 += m_b * (g * d0 + lv * u0)
-        f1 += m_b * (g * d1 + lv * u1)
-        f2 += m_b * (g * d2 + lv * u2)
-        s0 -= m_b * xw * u0
-        s1 -= m_b * xw * u1
-        s2 -= m_b * xw * u2
-        if with_rate:
-            rate += continuity_pair(m_b, vdotx, grad)
-        if fluid_b:  # the reaction: x_ba = -x_ab, v_ba = -v_ab, m_a for m_b
-            rb = np.uint32(rank[b])  # unsigned, as neighbour() returns b
-            add_to_row(blocks, layer, rb, three_d,
-                       (-m_a * (g * d0 + lv * u0), -m_a * (g * d1 + lv * u1),
-                        -m_a * (g * d2 + lv * u2)),
-                       (m_a * xw * u0, m_a * xw * u1, m_a * xw * u2))
-            if with_rate:
-                hydro_ba = hg0 * d0 + hg1 * d1 + hg2 * d2
-                rho_b = state_b[0]
-                rate += density_diffusion_pair(m_b, rho_a, rho_b, hydro_ba, grad, diffusion)
-                blocks[2][layer, rb] += continuity_pair(m_a, vdotx, grad) \
-                    + density_diffusion_pair(m_a, rho_b, rho_a, -hydro_ba, grad, diffusion)
-    add_to_row(blocks, layer, rank[a], three_d, (f0, f1, f2), (s0, s1, s2))
-    if with_rate:
-        blocks[2][layer, rank[a]] += rate
-
-
-@sph_function(inline=True)
-def add_to_row(blocks, layer, row, three_d, acceleration, xsph):
-    """Add the vectors ``acceleration`` and ``xsph`` (3-tuples; the third component only
-    in 3D) to row ``row`` of layer ``layer`` of :func:`forces_half_at`'s ``blocks``,
-    through the record's tuple index (see there)."""
-    blocks[0][layer, row, 0] += acceleration[0]
-    blocks[0][layer, row, 1] += acceleration[1]
-    blocks[1][layer, row, 0] += xsph[0]
-    blocks[1][layer, row, 1] += xsph[1]
-    if three_d:
-        blocks[0][layer, row, 2] += acceleration[2]
-        blocks[1][layer, row, 2] += xsph[2]
+    delta_scatter(a, particles, kernel, paper_coefficients(kernel, terms, continuity), None,
+                  neighbours, blocks, layer)
 
 
 @sph_function(inline=True)
@@ -788,20 +614,10 @@ def correction_matrix_at(a, particles, kernel, neighbours, correction):
 
 
 @sph_function(inline=True)
-def corrected_gradient(L, a, dwdr_over_r, d0, d1, d2):
-    """``G_ab = L_a grad_a W_ab`` with ``grad_a W_ab = x_ab dW/dr / r`` (``d = x_ab``)."""
-    w0 = dwdr_over_r * d0
-    w1 = dwdr_over_r * d1
-    w2 = dwdr_over_r * d2
-    return (L[a, 0, 0] * w0 + L[a, 0, 1] * w1 + L[a, 0, 2] * w2,
-            L[a, 1, 0] * w0 + L[a, 1, 1] * w1 + L[a, 1, 2] * w2,
-            L[a, 2, 0] * w0 + L[a, 2, 1] * w1 + L[a, 2, 2] * w2)
-
-
-@sph_function(inline=True)
 def corrected_forces_at(a, particles, fluid, kernel, terms, neighbours, correction, rates):
     """The "corrected" scheme's right-hand side of fluid particle ``a``, one sweep
-    (Negi & Ramachandran 2022; docs/method.md §1), with ``G_ab = L_a grad_a W_ab``:
+    (Negi & Ramachandran 2022; docs/method.md §1): the gather of
+    :data:`solver.core.pair_terms.CORRECTED`, with ``G_ab = L_a grad_a W_ab``:
 
     ``dv_a/dt = -1/rho_a sum_b V_b (p_b - p_a) G_ab`` + Morris viscosity (+ Monaghan AV),
     ``drho_a/dt = rho_a sum_b V_b v_ab . G_ab`` + delta-SPH diffusion (as
@@ -812,87 +628,13 @@ def corrected_forces_at(a, particles, fluid, kernel, terms, neighbours, correcti
     pressure force is the symmetric one of :func:`forces_at`, whose kernel deficit holds
     the surface at zero pressure. Walls enter with their extrapolated pressure and zero
     velocity. XSPH (26) is :func:`forces_at`'s.
-
-    One sweep with scalar accumulators, which both targets keep in registers, hence the
-    length of this function: split into helpers it would pass a dozen partial sums.
     """
-    kind = particles.kind
-    if kind[a] != KIND_FLUID:
-        return
-    position, velocity, mass = particles.position, particles.velocity, particles.mass
-    density, pressure, sound = particles.density, particles.pressure, particles.sound
-    nbr, count, periodic, length = neighbours
-    h, g = kernel.h, fluid.gravity
-    three_d = position.shape[1] == 3
-    support2 = 4.0 * h * h
-    inv_h = 1.0 / h
-    hydro_scale = -fluid.rho0 / (fluid.c_s * fluid.c_s)
-    rho_a, p_a, c_a = density[a], pressure[a], sound[a]
-    matrix = correction[0]
-    complete = correction[1][a] > 0.0
-    f0 = f1 = f2 = 0.0
-    s0 = s1 = s2 = 0.0
-    divergence = 0.0
-    diffusion = 0.0
-    for j in range(count[a]):
-        b = neighbour(nbr, a, j)
-        d0, d1, d2, r2 = separation(position, a, b, periodic, length)
-        if r2 >= support2 or r2 == 0.0:
-            continue
-        r = math.sqrt(r2)
-        dwdr = kernel.dw_factor * kernel_shape_dq(kernel.kernel_id, r * inv_h)
-        G0, G1, G2 = corrected_gradient(matrix, a, dwdr / r, d0, d1, d2)
-        m_b, rho_b = mass[b], density[b]
-        volume = m_b / rho_b
-        u0 = velocity[a, 0] - velocity[b, 0]
-        u1 = velocity[a, 1] - velocity[b, 1]
-        u2 = velocity[a, 2] - velocity[b, 2] if three_d else 0.0
-        if complete:
-            dp = volume * (pressure[b] - p_a) / rho_a
-            f0 -= dp * G0
-            f1 -= dp * G1
-            f2 -= dp * G2
-        else:
-            sym = pressure_pair(m_b, p_a, rho_a, pressure[b], rho_b) * dwdr / r
-            f0 += sym * d0
-            f1 += sym * d1
-            f2 += sym * d2
-        divergence -= volume * (u0 * G0 + u1 * G1 + u2 * G2)
-        if terms.alpha > 0.0 or terms.beta > 0.0:
-            av = artificial_viscosity_pair(m_b, u0 * d0 + u1 * d1 + u2 * d2, r2, h, c_a,
-                                           sound[b], inverse_mean_density(rho_a, rho_b),
-                                           terms.alpha, terms.beta) * dwdr / r
-            f0 += av * d0
-            f1 += av * d1
-            f2 += av * d2
-        if terms.nu > 0.0:
-            lv = laminar_viscosity_pair(m_b, rho_a, rho_b, terms.nu, r2, dwdr * r,
-                                        terms.eta2)
-            f0 += lv * u0
-            f1 += lv * u1
-            f2 += lv * u2
-        if kind[b] != KIND_FLUID:
-            continue
-        if terms.diffusion > 0.0:
-            diffusion += density_diffusion_pair(m_b, rho_a, rho_b,
-                                                hydro_scale * (g[0] * d0 + g[1] * d1
-                                                               + g[2] * d2),
-                                                dwdr / r, terms.diffusion)
-        if terms.xsph_eps > 0.0:
-            xw = terms.xsph_eps * xsph_pair(m_b, inverse_mean_density(rho_a, rho_b),
-                                            kernel.w_factor
-                                            * kernel_shape(kernel.kernel_id, r * inv_h))
-            s0 -= xw * u0
-            s1 -= xw * u1
-            s2 -= xw * u2
-    rates[0][a, 0] = f0
-    rates[0][a, 1] = f1
-    rates[2][a, 0] = s0
-    rates[2][a, 1] = s1
-    if three_d:
-        rates[0][a, 2] = f2
-        rates[2][a, 2] = s2
-    rates[1][a] = diffusion - rho_a * divergence
+    scale = -fluid.rho0 / (fluid.c_s * fluid.c_s)
+    g = fluid.gravity
+    c = Coefficients(kernel.h, terms.alpha, terms.beta, terms.nu, terms.eta2,
+                     terms.xsph_eps, terms.diffusion,
+                     (scale * g[0], scale * g[1], scale * g[2]), True)
+    corrected_gather(a, particles, kernel, c, correction, neighbours, rates)
 
 
 @sph_function(inline=True)
@@ -926,7 +668,7 @@ def shifting_gradients_at(a, particles, kernel, neighbours, correction, gradient
         r = math.sqrt(r2)
         volume = mass[b] / density[b]
         dwdr_over_r = kernel.dw_factor * kernel_shape_dq(kernel.kernel_id, r * inv_h) / r
-        G = corrected_gradient(correction[0], a, dwdr_over_r, d0, d1, d2)
+        G = corrected_pair_gradient(correction[0], a, dwdr_over_r, d0, d1, d2)
         d = (d0, d1, d2)
         drho = volume * (density[b] - density[a])
         for k in range(3):

@@ -41,10 +41,13 @@ two evaluations per step. The scene's ``numerics.scheme`` chooses how density is
   (:func:`solver.backends.integration_bodies.shift_corrected_at`), with the gradients
   of the half-step state.
 
-On the CPU the loops visit only the rows that can change (:mod:`solver.backends.cpu`):
-at each list build the stepper lists its fluid rows, its moving rows and the wall rows
-that have fluid within reach (:meth:`Stepper._set_rows`), and a sort copies the state into
-the scratch buffers, whose boundary rows the integration then never writes.
+The stepper is written once for every backend: it holds the method (the stages, the
+predictor-corrector, the time-step control and the checks) and asks a backend for every
+piece of array work, through the interface :class:`solver.backends.ops.StepperOps`, which
+:class:`solver.backends.cpu_ops.CpuOps` (host arrays) and
+:class:`solver.backends.cuda.CudaOps` (device arrays) implement with the same names and
+records. The backend holds the particle arrays; the stepper reads them from it
+(``stepper.position`` is ``stepper.ops.position``).
 
 The time step is ``min(cfl h / (c_s + |v|max), force_factor sqrt(h / |a|max),
 viscous_factor h^2 / nu)`` (Monaghan 1992; Morris et al. 1997), or the scene's fixed ``dt``,
@@ -59,21 +62,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .backends import cpu
-from .backends.passes import (
-    ContinuityTerms,
-    CorrectedTerms,
-    Correction,
-    FluidTerms,
-    KernelTerms,
-    NeighbourList,
-    PairTerms,
-    Particles,
-    Rates,
-    ShiftingGradients,
-)
+from .backends import make_ops
+from .backends.ops import NewRows, OpsSetup, PassTerms
+from .backends.passes import ContinuityTerms, CorrectedTerms, FluidTerms, KernelTerms, PairTerms
 from .core.kernels import KernelConstants, lattice_gradient_moment, lattice_volume
-from .core.neighbours import VERLET_SKIN, build_cells, make_grid, neighbour_list
+from .core.neighbours import VERLET_SKIN, make_grid
 from .core.schema import KIND_BOUNDARY, KIND_FLUID, KIND_INLET, KIND_TRACER
 
 #: The delta-SPH diffusion coefficient (Molteni & Colagrossi 2009; Antuono et al. 2010
@@ -88,6 +81,19 @@ CORRECTED_ETA2 = 1e-4
 #: The longest shift of one step in the "corrected" scheme, in units of h: a particle
 #: squeezed against another must not jump past it.
 SHIFT_CAP = 0.1
+
+#: Attributes read through the stepper from its backend (stepper name -> backend name):
+#: the particle state (``stepper.position`` is ``stepper.ops.position``, a host or a device
+#: array), and backend internals that tests and benchmarks inspect.
+FROM_OPS = {
+    **{name: name for name in ("position", "velocity", "mass", "density", "pressure",
+                               "sound", "pressure_term", "acceleration", "xsph",
+                               "device_name")},
+    **{"_" + name: name for name in ("drho", "rho_n", "grad_c", "corr_matrix",
+                                     "corr_complete", "shift_grad_c", "grad_v", "grad_rho",
+                                     "nbr", "count", "capacity", "half_list", "fluid_rows",
+                                     "pair_blocks")},
+    "_particles": "particles", "_neighbour_record": "neighbour_record"}
 
 
 class SimulationError(RuntimeError):
@@ -112,44 +118,88 @@ class StageTimers:
         self.seconds.clear()
 
 
+class _Pass:
+    """A stage that runs the backend's pass ``name`` on state ``(x, v)`` with the
+    stepper's records (:attr:`Stepper._terms`, read at each call: gravity ramps). Made
+    once per stepper, so that a stage is the same object at every read."""
+
+    def __init__(self, name):
+        self.name = name
+
+    def __set_name__(self, owner, attribute):
+        self.attribute = attribute
+
+    def __get__(self, stepper, owner=None):
+        if stepper is None:
+            return self
+        run = getattr(stepper.ops, self.name)
+
+        def stage(x, v):
+            run(x, v, stepper._terms)
+
+        stepper.__dict__[self.attribute] = stage
+        return stage
+
+
 class Stepper:
-    """Holds the particle state of one run and advances it one time step at a time.
+    """Holds one run's time, step and scheme, and advances its particles one time step at
+    a time on a backend (module docstring).
 
     Parameters
     ----------
     scene : solver.scene.Scene
     particles : solver.geometry.ParticleSet
         The initial particles (any storage order; ``particles.id`` labels them).
+    backend : str
+        ``"cpu"`` or ``"cuda"``: the :class:`~solver.backends.ops.StepperOps` made by
+        :func:`solver.backends.make_ops`, kept as :attr:`ops`.
+
+    Raises
+    ------
+    RuntimeError
+        At once, for ``"cuda"`` without a usable GPU.
     """
 
-    #: Whether the force pass sums the delta scheme's density rate in its own sweep (the
-    #: CPU's symmetric pass); a backend that gathers it separately sets this False.
-    fuses_continuity = True
-
-    #: Whether the fluid rows of the neighbour list may hold each fluid pair once (a half
-    #: list, :func:`solver.core.neighbours.build_neighbour_list`) when no pass gathers over
-    #: them: the CPU's symmetric density and force passes then read half the entries. A
-    #: backend whose passes gather sets this False.
-    lists_fluid_pairs_once = True
-
-    def __init__(self, scene, particles):
+    def __init__(self, scene, particles, backend="cpu"):
         self.scene = scene
         self.dtype = np.float32 if scene.numerics.precision == "float32" else np.float64
         self._set_constants(particles)
-        self._set_state(particles)
         self._set_neighbour_list()
         self._set_scheme()
+        self.ops = make_ops(backend, self._setup(), self._initial_rows(particles))
         self.time = 0.0
         self.step_count = 0
         self.vmax = 0.0
         self.amax = 0.0
         self.timers = StageTimers()
         self.stages = self._assemble_stages()
-        self._fluid = self._fluid_terms(self.gravity if self.gravity is not None
-                                        else np.zeros(3))
+        self._fluid = self._fluid_terms(self.ops.load_gravity(
+            self.gravity if self.gravity is not None else np.zeros(3)))
         self._kernel_record = self._kernel_terms()
         self._pair_record = self._pair_terms()
         self._continuity_record = self._continuity_terms()
+
+    def __getattr__(self, name):
+        """The backend's attributes of :data:`FROM_OPS`, read through the stepper."""
+        ops = self.__dict__.get("ops")
+        if ops is None or name not in FROM_OPS:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        return getattr(ops, FROM_OPS[name])
+
+    @property
+    def ids(self):
+        """Particle id of each storage row (a host array)."""
+        return self.ops.host_ids()
+
+    @property
+    def kind(self):
+        """Particle kind of each storage row (a host array)."""
+        return self.ops.host_kind()
+
+    @property
+    def fuses_continuity(self):
+        """Whether the backend's force pass sums the carried density's rate itself."""
+        return self.ops.fuses_continuity
 
     def _set_constants(self, particles):
         """The kernel, the domain, the fluid's constants and which stages the scene needs."""
@@ -185,28 +235,23 @@ class Stepper:
         self.gravity_ramp_time = scene.numerics.gravity_ramp_time if self.gravity is not None \
             else 0.0
 
-    def _set_state(self, particles):
-        """The particle state, in storage (cell) order; ``ids`` maps storage rows to
-        particle ids. Density starts at ``rho0``, pressure at zero."""
-        dtype, fl, dim = self.dtype, self.scene.fluid, self.scene.dimension
-        self.ids = np.asarray(particles.id, dtype=np.int64).copy()
-        self.kind = np.asarray(particles.kind, dtype=np.int8).copy()
-        self.position = np.asarray(particles.position, dtype=dtype).copy()
-        self.velocity = np.asarray(particles.velocity, dtype=dtype).copy()
-        self.mass = np.asarray(particles.mass, dtype=dtype).copy()  # walls: effective mass
-        n = self.ids.size
-        self.density = np.full(n, fl.rho0, dtype=dtype)
-        self.pressure = np.zeros(n, dtype=dtype)
-        self.pressure_term = np.zeros(n, dtype=dtype)  # p / rho^2 (passes.Particles)
-        self.sound = np.full(n, fl.c_s, dtype=dtype)
-        self.acceleration = np.zeros((n, dim), dtype=dtype)
-        self.xsph = np.zeros((n, dim), dtype=dtype)
-        self._pair_blocks = None  # made with the rows (_set_rows)
-        self._no_rate = np.zeros(0, dtype=dtype)  # the force pass's drho without continuity
-        self._x_half = np.zeros_like(self.position)
-        self._v_half = np.zeros_like(self.velocity)
-        self._x0 = np.zeros_like(self.position)
-        self._v0 = np.zeros_like(self.velocity)
+    def _initial_rows(self, particles):
+        """The particles as the backend stores them. Density starts at ``rho0`` (with a
+        carried density at the density of the particles' masses, ``m / V``: that of the
+        scene's initial pressure), pressure at zero."""
+        dtype, fl = self.dtype, self.scene.fluid
+        kind = np.asarray(particles.kind, dtype=np.int8).copy()
+        mass = np.asarray(particles.mass, dtype=dtype).copy()  # walls: effective mass
+        n = kind.size
+        density = np.full(n, fl.rho0, dtype=dtype)
+        if self.continuity:
+            fluid_rows = kind == KIND_FLUID
+            density[fluid_rows] = mass[fluid_rows] / self.volume
+        return NewRows(np.asarray(particles.id, dtype=np.int64).copy(), kind,
+                       np.asarray(particles.position, dtype=dtype).copy(),
+                       np.asarray(particles.velocity, dtype=dtype).copy(), mass, density,
+                       np.zeros(n, dtype=dtype), np.zeros(n, dtype=dtype),
+                       np.full(n, fl.c_s, dtype=dtype))
 
     def _set_neighbour_list(self):
         """The Verlet list's skin, radius, cell grid and starting capacity.
@@ -224,51 +269,26 @@ class Stepper:
         self.grid = make_grid(scene.domain.lower, scene.domain.upper, scene.domain.periodic,
                               self.list_radius)
         grow = (self.list_radius / self.kernel.support) ** scene.dimension
-        self._capacity = int(1.5 * scene.neighbours * grow) + 8
+        self._capacity0 = int(1.5 * scene.neighbours * grow) + 8
         self.list_builds = 0
-        self._list_origin = None  # positions the current list was built at (None: no list)
+        self._list_origin = None  # None: no list (else True: the backend keeps its origin)
 
     def _set_scheme(self):
-        """Particle shifting and the scene's discretisation (module docstring), with the
-        arrays they need."""
+        """Particle shifting and the scene's discretisation (module docstring)."""
         scene = self.scene
         self.shifting = scene.numerics.shifting > 0.0
         # Read with a default so that a scene object made before the key existed still
         # runs the paper's scheme.
         self.scheme = getattr(scene.numerics, "scheme", "paper")
-        if self.shifting and self.scheme != "corrected":
-            self._grad_c = np.zeros_like(self.position)
         self.continuity = self.scheme in ("delta", "corrected")
         self.corrected = self.scheme == "corrected"
-        if self.continuity:
-            fluid_rows = self.kind == KIND_FLUID
-            self.density[fluid_rows] = self.mass[fluid_rows] / self.volume
-            self._drho = np.zeros_like(self.density)
-            self._rho_n = np.zeros_like(self.density)
-            self.diffusion = DELTA * self.kernel.h * scene.fluid.c_s
-        if self.corrected:
-            self._set_corrected_arrays(self.ids.size)
-        # The paper and delta schemes' passes visit each fluid pair once; shifting's
-        # concentration gradient and the corrected scheme gather over the whole list.
-        self._half_list = self.lists_fluid_pairs_once and not (self.corrected
-                                                              or self.shifting)
+        self.diffusion = DELTA * self.kernel.h * scene.fluid.c_s if self.continuity else 0.0
 
-    def _set_corrected_arrays(self, n):
-        """The "corrected" scheme's per-particle arrays for ``n`` rows: the correction
-        ``L_a`` and support flag, and, with shifting, the gradients its shift uses."""
-        dtype = self.dtype
-        self._corr_matrix = np.zeros((n, 3, 3), dtype=dtype)
-        self._corr_complete = np.zeros(n, dtype=dtype)
-        if self.shifting:
-            self._shift_grad_c = np.zeros((n, 3), dtype=dtype)
-            self._grad_v = np.zeros((n, 3, 3), dtype=dtype)
-            self._grad_rho = np.zeros((n, 3), dtype=dtype)
-
-    def _correction(self):
-        return Correction(self._corr_matrix, self._corr_complete)
-
-    def _gradients(self):
-        return ShiftingGradients(self._shift_grad_c, self._grad_v, self._grad_rho)
+    def _setup(self):
+        """What the backend needs to know of the run (:class:`~solver.backends.ops.OpsSetup`)."""
+        return OpsSetup(self.scene.dimension, self.dtype, self.grid, self.list_radius,
+                        self._capacity0, self.lower, self.upper, self.periodic,
+                        self.shifting, self.continuity, self.corrected)
 
     # ---- the right-hand side, assembled from the scene ------------------------------------
     def _assemble_stages(self):
@@ -292,9 +312,9 @@ class Stepper:
         """Summation density (paper) or the equation of state of the carried density."""
         return self._equation_of_state if self.continuity else self._density
 
-    # Records of the compiled passes (solver.backends.passes): the constant ones are made
-    # once; the particle state and the list are rebuilt per call, because the stepper swaps
-    # its arrays between stages and steps.
+    # Records of the compiled passes (solver.backends.passes), made once; the particle
+    # state and the list are the backend's, rebuilt per call, because the arrays swap
+    # between stages and steps.
     def _fluid_terms(self, gravity):
         fl = self.scene.fluid
         return FluidTerms(fl.rho0, self.tait_b, fl.gamma, fl.background_pressure,
@@ -313,99 +333,47 @@ class Stepper:
         return PairTerms(nm.alpha, nm.beta, self.scene.fluid.viscosity, nm.xsph_eps)
 
     def _continuity_terms(self):
-        """The density rate the CPU force pass sums ("delta": continuity with diffusion)."""
+        """The density rate a fusing force pass sums ("delta": continuity with diffusion)."""
         enabled = self._fused_rate()
         fl = self.scene.fluid
         gravity = self.gravity if self.gravity is not None else np.zeros(3)
         return ContinuityTerms(enabled, self.diffusion if enabled else 0.0,
                                -fl.rho0 / (fl.c_s * fl.c_s) * gravity)
 
-    def _particles(self, x, v):
-        return Particles(x, v, self.mass, self.density, self.pressure, self.sound, self.kind,
-                         self.pressure_term)
-
-    def _neighbour_record(self):
-        return NeighbourList(self._nbr, self._count, self.grid.periodic, self.grid.length)
-
-    def _neighbours(self, x, v):
-        (self._cell, self._order, self._cell_start, self._nbr, self._count,
-         self._capacity) = neighbour_list(x, self.kind, self.grid, self.list_radius,
-                                          self._capacity, out=getattr(self, "_nbr", None),
-                                          half=self._half_list)
-        self._list_origin = x.copy()
-        self.list_builds += 1
-        self._set_rows()
-
-    def _set_rows(self):
-        """The rows the CPU loops visit until the next list build (kinds change only with
-        a rebuild): fluid rows (pair passes, gravity, |v|max), moving rows (integration;
-        boundary rows stay as :meth:`sort_by_cell` left them in every buffer) and the wall
-        rows that list some fluid. The first wall pass after a build visits every wall
-        row, so a wall that lost its fluid takes the background state, which it then keeps
-        (:mod:`solver.backends.cpu`)."""
-        kind = self.kind
-        self._fluid_rows = np.flatnonzero(kind == KIND_FLUID)
-        # the force pass's scratch (solver.backends.cpu.PairBlocks), one row per fluid row
-        self._pair_blocks = cpu.pair_blocks(
-            self._fluid_rows, kind.size, self.scene.dimension, self.dtype,
-            reuse=self._pair_blocks, continuity=self._fused_rate())
-        self._moving_rows = np.flatnonzero(kind != KIND_BOUNDARY)
-        walls = kind == KIND_BOUNDARY
-        self._wall_rows = np.flatnonzero(walls)
-        self._active_wall_rows = np.flatnonzero(walls & (self._count > 0))
-
-    def _density(self, x, v):
-        cpu.density_pass(self._particles(x, v), self._fluid, self._kernel_record,
-                         self._neighbour_record(), self._pair_blocks, self._fluid_rows)
-
-    def _equation_of_state(self, x, v):
-        cpu.equation_of_state_pass(self._particles(x, v), self._fluid)
-
-    def _continuity(self, x, v):
-        cpu.continuity_pass(self._particles(x, v), self._fluid, self._kernel_record,
-                            self.diffusion, self._neighbour_record(), self._drho)
-
-    def _correction_stage(self, x, v):
-        cpu.correction_pass(self._particles(x, v), self._kernel_record,
-                            self._neighbour_record(), self._correction())
-
-    def _corrected_forces(self, x, v):
-        cpu.corrected_force_pass(self._particles(x, v), self._fluid, self._kernel_record,
-                                 self._pair_record, self._neighbour_record(),
-                                 self._correction(), Rates(self.acceleration, self._drho,
-                                                           self.xsph))
-
-    def _walls(self, x, v):
-        cpu.wall_pass(self._particles(x, v), self._fluid, self._kernel_record,
-                      self._neighbour_record(), self._wall_rows)
-        self._wall_rows = self._active_wall_rows
-
     def _fused_rate(self):
         """Whether the force pass sums the carried density's rate (the delta scheme)."""
         return self.continuity and not self.corrected and self.fuses_continuity
 
-    def _forces(self, x, v):
-        drho = self._drho if self._fused_rate() else self._no_rate
-        cpu.force_pass(self._particles(x, v), self._kernel_record, self._pair_record,
-                       self._continuity_record, self._neighbour_record(), self._pair_blocks,
-                       (self.acceleration, self.xsph, drho), self._fluid_rows)
+    @property
+    def _terms(self):
+        """The records every pass takes (:class:`~solver.backends.ops.PassTerms`)."""
+        return PassTerms(self._fluid, self._kernel_record, self._pair_record,
+                         self._continuity_record, self.diffusion)
+
+    # The stages, each one pass of the backend on state (x, v); the tracers' pass writes
+    # their velocity to the transport array (xsph), which advance() moves them with.
+    def _neighbours(self, x, v):
+        self.ops.neighbours(x)
+        self._list_origin = True
+        self.list_builds += 1
+
+    _density = _Pass("summation_density")
+    _equation_of_state = _Pass("equation_of_state")
+    _continuity = _Pass("continuity")
+    _correction_stage = _Pass("correction")
+    _corrected_forces = _Pass("corrected_forces")
+    _walls = _Pass("walls")
+    _forces = _Pass("forces")
+    _tracers = _Pass("tracers")
 
     def _gravity(self, x, v):
-        cpu.add_gravity(self.acceleration, self.kind, self.gravity, self._fluid_rows)
-
-    def _tracers(self, x, v):
-        # The tracers' velocity goes to the transport array (self.xsph), which advance()
-        # moves them with, and into v, which the history records.
-        cpu.tracer_velocity_pass(self._particles(x, v), self._kernel_record,
-                                 self._neighbour_record(), self.xsph)
+        self.ops.add_gravity(self._terms)
 
     def _list_stale(self, x) -> bool:
         """Whether some particle moved half the skin since the neighbour list was built."""
         if self._list_origin is None:
             return True
-        moved = cpu.max_displacement(self._list_origin, x, self.kind, self.grid.periodic,
-                                     self.grid.length, self._moving_rows)
-        return 2.0 * moved >= self.skin
+        return 2.0 * self.ops.max_displacement(x) >= self.skin
 
     def evaluate(self, x, v, reuse_list=False):
         """Run every stage on state ``(x, v)``: fills density, pressure, acceleration, xsph.
@@ -432,44 +400,27 @@ class Stepper:
         self._gravity_scale = 1.0
         if self.gravity_ramp_time > 0.0:
             self._ramp_gravity()
+        x, v = self.ops.position, self.ops.velocity
         if self.has_walls:
             density = self._density_stage()
             for _ in range(3):
-                self._neighbours(self.position, self.velocity)
-                density(self.position, self.velocity)
-                self._walls(self.position, self.velocity)
-        self.evaluate(self.position, self.velocity)
-        self.vmax, self.amax, _ = self._limits(self.velocity)
+                self._neighbours(x, v)
+                density(x, v)
+                self._walls(x, v)
+        self.evaluate(x, v)
+        self.vmax, self.amax, _ = self.ops.step_limits(v)
         self.timers.reset()
 
     def sort_by_cell(self, canonical=False):
         """Permute the particle arrays into cell order, so neighbours are near in memory.
-
-        The state's scratch buffers get a copy of the sorted state: the integration loops
-        write only the moving rows, so the boundary rows of every buffer must be the
-        state's (:meth:`_set_rows`).
 
         The cell sort is stable, so the rows of one cell keep the order of the last sort,
         which depends on the run's whole past. With ``canonical`` they are put in id order
         instead: the storage order is then a function of the positions alone, which a
         frame records (:meth:`refresh_density`; a resumed run must sum every pair in the
         same order to continue bitwise, solver.resume)."""
-        position, by_id = self.position, None
-        if canonical:
-            by_id = np.argsort(self.ids, kind="stable")
-            position = position[by_id]
-        _, order, _ = build_cells(position, self.grid)
-        if by_id is not None:
-            order = by_id[order]
+        self.ops.sort_by_cell(canonical)
         self._list_origin = None  # the list holds storage indices: rebuild after a sort
-        (self.position, self.velocity, self.mass, self.kind, self.ids, self.density,
-         self.pressure, self.sound, self.pressure_term) = cpu.permute(
-            order, self.position, self.velocity, self.mass, self.kind, self.ids,
-            self.density, self.pressure, self.sound, self.pressure_term)
-        for buffer in (self._x_half, self._x0):
-            buffer[...] = self.position
-        for buffer in (self._v_half, self._v0):
-            buffer[...] = self.velocity
 
     def _ramp_gravity(self):
         """Gravity at the step's start time while it ramps: ``g (1 - cos(pi t / t_r)) / 2``
@@ -480,10 +431,7 @@ class Stepper:
         self._gravity_scale = scale
         self.gravity[:] = scale * self.full_gravity
         self._continuity_record = self._continuity_terms()
-        self._gravity_changed()
-
-    def _gravity_changed(self):
-        """Hook for a backend that keeps its own copy of :attr:`gravity` (the CUDA one)."""
+        self.ops.load_gravity(self.gravity)
 
     # ---- time step ----------------------------------------------------------------------------
     def stable_dt(self) -> float:
@@ -495,6 +443,7 @@ class Stepper:
         if fl.viscosity > 0.0:
             dt = min(dt, nm.viscous_factor * h * h / fl.viscosity)
         return dt
+
 
     def choose_dt(self, t_limit: float) -> float:
         """The step to take now: fixed (checked against CFL) or adaptive, not past t_limit."""
@@ -529,21 +478,18 @@ class Stepper:
         step n and at the predicted half step: two evaluations per step. Raises
         :class:`SimulationError` without changing the state if the step goes unstable, so
         the caller still holds the last good state.
-
-        The sequence lives here for every backend; the array work is in the methods
-        :meth:`_predict`, :meth:`_shifting_gradient`, :meth:`_correct` and :meth:`_accept`,
-        which a backend (:class:`solver.backends.cuda.CudaStepper`) overrides.
         """
         dt = self.choose_dt(t_limit)
         if self.time < self.gravity_ramp_time or self._gravity_scale < 1.0:
             self._ramp_gravity()
-        if self._list_stale(self.position):
+        ops = self.ops
+        if self._list_stale(ops.position):
             t0 = time.perf_counter()
             self.sort_by_cell()
             self.timers.add("sort", time.perf_counter() - t0)
-            self.evaluate(self.position, self.velocity)  # a^n, xsph^n, a fresh list
+            self.evaluate(ops.position, ops.velocity)  # a^n, xsph^n, a fresh list
         else:
-            self.evaluate(self.position, self.velocity, reuse_list=True)
+            self.evaluate(ops.position, ops.velocity, reuse_list=True)
 
         t0 = time.perf_counter()
         escaped = self._predict(dt)
@@ -562,10 +508,11 @@ class Stepper:
     def _half_step(self, dt, escaped):
         """The rest of :meth:`step` after the predictor: the half-step evaluation, the
         corrector, the checks and the accepted state."""
+        ops = self.ops
         if escaped >= 0:
-            self._raise_escaped(escaped, self._x_half)
+            self._raise_escaped(escaped, ops.x_half)
 
-        self.evaluate(self._x_half, self._v_half, reuse_list=True)
+        self.evaluate(ops.x_half, ops.v_half, reuse_list=True)
         if self.shifting:
             t0 = time.perf_counter()
             self._shifting_gradient()
@@ -575,7 +522,7 @@ class Stepper:
         escaped, vmax, amax, finite = self._correct(dt)
         self.timers.add("integration", time.perf_counter() - t0)
         if escaped >= 0:
-            self._raise_escaped(escaped, self._x0)
+            self._raise_escaped(escaped, ops.x0)
         if not finite:
             raise SimulationError(
                 f"non-finite velocity or acceleration at step {self.step_count} "
@@ -587,80 +534,68 @@ class Stepper:
         self.time += dt
         self.step_count += 1
 
-    # ---- the array work of a step (overridden by other backends) ------------------------------
+    # ---- the stages of a step, in terms of the backend's updates --------------------------------
     def _predict(self, dt):
         """Predictor: ``(x, v) -> (x_half, v_half)`` over ``dt/2``; the first escaped row or -1."""
-        cpu.advance(self.position, self.velocity, self.acceleration, self.xsph, self.kind,
-                    0.5 * dt, (self._x_half, self._v_half), self._moving_rows)
-        return cpu.wrap_and_check(self._x_half, self.kind, self.lower, self.upper,
-                                  self.periodic, self._moving_rows)
+        ops = self.ops
+        ops.advance(ops.position, ops.velocity, 0.5 * dt, (ops.x_half, ops.v_half))
+        return ops.wrap_and_check(ops.x_half)
 
     def _predict_density(self, dt):
         """Predictor of the carried density ("delta" scheme): ``density`` becomes
-        ``rho^n + dt/2 drho^n``, ``_rho_n`` keeps ``rho^n``."""
-        self.density, self._rho_n = self._rho_n, self.density
-        cpu.advance_density(self._rho_n, self._drho, self.kind, 0.5 * dt, self.density)
-
-    def _correct_density(self, dt):
-        """Corrector: ``rho^{n+1} = rho^n + dt drho*`` (``2 rho' - rho^n`` with
-        ``rho' = rho^n + dt/2 drho*``, as for velocities)."""
-        cpu.advance_density(self._rho_n, self._drho, self.kind, dt, self.density)
+        ``rho^n + dt/2 drho^n``, ``rho_n`` keeps ``rho^n``."""
+        ops = self.ops
+        ops.swap("density", "rho_n")
+        ops.advance_density(ops.rho_n, ops.drho, 0.5 * dt, ops.density)
 
     def _undo_density(self):
         """Back to ``rho^n`` after a failed step."""
-        self.density, self._rho_n = self._rho_n, self.density
+        self.ops.swap("density", "rho_n")
 
     def _shifting_gradient(self):
         """The concentration gradient of the half-step state (particle shifting); in the
         "corrected" scheme also the gradients its shift moves the fields with."""
+        ops = self.ops
         if self.corrected:
-            cpu.shifting_gradients_pass(self._particles(self._x_half, self._v_half),
-                                        self._kernel_record, self._neighbour_record(),
-                                        self._correction(), self._gradients())
-            return
-        cpu.concentration_gradient(self._particles(self._x_half, self.velocity),
-                                   self._kernel_record, self._neighbour_record(), self._grad_c)
+            ops.shifting_gradients(ops.x_half, ops.v_half, self._terms)
+        else:
+            ops.concentration_gradient(ops.x_half, ops.velocity, self._terms)
 
     def _correct(self, dt):
-        """Corrector into ``(_x0, _v0)``, shifting, checks: ``(escaped row or -1, |v|max,
-        |a|max, all finite)``."""
-        x, v, xh, vh = self.position, self.velocity, self._x_half, self._v_half
-        x1, v1 = self._x0, self._v0
-        rows = self._moving_rows
-        cpu.advance(x, v, self.acceleration, self.xsph, self.kind, 0.5 * dt, (xh, vh), rows)
-        cpu.extrapolate(x, v, xh, vh, self.kind, x1, v1, rows)
+        """Corrector into ``(x0, v0)``, shifting, checks: ``(escaped row or -1, |v|max,
+        |a|max, all finite)``.
+
+        The density's corrector is ``rho^{n+1} = rho^n + dt drho*`` (``2 rho' - rho^n``
+        with ``rho' = rho^n + dt/2 drho*``, as for velocities)."""
+        ops = self.ops
+        x, v, half, out = ops.position, ops.velocity, (ops.x_half, ops.v_half), (ops.x0,
+                                                                               ops.v0)
+        ops.advance(x, v, 0.5 * dt, half)
+        ops.extrapolate(x, v, half, out)
         if self.continuity:
-            self._correct_density(dt)
+            ops.advance_density(ops.rho_n, ops.drho, dt, ops.density)
         if self.shifting:
-            self._shift(x1, v1, dt)
-        escaped = cpu.wrap_and_check(x1, self.kind, self.lower, self.upper, self.periodic,
-                                     rows)
-        vmax, amax, finite = cpu.step_limits(v1, self.acceleration, self.kind,
-                                             self._fluid_rows)
-        return escaped, vmax, amax, finite
+            self._shift(*out, dt)
+        return ops.check_state(*out)
 
     def _shift(self, x1, v1, dt):
         """Particle shifting of the corrected state ``(x1, v1)``: Fickian, or the
         "corrected" scheme's, which moves velocity and density along (docs/method.md §1)."""
         nm, h = self.scene.numerics, self.kernel.h
+        d = nm.shifting * h * self.vmax * dt
         if self.corrected:
-            cpu.apply_corrected_shifting((x1, v1, self.density), self._gradients(), self.kind,
-                                         nm.shifting * h * self.vmax * dt, SHIFT_CAP * h)
+            self.ops.shift_corrected((x1, v1, self.ops.density), d, SHIFT_CAP * h)
         else:
-            cpu.apply_shifting(x1, self._grad_c, self.kind, nm.shifting, h, self.vmax, dt)
+            self.ops.shift(x1, d)
 
     def _accept(self):
         """Swap buffers: the corrected state becomes current, the old one scratch."""
-        self.position, self._x0 = self._x0, self.position
-        self.velocity, self._v0 = self._v0, self.velocity
-
-    def _limits(self, v):
-        """``(|v|max, |a|max, all finite)`` of state ``v`` and the current acceleration."""
-        return cpu.step_limits(v, self.acceleration, self.kind, self._fluid_rows)
+        self.ops.swap("position", "x0")
+        self.ops.swap("velocity", "v0")
 
     def _raise_escaped(self, row, x):
         pid = int(self.ids[row])
-        pos = ", ".join(f"{c:.4g}" for c in x[row])
+        pos = ", ".join(f"{c:.4g}" for c in self.ops.to_host(x)[row])
         raise SimulationError(
             f"particle {pid} left the domain at step {self.step_count} "
             f"(t = {self.time:.6g} s): position ({pos}) outside "
@@ -676,44 +611,26 @@ class Stepper:
         for fluid (inlet particles keep them: they are the nozzle's undisturbed fluid).
         """
         ids = np.asarray(ids, dtype=np.int64)
-        n_new = ids.size
-        if n_new == 0:
+        n = ids.size
+        if n == 0:
             return
-        dim, dt_ = self.scene.dimension, self.dtype
-        fl = self.scene.fluid
-        kind = np.asarray(kind, dtype=np.int8)
-
-        def grow(arr, extra):
-            return np.ascontiguousarray(np.concatenate([arr, np.asarray(extra, dtype=arr.dtype)]))
-
-        self.ids = grow(self.ids, ids)
-        self.kind = grow(self.kind, kind)
-        self.position = grow(self.position, np.reshape(position, (n_new, dim)))
-        self.velocity = grow(self.velocity, np.reshape(velocity, (n_new, dim)))
-        self.mass = grow(self.mass, mass)
-        self.density = grow(self.density, np.full(n_new, fl.rho0))
-        self.pressure = grow(self.pressure, np.zeros(n_new))
-        self.pressure_term = grow(self.pressure_term, np.zeros(n_new))
-        self.sound = grow(self.sound, np.full(n_new, fl.c_s))
-        zeros = np.zeros((n_new, dim), dtype=dt_)
-        for name in ("acceleration", "xsph", "_x_half", "_v_half", "_x0", "_v0"):
-            setattr(self, name, grow(getattr(self, name), zeros))
-        if self.shifting and not self.corrected:
-            self._grad_c = grow(self._grad_c, zeros)
-        if self.continuity:
-            self._drho = grow(self._drho, np.zeros(n_new))
-            self._rho_n = grow(self._rho_n, np.zeros(n_new))
-        if self.corrected:  # recomputed every evaluation and step: fresh arrays will do
-            self._set_corrected_arrays(self.ids.size)
+        dim, dtype, fl = self.scene.dimension, self.dtype, self.scene.fluid
+        kind = np.asarray(kind, dtype=np.int8).reshape(n)
+        zeros = np.zeros(n, dtype=dtype)
+        self.ops.grow(NewRows(ids, kind, np.reshape(position, (n, dim)),
+                              np.reshape(velocity, (n, dim)), np.reshape(mass, n),
+                              np.full(n, fl.rho0, dtype=dtype), zeros, zeros,
+                              np.full(n, fl.c_s, dtype=dtype)))
         self._list_origin = None  # new rows have no list yet
         if np.any(kind == KIND_TRACER) and not self.has_tracers:
             self.has_tracers = True
             self.stages = self._assemble_stages()
 
     def rows_of_kind(self, kind):
-        """Storage rows of the particles of ``kind`` and their positions (float64 copies)."""
+        """Storage rows of the particles of ``kind`` and their positions (float64 copies;
+        only those rows leave a device)."""
         rows = np.flatnonzero(self.kind == kind)
-        return rows, self.position[rows].astype(np.float64)
+        return rows, self.ops.positions_of(rows)
 
     def ids_of(self, rows):
         """Particle ids of storage ``rows``."""
@@ -722,7 +639,7 @@ class Stepper:
     def set_kind(self, rows, kind):
         """Change the kind of storage ``rows`` (an inlet releasing its fluid); the neighbour
         list is rebuilt at the next step, since which particles list neighbours changed."""
-        self.kind[rows] = kind
+        self.ops.set_kind(rows, kind)
         self._list_origin = None
 
     def refresh_density(self):
@@ -745,23 +662,38 @@ class Stepper:
                 continue
             stage = self._density_stage() if name == "density" else getattr(self, "_" + name)
             t0 = time.perf_counter()
-            stage(self.position, self.velocity)
+            stage(self.ops.position, self.ops.velocity)
             self.timers.add(name, time.perf_counter() - t0)
 
-    # ---- output ------------------------------------------------------------------------------
+    # ---- output and diagnostics ----------------------------------------------------------------
     def frame(self):
         """``(ids, position, velocity, density, pressure)`` of the particles in the run,
-        in ascending id order (copies)."""
-        order = np.argsort(self.ids, kind="stable")
-        return (self.ids[order], self.position[order], self.velocity[order],
-                self.density[order], self.pressure[order])
+        in ascending id order (host copies)."""
+        ids, ops = self.ids, self.ops
+        order = np.argsort(ids, kind="stable")
+        return (ids[order], *(ops.to_host(a)[order] for a in (
+            ops.position, ops.velocity, ops.density, ops.pressure)))
 
     def counts(self) -> dict:
-        counts = {"fluid": int(np.sum(self.kind == KIND_FLUID)),
-                  "boundary": int(np.sum(self.kind == KIND_BOUNDARY))}
+        kind = self.kind
+        counts = {"fluid": int(np.sum(kind == KIND_FLUID)),
+                  "boundary": int(np.sum(kind == KIND_BOUNDARY))}
         for name, code in (("tracer", KIND_TRACER), ("inlet", KIND_INLET)):
-            n = int(np.sum(self.kind == code))
+            n = int(np.sum(kind == code))
             if n:
                 counts[name] = n
-        counts["total"] = int(self.kind.size)
+        counts["total"] = int(kind.size)
         return counts
+
+    def pair_count(self) -> int:
+        """Neighbour pairs within the kernel support over fluid particles (self excluded)
+        in the current list: the pair interactions one density or force pass evaluates."""
+        x = self.ops.position
+        if self._list_stale(x):
+            self._neighbours(x, self.ops.velocity)
+        return self.ops.pair_count(x, self.kernel.h)
+
+    def memory_info(self):
+        """``(free, total)`` device memory in bytes; ``None`` on the CPU and under the
+        simulator."""
+        return self.ops.memory_info()

@@ -26,7 +26,7 @@ branches at the cost of one integer test per particle.
 
 The paper scheme's shells (density, walls, forces, gravity) and the integration shells
 (advance, extrapolate, the checks and reductions) visit only the ``rows`` they are given,
-index arrays the stepper builds at each list build (:class:`solver.integrator.Stepper`):
+index arrays the backend builds at each list build (:class:`solver.backends.cpu_ops.CpuOps`):
 the fluid rows, the moving (non-boundary) rows, and the wall rows that list some fluid
 (after one pass over every wall row per list build, which gives the walls without fluid
 their background state; they keep it until the next build). In the 3D dam break three of
@@ -271,8 +271,8 @@ warnings.filterwarnings(
 
 
 @numba.njit(cache=True, parallel=True)
-def apply_shifting(position, grad_c, kind, coefficient, h, vmax, dt):
-    """Fickian particle shifting: ``x_a -= A h |v|max dt grad C_a``
+def apply_shifting(position, grad_c, kind, d):
+    """Fickian particle shifting: ``x_a -= d grad C_a`` with ``d = A h |v|max dt``
     (:func:`integration_bodies.shift_at`).
 
     Skillen et al. (2013) scale the diffusion by each particle's own speed; the global
@@ -282,7 +282,6 @@ def apply_shifting(position, grad_c, kind, coefficient, h, vmax, dt):
     conserved (a Taylor correction of the velocity, Xu et al. 2009, was tried and changed
     the Taylor-Green error by less than 1%).
     """
-    d = coefficient * h * vmax * dt
     for a in numba.prange(position.shape[0]):
         shift_at(a, position, grad_c, kind, d)
 

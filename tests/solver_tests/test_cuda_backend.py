@@ -180,14 +180,14 @@ def _tiny_scene():
 def test_no_gpu_fails_at_construction(monkeypatch):
     from numba import cuda
 
-    from solver.backends import cuda as backend
     from solver.geometry import build_particles
+    from solver.runner import make_stepper
 
     monkeypatch.setattr(cuda_target, "simulator_enabled", lambda: False)
     monkeypatch.setattr(cuda, "is_available", lambda: False)
     scene = _tiny_scene()
     with pytest.raises(RuntimeError, match="needs an NVIDIA GPU") as err:
-        backend.CudaStepper(scene, build_particles(scene))
+        make_stepper(scene, build_particles(scene), "cuda")
     assert 'pip install ".[cuda]"' in str(err.value)
     assert "NUMBA_ENABLE_CUDASIM=1" in str(err.value)
 

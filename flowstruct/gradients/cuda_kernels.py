@@ -4,7 +4,8 @@
 Used by ``flowstruct.velocity_gradient``, ``smooth_vgt`` and ``invariants`` with
 ``backend="cuda"``. The per-particle loop bodies are not transcribed here: they are the
 Python sources of :mod:`flowstruct.gradients.vgt_loops` (and the ``kernel_shape_any``,
-``kernel_shape_dq_over_q_any``, ``minimum_image`` of ``solver.core`` they call), recompiled with
+``kernel_shape_dq_over_q_any``, ``minimum_image`` and the operators of ``solver.core`` they
+call), recompiled with
 ``numba.cuda.jit(device=True)`` by :func:`solver.core.jit.cuda_device_functions`; the CPU
 prange loops of :mod:`flowstruct.gradients.gradient` and :mod:`~flowstruct.gradients.smoothing`
 call the same bodies, so both do the same operations
@@ -23,14 +24,15 @@ from numba import cuda
 
 from solver.core.cuda_target import launch
 from solver.core.jit import cuda_device_functions
+from solver.core.neighbours import PairBox, PairList
 from solver.core.schema import KIND_FLUID
 
 # Importing vgt_loops registers its loop bodies and the solver primitives they call.
-from .vgt_loops import Frame, NeighbourList, PairBox, PairInputs
+from .vgt_loops import Frame, PairInputs
 
 _dev = cuda_device_functions()  # after the imports above: their primitives are registered
 _gradient_sums = _dev["vgt_gradient_sums"]
-_store_tensor = _dev["vgt_store_tensor"]
+_store_moment = _dev["vgt_store_moment"]
 _usable = _dev["vgt_usable"]
 _smooth_particle = _dev["vgt_smooth_particle"]
 _contractions = _dev["vgt_contractions"]
@@ -46,7 +48,7 @@ def gradient_sums(pairs, velocity, use_boundary, sph, moment):
     kind = pairs.frame.kind
     if a >= kind.shape[0] or kind[a] != KIND_FLUID:
         return
-    _store_tensor(moment, a, _gradient_sums(a, pairs, velocity, use_boundary, sph))
+    _store_moment(moment, a, _gradient_sums(a, pairs, velocity, use_boundary, sph))
 
 
 @cuda.jit(cache=True)
@@ -78,7 +80,7 @@ def _device_records(frame, neighbours, box):
     (``index[a, m]`` at ``a + N m``: a warp's threads read adjacent words)."""
     index = np.asfortranarray(np.asarray(neighbours.index, dtype=np.int32))
     return (Frame(*(cuda.to_device(x) for x in frame)),
-            NeighbourList(cuda.to_device(index),
+            PairList(cuda.to_device(index),
                           cuda.to_device(np.ascontiguousarray(neighbours.count,
                                                               dtype=np.int32))),
             PairBox(*(cuda.to_device(x) for x in box)))

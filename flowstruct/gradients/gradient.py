@@ -21,8 +21,9 @@ from .vgt_loops import PairInputs, vgt_gradient_sums
 
 
 class GradientSettings(NamedTuple):
-    """What :func:`_gradient_sums` sums and corrects: wall neighbours or not, and the
-    correction's switch and validity thresholds."""
+    """What :func:`_gradient_sums` sums and corrects: wall neighbours or not, the
+    correction's switch, and ``velocity_gradient``'s deprecated limits (infinity and 0 for
+    the core's validity rule alone, :mod:`flowstruct.gradients.correction`)."""
 
     use_boundary: bool
     corrected: bool

@@ -3,9 +3,10 @@
 :func:`velocity_gradient_at` evaluates, at any positions, the velocity and the VGT
 ``A^ij = d v^i / d x^j`` carried by the fluid particles of one frame, with the solver's own
 kernels (:mod:`solver.core.kernels`, parameters from the Dataset's ``kernel``,
-``smoothing_length`` attributes) and its cell grid (:func:`solver.core.neighbours.make_grid`,
-:func:`solver.core.neighbours.build_cells`): the points see the same interpolation the
-solver and :func:`flowstruct.velocity_gradient` use.
+``smoothing_length`` attributes), its cell grid and pairs API
+(:func:`solver.core.neighbours.make_grid`, :func:`solver.core.neighbours.point_pairs`) and
+its validity rule: the points see the same interpolation the solver and
+:func:`flowstruct.velocity_gradient` use.
 
 With ``x`` the point, ``x_b`` the fluid particles, ``V_b = m_b / rho_b`` their volumes,
 ``W_b = W(x - x_b)`` and ``grad W_b`` its gradient with respect to ``x``:
@@ -32,16 +33,20 @@ With ``x`` the point, ``x_b`` the fluid particles, ``V_b = m_b / rho_b`` their v
     :func:`flowstruct.velocity_gradient` (``A_sph M^-1``) with ``v_a`` replaced by ``c``.
 
 A point is ``valid`` when it has at least ``min_neighbours`` fluid particles within the
-kernel support (``2 h``) and the system's matrix is well conditioned (condition number at
-most ``max_condition``, the matrix made dimensionless with ``h``: it is the identity for a
-full, symmetric support); elsewhere (points outside the fluid, in a gap, or seeing one
-line of particles) velocity and gradient are set to NaN explicitly, without dividing by
-a vanishing sum, and ``valid`` is False. The ``"sph"`` method is flagged by the same test.
+kernel support (``2 h``) and the point's moment matrix (the system's lower-right block
+``M = sum_b V_b (x_b - x) (x) grad W_b``, dimensionless, the identity for a full support)
+passes the solver's validity rule ``det M > 0.1 (tr M / d)^d``
+(:func:`solver.core.operators.moment_valid`; docs/method.md, "SPH operators"), the rule of
+:func:`flowstruct.velocity_gradient` too; elsewhere (points outside the fluid, in a gap, or
+seeing one line of particles) velocity and gradient are set to NaN explicitly, without
+dividing by a vanishing sum, and ``valid`` is False. The ``"sph"`` method is flagged by the
+same test.
 
-Neighbour search: the fluid particles are binned into the solver's cell grid (cells at
-least ``1 / REACH`` of a support wide) and a compiled loop visits the ``(2 REACH + 1)^d``
-cells around each point's cell. This reuses the solver's grid, including its periodic wrapping (distances by
-:func:`solver.core.neighbours.minimum_image`), rather than adding a second search structure:
+Neighbour search: the core's pairs API (:func:`solver.core.neighbours.point_pairs` over the
+solver's cell grid, :func:`~solver.core.neighbours.search_bounds`,
+:func:`~solver.core.neighbours.wrap_into_period`), including its periodic wrapping
+(distances by :func:`solver.core.neighbours.minimum_image`), rather than a second search
+structure:
 :class:`scipy.spatial.cKDTree` would handle periodicity only on all axes at once
 (``boxsize``), not on the mixed periodic/walled domains the solver runs. Periodic axes
 (attributes ``periodic``, ``domain_lower``, ``domain_upper``) are respected: points and
@@ -62,6 +67,7 @@ Particle Hydrodynamic formulations. Comput. Methods Appl. Mech. Eng. 180, 97-115
 from __future__ import annotations
 
 import math
+import warnings
 from typing import NamedTuple
 
 import numba
@@ -69,12 +75,25 @@ import numpy as np
 import xarray as xr
 
 from solver.core import schema
-from solver.core.kernels import KernelConstants, kernel_shape_any, kernel_shape_dq_any
-from solver.core.neighbours import REACH, build_cells, make_grid, minimum_image
+from solver.core.kernels import (
+    KernelConstants,
+    kernel_shape_any,
+    kernel_shape_dq_any,
+    pair_kernel,
+)
+from solver.core.linalg import sym_det
+from solver.core.neighbours import (
+    PairBox,
+    make_grid,
+    minimum_image,
+    point_pairs,
+    search_bounds,
+    wrap_into_period,
+)
+from solver.core.operators import moment_valid
 
-from .search import _geometry, grid_bounds, wrap_into_period
+from .search import _geometry
 from .vgt import _labels
-from .vgt_loops import PairBox
 
 METHODS = ("corrected", "sph")
 
@@ -86,42 +105,6 @@ class Particles(NamedTuple):
     position: np.ndarray
     velocity: np.ndarray
     volume: np.ndarray
-
-
-class CellList(NamedTuple):
-    """The particles binned into the grid: ``order[start[c]:start[c + 1]]`` are cell
-    ``c``'s, and ``ncell`` the cells per axis (3 entries)."""
-
-    order: np.ndarray
-    start: np.ndarray
-    ncell: np.ndarray
-
-
-class PointKernel(NamedTuple):
-    """Kernel constants of the point sums (support ``radius_scale h``)."""
-
-    kernel_id: int
-    h: float
-    inv_h: float
-    support2: float
-    w_factor: float
-    dw_factor: float
-
-
-def _point_kernel(k: KernelConstants) -> PointKernel:
-    return PointKernel(int(k.kernel_id), k.h, 1.0 / k.h, k.support2, k.w_factor,
-                       k.dw_factor)
-
-
-@numba.njit(cache=True, inline="always")
-def _wrapped_cell(j, n, periodic):
-    """Cell index ``j`` along an axis of ``n`` cells, wrapped on a periodic axis; -1 where
-    it lies outside a non-periodic one."""
-    if 0 <= j < n:
-        return j
-    if not periodic:
-        return -1
-    return j % n
 
 
 @numba.njit(cache=True, inline="always")
@@ -161,43 +144,41 @@ def _add_particle(p, b, points, particles, kernel, box, sums, scratch):
 
 
 @numba.njit(cache=True, parallel=True)
-def _point_sums(points, point_cell, particles, cells, kernel, box):
+def _point_sums(points, particles, pairs, kernel, box):
     """Per point: the CSPM matrix ``L`` ((d+1) x (d+1)), right-hand side ``B``
-    ((d+1) x d) and the number of particles within the support, over the
-    ``(2 REACH + 1)^d`` cells around the point's cell (the grid's cells are
-    support/REACH wide).
+    ((d+1) x d) and the number of particles within the support, over the point's list
+    ``pairs`` (a :class:`solver.core.neighbours.PairList` of :func:`point_pairs`).
 
     Row 0 is the Shepard (``W``) equation, rows ``1 + k`` the ``d_k W`` equations; column
     0 multiplies ``c``, columns ``1 + j`` multiply ``G[:, j]``. Lengths are in units of
     ``h`` and gradients times ``h``, so that ``L`` is dimensionless (the identity for a full
-    support) and its condition number means something.
+    support) and its moment block is the ``M`` of the validity rule.
     """
     n, dim = points.shape
     sums = (np.zeros((n, dim + 1, dim + 1)), np.zeros((n, dim + 1, dim)))
     count = np.zeros(n, dtype=np.int64)
-    nx, ny, nz = cells.ncell[0], cells.ncell[1], cells.ncell[2]
-    width = 2 * REACH + 1
     for p in numba.prange(n):
-        c = point_cell[p]
-        ix, iy, iz = c % nx, (c // nx) % ny, c // (nx * ny)
         scratch = (np.zeros(dim + 1), np.zeros(dim + 1), np.zeros(dim))
-        for oz in range(width if dim == 3 else 1):
-            jz = _wrapped_cell(iz + oz - REACH if dim == 3 else 0, nz, box.periodic[2])
-            if jz < 0:
-                continue
-            for oy in range(width):
-                jy = _wrapped_cell(iy + oy - REACH, ny, box.periodic[1])
-                if jy < 0:
-                    continue
-                for ox in range(width):
-                    jx = _wrapped_cell(ix + ox - REACH, nx, box.periodic[0])
-                    if jx < 0:
-                        continue
-                    cell = jx + nx * (jy + ny * jz)
-                    for s in range(cells.start[cell], cells.start[cell + 1]):
-                        count[p] += _add_particle(p, cells.order[s], points, particles,
-                                                  kernel, box, sums, scratch)
+        for j in range(pairs.count[p]):
+            count[p] += _add_particle(p, pairs.index[p, j], points, particles, kernel, box,
+                                      sums, scratch)
     return sums[0], sums[1], count
+
+
+@numba.njit(cache=True)
+def _moment_rule(big_l):
+    """Whether each point's moment block ``L[1:, 1:]`` passes the core's validity rule
+    (:func:`solver.core.operators.moment_valid`), read as its upper triangle."""
+    n, dim = big_l.shape[0], big_l.shape[1] - 1
+    ok = np.zeros(n, dtype=np.bool_)
+    for p in range(n):
+        if dim == 2:
+            m = (big_l[p, 1, 1], big_l[p, 1, 2], 0.0, big_l[p, 2, 2], 0.0, 0.0)
+        else:
+            m = (big_l[p, 1, 1], big_l[p, 1, 2], big_l[p, 1, 3], big_l[p, 2, 2],
+                 big_l[p, 2, 3], big_l[p, 3, 3])
+        ok[p] = moment_valid(m, sym_det(m, dim), dim)
+    return ok
 
 
 def _frame(ds):
@@ -233,7 +214,7 @@ def _points(points, dim, labels):
 
 
 def velocity_gradient_at(points, ds_frame, method="corrected", *, include_boundary=False,
-                         min_neighbours=None, max_condition=1e6):
+                         min_neighbours=None, max_condition=None):
     """Velocity and velocity gradient tensor interpolated at arbitrary points.
 
     Parameters
@@ -257,9 +238,11 @@ def velocity_gradient_at(points, ds_frame, method="corrected", *, include_bounda
     min_neighbours : int, optional
         Fewest particles within the support for a valid point; default ``d + 1``, the
         fewest that determine a linear field.
-    max_condition : float, default 1e6
-        Largest 2-norm condition number of the (dimensionless) system matrix for a valid
-        point.
+    max_condition : float, optional
+        Deprecated (a ``DeprecationWarning`` where given; the old default was 1e6): validity
+        is the solver's rule on the point's moment matrix (see the module docstring).
+        Given, it is applied on top of it: the largest 2-norm condition number of the
+        (dimensionless) system matrix for a valid point.
 
     Returns
     -------
@@ -283,18 +266,34 @@ def velocity_gradient_at(points, ds_frame, method="corrected", *, include_bounda
     k = KernelConstants(geometry["kernel"], geometry["h"], dim)
     big_l, rhs, count, finite_point = _sums_at(xp, _interpolating(ds, include_boundary),
                                               geometry, k)
-    valid = finite_point & (count >= min_neighbours)
-    if valid.any():
-        with np.errstate(all="ignore"):
-            cond = np.linalg.cond(big_l[valid])
-        valid[valid] = np.isfinite(cond) & (cond <= max_condition)
+    valid = finite_point & (count >= min_neighbours) & _moment_rule(big_l)
+    if max_condition is not None:
+        valid &= _within_condition(big_l, valid, max_condition)
     vel, grad = _solve(big_l, rhs, valid, method, k.h)
+    valid &= np.all(np.isfinite(vel), axis=1)  # a singular system despite a valid M
+    vel[~valid], grad[~valid] = np.nan, np.nan
     out = _result(xp, coord, labels, vel, grad, valid, count, method)
     out.attrs = {"method": method, "include_boundary": int(bool(include_boundary)),
-                 "min_neighbours": int(min_neighbours), "max_condition": float(max_condition)}
+                 "min_neighbours": int(min_neighbours),
+                 "max_condition": math.inf if max_condition is None else float(max_condition)}
     if "time" in ds.coords and ds["time"].size == 1:
         out = out.assign_coords(time=ds["time"].values.reshape(()))
     return out
+
+
+def _within_condition(big_l, valid, max_condition):
+    """The deprecated ``max_condition`` test (2-norm condition number of the system), with
+    its ``DeprecationWarning``; True where not valid anyway."""
+    warnings.warn("velocity_gradient_at: max_condition is deprecated; validity is the "
+                  "solver's rule det M > 0.1 (tr M / d)^d (docs/method.md, 'SPH operators'), "
+                  "and the value given is applied on top of it", DeprecationWarning,
+                  stacklevel=3)
+    ok = np.ones(valid.shape, dtype=bool)
+    if valid.any():
+        with np.errstate(all="ignore"):
+            cond = np.linalg.cond(big_l[valid])
+        ok[valid] = np.isfinite(cond) & (cond <= max_condition)
+    return ok
 
 
 def _interpolating(ds, include_boundary):
@@ -316,27 +315,25 @@ def _interpolating(ds, include_boundary):
 
 
 def _sums_at(xp, particles, geometry, k):
-    """``(L, B, count, finite_point)`` of :func:`_point_sums` at the points ``xp``: the
-    particles binned into the solver's cell grid (the domain of
-    :func:`flowstruct.gradients.search.grid_bounds`;
-    points outside it are clamped into an edge cell, which is harmless: those beyond one
-    support from the edge cells have no neighbours anyway), points and particles wrapped
-    into the period on periodic axes. NaN points are put anywhere and flagged."""
+    """``(L, B, count, finite_point)`` of :func:`_point_sums` at the points ``xp``, over
+    the core's pairs API: the grid of :func:`solver.core.neighbours.search_bounds` (the
+    history's domain where it gives one; points outside it are clamped into an edge cell,
+    which is harmless: those beyond one support from the edge cells have no neighbours
+    anyway), points and particles wrapped into the period on periodic axes, the lists of
+    :func:`solver.core.neighbours.point_pairs`. NaN points are put anywhere and flagged."""
     periodic = geometry["periodic"]
     finite_point = np.all(np.isfinite(xp), axis=1)
-    lower, upper = grid_bounds(particles.position, geometry, k.support)
+    lower, upper = search_bounds(particles.position, periodic, k.support, geometry["lower"],
+                                 geometry["upper"])
     length = upper - lower
     position = np.ascontiguousarray(
         wrap_into_period(particles.position, lower, length, periodic))
     xq = np.where(finite_point[:, None], xp, lower)
     xq = np.ascontiguousarray(wrap_into_period(xq, lower, length, periodic))
     grid = make_grid(lower, upper, periodic, k.support)
-    _, order, cell_start = build_cells(position, grid)
-    point_cell, _, _ = build_cells(xq, grid)
     big_l, rhs, count = _point_sums(
-        xq, point_cell, particles._replace(position=position),
-        CellList(order, cell_start, grid.ncell), _point_kernel(k),
-        PairBox(grid.periodic, grid.length))
+        xq, particles._replace(position=position), point_pairs(xq, position, grid, k.support),
+        pair_kernel(k), PairBox(grid.periodic, grid.length))
     return big_l, rhs, count, finite_point
 
 

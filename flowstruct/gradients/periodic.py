@@ -16,6 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from solver.core.neighbours import minimum_image_array
+
 
 @dataclass(frozen=True)
 class PeriodicBox:
@@ -61,15 +63,14 @@ def periodic_box(attrs, dimension: int) -> PeriodicBox:
 def minimum_image(delta, period):
     """Separations ``delta`` (``(..., dim)``) wrapped to the nearest periodic image.
 
-    ``period`` is per axis, 0 on a non-periodic axis (:attr:`PeriodicBox.period`). The
-    compiled scalar form used inside pair loops is :func:`solver.core.neighbours.minimum_image`.
+    ``period`` is per axis, 0 on a non-periodic axis (:attr:`PeriodicBox.period`): the pair
+    loops' :func:`solver.core.neighbours.minimum_image`, applied by
+    :func:`solver.core.neighbours.minimum_image_array`.
     """
     period = np.asarray(period, dtype=np.float64)
-    wrap = period > 0
-    if not wrap.any():
+    if not np.any(period > 0):
         return delta
-    p = np.where(wrap, period, 1.0)
-    return np.where(wrap, delta - p * np.floor(delta / p + 0.5), delta)
+    return minimum_image_array(delta, period)
 
 
 def periods(period, dimension: int) -> np.ndarray:

@@ -17,11 +17,21 @@ import numpy as np
 
 from solver.core import schema
 from solver.core.kernels import KernelConstants
-from solver.core.neighbours import CellGrid, build_cells, make_grid, neighbour_list
+from solver.core.kernels import pair_kernel
+from solver.core.neighbours import (
+    CellGrid,
+    PairBox,
+    PairList,
+    build_cells,
+    make_grid,
+    neighbour_list,
+    search_bounds,
+    wrap_into_period,
+)
 
 from .neighbour_cache import NeighbourCache
 from .periodic import periodic_box
-from .vgt_loops import Frame, NeighbourList, PairBox, pair_kernel
+from .vgt_loops import Frame
 
 #: Kind code given to particles absent from a frame, so that no particle lists them as a
 #: neighbour: the tracer code, which ``build_neighbour_list`` never lists (kind 3, the
@@ -66,8 +76,8 @@ class FrameSearch(NamedTuple):
 
     def records(self, volume):
         """The pair loops' records (:mod:`flowstruct.gradients.vgt_loops`): ``(Frame,
-        NeighbourList, PairKernel, PairBox)``, ``volume`` already in cell order."""
-        return (Frame(self.position, volume, self.kind), NeighbourList(self.nbr, self.count),
+        PairList, PairKernel, PairBox)``, ``volume`` already in cell order."""
+        return (Frame(self.position, volume, self.kind), PairList(self.nbr, self.count),
                 pair_kernel(self.kernel), PairBox(self.grid.periodic, self.grid.length))
 
 
@@ -142,30 +152,11 @@ def _inverse_permutation(order):
 
 
 def grid_bounds(position, geometry, support):
-    """``(lower, upper)`` of the cell grid over the present particles ``position``: the
-    history's domain where it gives one, else the particles' bounding box (the unit box
-    without particles). Non-periodic axes take the union with the data, since the grid
-    must cover every particle (one clamped into an edge cell from far outside would miss
-    neighbours); an empty extent gets one support."""
-    periodic, dim = geometry["periodic"], geometry["dimension"]
-    if geometry["lower"] is not None:
-        lower, upper = geometry["lower"].copy(), geometry["upper"].copy()
-    elif position.size:
-        lower, upper = position.min(axis=0), position.max(axis=0)
-    else:
-        lower, upper = np.zeros(dim), np.ones(dim)
-    if position.size:
-        lower = np.where(periodic, lower, np.minimum(lower, position.min(axis=0)))
-        upper = np.where(periodic, upper, np.maximum(upper, position.max(axis=0)))
-    return lower, np.where(upper > lower, upper, lower + support)
-
-
-def wrap_into_period(position, lower, length, periodic):
-    """Positions wrapped into ``[lower, lower + length)`` on the periodic axes (the cell
-    search assumes positions inside the period)."""
-    if not np.any(periodic):
-        return position
-    return np.where(periodic, lower + np.mod(position - lower, length), position)
+    """``(lower, upper)`` of the cell grid over the present particles ``position``, for a
+    history's ``geometry``: :func:`solver.core.neighbours.search_bounds` with the
+    history's domain where it gives one."""
+    return search_bounds(position, geometry["periodic"], support, geometry["lower"],
+                         geometry["upper"])
 
 
 def _search(position, kind, absent, geometry, spare=None):

@@ -1,5 +1,7 @@
 """The VGT smoothing of eq. 28 on one frame, Jacobi style, and its stability bound (see
-:func:`flowstruct.smooth_vgt` and ``docs/method.md`` §2).
+:func:`flowstruct.smooth_vgt` and ``docs/method.md`` §2). The pair loops take the core's
+records (:class:`solver.core.neighbours.PairList`, :class:`~solver.core.neighbours.PairBox`,
+:class:`solver.core.kernels.PairKernel`) in a :class:`~flowstruct.gradients.vgt_loops.PairInputs`.
 """
 
 from __future__ import annotations

@@ -19,15 +19,17 @@ Two estimates (``method``):
     Libersky 1996): with the moment matrix
     ``M_a^kj = sum_b m_b/rho_b (x_b - x_a)^k d_j W_ab``, eq. 27 applied to a linear field
     ``v = v0 + G x`` gives exactly ``A_sph = G M`` (whatever the particle arrangement), so
-    ``A = A_sph M^-1`` recovers ``G`` to round-off. ``M`` is the identity in the continuum;
-    where it is ill-conditioned (too few or one-sided neighbours: Frobenius-norm condition number above
-    ``max_condition`` or ``|det M|`` below ``min_determinant``) the particle falls back to
+    ``A = A_sph M^-1`` recovers ``G`` to round-off. ``M`` is the identity in the continuum.
+    The correction and its validity rule are the solver's own
+    (:func:`solver.core.operators.moment_inverse`; docs/method.md, "SPH operators"): where
+    ``det M <= 0.1 (tr M / d)^d`` (too few, one-sided or collinear neighbours: an
+    eigenvalue ratio of ``M`` beyond 38 in 2D, 13 to 32 in 3D) the particle falls back to
     eq. 27 and is flagged.
 
 The result is a :class:`xarray.DataArray` named ``velocity_gradient`` with dims
 ``(..., particle, i, j)`` (``i``: velocity component, ``j``: derivative direction, both
 labelled like ``space``) and a boolean coordinate ``vgt_valid`` on ``(..., particle)``:
-True where the particle is a fluid particle whose correction matrix was well conditioned.
+True where the particle is a fluid particle whose moment matrix passes the rule.
 A coordinate (rather than a second variable of a Dataset) travels with the tensor through
 xarray arithmetic, selection, :func:`smooth_vgt`, :func:`normalise_vgt` and
 :func:`flowstruct.invariants`, so the flag cannot get separated from the values it
@@ -58,13 +60,14 @@ Degenerate input, decided here and tested in tests/flowstruct_tests/test_vgt_ext
   data are bad.
 * Scale: ``A`` is invariant under ``x -> s x, v -> s v`` (and scales as ``s_v / s_x``)
   up to round-off, for ``s`` from 1e-6 to 1e6: the kernel works in ``q = r/h`` and the
-  conditioning test on the dimensionless ``M``.
+  validity rule on the dimensionless ``M`` (and is unchanged by ``M -> c M``).
 * Inputs of any float type are computed in float64.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import xarray as xr
@@ -136,8 +139,21 @@ def _labels(ds):
     return [str(s) for s in ds[schema.SPACE_DIM].values]
 
 
-def velocity_gradient(ds, method="corrected", include_boundary=True, *, max_condition=1e6,
-                      min_determinant=1e-6, backend="cpu"):
+def _deprecated_limits(max_condition, min_determinant):
+    """``(max_condition, min_determinant)`` as :func:`_frame_vgt` takes them: infinity and
+    0 where not given (the rule alone), else the values, with a ``DeprecationWarning``."""
+    if max_condition is None and min_determinant is None:
+        return math.inf, 0.0
+    warnings.warn("velocity_gradient: max_condition and min_determinant are deprecated; "
+                  "validity is the solver's rule det M > 0.1 (tr M / d)^d "
+                  "(docs/method.md, 'SPH operators'), and the values given are applied on "
+                  "top of it", DeprecationWarning, stacklevel=3)
+    return (math.inf if max_condition is None else float(max_condition),
+            0.0 if min_determinant is None else float(min_determinant))
+
+
+def velocity_gradient(ds, method="corrected", include_boundary=True, *, max_condition=None,
+                      min_determinant=None, backend="cpu"):
     """Velocity gradient tensor ``A^ij = d v^i / d x^j`` (eq. 1) of every fluid particle.
 
     Parameters
@@ -152,14 +168,16 @@ def velocity_gradient(ds, method="corrected", include_boundary=True, *, max_cond
     method : {"corrected", "sph"}
         ``"sph"``: eq. 27 as written. ``"corrected"``: eq. 27 times the inverse moment
         matrix, exact for linear velocity fields (see the module docstring); falls back
-        to eq. 27 where the moment matrix is ill-conditioned.
+        to eq. 27 where the moment matrix fails the solver's validity rule.
     include_boundary : bool, default True
         Use boundary (wall) particles as neighbours. They carry the wall's no-slip
         velocity, so the wall shear enters the gradient of the fluid next to it.
-    max_condition, min_determinant : float
-        A particle is valid (``vgt_valid``) when its moment matrix ``M`` has a Frobenius-norm
-        condition number at most ``max_condition`` and ``|det M| >= min_determinant``
-        (``M`` is dimensionless, the identity for a full kernel support).
+    max_condition, min_determinant : float, optional
+        Deprecated (a ``DeprecationWarning`` where given): validity is the solver's rule,
+        ``det M > 0.1 (tr M / d)^d``. Given, they are applied on top of it: a valid
+        particle's ``M`` must also have a Frobenius-norm condition number at most
+        ``max_condition`` and ``|det M| >= min_determinant`` (``M`` is dimensionless, the
+        identity for a full kernel support); the old defaults were 1e6 and 1e-6.
     backend : {"cpu", "cuda"}, default "cpu"
         Where the pair sums of eq. 27 run: numba on the CPU, or numba.cuda on a GPU (the
         same kernel maths compiled for the device; the neighbour search and the correction
@@ -171,8 +189,9 @@ def velocity_gradient(ds, method="corrected", include_boundary=True, *, max_cond
     xarray.DataArray
         ``velocity_gradient`` with dims ``(..., particle, i, j)``, units ``s-1``; NaN for
         non-fluid and absent particles. Coordinate ``vgt_valid`` (bool, ``(..., particle)``):
-        fluid particle with a well-conditioned correction.
+        fluid particle whose moment matrix passes the validity rule.
     """
+    max_condition, min_determinant = _deprecated_limits(max_condition, min_determinant)
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     _check_backend(backend)
@@ -194,7 +213,7 @@ def velocity_gradient(ds, method="corrected", include_boundary=True, *, max_cond
     )
     tensor = tensor.assign_coords(i=("i", labels), j=("j", labels), vgt_valid=valid)
     tensor.coords["vgt_valid"].attrs = {
-        "long_name": "VGT correction well conditioned (fluid particle with enough neighbours)",
+        "long_name": "VGT correction valid: det M > 0.1 (tr M / d)^d (docs/method.md)",
     }
     tensor.name = "velocity_gradient"
     tensor.attrs = {

@@ -11,10 +11,13 @@ the same operations in the same order (bitwise equal under the CUDA simulator).
 
 Arguments travel in small records (NamedTuples, which numba types field by field and
 numba.cuda passes to kernels): :class:`Frame` (positions, volumes, kinds in cell order),
-:class:`NeighbourList`, :class:`PairKernel` and :class:`PairBox`, the four together a
-:class:`PairInputs`. The list is always read
-``index[a, m]``; the GPU gets a Fortran-ordered copy (``m`` slowest), so that the threads
-of a warp, consecutive ``a``, read consecutive words (coalesced), with the same source.
+and the core's :class:`solver.core.neighbours.PairList`,
+:class:`solver.core.kernels.PairKernel` and :class:`solver.core.neighbours.PairBox`, the
+four together a :class:`PairInputs`. The list is always read ``index[a, m]``; the GPU gets
+a Fortran-ordered copy (``m`` slowest), so that the threads of a warp, consecutive ``a``,
+read consecutive words (coalesced), with the same source. The pair terms and the matrix
+algebra are the solver's own (:mod:`solver.core.operators`, :mod:`solver.core.linalg`;
+docs/method.md, "SPH operators").
 
 The registry is keyed by function name, shared with the solver's primitives: every name
 here starts with ``vgt_`` so it cannot replace one of them.
@@ -28,8 +31,11 @@ from typing import NamedTuple
 import numpy as np
 
 from solver.core.jit import sph_function
-from solver.core.kernels import KernelConstants, kernel_shape_any, kernel_shape_dq_over_q_any
-from solver.core.neighbours import minimum_image
+from solver.core.kernels import PairKernel, kernel_shape_any, kernel_shape_dq_over_q_any
+from solver.core.kernels import pair_kernel as pair_kernel  # re-exported: search.py's records
+from solver.core.linalg import mat_det, mat_trace, mat_trace_of_square
+from solver.core.neighbours import PairBox, PairList, minimum_image
+from solver.core.operators import gradient_pair, moment_pair
 from solver.core.schema import KIND_BOUNDARY, KIND_FLUID
 
 
@@ -42,49 +48,16 @@ class Frame(NamedTuple):
     kind: np.ndarray
 
 
-class NeighbourList(NamedTuple):
-    """``index[a, :count[a]]`` are the neighbours of particle ``a`` (any memory order)."""
-
-    index: np.ndarray
-    count: np.ndarray
-
-
-class PairKernel(NamedTuple):
-    """Kernel constants as the pair loops use them (support ``radius_scale h``)."""
-
-    kernel_id: int
-    inv_h: float
-    support2: float  # (radius_scale h)^2
-    w_factor: float  # W = w_factor f(q)
-    dw_over_h: float  # dW/dr / r = dw_over_h f'(q)/q
-
-
-class PairBox(NamedTuple):
-    """The periodic axes and lengths of the cell grid, padded to 3 entries."""
-
-    periodic: np.ndarray
-    length: np.ndarray
-
-
 class PairInputs(NamedTuple):
     """The read-only records every pair loop takes, in one: the :class:`Frame`, its
-    :class:`NeighbourList`, :class:`PairKernel` and :class:`PairBox` (the arrays a loop
-    writes stay arguments of their own: numba's parfor analysis mistook an array written
-    through a record, see :func:`flowstruct.gradients.smoothing._smooth_block`)."""
+    ``PairList``, ``PairKernel`` and ``PairBox`` (the arrays a loop writes stay arguments
+    of their own: numba's parfor analysis mistook an array written through a record, see
+    :func:`flowstruct.gradients.smoothing._smooth_block`)."""
 
     frame: Frame
-    neighbours: NeighbourList
+    neighbours: PairList
     kernel: PairKernel
     box: PairBox
-
-
-def pair_kernel(k: KernelConstants) -> PairKernel:
-    """The :class:`PairKernel` of ``k``; each constant is the expression the loops formed
-    before (``4 h h`` for a 2h support, ``dw_factor / h``), so the sums are unchanged to
-    the bit."""
-    inv_h = 1.0 / k.h
-    return PairKernel(int(k.kernel_id), inv_h, float(k.support2), float(k.w_factor),
-                      float(k.dw_factor) * inv_h)
 
 
 @sph_function(inline=True)
@@ -115,44 +88,51 @@ def vgt_store_tensor(out, a, t):
 
 
 @sph_function(inline=True)
+def vgt_store_moment(out, a, m):
+    """Write the symmetric 6-tuple ``m`` (:mod:`solver.core.linalg`) into ``out[a]`` (2D:
+    its upper-left 2x2)."""
+    out[a, 0, 0] = m[0]
+    out[a, 0, 1] = out[a, 1, 0] = m[1]
+    out[a, 1, 1] = m[3]
+    if out.shape[1] == 3:
+        out[a, 0, 2] = out[a, 2, 0] = m[2]
+        out[a, 1, 2] = out[a, 2, 1] = m[4]
+        out[a, 2, 2] = m[5]
+
+
+@sph_function(inline=True)
 def vgt_contractions(tensor, a, zero):
-    """``(tr A, tr(A A), det A)`` of ``A = tensor[a]`` (2x2 or 3x3): the three quantities
-    :mod:`flowstruct.invariants` forms P, Q, R and Delta from (``docs/method.md §3``).
-    ``zero`` starts the sums, in the precision they are to be formed in (the CPU's
-    ``tensor.dtype``: a float64 literal would promote float32 input)."""
+    """``(tr A, tr(A A), det A)`` of ``A = tensor[a]`` (2x2 or 3x3; by
+    :mod:`solver.core.linalg`): the three quantities :mod:`flowstruct.eulerian.invariants`
+    forms P, Q, R and Delta from (``docs/method.md §3``). ``zero`` pads the 2D tuple, in
+    the precision the sums are to be formed in (the CPU's ``tensor.dtype``: a float64
+    literal would promote float32 input)."""
     d = tensor.shape[1]
-    t = zero
-    t2 = zero
-    for i in range(d):
-        t += tensor[a, i, i]
-        for j in range(d):
-            t2 += tensor[a, i, j] * tensor[a, j, i]
     if d == 2:
-        det = tensor[a, 0, 0] * tensor[a, 1, 1] - tensor[a, 0, 1] * tensor[a, 1, 0]
+        t = (tensor[a, 0, 0], tensor[a, 0, 1], zero, tensor[a, 1, 0], tensor[a, 1, 1], zero,
+             zero, zero, zero)
     else:
-        det = (tensor[a, 0, 0] * (tensor[a, 1, 1] * tensor[a, 2, 2]
-                                  - tensor[a, 1, 2] * tensor[a, 2, 1])
-               - tensor[a, 0, 1] * (tensor[a, 1, 0] * tensor[a, 2, 2]
-                                    - tensor[a, 1, 2] * tensor[a, 2, 0])
-               + tensor[a, 0, 2] * (tensor[a, 1, 0] * tensor[a, 2, 1]
-                                    - tensor[a, 1, 1] * tensor[a, 2, 0]))
-    return t, t2, det
+        t = (tensor[a, 0, 0], tensor[a, 0, 1], tensor[a, 0, 2], tensor[a, 1, 0],
+             tensor[a, 1, 1], tensor[a, 1, 2], tensor[a, 2, 0], tensor[a, 2, 1],
+             tensor[a, 2, 2])
+    return mat_trace(t, d), mat_trace_of_square(t, d), mat_det(t, d)
 
 
 @sph_function(inline=True)
 def vgt_gradient_sums(a, pairs, velocity, use_boundary, sph):
     """Eq. 27 ``A_a = sum_b V_b (v_b - v_a) (x) grad_a W_ab``, written to ``sph[a]``, and
-    the moment matrix ``M_a = sum_b V_b (x_b - x_a) (x) grad_a W_ab``, returned as a
-    row-major 9-tuple (2D: upper-left 2x2, zeros elsewhere), of particle ``a``
-    (``V_b = m_b/rho_b``). (Returning both as a pair of tuples trips numba's parfor array
-    analysis once inlined into the prange loop: "Dimension mismatch".)
+    the moment matrix ``M_a = sum_b V_b x_ba (x) grad_a W_ab``, returned as a symmetric
+    6-tuple, of particle ``a`` (``V_b = m_b/rho_b``): the pair terms of
+    :mod:`solver.core.operators` (:func:`~solver.core.operators.gradient_pair`,
+    :func:`~solver.core.operators.moment_pair`), the solver's. (Returning both as a pair
+    of tuples trips numba's parfor array analysis once inlined into the prange loop:
+    "Dimension mismatch".)
 
-    The 18 sums live in registers, 2D and 3D alike (the 3D terms behind ``dim == 3``, a
-    branch the same for every pair); coincident particles (``r = 0``) and those outside
-    the support are skipped, and wall particles unless ``use_boundary``.
+    The 15 sums live in registers, 2D and 3D alike; coincident particles (``r = 0``) and
+    those outside the support are skipped, and wall particles unless ``use_boundary``.
     """
     # Every field the pair loop reads is taken out of its record here, once per particle:
-    # read from the records inside the loop, the sums ran ~1.7x slower (see vgt._BLOCK).
+    # read from the records inside the loop, the sums ran ~1.7x slower (see gradient._BLOCK).
     frame, neighbours, kernel, box = pairs
     position = frame.position
     volume = frame.volume
@@ -164,17 +144,18 @@ def vgt_gradient_sums(a, pairs, velocity, use_boundary, sph):
     inv_h = kernel.inv_h
     support2 = kernel.support2
     dw_over_h = kernel.dw_over_h
-    three = position.shape[1] == 3
+    dim = position.shape[1]
+    three = dim == 3
     xa0 = position[a, 0]
     xa1 = position[a, 1]
     xa2 = position[a, 2] if three else 0.0
-    s00 = s01 = s02 = s10 = s11 = s12 = s20 = s21 = s22 = 0.0
-    m00 = m01 = m02 = m10 = m11 = m12 = m20 = m21 = m22 = 0.0
+    t = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    m = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     va0 = velocity[a, 0]
     va1 = velocity[a, 1]
     va2 = velocity[a, 2] if three else 0.0
-    for m in range(neighbours.count[a]):
-        b = index[a, m]
+    for j in range(neighbours.count[a]):
+        b = index[a, j]
         if kind[b] == KIND_BOUNDARY and not use_boundary:
             continue
         # The minimum image written out here and in vgt_smoothing_sums rather than in a
@@ -182,41 +163,20 @@ def vgt_gradient_sums(a, pairs, velocity, use_boundary, sph):
         d0 = minimum_image(xa0 - position[b, 0], periodic[0], length[0])
         d1 = minimum_image(xa1 - position[b, 1], periodic[1], length[1])
         d2 = 0.0
+        dv2 = 0.0
         if three:
             d2 = minimum_image(xa2 - position[b, 2], periodic[2], length[2])
+            dv2 = velocity[b, 2] - va2
         r2 = d0 * d0 + d1 * d1 + d2 * d2
         if r2 >= support2 or r2 == 0.0:
             continue
-        # grad_a W_ab = dW/dr (x_a - x_b) / r = dw_factor/h f'(q)/q (x_a - x_b): no division
-        # per pair; weighted by the neighbour's volume.
+        # V_b dW/dr / r = V_b dw_factor/h f'(q)/q: no division per pair.
         g = volume[b] * dw_over_h * kernel_shape_dq_over_q_any(kernel_id, math.sqrt(r2) * inv_h)
-        g0 = g * d0
-        g1 = g * d1
-        dv0 = velocity[b, 0] - va0
-        dv1 = velocity[b, 1] - va1
-        s00 += dv0 * g0
-        s01 += dv0 * g1
-        s10 += dv1 * g0
-        s11 += dv1 * g1
-        m00 -= d0 * g0
-        m01 -= d0 * g1
-        m10 -= d1 * g0
-        m11 -= d1 * g1
-        if three:
-            g2 = g * d2
-            dv2 = velocity[b, 2] - va2
-            s02 += dv0 * g2
-            s12 += dv1 * g2
-            s20 += dv2 * g0
-            s21 += dv2 * g1
-            s22 += dv2 * g2
-            m02 -= d0 * g2
-            m12 -= d1 * g2
-            m20 -= d2 * g0
-            m21 -= d2 * g1
-            m22 -= d2 * g2
-    vgt_store_tensor(sph, a, (s00, s01, s02, s10, s11, s12, s20, s21, s22))
-    return (m00, m01, m02, m10, m11, m12, m20, m21, m22)
+        t = gradient_pair(t, velocity[b, 0] - va0, velocity[b, 1] - va1, dv2, g * d0, g * d1,
+                          g * d2, dim)
+        m = moment_pair(m, g, d0, d1, d2)
+    vgt_store_tensor(sph, a, t)
+    return m
 
 
 @sph_function(inline=True)

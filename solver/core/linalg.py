@@ -144,10 +144,11 @@ def mat_trace(t, dim):
 def mat_trace_of_square(t, dim):
     """``tr(T T) = T_ij T_ji`` of the row-major 9-tuple ``t`` over its first ``dim`` axes
     (no float literal: float32 entries stay float32)."""
-    s = t[0] * t[0] + t[1] * t[3] + t[3] * t[1] + t[4] * t[4]
-    if dim == 3:
-        s += t[2] * t[6] + t[5] * t[7] + t[6] * t[2] + t[7] * t[5] + t[8] * t[8]
-    return s
+    if dim == 2:
+        return t[0] * t[0] + t[1] * t[3] + t[3] * t[1] + t[4] * t[4]
+    # row by row, i.e. the sum over i of the sum over j, as a loop would form it
+    return (t[0] * t[0] + t[1] * t[3] + t[2] * t[6] + t[3] * t[1] + t[4] * t[4]
+            + t[5] * t[7] + t[6] * t[2] + t[7] * t[5] + t[8] * t[8])
 
 
 @sph_function(inline=True)

@@ -610,15 +610,28 @@ def wrapped_cell(j, n, periodic):
     return j % n
 
 
+class SortedCells(NamedTuple):
+    """Particles sorted into a grid's cells (:func:`build_cells`): ``order[cell_start[c]:
+    cell_start[c + 1]]`` are cell ``c``'s, and the (3,) ``ncell``, ``periodic`` and
+    ``length`` of the :class:`CellGrid`."""
+
+    order: object
+    cell_start: object
+    ncell: object
+    periodic: object
+    length: object
+
+
 @sph_function(inline=True)
-def _point_candidates(p, points, c, position, order, cell_start, box, radius2, nbr):
+def _point_candidates(p, points, c, position, cells, radius2, nbr):
     """List into row ``p`` of ``nbr`` the particles within ``sqrt(radius2)`` of point
-    ``p`` (in cell ``c``; ``box`` a :class:`CellList`-like record with ``ncell``,
-    ``periodic`` and ``length``), visiting the ``(2 REACH + 1)^d`` cells around ``c``;
-    branch free as :func:`neighbours_of`. Returns how many it found."""
+    ``p`` (in cell ``c`` of the :class:`SortedCells` ``cells``), visiting the
+    ``(2 REACH + 1)^d`` cells around ``c``; branch free as :func:`neighbours_of`. Returns
+    how many it found."""
     dim = points.shape[1]
     capacity = nbr.shape[1] - 1
-    ncell, periodic, length = box.ncell, box.periodic, box.length
+    order, cell_start = cells.order, cells.cell_start
+    ncell, periodic, length = cells.ncell, cells.periodic, cells.length
     ix, iy, iz = cell_coordinates(c, ncell)
     width = 2 * REACH + 1
     m = 0
@@ -643,12 +656,11 @@ def _point_candidates(p, points, c, position, order, cell_start, box, radius2, n
 
 
 @numba.njit(cache=True, parallel=True)
-def _point_list(points, point_cell, position, order, cell_start, box, radius2, nbr):
+def _point_list(points, point_cell, position, cells, radius2, nbr):
     n = points.shape[0]
     count = np.zeros(n, dtype=np.int32)
     for p in numba.prange(n):
-        count[p] = _point_candidates(p, points, point_cell[p], position, order, cell_start,
-                                     box, radius2, nbr)
+        count[p] = _point_candidates(p, points, point_cell[p], position, cells, radius2, nbr)
     return count
 
 
@@ -662,11 +674,11 @@ def point_pairs(points, position, grid: CellGrid, radius: float, capacity: int =
     position = np.ascontiguousarray(position, dtype=np.float64)
     _, order, cell_start = build_cells(position, grid)
     point_cell = _bin(points, grid.lower, grid.cell_size, grid.ncell)
-    box = CellList(point_cell, cell_start, cell_start, grid.ncell, grid.periodic, grid.length)
+    cells = SortedCells(order, cell_start, grid.ncell, grid.periodic, grid.length)
     while True:
         nbr = np.empty((points.shape[0], capacity + 1), dtype=np.int32)
-        count = _point_list(points, point_cell, position, order, cell_start, box,
-                            float(radius) * float(radius), nbr)
+        count = _point_list(points, point_cell, position, cells, float(radius) * float(radius),
+                            nbr)
         needed = int(count.max()) if count.size else 0
         if needed <= capacity:
             return PairList(nbr, count)

@@ -387,3 +387,45 @@ def test_float32_classification_near_delta_zero(dim):
         rate = np.mean(classify_flow(invariants(B)).values
                        != classify_flow(invariants(B.astype(np.float32))).values)
         assert rate < 1e-4
+
+
+# -- the validity rule: the solver's, det M > 0.1 (tr M / d)^d (docs/method.md) ----------------
+
+
+def test_validity_is_the_solvers_rule_on_the_moment_matrix():
+    """A line of particles (collinear: det M = 0) and a short two-row strip (eigenvalue
+    ratio of M 100, beyond 38) are refused; the full lattice's particles, free-surface rows
+    and corners included, are all corrected, and exact for a linear field. The moment
+    matrix is read back from the VGT of v = x (eq. 27 of x is M itself)."""
+    from solver.core.operators import MOMENT_SHAPE_MIN
+
+    x = lattice(2)
+    strip = np.stack([np.array([0.0, 1.0, 0.0, 1.0]) * DX + 5.0,
+                      np.array([0.0, 0.0, 0.1, 0.1]) * DX + 5.0], axis=1)
+    line = np.stack([np.arange(6) * DX + 10.0, np.full(6, 10.0)], axis=1)
+    x_all = np.vstack([x, strip, line])
+    ds = dataset(x_all, x_all @ G2.T)
+    A = velocity_gradient(ds)
+    valid = A.vgt_valid.values
+    n = len(x)
+    assert valid[:n].all() and not valid[n:].any()
+    np.testing.assert_allclose(A.values[:n], np.broadcast_to(G2, (n, 2, 2)), atol=1e-12)
+    M = velocity_gradient(dataset(x_all, x_all.copy()), method="sph").values
+    shape = np.linalg.det(M) / (np.trace(M, axis1=1, axis2=2) / 2) ** 2
+    np.testing.assert_array_equal(valid, shape > MOMENT_SHAPE_MIN)
+
+
+def test_deprecated_limits_warn_and_apply_on_top():
+    """``max_condition`` / ``min_determinant`` still work: a DeprecationWarning, the same
+    result where they are looser than the rule, fewer valid particles where stricter."""
+    x = lattice(2, jitter=0.2, seed=4)
+    ds = dataset(x, x @ G2.T)
+    reference = velocity_gradient(ds)
+    with pytest.warns(DeprecationWarning, match="max_condition"):
+        loose = velocity_gradient(ds, max_condition=1e6, min_determinant=1e-6)
+    np.testing.assert_array_equal(loose.values, reference.values)
+    np.testing.assert_array_equal(loose.vgt_valid.values, reference.vgt_valid.values)
+    with pytest.warns(DeprecationWarning):
+        strict = velocity_gradient(ds, min_determinant=0.5)
+    assert strict.vgt_valid.values.sum() < reference.vgt_valid.values.sum()
+    assert (strict.vgt_valid.values <= reference.vgt_valid.values).all()

@@ -21,7 +21,8 @@ import numpy as np
 from solver.core import schema
 
 from ..eulerian.pdf import delta_zero_curve
-from .style import decade_colorbar, fitted_limits, view_plane
+from .style import (axis_label, decade_colorbar, fitted_limits, new_figure, symbol,
+                    value_label, view_plane)
 
 #: Colours of Fig. 9's classes by flag meaning (undefined: fluid without a valid tensor).
 CLASS_COLOURS = {
@@ -33,11 +34,10 @@ CLASS_COLOURS = {
 
 
 def _figure_axes(ax, **subplot_kw):
-    import matplotlib.pyplot as plt
-
+    """``ax`` and its figure, or one new axes in constrained layout."""
     if ax is None:
-        fig, ax = plt.subplots(**subplot_kw)
-        return fig, ax
+        fig, axes = new_figure(1, 1, **subplot_kw)
+        return fig, axes[0, 0]
     return ax.figure, ax
 
 
@@ -125,10 +125,10 @@ def _units(pdf, name):
 
 def _label(da, dim):
     value = da.coords[dim].values if dim in da.coords else None
-    return f"{dim} = {value:g}" if value is not None and np.ndim(value) == 0 else dim
+    return value_label(dim, value) if value is not None and np.ndim(value) == 0 else symbol(dim)
 
 
-def plot_pdf_grid(pdfs, row_dim, col_dim, levels=7, **kwargs):
+def plot_pdf_grid(pdfs, row_dim, col_dim, levels=7, colorbar=True, **kwargs):
     """A grid of Q-R PDFs over two parameters, e.g. alpha by eps_A (Fig. 6).
 
     Parameters
@@ -140,34 +140,37 @@ def plot_pdf_grid(pdfs, row_dim, col_dim, levels=7, **kwargs):
     levels : int or array_like, default 7
         As for :func:`plot_qr_pdf`, but an int is counted from the peak over all panels,
         so that the same isoline means the same density everywhere.
+    colorbar : bool, default True
+        One colour bar for the whole grid, numbered at each decade (the levels are common).
     **kwargs
         Passed to :func:`plot_qr_pdf`.
 
     Returns
     -------
     matplotlib.figure.Figure
-        ``len(pdfs[row_dim]) * len(pdfs[col_dim])`` axes.
+        ``len(pdfs[row_dim]) * len(pdfs[col_dim])`` panel axes (then the colour bar's),
+        each titled with its two parameter values; the Delta = 0 curve's legend once, in
+        the first panel.
     """
-    import matplotlib.pyplot as plt
-
     pdfs = pdfs.transpose(row_dim, col_dim, "Q", "R")
     nrow, ncol = pdfs.sizes[row_dim], pdfs.sizes[col_dim]
-    fig, axes = plt.subplots(nrow, ncol, sharex=True, sharey=True, squeeze=False,
-                             figsize=(3 * ncol, 3 * nrow))
+    fig, axes = new_figure(nrow, ncol, sharex=True, sharey=True,
+                           figsize=(2.8 * ncol + 1.0, 2.7 * nrow + 0.4))
     peak = float(pdfs.max())
     lv = _log_levels(peak, levels) if np.isfinite(peak) and peak > 0 else levels
     for i in range(nrow):
         for j in range(ncol):
             one = pdfs.isel({row_dim: i, col_dim: j})
-            plot_qr_pdf(one, ax=axes[i, j], levels=lv, **kwargs)
-            axes[i, j].set_title(f"{_label(one, row_dim)}, {_label(one, col_dim)}",
-                                 fontsize="small")
-            if i < nrow - 1:
-                axes[i, j].set_xlabel("")
-            if j > 0:
-                axes[i, j].set_ylabel("")
+            ax = axes[i, j]
+            plot_qr_pdf(one, ax=ax, levels=lv, **kwargs)
+            ax.set_title(f"{_label(one, row_dim)}, {_label(one, col_dim)}", fontsize="small")
+            if ax.get_legend() is not None and (i, j) != (0, 0):
+                ax.get_legend().remove()
+            ax.label_outer()
+    contours = [c for c in axes[0, 0].collections if hasattr(c, "levels")]
+    if colorbar and contours and np.ndim(lv) == 1:
+        decade_colorbar(fig, contours[0], axes, lv, "joint PDF of (R, Q)")
     return fig
-
 
 
 def plot_variance(var, x_dim, hue_dim=None, ax=None, marker="o"):
@@ -187,8 +190,10 @@ def plot_variance(var, x_dim, hue_dim=None, ax=None, marker="o"):
     Returns
     -------
     matplotlib.figure.Figure
+        The x axis named by the parameter's symbol and units, the y axis by the moment's
+        symbol (e.g. var(R)) and units, the legend titled by ``hue_dim``.
     """
-    fig, ax = _figure_axes(ax)
+    fig, ax = _figure_axes(ax, figsize=(5.5, 4.0))
     x = var[x_dim].values if x_dim in var.coords else np.arange(var.sizes[x_dim])
     if hue_dim is None:
         ax.plot(x, var.transpose(x_dim).values, marker=marker)
@@ -197,11 +202,19 @@ def plot_variance(var, x_dim, hue_dim=None, ax=None, marker="o"):
         hues = (var[hue_dim].values if hue_dim in var.coords
                 else np.arange(var.sizes[hue_dim]))
         for k, h in enumerate(hues):
-            ax.plot(x, var.isel({hue_dim: k}).values, marker=marker, label=f"{hue_dim} = {h}")
-        ax.legend(fontsize="small")
-    ax.set_xlabel(x_dim)
-    ax.set_ylabel(var.attrs.get("long_name", var.name or ""))
+            ax.plot(x, var.isel({hue_dim: k}).values, marker=marker,
+                    label=value_label(hue_dim, h))
+        ax.legend(fontsize="small", title=symbol(hue_dim))
+    x_units = var[x_dim].attrs.get("units") if x_dim in var.coords else None
+    ax.set_xlabel(axis_label(x_dim, x_units))
+    name = str(var.name or "")
+    ax.set_ylabel(axis_label(name, var.attrs.get("units")) if name in _MOMENT_NAMES
+                  else var.attrs.get("long_name", name))
     return fig
+
+
+#: Moments whose symbol (flowstruct.plot.style.SYMBOLS) names the y axis of plot_variance.
+_MOMENT_NAMES = ("R_var", "Q_var", "R_mean", "Q_mean")
 
 
 def plot_flow_classes(ds_frame, classes, axis=None, slab=None, ax=None, size=4.0):

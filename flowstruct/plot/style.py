@@ -5,12 +5,24 @@
   is seen from the side, x-z, not from above);
 - :func:`decade_colorbar`: a colour bar of log-spaced isolines, numbered at every decade;
 - :func:`fitted_limits`: axis limits fitted to where a binned density is non-zero, with a
-  margin, so that nothing lies on the frame and no third of the axes stays empty.
+  margin, so that nothing lies on the frame and no third of the axes stays empty;
+- :func:`new_figure`: a figure in constrained layout, so that no label is clipped;
+- :func:`unit_text` and :func:`symbol`: CF units (``s-1``) and the package's parameter names
+  (``eps_A``) as the paper writes them (s\ :sup:`-1`, epsilon_A) on axes and in titles.
 """
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
+
+#: How the parameters and measures of the package are written on a figure (mathtext).
+SYMBOLS = {
+    "eps_A": r"$\epsilon_A$", "alpha": r"$\alpha$", "beta": r"$\beta$", "time": "$t$",
+    "spacing": "$\\Delta x$", "P": "$P$", "Q": "$Q$", "R": "$R$", "Delta": r"$\Delta$",
+    "R_var": r"var($R$)", "Q_var": r"var($Q$)", "R_mean": r"mean($R$)", "Q_mean": r"mean($Q$)",
+}
 
 
 def view_plane(labels, gravity=None, extent=None):
@@ -84,3 +96,37 @@ def fitted_limits(values, edges, axis, margin=0.08):
     lo, hi = edges[filled[0]], edges[filled[-1] + 1]
     pad = max(margin * (hi - lo), float(np.max(np.diff(edges))))
     return float(lo - pad), float(hi + pad)
+
+
+def new_figure(nrows=1, ncols=1, **subplot_kw):
+    """``plt.subplots`` in constrained layout (labels, colour bars and titles never clipped);
+    returns the figure and a 2D array of axes (``squeeze=False``)."""
+    import matplotlib.pyplot as plt
+
+    return plt.subplots(nrows, ncols, squeeze=False, layout="constrained", **subplot_kw)
+
+
+def unit_text(units):
+    """CF/UDUNITS units (``"m2 s-1"``) as figure text (``"m$^{2}$ s$^{-1}$"``); ``""`` for
+    dimensionless (``"1"``, ``""`` or None)."""
+    if units in (None, "", "1"):
+        return ""
+    return re.sub(r"(?<=[A-Za-z])(-?\d+)", r"$^{\1}$", str(units))
+
+
+def symbol(name):
+    """The figure symbol of a parameter or measure (:data:`SYMBOLS`), else ``name`` itself."""
+    return SYMBOLS.get(str(name), str(name))
+
+
+def axis_label(name, units=None, note=""):
+    """``"<symbol> [<units>]"``, with an optional note in parentheses (e.g. the equation)."""
+    text = symbol(name) + (f" ({note})" if note else "")
+    units = unit_text(units)
+    return f"{text} [{units}]" if units else text
+
+
+def value_label(name, value):
+    """``"<symbol> = <value>"`` for a panel title or a legend entry."""
+    return f"{symbol(name)} = {value:g}" if np.ndim(value) == 0 and \
+        np.issubdtype(np.asarray(value).dtype, np.number) else f"{symbol(name)} = {value}"

@@ -14,7 +14,8 @@ frame, and ``time(obs, trajectory)``. The ``"compact"`` layout (:data:`LAYOUTS`,
 solver's default since 2026-12) differs in two ways: ``time(obs)``, one value per frame
 (CF 9.3.1 / H.4: trajectories sharing their times), and static particles (the kinds of
 the ``static_kinds`` attribute; the solver's fixed walls, :data:`STATIC_KINDS`) with their
-position and velocity in frame 0 only, the fill value in later frames. :mod:`solver.core.layout` reads both.
+position and velocity in frame 0 only, the fill value in later frames.
+:mod:`solver.core.layout` reads both.
 
 This module is pure Python on purpose (no numpy, no netCDF) so that it can be
 imported anywhere, cheaply.
@@ -91,7 +92,26 @@ ONLY_WITH_ENERGY = "energy"
 
 
 @dataclass(frozen=True)
-class VariableSpec:
+class _Described:
+    """What every variable spec states first: name, dims, dtype, units, long_name and
+    meaning (:class:`VariableSpec`, :class:`PresentedSpec`, which add ``units_2d``)."""
+
+    name: str
+    dims: tuple
+    dtype: str
+    units: str | None
+    long_name: str
+    meaning: str
+
+    def units_for(self, dimension):
+        """Units of this variable in a file (or Dataset) of the given spatial dimension."""
+        if dimension == 2 and self.units_2d is not None:
+            return self.units_2d
+        return self.units
+
+
+@dataclass(frozen=True)
+class VariableSpec(_Described):
     """One variable as stored on disk.
 
     Attributes
@@ -125,12 +145,6 @@ class VariableSpec:
         True for per-frame variables: ``_FillValue = NaN`` where a particle does not exist.
     """
 
-    name: str
-    dims: tuple
-    dtype: str
-    units: str | None
-    long_name: str
-    meaning: str
     presented_as: str
     standard_name: str | None = None
     axis: str | None = None
@@ -138,12 +152,6 @@ class VariableSpec:
     units_2d: str | None = None
     extra_attrs: tuple = ()
     fill_nan: bool = False
-
-    def units_for(self, dimension):
-        """Units of this variable in a file of the given spatial dimension."""
-        if dimension == 2 and self.units_2d is not None:
-            return self.units_2d
-        return self.units
 
     def present_in(self, dimension, has_parent, has_energy=False):
         """Whether a file of this dimension (with or without parent, with or without the
@@ -171,6 +179,23 @@ ENERGY_VARIABLES = ("kinetic_energy", "potential_energy", "compressional_energy"
                     "dissipated_energy")
 _PER_DEPTH = " (per metre of depth in 2D)"
 
+
+def _components(prefix, what, units, notes):
+    """The per-frame variables of a vector's components ``prefix`` + x, y, z (z in 3D files
+    only); ``notes`` follow a component's name in its meaning. z of the position carries
+    axis Z, positive up."""
+    return tuple(
+        VariableSpec(
+            prefix + c, _FRAME, PRECISION, units, f"particle {what} {c}",
+            f"{what.capitalize()}, {c} component{notes.get(c, '')}; see STATIC_KINDS.",
+            presented_as=what, when=ONLY_3D if c == "z" else ALWAYS, fill_nan=True,
+            axis="Z" if prefix + c == "z" else None,
+            extra_attrs=(("positive", "up"),) if prefix + c == "z" else (),
+        )
+        for c in COMPONENTS
+    )
+
+
 VARIABLES = (
     VariableSpec(
         "trajectory", _PER_PARTICLE, "int64", None, "particle id",
@@ -184,39 +209,9 @@ VARIABLES = (
         "exist. Compact layout: time(obs), one per frame.",
         presented_as="time", fill_nan=True,
     ),
-    VariableSpec(
-        "x", _FRAME, PRECISION, "m", "particle position x",
-        "Position, x component; see STATIC_KINDS.", presented_as="position",
-        fill_nan=True,
-    ),
-    VariableSpec(
-        "y", _FRAME, PRECISION, "m", "particle position y",
-        "Position, y component (the vertical in 2D scenes with gravity along -y); "
-        "see STATIC_KINDS.",
-        presented_as="position", fill_nan=True,
-    ),
-    VariableSpec(
-        "z", _FRAME, PRECISION, "m", "particle position z",
-        "Position, z component (3D files only); see STATIC_KINDS.",
-        presented_as="position", axis="Z",
-        when=ONLY_3D, extra_attrs=(("positive", "up"),), fill_nan=True,
-    ),
-    VariableSpec(
-        "vx", _FRAME, PRECISION, "m s-1", "particle velocity x",
-        "Velocity, x component; see STATIC_KINDS.", presented_as="velocity",
-        fill_nan=True,
-    ),
-    VariableSpec(
-        "vy", _FRAME, PRECISION, "m s-1", "particle velocity y",
-        "Velocity, y component; see STATIC_KINDS.", presented_as="velocity",
-        fill_nan=True,
-    ),
-    VariableSpec(
-        "vz", _FRAME, PRECISION, "m s-1", "particle velocity z",
-        "Velocity, z component (3D files only); see STATIC_KINDS.",
-        presented_as="velocity",
-        when=ONLY_3D, fill_nan=True,
-    ),
+    *_components("", "position", "m", {
+        "y": " (the vertical in 2D scenes with gravity along -y)", "z": " (3D files only)"}),
+    *_components("v", "velocity", "m s-1", {"z": " (3D files only)"}),
     VariableSpec(
         "density", _FRAME, PRECISION, "kg m-3", "particle density",
         "SPH density of the particle.", presented_as="density", fill_nan=True,
@@ -276,7 +271,7 @@ FIELD_VARIABLES = ("vx", "vy", "vz", "density", "pressure")
 
 
 @dataclass(frozen=True)
-class PresentedSpec:
+class PresentedSpec(_Described):
     """One variable (or coordinate) of the xarray Dataset that open_history returns.
 
     Attributes
@@ -287,21 +282,9 @@ class PresentedSpec:
         On-disk variables it is built from.
     """
 
-    name: str
-    dims: tuple
-    dtype: str
-    units: str | None
-    long_name: str
-    meaning: str
     sources: tuple
     when: str = ALWAYS
     units_2d: str | None = None
-
-    def units_for(self, dimension):
-        """Units of this variable in a Dataset of the given spatial dimension."""
-        if dimension == 2 and self.units_2d is not None:
-            return self.units_2d
-        return self.units
 
 
 PRESENTED = (
@@ -419,6 +402,22 @@ CF_ATTRIBUTES = (
     ),
 )
 
+#: The keys of the scene's optional tables, each recorded as the attribute
+#: ``<table>_<key>``: (table, key, type, units, meaning).
+_OPTIONAL_TABLE_KEYS = (
+    ("inlet", "centre", "float array", "m", "centre of the nozzle exit"),
+    ("inlet", "direction", "float array", "1", "the jet's unit direction"),
+    ("inlet", "diameter", "float", "m", "nozzle diameter (3D) or slot width (2D)"),
+    ("inlet", "speed", "float", "m s-1", "jet speed"),
+    ("inlet", "close_level", "float", "m", "fill level that closes it; absent: none"),
+    ("inlet", "close_time", "float", "s", "time that closes it; absent: none"),
+    ("tracers", "radius", "float", "m", "radius of the marked region around the core"),
+    ("tracers", "start", "float", "s", "time the tracers were seeded"),
+    ("tracers", "core", "float array", "m", "the core point; absent: the core is a particle"),
+    ("tracers", "core_particle", "int", None, "the core particle's id; absent: a point"),
+)
+_OPTIONAL_TABLES = {"inlet": "an [inlet]", "tracers": "[tracers]"}
+
 # Physical and numerical parameters of the run, given to the writer in ``attrs``. Those
 # with a ``scene_key`` record the scene: every key of a top-level value or a table has its
 # own attribute, and ``scene_full_toml`` holds them all (the arrays of tables too).
@@ -494,30 +493,13 @@ PARAMETER_ATTRIBUTES = (
     _scene("max_steps", "numerics.max_steps", "int", "1",
            "Cap on the number of steps; 0: none (a resumed run's, after --resume)."),
     _scene("max_density_deviation", "numerics.max_density_deviation", "float", "1",
-           "Largest fluid compression rho/rho0 - 1 (and, for a scheme that carries its "
-           "density, expansion 1 - rho/rho0) at a frame before the run stops; 0 or inf: no "
-           "check."),
+           "Largest rho/rho0 - 1 at a frame before the run stops (also 1 - rho/rho0 where "
+           "the scheme carries its density); 0 or inf: no check."),
     _scene("output_layout", "output.layout", "str", None,
            'The history layout the scene asked for: "compact" or "frames" (Layouts).'),
-    _scene("inlet_centre", "inlet.centre", "float array", "m",
-           "Scenes with an [inlet]: centre of the nozzle exit."),
-    _scene("inlet_direction", "inlet.direction", "float array", "1",
-           "Scenes with an [inlet]: the jet's unit direction."),
-    _scene("inlet_diameter", "inlet.diameter", "float", "m",
-           "Scenes with an [inlet]: nozzle diameter (3D) or slot width (2D)."),
-    _scene("inlet_speed", "inlet.speed", "float", "m s-1", "Scenes with an [inlet]: jet speed."),
-    _scene("inlet_close_level", "inlet.close_level", "float", "m",
-           "Scenes with an [inlet]: fill level that closes it; absent: none."),
-    _scene("inlet_close_time", "inlet.close_time", "float", "s",
-           "Scenes with an [inlet]: time that closes it; absent: none."),
-    _scene("tracers_radius", "tracers.radius", "float", "m",
-           "Scenes with [tracers]: radius of the marked region around the core."),
-    _scene("tracers_start", "tracers.start", "float", "s",
-           "Scenes with [tracers]: time the tracers were seeded."),
-    _scene("tracers_core", "tracers.core", "float array", "m",
-           "Scenes with [tracers]: the core point; absent: the core is a particle."),
-    _scene("tracers_core_particle", "tracers.core_particle", "int", None,
-           "Scenes with [tracers]: the core particle's id; absent: the core is a point."),
+    *(_scene(f"{table}_{key}", f"{table}.{key}", type_, units,
+             f"Scenes with {_OPTIONAL_TABLES[table]}: {meaning}.")
+      for table, key, type_, units, meaning in _OPTIONAL_TABLE_KEYS),
     AttributeSpec("code_version", "str", None, "Version of the solver that wrote the file."),
     AttributeSpec("scene_toml", "str", None, "Scene TOML text after overrides (provenance)."),
     _scene("scene_full_toml", EVERY_SCENE_KEY, "str", None,

@@ -21,12 +21,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from solver.core.kernels import SOLVER_KERNELS, smoothing_length
+from solver.core.schema import LAYOUTS
 
 KERNEL_NAMES = SOLVER_KERNELS
 VELOCITY_FIELDS = ("uniform", "taylor_green")
 PRESSURE_FIELDS = ("zero", "hydrostatic", "taylor_green")
 PRECISIONS = ("float64", "float32")
-LAYOUTS = ("frames", "compact")  # solver.core.schema.LAYOUTS
 #: Discretisations of numerics.scheme (:mod:`solver.integrator`; each one: :class:`Numerics`).
 SCHEMES = ("paper", "delta", "corrected")
 FACE_NAMES = ("-x", "+x", "-y", "+y", "-z", "+z")

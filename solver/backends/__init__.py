@@ -7,8 +7,10 @@ from __future__ import annotations
 
 def make_ops(backend, setup, rows):
     """The :class:`~solver.backends.ops.StepperOps` of ``backend`` (``"cpu"`` or
-    ``"cuda"``) for a run described by ``setup`` (:class:`~solver.backends.ops.OpsSetup`),
-    holding the particles ``rows`` (:class:`~solver.backends.ops.NewRows`).
+    ``"cuda"``; ``"cpu-gather"``: the CPU with the device's gathers, for parity checks,
+    :mod:`solver.backends.cpu_gather`) for a run described by ``setup``
+    (:class:`~solver.backends.ops.OpsSetup`), holding the particles ``rows``
+    (:class:`~solver.backends.ops.NewRows`).
 
     Raises ValueError for another name, RuntimeError for ``"cuda"`` without a usable GPU
     (at once; nothing falls back)."""
@@ -20,4 +22,8 @@ def make_ops(backend, setup, rows):
         from .cuda import CudaOps
 
         return CudaOps(setup, rows)
-    raise ValueError(f"unknown backend {backend!r}; available: cpu, cuda")
+    if backend == "cpu-gather":  # the CPU's parity mode (solver.backends.cpu_gather)
+        from .cpu_gather import CpuGatherOps
+
+        return CpuGatherOps(setup, rows)
+    raise ValueError(f"unknown backend {backend!r}; available: cpu, cuda, cpu-gather")

@@ -8,14 +8,18 @@ particle index and a few records (below), registered with
 :func:`solver.core.jit.cuda_device_functions` compiles the same source as a CUDA device
 function, which :mod:`solver.backends.cuda_kernels` calls from one thread per particle.
 The two targets therefore run the same operations in the same order (bitwise equal under
-the CUDA simulator, tests/solver_tests/test_cuda_backend.py), with two exceptions: the
-symmetric force's loop is written twice over one pair formula (:func:`momentum_pair`),
-gathered per particle (:func:`forces_at`; the CUDA backend) and with each fluid pair
-visited once and added to both particles (:func:`forces_half_at`; the CPU, which so does
-half the pair evaluations), and the summation density likewise (:func:`density_at`,
-:func:`density_half_at`, one state formula :func:`store_density_and_pressure`). Each two
-sum the same terms in another order: equal to round-off. The neighbours are read
-through :func:`solver.core.neighbours.neighbour`, whose CUDA variant reads the device's
+the CUDA simulator, tests/solver_tests/test_cuda_backend.py). The pair sweeps of the
+momentum and density equations are not written here: each is fused from a scheme's tuple
+of pair terms (:mod:`solver.core.pair_terms`) by :mod:`solver.backends.sweeps`, gathered
+per particle (:func:`forces_at`, :func:`continuity_at`, :func:`corrected_forces_at`; the
+CUDA backend, and the CPU's parity mode :mod:`solver.backends.cpu_gather`) or with each
+fluid pair visited once and added to both particles (:func:`forces_half_at`; the CPU,
+which so does half the pair evaluations), and the summation density likewise
+(:func:`density_at`, :func:`density_half_at`, one state formula
+:func:`store_density_and_pressure`). The two forms sum the same terms in another order:
+equal to round-off; the CPU's gathers give the simulator's bits
+(tests/solver_tests/test_pair_terms.py). The neighbours are read through
+:func:`solver.core.neighbours.neighbour`, whose CUDA variant reads the device's
 transposed list.
 
 The pair physics comes from :mod:`solver.core.physics` and :mod:`solver.core.kernels`
@@ -45,7 +49,15 @@ import numpy as np
 
 from ..core.jit import sph_function
 from ..core.kernels import kernel_shape, kernel_shape_dq
-from ..core.neighbours import neighbour
+from ..core.linalg import sym_store
+# NeighbourList and COMPLETE_SUPPORT are re-exported: the passes' record and threshold
+from ..core.neighbours import NeighbourList, neighbour  # noqa: F401
+from ..core.operators import (  # noqa: F401
+    COMPLETE_SUPPORT,
+    moment_inverse,
+    moment_pair,
+    support_complete,
+)
 from ..core.pair_terms import (
     CORRECTED,
     DELTA,
@@ -53,6 +65,7 @@ from ..core.pair_terms import (
     PAPER,
     Coefficients,
     corrected_pair_gradient,
+    pair_separation,
     separation,
 )
 from ..core.physics import (
@@ -94,16 +107,6 @@ class Particles(NamedTuple):
 
 #: Indices of the arrays in :class:`Particles` that passes write (see the module docstring).
 VELOCITY, MASS, DENSITY, PRESSURE, SOUND, PRESSURE_TERM = 1, 2, 3, 4, 5, 7
-
-
-class NeighbourList(NamedTuple):
-    """The Verlet list: ``nbr`` (read through :func:`solver.core.neighbours.neighbour`),
-    ``count`` (N,) and the domain's ``periodic`` and ``length`` (3,) for the minimum image."""
-
-    nbr: object
-    count: object
-    periodic: object
-    length: object
 
 
 class KernelTerms(NamedTuple):
@@ -372,14 +375,12 @@ def concentration_gradient_at(a, particles, kernel, neighbours, grad_c):
     if particles.kind[a] != KIND_FLUID:
         return
     position, mass, density = particles.position, particles.mass, particles.density
-    nbr, count, periodic, length = neighbours
-    support2 = 4.0 * kernel.h * kernel.h
     inv_h = 1.0 / kernel.h
     c0 = c1 = c2 = 0.0
-    for j in range(count[a]):
-        b = neighbour(nbr, a, j)
-        d0, d1, d2, r2 = separation(position, a, b, periodic, length)
-        if r2 >= support2 or r2 == 0.0:
+    for j in range(neighbours.count[a]):
+        b, inside, _, d0, d1, d2, r2 = pair_separation(a, j, particles, neighbours, kernel,
+                                                       False)
+        if not inside:
             continue
         r = math.sqrt(r2)
         g = (mass[b] / density[b] * kernel.dw_factor
@@ -485,16 +486,6 @@ class Correction(NamedTuple):
     complete: object
 
 
-#: The smallest eigenvalue of ``M_a`` (:func:`correction_matrix_at`) below which a
-#: particle's support counts as cut by a free surface: 1 inside the fluid (within a few
-#: percent on a disordered arrangement), about 0.5 on a flat surface; Marrone et al. (2010)
-#: mark the particles below 0.75 as near the surface. A higher threshold (0.9) sends
-#: interior particles of a disordered arrangement to the symmetric force, whose error there
-#: is of order p / (rho dx); the kernel sum with 0.95 did too, and with 0.8 left the second
-#: layer under a surface unstable (tests/solver_tests/test_scheme.py).
-COMPLETE_SUPPORT = 0.75
-
-
 class ShiftingGradients(NamedTuple):
     """What :func:`shifting_gradients_at` writes: ``grad_c`` (N, 3), ``grad_v`` (N, 3, 3)
     with ``grad_v[a, i, k] = d v_i / d x_k``, and ``grad_rho`` (N, 3)."""
@@ -505,112 +496,42 @@ class ShiftingGradients(NamedTuple):
 
 
 @sph_function(inline=True)
-def store_inverse_2d(c, a, m00, m01, m11):
-    """``c[a] = M^{-1}`` for the symmetric 2x2 ``M`` (rest of the 3x3 block: identity),
-    or the identity where ``det M`` is below a tenth of ``(tr M / 2)^2``: a neighbourhood
-    too sparse or one-sided to correct (free surface, a lone particle)."""
-    for i in range(3):
-        for k in range(3):
-            c[a, i, k] = 1.0 if i == k else 0.0
-    det = m00 * m11 - m01 * m01
-    scale = 0.5 * (m00 + m11)
-    if det > 0.1 * scale * scale:
-        c[a, 0, 0] = m11 / det
-        c[a, 1, 1] = m00 / det
-        c[a, 0, 1] = -m01 / det
-        c[a, 1, 0] = -m01 / det
-
-
-@sph_function(inline=True)
-def store_inverse_3d(c, a, m00, m01, m02, m11, m12, m22):
-    """``c[a] = M^{-1}`` for the symmetric 3x3 ``M``, or the identity where ``det M`` is
-    below a tenth of ``(tr M / 3)^3`` (as :func:`store_inverse_2d`)."""
-    for i in range(3):
-        for k in range(3):
-            c[a, i, k] = 1.0 if i == k else 0.0
-    c00 = m11 * m22 - m12 * m12
-    c01 = m02 * m12 - m01 * m22
-    c02 = m01 * m12 - m02 * m11
-    det = m00 * c00 + m01 * c01 + m02 * c02
-    scale = (m00 + m11 + m22) / 3.0
-    if det > 0.1 * scale * scale * scale:
-        c[a, 0, 0] = c00 / det
-        c[a, 0, 1] = c[a, 1, 0] = c01 / det
-        c[a, 0, 2] = c[a, 2, 0] = c02 / det
-        c[a, 1, 1] = (m00 * m22 - m02 * m02) / det
-        c[a, 1, 2] = c[a, 2, 1] = (m02 * m01 - m00 * m12) / det
-        c[a, 2, 2] = (m00 * m11 - m01 * m01) / det
-
-
-@sph_function(inline=True)
-def smallest_eigenvalue_2d(m00, m01, m11):
-    """The smaller eigenvalue of the symmetric 2x2 matrix ``[[m00, m01], [m01, m11]]``."""
-    return 0.5 * (m00 + m11) - math.sqrt(0.25 * (m00 - m11) * (m00 - m11) + m01 * m01)
-
-
-@sph_function(inline=True)
-def smallest_eigenvalue_3d(m00, m01, m02, m11, m12, m22):
-    """The smallest eigenvalue of a symmetric 3x3 matrix, in closed form (Smith 1961:
-    ``q + 2 p cos(phi + 2 pi / 3)`` with ``q = tr / 3``, ``p`` and ``phi`` from the
-    deviator)."""
-    off = m01 * m01 + m02 * m02 + m12 * m12
-    q = (m00 + m11 + m22) / 3.0
-    if off == 0.0:
-        return min(m00, min(m11, m22))
-    b00, b11, b22 = m00 - q, m11 - q, m22 - q
-    p = math.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * off) / 6.0)
-    det = (b00 * (b11 * b22 - m12 * m12) - m01 * (m01 * b22 - m12 * m02)
-           + m02 * (m01 * m12 - b11 * m02))
-    r = min(1.0, max(-1.0, 0.5 * det / (p * p * p)))
-    return q + 2.0 * p * math.cos(math.acos(r) / 3.0 + 2.0 * math.pi / 3.0)
-
-
-@sph_function(inline=True)
 def correction_matrix_at(a, particles, kernel, neighbours, correction):
     """The kernel-gradient correction of fluid particle ``a`` (Bonet & Lok 1999):
     ``L_a = M_a^{-1}``, ``M_a = sum_b V_b grad_a W_ab (x) x_ba``, ``V_b = m_b / rho_b``,
     over fluid and wall neighbours, so that ``sum_b V_b (f_b - f_a) L_a grad_a W_ab`` is
     exact for every linear ``f`` on any arrangement (docs/method.md §1). ``M_a`` is
-    symmetric: ``grad_a W_ab (x) x_ba = -dW/dr / r x_ab (x) x_ab``. Also whether the
-    support is complete: the smallest eigenvalue of ``M_a`` (the identity on a full
-    lattice) reaches :data:`COMPLETE_SUPPORT` (Marrone et al. 2010's free-surface test),
+    symmetric: ``grad_a W_ab (x) x_ba = -dW/dr / r x_ab (x) x_ab``; it is inverted where
+    the one validity rule of :func:`solver.core.operators.moment_inverse` holds (else
+    ``L_a`` is the identity). Also whether the support is complete: the smallest
+    eigenvalue of ``M_a`` (the identity on a full lattice) reaches
+    :data:`solver.core.operators.COMPLETE_SUPPORT` (Marrone et al. 2010's free-surface
+    test),
     and no wall particle is in it (at a wall, the extrapolated wall pressure is about the
     fluid's own, so the difference form would not hold the fluid off the wall: the
     symmetric force does, as in the paper scheme)."""
     if particles.kind[a] != KIND_FLUID:
         return
     position, mass, density = particles.position, particles.mass, particles.density
-    nbr, count, periodic, length = neighbours
     kernel_id = kernel.kernel_id
-    support2 = 4.0 * kernel.h * kernel.h
     inv_h = 1.0 / kernel.h
-    m00 = m01 = m02 = m11 = m12 = m22 = 0.0
+    m = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     near_wall = False
-    for j in range(count[a]):
-        b = neighbour(nbr, a, j)
-        d0, d1, d2, r2 = separation(position, a, b, periodic, length)
-        if r2 >= support2 or r2 == 0.0:
+    for j in range(neighbours.count[a]):
+        b, inside, _, d0, d1, d2, r2 = pair_separation(a, j, particles, neighbours, kernel,
+                                                       False)
+        if not inside:
             continue
         if particles.kind[b] == KIND_BOUNDARY:
             near_wall = True
         r = math.sqrt(r2)
         volume = mass[b] / density[b]
-        g = -volume * kernel.dw_factor * kernel_shape_dq(kernel_id, r * inv_h) / r
-        m00 += g * d0 * d0
-        m01 += g * d0 * d1
-        m02 += g * d0 * d2
-        m11 += g * d1 * d1
-        m12 += g * d1 * d2
-        m22 += g * d2 * d2
-    if position.shape[1] == 3:
-        store_inverse_3d(correction[0], a, m00, m01, m02, m11, m12, m22)
-    else:
-        store_inverse_2d(correction[0], a, m00, m01, m11)
-    if position.shape[1] == 3:
-        smallest = smallest_eigenvalue_3d(m00, m01, m02, m11, m12, m22)
-    else:
-        smallest = smallest_eigenvalue_2d(m00, m01, m11)
-    correction[1][a] = 1.0 if smallest >= COMPLETE_SUPPORT and not near_wall else 0.0
+        m = moment_pair(m, volume * kernel.dw_factor * kernel_shape_dq(kernel_id, r * inv_h)
+                        / r, d0, d1, d2)
+    dim = position.shape[1]
+    _, inverse = moment_inverse(m, dim)
+    sym_store(correction[0], a, inverse)
+    correction[1][a] = 1.0 if support_complete(m, dim) and not near_wall else 0.0
 
 
 @sph_function(inline=True)
@@ -651,19 +572,17 @@ def shifting_gradients_at(a, particles, kernel, neighbours, correction, gradient
         return
     position, velocity = particles.position, particles.velocity
     mass, density = particles.mass, particles.density
-    nbr, count, periodic, length = neighbours
     dim = position.shape[1]
-    support2 = 4.0 * kernel.h * kernel.h
     inv_h = 1.0 / kernel.h
     for i in range(3):
         gradients[0][a, i] = 0.0
         gradients[2][a, i] = 0.0
         for k in range(3):
             gradients[1][a, i, k] = 0.0
-    for j in range(count[a]):
-        b = neighbour(nbr, a, j)
-        d0, d1, d2, r2 = separation(position, a, b, periodic, length)
-        if r2 >= support2 or r2 == 0.0:
+    for j in range(neighbours.count[a]):
+        b, inside, _, d0, d1, d2, r2 = pair_separation(a, j, particles, neighbours, kernel,
+                                                       False)
+        if not inside:
             continue
         r = math.sqrt(r2)
         volume = mass[b] / density[b]

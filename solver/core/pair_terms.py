@@ -49,7 +49,9 @@ from typing import NamedTuple
 
 from .jit import sph_function
 from .kernels import kernel_value_and_slope
+from .linalg import sym_load
 from .neighbours import minimum_image, neighbour
+from .operators import corrected_kernel_gradient
 from .physics import (
     artificial_viscosity_pair,
     continuity_pair,
@@ -123,23 +125,33 @@ def separation(position, a, b, periodic, length):
 
 
 @sph_function(inline=True)
-def pair_geometry(a, j, particles, neighbours, kernel, half):
-    """The ``j``-th neighbour of ``a``: ``(b, inside, fluid_b, d0, d1, d2, r2, w, grad)``.
+def pair_separation(a, j, particles, neighbours, kernel, half):
+    """The ``j``-th neighbour of ``a``: ``(b, inside, fluid_b, d0, d1, d2, r2)``.
 
     ``inside`` is false beyond the kernel's support, for ``b = a``, and, with ``half``
     (the one-visit sweeps), for a fluid ``b < a``, whose pair is done from ``b``'s row;
-    only then are the separation (:func:`separation`) and the kernel (``W_ab =
-    w_factor f(q)``, ``grad = dW/dr / r = dw_factor / h f'(q)/q``, one evaluation of
-    :func:`solver.core.kernels.kernel_value_and_slope`, no division by ``r``) computed.
+    the separation (:func:`separation`) is computed only where that last test passes.
     ``neighbours`` is a ``NeighbourList`` (``nbr``, ``count``, ``periodic``, ``length``)
     read through :func:`solver.core.neighbours.neighbour`."""
     b = neighbour(neighbours.nbr, a, j)
     fluid_b = particles.kind[b] == KIND_FLUID
     if half and fluid_b and b < a:
-        return b, False, fluid_b, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        return b, False, fluid_b, 0.0, 0.0, 0.0, 0.0
     d0, d1, d2, r2 = separation(particles.position, a, b, neighbours.periodic,
                                 neighbours.length)
-    if r2 >= 4.0 * kernel.h * kernel.h or r2 == 0.0:
+    inside = not (r2 >= 4.0 * kernel.h * kernel.h or r2 == 0.0)
+    return b, inside, fluid_b, d0, d1, d2, r2
+
+
+@sph_function(inline=True)
+def pair_geometry(a, j, particles, neighbours, kernel, half):
+    """The ``j``-th neighbour of ``a``: ``(b, inside, fluid_b, d0, d1, d2, r2, w, grad)``,
+    :func:`pair_separation` and, inside the support only, the kernel: ``W_ab =
+    w_factor f(q)`` and ``grad = dW/dr / r = dw_factor / h f'(q)/q``, from one evaluation
+    of :func:`solver.core.kernels.kernel_value_and_slope` (no division by ``r``)."""
+    b, inside, fluid_b, d0, d1, d2, r2 = pair_separation(a, j, particles, neighbours, kernel,
+                                                         half)
+    if not inside:
         return b, False, fluid_b, d0, d1, d2, r2, 0.0, 0.0
     inv_h = 1.0 / kernel.h  # loop-invariant: hoisted out of the caller's pair loop
     f, slope = kernel_value_and_slope(kernel.kernel_id, math.sqrt(r2) * inv_h)
@@ -287,13 +299,10 @@ def antuono_diffusion_value(sa, sb, pair, c, fields):
 
 @sph_function(inline=True)
 def corrected_pair_gradient(L, a, dwdr_over_r, d0, d1, d2):
-    """``G_ab = L_a grad_a W_ab`` with ``grad_a W_ab = x_ab dW/dr / r`` (``d = x_ab``)."""
-    w0 = dwdr_over_r * d0
-    w1 = dwdr_over_r * d1
-    w2 = dwdr_over_r * d2
-    return (L[a, 0, 0] * w0 + L[a, 0, 1] * w1 + L[a, 0, 2] * w2,
-            L[a, 1, 0] * w0 + L[a, 1, 1] * w1 + L[a, 1, 2] * w2,
-            L[a, 2, 0] * w0 + L[a, 2, 1] * w1 + L[a, 2, 2] * w2)
+    """``G_ab = L_a grad_a W_ab`` with ``grad_a W_ab = x_ab dW/dr / r`` (``d = x_ab``) and
+    ``L_a`` the symmetric 3x3 block ``L[a]``
+    (:func:`solver.core.operators.corrected_kernel_gradient`)."""
+    return corrected_kernel_gradient(sym_load(L, a), dwdr_over_r, d0, d1, d2)
 
 
 @sph_function(inline=True)

@@ -145,6 +145,27 @@ def test_parity_with_cpu(simulated, case):
         assert verdict["position_error_h"] > 0.0  # float32 really ran in float32 storage
 
 
+#: The float64 cases, whose whole run the CPU's parity mode gives bit for bit (float32
+#: differs by the simulator's NumPy float32 rounding, module docstring).
+GATHER_CASES = [case for case in STEPPER_CASES if not case.endswith("float32")]
+
+
+@pytest.mark.parametrize("case", GATHER_CASES)
+def test_cpu_gather_mode_gives_the_simulator_bits(simulated, case, monkeypatch):
+    """The CPU with the device's gathers (backend "cpu-gather", solver.backends.cpu_gather)
+    runs the same operations in the same order as the simulator: every scheme's run is
+    bitwise the GPU's, steps and list builds included."""
+    import solver.runner
+
+    monkeypatch.setattr(solver.runner, "BACKENDS", (*solver.runner.BACKENDS, "cpu-gather"))
+    gpu = simulated[0][case]
+    cpu = cuda_parity.run_case(case, "cpu-gather")
+    for name in ("position", "velocity", "density", "pressure", "time"):
+        np.testing.assert_array_equal(gpu[name], cpu[name], err_msg=f"{case}: {name}")
+    assert int(gpu["steps"]) == int(cpu["steps"]) == cuda_parity.CASES[case][2]
+    assert int(gpu["list_builds"]) == int(cpu["list_builds"])
+
+
 def test_run_writes_the_same_history(simulated, tmp_path):
     """solver.run(backend="cuda"): periodic axes, laminar viscosity, shifting, frames."""
     import flowstruct

@@ -71,95 +71,21 @@ def _started_as_program() -> bool:
 if _started_as_program() and _signal.getsignal(_signal.SIGINT) is _signal.default_int_handler:
     _signal.signal(_signal.SIGINT, _interrupted_at_start_up)
 
-from . import accessor  # noqa: F401  (registers ds.flowstruct)
-from .batch import analyse_sweep, reduce_histories, run_sweep, variance_trend
-from .eulerian import (
-    classify_flow,
-    classify_topology,
-    delta_zero_curve,
-    invariants,
-    lambda2,
-    okubo_weiss,
-    q_criterion,
-    qr_moments,
-    qr_pdf,
-    swirling_strength,
-    trapping_region,
-    vorticity,
-)
-from .export import export_vtk, write_xdmf
-from .gradients import normalise_vgt, smooth_vgt, velocity_gradient, velocity_gradient_at
-from .io import HistoryFormatError, from_arrays, open_history, write_history
-from .io.readers import IncompleteOutputError, open_dualsphysics, open_pysph, open_vtk_xml
-from .lagrangian import (  # noqa: F401  (the modules ftle and analytic_flows, as before)
-    advect,
-    analytic_flows,
-    double_gyre,
-    ftle,
-    ftle_field,
-    ftle_from_flow_map,
-    group_invariants,
-    group_vgt,
-    lavd,
-    lavd_eddies,
-    linear_flow,
-    make_pairs,
-    pair_ftle,
-    pair_separation,
-    relative_dispersion,
-)
-from .plot import lagrangian as plot_lagrangian  # noqa: F401  (the module's old name)
-from .structures import (
-    label_structures,
-    pick_core,
-    structure_properties,
-    track_structures,
-    write_structures,
-)
+# The public names are declared where they are defined (flowstruct.api.public); importing
+# the parts declares them, and __all__, this namespace, the accessor and export-vtk's
+# derived fields are made from those declarations.
+from . import api, io, gradients  # noqa: E402
 
-__all__ = [
-    "HistoryFormatError",
-    "IncompleteOutputError",
-    "advect",
-    "analyse_sweep",
-    "classify_flow",
-    "classify_topology",
-    "delta_zero_curve",
-    "double_gyre",
-    "export_vtk",
-    "from_arrays",
-    "ftle_field",
-    "ftle_from_flow_map",
-    "group_invariants",
-    "group_vgt",
-    "invariants",
-    "lambda2",
-    "linear_flow",
-    "make_pairs",
-    "normalise_vgt",
-    "okubo_weiss",
-    "open_dualsphysics",
-    "open_history",
-    "open_pysph",
-    "open_vtk_xml",
-    "pair_ftle",
-    "pair_separation",
-    "pick_core",
-    "q_criterion",
-    "qr_moments",
-    "qr_pdf",
-    "reduce_histories",
-    "relative_dispersion",
-    "run_sweep",
-    "smooth_vgt",
-    "swirling_strength",
-    "trapping_region",
-    "variance_trend",
-    "velocity_gradient",
-    "velocity_gradient_at",
-    "vorticity",
-    "write_history",
-    "write_xdmf",
-]
-__all__ += ["label_structures", "lavd", "lavd_eddies", "structure_properties",
-            "track_structures", "write_structures"]
+# flowstruct.gradients' declarations, here until its modules make them with @public.
+api.public(gradients.velocity_gradient, accessor="dataset", fields=("vgt_valid",))
+api.public(gradients.smooth_vgt, accessor="after")
+api.public(gradients.normalise_vgt)
+api.public(gradients.velocity_gradient_at, accessor="after")
+
+from . import batch, eulerian, export, lagrangian, plot, structures  # noqa: E402,F401
+from . import accessor  # noqa: E402,F401  (registers ds.flowstruct, from the declarations)
+from .lagrangian import analytic_flows, ftle  # noqa: E402,F401  (modules, as before)
+from .plot import lagrangian as plot_lagrangian  # noqa: E402,F401  (the module's old name)
+
+globals().update(api.objects())
+__all__ = sorted(api.names())

@@ -20,8 +20,8 @@ from .analyse_pass import Chain, one_pass
 from .reduce import write_netcdf
 from ..io.checks import (check_analysis, check_bins, contained, refuse_overwrite, safe_name,
                          save_figure)
-from ..io.history import open_history
-from ..eulerian.pdf import _is_auto
+from ..io import open_history
+from ..eulerian.pdf import is_auto
 
 
 def analyse_history(path, out_dir, *, eps_A=0.5, method="corrected", frame=-1,
@@ -65,7 +65,7 @@ def analyse_history(path, out_dir, *, eps_A=0.5, method="corrected", frame=-1,
         is created if missing.
     """
     check_analysis([eps_A], 1, method)
-    if not _is_auto(bins):
+    if not is_auto(bins):
         check_bins(bins)
     out_dir = Path(out_dir)
     stem = safe_name(Path(path).stem, default="history")

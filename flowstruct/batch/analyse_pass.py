@@ -22,22 +22,18 @@ import xarray as xr
 
 from solver.core.progress import progress_bar
 
-from .reduce import _merge
 from ..io.checks import no_usable_data
 from ..io.classes_file import ClassesFile, listed_particles
 from ..eulerian.classify import classify_flow
 from ..eulerian.invariants import invariants
 from ..eulerian.pdf import (
     AUTO_BINS_RULE,
-    FINE_BINS,
-    Q_RANGE,
-    R_RANGE,
-    _counts,
-    _edges,
-    _is_auto,
     auto_bins,
     coarsen_counts,
+    merge_partials,
     pdf_from_counts,
+    qr_bins,
+    qr_partial,
 )
 from ..gradients import normalise_vgt, smooth_vgt, velocity_gradient
 
@@ -70,32 +66,20 @@ class QRSums:
     so the result equals ``qr_pdf`` and ``qr_moments`` over ``("time", "particle")``."""
 
     def __init__(self, bins):
-        self.auto = _is_auto(bins)
-        qb, rb = ((FINE_BINS, FINE_BINS) if self.auto
-                  else (bins, bins) if isinstance(bins, (int, np.integer)) else bins)
-        self.q_edges, self.q_clip = _edges(qb, None, Q_RANGE, "Q", "1")
-        self.r_edges, self.r_clip = _edges(rb, None, R_RANGE, "R", "1")
-        shape = (1, len(self.q_edges) - 1, len(self.r_edges) - 1)
-        self.total = {"counts": np.zeros(shape, np.int64), "moments": np.zeros((5, 1)),
-                      "frames": 0}
+        self.bins = qr_bins(bins)
+        shape = (len(self.bins.q_edges) - 1, len(self.bins.r_edges) - 1)
+        self.total = {"counts": np.zeros(shape, np.int64), "moments": np.zeros(5)}
 
     def add(self, q, r):
-        """One frame's ``Q`` and ``R`` (flat; NaN where undefined)."""
-        q, r = np.asarray(q, np.float64).ravel(), np.asarray(r, np.float64).ravel()
-        counts = _counts(q, r, self.q_edges, self.r_edges, self.q_clip, self.r_clip, 1)
-        ok = np.isfinite(q) & np.isfinite(r)  # zero tensors, absent particles
-        q, r = q[ok], r[ok]
-        moments = np.zeros((5, 1))
-        if q.size:
-            qm, rm = q.mean(), r.mean()
-            moments[:, 0] = (q.size, qm, ((q - qm) ** 2).sum(), rm, ((r - rm) ** 2).sum())
-        self.total = _merge(self.total, {"counts": counts, "moments": moments, "frames": 1})
+        """One frame's ``Q`` and ``R`` (NaN where undefined)."""
+        part = qr_partial(q, r, self.bins)
+        self.total = merge_partials(self.total, part)
 
     def dataset(self):
         """The PDF file's Dataset: ``qr_pdf``, ``qr_counts``, the moments and the edges."""
-        counts, q_edges, r_edges = self.total["counts"][0], self.q_edges, self.r_edges
+        counts, q_edges, r_edges = self.total["counts"], self.bins.q_edges, self.bins.r_edges
         attrs = {}
-        if self.auto:
+        if self.bins.auto:
             counts, q_edges, r_edges = coarsen_counts(counts, q_edges, r_edges,
                                                       auto_bins(int(counts.sum())))
             attrs["bins_rule"] = AUTO_BINS_RULE
@@ -106,7 +90,7 @@ class QRSums:
         out["qr_counts"] = da.assign_coords(pdf.coords).assign_attrs(
             long_name="joint histogram counts of the normalised invariants Q, R",
             units="1")
-        out.update(_moments(self.total["moments"][:, 0]))
+        out.update(_moments(self.total["moments"]))
         out["Q_edges"] = ("Q_edge", q_edges, {"long_name": "Q bin edges", "units": "1"})
         out["R_edges"] = ("R_edge", r_edges, {"long_name": "R bin edges", "units": "1"})
         return out, pdf

@@ -38,35 +38,18 @@ from solver.core import limits
 from solver.core.output_guard import atomic_output, check_outputs
 
 from ..io.checks import check_analysis, check_bins
-from ..io.history import HistoryFormatError, open_history
+from ..io import HistoryFormatError, open_history
 from ..eulerian.pdf import (
     AUTO_BINS_RULE,
-    FINE_BINS,
-    Q_RANGE,
-    R_RANGE,
-    _counts,
-    _edges,
-    _is_auto,
+    QRBins,
     auto_bins,
     coarsen_counts,
+    is_auto,
+    merge_partials,
+    qr_bins,
+    qr_partial,
 )
-
-#: Moment partials of one (frame, eps_A): count, mean and sum of squared deviations.
-_MOMENT_FIELDS = ("n", "Q_mean", "Q_m2", "R_mean", "R_m2")
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class _Bins:
-    """The Q-R histogram's edges, and whether samples outside are clipped into the end
-    bins (:func:`flowstruct.eulerian.pdf._edges`); ``auto``: the fine grid of ``bins="auto"``,
-    merged at the end (:func:`_coarsened`)."""
-
-    q_edges: np.ndarray
-    r_edges: np.ndarray
-    q_clip: bool
-    r_clip: bool
-    auto: bool = False
-
+from ..api import public
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class _Chain:
@@ -75,7 +58,7 @@ class _Chain:
     eps_A: tuple
     method: str
     iterations: int
-    bins: _Bins
+    bins: QRBins
     numba_threads: int | None = None
 
 
@@ -116,20 +99,10 @@ def _frame_partial_unchecked(path, frame, chain):
         numba.set_num_threads(int(chain.numba_threads))
     one = _read_frame(path, frame)
     A = velocity_gradient(one, method=chain.method)
-    bins = chain.bins
-    nq, nr = len(bins.q_edges) - 1, len(bins.r_edges) - 1
-    counts = np.zeros((len(chain.eps_A), nq, nr), dtype=np.int64)
-    moments = np.zeros((len(_MOMENT_FIELDS), len(chain.eps_A)))
-    for k, eps in enumerate(chain.eps_A):
-        q, r = _normalised_qr(A, one, eps, chain.iterations)
-        counts[k] = _counts(q, r, bins.q_edges, bins.r_edges, bins.q_clip, bins.r_clip, 1)
-        ok = np.isfinite(q) & np.isfinite(r)  # zero tensors, walls, absent particles
-        q, r = q[ok], r[ok]
-        n = q.size
-        if n:
-            qm, rm = q.mean(), r.mean()
-            moments[:, k] = (n, qm, ((q - qm) ** 2).sum(), rm, ((r - rm) ** 2).sum())
-    return {"counts": counts, "moments": moments, "frames": 1}
+    parts = [qr_partial(*_normalised_qr(A, one, eps, chain.iterations), chain.bins)
+             for eps in chain.eps_A]
+    return {"counts": np.stack([p["counts"] for p in parts]),
+            "moments": np.stack([p["moments"] for p in parts], axis=1), "frames": 1}
 
 
 def _normalised_qr(A, one, eps, iterations):
@@ -164,7 +137,7 @@ def _read_frame(path, frame):
     from solver.core import layout
     from solver.core.netcdf_lock import NETCDF_LOCK
 
-    from ..io.history import from_arrays
+    from ..io import from_arrays
 
     # netCDF-C and HDF5 are not thread-safe: hold xarray's own lock for them, so that
     # the threads of a scheduler (or of xarray elsewhere in the process) take turns.
@@ -219,25 +192,10 @@ def _damaged(nc, path, frame, error):
                               "or a truncated file)")
 
 
-def _merge(a, b):
-    """Merge two partial reductions: counts add, moments by Chan et al.'s pairwise update."""
-    na, nb = a["moments"][0], b["moments"][0]
-    n = na + nb
-    safe = np.where(n > 0, n, 1.0)
-    out = np.empty_like(a["moments"])
-    out[0] = n
-    for mean, m2 in ((1, 2), (3, 4)):
-        delta = b["moments"][mean] - a["moments"][mean]
-        out[mean] = a["moments"][mean] + delta * nb / safe
-        out[m2] = a["moments"][m2] + b["moments"][m2] + delta * delta * na * nb / safe
-    return {"counts": a["counts"] + b["counts"], "moments": out,
-            "frames": a["frames"] + b["frames"]}
-
-
 def _merge_many(*parts):
     out = parts[0]
     for p in parts[1:]:
-        out = _merge(out, p)
+        out = merge_partials(out, p)
     return out
 
 
@@ -332,20 +290,6 @@ def _inspect(path, frames, time_range):
     return info
 
 
-def _bin_edges(bins, range):
-    auto = _is_auto(bins)
-    if auto:
-        bins = FINE_BINS
-    qbins, rbins = (bins, bins) if isinstance(bins, (int, np.integer)) else bins
-    qrange, rrange = (None, None) if range is None else range
-    q_edges, q_clip = _edges(qbins, qrange, Q_RANGE, "Q", "1")
-    r_edges, r_clip = _edges(rbins, rrange, R_RANGE, "R", "1")
-    for name, e in (("Q", q_edges), ("R", r_edges)):
-        if e.ndim != 1 or e.size < 2 or not np.all(np.diff(e) > 0):
-            raise ValueError(f"bins for {name}: need increasing edges (at least 2), got {e}")
-    return _Bins(q_edges, r_edges, q_clip, r_clip, auto)
-
-
 def _coarsened(results, chain):
     """``bins="auto"``: the fine-grid counts of every run merged into
     :func:`flowstruct.eulerian.pdf.auto_bins` of the fewest samples of a (run, eps_A) PDF, the
@@ -357,13 +301,14 @@ def _coarsened(results, chain):
         counts, q_edges, r_edges = coarsen_counts(res["counts"], chain.bins.q_edges,
                                                   chain.bins.r_edges, k)
         out.append({**res, "counts": counts})
-    bins = _Bins(q_edges, r_edges, chain.bins.q_clip, chain.bins.r_clip)
+    bins = QRBins(q_edges, r_edges, chain.bins.q_clip, chain.bins.r_clip)
     return out, dataclasses.replace(chain, bins=bins)
 
 
 # -- the reduction --------------------------------------------------------------------------
 
 
+@public
 def reduce_histories(paths, eps_A=(0.0, 0.25, 0.5), *, method="corrected", frames=None,
                      time_range=None, bins=100, range=None, iterations=1, client=None,
                      progress=True, numba_threads=None, num_workers=None):
@@ -435,9 +380,9 @@ def reduce_histories(paths, eps_A=(0.0, 0.25, 0.5), *, method="corrected", frame
     if not paths:
         raise ValueError("no history given")
     eps = check_analysis(eps_A, iterations, method)
-    if not _is_auto(bins):
+    if not is_auto(bins):
         check_bins(bins)
-    chain = _Chain(eps, method, int(iterations), _bin_edges(bins, range), numba_threads)
+    chain = _Chain(eps, method, int(iterations), qr_bins(bins, range), numba_threads)
     infos = [_inspect(p, frames, time_range) for p in paths]
 
     task = dask.delayed(_frame_partial, pure=True)

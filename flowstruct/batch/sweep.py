@@ -31,7 +31,8 @@ import xarray as xr
 
 from .reduce import close_client, make_client, reduce_histories
 from ..io.checks import refuse_overwrite, save_figure
-from ..io.history import HistoryFormatError
+from ..io import HistoryFormatError
+from ..api import public
 
 #: Run facts kept per sweep point (from :class:`solver.RunSummary`).
 _RUN_FIELDS = ("status", "steps", "frames", "simulated_time", "wall_seconds",
@@ -130,6 +131,7 @@ def _run_one(scene, out, threads, labels, overwrite=True):
     return result
 
 
+@public
 def run_sweep(scene, params, out_dir, *, overrides=None, client=None, scheduler_address=None,
               n_workers=None, threads_per_worker=1, memory_limit="auto", progress=True,
               overwrite=True, outputs=()):
@@ -328,7 +330,7 @@ def _paths_by_point(runs, dim, by):
         values = np.asarray([k for k, _ in items])
         return [name], {name: values}, [os.fspath(p) for _, p in items], {name: {}}, {}
     # A sequence of paths: the coordinate from each file's attribute ``by``.
-    from ..io.history import open_history
+    from ..io import open_history
 
     paths = [os.fspath(p) for p in ([runs] if isinstance(runs, (str, os.PathLike)) else runs)]
     values = []
@@ -350,6 +352,7 @@ def _paths_by_point(runs, dim, by):
             {name: {"long_name": f"history attribute {by}"}}, {})
 
 
+@public
 def analyse_sweep(runs, eps_A=(0.0, 0.25, 0.5), *, dim=None, by="alpha", client=None,
                   **reduce_kwargs):
     """Reduce a sweep's histories over ``eps_A`` to one Dataset with the parameters as dims.
@@ -397,6 +400,7 @@ def analyse_sweep(runs, eps_A=(0.0, 0.25, 0.5), *, dim=None, by="alpha", client=
     return red
 
 
+@public
 def variance_trend(ds, var="R_var", param="alpha", eps_dim="eps_A"):
     """Does ``var`` fall as ``eps_A`` grows, and as ``param`` grows (Fig. 7's trend)?
 

@@ -68,7 +68,8 @@ def build_parser() -> argparse.ArgumentParser:
     for name, help_text in SOLVER_COMMANDS.items():  # listed here, parsed by solver.main
         sub.add_parser(name, help=help_text, add_help=False)
     for name, module, help_text in ANALYSIS_COMMANDS:
-        p = sub.add_parser(name, help=help_text)
+        p = sub.add_parser(name, help=help_text,
+                           description=getattr(module, "DESCRIPTION", None))
         module.add_arguments(p)
         p.set_defaults(func=module.command)
     return parser

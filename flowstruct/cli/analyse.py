@@ -6,16 +6,14 @@ from __future__ import annotations
 import argparse
 
 from .inputs import add_input_arguments
+from .options import add_output_arguments, add_progress_argument, add_vgt_arguments
 
 
 def add_arguments(parser) -> None:
     """The command-line arguments of ``flowstruct analyse``."""
     add_input_arguments(parser)  # any format, --format, --reader-option (.inputs)
-    parser.add_argument("--out-dir", required=True, metavar="DIR")
-    parser.add_argument("--eps-A", type=float, default=0.5, dest="eps_A",
-                        help="VGT smoothing coefficient of eq. 28 (default 0.5)")
-    parser.add_argument("--method", choices=["corrected", "sph"], default="corrected",
-                        help="VGT estimate (default: corrected)")
+    add_output_arguments(parser, "DIR", "the folder of the outputs", flag="--out-dir")
+    add_vgt_arguments(parser)
     parser.add_argument("--frame", type=int, default=-1,
                         help="frame shown in the class figure (default: the last; -N to "
                              "N - 1 for a history of N frames, checked before any work)")
@@ -25,12 +23,8 @@ def add_arguments(parser) -> None:
                              "the bin count follows the sample count, "
                              "flowstruct.eulerian.pdf.auto_bins)")
     parser.add_argument("--no-figures", action="store_true")
-    parser.add_argument("--no-progress", action="store_true",
-                        help="no progress bar (by default one on stderr: a bar on a "
-                             "terminal, a line every 10%% or 30 s in a log)")
-    parser.add_argument("--overwrite", action="store_true",
-                        help="replace outputs that exist (without it they are refused "
-                             "before any work)")
+    add_progress_argument(parser, "no progress bar (by default one on stderr: a bar on a "
+                                  "terminal, a line every 10%% or 30 s in a log)")
 
 
 def _bins_value(text):

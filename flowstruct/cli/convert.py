@@ -4,23 +4,23 @@ CF-1.11 particle history with the solver's layout (:mod:`flowstruct.io.convert`)
 from __future__ import annotations
 
 from .inputs import add_input_arguments
+from .options import add_output_arguments, add_progress_argument
+
+
+#: The command's description in its ``--help``.
+DESCRIPTION = (
+    "Write any particle output that flowstruct reads (PySPH, DualSPHysics, VTK XML "
+    "series, a history) as a CF-1.11 particle history (data_schema.md), keeping the "
+    "source's run parameters as attributes.")
 
 
 def add_arguments(parser) -> None:
     """The command-line arguments of ``flowstruct convert``."""
-    parser.description = (
-        "Write any particle output that flowstruct reads (PySPH, DualSPHysics, VTK XML "
-        "series, a history) as a CF-1.11 particle history (data_schema.md), keeping the "
-        "source's run parameters as attributes.")
     add_input_arguments(parser, "inputs", nargs="+", what="the output of one run")
-    parser.add_argument("--out", required=True, metavar="FILE.nc",
-                        help="the history to write (netCDF)")
-    parser.add_argument("--overwrite", action="store_true",
-                        help="replace --out if it exists (without it, it is refused)")
+    add_output_arguments(parser, "FILE.nc", "the history to write (netCDF)", replaced="--out")
     parser.add_argument("--compression", choices=["zlib", "zstd", "none"], default="zlib",
                         help="the history's compression filter (default zlib, as the solver's)")
-    parser.add_argument("--no-progress", action="store_true",
-                        help="no progress (by default: the frames written, on stderr)")
+    add_progress_argument(parser, "no progress (by default: the frames written, on stderr)")
 
 
 def command(args) -> int:
@@ -30,7 +30,7 @@ def command(args) -> int:
 
     from ..io.checks import refuse_overwrite
     from ..io.convert import write_history
-    from ..io.history import open_history
+    from ..io import open_history
 
     spec = args.inputs[0] if len(args.inputs) == 1 else args.inputs
     refuse_overwrite([args.out], _existing(args.inputs), overwrite=args.overwrite)

@@ -7,26 +7,23 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..export.vtk import (DEFAULT_FIELDS, DERIVED_FIELDS, PLAIN_FIELDS, cli_fields, export_vtk,
-                   output_names, static_mask, write_xdmf)
+                          output_names, static_mask, write_xdmf)
 from .inputs import add_input_arguments
+from .options import add_output_arguments, add_progress_argument, add_vgt_arguments
 
 
 def add_arguments(parser) -> None:
     """The command-line arguments of ``flowstruct export-vtk``."""
     add_input_arguments(parser)  # any format, --format, --reader-option (.inputs)
-    parser.add_argument("--out", required=True, metavar="DIR",
-                        help="output directory (gets <stem>_NNNN.vtu, <stem>_walls.vtu and "
-                             "<stem>.pvd)")
+    add_output_arguments(parser, "DIR", "output directory (gets <stem>_NNNN.vtu, "
+                         "<stem>_walls.vtu and <stem>.pvd)", replaced="files")
     known = ",".join(PLAIN_FIELDS + DERIVED_FIELDS)
     parser.add_argument("--fields", default=None,
                         help=f"comma-separated point data added to the defaults "
                              f"({','.join(DEFAULT_FIELDS)}), from {known}")
     parser.add_argument("--only-fields", default=None, dest="only_fields",
                         help="comma-separated point data written instead of the defaults")
-    parser.add_argument("--eps-A", type=float, default=0.5, dest="eps_A",
-                        help="VGT smoothing coefficient of eq. 28 (default 0.5)")
-    parser.add_argument("--method", choices=["corrected", "sph"], default="corrected",
-                        help="VGT estimate (default: corrected)")
+    add_vgt_arguments(parser)
     parser.add_argument("--walls-in-frames", action="store_true", dest="walls_in_frames",
                         help="write the static walls in every frame's file, with each "
                              "frame's density and pressure (default: once, <stem>_walls.vtu)")
@@ -36,10 +33,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--vtkhdf", action="store_true",
                         help="also write DIR/<stem>.vtkhdf, the same fields as one VTKHDF "
                              "time-series file (ParaView 5.12 or later)")
-    parser.add_argument("--no-progress", action="store_true")
-    parser.add_argument("--overwrite", action="store_true",
-                        help="replace files that exist (without it they are refused before "
-                             "any is written)")
+    add_progress_argument(parser)
 
 
 def command(args) -> int:
@@ -50,7 +44,7 @@ def command(args) -> int:
     from solver.core.output_guard import check_folder
 
     from ..io.checks import check_analysis, refuse_overwrite, safe_name
-    from ..io.history import open_history
+    from ..io import open_history
 
     fields = cli_fields(args.fields, args.only_fields)
     check_analysis([args.eps_A], 1, args.method)

@@ -108,7 +108,7 @@ def _nothing():
 def _with_option_hint(err):
     """A reader's "pass kernel=..." / "give spacing=..." with the command line's way to
     give it; other errors as they are."""
-    from ..io.history import HistoryFormatError
+    from ..io import HistoryFormatError
 
     text = str(err)
     if not (type(err) is ValueError or isinstance(err, HistoryFormatError)) \
@@ -133,7 +133,7 @@ def _converted(args, options):
     conversion, in a temporary folder beside ``--out`` (removed afterwards)."""
     from ..io.checks import safe_name
     from ..io.convert import write_history
-    from ..io.history import open_history
+    from ..io import open_history
     from ..io.readers.detect import detect
 
     folder = Path(args.out).resolve().parent / f".flowstruct-inputs-{os.getpid()}"

@@ -1,5 +1,6 @@
-"""Options shared by ``flowstruct pdf`` and ``flowstruct sweep``: the reduction's
-(eps_A, VGT method, frames, bins) and the dask.distributed cluster's.
+"""Options shared by the commands: the output and ``--overwrite``, ``--no-progress``, the
+VGT's ``--eps-A`` and ``--method``; for ``flowstruct pdf`` and ``flowstruct sweep`` the
+reduction's (eps_A, VGT method, frames, bins) and the dask.distributed cluster's.
 
 Every count has its bound in :data:`solver.core.limits.LIMITS` (stated in ``--help``),
 checked by :func:`check_counts`, which :func:`flowstruct.cli.main` calls on every command's
@@ -13,6 +14,34 @@ from solver.core.limits import bound_text
 from ..batch.reduce import make_client, parse_frames
 from ..io.checks import check_analysis, check_bins, check_eps_count, check_iterations
 from ..eulerian.pdf import Q_RANGE, R_RANGE
+
+
+def add_output_arguments(parser, metavar, help, *, flag="--out", replaced="the outputs"):
+    """The required output ``flag`` (``--out`` or ``--out-dir``) and ``--overwrite``
+    (``replaced``: what it replaces, in its help)."""
+    parser.add_argument(flag, required=True, metavar=metavar, help=help)
+    parser.add_argument("--overwrite", action="store_true",
+                        help=f"replace {replaced} if they exist (without it they are refused "
+                             "before any work)")
+
+
+def add_progress_argument(parser, help="no progress bar") -> None:
+    """``--no-progress``."""
+    parser.add_argument("--no-progress", action="store_true", help=help)
+
+
+def add_method_argument(parser) -> None:
+    """``--method``: the VGT estimate (:func:`flowstruct.velocity_gradient`)."""
+    parser.add_argument("--method", choices=["corrected", "sph"], default="corrected",
+                        help="VGT estimate (default: corrected)")
+
+
+def add_vgt_arguments(parser) -> None:
+    """One ``--eps-A`` (eq. 28) and ``--method``, for the commands that analyse one
+    history (``analyse``, ``structures``, ``export-vtk``)."""
+    parser.add_argument("--eps-A", type=float, default=0.5, dest="eps_A",
+                        help="VGT smoothing coefficient of eq. 28 (default 0.5)")
+    add_method_argument(parser)
 
 
 def add_cluster_arguments(parser) -> None:
@@ -37,8 +66,7 @@ def add_analysis_arguments(parser) -> None:
                         default=[0.0, 0.25, 0.5], metavar="EPS",
                         help="VGT smoothing coefficients of eq. 28 (default: 0 0.25 0.5; "
                              f"{bound_text('--eps-A')} values)")
-    parser.add_argument("--method", choices=["corrected", "sph"], default="corrected",
-                        help="VGT estimate (default: corrected)")
+    add_method_argument(parser)
     parser.add_argument("--iterations", type=int, default=1,
                         help=f"smoothing passes (default 1, {bound_text('--iterations')})")
     parser.add_argument("--frames", metavar="SPEC",
@@ -54,7 +82,7 @@ def add_analysis_arguments(parser) -> None:
                         help=f"Q range (default {Q_RANGE[0]:g} {Q_RANGE[1]:g})")
     parser.add_argument("--r-range", type=float, nargs=2, metavar=("LO", "HI"),
                         help=f"R range (default {R_RANGE[0]:g} {R_RANGE[1]:g})")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_progress_argument(parser)
 
 
 def analysis_options(args) -> dict:

@@ -9,23 +9,24 @@ from .inputs import add_input_arguments
 from .options import (
     add_analysis_arguments,
     add_cluster_arguments,
+    add_output_arguments,
     analysis_options,
     client_from_args,
 )
 
 
+#: The command's description in its ``--help``.
+DESCRIPTION = (
+    "Reduce particle histories to Q-R joint PDFs of the normalised VGT and their "
+    "moments (variance of R: Fig. 7), one per history and eps_A, frame by frame in "
+    "bounded memory.")
+
+
 def add_arguments(parser) -> None:
     """The command-line arguments of ``flowstruct pdf``."""
-    parser.description = (
-        "Reduce particle histories to Q-R joint PDFs of the normalised VGT and their "
-        "moments (variance of R: Fig. 7), one per history and eps_A, frame by frame in "
-        "bounded memory.")
     add_input_arguments(parser, "files", nargs="+", what="3D particle histories")
-    parser.add_argument("--out", required=True, metavar="PDF.nc",
-                        help="the reduced Dataset to write (netCDF)")
-    parser.add_argument("--overwrite", action="store_true",
-                        help="replace PDF.nc if it exists (without it it is refused "
-                             "before any work)")
+    add_output_arguments(parser, "PDF.nc", "the reduced Dataset to write (netCDF)",
+                         replaced="PDF.nc")
     add_analysis_arguments(parser)
     add_cluster_arguments(parser)
 

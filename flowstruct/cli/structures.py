@@ -5,6 +5,7 @@ of a history, labelled, measured and tracked (:func:`flowstruct.write_structures
 from __future__ import annotations
 
 from .inputs import add_input_arguments
+from .options import add_output_arguments, add_progress_argument, add_vgt_arguments
 
 
 def add_arguments(parser) -> None:
@@ -12,16 +13,14 @@ def add_arguments(parser) -> None:
     from solver.core.limits import bound_text
 
     add_input_arguments(parser)  # any format, --format, --reader-option (.inputs)
-    parser.add_argument("--out", required=True, metavar="FILE.nc",
-                        help="the labels, properties and tracks to write (netCDF, CF-style); "
-                             "the figure goes beside it as FILE.png")
+    add_output_arguments(parser, "FILE.nc",
+                         "the labels, properties and tracks to write (netCDF, CF-style); "
+                         "the figure goes beside it as FILE.png",
+                         replaced="FILE.nc and FILE.png")
     parser.add_argument("--kind", default="rotation",
                         help="'rotation', 'strain', or a Fig. 9 / Table I class name "
                              "(default: rotation)")
-    parser.add_argument("--eps-A", type=float, default=0.5, dest="eps_A",
-                        help="VGT smoothing coefficient of eq. 28 (default 0.5)")
-    parser.add_argument("--method", choices=["corrected", "sph"], default="corrected",
-                        help="VGT estimate (default: corrected)")
+    add_vgt_arguments(parser)
     parser.add_argument("--min-particles", type=int, default=None,
                         help="smallest structure kept (default: 8 in 2D, 27 in 3D; "
                              f"{bound_text('--min-particles')})")
@@ -29,11 +28,7 @@ def add_arguments(parser) -> None:
                         help="overlap fraction that links structures of consecutive frames "
                              "(shared / smaller; default 0.5)")
     parser.add_argument("--no-figure", action="store_true")
-    parser.add_argument("--overwrite", action="store_true",
-                        help="replace FILE.nc and FILE.png if they exist (without it they "
-                             "are refused before any work)")
-    parser.add_argument("--no-progress", action="store_true",
-                        help="no progress (by default: the frames labelled, on stderr)")
+    add_progress_argument(parser, "no progress (by default: the frames labelled, on stderr)")
 
 
 def command(args) -> int:

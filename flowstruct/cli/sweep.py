@@ -13,7 +13,7 @@ from solver.core.output_guard import OutputRefused
 
 from ..batch.reduce import (FrameReductionError, close_client, make_client, summary_table,
                             write_netcdf)
-from ..io.history import HistoryFormatError
+from ..io import HistoryFormatError
 from ..batch.sweep import (
     analyse_sweep,
     check_sweep,
@@ -25,15 +25,18 @@ from ..batch.sweep import (
 from .options import add_analysis_arguments, add_cluster_arguments, analysis_options
 
 
+#: The command's description in its ``--help``.
+DESCRIPTION = (
+    "Run a scene for every value of one or more scene parameters in parallel "
+    "(dask.distributed: a local cluster of processes, or --scheduler), then reduce the "
+    "histories to Q-R PDFs and moments over eps_A (Figs. 6-7). Writes the histories, "
+    "DIR/sweep.nc and the figures.")
+
+
 def add_arguments(parser) -> None:
     """The command-line arguments of ``flowstruct sweep``."""
     from solver.core.limits import bound_text
 
-    parser.description = (
-        "Run a scene for every value of one or more scene parameters in parallel "
-        "(dask.distributed: a local cluster of processes, or --scheduler), then reduce the "
-        "histories to Q-R PDFs and moments over eps_A (Figs. 6-7). Writes the histories, "
-        "DIR/sweep.nc and the figures.")
     parser.add_argument("scene", help="a bundled scene name or a path to a .toml")
     parser.add_argument("--param", action="append", required=True, metavar="KEY=V1,V2,...",
                         help="a scene parameter and its values, e.g. "

@@ -7,12 +7,8 @@
 - :mod:`~flowstruct.eulerian.pdf`: Q-R joint PDFs and moments (Figs. 4-7).
 """
 
-from . import criteria
-from .classify import classify_flow, classify_topology, trapping_region
-from .criteria import lambda2, okubo_weiss, q_criterion, swirling_strength, vorticity
-from .invariants import invariants
-from .pdf import delta_zero_curve, qr_moments, qr_pdf
+from .. import api
+from . import classify, criteria, invariants, pdf  # noqa: F401  (declare the names)
 
-__all__ = ["classify_flow", "classify_topology", "delta_zero_curve", "invariants", "lambda2",
-           "okubo_weiss", "q_criterion", "qr_moments", "qr_pdf", "swirling_strength",
-           "trapping_region", "vorticity"]
+globals().update(api.objects(__name__))
+__all__ = api.names(__name__)

@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
+from ..api import public
+
 UNDEFINED = -1
 NEITHER = 0
 ROTATION = 1
@@ -60,6 +62,7 @@ def _defined(inv):
     return ok
 
 
+@public(accessor="invariants", fields=("class",))
 def classify_flow(inv):
     """Fig. 9's classes: rotation dominated, strain dominated, neither.
 
@@ -98,6 +101,7 @@ def classify_flow(inv):
     return out.rename("flow_class")
 
 
+@public(accessor="invariants")
 def classify_topology(inv):
     """Topology sectors from the invariants: Table I (3D) or Fig. 1 (2D).
 
@@ -149,6 +153,7 @@ def classify_topology(inv):
     return _flag(codes, _defined(inv), meanings, name).rename("topology")
 
 
+@public(accessor="invariants")
 def trapping_region(inv):
     """Okubo's trapping region (eq. 10): where every eigenvalue of A has a negative real part.
 

@@ -48,6 +48,7 @@ import numpy as np
 import xarray as xr
 
 from .invariants import invariants
+from ..api import public
 
 _SHARED_SECTIONS = """
 Parameters
@@ -104,6 +105,7 @@ def _named(da, name, long_name, units, **attrs):
     return da
 
 
+@public(accessor="tensor", fields=("vorticity",))
 @_takes_vgt("``vorticity``; dims of ``A`` without ``i``, ``j`` (plus ``space`` in 3D); "
             "units ``s-1`` for a VGT in ``s-1``.")
 def vorticity(A):
@@ -138,6 +140,7 @@ def vorticity(A):
     return _named(omega, "vorticity", "vorticity vector curl v", _units(A, 1))
 
 
+@public(accessor="tensor")
 @_takes_vgt("``q_criterion`` in ``s-2`` (for ``A`` in ``s-1``).")
 def q_criterion(A):
     """Hunt, Wray & Moin's (1988) Q criterion, ``Q = (|W|^2 - |S|^2) / 2``.
@@ -180,6 +183,7 @@ def _lambda2_kernel(a):
     return np.where(finite, out, np.nan)
 
 
+@public(accessor="tensor")
 @_takes_vgt("``lambda2`` in ``s-2`` (for ``A`` in ``s-1``).")
 def lambda2(A):
     """Jeong & Hussain's (1995) lambda2: the middle eigenvalue of ``S^2 + W^2``.
@@ -210,6 +214,7 @@ def lambda2(A):
                   _units(A, 2))
 
 
+@public(accessor="tensor")
 @_takes_vgt("``swirling_strength`` (``>= 0``) in ``s-1`` (for ``A`` in ``s-1``).")
 def swirling_strength(A):
     """Swirling strength ``lambda_ci`` (Zhou et al. 1999).
@@ -261,6 +266,7 @@ def swirling_strength(A):
                   "pair of A (Zhou et al. 1999)", _units(A, 1))
 
 
+@public(accessor="tensor")
 @_takes_vgt("``okubo_weiss`` in ``s-2`` (for ``A`` in ``s-1``).",
             vgt="2D VGT with dims ``(..., i, j)``, ``i`` and ``j`` of size 2.",
             raises="If ``A`` is 3D.")

@@ -23,6 +23,7 @@ import numpy as np
 import xarray as xr
 
 from ..gradients.vgt_loops import vgt_contractions
+from ..api import public
 
 
 @numba.njit(cache=True, inline="always")
@@ -95,6 +96,7 @@ def _named(da, name, long_name, units):
     return da
 
 
+@public(accessor="tensor", fields=("P", "Q", "R", "Delta"))
 def invariants(A, compressible=True, backend="cpu"):
     """The invariants P, Q (and R in 3D) of a VGT and the discriminant Delta.
 

@@ -25,12 +25,14 @@ Default ranges (``range=None``), for a tensor of unit Frobenius norm (eq. 29), 3
   (with ``compressible=False`` invariants, ``Q = -tr(A A)/2`` lies in [-1/2, 1/2]).
 
 So the defaults are ``Q`` in [-0.5, 1.0] and ``R`` in [-0.2, 0.2]; no normalised tensor
-falls outside them (checked on random tensors in ``tests/flowstruct_tests/test_pdf.py``), and values beyond a
+falls outside them (checked on random tensors in ``tests/flowstruct_tests/eulerian/test_pdf.py``), and values beyond a
 default bound by round-off (e.g. ``Q = -0.5000000000000001`` for pure strain) are counted in
 the edge bin instead of being dropped.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 import xarray as xr
@@ -38,6 +40,7 @@ import xarray as xr
 from ..io.checks import check_bins
 from .invariants import invariants
 from ..gradients import normalise_vgt
+from ..api import public
 
 range_ = range  # the builtin, shadowed by qr_pdf's ``range`` argument
 
@@ -150,8 +153,80 @@ def auto_bins(n_samples):
     return min(AUTO_BIN_COUNTS, key=lambda k: (abs(np.log(k / target)), k))
 
 
-def _is_auto(bins):
+def is_auto(bins):
+    """Whether ``bins`` asks for :func:`auto_bins` (the text ``"auto"``)."""
     return isinstance(bins, str) and bins == "auto"
+
+
+# -- counts and moment partials, merged over frames and histories ------------------------
+
+#: The moment partials of :func:`qr_partial`, in order: sample count, mean and sum of
+#: squared deviations of ``Q``, then of ``R``.
+MOMENT_FIELDS = ("n", "Q_mean", "Q_m2", "R_mean", "R_m2")
+
+
+class QRBins(NamedTuple):
+    """The Q-R histogram's edges, and whether samples outside a default range are clipped
+    into the end bins; ``auto``: the fine grid of ``bins="auto"``, to be coarsened into
+    :func:`auto_bins` (:func:`coarsen_counts`) once the samples are all counted."""
+
+    q_edges: np.ndarray
+    r_edges: np.ndarray
+    q_clip: bool
+    r_clip: bool
+    auto: bool = False
+
+
+def qr_bins(bins=100, range=None):
+    """The :class:`QRBins` of ``bins`` (as :func:`qr_pdf` takes it: an int, ``(nQ, nR)``,
+    ``(Q edges, R edges)`` or ``"auto"``) over ``range`` (``((qmin, qmax), (rmin,
+    rmax))``; default :data:`Q_RANGE`, :data:`R_RANGE`, for normalised invariants)."""
+    auto = is_auto(bins)
+    if auto:
+        bins = FINE_BINS
+    qbins, rbins = (bins, bins) if isinstance(bins, (int, np.integer)) else bins
+    qrange, rrange = (None, None) if range is None else range
+    q_edges, q_clip = _edges(qbins, qrange, Q_RANGE, "Q", "1")
+    r_edges, r_clip = _edges(rbins, rrange, R_RANGE, "R", "1")
+    for name, e in (("Q", q_edges), ("R", r_edges)):
+        if e.ndim != 1 or e.size < 2 or not np.all(np.diff(e) > 0):
+            raise ValueError(f"bins for {name}: need increasing edges (at least 2), got {e}")
+    return QRBins(q_edges, r_edges, q_clip, r_clip, auto)
+
+
+def qr_partial(q, r, bins):
+    """The histogram counts and moment partials of samples ``q``, ``r`` (any shape, NaN
+    where undefined: zero tensors, walls, absent particles), for merging with
+    :func:`merge_partials`.
+
+    Returns ``{"counts": (nQ, nR) int64, "moments": (5,) float64}``, the moments as
+    :data:`MOMENT_FIELDS` (all zero without a finite sample).
+    """
+    q, r = np.asarray(q, np.float64).ravel(), np.asarray(r, np.float64).ravel()
+    counts = _counts(q, r, bins.q_edges, bins.r_edges, bins.q_clip, bins.r_clip, 1)[0]
+    ok = np.isfinite(q) & np.isfinite(r)
+    q, r = q[ok], r[ok]
+    moments = np.zeros(len(MOMENT_FIELDS))
+    if q.size:
+        qm, rm = q.mean(), r.mean()
+        moments[:] = (q.size, qm, ((q - qm) ** 2).sum(), rm, ((r - rm) ** 2).sum())
+    return {"counts": counts, "moments": moments}
+
+
+def merge_partials(a, b):
+    """Two partial reductions merged: counts (and any other entry, e.g. a frame count) add,
+    the moments (``(5, ...)``, :data:`MOMENT_FIELDS` first) by Chan, Golub & LeVeque's
+    pairwise update, so that merging in any order gives the moments of all the samples."""
+    na, nb = a["moments"][0], b["moments"][0]
+    n = na + nb
+    safe = np.where(n > 0, n, 1.0)
+    moments = np.empty_like(a["moments"])
+    moments[0] = n
+    for mean, m2 in ((1, 2), (3, 4)):
+        delta = b["moments"][mean] - a["moments"][mean]
+        moments[mean] = a["moments"][mean] + delta * nb / safe
+        moments[m2] = a["moments"][m2] + b["moments"][m2] + delta * delta * na * nb / safe
+    return {**{k: a[k] + b[k] for k in a if k != "moments"}, "moments": moments}
 
 
 def _qr_arrays(inv, dims):
@@ -212,6 +287,7 @@ def _fewest_samples(counts):
     return int(n.min()) if n.size else 0
 
 
+@public(accessor="tensor")
 def qr_pdf(data, bins=100, dims=("particle",), range=None, density=True):
     """Empirical joint PDF of the normalised invariants in the Q-R plane (Figs. 4-6).
 
@@ -259,7 +335,7 @@ def qr_pdf(data, bins=100, dims=("particle",), range=None, density=True):
     inv = _invariants_of(data)
     dims = _check_dims(inv, dims)
     q, r, keep = _qr_arrays(inv, dims)
-    auto = _is_auto(bins)
+    auto = is_auto(bins)
     if not auto:
         check_bins(bins)
     qbins, rbins = ((FINE_BINS, FINE_BINS) if auto else (bins, bins)
@@ -310,6 +386,7 @@ def pdf_from_counts(counts, q_edges, r_edges, density=True):
     return out
 
 
+@public(accessor="tensor")
 def qr_moments(data, dims=("particle",)):
     """Mean and variance of the normalised invariants Q and R (Fig. 7: variance of R).
 
@@ -350,6 +427,7 @@ def qr_moments(data, dims=("particle",)):
     return out
 
 
+@public
 def delta_zero_curve(R=201):
     """The ``Delta = 0`` curve of the Q-R plane for ``P = 0`` (Figs. 4-6, eq. 14).
 

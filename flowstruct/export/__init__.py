@@ -7,7 +7,8 @@
 - :mod:`~flowstruct.export.vtkhdf`: one VTKHDF file.
 """
 
-from .vtk import export_vtk
-from .xdmf import write_xdmf
+from .. import api
+from . import vtk, xdmf  # noqa: F401  (declare the names)
 
-__all__ = ["export_vtk", "write_xdmf"]
+globals().update(api.objects(__name__))
+__all__ = api.names(__name__)

@@ -17,7 +17,7 @@ unnormalised, unsmoothed VGT (s-1). See ``docs/method.md`` and ``docs/guide/para
 that ParaView's XDMF reader opens the netCDF-4 (HDF5) file itself, without a copy;
 :func:`flowstruct.export.vtkhdf.write_vtkhdf` one VTKHDF time-series file.
 
-The writers are numpy and the standard library only; ``tests/flowstruct_tests/test_vtk.py``
+The writers are numpy and the standard library only; ``tests/flowstruct_tests/export/test_vtk.py``
 and ``test_vtk_lean.py`` read the files back with meshio.
 """
 
@@ -28,11 +28,14 @@ import numpy as np
 from .vtu import vector3 as _vector3  # noqa: F401  (the old private name)
 from .vtu import write_pvd, write_vtu  # noqa: F401  (public here since the first version)
 from .xdmf import write_xdmf  # noqa: F401  (public here since the first version)
+from .. import api, eulerian, gradients, structures  # noqa: F401  (they declare the fields)
+from ..api import public
 
-#: Fields --fields can name. Plain fields come from the history; the others are derived.
+#: Fields --fields can name. Plain fields come from the history; the others are derived,
+#: each declared by the public function that gives it (``@public(fields=...)``:
+#: :func:`flowstruct.invariants`, :func:`flowstruct.classify_flow`, ...).
 PLAIN_FIELDS = ("velocity", "density", "pressure", "mass", "kind", "particle")
-DERIVED_FIELDS = ("P", "Q", "R", "Delta", "class", "vorticity", "vgt_valid", "structure",
-                  "track")
+DERIVED_FIELDS = api.fields()
 DEFAULT_FIELDS = ("velocity", "density", "pressure", "kind", "particle", "P", "Q", "R",
                   "Delta", "class", "vorticity")
 #: How the static particles are written: once (``<stem>_walls.vtu``) or in every frame.
@@ -200,6 +203,7 @@ def _write_walls(ds, path, fields, static, *, overwrite, compress):
     write_vtu(path, position, point_data, overwrite=overwrite, compress=compress)
 
 
+@public(accessor="dataset")
 def export_vtk(ds, out_dir, *, fields=None, eps_A=0.5, method="corrected", stem="frame",
                frames=None, progress=True, overwrite=True, walls="once", compress=True):
     """Write a history as one VTU file per frame plus a ``.pvd`` time series.

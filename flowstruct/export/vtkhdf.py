@@ -14,7 +14,7 @@ The format (``/VTKHDF`` group, attributes ``Version`` and ``Type``; ``NumberOfPo
 ``Connectivity``, ``Offsets``, ``Types``, ``PointData/NAME`` concatenated over frames;
 ``Steps/Values``, ``PartOffsets``, ``NumberOfParts``, ``PointOffsets``, ``CellOffsets``,
 ``ConnectivityIdOffsets``, ``PointDataOffsets/NAME``) is VTK's VTKHDF specification
-(docs.vtk.org, *VTKHDF File Format*). ``tests/flowstruct_tests/test_vtk_lean.py`` reads it
+(docs.vtk.org, *VTKHDF File Format*). ``tests/flowstruct_tests/export/test_vtk_lean.py`` reads it
 back with h5py against the VTU files.
 """
 

@@ -10,7 +10,7 @@ collection ParaView opens as one time series, of one or several parts per time.
 
 numpy, zlib and the standard library only. ``flowstruct.open_vtk_xml``
 (``flowstruct/readers/vtk_xml_file.py``), meshio and VTK's readers read these files
-(``tests/flowstruct_tests/test_vtk.py``, ``test_vtk_lean.py``). See
+(``tests/flowstruct_tests/export/test_vtk.py``, ``test_vtk_lean.py``). See
 ``docs/guide/paraview.md``.
 """
 

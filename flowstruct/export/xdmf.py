@@ -26,6 +26,8 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
+from ..api import public
+
 #: Most column runs (of static or moving particles) a frame is cut into.
 MAX_RUNS = 16
 
@@ -122,6 +124,7 @@ def _frame(slabs, k, t, runs):
             f"{time}{grids}</Grid>")
 
 
+@public
 def write_xdmf(history, out=None, *, overwrite=True):
     """Write an XDMF file that lets ParaView open a particle history in place.
 

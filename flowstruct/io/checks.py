@@ -13,7 +13,7 @@
   over an existing file without ``overwrite``, every file written atomically, no name that
   leaves its folder (:mod:`solver.core.output_guard`).
 
-Every history problem is a :class:`flowstruct.io.history.HistoryFormatError` (a ValueError) that
+Every history problem is a :class:`flowstruct.io.errors.HistoryFormatError` (a ValueError) that
 names the file, the variable or attribute and what was expected.
 """
 
@@ -28,6 +28,8 @@ import numpy as np
 
 from solver.core import limits, schema
 from solver.core.output_guard import atomic_output, check_outputs
+
+from .errors import HistoryFormatError
 
 #: The start of the ``source`` attribute of the solver's own histories
 #: (``solver.core.history``): only those promise that particles stay inside the domain.
@@ -53,7 +55,6 @@ DEFLATE_MAX_RATIO = 1032
 
 
 def _error(message):
-    from .history import HistoryFormatError
 
     return HistoryFormatError(message)
 

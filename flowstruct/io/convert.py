@@ -28,6 +28,7 @@ from solver.core.history import HistoryWriter
 from solver.core.progress import progress_bar
 
 from .readers.detect import code_version
+from ..api import public
 
 __all__ = ["convert", "write_history"]
 
@@ -142,6 +143,7 @@ def _write(ds, path, attrs, static_kinds, names):
     return lower, upper
 
 
+@public
 def write_history(ds, out, *, compression="zlib", progress=False):
     """Write a reader's Dataset (any ``open_history``-shaped Dataset) as a history file.
 

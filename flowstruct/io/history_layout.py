@@ -21,6 +21,8 @@ import xarray as xr
 
 from solver.core import schema
 
+from .errors import HistoryFormatError
+
 
 def normalise(raw, path=""):
     """``raw`` as the frames layout, static values filled in (a new Dataset
@@ -36,7 +38,6 @@ def normalise(raw, path=""):
     try:
         out = _with_static_filled(raw)
     except (RuntimeError, OSError) as error:
-        from .history import HistoryFormatError
 
         raise HistoryFormatError(f"{path}: frame 0 cannot be read ({error}: a damaged "
                                  "chunk, a checksum (fletcher32) mismatch or a truncated "

@@ -10,19 +10,8 @@
 - :mod:`~flowstruct.lagrangian.time_window`: a time's frame, or a clear refusal.
 """
 
-from . import analytic_flows, ftle
-from .analytic_flows import advect, double_gyre, linear_flow
-from .ftle import ftle_field, ftle_from_flow_map
-from .lavd import lavd, lavd_eddies
-from .pairs import (
-    group_invariants,
-    group_vgt,
-    make_pairs,
-    pair_ftle,
-    pair_separation,
-    relative_dispersion,
-)
+from .. import api
+from . import analytic_flows, ftle, lavd, pairs  # noqa: F401  (declare the names)
 
-__all__ = ["advect", "double_gyre", "ftle_field", "ftle_from_flow_map", "group_invariants",
-           "group_vgt", "lavd", "lavd_eddies", "linear_flow", "make_pairs", "pair_ftle",
-           "pair_separation", "relative_dispersion"]
+globals().update(api.objects(__name__))
+__all__ = api.names(__name__)

@@ -15,7 +15,7 @@ Advection
     step ``dt = 0.05`` (200 steps) gives final positions within 5e-8 (median) and 4e-5
     (worst, seeds on the FTLE ridges, where errors grow like exp(FTLE T) ~ 200) of a half
     step, and FTLEs within 1e-8 (median); ``dt = 0.1`` is 16x less accurate in position and
-    twice as fast (``tests/flowstruct_tests/test_ftle.py``, ``benchmarks/ftle_throughput.py``).
+    twice as fast (``tests/flowstruct_tests/lagrangian/test_ftle.py``, ``benchmarks/ftle_throughput.py``).
 
 Every name here is also importable from :mod:`flowstruct.lagrangian.ftle` and :mod:`flowstruct`.
 
@@ -33,6 +33,8 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+
+from ..api import public
 
 __all__ = ["AnalyticFlow", "advect", "double_gyre", "linear_flow"]
 
@@ -84,6 +86,12 @@ def _rk4_update(x, dt, k1, k2, k3, k4):
         x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
+@numba.njit(cache=True, inline="always")
+def _rk4_scratch(d):
+    """The stage point and the four slopes of one particle's RK4 steps."""
+    return np.empty(d), np.empty(d), np.empty(d), np.empty(d), np.empty(d)
+
+
 @numba.njit(cache=True, parallel=True)
 def _rk4_builtin(flow_id, params, x0, t0, dt, steps):
     n, d = x0.shape
@@ -98,11 +106,7 @@ def _rk4_builtin(flow_id, params, x0, t0, dt, steps):
     x1 = np.empty_like(x0)
     for p in numba.prange(n):
         x = x0[p].copy()
-        y = np.empty(d)
-        k1 = np.empty(d)
-        k2 = np.empty(d)
-        k3 = np.empty(d)
-        k4 = np.empty(d)
+        y, k1, k2, k3, k4 = _rk4_scratch(d)
         for s in range(steps):
             _flow_velocity(flow_id, params, x, factors[s, 0], k1)
             _rk4_stage_point(y, x, 0.5 * dt, k1)
@@ -124,11 +128,7 @@ def _rk4_point_function(f, x0, t0, dt, steps):
     x1 = np.empty_like(x0)
     for p in numba.prange(n):
         x = x0[p].copy()
-        y = np.empty(d)
-        k1 = np.empty(d)
-        k2 = np.empty(d)
-        k3 = np.empty(d)
-        k4 = np.empty(d)
+        y, k1, k2, k3, k4 = _rk4_scratch(d)
         for s in range(steps):
             t = t0 + s * dt
             f(x, t, k1)
@@ -177,6 +177,7 @@ class AnalyticFlow:
                                  float(t))
 
 
+@public
 def double_gyre(A=0.1, epsilon=0.25, omega=2.0 * math.pi / 10.0):
     """The time-periodic double gyre (Shadden, Lekien & Marsden 2005, eq. 39) on [0,2]x[0,1].
 
@@ -187,6 +188,7 @@ def double_gyre(A=0.1, epsilon=0.25, omega=2.0 * math.pi / 10.0):
     return AnalyticFlow("double_gyre", _DOUBLE_GYRE, (float(A), float(epsilon), float(omega)), 2)
 
 
+@public
 def linear_flow(gradient):
     """The steady linear flow ``v = G x`` of a constant velocity gradient ``G`` (d x d).
 
@@ -204,6 +206,7 @@ def _is_numba_dispatcher(obj):
     return isinstance(obj, numba.core.registry.CPUDispatcher)
 
 
+@public
 def advect(velocity, x0, t0, T, *, steps=None, dt=None, method="rk4"):
     """Positions of seed points advected through an analytic velocity field.
 

@@ -28,7 +28,7 @@ Deformation gradient on scattered points
     ``(x1(i+1) - x1(i-1)) / (2 dx)`` of the grid method; the default ``3**d - 1`` neighbours
     (the full lattice stencil) averages three such differences per direction, which is
     more robust on disordered SPH particles and slightly smooths sharp ridges (quantified in
-    ``tests/flowstruct_tests/test_ftle.py``).
+    ``tests/flowstruct_tests/lagrangian/test_ftle.py``).
 
 Degenerate neighbourhoods
     A particle is *invalid* (FTLE NaN, ``ftle_valid`` False) when it has fewer than
@@ -67,6 +67,7 @@ from solver.core.neighbours import minimum_image
 from .analytic_flows import AnalyticFlow, advect, double_gyre, linear_flow  # noqa: F401
 from ..gradients.periodic import periodic_box, periodic_tree, periods
 from .time_window import frame_index
+from ..api import public
 
 #: Particles per neighbour query block: bounds the memory of the (block, k) index arrays.
 _BLOCK = 200_000
@@ -291,6 +292,7 @@ def _ftle_block(flow_map, start, neighbours, limits, result):
                    (c + 1) * n_rows // n_ranges)
 
 
+@public
 def ftle_from_flow_map(x0, x1, T, *, neighbours=None, radius=None, min_neighbours=None,
                        max_condition=1e8, period=None, workers=-1):
     """FTLE of a flow map given on scattered points (Cauchy-Green, least-squares gradient).
@@ -420,6 +422,7 @@ def nearest_frame_index(ds, t, *, what="time"):
     return frame_index(ds, t, what=what)
 
 
+@public(accessor="dataset")
 def ftle_field(ds, t0, t1, *, kinds=(schema.KIND_FLUID,), neighbours=None, radius=None,
                min_neighbours=None, max_condition=1e8):
     """FTLE field of a particle history's own particles between two frames.

@@ -33,6 +33,7 @@ from scipy.spatial import ConvexHull, cKDTree
 from ..eulerian.criteria import vorticity
 from .time_window import frame_index
 from ..gradients import smooth_vgt, velocity_gradient
+from ..api import public
 
 
 def _frame_range(ds, t0, t1):
@@ -58,6 +59,7 @@ def _deviation(frame, method, eps_A):
     return np.linalg.norm(omega - mean, axis=1)
 
 
+@public(accessor="dataset")
 def lavd(ds, t0, t1, *, method="corrected", eps_A=0.0):
     """The LAVD of every particle over ``[t0, t1]`` (Haller et al. 2016).
 
@@ -150,6 +152,7 @@ def _eddy_boundary(lines, levels, centre, others, deficiency, closure, min_area)
     return best
 
 
+@public
 def lavd_eddies(ds, field, *, t0=None, deficiency=0.01, resolution=None, levels=100,
                 window=None, min_area=None):
     """Rotationally coherent vortices from a LAVD field (Haller et al. 2016, section 5).

@@ -48,6 +48,7 @@ from ..eulerian.invariants import invariants
 from ..gradients.periodic import minimum_image as _minimum_image
 from ..gradients.periodic import periodic_box, periodic_tree
 from ..gradients import normalise_vgt, smooth_vgt, velocity_gradient
+from ..api import public
 
 COUPLES = ("nearest", "parent")
 _PAIR = "pair"
@@ -102,6 +103,7 @@ def _kind_names(kinds):
 # -- pairs ---------------------------------------------------------------------------------------
 
 
+@public(accessor="dataset")
 def make_pairs(ds, particles=None, *, couple="nearest", radius=None, time=None):
     """Couple initially nearby particles (or each tracer with its parent) for eqs. 30-31.
 
@@ -271,6 +273,7 @@ def _check_pairs(ds, pairs):
         raise ValueError("the Dataset needs a 'time' dimension (several frames)")
 
 
+@public
 def pair_separation(ds, pairs):
     """Separation ``d(t) = |x_first - x_second|`` of every couple (minimum image on periodic
     axes), over the Dataset's frames; NaN before the pairs' reference time and where either
@@ -304,6 +307,7 @@ def pair_separation(ds, pairs):
     )
 
 
+@public(accessor="dataset")
 def relative_dispersion(ds, pairs, squared=False):
     """Relative dispersion of the couples, eq. 30: ``D(t)^2 = mean over couples of d(t)^2``.
 
@@ -330,6 +334,7 @@ def relative_dispersion(ds, pairs, squared=False):
     return out
 
 
+@public(accessor="dataset")
 def pair_ftle(ds, pairs):
     """Finite-time Lyapunov exponent of each couple, eq. 31: ``ln(d(t)/d0) / (t - t0)``.
 
@@ -374,6 +379,7 @@ def pair_ftle(ds, pairs):
 # -- invariants of a marked group -----------------------------------------------------------------
 
 
+@public
 def group_vgt(ds, particles, *, method="corrected", eps_A=None, iterations=1,
               include_boundary=True):
     """VGT of every member of a marked group, frame by frame.
@@ -427,6 +433,7 @@ def group_vgt(ds, particles, *, method="corrected", eps_A=None, iterations=1,
     return out
 
 
+@public(accessor="dataset")
 def group_invariants(ds, particles, *, method="corrected", eps_A=None, iterations=1,
                      normalise=False, compressible=True, include_boundary=True):
     """Time series of the group-averaged invariants (Figs. 12 and 14).

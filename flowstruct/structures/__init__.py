@@ -10,11 +10,8 @@
 - :mod:`~flowstruct.structures.output`: :func:`write_structures` (``flowstruct structures``).
 """
 
-from .cores import pick_core
-from .labels import label_structures
-from .output import write_structures
-from .properties import structure_properties
-from .tracks import track_structures
+from .. import api
+from . import cores, labels, output, properties, tracks  # noqa: F401  (declare the names)
 
-__all__ = ["label_structures", "pick_core", "structure_properties", "track_structures",
-           "write_structures"]
+globals().update(api.objects(__name__))
+__all__ = api.names(__name__)

@@ -44,6 +44,7 @@ from ..eulerian.invariants import invariants
 from ..gradients.periodic import minimum_image, periodic_box, periodic_tree
 from ..lagrangian.time_window import frame_index
 from ..gradients import normalise_vgt, smooth_vgt, velocity_gradient
+from ..api import public
 
 STRUCTURES = ("elliptic", "hyperbolic")
 
@@ -59,6 +60,7 @@ def _local_mean(tree, values, radius):
     return total / count
 
 
+@public(accessor="dataset")
 def pick_core(ds, structure="elliptic", *, time=None, eps_A=0.5, upstream=0.0, margin=None,
               surface_fraction=0.75):
     """The core particle of a candidate structure in one frame (rule in the module docstring).

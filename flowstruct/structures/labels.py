@@ -42,6 +42,7 @@ from ..eulerian.criteria import vorticity
 from ..eulerian.invariants import invariants
 from ..gradients.periodic import periodic_box
 from ..gradients import normalise_vgt, smooth_vgt, velocity_gradient
+from ..api import public
 
 #: Shorthands for the two Fig. 9 classes one mostly wants.
 KIND_ALIASES = {"rotation": "rotation_dominated", "strain": "strain_dominated"}
@@ -321,6 +322,7 @@ def _sense(A, dimension):
     return omega.drop_vars([c for c in omega.coords if c not in omega.dims])
 
 
+@public(accessor="dataset", fields=("structure",))
 def label_structures(ds, kind="rotation", *, eps_A=0.5, method="corrected", classes=None,
                      vgt=None, min_particles=None, same_sense=None, link_radius=None):
     """Connected structures of particles of one flow class, frame by frame.

@@ -18,6 +18,7 @@ from ..batch.reduce import zlib_encoding
 from .labels import _vgt, label_structures
 from .properties import structure_properties
 from .tracks import track_structures
+from ..api import public
 
 
 def _per_frame(ds, kind, options):
@@ -49,6 +50,7 @@ def _one_frame(frame, kind, options):
     return lab, structure_properties(frame, lab, vgt=A)
 
 
+@public
 def write_structures(history, out, kind="rotation", *, eps_A=0.5, method="corrected",
                      min_particles=None, threshold=0.5, figure=True, overwrite=True,
                      progress=True):
@@ -86,7 +88,7 @@ def write_structures(history, out, kind="rotation", *, eps_A=0.5, method="correc
         options used.
     """
     from ..io.checks import refuse_overwrite, save_figure
-    from ..io.history import open_history
+    from ..io import open_history
 
     figure_path = None
     if figure:

@@ -36,6 +36,7 @@ from ..eulerian.invariants import _from_contractions, invariants
 from ..gradients.periodic import periodic_box
 from .labels import _vgt
 from ..gradients.vgt_loops import vgt_contractions, vgt_finite_tensor
+from ..api import public
 
 # -- the compiled passes ---------------------------------------------------------------------
 
@@ -123,6 +124,18 @@ def _add_gradient(row, p, V, a, columns):
         row[inv + 3] += V * delta
 
 
+@numba.njit(cache=True, inline="always")
+def _counted(label, volume, x, p):
+    """Whether particle ``p`` counts in its structure's sums: labelled (>= 0), with a finite
+    volume and position."""
+    if label[p] < 0 or not np.isfinite(volume[p]):
+        return False
+    finite = True
+    for k in range(x.shape[1]):
+        finite &= np.isfinite(x[p, k])
+    return finite
+
+
 @numba.njit(cache=True)
 def _first_pass(particles, axes, columns, bounds):
     """Per block of particles (``bounds``), per structure: the volume-weighted sums of
@@ -136,15 +149,9 @@ def _first_pass(particles, axes, columns, bounds):
     for block in range(bounds.size - 1):
         acc = out[block]
         for p in range(bounds[block], bounds[block + 1]):
-            s = label[p]
-            V = volume[p]
-            if s < 0 or not np.isfinite(V):
+            if not _counted(label, volume, x, p):
                 continue
-            finite = True
-            for k in range(x.shape[1]):
-                finite &= np.isfinite(x[p, k])
-            if not finite:
-                continue
+            s, V = label[p], volume[p]
             row = acc[s]
             _add_place(row, p, V, particles, axes, columns)
             if vgt_finite_tensor(particles.gradient, p):
@@ -163,18 +170,13 @@ def _moment_pass(label, x, volume, centre, period, bounds):
         acc = out[block]
         sep = d[block]
         for p in range(bounds[block], bounds[block + 1]):
-            s = label[p]
-            V = volume[p]
-            if s < 0 or not np.isfinite(V):
+            if not _counted(label, volume, x, p):
                 continue
-            finite = True
+            s, V = label[p], volume[p]
             for k in range(dim):
-                finite &= np.isfinite(x[p, k])
                 sep[k] = x[p, k] - centre[s, k]
                 if period[k] > 0:
                     sep[k] -= period[k] * np.floor(sep[k] / period[k] + 0.5)
-            if not finite:
-                continue
             c = 0
             for i in range(dim):
                 for j in range(i, dim):
@@ -326,6 +328,7 @@ def _stack(frames, count, dim):
     return out
 
 
+@public(accessor="dataset")
 def structure_properties(ds, labels, *, vgt=None, eps_A=None, method=None):
     """Size, place, shape, rotation and invariants of every structure in every frame.
 

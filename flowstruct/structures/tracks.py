@@ -30,6 +30,8 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
+from ..api import public
+
 EVENTS = ("birth", "death", "merge", "split")
 
 
@@ -92,6 +94,7 @@ def _frame_labels(labels, t):
     return np.asarray(labels.isel(time=t).values)
 
 
+@public(accessor="dataset", fields=("track",))
 def track_structures(ds, labels, *, threshold=0.5):
     """Link the structures of consecutive frames into tracks, with their events.
 

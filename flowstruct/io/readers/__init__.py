@@ -18,7 +18,7 @@ masses, kinds and the constants), plus, for PySPH, each file's header (its time 
 HDF5, array sizes; no particle data). Every frame is a :func:`dask.delayed` read of its
 own file(s), so nothing else is read until computed, one file per frame task.
 
-Bad input is refused with a :class:`~flowstruct.io.history.HistoryFormatError` that names the
+Bad input is refused with a :class:`~flowstruct.io.errors.HistoryFormatError` that names the
 file and what was wrong; a set of files with a missing output time or an unreadable
 (e.g. truncated) file raises :class:`IncompleteOutputError` unless
 ``allow_partial=True``, in which case it is reported as a warning and the readable frames

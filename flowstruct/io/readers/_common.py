@@ -1,7 +1,7 @@
 """What the PySPH and DualSPHysics readers share: file sets, incompleteness, lazy frames.
 
 Both readers present the Dataset of ``data_schema.md`` ("Other codes' output"), built by
-:func:`flowstruct.io.history._assemble`; every frame is one :func:`dask.delayed` read of its own
+:func:`flowstruct.io.dataset.assemble`; every frame is one :func:`dask.delayed` read of its own
 file(s).
 """
 
@@ -17,9 +17,11 @@ import numpy as np
 
 from solver.core import limits, schema
 
-from ..history import HistoryFormatError
+from ..errors import HistoryFormatError
+from ...api import public
 
 
+@public
 class IncompleteOutputError(HistoryFormatError):
     """A set of output files with a missing time or an unreadable file."""
 

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..history import HistoryFormatError
+from ..errors import HistoryFormatError
 
 __all__ = ["BI4_MAGIC", "Bi4Array", "Bi4Item", "is_bi4", "read_bi4_array",
            "read_bi4_structure"]

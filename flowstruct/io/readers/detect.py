@@ -36,7 +36,7 @@ import os
 import zipfile
 from dataclasses import dataclass
 
-from ..history import HistoryFormatError
+from ..errors import HistoryFormatError
 
 __all__ = ["FORMATS", "Detected", "describe", "detect", "open_any", "reader_options",
            "sniff"]
@@ -338,9 +338,9 @@ def open_any(spec, *, format=None, chunks=None, context_options=None, **options)
         if options:
             raise ValueError(f"{found.source}: a flowstruct history takes no reader options "
                              f"(got {sorted(options)})")
-        from ..history import _open_netcdf_history
+        from ..netcdf import open_netcdf_history
 
-        ds = _open_netcdf_history(found.source, chunks)
+        ds = open_netcdf_history(found.source, chunks)
     else:
         reader = _reader(found.format)
         options = options or dict(context_options or {})

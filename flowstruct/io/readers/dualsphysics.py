@@ -18,10 +18,13 @@ import numpy as np
 
 from solver.core import schema
 
-from ..history import HistoryFormatError, _assemble
+from ..dataset import assemble
+from ..errors import HistoryFormatError
 from ._common import check_dimension, expand_paths, lazy_frames, report_incomplete
-from .dualsphysics_bi4 import check_given_constants, find_bi4_parts, open_dualsphysics_bi4
+from .dualsphysics_bi4 import (check_given_constants, dsph_kernel, find_bi4_parts,
+                               open_dualsphysics_bi4)
 from .legacy_vtk import read_legacy_vtk
+from ...api import public
 
 __all__ = ["DSPH_TYPE_FLUID", "open_dualsphysics"]
 
@@ -30,10 +33,6 @@ _DSPH_NAME = re.compile(r"^(?P<set>.*?)_?(?P<part>\d+)\.(?P<ext>vtk|csv)$", re.I
 #: DualSPHysics particle Type (src/source/JParticlesDef.h): 0 fixed, 1 moving, 2 floating
 #: boundary, 3 fluid.
 DSPH_TYPE_FLUID = 3
-
-_DSPH_KERNELS = {"wendland": "wendland_c2", "wendland_c2": "wendland_c2",
-                 "cubic": "cubic_spline", "cubic_spline": "cubic_spline"}
-
 
 def _read_dsph_csv(path):
     """The columns of a PartVTK CSV file as (points (n, 3), point data) like the VTK."""
@@ -121,6 +120,7 @@ def _read_dsph_frame_task(args):
 
 
 
+@public
 def open_dualsphysics(paths_or_glob, *, kernel=None, spacing=None, smoothing_length=None,
                       coefh=None, time_out=None, times=None, rho0=None, dimension=None,
                       allow_partial=False):
@@ -179,9 +179,7 @@ def open_dualsphysics(paths_or_glob, *, kernel=None, spacing=None, smoothing_len
         raise ValueError("PartVTK files do not record the kernel or the spacing: give "
                          "kernel= (\"wendland_c2\" or \"cubic_spline\") and spacing= (dp [m])")
     paths = expand_paths(paths_or_glob, "DualSPHysics")
-    kernel_name = _DSPH_KERNELS.get(str(kernel).lower())
-    if kernel_name is None:
-        raise ValueError(f"kernel={kernel!r}: expected one of {sorted(set(_DSPH_KERNELS))}")
+    kernel_name = dsph_kernel(kernel)
     spacing = float(spacing)
     if not spacing > 0:
         raise ValueError(f"spacing must be positive, got {spacing}")
@@ -227,7 +225,7 @@ def open_dualsphysics(paths_or_glob, *, kernel=None, spacing=None, smoothing_len
     }
     if rho0 is not None:
         attrs["rho0"] = float(rho0)
-    return _assemble(
+    return assemble(
         time=times, particle=ids, position=position, velocity=velocity, density=density,
         pressure=pressure, mass=mass, kind=first["kind"], parent=None, dimension=dimension,
         attrs=attrs)

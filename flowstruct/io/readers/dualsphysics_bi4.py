@@ -39,7 +39,8 @@ import numpy as np
 
 from solver.core import schema
 
-from ..history import HistoryFormatError, _assemble
+from ..dataset import assemble
+from ..errors import HistoryFormatError
 from ._common import check_dimension, expand_paths, lazy_frames, report_incomplete
 from ._bi4_scatter import mark_rows, scatter_rows, scatter_tait
 from .bi4 import read_bi4_array, read_bi4_structure
@@ -215,15 +216,24 @@ def _run_kernel(directory, casename):
     return None, None
 
 
+#: flowstruct's kernel for each name DualSPHysics' users give (a .bi4 file or a PartVTK
+#: series does not record it).
+_DSPH_KERNELS = {"wendland": "wendland_c2", "wendland_c2": "wendland_c2",
+                 "cubic": "cubic_spline", "cubic_spline": "cubic_spline"}
+
+
+def dsph_kernel(kernel):
+    """flowstruct's name of the DualSPHysics kernel ``kernel`` (a ValueError if unknown)."""
+    name = _DSPH_KERNELS.get(str(kernel).lower())
+    if name is None:
+        raise ValueError(f"kernel={kernel!r}: expected one of {sorted(set(_DSPH_KERNELS))}")
+    return name
+
+
 def _resolve_kernel(kernel, directory, casename):
     """flowstruct's kernel: ``kernel`` as given, else the run's (a clear error if none)."""
     if kernel is not None:
-        from .dualsphysics import _DSPH_KERNELS
-
-        name = _DSPH_KERNELS.get(str(kernel).lower())
-        if name is None:
-            raise ValueError(f"kernel={kernel!r}: expected one of {sorted(set(_DSPH_KERNELS))}")
-        return name, "given"
+        return dsph_kernel(kernel), "given"
     name, source = _run_kernel(directory, casename)
     if name is None:
         raise ValueError(
@@ -370,7 +380,7 @@ def open_dualsphysics_bi4(paths_or_dir, *, kernel=None, dimension=None, allow_pa
         _read_bi4_frame_task, [(fs, p, shared) for fs, p in frames], first["ids"].size,
         dimension, f"open_dualsphysics_bi4-{token}")
     attrs = _attrs(ctes, kernel_name, kernel_source, dimension, numbers, directory)
-    return _assemble(
+    return assemble(
         time=times, particle=first["ids"], position=position, velocity=velocity,
         density=density, pressure=pressure, mass=first["mass"], kind=first["kind"],
         parent=None, dimension=dimension, attrs=attrs)

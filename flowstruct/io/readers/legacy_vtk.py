@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..history import HistoryFormatError
+from ..errors import HistoryFormatError
 
 __all__ = ["read_legacy_vtk"]
 

@@ -24,10 +24,12 @@ import numpy as np
 
 from solver.core import schema
 
-from ..history import HistoryFormatError, _assemble
+from ..dataset import assemble
+from ..errors import HistoryFormatError
 from ._common import check_dimension, expand_paths, kind_codes, lazy_frames, report_incomplete
 from ._npz import PickleRefused, load_member
 from .pysph_domain import domain_attributes
+from ...api import public
 
 __all__ = ["PYSPH_DEFAULT_KERNEL", "PYSPH_KERNELS", "PickleRequiredError", "open_pysph"]
 
@@ -239,6 +241,7 @@ def _pysph_log(directory, stem):
 # -- the run ----------------------------------------------------------------------------
 
 
+@public
 def open_pysph(paths_or_glob, *, kernel=None, smoothing_length=None, dimension=None,
                kinds=None, allow_partial=False, allow_pickle=False, domain=None):
     """Open PySPH output files (one per time) as a flowstruct Dataset, lazily.
@@ -358,7 +361,7 @@ def open_pysph(paths_or_glob, *, kernel=None, smoothing_length=None, dimension=N
     attrs.update(_run_info(directory, stem))
     if domain is not None:
         attrs.update(_domain(domain, dimension, arrays, named))
-    return _assemble(
+    return assemble(
         time=times, particle=particles["ids"], position=position, velocity=velocity,
         density=density, pressure=pressure, mass=particles["mass"], kind=particles["kind"],
         parent=None, dimension=dimension, attrs=attrs)

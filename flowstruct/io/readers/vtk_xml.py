@@ -25,9 +25,11 @@ import numpy as np
 
 from solver.core import schema
 
-from ..history import HistoryFormatError, _assemble
+from ..dataset import assemble
+from ..errors import HistoryFormatError
 from ._common import check_dimension, expand_paths, kind_codes, lazy_frames
 from .vtk_xml_file import read_pvd, read_vtk_xml
+from ...api import public
 
 __all__ = ["FIELD_NAMES", "open_vtk_xml"]
 
@@ -262,6 +264,7 @@ def _smoothing_length(first, smoothing_length, path):
     return float(fluid[0])
 
 
+@public
 def open_vtk_xml(paths_or_glob, *, kernel=None, smoothing_length=None, dimension=None,
                  spacing=None, rho0=None, times=None, time_out=None, fields=None, kinds=None,
                  code=None):
@@ -338,7 +341,7 @@ def open_vtk_xml(paths_or_glob, *, kernel=None, smoothing_length=None, dimension
     position, velocity, density, pressure = lazy_frames(
         _read_vtk_frame_task, [(tuple(files), layout) for _, files in frames], ids.size,
         dimension, f"open_vtk_xml-{token}")
-    return _assemble(
+    return assemble(
         time=times, particle=ids, position=position, velocity=velocity, density=density,
         pressure=pressure, mass=mass, kind=first["kind"], parent=None, dimension=dimension,
         attrs=attrs)

@@ -24,7 +24,7 @@ import zlib
 
 import numpy as np
 
-from ..history import HistoryFormatError
+from ..errors import HistoryFormatError
 
 __all__ = ["read_pvd", "read_vtk_xml"]
 

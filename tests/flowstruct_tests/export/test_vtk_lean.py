@@ -24,7 +24,7 @@ from flowstruct.export.xdmf import column_runs
 from solver.core import schema
 from solver.core.history import HistoryWriter
 
-DATA = Path(__file__).resolve().parents[1] / "data"
+DATA = Path(__file__).resolve().parents[2] / "data"
 FLOWSTRUCT = Path(sys.executable).with_name("flowstruct")
 
 

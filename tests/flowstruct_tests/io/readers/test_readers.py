@@ -24,11 +24,11 @@ import xarray as xr
 
 import flowstruct
 from flowstruct.io import readers
-from flowstruct.io.history import HistoryFormatError
+from flowstruct import HistoryFormatError
 from flowstruct.io.readers import IncompleteOutputError, open_dualsphysics, open_pysph
 from solver.core.kernels import KernelConstants
 
-DATA = Path(__file__).resolve().parents[1] / "data"
+DATA = Path(__file__).resolve().parents[3] / "data"
 sys.path.insert(0, str(DATA))
 import make_dualsphysics_fixture as dsph_fixture
 

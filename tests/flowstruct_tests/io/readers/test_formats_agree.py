@@ -17,7 +17,7 @@ import xarray as xr
 
 from flowstruct.cli import main
 
-DATA = Path(__file__).resolve().parents[1] / "data"
+DATA = Path(__file__).resolve().parents[3] / "data"
 RUN = DATA / "pysph_dam_break_3d"
 
 

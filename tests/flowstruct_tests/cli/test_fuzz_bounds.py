@@ -15,7 +15,7 @@ import xarray as xr
 from flowstruct.cli import build_parser, main
 from solver.core import limits
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 MISSING = "no_such_history.nc"
 EPS_65 = [str(0.01 * k) for k in range(limits.MAX_EPS_VALUES + 1)]
 ALPHAS = ",".join(str(1e-4 * (k + 1)) for k in range(limits.MAX_SWEEP_RUNS + 1))

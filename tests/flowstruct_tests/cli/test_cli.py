@@ -179,7 +179,7 @@ def test_the_library_modules_hold_no_command_line_code():
     """argparse and the commands live in flowstruct.cli only."""
     import ast
 
-    root = Path(__file__).resolve().parents[2] / "flowstruct"
+    root = Path(__file__).resolve().parents[3] / "flowstruct"
     for path in sorted(root.rglob("*.py")):
         if path.is_relative_to(root / "cli"):
             continue

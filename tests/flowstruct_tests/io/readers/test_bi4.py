@@ -19,11 +19,11 @@ import pytest
 
 import flowstruct
 from flowstruct.io import readers
-from flowstruct.io.history import HistoryFormatError
+from flowstruct import HistoryFormatError
 from flowstruct.io.readers import IncompleteOutputError, is_bi4, open_dualsphysics
 from flowstruct.io.readers.bi4 import read_bi4_array, read_bi4_structure
 
-DATA = Path(__file__).resolve().parents[1] / "data"
+DATA = Path(__file__).resolve().parents[3] / "data"
 sys.path.insert(0, str(DATA))
 import make_dualsphysics_bi4 as bi4w  # noqa: E402
 

@@ -18,7 +18,7 @@ from flowstruct.cli.inputs import parse_reader_options
 from flowstruct.io.readers import detect as det
 from flowstruct.io.readers import open_dualsphysics, open_pysph
 
-DATA = Path(__file__).resolve().parents[1] / "data"
+DATA = Path(__file__).resolve().parents[3] / "data"
 DSPH_3D = {"kernel": "wendland_c2", "spacing": 0.1, "coefh": 0.7, "time_out": 0.05}
 
 

@@ -15,7 +15,7 @@ from flowstruct.cli import main
 from flowstruct.io.convert import convert
 from solver.core import schema
 
-DATA = Path(__file__).resolve().parents[1] / "data"
+DATA = Path(__file__).resolve().parents[2] / "data"
 CHECKER = Path(sys.executable).parent / "compliance-checker"
 DSPH_2D = {"kernel": "wendland_c2", "spacing": 0.05, "coefh": 1.0, "time_out": 0.1,
            "rho0": 1000.0}

@@ -20,7 +20,7 @@ from flowstruct.export import vtk
 from flowstruct.io.readers import open_dualsphysics, open_pysph
 from solver.core.history import HistoryWriter
 
-DATA = Path(__file__).resolve().parents[1] / "data"
+DATA = Path(__file__).resolve().parents[2] / "data"
 FLOWSTRUCT = Path(sys.executable).with_name("flowstruct")
 
 

@@ -132,9 +132,10 @@ def _figures(ds, result, paths, options):
 
     matplotlib.use("Agg")
     from ..plot import eulerian as plot
+    from ..plot.style import value_label
 
     stem, eps_A, method, frame, overwrite = options
-    how = f"{method} VGT, eps_A = {eps_A:g}"
+    how = f"{method} VGT, {value_label('eps_A', eps_A)}"
     times = ds["time"].values
     written = {}
     if result.pdf is not None:

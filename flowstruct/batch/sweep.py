@@ -461,6 +461,7 @@ def sweep_figures(ds, out_dir, param=None, stem="sweep", *, overwrite=True):
     import matplotlib.pyplot as plt
 
     from ..plot import eulerian as plot
+    from ..plot.style import symbol
 
     if param is None:
         params = [d for d in ds.R_var.dims if d != "eps_A"]
@@ -470,11 +471,12 @@ def sweep_figures(ds, out_dir, param=None, stem="sweep", *, overwrite=True):
     paths = figure_paths(out_dir, stem)
     refuse_overwrite(paths, [], overwrite=overwrite)
     fig = plot.plot_pdf_grid(ds.qr_pdf, param, "eps_A")
-    fig.suptitle(f"Q-R PDFs of the normalised VGT: {param} (rows) by eps_A (columns)")
+    fig.suptitle(f"Fig. 6: Q-R PDFs of the normalised VGT, {symbol(param)} (rows) by "
+                 f"{symbol('eps_A')} (columns)")
     save_figure(fig, paths["pdf_grid"], overwrite=overwrite, dpi=110, bbox_inches="tight")
     plt.close(fig)
     fig = plot.plot_variance(ds.R_var, "eps_A", param)
-    fig.axes[0].set_title("variance of R of the normalised VGT (Fig. 7)")
+    fig.axes[0].set_title(f"Fig. 7: var($R$) of the normalised VGT against {symbol('eps_A')}")
     save_figure(fig, paths["R_var"], overwrite=overwrite, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return paths

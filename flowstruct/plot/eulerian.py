@@ -269,8 +269,8 @@ def plot_flow_classes(ds_frame, classes, axis=None, slab=None, ax=None, size=4.0
             ax.scatter(pos[sel, 0], pos[sel, 1], s=size, lw=0, zorder=2,
                        color=CLASS_COLOURS.get(meaning), label=_class_words(meaning))
     ax.set_aspect("equal")
-    ax.set_xlabel(f"{labels[0]} (m)")
-    ax.set_ylabel(f"{labels[1]} (m)")
+    ax.set_xlabel(axis_label(labels[0], "m"))
+    ax.set_ylabel(axis_label(labels[1], "m"))
     ax.legend(fontsize="small", markerscale=3, loc="upper right")
     return fig
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .style import view_plane
+from .style import axis_label, view_plane
 from ..structures.tracks import EVENTS
 
 _MARKERS = {"birth": ("o", "birth"), "death": ("x", "death"), "merge": ("*", "merge"),
@@ -145,8 +145,8 @@ def plot_structure_tracks(properties, tracks, *, colour=None, plane=None, ax=Non
             ax.scatter(*np.array(at).T, marker=marker, s=60, label=label, zorder=3, **style)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="best", fontsize="small")
-    ax.set_xlabel(f"{plane[0]} [m]")
-    ax.set_ylabel(f"{plane[1]} [m]")
+    ax.set_xlabel(axis_label(plane[0], "m"))
+    ax.set_ylabel(axis_label(plane[1], "m"))
     ax.set_aspect("equal", adjustable="datalim")
     kind = str(properties.attrs.get("kind", "structure")).replace("_", " ")
     ax.set_title(f"{kind} structure tracks")

@@ -87,5 +87,5 @@ def test_flow_classes_show_fluid_only_in_the_side_view():
     ax = fig.axes[0]
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert labels == ["walls (no class)", "rotation dominated"]  # walls are not "undefined"
-    assert ax.get_xlabel() == "x (m)" and ax.get_ylabel() == "z (m)"
+    assert ax.get_xlabel() == "x [m]" and ax.get_ylabel() == "z [m]"
     plt.close(fig)

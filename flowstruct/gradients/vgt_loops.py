@@ -61,6 +61,16 @@ class PairInputs(NamedTuple):
 
 
 @sph_function(inline=True)
+def vgt_pair_arrays(pairs):
+    """``(position, volume, kind, index, periodic, length, kernel_id, inv_h, support2)``:
+    what a pair loop reads, taken out of its records once per particle (read from the
+    records inside the loop, the sums ran ~1.7x slower, see gradient._BLOCK)."""
+    frame, neighbours, kernel, box = pairs
+    return (frame.position, frame.volume, frame.kind, neighbours.index, box.periodic,
+            box.length, kernel.kernel_id, kernel.inv_h, kernel.support2)
+
+
+@sph_function(inline=True)
 def vgt_finite_tensor(tensor, a):
     """Every component of ``tensor[a]`` is finite (a NaN in any component, not only the
     first, keeps the particle out of eq. 28 and invalidates its VGT)."""
@@ -131,19 +141,10 @@ def vgt_gradient_sums(a, pairs, velocity, use_boundary, sph):
     The 15 sums live in registers, 2D and 3D alike; coincident particles (``r = 0``) and
     those outside the support are skipped, and wall particles unless ``use_boundary``.
     """
-    # Every field the pair loop reads is taken out of its record here, once per particle:
-    # read from the records inside the loop, the sums ran ~1.7x slower (see gradient._BLOCK).
-    frame, neighbours, kernel, box = pairs
-    position = frame.position
-    volume = frame.volume
-    kind = frame.kind
-    index = neighbours.index
-    periodic = box.periodic
-    length = box.length
-    kernel_id = kernel.kernel_id
-    inv_h = kernel.inv_h
-    support2 = kernel.support2
-    dw_over_h = kernel.dw_over_h
+    (position, volume, kind, index, periodic, length, kernel_id, inv_h,
+     support2) = vgt_pair_arrays(pairs)
+    count = pairs.neighbours.count
+    dw_over_h = pairs.kernel.dw_over_h
     dim = position.shape[1]
     three = dim == 3
     xa0 = position[a, 0]
@@ -154,7 +155,7 @@ def vgt_gradient_sums(a, pairs, velocity, use_boundary, sph):
     va0 = velocity[a, 0]
     va1 = velocity[a, 1]
     va2 = velocity[a, 2] if three else 0.0
-    for j in range(neighbours.count[a]):
+    for j in range(count[a]):
         b = index[a, j]
         if kind[b] == KIND_BOUNDARY and not use_boundary:
             continue
@@ -194,20 +195,14 @@ def vgt_smoothing_sums(a, old, usable, pairs):
     ``sum_b V_b f(q_ab) old_b`` over its usable neighbours, in registers, as one flat
     10-tuple (a nested one trips numba's parfor array analysis, see
     :func:`vgt_gradient_sums`)."""
-    frame, neighbours, kernel, box = pairs
-    position = frame.position  # once per particle, as in vgt_gradient_sums
-    volume = frame.volume
-    index = neighbours.index
-    periodic = box.periodic
-    length = box.length
-    kernel_id = kernel.kernel_id
-    inv_h = kernel.inv_h
-    support2 = kernel.support2
+    (position, volume, _, index, periodic, length, kernel_id, inv_h,
+     support2) = vgt_pair_arrays(pairs)
+    count = pairs.neighbours.count
     dim = position.shape[1]
     three = dim == 3
     wsum = 0.0
     s00 = s01 = s02 = s10 = s11 = s12 = s20 = s21 = s22 = 0.0
-    for m in range(neighbours.count[a]):
+    for m in range(count[a]):
         b = index[a, m]
         if not usable[b]:
             continue

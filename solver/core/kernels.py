@@ -432,29 +432,33 @@ def kernel_value_and_slope(kernel_id, q):
     return cubic_spline(q), cubic_spline_dq_over_q(q)
 
 
-# The analysis' forms take every id: the solver's two kernels through the forms above (the
-# same compiled code), the others through ``other_*``.
+# The analysis' forms take every id: the solver's two kernels called directly (one call
+# deep, as the pair loops had them), the others through ``other_*``.
 
 
 @sph_function
 def kernel_shape_any(kernel_id, q):
     """``f(q)`` of any kernel: ``kernel_id`` from :func:`shape_id` (``KernelConstants``).
     What the analysis' pair loops call (flowstruct's VGT and interpolation)."""
-    return kernel_shape(kernel_id, q) if kernel_id < 2 else other_shape(kernel_id, q)
+    if kernel_id == 0:
+        return wendland_c2(q)
+    return cubic_spline(q) if kernel_id == 1 else other_shape(kernel_id, q)
 
 
 @sph_function
 def kernel_shape_dq_any(kernel_id, q):
     """``f'(q)`` of any kernel (as :func:`kernel_shape_any`)."""
-    return kernel_shape_dq(kernel_id, q) if kernel_id < 2 else other_shape_dq(kernel_id, q)
+    if kernel_id == 0:
+        return wendland_c2_dq(q)
+    return cubic_spline_dq(q) if kernel_id == 1 else other_shape_dq(kernel_id, q)
 
 
 @sph_function
 def kernel_shape_dq_over_q_any(kernel_id, q):
     """``f'(q) / q`` of any kernel (as :func:`kernel_shape_any`), finite at ``q = 0``."""
-    if kernel_id < 2:
-        return kernel_shape_dq_over_q(kernel_id, q)
-    return other_shape_dq_over_q(kernel_id, q)
+    if kernel_id == 0:
+        return wendland_c2_dq_over_q(q)
+    return cubic_spline_dq_over_q(q) if kernel_id == 1 else other_shape_dq_over_q(kernel_id, q)
 
 
 @sph_function

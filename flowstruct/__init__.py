@@ -37,9 +37,10 @@ checking and converting histories), :mod:`flowstruct.gradients` (the VGT),
 :mod:`flowstruct.eulerian` (invariants, classes, criteria, PDFs),
 :mod:`flowstruct.lagrangian`, :mod:`flowstruct.structures`, :mod:`flowstruct.batch`
 (reductions, sweeps, ``analyse``), :mod:`flowstruct.plot`, :mod:`flowstruct.export`
-(ParaView) and :mod:`flowstruct.cli`.
-Importing the package also registers the
-``ds.flowstruct`` accessor (:mod:`flowstruct.accessor`).
+(ParaView) and :mod:`flowstruct.cli`. Each public name is declared once, where it is
+defined (:func:`flowstruct.api.public`); ``__all__``, the parts' ``__all__``, the
+``ds.flowstruct`` accessor (:mod:`flowstruct.accessor`, registered on import) and the
+derived fields of ``export-vtk`` are made from those declarations.
 """
 
 import os as _os

@@ -17,7 +17,6 @@ The methods are made from the public declarations (:func:`flowstruct.api.public`
 
 from __future__ import annotations
 
-import functools
 import inspect
 
 import xarray as xr
@@ -57,10 +56,27 @@ def _method(f, kind):
         def method(self, A=None, *args, **kwargs):
             return f(self.invariants(A, *args, **kwargs))
         how = "of the invariants of ``A`` (default: this Dataset's VGT)"
-    method.__name__ = method.__qualname__ = f.__name__
+    method.__name__ = f.__name__
+    method.__qualname__ = f"FlowstructAccessor.{f.__name__}"
     summary = (inspect.getdoc(f) or "").split("\n\n")[0]
     method.__doc__ = f":func:`flowstruct.{f.__name__}` {how}.\n\n{summary}"
+    method.__signature__ = _signature(f, kind)
     return method
+
+
+def _signature(f, kind):
+    """The method's signature, for help() and editors: ``f``'s without the Dataset."""
+    P = inspect.Parameter
+    params = list(inspect.signature(f).parameters.values())
+    if kind == "dataset":
+        rest = params[1:]
+    elif kind == "after":
+        rest = params[:1] + params[2:]
+    else:  # "tensor", "invariants": A optional, the VGT's keywords accepted
+        rest = [P("A", P.POSITIONAL_OR_KEYWORD, default=None)]
+        rest += [p for p in params[1:] if p.kind is not P.VAR_KEYWORD and kind == "tensor"]
+        rest.append(P("kwargs", P.VAR_KEYWORD))
+    return inspect.Signature([P("self", P.POSITIONAL_OR_KEYWORD)] + rest)
 
 
 def _accessor_class():
@@ -75,8 +91,7 @@ def _accessor_class():
                  "__doc__": "Flow-structure analysis of a particle-history Dataset "
                             "(``open_history`` layout)."}
     for name, (f, kind) in api.accessor_methods().items():
-        namespace[name] = functools.update_wrapper(_method(f, kind), f, assigned=(),
-                                                   updated=())
+        namespace[name] = _method(f, kind)
     return type("FlowstructAccessor", (), namespace)
 
 

@@ -16,10 +16,9 @@ from .options import (
 
 
 #: The command's description in its ``--help``.
-DESCRIPTION = (
-    "Reduce particle histories to Q-R joint PDFs of the normalised VGT and their "
-    "moments (variance of R: Fig. 7), one per history and eps_A, frame by frame in "
-    "bounded memory.")
+DESCRIPTION = ("Reduce particle histories to Q-R joint PDFs of the normalised VGT and their "
+               "moments (variance of R: Fig. 7), one per history and eps_A, frame by frame "
+               "in bounded memory.")
 
 
 def add_arguments(parser) -> None:

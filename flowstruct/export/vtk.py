@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .vtu import vector3 as _vector3  # noqa: F401  (the old private name)
 from .vtu import write_pvd, write_vtu  # noqa: F401  (public here since the first version)
 from .xdmf import write_xdmf  # noqa: F401  (public here since the first version)
 from .. import api, eulerian, gradients, structures  # noqa: F401  (they declare the fields)

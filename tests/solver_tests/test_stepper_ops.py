@@ -21,12 +21,13 @@ import pytest
 from test_architecture import imported_modules
 
 from solver.backends import cuda, make_ops
+from solver.backends.cpu_gather import CpuGatherOps
 from solver.backends.cpu_ops import CpuOps
 from solver.backends.ops import StepperOps
 from solver.integrator import Stepper
 
 ROOT = Path(__file__).resolve().parents[2]
-BACKENDS = (CpuOps, cuda.CudaOps)
+BACKENDS = (CpuOps, cuda.CudaOps, CpuGatherOps)
 
 
 def interface_methods():

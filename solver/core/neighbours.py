@@ -196,6 +196,21 @@ def cell_coordinates(c, ncell):
 
 
 @sph_function(inline=True)
+def wrapped_cell(j, n, periodic, length):
+    """``(j, shift, inside)`` for cell index ``j`` along an axis of ``n`` cells and length
+    ``length``: on a periodic axis ``j`` wrapped into ``0..n-1`` (one period at most: a
+    search reaches ``REACH < n`` cells) and the shift of that image's particles, else ``j``
+    and whether it lies inside the grid."""
+    if 0 <= j < n:
+        return j, 0.0, True
+    if not periodic:
+        return j, 0.0, False
+    if j < 0:
+        return j + n, -length, True
+    return j - n, length, True
+
+
+@sph_function(inline=True)
 def _row_cells(ix, iy, iz, oy, oz, reach, cells):
     """The row of cells at offset (., oy, oz) from cell ``(ix, iy, iz)`` of the grid of
     ``cells`` (a :class:`CellList`): ``(first, last, oy_shift, oz_shift, split)``. Cells
@@ -207,29 +222,10 @@ def _row_cells(ix, iy, iz, oy, oz, reach, cells):
     ncell, periodic, length = cells.ncell, cells.periodic, cells.length
     nx = ncell[0]
     ny = ncell[1]
-    nz = ncell[2]
-    jy = iy + oy
-    jz = iz + oz
-    sy = 0.0
-    sz = 0.0
-    if jy < 0 or jy >= ny:
-        if not periodic[1]:
-            return -1, -1, sy, sz, False
-        if jy < 0:
-            jy += ny
-            sy = -length[1]
-        else:
-            jy -= ny
-            sy = length[1]
-    if jz < 0 or jz >= nz:
-        if not periodic[2]:
-            return -1, -1, sy, sz, False
-        if jz < 0:
-            jz += nz
-            sz = -length[2]
-        else:
-            jz -= nz
-            sz = length[2]
+    jy, sy, inside_y = wrapped_cell(iy + oy, ny, periodic[1], length[1])
+    jz, sz, inside_z = wrapped_cell(iz + oz, ncell[2], periodic[2], length[2])
+    if not (inside_y and inside_z):
+        return -1, -1, sy, sz, False
     base = nx * (jy + ny * jz)
     if periodic[0] and (ix < reach or ix >= nx - reach):
         return base, base, sy, sz, True
@@ -599,17 +595,6 @@ def wrap_into_period(position, lower, length, periodic):
     return np.where(periodic, lower + np.mod(position - lower, length), position)
 
 
-@sph_function(inline=True)
-def wrapped_cell(j, n, periodic):
-    """Cell index ``j`` along an axis of ``n`` cells, wrapped on a periodic axis; -1 where
-    it lies outside a non-periodic one."""
-    if 0 <= j < n:
-        return j
-    if not periodic:
-        return -1
-    return j % n
-
-
 class SortedCells(NamedTuple):
     """Particles sorted into a grid's cells (:func:`build_cells`): ``order[cell_start[c]:
     cell_start[c + 1]]`` are cell ``c``'s, and the (3,) ``ncell``, ``periodic`` and
@@ -636,12 +621,13 @@ def _point_candidates(p, points, c, position, cells, radius2, nbr):
     width = 2 * REACH + 1
     m = 0
     for oz in range(width if dim == 3 else 1):
-        jz = wrapped_cell(iz + oz - REACH if dim == 3 else 0, ncell[2], periodic[2])
+        jz, _, in_z = wrapped_cell(iz + oz - REACH if dim == 3 else 0, ncell[2], periodic[2],
+                                   length[2])
         for oy in range(width):
-            jy = wrapped_cell(iy + oy - REACH, ncell[1], periodic[1])
+            jy, _, in_y = wrapped_cell(iy + oy - REACH, ncell[1], periodic[1], length[1])
             for ox in range(width):
-                jx = wrapped_cell(ix + ox - REACH, ncell[0], periodic[0])
-                if jx < 0 or jy < 0 or jz < 0:
+                jx, _, in_x = wrapped_cell(ix + ox - REACH, ncell[0], periodic[0], length[0])
+                if not (in_x and in_y and in_z):
                     continue
                 cell = jx + ncell[0] * (jy + ncell[1] * jz)
                 for s in range(cell_start[cell], cell_start[cell + 1]):

@@ -377,9 +377,12 @@ def concentration_gradient_at(a, particles, kernel, neighbours, grad_c):
     position, mass, density = particles.position, particles.mass, particles.density
     inv_h = 1.0 / kernel.h
     c0 = c1 = c2 = 0.0
-    for j in range(neighbours.count[a]):
-        b, inside, _, d0, d1, d2, r2 = pair_separation(a, j, particles, neighbours, kernel,
-                                                       False)
+    kind = particles.kind
+    nbr, count, periodic, length = neighbours
+    for j in range(count[a]):
+        b = neighbour(nbr, a, j)
+        inside, _, d0, d1, d2, r2 = pair_separation(a, b, position, kind, periodic, length,
+                                                    kernel, False)
         if not inside:
             continue
         r = math.sqrt(r2)
@@ -517,12 +520,15 @@ def correction_matrix_at(a, particles, kernel, neighbours, correction):
     inv_h = 1.0 / kernel.h
     m = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     near_wall = False
-    for j in range(neighbours.count[a]):
-        b, inside, _, d0, d1, d2, r2 = pair_separation(a, j, particles, neighbours, kernel,
-                                                       False)
+    kind = particles.kind
+    nbr, count, periodic, length = neighbours
+    for j in range(count[a]):
+        b = neighbour(nbr, a, j)
+        inside, _, d0, d1, d2, r2 = pair_separation(a, b, position, kind, periodic, length,
+                                                    kernel, False)
         if not inside:
             continue
-        if particles.kind[b] == KIND_BOUNDARY:
+        if kind[b] == KIND_BOUNDARY:
             near_wall = True
         r = math.sqrt(r2)
         volume = mass[b] / density[b]
@@ -579,9 +585,12 @@ def shifting_gradients_at(a, particles, kernel, neighbours, correction, gradient
         gradients[2][a, i] = 0.0
         for k in range(3):
             gradients[1][a, i, k] = 0.0
-    for j in range(neighbours.count[a]):
-        b, inside, _, d0, d1, d2, r2 = pair_separation(a, j, particles, neighbours, kernel,
-                                                       False)
+    kind = particles.kind
+    nbr, count, periodic, length = neighbours
+    for j in range(count[a]):
+        b = neighbour(nbr, a, j)
+        inside, _, d0, d1, d2, r2 = pair_separation(a, b, position, kind, periodic, length,
+                                                    kernel, False)
         if not inside:
             continue
         r = math.sqrt(r2)

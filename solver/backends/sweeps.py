@@ -49,6 +49,7 @@ import numpy as np
 
 from solver.backends.sweeps import add_to_row
 from solver.core.jit import sph_function
+from solver.core.neighbours import neighbour
 from solver.core.pair_terms import pair_geometry, pair_motion, particle_state, swap_pair
 from solver.core.pair_terms import {names}
 from solver.core.schema import KIND_FLUID
@@ -161,10 +162,11 @@ def rate_lines(terms, fluid_only, scatter):
 
 def pair_lines(terms, scatter):
     """The body of the pair loop: geometry, states, channels, accumulators."""
-    lines = [f"b, inside, fluid_b, d0, d1, d2, r2, w, grad = pair_geometry(a, j, particles, "
-             f"neighbours, kernel, {scatter})",
+    lines = ["b = neighbour(nbr, a, j)",
+             "inside, fluid_b, d0, d1, d2, r2, w, grad = pair_geometry(a, b, position, kind, "
+             f"periodic, length, kernel, {scatter})",
              "if not inside:", "    continue",
-             "sb = particle_state(particles, b)",
+             "sb = particle_state(b, mass, density, pressure, sound, pressure_term, velocity)",
              "u0, u1, u2, vdotx, inv_rho_ab = pair_motion(sa, sb, d0, d1, d2)",
              "pair = (d0, d1, d2, r2, w, grad, u0, u1, u2, vdotx, inv_rho_ab)",
              "m_b = sb[1]"]
@@ -245,13 +247,19 @@ def render(name, terms, form, outputs=GATHER_OUTPUTS):
                    | {t.switch.__name__ for t in terms if t.switch is not None})
     roots = [o.split("[")[0] for o in outputs if o is not None]
     arguments = "blocks, layer" if scatter else ", ".join(dict.fromkeys(roots))
-    body = ["if particles.kind[a] != KIND_FLUID:", "    return",
-            "three_d = particles.position.shape[1] == 3",
-            "sa = particle_state(particles, a)", "m_a = sa[1]",
+    body = ["kind = particles.kind", "if kind[a] != KIND_FLUID:", "    return",
+            # the arrays in locals once per particle (pair_terms.pair_separation)
+            "position, velocity, mass = particles.position, particles.velocity, particles.mass",
+            "density, pressure, sound = particles.density, particles.pressure, particles.sound",
+            "pressure_term = particles.pressure_term",
+            "nbr, count, periodic, length = neighbours",
+            "three_d = position.shape[1] == 3",
+            "sa = particle_state(a, mass, density, pressure, sound, pressure_term, velocity)",
+            "m_a = sa[1]",
             "f0 = f1 = f2 = 0.0", "s0 = s1 = s2 = 0.0", "rate = 0.0"]
     if scatter:
         body.append("rank = blocks.rank")
-    body.append("for j in range(neighbours.count[a]):")
+    body.append("for j in range(count[a]):")
     body += ["    " + line for line in pair_lines(terms, scatter)]
     body += output_lines(terms, scatter, outputs)
     header = HEADER.format(terms=", ".join(t.name for t in terms), names=", ".join(names))

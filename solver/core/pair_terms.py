@@ -1,8 +1,9 @@
 """The pair terms of the SPH equations, one function each, and the geometry they share.
 
 A pair loop (a *sweep*) visits each neighbour ``b`` of a particle ``a`` once: it takes the
-pair's geometry from :func:`pair_geometry` (the neighbour's index, the separation
-``x_ab``, its length, ``W_ab`` and ``dW/dr / r``), the two particles' states from
+pair's geometry from :func:`pair_geometry` (whether the neighbour is inside the support,
+whether it is fluid, the separation ``x_ab``, its length, ``W_ab`` and ``dW/dr / r``),
+the two particles' states from
 :func:`particle_state` and their relative motion from :func:`pair_motion`, and then sums
 what each of its *terms* gives. A term is one plain Python function with one signature,
 
@@ -125,49 +126,48 @@ def separation(position, a, b, periodic, length):
 
 
 @sph_function(inline=True)
-def pair_separation(a, j, particles, neighbours, kernel, half):
-    """The ``j``-th neighbour of ``a``: ``(b, inside, fluid_b, d0, d1, d2, r2)``.
+def pair_separation(a, b, position, kind, periodic, length, kernel, half):
+    """Neighbour ``b`` of ``a`` (``b = neighbour(nbr, a, j)``): ``(inside, fluid_b, d0, d1,
+    d2, r2)``.
 
     ``inside`` is false beyond the kernel's support, for ``b = a``, and, with ``half``
     (the one-visit sweeps), for a fluid ``b < a``, whose pair is done from ``b``'s row;
-    the separation (:func:`separation`) is computed only where that last test passes.
-    ``neighbours`` is a ``NeighbourList`` (``nbr``, ``count``, ``periodic``, ``length``)
-    read through :func:`solver.core.neighbours.neighbour`."""
-    b = neighbour(neighbours.nbr, a, j)
-    fluid_b = particles.kind[b] == KIND_FLUID
+    the separation (:func:`separation`; ``periodic`` and ``length`` of the
+    ``NeighbourList``) is computed only where that last test passes. The arrays are the
+    caller's locals, taken from their records once per particle: taken per pair, they cost
+    the force sweep a third of its speed."""
+    fluid_b = kind[b] == KIND_FLUID
     if half and fluid_b and b < a:
-        return b, False, fluid_b, 0.0, 0.0, 0.0, 0.0
-    d0, d1, d2, r2 = separation(particles.position, a, b, neighbours.periodic,
-                                neighbours.length)
+        return False, fluid_b, 0.0, 0.0, 0.0, 0.0
+    d0, d1, d2, r2 = separation(position, a, b, periodic, length)
     inside = not (r2 >= 4.0 * kernel.h * kernel.h or r2 == 0.0)
-    return b, inside, fluid_b, d0, d1, d2, r2
+    return inside, fluid_b, d0, d1, d2, r2
 
 
 @sph_function(inline=True)
-def pair_geometry(a, j, particles, neighbours, kernel, half):
-    """The ``j``-th neighbour of ``a``: ``(b, inside, fluid_b, d0, d1, d2, r2, w, grad)``,
+def pair_geometry(a, b, position, kind, periodic, length, kernel, half):
+    """Neighbour ``b`` of ``a``: ``(inside, fluid_b, d0, d1, d2, r2, w, grad)``,
     :func:`pair_separation` and, inside the support only, the kernel: ``W_ab =
     w_factor f(q)`` and ``grad = dW/dr / r = dw_factor / h f'(q)/q``, from one evaluation
     of :func:`solver.core.kernels.kernel_value_and_slope` (no division by ``r``)."""
-    b, inside, fluid_b, d0, d1, d2, r2 = pair_separation(a, j, particles, neighbours, kernel,
-                                                         half)
+    inside, fluid_b, d0, d1, d2, r2 = pair_separation(a, b, position, kind, periodic, length,
+                                                      kernel, half)
     if not inside:
-        return b, False, fluid_b, d0, d1, d2, r2, 0.0, 0.0
+        return False, fluid_b, d0, d1, d2, r2, 0.0, 0.0
     inv_h = 1.0 / kernel.h  # loop-invariant: hoisted out of the caller's pair loop
     f, slope = kernel_value_and_slope(kernel.kernel_id, math.sqrt(r2) * inv_h)
-    return (b, True, fluid_b, d0, d1, d2, r2, kernel.w_factor * f,
+    return (True, fluid_b, d0, d1, d2, r2, kernel.w_factor * f,
             kernel.dw_factor * inv_h * slope)
 
 
 @sph_function(inline=True)
-def particle_state(particles, a):
+def particle_state(a, mass, density, pressure, sound, pressure_term, velocity):
     """What the terms read of particle ``a``, in the order of :data:`STATE_FIELDS`:
-    ``(a, m, rho, p, c, p / rho^2, v0, v1, v2)`` (``v2 = 0`` in 2D). Read once per
-    particle ``a`` and once per pair for ``b``; what no term reads is never loaded."""
-    velocity = particles.velocity
+    ``(a, m, rho, p, c, p / rho^2, v0, v1, v2)`` (``v2 = 0`` in 2D), from the particle
+    arrays (the caller's locals, as in :func:`pair_separation`). Read once per particle
+    ``a`` and once per pair for ``b``; what no term reads is never loaded."""
     v2 = velocity[a, 2] if velocity.shape[1] == 3 else 0.0
-    return (a, particles.mass[a], particles.density[a], particles.pressure[a],
-            particles.sound[a], particles.pressure_term[a], velocity[a, 0],
+    return (a, mass[a], density[a], pressure[a], sound[a], pressure_term[a], velocity[a, 0],
             velocity[a, 1], v2)
 
 

@@ -5,7 +5,7 @@ The estimate (:func:`memory_bytes`) is the sum of
 * :data:`BASELINE_BYTES`: the process before its particles (the interpreter, numpy, numba
   and llvmlite with the JIT compiler at work on a cold cache, netCDF4 and HDF5);
 * :data:`MEMORY_MARGIN` x the arrays the run allocates, each counted as if all were alive
-  at once, array by array from the stepper (:mod:`solver.integrator`), the neighbour and
+  at once, array by array from the stepper (:class:`solver.integrator.Stepper` and its backend, :mod:`solver.backends.ops`), the neighbour and
   cell lists (:mod:`solver.core.neighbours`), the force pass's blocks
   (:func:`solver.backends.cpu.pair_blocks`) and the output's frame: particles x
   :func:`bytes_per_particle` + fluid x :func:`bytes_per_fluid_particle` + cells x

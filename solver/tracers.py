@@ -78,7 +78,7 @@ class TracerSeeding:
     The history gets a ``parent`` variable; at ``tracers.start`` (a time the run's steps
     land on; at t = 0 before the first frame) the tracers are seeded and join the history.
     Seeded after t = 0, their number is unknown until then, so the history is provisional
-    until they are (``solver.runner._Output``); if the run ends first it says so.
+    until they are (``solver.run_output.Output``); if the run ends first it says so.
     """
 
     def __init__(self, scene):

@@ -1,7 +1,7 @@
 """The CUDA target: whether kernels can run here, and how a kernel is launched.
 
 Shared by the solver's CUDA backend (:mod:`solver.backends.cuda`) and flowstruct's CUDA
-analysis kernels (:mod:`flowstruct.cuda_kernels`). Importing this module does not import
+analysis kernels (:mod:`flowstruct.gradients.cuda_kernels`). Importing this module does not import
 ``numba.cuda``; :func:`require_cuda` does, and fails with a message naming what is missing.
 """
 

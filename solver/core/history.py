@@ -41,7 +41,7 @@ CHUNK_TIMES = 32
 COMPLEVEL = 4
 COMPRESSIONS = ("zlib", "zstd", None)
 #: The layout written unless asked otherwise. "frames" while readers of the raw file
-#: (flowstruct.batch, flowstruct.vtk's XDMF) still index time(obs, trajectory) and take
+#: (flowstruct.batch, flowstruct.export.xdmf) still index time(obs, trajectory) and take
 #: every particle's position from its own frame; "compact" once they read through
 #: solver.core.layout.
 DEFAULT_LAYOUT = schema.LAYOUT_COMPACT

@@ -10,7 +10,7 @@ Two layouts exist (data_schema.md, *Layouts*):
 
 :func:`frame_times` and :func:`read_frame` give both as the legacy layout's full arrays,
 so the solver's own readers (``--resume``, the tracer copy) need not know which is which.
-The lazy xarray reader is :mod:`flowstruct.history_layout`.
+The lazy xarray reader is :mod:`flowstruct.io.history_layout`.
 
 A frame is complete when its time is written: the writer puts a frame's fields on disk
 first and its time after (:meth:`solver.core.history.HistoryWriter.write_frame`), so a

@@ -19,7 +19,7 @@ or as netCDF's ``HDF error`` with the disk's free space gone (:func:`os.statvfs`
 raised as :class:`DiskFullError`, naming the device and the file.
 
 Everything here is the standard library: ``solver`` and ``flowstruct`` both use it
-(``flowstruct.checks.refuse_overwrite`` and ``atomic_file`` delegate to it).
+(``flowstruct.io.checks.refuse_overwrite`` and ``atomic_file`` delegate to it).
 """
 
 from __future__ import annotations

@@ -5,7 +5,8 @@ A history declares periodic axes with the attributes ``periodic`` (one flag per 
 separation (the VGT's neighbour search, pairs, FTLE, structures) reads the box through
 :func:`periodic_box`, so the attributes are parsed and checked in one place; a period given
 by the user (``ftle_from_flow_map(period=...)``) is checked by :func:`periods`. The
-nearest-neighbour queries of pairs, FTLE and structures go through :func:`periodic_tree`,
+nearest-neighbour queries of pairs, FTLE and structures go through :func:`periodic_tree`
+(:func:`solver.core.neighbours.periodic_tree`, the core's tree beside its cell lists),
 which wraps the points (and later queries) into the box once.
 """
 
@@ -14,9 +15,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
-from solver.core.neighbours import minimum_image_array
+# The periodic tree is the core's pairs API (re-exported: structures, FTLE and pairs use it).
+from solver.core.neighbours import PeriodicTree, minimum_image_array, periodic_tree  # noqa: F401
 
 
 @dataclass(frozen=True)
@@ -87,49 +88,3 @@ def periods(period, dimension: int) -> np.ndarray:
         raise ValueError(f"period must have {dimension} entries (0 for a non-periodic axis), "
                          f"got {period}")
     return np.where(np.isfinite(period) & (period > 0), period, 0.0)
-
-
-@dataclass(frozen=True)
-class PeriodicTree:
-    """A :class:`scipy.spatial.cKDTree` of points, periodic on the axes with a period.
-
-    ``tree`` holds the finite points only: tree index ``i`` is point ``index[i]``. Query
-    points pass through :meth:`wrap` first, which moves them into the tree's box (the
-    identity when no axis is periodic).
-    """
-
-    tree: cKDTree
-    index: np.ndarray
-    period: np.ndarray
-    lower: np.ndarray | None
-
-    def wrap(self, points):
-        """``points`` (``(..., dim)``) in the tree's frame: shifted by ``lower`` and taken
-        modulo the period on periodic axes."""
-        if self.lower is None:
-            return points
-        return _into_box(points, self.period, self.lower)
-
-
-def _into_box(points, period, lower):
-    wrap = period > 0
-    return np.where(wrap, np.mod(points - lower, np.where(wrap, period, 1.0)), points - lower)
-
-
-def periodic_tree(points, period, finite=None) -> PeriodicTree:
-    """The :class:`PeriodicTree` of the ``finite`` rows of ``points`` (default: the rows
-    with every coordinate finite), wrapping the axes where ``period > 0``."""
-    period = np.asarray(period, dtype=np.float64)
-    if finite is None:
-        finite = np.all(np.isfinite(points), axis=1)
-    index = np.flatnonzero(finite)
-    inside = points[finite]
-    if not np.any(period > 0):
-        return PeriodicTree(cKDTree(inside), index, period, None)
-    # cKDTree's boxsize wraps every axis: non-periodic axes get a box much larger than the
-    # data, so that they never wrap.
-    lower = inside.min(axis=0) if inside.size else np.zeros(points.shape[1])
-    extent = (inside.max(axis=0) - lower) if inside.size else np.ones(points.shape[1])
-    box = np.where(period > 0, period, 4.0 * extent + 1.0)
-    return PeriodicTree(cKDTree(_into_box(inside, period, lower), boxsize=box), index, period,
-                        lower)

@@ -258,10 +258,11 @@ def smooth_vgt(A, ds, eps_A, iterations=1, backend="cpu"):
     checkerboard (``k = pi/dx`` along every axis): ``lambda_max = max_k sum_b V_b W_ab
     (1 - cos k.x_ab)``, and the limit ``2 / lambda_max`` is 2.05 in 2D (24 neighbours;
     ``1 / max_a D_a = 1.40``) and 2.03 in 3D (55; 1.31), as measured by iterating a
-    checkerboard and white noise (:data:`~flowstruct.gradients.smoothing.LATTICE_STABLE_EPS_A`,
-    tests/flowstruct_tests/test_vgt_extremes.py). Disordered particles give lower limits: 1.64 (2D) and
-    1.61 (3D) with summation densities, 0.93 and 0.87 with uniform random positions
-    and ``m/rho = dx^d`` (clumps of particles with unchanged volumes).
+    checkerboard and white noise
+    (:data:`~flowstruct.gradients.smoothing.LATTICE_STABLE_EPS_A`,
+    tests/flowstruct_tests/test_vgt_extremes.py). Disordered particles give lower limits:
+    1.64 (2D) and 1.61 (3D) with summation densities, 0.93 and 0.87 with uniform random
+    positions and ``m/rho = dx^d`` (clumps of particles with unchanged volumes).
 
     Parameters
     ----------

@@ -669,3 +669,54 @@ def point_pairs(points, position, grid: CellGrid, radius: float, capacity: int =
         if needed <= capacity:
             return PairList(nbr, count)
         capacity = int(1.25 * needed) + 8
+
+
+# -- the pairs API's tree: arbitrary radii and k nearest, periodic on some axes ------------
+
+
+@dataclass(frozen=True)
+class PeriodicTree:
+    """A :class:`scipy.spatial.cKDTree` of points, periodic on the axes with a period.
+
+    ``tree`` holds the finite points only: tree index ``i`` is point ``index[i]``. Query
+    points pass through :meth:`wrap` first, which moves them into the tree's box (the
+    identity when no axis is periodic).
+    """
+
+    tree: object  # scipy.spatial.cKDTree
+    index: np.ndarray
+    period: np.ndarray
+    lower: np.ndarray | None
+
+    def wrap(self, points):
+        """``points`` (``(..., dim)``) in the tree's frame: shifted by ``lower`` and taken
+        modulo the period on periodic axes."""
+        if self.lower is None:
+            return points
+        return _into_box(points, self.period, self.lower)
+
+
+def _into_box(points, period, lower):
+    wrap = period > 0
+    return np.where(wrap, np.mod(points - lower, np.where(wrap, period, 1.0)), points - lower)
+
+
+def periodic_tree(points, period, finite=None) -> PeriodicTree:
+    """The :class:`PeriodicTree` of the ``finite`` rows of ``points`` (default: the rows
+    with every coordinate finite), wrapping the axes where ``period > 0``."""
+    from scipy.spatial import cKDTree  # here: the solver's imports need no scipy.spatial
+
+    period = np.asarray(period, dtype=np.float64)
+    if finite is None:
+        finite = np.all(np.isfinite(points), axis=1)
+    index = np.flatnonzero(finite)
+    inside = points[finite]
+    if not np.any(period > 0):
+        return PeriodicTree(cKDTree(inside), index, period, None)
+    # cKDTree's boxsize wraps every axis: non-periodic axes get a box much larger than the
+    # data, so that they never wrap.
+    lower = inside.min(axis=0) if inside.size else np.zeros(points.shape[1])
+    extent = (inside.max(axis=0) - lower) if inside.size else np.ones(points.shape[1])
+    box = np.where(period > 0, period, 4.0 * extent + 1.0)
+    return PeriodicTree(cKDTree(_into_box(inside, period, lower), boxsize=box), index, period,
+                        lower)

@@ -222,3 +222,16 @@ def test_minimum_image_array_is_the_scalar_formula():
     np.testing.assert_array_equal(out, expected)
     assert np.all(np.abs(out[:, [0, 2]]) <= period[[0, 2]] / 2)
     np.testing.assert_array_equal(out[:, 1], delta[:, 1])
+
+
+def test_periodic_tree_finds_images_across_a_periodic_axis_only():
+    """The core's tree (the pairs API for any radius): a point near x = 0 sees its neighbour
+    near x = 1 through the periodic axis x, never through the walled axis y."""
+    from solver.core.neighbours import periodic_tree
+
+    x = np.array([[0.02, 0.5], [0.98, 0.5], [0.5, 0.02], [0.5, 0.98], [np.nan, 0.0]])
+    tree = periodic_tree(x, [1.0, 0.0])
+    assert list(tree.index) == [0, 1, 2, 3]  # the NaN row is left out
+    near = tree.tree.query_ball_point(tree.wrap(x[:4]), 0.1)
+    assert sorted(tree.index[near[0]]) == [0, 1]
+    assert sorted(tree.index[near[2]]) == [2]

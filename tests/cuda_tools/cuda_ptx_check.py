@@ -97,14 +97,16 @@ def main(argv=None) -> int:
 
     cuda.device_array_like = lambda a: np.zeros_like(a).view(_HostArray)
     cuda_analysis.launch = compile_launch
-    from flowstruct.gradients.vgt_loops import Frame, NeighbourList, PairBox, PairKernel
+    from flowstruct.gradients.vgt_loops import Frame
+    from solver.core.kernels import PairKernel
+    from solver.core.neighbours import PairBox, PairList
 
-    kernel = PairKernel(0, 10.0, 0.04, 1.0, 1.0)
+    kernel = PairKernel(0, 0.1, 10.0, 0.04, 1.0, 1.0, 10.0)
     box = PairBox(np.zeros(3, bool), np.ones(3))
     for dim in (2, 3):
         n = 10
         frame = Frame(np.zeros((n, dim)), np.ones(n), np.zeros(n, np.int8))
-        neighbours = NeighbourList(np.zeros((n, 4), np.int32), np.zeros(n, np.int32))
+        neighbours = PairList(np.zeros((n, 4), np.int32), np.zeros(n, np.int32))
         cuda_analysis.vgt_sums(frame, np.zeros((n, dim)), neighbours, kernel, box, True)
         cuda_analysis.smooth(np.zeros((n, dim, dim)), frame, neighbours, kernel, box, 0.5, 1)
         cuda_analysis.tensor_invariant_inputs(np.zeros((n, dim, dim)))

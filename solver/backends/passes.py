@@ -65,7 +65,7 @@ from ..core.pair_terms import (
     PAPER,
     Coefficients,
     corrected_pair_gradient,
-    pair_separation,
+    neighbour_in_support,
     separation,
 )
 from ..core.physics import (
@@ -380,12 +380,10 @@ def concentration_gradient_at(a, particles, kernel, neighbours, grad_c):
     kind = particles.kind
     nbr, count, periodic, length = neighbours
     for j in range(count[a]):
-        b = neighbour(nbr, a, j)
-        inside, _, d0, d1, d2, r2 = pair_separation(a, b, position, kind, periodic, length,
-                                                    kernel, False)
+        b, inside, d0, d1, d2, r = neighbour_in_support(a, j, nbr, position, kind, periodic,
+                                                        length, kernel)
         if not inside:
             continue
-        r = math.sqrt(r2)
         g = (mass[b] / density[b] * kernel.dw_factor
              * kernel_shape_dq(kernel.kernel_id, r * inv_h) / r)
         c0 += g * d0
@@ -523,14 +521,12 @@ def correction_matrix_at(a, particles, kernel, neighbours, correction):
     kind = particles.kind
     nbr, count, periodic, length = neighbours
     for j in range(count[a]):
-        b = neighbour(nbr, a, j)
-        inside, _, d0, d1, d2, r2 = pair_separation(a, b, position, kind, periodic, length,
-                                                    kernel, False)
+        b, inside, d0, d1, d2, r = neighbour_in_support(a, j, nbr, position, kind, periodic,
+                                                        length, kernel)
         if not inside:
             continue
         if kind[b] == KIND_BOUNDARY:
             near_wall = True
-        r = math.sqrt(r2)
         volume = mass[b] / density[b]
         m = moment_pair(m, volume * kernel.dw_factor * kernel_shape_dq(kernel_id, r * inv_h)
                         / r, d0, d1, d2)
@@ -588,12 +584,10 @@ def shifting_gradients_at(a, particles, kernel, neighbours, correction, gradient
     kind = particles.kind
     nbr, count, periodic, length = neighbours
     for j in range(count[a]):
-        b = neighbour(nbr, a, j)
-        inside, _, d0, d1, d2, r2 = pair_separation(a, b, position, kind, periodic, length,
-                                                    kernel, False)
+        b, inside, d0, d1, d2, r = neighbour_in_support(a, j, nbr, position, kind, periodic,
+                                                        length, kernel)
         if not inside:
             continue
-        r = math.sqrt(r2)
         volume = mass[b] / density[b]
         dwdr_over_r = kernel.dw_factor * kernel_shape_dq(kernel.kernel_id, r * inv_h) / r
         G = corrected_pair_gradient(correction[0], a, dwdr_over_r, d0, d1, d2)

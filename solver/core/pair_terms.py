@@ -145,6 +145,18 @@ def pair_separation(a, b, position, kind, periodic, length, kernel, half):
 
 
 @sph_function(inline=True)
+def neighbour_in_support(a, j, nbr, position, kind, periodic, length, kernel):
+    """``(b, inside, d0, d1, d2, r)``: the ``j``-th neighbour of ``a`` in list ``nbr``
+    (:func:`solver.core.neighbours.neighbour`), whether it is inside the support and not
+    ``a`` (:func:`pair_separation`, every pair), ``x_ab`` and, inside, ``r = |x_ab|``: the
+    prologue of the gathers that take the kernel's slope themselves."""
+    b = neighbour(nbr, a, j)
+    inside, _, d0, d1, d2, r2 = pair_separation(a, b, position, kind, periodic, length,
+                                                kernel, False)
+    return b, inside, d0, d1, d2, math.sqrt(r2) if inside else 0.0
+
+
+@sph_function(inline=True)
 def pair_geometry(a, b, position, kind, periodic, length, kernel, half):
     """Neighbour ``b`` of ``a``: ``(inside, fluid_b, d0, d1, d2, r2, w, grad)``,
     :func:`pair_separation` and, inside the support only, the kernel: ``W_ab =

@@ -75,6 +75,7 @@ if _started_as_program() and _signal.getsignal(_signal.SIGINT) is _signal.defaul
 # The public names are declared where they are defined (flowstruct.api.public); importing
 # the parts declares them, and __all__, this namespace, the accessor and export-vtk's
 # derived fields are made from those declarations.
+import solver.core  # noqa: E402,F401  (first: numba's cache keyed by source, solver.core.numba_cache)
 from . import api, io, gradients  # noqa: E402
 
 # flowstruct.gradients' declarations, here until its modules make them with @public.

@@ -196,8 +196,6 @@ SIZE_EXCEPTIONS = {
     # nine scalars, the symbols of Monaghan's term (m_b, v.x, r^2, h, c_a, c_b, 1/rho_ab,
     # alpha, beta); a record would have to be built per pair
     ("solver/core/physics.py", "artificial_viscosity_pair"),
-    # one sweep with a dozen scalar accumulators in registers (its docstring says why)
-    ("solver/backends/passes.py", "corrected_forces_at"),
 }
 
 

@@ -228,3 +228,17 @@ def test_functions_are_short(path):
     rel = str(path.relative_to(ROOT))
     big = [name for name in oversized(path) if (rel, name) not in SIZE_EXCEPTIONS]
     assert not big, f"{rel}: over 60 lines of code or 8 positional arguments: {big}"
+
+
+# -- tests mirror the modules, each file under its own name ------------------------------------
+
+
+def test_no_two_test_files_share_a_name():
+    """pytest imports test files by their base name (tests/ has no packages): two files of one
+    name shadow each other, and a helper imported from one (``from test_history import ...``)
+    comes from the other when both run in one process."""
+    seen = {}
+    for path in sorted((ROOT / "tests").rglob("test_*.py")):
+        seen.setdefault(path.name, []).append(str(path.relative_to(ROOT)))
+    clashes = {name: paths for name, paths in seen.items() if len(paths) > 1}
+    assert not clashes, f"test files sharing a name: {clashes}"

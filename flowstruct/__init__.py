@@ -78,12 +78,6 @@ if _started_as_program() and _signal.getsignal(_signal.SIGINT) is _signal.defaul
 import solver.core  # noqa: E402,F401  (first: numba's cache keyed by source, solver.core.numba_cache)
 from . import api, io, gradients  # noqa: E402
 
-# flowstruct.gradients' declarations, here until its modules make them with @public.
-api.public(gradients.velocity_gradient, accessor="dataset", fields=("vgt_valid",))
-api.public(gradients.smooth_vgt, accessor="after")
-api.public(gradients.normalise_vgt)
-api.public(gradients.velocity_gradient_at, accessor="after")
-
 from . import batch, eulerian, export, lagrangian, plot, structures  # noqa: E402,F401
 from . import accessor  # noqa: E402,F401  (registers ds.flowstruct, from the declarations)
 from .lagrangian import analytic_flows, ftle  # noqa: E402,F401  (modules, as before)

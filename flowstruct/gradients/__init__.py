@@ -16,8 +16,9 @@
   VGT at arbitrary points.
 """
 
+from .. import api
 from .interpolate import velocity_gradient_at
 from .normalise import normalise_vgt
 from .vgt import smooth_vgt, velocity_gradient
 
-__all__ = ["normalise_vgt", "smooth_vgt", "velocity_gradient", "velocity_gradient_at"]
+__all__ = api.names(__name__)

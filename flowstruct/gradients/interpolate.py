@@ -92,6 +92,7 @@ from solver.core.neighbours import (
 )
 from solver.core.operators import moment_valid
 
+from ..api import public
 from .search import _geometry
 from .vgt import _labels
 
@@ -213,6 +214,7 @@ def _points(points, dim, labels):
     return values, coord
 
 
+@public(accessor="after")
 def velocity_gradient_at(points, ds_frame, method="corrected", *, include_boundary=False,
                          min_neighbours=None, max_condition=None):
     """Velocity and velocity gradient tensor interpolated at arbitrary points.

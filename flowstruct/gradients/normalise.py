@@ -8,6 +8,7 @@ import numba
 import numpy as np
 import xarray as xr
 
+from ..api import public
 
 def _normalise_tensors(values, tolerance):
     """numpy front end of :func:`_normalise_rows`: ``(..., d, d)`` in, ``(normalised,
@@ -42,6 +43,7 @@ def _normalise_rows(flat, tolerance):
     return out, ok
 
 
+@public
 def normalise_vgt(A, tolerance=0.0):
     """Normalise each tensor by its Frobenius norm (eq. 29): ``A / sqrt(A^mn A^mn)``.
 

@@ -74,6 +74,7 @@ import xarray as xr
 
 from solver.core import schema
 
+from ..api import public
 from .gradient import _frame_vgt
 from .search import _geometry
 from .smoothing import _frame_smooth, _warn_unstable
@@ -152,6 +153,7 @@ def _deprecated_limits(max_condition, min_determinant):
             0.0 if min_determinant is None else float(min_determinant))
 
 
+@public(accessor="dataset", fields=("vgt_valid",))
 def velocity_gradient(ds, method="corrected", include_boundary=True, *, max_condition=None,
                       min_determinant=None, backend="cpu"):
     """Velocity gradient tensor ``A^ij = d v^i / d x^j`` (eq. 1) of every fluid particle.
@@ -225,6 +227,7 @@ def velocity_gradient(ds, method="corrected", include_boundary=True, *, max_cond
     return tensor
 
 
+@public(accessor="after")
 def smooth_vgt(A, ds, eps_A, iterations=1, backend="cpu"):
     """The paper's VGT smoothing (eq. 28), applied ``iterations`` times.
 

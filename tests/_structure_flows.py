@@ -101,12 +101,12 @@ def double_gyre_history(n=(81, 41), t0=0.0, T=10.0, frames=21, flow=None):
         1.3 * dx, time=times, spacing=dx)
 
 
-def abc_history(path, frames=3):
-    """A 3D ABC flow on a periodic 12^3 lattice whose phase moves by 0.1 per frame
+def abc_history(path, frames=3, m=12):
+    """A 3D ABC flow on a periodic m^3 lattice whose phase moves by 0.1 per frame
     (rotation-dominated tubes), written by the solver's own HistoryWriter to ``path``."""
     from solver.core.history import HistoryWriter
 
-    m, dx = 12, 1.0 / 12
+    dx = 1.0 / m
     g = (np.arange(m) + 0.5) * dx
     x = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
     n, k = len(x), 2 * np.pi

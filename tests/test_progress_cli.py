@@ -13,6 +13,7 @@ from collections import Counter
 
 import numpy as np
 import pytest
+from _structure_flows import abc_history
 
 #: A progress line of solver.core.progress.LogProgress: "DESC: 40% (8/20 frame), ..."
 LINE = re.compile(r"^(?P<desc>.+?): +(?P<percent>\d+)% \(.*?\), \d+ s elapsed")
@@ -57,34 +58,9 @@ def _assert_silent(text):
     assert _progress_lines(text) == {}, text
 
 
-def _history(path, frames=6, m=8):
-    """A 3D ABC flow on a periodic m^3 lattice whose phase moves by 0.1 per frame."""
-    from solver.core.history import HistoryWriter
-
-    dx, rho = 1.0 / m, 1000.0
-    g = (np.arange(m) + 0.5) * dx
-    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
-    n, k = len(x), 2 * np.pi
-    attrs = {"scene": "synthetic", "kernel": "wendland_c2", "dimension": 3, "spacing": dx,
-             "smoothing_length": 1.3 * dx, "neighbours": 70.0, "rho0": rho, "c_s": 20.0,
-             "gamma": 7.0, "alpha": 0.1, "beta": 0.0, "xsph_eps": 0.5, "viscosity": 0.0,
-             "background_pressure": 0.0, "clamp_negative_pressure": False,
-             "periodic": (True, True, True), "domain_lower": (0.0, 0.0, 0.0),
-             "domain_upper": (1.0, 1.0, 1.0), "precision": "float64",
-             "code_version": "test", "scene_toml": ""}
-    with HistoryWriter(path, particle_id=np.arange(n), mass=np.full(n, rho * dx ** 3),
-                       kind=np.zeros(n, np.int8), dimension=3, attrs=attrs) as writer:
-        for f in range(frames):
-            v = np.stack([np.sin(k * x[:, 2] + 0.1 * f) + np.cos(k * x[:, 1]),
-                          np.sin(k * x[:, 0]) + np.cos(k * x[:, 2] + 0.1 * f),
-                          np.sin(k * x[:, 1]) + np.cos(k * x[:, 0])], -1)
-            writer.write_frame(0.1 * f, x, v, np.full(n, rho), np.zeros(n))
-    return path
-
-
 @pytest.fixture(scope="module")
 def history(tmp_path_factory):
-    return _history(tmp_path_factory.mktemp("progress") / "abc.nc")
+    return abc_history(tmp_path_factory.mktemp("progress") / "abc.nc", frames=6, m=8)
 
 
 def _quiet(capsys, *args):

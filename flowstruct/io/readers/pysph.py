@@ -217,8 +217,10 @@ def _read_pysph_frame_task(args):
 
 
 def _pysph_log(directory, stem):
-    """(kernel class, dimension, [(time, iteration), ...]) from PySPH's ``<stem>.log``,
-    last run in the file (PySPH appends), or None where there is no log."""
+    """(kernel class, dimension, [(time, iteration), ...], gravity) from PySPH's
+    ``<stem>.log``, last run in the file (PySPH appends), or None where there is no log.
+    The gravity is the ``gx, gy, gz`` of the equations the log prints (the momentum
+    equation's), None where it names none."""
     path = os.path.join(directory, f"{stem}.log")
     if not os.path.exists(path):
         return None
@@ -229,11 +231,13 @@ def _pysph_log(directory, stem):
     kernel = re.findall(r"Using kernel:\s*\n-+\n\s*(\w+)\(dim=(\d)\)", last)
     outputs = [(float(t), int(i)) for t, i in
                re.findall(r"Writing output at time ([-+0-9.eE]+), iteration (\d+)", last)]
+    gravity = re.findall(r"gx=([-+0-9.eE]+),\s*gy=([-+0-9.eE]+),\s*gz=([-+0-9.eE]+)", last)
     return {
         "path": path,
         "kernel": kernel[-1][0] if kernel else None,
         "dimension": int(kernel[-1][1]) if kernel else None,
         "outputs": outputs,
+        "gravity": tuple(float(g) for g in gravity[-1]) if gravity else None,
     }
 
 
@@ -359,6 +363,9 @@ def open_pysph(paths_or_glob, *, kernel=None, smoothing_length=None, dimension=N
         "pysph_kernel": pysph_kernel or "",
     }
     attrs.update(_run_info(directory, stem))
+    gravity = run["log"] and run["log"]["gravity"]
+    if gravity and any(gravity):  # the figures' side view (flowstruct.plot.style.view_plane)
+        attrs["gravity"] = np.asarray(gravity[:dimension], dtype=np.float64)
     if domain is not None:
         attrs.update(_domain(domain, dimension, arrays, named))
     return assemble(

@@ -192,6 +192,23 @@ def test_pysph_3d_arrays_and_static_walls():
     assert float(fluid_speed.max()) > 1.0  # the column is collapsing by t = 0.3 s
 
 
+def test_pysph_gravity_from_the_log_gives_the_figures_side_view():
+    """PySPH's log prints the momentum equation with gx, gy, gz (the 3D fixture's script
+    sets gz = -9.81, the 2D one gy = -9.81): read as the ``gravity`` attribute, it turns the
+    class figure of the 3D dam break to the side view (x-z), as for the solver's runs."""
+    from flowstruct.plot.style import view_plane
+
+    ds3 = flowstruct.open_pysph(str(PYSPH_3D / "*.hdf5"))
+    np.testing.assert_array_equal(ds3.attrs["gravity"], [0.0, 0.0, -9.81])
+    np.testing.assert_array_equal(flowstruct.open_pysph(str(PYSPH_2D / "*.hdf5")).attrs["gravity"],
+                                  [0.0, -9.81])
+    last = ds3.isel(time=-1)
+    fluid = last.position.values[last.kind.values == 0]
+    extent = np.ptp(fluid, axis=0)  # the collapsed column: thinnest in z
+    assert view_plane(("x", "y", "z"), ds3.attrs["gravity"], extent) == (("x", "z"), "y")
+    assert view_plane(("x", "y", "z"), None, extent) == (("x", "y"), "z")  # without: plan
+
+
 def test_pysph_kernel_mapping_is_exact():
     """Every PySPH kernel class, evaluated by PySPH (pysph_kernels.json, h = 1), equals the
     flowstruct kernel PYSPH_KERNELS maps it to, to 1e-12 of its largest value (round-off;

@@ -1,15 +1,16 @@
 """One stepper over a backend interface (solver.integrator, solver.backends.ops).
 
-- both backends implement every method of :class:`solver.backends.ops.StepperOps` with its
-  signature, and the interface documents each;
-- no backend module imports the stepper (the arrows run down: stepper -> backends -> ops);
+- (that both backends implement every method of :class:`solver.backends.ops.StepperOps`
+  with its signature, and the interface documents each, is in test_ops.py);
+- no backend module imports the stepper (the arrows run down: stepper -> backends -> ops;
+  that none subclasses it, and that the stepper's state is its backend's, is in
+  test_integrator.py);
 - a step of the CPU backend and of the CUDA one under numba's simulator agree (the
   "corrected" scheme runs the same loops on both: bitwise).
 """
 
 from __future__ import annotations
 
-import inspect
 import os
 import subprocess
 import sys
@@ -20,34 +21,9 @@ import numpy as np
 import pytest
 from test_architecture import imported_modules
 
-from solver.backends import cuda, make_ops
-from solver.backends.cpu_gather import CpuGatherOps
-from solver.backends.cpu_ops import CpuOps
-from solver.backends.ops import StepperOps
-from solver.integrator import Stepper
+from solver.backends import make_ops
 
 ROOT = Path(__file__).resolve().parents[2]
-BACKENDS = (CpuOps, cuda.CudaOps, CpuGatherOps)
-
-
-def interface_methods():
-    return {name: member for name, member in vars(StepperOps).items()
-            if inspect.isfunction(member) and not name.startswith("_")}
-
-
-def test_the_interface_documents_every_method():
-    methods = interface_methods()
-    assert len(methods) >= 30
-    undocumented = [name for name, member in methods.items() if not inspect.getdoc(member)]
-    assert not undocumented
-
-
-@pytest.mark.parametrize("ops", BACKENDS, ids=lambda c: c.__name__)
-def test_each_backend_implements_the_interface_with_its_signatures(ops):
-    for name, member in interface_methods().items():
-        assert hasattr(ops, name), f"{ops.__name__} lacks {name}"
-        assert inspect.signature(getattr(ops, name)) == inspect.signature(member), name
-    assert isinstance(ops.fuses_continuity, bool)
 
 
 @pytest.mark.parametrize("path", sorted((ROOT / "solver/backends").glob("*.py")),
@@ -59,33 +35,9 @@ def test_no_backend_imports_the_stepper(path):
     assert not up, f"{path.name} imports {up}"
 
 
-def test_no_backend_subclasses_the_stepper():
-    for ops in BACKENDS:
-        assert not issubclass(ops, Stepper)
-    assert Stepper.__mro__ == (Stepper, object)
-
-
 def test_an_unknown_backend_is_refused():
     with pytest.raises(ValueError, match="unknown backend 'tpu'"):
         make_ops("tpu", None, None)
-
-
-def test_the_state_is_the_backends():
-    """The stepper reads its arrays from its ops: writing one through the stepper writes
-    the backend's (tests and solver.resume do)."""
-    import solver
-    from solver.geometry import build_particles
-
-    scene = solver.load_scene("taylor_green_2d", {"spacing": 0.125, "neighbours": 16})
-    stepper = Stepper(scene, build_particles(scene))
-    assert isinstance(stepper.ops, CpuOps)
-    for name in ("position", "velocity", "density", "mass", "acceleration"):
-        assert getattr(stepper, name) is getattr(stepper.ops, name)
-    stepper.initialise()
-    stepper.density[:] = 7.0
-    assert np.all(stepper.ops.density == 7.0)
-    with pytest.raises(AttributeError):
-        stepper.no_such_attribute  # noqa: B018
 
 
 #: One step of the corrected scheme on 64 particles (walls-free, periodic, shifting).

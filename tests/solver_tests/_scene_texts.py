@@ -84,7 +84,8 @@ def check_particles(scene, parts) -> None:
     if len(wall):
         dist, _ = cKDTree(wall).query(fluid)
         assert dist.min() >= dx * (1 - 1e-9)
-        assert np.all(parts.velocity[n_fluid:] == 0)
+        if not any(getattr(w, "moving", None) for w in scene.walls):  # fixed walls
+            assert np.all(parts.velocity[n_fluid:] == 0)
         # Wall mass is rho0 V, V the lattice volume (dx^dim / the lattice kernel sum).
         volume = lattice_volume(scene.kernel, scene.smoothing_length, dx, dim)
         np.testing.assert_allclose(parts.mass[n_fluid:], scene.fluid.rho0 * volume)

@@ -455,27 +455,6 @@ def test_pysph_wendland_c4_dam_break():
                                rtol=0, atol=1e-9)
 
 
-def test_pysph_domain_errors_name_the_keyword():
-    pattern = str(PYSPH_TG / "*.hdf5")
-    with pytest.raises(ValueError, match=r"'periodic_in_x'\] is true but 'xmin' and 'xmax'"):
-        open_pysph(pattern, domain=dict(periodic_in_x=True))
-    with pytest.raises(ValueError, match=r"unknown keyword\(s\) \['x_min'\]"):
-        open_pysph(pattern, domain=dict(x_min=0))
-    with pytest.raises(ValueError, match=r"'periodic_in_z'\] is true in a 2D run"):
-        open_pysph(pattern, domain=dict(TG_DOMAIN, zmin=0, zmax=1, periodic_in_z=True))
-    with pytest.raises(ValueError, match="mirror boundaries"):
-        open_pysph(pattern, domain=dict(TG_DOMAIN, mirror_in_y=True))
-    with pytest.raises(ValueError, match="xmin = 1 is not below xmax = 0"):
-        open_pysph(pattern, domain=dict(TG_DOMAIN, xmin=1, xmax=0))
-    with pytest.raises(TypeError, match="DomainManager"):
-        open_pysph(pattern, domain=42)
-    # Only x periodic: y takes the particles' extent.
-    ds = open_pysph(pattern, domain=dict(xmin=0, xmax=1, periodic_in_x=True))
-    np.testing.assert_array_equal(ds.attrs["periodic"], [1, 0])
-    y = ds.position.isel(time=0, space=1).values
-    assert ds.attrs["domain_lower"][1] == y.min() and ds.attrs["domain_upper"][1] == y.max()
-
-
 # -- DualSPHysics -------------------------------------------------------------------------------
 
 

@@ -1,5 +1,7 @@
-"""`flowstruct structures` and `export-vtk --fields structure,track`: the command line and
-ParaView doors onto flowstruct.write_structures / label_structures / track_structures."""
+"""flowstruct.write_structures (flowstruct.structures.output) from a history file, and
+`export-vtk --fields structure,track`, the ParaView door onto label_structures /
+track_structures (the `flowstruct structures` command's tests are in
+tests/flowstruct_tests/cli/test_cli_structures.py)."""
 
 import meshio
 import numpy as np
@@ -8,7 +10,6 @@ import xarray as xr
 from _structure_flows import abc_history
 
 import flowstruct
-from flowstruct.cli import main
 
 
 @pytest.fixture(scope="module")
@@ -17,36 +18,16 @@ def history(tmp_path_factory):
     return abc_history(tmp_path_factory.mktemp("abc") / "abc.nc")
 
 
-def test_structures_command_writes_what_write_structures_writes(history, tmp_path, capsys):
-    out = tmp_path / "s.nc"
-    assert main(["structures", str(history), "--kind", "rotation", "--out", str(out)]) == 0
-    printed = capsys.readouterr().out
-    assert str(out) in printed and (tmp_path / "s.png").exists()
-    expected = flowstruct.write_structures(history, tmp_path / "direct.nc", figure=False)
-    with xr.open_dataset(out) as got, xr.open_dataset(expected["structures"]) as want:
-        np.testing.assert_array_equal(got.structure_label.values, want.structure_label.values)
-        np.testing.assert_array_equal(got.track.values, want.track.values)
-        assert int(got.structure_label.max()) >= 0
-
-
-@pytest.mark.parametrize("args,message", [
-    (["--threshold", "0"], "--threshold must be in (0, 1]"),
-    (["--min-particles", "0"], "--min-particles must be at least 1"),
-    (["--eps-A", "-1"], "eps_A must be finite and >= 0"),
-])
-def test_structures_command_refuses_bad_options(history, tmp_path, capsys, args, message):
-    out = tmp_path / "s.nc"
-    assert main(["structures", str(history), "--out", str(out), *args]) == 2
-    err = capsys.readouterr().err
-    assert err.startswith("error: ") and message in err and err.count("\n") == 1
-    assert not out.exists()
-
-
-def test_structures_command_never_writes_over_its_input(history, capsys):
-    before = history.read_bytes()
-    assert main(["structures", str(history), "--out", str(history)]) == 2
-    assert "refusing to write over an input" in capsys.readouterr().err
-    assert history.read_bytes() == before
+def test_write_structures_from_a_history_file(history, tmp_path):
+    """From a history on disk (opened lazily, frame by frame), 3D: the file has the labels,
+    the 3D properties and the tracks, CF attributes on every variable."""
+    paths = flowstruct.write_structures(history, tmp_path / "s.nc", figure=False)
+    out = xr.open_dataset(paths["structures"])
+    assert {"structure_label", "mean_vorticity", "vorticity_axis", "mean_R", "track",
+            "event_kind"} <= set(out.variables)
+    assert int(out.structure_label.max()) >= 0
+    for name, var in out.data_vars.items():
+        assert "long_name" in var.attrs, name
 
 
 def test_export_vtk_structure_and_track_fields(history, tmp_path):

@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 from _structure_flows import (
-    abc_history,
     lamb_oseen_circulation,
     lamb_oseen_velocity,
     taylor_green,
@@ -150,21 +149,6 @@ def test_particle_tracks(merging):
                                       tracks.track.values[t][lab[lab >= 0]])
     lazy = particle_tracks(labels.chunk({"time": 1}), tracks)
     np.testing.assert_array_equal(lazy.compute().values, per_particle)
-
-
-def test_write_structures_from_a_history_file(tmp_path):
-    """From a history on disk (opened lazily, frame by frame), 3D: the file has the labels,
-    the 3D properties and the tracks, CF attributes on every variable."""
-    import xarray as xr
-
-    path = abc_history(tmp_path / "h.nc")
-    paths = flowstruct.write_structures(path, tmp_path / "s.nc", figure=False)
-    out = xr.open_dataset(paths["structures"])
-    assert {"structure_label", "mean_vorticity", "vorticity_axis", "mean_R", "track",
-            "event_kind"} <= set(out.variables)
-    assert int(out.structure_label.max()) >= 0
-    for name, var in out.data_vars.items():
-        assert "long_name" in var.attrs, name
 
 
 def test_structures_file_passes_cf_checker(tmp_path, merging):

@@ -178,14 +178,31 @@ def _wall_positions(wall: Wall, dx: float) -> np.ndarray:
     return _grid(axes)[keep]
 
 
+def _wall_velocity(wall: Wall, position: np.ndarray, dx: float) -> np.ndarray:
+    """The velocity of a wall's particles: ``wall.velocity`` beyond a face of
+    ``wall.moving`` (its whole layers, the corners it shares with other faces included, so
+    that a lid spans the side walls' tops), zero elsewhere. The far face is the one
+    :func:`_wall_positions` snapped to the lattice."""
+    velocity = np.zeros_like(position)
+    for face in wall.moving or ():
+        d = _AXES.index(face[1])
+        if face[0] == "-":
+            beyond = position[:, d] < wall.lower[d]
+        else:
+            far = wall.lower[d] + lattice_count(wall.upper[d] - wall.lower[d], dx) * dx
+            beyond = position[:, d] > far
+        velocity[beyond] = wall.velocity
+    return velocity
+
+
 def _unique_rows(position: np.ndarray, dx: float) -> np.ndarray:
-    """Drop particles that coincide (to 1e-3 dx) with an earlier one, keeping the order:
-    two walls that share a corner or overlap must not stack particles."""
+    """The indices of the particles that do not coincide (to 1e-3 dx) with an earlier one,
+    in order: two walls that share a corner or overlap must not stack particles."""
     if len(position) == 0:
-        return position
+        return np.arange(0)
     keys = np.rint(position / (1e-3 * dx)).astype(np.int64)
     _, first = np.unique(keys, axis=0, return_index=True)
-    return position[np.sort(first)]
+    return np.sort(first)
 
 
 def build_particles(scene: Scene) -> ParticleSet:
@@ -203,7 +220,9 @@ def build_particles(scene: Scene) -> ParticleSet:
         Fluid (block by block, in scene order) then boundary particles, float64.
         Fluid mass is ``rho_initial V`` with ``rho_initial`` the inverse Tait density
         (:func:`density_from_pressure`) of the block's initial pressure; wall mass is
-        ``rho0 V`` and wall velocity zero. ``V`` is the lattice volume of
+        ``rho0 V`` and wall velocity zero, or ``wall.velocity`` behind its ``moving``
+        faces (:func:`_wall_velocity`; the stepper keeps every wall particle's position
+        and velocity). ``V`` is the lattice volume of
         :func:`solver.core.kernels.lattice_volume` (about ``dx^dim``), so that summation
         density gives exactly ``rho_initial`` on the initial lattice.
     """
@@ -223,9 +242,13 @@ def build_particles(scene: Scene) -> ParticleSet:
     n_fluid = sum(len(p) for p in positions)
 
     walls = [_wall_positions(w, dx) for w in scene.walls]
-    wall_pos = _unique_rows(np.concatenate(walls) if walls else np.empty((0, dim)), dx)
+    wall_pos = np.concatenate(walls) if walls else np.empty((0, dim))
+    wall_vel = np.concatenate([_wall_velocity(w, p, dx) for w, p in zip(scene.walls, walls)]
+                              or [np.empty((0, dim))])
+    first = _unique_rows(wall_pos, dx)
+    wall_pos = wall_pos[first]
     positions.append(wall_pos)
-    velocities.append(np.zeros_like(wall_pos))
+    velocities.append(wall_vel[first])
     masses.append(np.full(len(wall_pos), fluid.rho0 * cell))
 
     n = n_fluid + len(wall_pos)

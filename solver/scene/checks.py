@@ -34,6 +34,7 @@ def check_scene(scene: Scene, ctx: Context) -> None:
     _check_box("domain", scene.domain, ctx)
     _check_blocks(scene, ctx)
     _check_walls(scene, ctx)
+    _check_moving_walls(scene, ctx)
     _check_periodic(scene, ctx)
     _check_inlet(scene, ctx)
     _check_tracers(scene, ctx)
@@ -229,6 +230,28 @@ def _check_walls(scene: Scene, ctx: Context) -> None:
                         f"reaches into the layers of {key} behind face '{face}': expected "
                         f"the fluid on the inner side of the wall ({key}.lower/upper)",
                     )
+
+
+def _check_moving_walls(scene: Scene, ctx: Context) -> None:
+    """A wall's moving faces among its faces, its velocity tangential to each of them."""
+    for i, w in enumerate(scene.walls):
+        key = f"wall.{i}"
+        if w.moving is None:
+            if any(w.velocity):
+                raise ctx.problem(f"{key}.velocity",
+                                  f"{list(w.velocity)} moves no particle: expected "
+                                  f"{key}.moving, the faces that carry it")
+            continue
+        for face in w.moving:
+            if face not in w.faces:
+                raise ctx.problem(f"{key}.moving", f"face '{face}' is not a face of {key}: "
+                                                   f"expected faces out of {list(w.faces)}")
+            normal = w.velocity[AXES.index(face[1])]
+            if normal != 0.0:
+                raise ctx.problem(
+                    f"{key}.velocity",
+                    f"{list(w.velocity)} has the component {normal!r} across face '{face}': "
+                    "expected a velocity tangential to the moving faces (walls stay in place)")
 
 
 def _check_periodic(scene: Scene, ctx: Context) -> None:

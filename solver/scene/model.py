@@ -244,17 +244,33 @@ class Block:
 
 @dataclass(frozen=True, kw_only=True)
 class Wall:
-    """A box wall: ``lower``/``upper`` are the inner faces; particles lie outside them."""
+    """A box wall: ``lower``/``upper`` are the inner faces; particles lie outside them.
+
+    The wall particles never move. Those beyond a face listed in ``moving`` (the whole
+    layer behind it, the corners it shares with the neighbouring faces included) carry the
+    prescribed ``velocity``, tangential to that face: a flat lid sliding in its own plane
+    (the lid-driven cavity). The velocity enters every pair term through ``v_ab`` as the
+    fixed walls' zero velocity does (no-slip against the moving face; docs/method.md §1,
+    "Walls").
+    """
 
     lower: tuple[float, ...] = key(_vector("inner lower face [m]"))
     upper: tuple[float, ...] = key(_vector("inner upper face [m]"))
     layers: int = key("an integer >= 1 (wall layers)", lambda v: v >= 1, default=3)
     faces: tuple[str, ...] = key("a non-empty list of distinct faces", choices=FACE_NAMES,
                                  default=(), meaning="the faces of the box that are walls")
+    moving: tuple[str, ...] | None = key(
+        "a non-empty list of distinct faces, each also in faces", choices=FACE_NAMES,
+        default=None, meaning="the faces whose particles carry velocity (none: a fixed wall)")
+    velocity: tuple[float, ...] = key(
+        _vector("velocity of the moving faces' particles, tangential to them [m/s]"),
+        default=())
 
     def __post_init__(self):
         if not self.faces:
             object.__setattr__(self, "faces", faces_of(len(self.lower)))
+        if not self.velocity:
+            object.__setattr__(self, "velocity", (0.0,) * len(self.lower))
 
 
 @dataclass(frozen=True, kw_only=True)

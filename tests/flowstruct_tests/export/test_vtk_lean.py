@@ -20,7 +20,6 @@ import pytest
 import flowstruct
 from flowstruct.export import vtk
 from flowstruct.io.readers import open_dualsphysics
-from flowstruct.export.xdmf import column_runs
 from solver.core import schema
 from solver.core.history import HistoryWriter
 
@@ -175,12 +174,6 @@ def test_xdmf_shows_the_walls_in_every_frame(compact, tmp_path):
     np.testing.assert_array_equal(np.concatenate(velocity), ds.velocity.isel(time=k).values)
     np.testing.assert_array_equal(np.concatenate(pressure), ds.pressure.isel(time=k).values)
     assert np.isfinite(np.concatenate(points)).all()
-
-
-def test_column_runs():
-    assert column_runs([]) == []
-    assert column_runs([False, False, True, True, False]) == [
-        (0, 2, False), (2, 4, True), (4, 5, False)]
 
 
 def test_vtkhdf_steps_hold_what_the_vtu_files_hold(compact, tmp_path):

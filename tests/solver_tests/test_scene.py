@@ -10,12 +10,15 @@ import pytest
 
 from _scene_texts import BUNDLED, COARSE, check_particles
 from solver.geometry import build_particles
-from solver.scene import Scene, load_scene, parse_override, scene_from_toml
+from solver.scene import Scene, list_scenes, load_scene, parse_override, scene_from_toml
+
+#: Every bundled scene, those added since BUNDLED included (at their own spacing).
+ALL = sorted(set(BUNDLED) | {name for name, _ in list_scenes()})
 
 
-@pytest.mark.parametrize("name", BUNDLED)
+@pytest.mark.parametrize("name", ALL)
 def test_bundled_scene_loads_and_builds(name):
-    scene = load_scene(name, spacing=COARSE[name])
+    scene = load_scene(name, {"spacing": COARSE[name]} if name in COARSE else {})
     assert isinstance(scene, Scene)
     assert scene.name == name and scene.source == f"bundled:{name}"
     assert scene.description
@@ -24,7 +27,7 @@ def test_bundled_scene_loads_and_builds(name):
     check_particles(scene, parts)
 
 
-@pytest.mark.parametrize("name", BUNDLED)
+@pytest.mark.parametrize("name", ALL)
 def test_bundled_scene_accepts_the_usual_overrides(name):
     text = ["spacing=0.1", "end_time=0.1", "output_interval=0.01", "neighbours=30"]
     if name == "taylor_green_2d":

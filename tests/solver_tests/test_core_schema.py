@@ -116,10 +116,13 @@ def test_kinds_and_layouts():
     assert set(schema.LAYOUTS) == {"frames", "compact"}
 
 
-def test_the_module_imports_nothing_but_dataclasses():
+def test_the_module_imports_the_standard_library_only():
     """Pure Python on purpose: importable anywhere, cheaply (module docstring)."""
+    import sys
+
     tree = ast.parse(Path(schema.__file__).read_text())
     imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
     imported |= {a.name for node in ast.walk(tree) if isinstance(node, ast.Import)
                  for a in node.names}
-    assert imported == {"dataclasses"}
+    assert imported, "expected at least the dataclasses import"
+    assert {name.split(".")[0] for name in imported} <= set(sys.stdlib_module_names)

@@ -1,6 +1,6 @@
 """The CUDA kernels (solver.backends.cuda_kernels), launched one by one under numba's
-simulator on 32 particles of every kind (one block of the simulator's 32 threads), against
-numpy and the CPU's loops.
+simulator on 32 particles of every kind (one block of the simulator's 32 threads),
+against numpy and the CPU's loops.
 
 - the prefix sum (over two levels of blocks: the 43 cells), the cell sort (per-cell counts by atomics,
   the scan, the scatter and the per-cell insertion sort) giving numpy's stable order;

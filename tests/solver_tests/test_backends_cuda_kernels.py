@@ -2,10 +2,11 @@
 simulator on 32 particles of every kind (one block of the simulator's 32 threads),
 against numpy and the CPU's loops.
 
-- the prefix sum (over two levels of blocks: the 43 cells), the cell sort (per-cell counts by atomics,
-  the scan, the scatter and the per-cell insertion sort) giving numpy's stable order;
+- the prefix sum (over two levels of blocks: the 43 cells), the cell sort (per-cell
+  counts by atomics, the scan, the scatter and the per-cell insertion sort) giving
+  numpy's stable order;
 - the neighbour list: each particle's list is the CPU's, in the same order (stored
-  transposed), and the largest count is reported; the pair count is the brute-force one;
+  transposed; a wall's is the same set), and the largest count is reported; the pair count is the brute-force one;
 - the permutation and the row gather;
 - the reductions (|v|max and |a|max with the non-finite flag, the first escaped row by an
   atomic min, the largest displacement);

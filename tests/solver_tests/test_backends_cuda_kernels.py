@@ -6,7 +6,8 @@ against numpy and the CPU's loops.
   counts by atomics, the scan, the scatter and the per-cell insertion sort) giving
   numpy's stable order;
 - the neighbour list: each particle's list is the CPU's, in the same order (stored
-  transposed; a wall's is the same set), and the largest count is reported; the pair count is the brute-force one;
+  transposed; a wall's is the same set), and the largest count is reported; the pair
+  count is the brute-force one;
 - the permutation and the row gather;
 - the reductions (|v|max and |a|max with the non-finite flag, the first escaped row by an
   atomic min, the largest displacement);

@@ -103,3 +103,18 @@ def test_what_is_not_binary_legacy_vtk_is_refused(tmp_path):
     no_dataset.write_bytes(b"# vtk DataFile Version 3.0\nt\nBINARY\nPOINTS 1 float\n")
     with pytest.raises(HistoryFormatError, match="expected a DATASET line, got 'POINTS 1"):
         read_legacy_vtk(no_dataset)
+
+
+# Known bugs (reported, not fixed here): damaged files that escape as a bare TypeError or
+# ValueError without the file's name. strict: the mark must go when the reader is fixed.
+@pytest.mark.xfail(strict=True, raises=(TypeError, ValueError),
+                   reason="read_legacy_vtk: data before POINTS, or a non-number count, is not "
+                          "a HistoryFormatError naming the file")
+@pytest.mark.parametrize("body", [
+    b"POINT_DATA 2\nSCALARS p double\n" + np.zeros(2, ">f8").tobytes() + b"\n",
+    b"POINTS two float\n",
+])
+def test_a_malformed_section_is_refused_naming_the_file(tmp_path, body):
+    path = _hand_file(tmp_path / "PartFluid_0004.vtk", body)
+    with pytest.raises(HistoryFormatError, match=r"PartFluid_0004\.vtk: "):
+        read_legacy_vtk(path)

@@ -195,3 +195,25 @@ def test_a_collection_that_cannot_be_read_is_refused(tmp_path, body, message):
     other = _ascii_file(tmp_path / "p.vtp", _piece(1, "0 0"))
     with pytest.raises(HistoryFormatError, match=r"a VTK XML 'PolyData' file, not a Collection"):
         read_pvd(other)
+
+
+# Known bugs (reported, not fixed here): malformed files that escape as an AttributeError
+# or a bare ValueError without the file's name. strict: the mark must go when fixed.
+@pytest.mark.xfail(strict=True, raises=(AttributeError, ValueError),
+                   reason="read_vtk_xml: a missing grid element, a point count that does not "
+                          "match the Points, or a non-number in an ascii array is not a "
+                          "HistoryFormatError naming the file")
+@pytest.mark.parametrize("text", [
+    '<VTKFile type="PolyData"></VTKFile>',
+    '<VTKFile type="PolyData"><PolyData><Piece NumberOfPoints="2"><Points><DataArray '
+    'type="Float64" NumberOfComponents="3" format="ascii">0 0 0</DataArray></Points></Piece>'
+    "</PolyData></VTKFile>",
+    '<VTKFile type="PolyData"><PolyData><Piece NumberOfPoints="1"><Points><DataArray '
+    'type="Float64" NumberOfComponents="3" format="ascii">0 a 0</DataArray></Points></Piece>'
+    "</PolyData></VTKFile>",
+])
+def test_a_malformed_file_is_refused_naming_it(tmp_path, text):
+    path = tmp_path / "frame_0008.vtp"
+    path.write_text(text)
+    with pytest.raises(HistoryFormatError, match=r"frame_0008\.vtp: "):
+        read_vtk_xml(path)

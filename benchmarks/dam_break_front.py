@@ -76,12 +76,11 @@ def read_reference(name: str = FRONT_TABLE) -> np.ndarray:
     return np.genfromtxt(lines, delimiter=",", names=True, dtype=None, encoding=None)
 
 
-def front_errors(scene, ds, table) -> dict:
-    """The front against the table: max and RMS |dZ| [a], surge speed ratio over T 1.5-3."""
-    fluid = ds.kind.values == 0
-    front = ds.position.values[:, fluid, 0].max(axis=1) + 0.5 * scene.spacing
-    T = ds.time.values * math.sqrt(2 * G / A)
-    simulated = np.interp(table["T"], T, front / A)
+def front_miss(t, Z, table) -> dict:
+    """The front ``Z = x_front / a`` at times ``t`` [s] against Table 2: max and RMS |dZ|
+    [a], and the surge speed dZ/dT over T in [1.5, 3] as a ratio to theirs."""
+    T = np.asarray(t) * math.sqrt(2 * G / A)
+    simulated = np.interp(table["T"], T, Z)
     miss = simulated - table["Z"]
     late = (table["T"] >= 1.5) & (table["T"] <= 3.0)
     speed = np.polyfit(table["T"][late], simulated[late], 1)[0]
@@ -90,17 +89,29 @@ def front_errors(scene, ds, table) -> dict:
             "speed_ratio": float(speed / measured)}
 
 
+def height_miss(t, H, table) -> float:
+    """The residual column height ``H = eta / (2a)`` at times ``t`` [s] against Table 6:
+    the largest |H - H_MM| over the table's times the run reached (tau = t sqrt(g / a))."""
+    tau = np.asarray(t) * math.sqrt(G / A)
+    reached = table["tau"] <= tau[-1]
+    return float(np.abs(np.interp(table["tau"][reached], tau, H) - table["H"][reached]).max())
+
+
+def front_errors(scene, ds, table) -> dict:
+    """The front against the table (:func:`front_miss`), ``Z = (x_front + dx/2) / a``."""
+    fluid = ds.kind.values == 0
+    front = ds.position.values[:, fluid, 0].max(axis=1) + 0.5 * scene.spacing
+    return front_miss(ds.time.values, front / A, table)
+
+
 def height_error(scene, ds, table, band=0.1) -> float:
-    """The residual column height against Table 6: the largest |H - H_MM| over the table's
-    times the run reached, H = (the highest fluid particle within ``band`` a of the back
-    wall + dx/2) / (2a) and tau = t sqrt(g / a)."""
+    """The residual column height against Table 6 (:func:`height_miss`): H = (the highest
+    fluid particle within ``band`` a of the back wall + dx/2) / (2a)."""
     up = scene.dimension - 1
     fluid = ds.kind.values == 0
     x, z = ds.position.values[:, fluid, 0], ds.position.values[:, fluid, up]
     H = (np.where(x < band * A, z, -np.inf).max(axis=1) + 0.5 * scene.spacing) / (2 * A)
-    tau = ds.time.values * math.sqrt(G / A)
-    reached = table["tau"] <= tau[-1]
-    return float(np.abs(np.interp(table["tau"][reached], tau, H) - table["H"][reached]).max())
+    return height_miss(ds.time.values, H, table)
 
 
 def run_case(case: str, scheme: str, tables, folder: Path, overrides=None) -> dict:

@@ -11,7 +11,9 @@ break over a short time at the extremes issue 14 names:
 - the sound speed ``c_s`` = 10 and 20 U (``fluid.c_s``; Taylor-Green only, the dam break's
   ``c_s`` is set from its height);
 - the time-step factor ``numerics.cfl`` from 0.1 up to 1 (the largest the scene accepts),
-  to find where each scheme stops being stable;
+  to find where each scheme stops being stable; with ``--with-force-factor`` the force
+  factor ``numerics.force_factor`` takes the same value (both limits scaled together, as
+  benchmarks/speed_accuracy_timestep.py scales them);
 - float32 storage (``numerics.precision``);
 - resolutions from nx = 25 to 200 (Taylor-Green; ``--nx``).
 
@@ -70,10 +72,13 @@ def settings(args):
             runs.append(("taylor_green", "taylor_green_2d",
                          dict(base, spacing=1 / 25, **{"fluid.c_s": c_s})))
         for cfl in args.cfl:
+            factors = {"numerics.cfl": cfl}
+            if args.with_force_factor:
+                factors["numerics.force_factor"] = cfl
             runs.append(("taylor_green", "taylor_green_2d",
-                         dict(base, spacing=1 / 25, **{"numerics.cfl": cfl})))
+                         dict(base, spacing=1 / 25, **factors)))
             runs.append(("dam_break", "dam_break_2d",
-                         dict(base, spacing=0.05, **{"numerics.cfl": cfl})))
+                         dict(base, spacing=0.05, **factors)))
         runs.append(("taylor_green", "taylor_green_2d",
                      dict(base, spacing=1 / 25, **{"numerics.precision": "float32"})))
         runs.append(("dam_break", "dam_break_2d",
@@ -104,6 +109,8 @@ def main():
     parser.add_argument("--schemes", nargs="+", default=["paper", "delta", "corrected"])
     parser.add_argument("--nx", type=int, nargs="+", default=[25, 50, 100, 200])
     parser.add_argument("--cfl", type=float, nargs="+", default=[0.1, 0.25, 0.5, 0.75, 1.0])
+    parser.add_argument("--with-force-factor", action="store_true",
+                        help="set numerics.force_factor to each --cfl value as well")
     parser.add_argument("--end-time", type=float, default=0.2)
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()

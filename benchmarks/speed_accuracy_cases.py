@@ -41,7 +41,8 @@ def _tests_module(name):
 
 #: Knob name -> dotted scene key (a knob absent from the settings keeps the scene's value).
 SCENE_KEYS = {"neighbours": "neighbours", "kernel": "kernel", "precision": "numerics.precision",
-              "cfl": "numerics.cfl", "c_s": "fluid.c_s", "scheme": "numerics.scheme"}
+              "cfl": "numerics.cfl", "force_factor": "numerics.force_factor",
+              "c_s": "fluid.c_s", "scheme": "numerics.scheme"}
 
 
 def load_case_scene(name, settings, **fixed):

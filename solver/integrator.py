@@ -434,15 +434,20 @@ class Stepper:
         self.ops.load_gravity(self.gravity)
 
     # ---- time step ----------------------------------------------------------------------------
-    def stable_dt(self) -> float:
-        """The adaptive step from the CFL, force and viscous limits (module docstring)."""
+    def dt_limits(self) -> dict[str, float]:
+        """Each limit of the adaptive step, ``{"cfl", "force", "viscous"}`` [s] (module
+        docstring; docs/method.md §1, "Time step"): ``inf`` where a limit does not apply
+        (no acceleration yet, no viscosity). The smallest binds."""
         nm, fl, h = self.scene.numerics, self.scene.fluid, self.kernel.h
-        dt = nm.cfl * h / (fl.c_s + self.vmax)
-        if self.amax > 0.0:
-            dt = min(dt, nm.force_factor * math.sqrt(h / self.amax))
-        if fl.viscosity > 0.0:
-            dt = min(dt, nm.viscous_factor * h * h / fl.viscosity)
-        return dt
+        return {"cfl": nm.cfl * h / (fl.c_s + self.vmax),
+                "force": (nm.force_factor * math.sqrt(h / self.amax) if self.amax > 0.0
+                          else math.inf),
+                "viscous": (nm.viscous_factor * h * h / fl.viscosity if fl.viscosity > 0.0
+                            else math.inf)}
+
+    def stable_dt(self) -> float:
+        """The adaptive step: the smallest of :meth:`dt_limits`."""
+        return min(self.dt_limits().values())
 
 
     def choose_dt(self, t_limit: float) -> float:

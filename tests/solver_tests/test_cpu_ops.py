@@ -44,9 +44,11 @@ def rows(seed=0, n_extra=0):
                    np.full(n, 10.0))
 
 
-def ops_of(backend=CpuOps, dtype=np.float64, continuity=False, shifting=False, seed=0):
-    grid = make_grid(LOWER, UPPER, PERIODIC, RADIUS)
-    setup = OpsSetup(2, dtype, grid, RADIUS, 4, LOWER, UPPER, PERIODIC, shifting, continuity,
+def ops_of(backend=CpuOps, dtype=np.float64, continuity=False, shifting=False, seed=0,
+           radius=RADIUS):
+    """The ops of :func:`rows` (``radius``: the list's reach; its cell grid fits it)."""
+    grid = make_grid(LOWER, UPPER, PERIODIC, radius)
+    setup = OpsSetup(2, dtype, grid, radius, 4, LOWER, UPPER, PERIODIC, shifting, continuity,
                      False)
     return backend(setup, rows(seed))
 

@@ -113,7 +113,7 @@ def test_what_is_not_binary_legacy_vtk_is_refused(tmp_path):
 @pytest.mark.parametrize("body", [
     b"POINT_DATA 2\nSCALARS p double\n" + np.zeros(2, ">f8").tobytes() + b"\n",
     b"POINTS two float\n",
-])
+], ids=["data-before-points", "count-not-a-number"])
 def test_a_malformed_section_is_refused_naming_the_file(tmp_path, body):
     path = _hand_file(tmp_path / "PartFluid_0004.vtk", body)
     with pytest.raises(HistoryFormatError, match=r"PartFluid_0004\.vtk: "):

@@ -211,7 +211,7 @@ def test_a_collection_that_cannot_be_read_is_refused(tmp_path, body, message):
     '<VTKFile type="PolyData"><PolyData><Piece NumberOfPoints="1"><Points><DataArray '
     'type="Float64" NumberOfComponents="3" format="ascii">0 a 0</DataArray></Points></Piece>'
     "</PolyData></VTKFile>",
-])
+], ids=["no-grid-element", "count-not-the-points", "not-a-number"])
 def test_a_malformed_file_is_refused_naming_it(tmp_path, text):
     path = tmp_path / "frame_0008.vtp"
     path.write_text(text)

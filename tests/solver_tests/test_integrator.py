@@ -84,6 +84,14 @@ def test_stable_dt_without_acceleration_or_viscosity_is_the_cfl_limit():
     stepper.vmax, stepper.amax = 2.0, 0.0
     nm, h = stepper.scene.numerics, stepper.kernel.h
     assert stepper.stable_dt() == nm.cfl * h / (stepper.scene.fluid.c_s + 2.0)
+    assert stepper.dt_limits() == {"cfl": stepper.stable_dt(), "force": math.inf,
+                                   "viscous": math.inf}
+
+
+def test_dt_limits_name_each_limit():
+    stepper = stepper_of()
+    stepper.vmax, stepper.amax = 3.0, 40.0
+    assert stepper.dt_limits() == dict(zip(("cfl", "force", "viscous"), limits(stepper)))
 
 
 @pytest.mark.parametrize(("remaining", "fraction"),

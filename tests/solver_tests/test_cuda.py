@@ -112,7 +112,8 @@ def test_the_simulator_is_the_device(both):
 
 EXACT = ("n_ids", "n_kind", "sorted/position", "sorted/velocity", "sorted/ids",
          "sorted/kind", "sorted/density", "count", "capacity", "escaped_half", "kind",
-         "positions_of", "resorted/position", "resorted/ids", "resorted/kind", "host_ids", "grown/ids")
+         "positions_of", "resorted/position", "resorted/ids", "resorted/kind", "host_ids",
+         "grown/ids")
 
 
 @pytest.mark.parametrize("name", EXACT)

@@ -18,14 +18,13 @@ import math
 
 import numpy as np
 import pytest
+from test_pair_terms import CASES as PAIR_CASES
 
 import solver
 from solver.backends.cpu_ops import CpuOps
 from solver.backends.passes import CorrectedTerms, PairTerms
 from solver.core.schema import KIND_FLUID, KIND_TRACER
 from solver.geometry import build_particles
-from test_pair_terms import CASES as PAIR_CASES
-
 from solver.integrator import (
     CORRECTED_ETA2,
     DELTA,

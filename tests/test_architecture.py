@@ -242,3 +242,35 @@ def test_no_two_test_files_share_a_name():
         seen.setdefault(path.name, []).append(str(path.relative_to(ROOT)))
     clashes = {name: paths for name, paths in seen.items() if len(paths) > 1}
     assert not clashes, f"test files sharing a name: {clashes}"
+
+
+# -- compiled code does not depend on which function numba compiled first ---------------------
+
+
+def fastmath_uses(path):
+    """Line numbers of every ``fastmath`` keyword in a source file's calls."""
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Call):
+            for keyword in node.keywords:
+                if keyword.arg == "fastmath":
+                    yield keyword.value.lineno
+
+
+@pytest.mark.parametrize("path", sources("solver") + sources("flowstruct"),
+                         ids=lambda p: str(p.relative_to(ROOT)))
+def test_nothing_is_compiled_with_fastmath(path):
+    """numba compiles a shared callee (a kernel, a pair formula) once per signature, with the
+    flags of the first caller that needs it (numba issue 7168), and caches that machine code.
+    One ``fastmath`` caller, even with ``contract`` alone, then decides the bits of every
+    other caller of the same primitive, by the order in which a process first compiled them:
+    the CPU gather disagreed with the CUDA simulator at 1e-15 after a run of the default
+    backend had filled the cache (solver/backends/cpu.py's docstring)."""
+    lines = list(fastmath_uses(path))
+    assert not lines, f"{path.relative_to(ROOT)}: fastmath at lines {lines}"
+
+
+def test_the_fastmath_check_finds_one(tmp_path):
+    planted = tmp_path / "planted.py"
+    planted.write_text("import numba\n\n\n@numba.njit(fastmath={'contract'})\ndef f(x):\n"
+                       "    return x\n")
+    assert list(fastmath_uses(planted)) == [4]

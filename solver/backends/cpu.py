@@ -44,8 +44,15 @@ the inner loop of every pair (several divisions per force pair), and a division 
 gives IEEE infinity or NaN instead, which the step's finiteness check turns into a
 :class:`solver.integrator.SimulationError`. Every non-zero division rounds as before, so
 the results are bitwise the same (the 3D dam break's history, compared variable by
-variable). The other passes keep the default. The force pass may also fuse
-multiply-adds (:data:`FORCE_PASS_FASTMATH`).
+variable). The other passes keep the default.
+
+No pass is compiled with ``fastmath`` (not even ``contract``, fused multiply-adds). numba
+compiles a shared callee (a kernel, a pair formula) once per signature, with the flags of
+the first caller that needed it (numba issue 7168), and caches that machine code: one
+fastmath pass made every other pass's bits depend on which pass compiled first in the
+process that filled the cache. The CPU's gather then disagreed with the CUDA simulator at
+1e-15 after a run of the default backend, and agreed bitwise with a cold cache
+(tests/test_architecture.py refuses ``fastmath`` in both packages).
 """
 
 from __future__ import annotations
@@ -82,16 +89,6 @@ from .passes import (
     tracer_velocity_at,
     wall_state_at,
 )
-
-#: LLVM may fuse ``a * b + c`` into one fused multiply-add in :func:`force_pass` (numba's
-#: ``fastmath`` flag ``contract`` alone: no reassociation, no approximate division or
-#: square root, NaN and infinity kept). Each fused operation rounds once instead of twice,
-#: so the forces change at round-off, no less accurate; the pass agrees with the CUDA
-#: gather only to round-off anyway. It is the largest share of a step, and its fused pair
-#: arithmetic is measurably faster (benchmarks/solver_throughput.py, issue 16; the density
-#: pass measured no faster with it).
-FORCE_PASS_FASTMATH = {"contract"}
-
 
 # The prange shells around the per-particle bodies of solver.backends.passes: a pass is
 # its body applied to every particle (the body skips the kinds it does not update).
@@ -184,7 +181,7 @@ def pair_blocks(rows, n, dim, dtype, layers=None, reuse=None, continuity=False):
     return PairBlocks(acceleration, xsph, drho, rank, density)
 
 
-@numba.njit(cache=True, parallel=True, error_model="numpy", fastmath=FORCE_PASS_FASTMATH)
+@numba.njit(cache=True, parallel=True, error_model="numpy")
 def force_pass(particles, kernel, terms, continuity, neighbours, blocks, rates, rows):
     """Momentum equation and XSPH (26) of the fluid ``rows``, each fluid pair visited once
     (:func:`passes.forces_half_at`), and with ``continuity.enabled`` the carried density's

@@ -268,15 +268,11 @@ def simulated(tmp_path_factory):
     return results
 
 
-#: How far one pass's CPU gather may be from the simulator's, in units of the float64 epsilon
-#: times the array's largest entry. Run alone with a cold numba cache, or a warm one, every
-#: pass is bitwise. With the generated sweeps loaded from numba's cache and the shells
-#: compiled afresh (CI's clean clone; 2026-12-25) the accelerations of the paper and
-#: corrected gathers came out 0.6-1.3 of that apart (1e-15 to 1e-14 m/s^2), the other
-#: outputs bitwise, while the whole runs of test_cuda_backend.py
-#: (test_cpu_gather_mode_gives_the_simulator_bits) stayed bitwise in the same run. The
-#: cause, in how numba compiles a loop against a cached callee, is not found yet.
-PASS_TOLERANCE_EPS = 4.0
+
+
+#: How far one pass's CPU gather may be from the simulator's, in float64 epsilons of the
+#: array's largest entry: nothing, whatever numba's cache holds (see below).
+PASS_TOLERANCE_EPS = 0.0
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
@@ -285,9 +281,10 @@ def test_cpu_gather_agrees_with_the_simulator_pass_by_pass(simulated, case):
     assert set(cpu) == set(gpu)
     for name in sorted(cpu):
         assert np.abs(cpu[name]).max() > 0.0, name  # every pass wrote something
-        scale = np.abs(cpu[name]).max() * np.finfo(np.float64).eps
-        np.testing.assert_allclose(gpu[name], cpu[name], rtol=0.0,
-                                   atol=PASS_TOLERANCE_EPS * scale, err_msg=f"{case}: {name}")
+        # Bitwise, whatever numba's cache holds: no pass is compiled with fastmath (a
+        # contracting force pass once gave the gathers' shared callees fused multiply-adds,
+        # 1e-15 off, when it was compiled first; tests/test_architecture.py).
+        np.testing.assert_array_equal(gpu[name], cpu[name], err_msg=f"{case}: {name}")
 
 
 @pytest.mark.parametrize("case", sorted(CASES))

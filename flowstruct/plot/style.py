@@ -1,4 +1,4 @@
-"""The package's figure style, shared by every figure function (``flowstruct.plot.eulerian``,
+r"""The package's figure style, shared by every figure function (``flowstruct.plot.eulerian``,
 ``flowstruct.plot.structures``, ``flowstruct.plot.lagrangian``).
 
 - :func:`view_plane`: the two axes a 3D frame is drawn in, chosen from gravity (a dam break

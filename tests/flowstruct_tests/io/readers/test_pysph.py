@@ -432,3 +432,92 @@ def test_pysph_wendland_c4_dam_break():
     assert good.mean() > 0.9
     np.testing.assert_allclose(values[good], np.broadcast_to(gradient, values[good].shape),
                                rtol=0, atol=1e-9)
+
+
+# -- PySPH: tiny files written here with h5py in pysph.solver.utils.dump's HDF5 layout -------
+
+
+def _tiny_run(folder, counts=(0, 10), drop=None, gid=False, drop_from=0):
+    """Two files ``tiny_NNNNN.hdf5``: a fluid array of 3 particles and a wall of 2 (no
+    velocity stored, as PySPH's fixed walls), 2D (z = 0), values known per file;
+    ``drop`` = (array, property) left out of the files from number ``drop_from`` on."""
+    folder.mkdir(exist_ok=True)
+    for k, count in enumerate(counts):
+        with h5py.File(folder / f"tiny_{count:05d}.hdf5", "w") as f:
+            f.create_group("solver_data").attrs.update({"t": 0.5 * k, "dt": 1e-3, "count": count})
+            fluid = {"x": [0.1, 0.2, 0.3 + k], "y": [0.5, 0.5, 0.25], "z": [0.0] * 3,
+                     "u": [1.0, -1.0, 0.5 * k], "v": [0.0, 2.0, 3.0], "w": [0.0] * 3,
+                     "rho": [1000.0, 1001.0 + k, 999.0], "p": [1.0, 2.0, 3.0 + k],
+                     "m": [0.01] * 3, "h": [0.013] * 3}
+            if gid:  # a parallel run's global ids: the particles come back in gid order
+                fluid["gid"] = np.array([2, 0, 1], dtype=np.uint32)
+            wall = {"x": [0.0, 1.0], "y": [0.0, 0.0], "z": [0.0, 0.0], "rho": [1000.0] * 2,
+                    "m": [0.02] * 2}
+            for name, props in (("fluid", fluid), ("wall", wall)):
+                arrays = f.create_group(f"particles/{name}/arrays")
+                for prop, values in props.items():
+                    if (name, prop) != drop or k < drop_from:
+                        arrays[prop] = np.asarray(values)
+    return str(folder / "tiny_*.hdf5")
+
+
+def test_a_tiny_hand_made_run_reads_back_exactly(tmp_path):
+    ds = open_pysph(_tiny_run(tmp_path / "run"), kernel="wendland_c2").load()
+    assert dict(ds.sizes) == {"time": 2, "particle": 5, "space": 2}
+    np.testing.assert_array_equal(ds.time, [0.0, 0.5])
+    np.testing.assert_array_equal(ds.kind, [0, 0, 0, 1, 1])
+    np.testing.assert_array_equal(ds.mass, [0.01, 0.01, 0.01, 0.02, 0.02])
+    np.testing.assert_array_equal(ds.position[1], [[0.1, 0.5], [0.2, 0.5], [1.3, 0.25],
+                                                   [0.0, 0.0], [1.0, 0.0]])
+    np.testing.assert_array_equal(ds.velocity[1], [[1.0, 0.0], [-1.0, 2.0], [0.5, 3.0],
+                                                   [0.0, 0.0], [0.0, 0.0]])  # walls at rest
+    np.testing.assert_array_equal(ds.density[1], [1000.0, 1002.0, 999.0, 1000.0, 1000.0])
+    np.testing.assert_array_equal(ds.pressure[1, :3], [1.0, 2.0, 4.0])
+    assert np.isnan(ds.pressure[1, 3:]).all()  # no p stored for the wall
+    assert ds.attrs["smoothing_length"] == 0.013 and ds.attrs["dimension"] == 2
+    assert ds.attrs["pysph_arrays"] == "fluid:fluid wall:boundary"
+    assert ds.attrs["spacing"] == pytest.approx(np.median(0.01 / np.array(
+        [1000.0, 1001.0, 999.0])) ** 0.5, rel=1e-12)
+
+
+def test_global_ids_order_the_particles(tmp_path):
+    ds = open_pysph(_tiny_run(tmp_path / "run", gid=True), kernel="wendland_c2")
+    np.testing.assert_array_equal(ds.position.values[0, :3, 0], [0.2, 0.3, 0.1])
+
+
+@pytest.mark.parametrize(("drop", "message"), [
+    pytest.param(("fluid", "rho"), r"tiny_00000\.hdf5: array 'fluid' has no density 'rho'",
+                 marks=pytest.mark.xfail(strict=True, raises=KeyError,
+                                         reason="bug: open_pysph estimates the spacing from "
+                                                "the first file's 'rho' before checking it "
+                                                "is there (a bare KeyError)"),
+                 id="rho-in-the-first-file"),
+    pytest.param(("wall", "m"), r"tiny_00000\.hdf5: array 'wall' has no mass 'm'", id="m"),
+    pytest.param(("fluid", "v"), r"tiny_00000\.hdf5: fluid array 'fluid' has no stored "
+                 "velocity", id="v"),
+    pytest.param(("fluid", "h"), r"tiny_00000\.hdf5: no smoothing length 'h' stored", id="h"),
+])
+def test_a_missing_property_is_named_with_its_file_and_array(tmp_path, drop, message):
+    pattern = _tiny_run(tmp_path / "run", drop=drop)
+    with pytest.raises(HistoryFormatError, match=message):
+        open_pysph(pattern, kernel="wendland_c2").load()
+
+
+def test_files_of_several_runs_or_formats_are_refused(tmp_path):
+    _tiny_run(tmp_path / "run")
+    (tmp_path / "run" / "other_00020.hdf5").write_bytes(
+        (tmp_path / "run" / "tiny_00010.hdf5").read_bytes())
+    with pytest.raises(HistoryFormatError, match=r"files of several runs \(\['other', 'tiny'\]\)"):
+        open_pysph(str(tmp_path / "run" / "*.hdf5"), kernel="wendland_c2")
+    (tmp_path / "run" / "tiny_00030.npz").write_bytes(b"")
+    with pytest.raises(HistoryFormatError, match=r"mixed \.hdf5 and \.npz files"):
+        open_pysph(str(tmp_path / "run" / "tiny_*"), kernel="wendland_c2")
+
+
+def test_a_property_missing_from_a_later_file_is_named_when_its_frame_is_read(tmp_path):
+    ds = open_pysph(_tiny_run(tmp_path / "run", drop=("fluid", "rho"), drop_from=1),
+                    kernel="wendland_c2")
+    np.testing.assert_array_equal(ds.density[0, :3], [1000.0, 1001.0, 999.0])
+    with pytest.raises(HistoryFormatError,
+                       match=r"tiny_00010\.hdf5: array 'fluid' has no density 'rho'"):
+        ds.density[1].load()

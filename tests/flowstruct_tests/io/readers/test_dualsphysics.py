@@ -150,3 +150,48 @@ def test_dualsphysics_refuses_other_files(tmp_path):
     csv.write_text("a;b;c\n1;2;3\n")
     with pytest.raises(HistoryFormatError, match=r"Other_0000\.csv: no header line"):
         open_dualsphysics(str(csv), kernel="wendland_c2", spacing=0.1, coefh=1, time_out=1)
+
+
+# -- a tiny CSV written here in PartVTK's -savecsv layout (JOutputCsv::SaveCsv) -------------
+
+CSV_HEADER = ("Pos.x [m];Pos.y [m];Pos.z [m];Idp;Vel.x [m/s];Vel.y [m/s];Vel.z [m/s];"
+              "Rhop [kg/m^3];Type;\n")
+
+
+def _tiny_csv(folder, parts=2, header=CSV_HEADER):
+    """Parts of 3 fluid particles (Type 3) and 1 fixed boundary particle (Type 0) in the
+    x-z plane, rows in a different order in each part (DualSPHysics' cell order)."""
+    folder.mkdir(exist_ok=True)
+    for k in range(parts):
+        rows = [(0.1 + k, 0.0, 0.5, 12, 1.0, 0.0, -0.5 * k, 1000.5, 3),
+                (0.2, 0.0, 0.25, 10, 2.0, 0.0, 0.0, 999.0, 3),
+                (0.3, 0.0, 0.75 - k, 11, 0.0, 0.0, 3.0, 1001.0, 3),
+                (0.0, 0.0, 0.0, 0, 0.0, 0.0, 0.0, 1000.0, 0)]
+        rows = rows[k:] + rows[:k]
+        text = "".join(";".join(repr(v) for v in row) + ";\n" for row in rows)
+        (folder / f"PartAll_{k:04d}.csv").write_text(header + text)
+    return str(folder / "PartAll_*.csv")
+
+
+def test_a_tiny_hand_made_csv_reads_back_exactly_by_idp(tmp_path):
+    ds = open_dualsphysics(_tiny_csv(tmp_path / "run"), kernel="wendland", spacing=0.1,
+                           coefh=1.0, time_out=0.2, rho0=1000.0).load()
+    assert dict(ds.sizes) == {"time": 2, "particle": 4, "space": 2}
+    np.testing.assert_array_equal(ds.time, [0.0, 0.2])
+    assert sorted(ds.particle.values.tolist()) == [0, 10, 11, 12]
+    by_id = ds.sortby("particle")
+    np.testing.assert_array_equal(by_id.kind, [1, 0, 0, 0])  # Type 0: boundary
+    # x-z plane: the Dataset's y is DualSPHysics' z.
+    np.testing.assert_array_equal(by_id.position[1], [[0.0, 0.0], [0.2, 0.25], [0.3, -0.25],
+                                                      [1.1, 0.5]])
+    np.testing.assert_array_equal(by_id.velocity[1], [[0.0, 0.0], [2.0, 0.0], [0.0, 3.0],
+                                                      [1.0, -0.5]])
+    np.testing.assert_array_equal(by_id.density[0], [1000.0, 999.0, 1001.0, 1000.5])
+
+
+def test_a_csv_without_a_needed_column_names_the_file_and_the_variable(tmp_path):
+    pattern = _tiny_csv(tmp_path / "run", parts=1, header=CSV_HEADER.replace("Idp;", "Id;"))
+    with pytest.raises(HistoryFormatError,
+                       match=r"PartAll_0000\.csv: missing variable\(s\) \['idp'\]"):
+        open_dualsphysics(pattern, kernel="wendland", spacing=0.1, coefh=1.0, time_out=0.2,
+                          rho0=1000.0)

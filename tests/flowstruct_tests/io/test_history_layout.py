@@ -7,7 +7,6 @@ particles and 3 static walls in 2D, 3 frames, uncompressed so that a stored valu
 found in the file's bytes.
 """
 
-import netCDF4
 import numpy as np
 import pytest
 import xarray as xr

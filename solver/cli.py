@@ -19,8 +19,10 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
                         metavar="KEY=VALUE",
                         help="override a scene value by its dotted key, e.g. --set spacing=0.05 "
                              "--set fluid.c_s=40 --set neighbours=80 (repeatable)")
-    parser.add_argument("--backend", default="cpu", choices=["cpu", "cuda"],
-                        help="where to compute (default: cpu; cuda needs an NVIDIA GPU)")
+    parser.add_argument("--backend", default="cpu", choices=["cpu", "cpu-gather", "cuda"],
+                        help="where to compute (default: cpu; cuda needs an NVIDIA GPU; "
+                             "cpu-gather runs the GPU's per-particle gathers on the CPU, to "
+                             "check a GPU run bit for bit)")
     parser.add_argument("--threads", type=int, default=None,
                         help="CPU threads (default: all cores; 1 to this machine's cores, "
                              "NUMBA_NUM_THREADS)")

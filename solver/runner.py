@@ -40,7 +40,11 @@ from .run_summary import Report, RunSummary
 __all__ = ["BACKENDS", "EnergyBudget", "HistorySpec", "RunOptions", "RunSummary", "check_run",
            "history_attributes", "make_stepper", "run", "run_stages"]
 
-BACKENDS = ("cpu", "cuda")
+#: The backends a run may name: the CPU (its symmetric passes visit each fluid pair once),
+#: ``"cpu-gather"`` (the CPU running the CUDA backend's per-particle gathers: the
+#: device's bits for every scheme, at about twice the pair work; for checking a GPU run or
+#: a new pair term against the CPU, :mod:`solver.backends.cpu_gather`) and the CUDA GPU.
+BACKENDS = ("cpu", "cpu-gather", "cuda")
 
 
 
@@ -100,9 +104,11 @@ def run(scene, out, *, backend: str = "cpu", progress: bool = True, threads=None
         The history file to write. It is written beside ``out`` and put in place when the
         run ends, however it ends (:mod:`solver.output_file`); a run that ends before its
         first frame leaves no file.
-    backend : {"cpu", "cuda"}
-        Where to compute. ``"cuda"`` needs an NVIDIA GPU and numba-cuda (or the CUDA
-        simulator, ``NUMBA_ENABLE_CUDASIM=1``) and fails at once without them.
+    backend : {"cpu", "cpu-gather", "cuda"}
+        Where to compute (:data:`BACKENDS`). ``"cuda"`` needs an NVIDIA GPU and numba-cuda
+        (or the CUDA simulator, ``NUMBA_ENABLE_CUDASIM=1``) and fails at once without them.
+        ``"cpu-gather"`` runs the GPU's gathers on the CPU: the CUDA simulator's results
+        bit for bit, about half the CPU's speed.
     progress : bool
         Show the progress over simulated time (dt, particle-steps per second) on stderr:
         a tqdm bar on a terminal, a plain line every 10% or 30 s in a log

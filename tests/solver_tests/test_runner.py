@@ -4,6 +4,7 @@ test_run_* and test_output_safety."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from _scene_texts import MINIMAL
@@ -20,7 +21,7 @@ def scene():
 
 
 def test_the_backends_and_the_default_options():
-    assert BACKENDS == ("cpu", "cuda")
+    assert BACKENDS == ("cpu", "cpu-gather", "cuda")
     assert RunOptions() == RunOptions("cpu", True, None, None, False, False)
 
 
@@ -32,7 +33,7 @@ def test_check_run_returns_the_destination_and_touches_nothing(scene, tmp_path):
 
 
 @pytest.mark.parametrize("options, error, message", [
-    (RunOptions(backend="gpu"), ValueError, "unknown backend 'gpu'; available: cpu, cuda"),
+    (RunOptions(backend="gpu"), ValueError, "unknown backend 'gpu'; available: cpu, cpu-gather, cuda"),
     (RunOptions(threads=0), ValueError, "--threads 0: expected an integer from 1"),
     (RunOptions(threads=True), ValueError, "--threads True"),
     (RunOptions(resume=True), FileNotFoundError, "--resume: .*h.nc does not exist"),
@@ -82,7 +83,7 @@ def test_make_stepper_for_each_backend(scene, monkeypatch):
     for name in ("initialise", "step", "refresh_density", "frame", "counts", "timers",
                  "kernel", "ids", "time", "step_count", "list_builds"):
         assert hasattr(stepper, name), name
-    with pytest.raises(ValueError, match="unknown backend 'gpu'; available: cpu, cuda"):
+    with pytest.raises(ValueError, match="unknown backend 'gpu'; available: cpu, cpu-gather, cuda"):
         make_stepper(scene, particles, "gpu")
     # CUDA where it cannot run fails at once: nothing falls back to the CPU.
     cuda = pytest.importorskip("numba.cuda")
@@ -92,3 +93,29 @@ def test_make_stepper_for_each_backend(scene, monkeypatch):
     monkeypatch.setattr(cuda, "is_available", lambda: False)
     with pytest.raises(RuntimeError, match="backend 'cuda' needs an NVIDIA GPU"):
         make_stepper(scene, particles, "cuda")
+
+
+def test_a_run_on_the_cpu_gather_backend_agrees_with_the_cpu(tmp_path):
+    """``backend="cpu-gather"`` (the GPU's gathers on the CPU) runs end to end through
+    :func:`solver.run` and the CLI's choice, and gives the CPU's
+    history to round-off: the two sum the same pair terms in another order (1e-12 of the
+    fields' scale after a few steps: a gather and a scatter of ~30 terms per particle
+    differ by a few eps per step: 1e-15 relative after two steps)."""
+    import xarray as xr
+
+    from solver.cli import build_parser
+
+    assert build_parser().parse_args(["run", "dam_break_2d", "--out", "x.nc", "--backend",
+                                      "cpu-gather"]).backend == "cpu-gather"
+    scene = load_scene("dam_break_2d", {"spacing": 0.1, "end_time": 0.004,
+                                        "output_interval": 0.002})
+    paths = {b: tmp_path / f"{b}.nc" for b in ("cpu", "cpu-gather")}
+    for backend, path in paths.items():
+        runner.run(scene, path, backend=backend, progress=False)
+    with xr.open_dataset(paths["cpu"]) as cpu, xr.open_dataset(paths["cpu-gather"]) as gather:
+        assert gather.sizes == cpu.sizes and gather.sizes["obs"] == 3
+        for name in ("x", "y", "vx", "vy", "density"):
+            scale = float(abs(cpu[name]).max())
+            assert scale > 0.0
+            np.testing.assert_allclose(gather[name], cpu[name], rtol=0.0, atol=1e-12 * scale,
+                                       err_msg=name)

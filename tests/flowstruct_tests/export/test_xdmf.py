@@ -8,6 +8,7 @@ particles and 3 walls (kind 1, static in the compact layout), 3 frames.
 """
 
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -19,6 +20,7 @@ from solver.core import schema
 from solver.core.history import HistoryWriter
 from solver.core.output_guard import OutputExistsError
 
+LEGACY = Path(__file__).resolve().parents[2] / "data" / "legacy_dam_break_2d.nc"
 KIND = np.array([0, 0, 0, 1, 1, 1, 0, 0, 0], dtype=np.int8)  # walls in the middle columns
 N, TIMES = KIND.size, (0.0, 0.1, 0.2)
 
@@ -99,6 +101,18 @@ def test_every_frame_resolves_to_the_history(tmp_path, layout):
     else:
         assert len(grid) == 1 and grid[0].get("GridType") == "Uniform"
     assert grid[0].find("Geometry").get("GeometryType") == "X_Y"
+
+
+def test_a_legacy_history_is_one_grid_per_frame_at_its_times(tmp_path):
+    # The legacy layout (tests/data/README.md): time(obs, trajectory), walls in every frame.
+    xdmf = write_xdmf(LEGACY, tmp_path / "legacy.xdmf")
+    frames = ET.parse(xdmf).getroot().findall("./Domain/Grid/Grid")
+    ds = flowstruct.open_history(LEGACY)
+    assert [float(f.find("Time").get("Value")) for f in frames] == ds.time.values.tolist()
+    assert all(f.get("GridType") == "Uniform" for f in frames)
+    values = _frame_values(frames[2], tmp_path)
+    np.testing.assert_array_equal(values["position"], ds.position.values[2])
+    np.testing.assert_array_equal(values["velocity"], ds.velocity.values[2])
 
 
 def test_the_precision_is_the_files(tmp_path):

@@ -45,9 +45,8 @@ def test_after_methods_put_the_dataset_second(ds):
     A = flowstruct.velocity_gradient(ds)
     xr.testing.assert_identical(ds.flowstruct.smooth_vgt(A, 0.5, iterations=2),
                                 flowstruct.smooth_vgt(A, ds, 0.5, iterations=2))
-    points = np.array([[3.0, 3.0], [2.5, 3.5]])
-    xr.testing.assert_identical(ds.flowstruct.velocity_gradient_at(points),
-                                flowstruct.velocity_gradient_at(points, ds))
+    # velocity_gradient_at, the other method of this kind, is checked through the accessor
+    # in test_interpolate.py (its own compile would add seconds here).
 
 
 def test_tensor_methods_compute_the_vgt_with_the_keywords_they_do_not_take(ds):

@@ -95,11 +95,20 @@ def _grid(axes: list[np.ndarray]) -> np.ndarray:
 def _block_velocity(block: Block, position: np.ndarray, scene: Scene) -> np.ndarray:
     """Initial velocity: the block's uniform ``velocity``, plus a velocity field.
 
-    ``"taylor_green"`` (2D) is the decaying Taylor-Green vortex array with
-    ``L = domain.upper[0] - domain.lower[0]`` and ``x, y`` measured from ``domain.lower``::
+    ``"taylor_green"`` is the Taylor-Green vortex with ``L = domain.upper[0] -
+    domain.lower[0]``, ``k = 2 pi / L`` and ``x, y, z`` measured from ``domain.lower``.
+    In 2D, the decaying vortex array::
 
-        u = -U cos(2 pi x / L) sin(2 pi y / L)
-        v =  U sin(2 pi x / L) cos(2 pi y / L)
+        u = -U cos(k x) sin(k y)
+        v =  U sin(k x) cos(k y)
+
+    In 3D, the vortex of Brachet et al. (1983, J. Fluid Mech. 130, 411-452), the initial
+    field of the 3D Taylor-Green case at Re = 1600 (docs/validation.md, "3D Taylor-Green
+    vortex, Re = 1600")::
+
+        u =  U sin(k x) cos(k y) cos(k z)
+        v = -U cos(k x) sin(k y) cos(k z)
+        w = 0
 
     ``U = block.amplitude``; a non-zero ``velocity`` adds a uniform (Galilean) drift.
     """
@@ -107,8 +116,13 @@ def _block_velocity(block: Block, position: np.ndarray, scene: Scene) -> np.ndar
     if block.velocity_field == "taylor_green":
         k, rel = _taylor_green_frame(scene, position)
         u = block.amplitude
-        velocity[:, 0] += -u * np.cos(k * rel[:, 0]) * np.sin(k * rel[:, 1])
-        velocity[:, 1] += u * np.sin(k * rel[:, 0]) * np.cos(k * rel[:, 1])
+        if scene.dimension == 3:
+            cz = np.cos(k * rel[:, 2])
+            velocity[:, 0] += u * np.sin(k * rel[:, 0]) * np.cos(k * rel[:, 1]) * cz
+            velocity[:, 1] += -u * np.cos(k * rel[:, 0]) * np.sin(k * rel[:, 1]) * cz
+        else:
+            velocity[:, 0] += -u * np.cos(k * rel[:, 0]) * np.sin(k * rel[:, 1])
+            velocity[:, 1] += u * np.sin(k * rel[:, 0]) * np.cos(k * rel[:, 1])
     return velocity
 
 
@@ -124,8 +138,9 @@ def _block_pressure(block: Block, position: np.ndarray, scene: Scene) -> np.ndar
 
     ``"hydrostatic"``: ``p = rho0 |g| (top - z)``, with ``z = -x . g/|g|`` the height against
     gravity and ``top`` the block's highest point (its upper face for axis-aligned g).
-    ``"taylor_green"``: ``p = -rho0 U^2 / 4 (cos(4 pi x / L) + cos(4 pi y / L))``, the
-    pressure of the Taylor-Green field of :func:`_block_velocity`.
+    ``"taylor_green"``: the pressure of the Taylor-Green field of :func:`_block_velocity`
+    (``k = 2 pi / L``), in 2D ``p = -rho0 U^2 / 4 (cos(2 k x) + cos(2 k y))`` and in 3D
+    ``p = rho0 U^2 / 16 (cos(2 k x) + cos(2 k y)) (cos(2 k z) + 2)`` (Brachet et al. 1983).
     """
     rho0 = scene.fluid.rho0
     if block.pressure == "hydrostatic":
@@ -140,7 +155,10 @@ def _block_pressure(block: Block, position: np.ndarray, scene: Scene) -> np.ndar
     if block.pressure == "taylor_green":
         k, rel = _taylor_green_frame(scene, position)
         u = block.amplitude
-        return -0.25 * rho0 * u**2 * (np.cos(2 * k * rel[:, 0]) + np.cos(2 * k * rel[:, 1]))
+        planar = np.cos(2 * k * rel[:, 0]) + np.cos(2 * k * rel[:, 1])
+        if scene.dimension == 3:
+            return rho0 * u**2 / 16.0 * planar * (np.cos(2 * k * rel[:, 2]) + 2.0)
+        return -0.25 * rho0 * u**2 * planar
     return np.zeros(len(position))
 
 

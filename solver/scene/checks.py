@@ -139,7 +139,7 @@ def _check_block_extent(scene: Scene, key: str, b: Block, ctx: Context) -> None:
 
 def _check_block_fields(scene: Scene, key: str, b: Block, ctx: Context) -> None:
     """Initial velocity and pressure fields the scene supports: a hydrostatic pressure needs
-    gravity, the Taylor-Green fields 2D, its pressure its velocity and a large enough c_s."""
+    gravity, the Taylor-Green pressure its velocity and a large enough c_s."""
     if b.pressure == "hydrostatic" and (scene.gravity is None or not any(scene.gravity)):
         raise ctx.problem(
             f"{key}.pressure",
@@ -153,11 +153,6 @@ def _check_block_fields(scene: Scene, key: str, b: Block, ctx: Context) -> None:
             f"= {scene.numerics.gravity_ramp_time!r} starts the run without it: expected "
             "pressure = 'zero' (or gravity_ramp_time = 0)",
         )
-    if b.velocity_field == "taylor_green" and scene.dimension != 2:
-        raise ctx.problem(
-            f"{key}.velocity_field",
-            f"'taylor_green' is defined for dimension 2 only, not {scene.dimension}",
-        )
     if b.pressure != "taylor_green":
         return
     if b.velocity_field != "taylor_green":
@@ -167,14 +162,15 @@ def _check_block_fields(scene: Scene, key: str, b: Block, ctx: Context) -> None:
             "expected velocity_field = 'taylor_green'",
         )
     # The inverse Tait equation needs 1 + gamma p_min / (rho0 c_s^2) > 0 with the
-    # Taylor-Green minimum p_min = -rho0 U^2 / 2.
+    # Taylor-Green minimum p_min = -f rho0 U^2: f = 1/2 in 2D, 3/8 in 3D (geometry.py).
     fl = scene.fluid
-    if 1.0 - fl.gamma * b.amplitude**2 / (2.0 * fl.c_s**2) <= 0.0:
+    f = 0.375 if scene.dimension == 3 else 0.5
+    if 1.0 - fl.gamma * f * b.amplitude**2 / fl.c_s**2 <= 0.0:
         raise ctx.problem(
             "fluid.c_s",
             f"c_s = {fl.c_s!r} is too small for the Taylor-Green pressure of "
             f"{key} (amplitude {b.amplitude!r}): expected c_s > "
-            f"{math.sqrt(fl.gamma / 2.0) * abs(b.amplitude):.4g}",
+            f"{math.sqrt(fl.gamma * f) * abs(b.amplitude):.4g}",
         )
 
 

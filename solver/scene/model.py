@@ -232,7 +232,9 @@ class Block:
     upper: tuple[float, ...] = key(_vector("upper corner [m]"))
     velocity: tuple[float, ...] = key(_vector("velocity [m/s]"), default=())
     velocity_field: str = choice(VELOCITY_FIELDS, "a velocity field", "uniform",
-                                 "initial velocity field (taylor_green: of amplitude U)")
+                                 "initial velocity field (taylor_green: the 2D vortex "
+                                 "array or, in 3D, Brachet et al.'s 1983 vortex; of "
+                                 "amplitude U)")
     amplitude: float = key("a number (velocity amplitude U [m/s])", default=1.0)
     pressure: str = choice(PRESSURE_FIELDS, "an initial pressure", "zero",
                            "initial pressure field")

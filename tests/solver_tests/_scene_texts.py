@@ -22,6 +22,7 @@ COARSE = {
     "still_water_2d": 0.05,
     "still_water_3d": 0.05,
     "taylor_green_2d": 0.05,
+    "taylor_green_3d": 0.7853981633974483,  # 2 pi / 8: must divide the periodic box
     "test_case_1": 0.1,
     "test_case_2_3": 0.1,
 }

@@ -32,6 +32,8 @@ def test_bundled_scene_accepts_the_usual_overrides(name):
     text = ["spacing=0.1", "end_time=0.1", "output_interval=0.01", "neighbours=30"]
     if name == "taylor_green_2d":
         text[0] = "spacing=0.05"  # must divide the periodic box; 0.1 is too coarse for 3x2h
+    if name == "taylor_green_3d":
+        text[0] = "spacing=0.7853981633974483"  # 2 pi / 8: must divide the periodic box
     scene = load_scene(name, dict(parse_override(t) for t in text))
     assert scene.end_time == 0.1 and scene.output_interval == 0.01
     assert scene.neighbours == 30.0 and isinstance(scene.neighbours, float)

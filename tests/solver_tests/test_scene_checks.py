@@ -23,7 +23,7 @@ BAD_VALUES = [
     ("dam_break_2d", {"block.0.upper": [-0.2, 2.0]}, ["'block.0.upper'", "lower < upper"]),
     ("dam_break_2d", {"block.0.lower": [-0.04, 0.0]}, ["'block.0'", "wall.0", "'-x'"]),
     ("dam_break_2d", {"block.0.pressure": "taylor_green"}, ["'block.0.pressure'"]),
-    ("dam_break_3d", {"block.0.velocity_field": "taylor_green"}, ["dimension 2 only"]),
+    ("taylor_green_3d", {"fluid.c_s": 1.5}, ["'fluid.c_s'", "Taylor-Green", "1.62"]),
     ("dam_break_2d", {"wall.0.layers": 30}, ["'wall.0'", "outside the domain"]),
     ("dam_break_2d", {"spacing": 0.2}, ["'wall.0'", "'-x'", "outside the domain"]),
     ("dam_break_2d", {"wall.0.upper": [5.0, -1.0]}, ["'wall.0.upper'"]),

@@ -1,4 +1,5 @@
-"""A small, thread-safe, least-recently-used memo of neighbour lists, with list recycling.
+"""A small, thread-safe, least-recently-used memo of neighbour lists, with list recycling,
+and the :class:`Workspace` of the pair loops' working arrays.
 
 :func:`flowstruct.velocity_gradient` and then :func:`flowstruct.smooth_vgt` on the same
 frame (the paper's chain, ``docs/method.md §2``) search the frame's neighbours once: the
@@ -28,6 +29,8 @@ import collections
 import sys
 import sysconfig
 import threading
+
+import numpy as np
 
 #: Exact reference counts (see the module docstring): recycling is safe only there.
 _EXACT_REFCOUNTS = (sys.implementation.name == "cpython"
@@ -109,3 +112,42 @@ class NeighbourCache:
         # References: ``buffer`` here and getrefcount's argument. Anything more is a caller.
         if self.recycle and buffer is not None and sys.getrefcount(buffer) == 2:
             self._spare = buffer
+
+
+class Workspace:
+    """Working arrays lent to one frame's pair loops and taken back after it, so that the
+    next frame of the same size reuses their memory instead of touching fresh pages.
+
+    ``take(shape, dtype)`` lends an array of that shape and type (contents undefined):
+    one given back earlier, or a new one. ``give(*arrays)`` takes arrays back once the
+    caller holds no reference to them (they must never be a result handed to a user: the
+    next frame overwrites them). Thread-safe: frames analysed at once by dask's threads
+    each take their own arrays. At most ``keep`` arrays of one shape and type are kept.
+    """
+
+    def __init__(self, keep: int = 3):
+        self.keep = int(keep)
+        self._lock = threading.Lock()
+        self._free: dict = {}
+
+    def take(self, shape, dtype):
+        """An array of ``shape`` and ``dtype``, uninitialised."""
+        key = (tuple(int(n) for n in shape), np.dtype(dtype).str)
+        with self._lock:
+            free = self._free.get(key)
+            if free:
+                return free.pop()
+        return np.empty(key[0], dtype=dtype)
+
+    def give(self, *arrays):
+        """Take ``arrays`` back for later frames."""
+        with self._lock:
+            for array in arrays:
+                free = self._free.setdefault((array.shape, array.dtype.str), [])
+                if len(free) < self.keep and all(array is not x for x in free):
+                    free.append(array)
+
+    def clear(self):
+        """Drop every array kept (frees their memory)."""
+        with self._lock:
+            self._free.clear()

@@ -20,16 +20,18 @@ from solver.core.kernels import KernelConstants
 from solver.core.kernels import pair_kernel
 from solver.core.neighbours import (
     CellGrid,
+    CellList,
     PairBox,
     PairList,
     build_cells,
+    build_neighbour_list,
+    fluid_prefix,
     make_grid,
-    neighbour_list,
     search_bounds,
     wrap_into_period,
 )
 
-from .neighbour_cache import NeighbourCache
+from .neighbour_cache import NeighbourCache, Workspace
 from .periodic import periodic_box
 from .vgt_loops import Frame
 
@@ -60,6 +62,13 @@ def _geometry(attrs, dimension):
 #: (entries, lock, recycled list memory) lives in the object; see
 #: flowstruct.gradients.neighbour_cache.
 NEIGHBOUR_CACHE = NeighbourCache(size=2)
+
+#: The pair loops' working arrays in cell order (velocities, volumes, tensors, flags), sized
+#: by the first frame and reused by the next ones (see
+#: :class:`~flowstruct.gradients.neighbour_cache.Workspace`): a fresh array of a frame's size
+#: is first touched page by page, which made the first frame of a process cost up to twice
+#: the next.
+WORKSPACE = Workspace()
 
 
 class FrameSearch(NamedTuple):
@@ -93,9 +102,9 @@ def _frame_key(position, kind, absent, geometry):
             None if geometry["upper"] is None else geometry["upper"].tobytes())
 
 
-def _neighbours(position, kind, volume, geometry, cache=None):
+def _neighbours(position, kind, volume, geometry, cache=None, sweep=None):
     """The solver's neighbour list for one frame (kernel support radius, no skin), as a
-    :class:`FrameSearch`.
+    :class:`FrameSearch`, and whether ``sweep`` ran.
 
     Particles absent from the frame (NaN position or volume ``m/rho``) get kind
     ``_ABSENT``, so that they are nobody's neighbour. Everything is in cell order: callers
@@ -103,27 +112,37 @@ def _neighbours(position, kind, volume, geometry, cache=None):
     ``inverse`` (:func:`_to_cells`, :func:`_from_cells`). Memoised in ``cache`` (default
     :data:`NEIGHBOUR_CACHE`) on the frame's content; the arrays are shared with the cache
     and must not be modified.
+
+    ``sweep(frame, nbr)``: on a miss, the list is built by it instead of
+    :func:`solver.core.neighbours.build_neighbour_list` (see :func:`_search`); it runs
+    only then, which the second result says (True), so that a caller can fuse its own
+    pair loop with the search and fall back to the list where the cache had it.
     """
     position = np.ascontiguousarray(position, dtype=np.float64)
     kind = np.ascontiguousarray(kind, dtype=np.int8)
     absent = ~np.all(np.isfinite(position), axis=1) | ~np.isfinite(volume)
     key = _frame_key(position, kind, absent, geometry)
+    ran = []
 
     def build(spare):
-        found = _search(position.copy(), kind.copy(), absent, geometry, spare)
+        ran.append(sweep is not None)
+        found = _search(position.copy(), kind.copy(), absent, geometry, spare, sweep)
         return found, found.nbr
 
-    return (NEIGHBOUR_CACHE if cache is None else cache).get_or_build(key, build)
+    found = (NEIGHBOUR_CACHE if cache is None else cache).get_or_build(key, build)
+    return found, bool(ran and ran[0])
 
 
-def _to_cells(array, order, dtype=np.float64):
+def _to_cells(array, order, dtype=np.float64, out=None):
     """A per-particle input in the cell order of :func:`_neighbours`: ``array[order]``, as a
-    new C-contiguous ``dtype`` array."""
+    new C-contiguous ``dtype`` array, or written into ``out`` (e.g. a
+    :data:`WORKSPACE` array of that shape and type)."""
     array = np.asarray(array, dtype=dtype)
     rows = array.reshape(array.shape[0], -1)
-    out = np.empty((order.size, rows.shape[1]), dtype=array.dtype)
-    _gather_rows(rows, order, out)
-    return out.reshape((order.size,) + array.shape[1:])
+    if out is None:
+        out = np.empty((order.size,) + array.shape[1:], dtype=array.dtype)
+    _gather_rows(rows, order, out.reshape(order.size, rows.shape[1]))
+    return out
 
 
 def _from_cells(array, inverse):
@@ -159,9 +178,22 @@ def grid_bounds(position, geometry, support):
                          geometry["upper"])
 
 
-def _search(position, kind, absent, geometry, spare=None):
-    """The uncached body of :func:`_neighbours`; ``spare``: a recycled list array to fill
-    if its shape fits (see :mod:`flowstruct.gradients.neighbour_cache`)."""
+class SortedFrame(NamedTuple):
+    """A frame's particles sorted into the cells of its grid once (:func:`_sort`): what
+    the neighbour search (or a pair loop fused with it) reads."""
+
+    position: np.ndarray  # (N, d) float64 in cell order, wrapped on periodic axes
+    kind: np.ndarray  # (N,) int8 in cell order, _ABSENT for absent particles
+    cells: CellList  # the cell list of the sorted particles
+    grid: CellGrid
+    kernel: KernelConstants
+    order: np.ndarray  # position[i] is the caller's particle order[i]
+
+
+def _sort(position, kind, absent, geometry):
+    """Bin the frame's particles into the solver's cell grid (one radius: the kernel
+    support) and sort them by cell, once: the sorted particles' cells are the binned ones
+    gathered, so the search does not bin them again."""
     k = KernelConstants(geometry["kernel"], geometry["h"], geometry["dimension"])
     kind[absent] = _ABSENT
     present = position[~absent] if absent.any() else position
@@ -172,18 +204,41 @@ def _search(position, kind, absent, geometry, spare=None):
     # Work in cell order: a solver history is stored by particle id, which scatters in
     # space as the flow evolves, and gathers from scattered neighbours are what the pair
     # loops wait on (measured: smoothing 7x, the VGT 2.3x slower on shuffled particles).
-    _, order, _ = build_cells(position, grid)
+    cell, order, cell_start = build_cells(position, grid)
     position = _to_cells(position, order)
     kind = _to_cells(kind, order, np.int8)
+    cell = _to_cells(cell, order, np.int64)
+    cells = CellList(cell, cell_start, fluid_prefix(kind, cell, grid.total_cells), grid.ncell,
+                     grid.periodic, grid.length)
+    return SortedFrame(position, kind, cells, grid, k, order)
+
+
+def _search(position, kind, absent, geometry, spare=None, sweep=None):
+    """The uncached body of :func:`_neighbours`; ``spare``: a recycled list array to fill
+    if its shape fits (see :mod:`flowstruct.gradients.neighbour_cache`); ``sweep``: builds
+    the list instead of :func:`solver.core.neighbours.build_neighbour_list`, called as
+    ``sweep(frame, nbr) -> (count, needed)`` like it (``frame``: the :class:`SortedFrame`),
+    again with a longer list where a particle had more neighbours than ``nbr`` holds."""
+    frame = _sort(position, kind, absent, geometry)
     # Start the list at ~1.6x the typical neighbour count (it grows if a particle has
     # more): an oversized list costs memory traffic, 0.6 GB for 1M particles at 160.
     capacity = 48 if geometry["dimension"] == 2 else 96
-    shape = (position.shape[0], capacity + 1)
-    # numpy memory (huge pages where the system allows): every row is filled, and first
-    # touching it costs fewer page faults than numba's (measured 0.09 s for 1M particles).
-    out = spare if spare is not None and spare.shape == shape else np.empty(shape, np.int32)
-    _, _, _, nbr, count, _ = neighbour_list(position, kind, grid, k.support, capacity, out=out)
-    return FrameSearch(position, kind, nbr, count, grid, k, order, _inverse_permutation(order))
+    n = frame.position.shape[0]
+    while True:
+        shape = (n, capacity + 1)
+        # numpy memory (huge pages where the system allows): every row is filled, and
+        # first touching it costs fewer page faults than numba's (0.09 s for 1M particles).
+        nbr = spare if spare is not None and spare.shape == shape else np.empty(shape, np.int32)
+        if sweep is None:
+            count, needed = build_neighbour_list(frame.position, frame.kind, None, frame.cells,
+                                                 frame.kernel.support, nbr)
+        else:
+            count, needed = sweep(frame, nbr)
+        if needed <= capacity:
+            break
+        capacity = int(1.25 * needed) + 8  # clustered particles: grow and redo
+    return FrameSearch(frame.position, frame.kind, nbr, count, frame.grid, frame.kernel,
+                       frame.order, _inverse_permutation(frame.order))
 
 
 def _volume(mass, density):

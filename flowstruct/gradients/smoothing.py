@@ -13,7 +13,7 @@ import numba
 import numpy as np
 
 from .gradient import _BLOCK, _blocks
-from .search import _from_cells, _neighbours, _to_cells, _volume
+from .search import WORKSPACE, _from_cells, _neighbours, _to_cells, _volume
 from .vgt_loops import PairInputs, vgt_smooth_particle, vgt_usable
 
 
@@ -38,55 +38,68 @@ def _smooth_block(block, old, new, usable, pairs, eps, weights):
 
 
 @numba.njit(cache=True, parallel=True)
-def _smooth(tensor, frame, neighbours, kernel, box, eps, iterations):
+def _smooth(tensor, frame, neighbours, kernel, box, eps, iterations, work):
     """Eq. 28, Jacobi style: every particle is updated from the previous iterate (the
     loop body is :func:`flowstruct.gradients.vgt_loops.vgt_smooth_particle`; which tensors take
     part, a fluid particle's with every component finite, is decided once per particle and
     iteration, not once per pair).
 
-    Returns ``(smoothed, D)``: ``D_a = w_factor W_a = sum_{b != a} m_b/rho_b W_ab`` from the
-    first iteration, the stability bound's sums (see :func:`smooth_vgt`), computed on the
-    way rather than in a pass of their own (a third of the smoothing's time); NaN where
-    eq. 28 leaves the particle alone, and everywhere for ``iterations = 0``.
+    ``tensor`` (cell order) is overwritten from the second iteration on; ``work`` holds the
+    working arrays ``(spare, D, scratch, usable)`` (shapes of ``tensor``, ``(N,)``,
+    ``(N,)`` and ``(N,)`` bool), the iterates alternating between ``tensor`` and
+    ``spare``.
+
+    Returns ``(smoothed, D)``, both arrays of ``work`` or ``tensor``: ``D_a = w_factor W_a
+    = sum_{b != a} m_b/rho_b W_ab`` from the first iteration, the stability bound's sums
+    (see :func:`smooth_vgt`), computed on the way rather than in a pass of their own (a
+    third of the smoothing's time); NaN where eq. 28 leaves the particle alone, and
+    everywhere for ``iterations = 0``.
     """
+    spare, weights, scratch, usable = work
     n = tensor.shape[0]
-    old = tensor  # read only: every iteration writes a new array
-    weights = np.full(n, np.nan)
+    weights[:] = np.nan
+    old = tensor
+    new = spare
     for it in range(iterations):
-        usable = np.zeros(n, dtype=np.bool_)
         for block in numba.prange(_blocks(n)):
             _usable_block(block, old, frame.kind, usable)
-        new = np.empty_like(old)
         # D_a from the first iteration only; later ones write theirs into a scratch array.
-        record = weights if it == 0 else np.empty(n)
+        record = weights if it == 0 else scratch
         for block in numba.prange(_blocks(n)):
             _smooth_block(block, old, new, usable, PairInputs(frame, neighbours, kernel, box),
                           eps, record)  # made in the loop, see _gradient_sums
-        old = new
-    if iterations == 0:
-        old = tensor.copy()
+        old, new = new, old
     return old, weights
 
 
 def _frame_smooth(tensor, position, density, mass, kind, *, geometry, eps, iterations,
                   warn_here=False, backend="cpu"):
     """Eq. 28 on one frame: ``(smoothed tensor, 1 / max_a D_a)`` (see :func:`smooth_vgt`).
-    With ``backend="cuda"`` the kernel sums and the iterations run on the GPU."""
+    With ``backend="cuda"`` the kernel sums and the iterations run on the GPU. The frame's
+    arrays in cell order are :data:`~flowstruct.gradients.search.WORKSPACE` arrays."""
     volume = _volume(mass, density)
-    found = _neighbours(position, kind, volume, geometry)
-    records = found.records(_to_cells(volume, found.order))
-    tensor = _to_cells(tensor, found.order)
-    if backend == "cuda":
-        from . import cuda_kernels as cuda_analysis
+    n = volume.shape[0]
+    shape = (n,) + np.shape(tensor)[1:]
+    work = (WORKSPACE.take((n,), np.float64), WORKSPACE.take(shape, np.float64),
+            WORKSPACE.take(shape, np.float64), WORKSPACE.take((n,), np.float64),
+            WORKSPACE.take((n,), np.float64), WORKSPACE.take((n,), np.bool_))
+    try:
+        found, _ = _neighbours(position, kind, volume, geometry)
+        records = found.records(_to_cells(volume, found.order, out=work[0]))
+        tensor = _to_cells(tensor, found.order, out=work[1])
+        if backend == "cuda":
+            from . import cuda_kernels as cuda_analysis
 
-        out, weights = cuda_analysis.smooth(tensor, *records, float(eps), int(iterations))
-    else:
-        out, weights = _smooth(tensor, *records, float(eps), int(iterations))
-    top = np.nanmax(weights) if np.isfinite(weights).any() else 0.0
-    bound = 1.0 / top if top > 0 else math.inf
-    if warn_here and iterations > 0:
-        _warn_unstable(eps, bound, geometry["dimension"])
-    return _from_cells(out, found.inverse), bound
+            out, weights = cuda_analysis.smooth(tensor, *records, float(eps), int(iterations))
+        else:
+            out, weights = _smooth(tensor, *records, float(eps), int(iterations), work[2:])
+        top = np.nanmax(weights) if np.isfinite(weights).any() else 0.0
+        bound = 1.0 / top if top > 0 else math.inf
+        if warn_here and iterations > 0:
+            _warn_unstable(eps, bound, geometry["dimension"])
+        return _from_cells(out, found.inverse), bound
+    finally:
+        WORKSPACE.give(*work)
 
 
 #: The stable limit of eq. 28 on a periodic square/cubic lattice (Wendland C2, default

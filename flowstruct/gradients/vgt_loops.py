@@ -60,6 +60,19 @@ class PairInputs(NamedTuple):
     box: PairBox
 
 
+def _vgt_neighbour_cuda(index, a, m):
+    return index[a, m]
+
+
+@sph_function(inline=True, cuda=_vgt_neighbour_cuda)
+def vgt_neighbour(index, a, m):
+    """The ``m``-th neighbour of row ``a`` of the list ``index``, unsigned on the CPU: numba
+    then indexes the neighbour's arrays with it directly, where a signed index pays for
+    Python's negative indices at every access (as :func:`solver.core.neighbours.neighbour`;
+    the device reads it as stored)."""
+    return np.uint32(index[a, m])
+
+
 @sph_function(inline=True)
 def vgt_pair_arrays(pairs):
     """``(position, volume, kind, index, periodic, length, kernel_id, inv_h, support2)``:
@@ -95,6 +108,15 @@ def vgt_store_tensor(out, a, t):
         out[a, 2, 0] = t[6]
         out[a, 2, 1] = t[7]
         out[a, 2, 2] = t[8]
+
+
+@sph_function(inline=True)
+def vgt_store_nan(out, a):
+    """Fill ``out[a]`` with NaN: the VGT of a particle that has none (not fluid)."""
+    dim = out.shape[1]
+    for i in range(dim):
+        for j in range(dim):
+            out[a, i, j] = math.nan
 
 
 @sph_function(inline=True)
@@ -156,7 +178,7 @@ def vgt_gradient_sums(a, pairs, velocity, use_boundary, sph):
     va1 = velocity[a, 1]
     va2 = velocity[a, 2] if three else 0.0
     for j in range(count[a]):
-        b = index[a, j]
+        b = vgt_neighbour(index, a, j)
         if kind[b] == KIND_BOUNDARY and not use_boundary:
             continue
         # The minimum image written out here and in vgt_smoothing_sums rather than in a
@@ -203,7 +225,7 @@ def vgt_smoothing_sums(a, old, usable, pairs):
     wsum = 0.0
     s00 = s01 = s02 = s10 = s11 = s12 = s20 = s21 = s22 = 0.0
     for m in range(count[a]):
-        b = index[a, m]
+        b = vgt_neighbour(index, a, m)
         if not usable[b]:
             continue
         r2 = 0.0

@@ -310,3 +310,43 @@ def test_cuda_resumes_of_1_and_5_frames_and_after_a_kill(tmp_path, scheme):
 def test_a_cuda_resume_of_50_frames_equals_the_uninterrupted_run(tmp_path):
     _cuda_resumes(tmp_path, [{"scene": {}, "first": {}, "legs": [0.001, 0.051],
                               "frames": 52}])
+
+
+#: A subprocess that fills a fresh numba cache in a chosen order: with ``gather_first`` the
+#: parity mode's gathers compile the shared kernels and pair formulas before the default
+#: backend does; then it runs (or resumes) ``argv[2]`` to ``argv[3]`` seconds.
+FILL_AND_RUN = """
+import sys, tempfile, os
+import solver
+gather_first, out, end = sys.argv[1] == "1", sys.argv[2], float(sys.argv[3])
+scene = dict(spacing=0.16, output_interval=0.002)
+if gather_first:
+    solver.run(solver.load_scene("dam_break_2d", end_time=0.002, **scene),
+               os.path.join(tempfile.mkdtemp(), "g.nc"), backend="cpu-gather",
+               progress=False, threads=1)
+summary = solver.run(solver.load_scene("dam_break_2d", end_time=end, **scene), out,
+                     progress=False, threads=1, resume=os.path.exists(out))
+assert summary.status == "completed", summary.message
+"""
+
+
+@pytest.mark.slow
+def test_a_resume_is_bitwise_whatever_numba_compiled_first(tmp_path):
+    """A run compiled cold, then resumed by a process whose fresh numba cache was filled
+    in another order (the CPU gathers first), equals the run made in one go: no compiled
+    primitive's bits depend on its first caller (numba compiles a shared callee with its
+    first caller's flags, so one ``fastmath`` pass once broke this;
+    tests/test_architecture.py::test_nothing_is_compiled_with_fastmath)."""
+    def fill_and_run(cache, gather_first, out, end):
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / cache))
+        env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
+        proc = subprocess.run([sys.executable, "-c", FILL_AND_RUN, "1" if gather_first else "0",
+                               str(out), str(end)], env=env, capture_output=True, text=True,
+                              timeout=1800)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+
+    full, resumed = tmp_path / "full.nc", tmp_path / "resumed.nc"
+    fill_and_run("default_first", False, full, 0.03)
+    fill_and_run("default_first", False, resumed, 0.01)
+    fill_and_run("gather_first", True, resumed, 0.03)
+    assert_identical(full, resumed)

@@ -259,17 +259,23 @@ def plot_group_invariants(series, names=None, *, ax=None, colours=GROUP_COLOURS,
     for g, (label, inv) in enumerate(series.items()):
         colour = colours[g % len(colours)]
         t = inv["time"].values
-        for k, (a, name) in enumerate(zip(axes, names)):
+        for a, name in zip(axes, names):
             mean = inv[name].values
             a.plot(t, mean, color=colour, label=f"{label}: mean")
             if band and f"{name}_std" in inv:
                 std = inv[f"{name}_std"].values
                 a.fill_between(t, mean - std, mean + std, color=colour, alpha=0.2, lw=0,
-                               label=f"{label}: mean $\\pm$ 1 s.d." if k == 0 else None)
+                               label=f"{label}: mean $\\pm$ 1 s.d.")
     for a, name in zip(axes, names):
         units = unit_text(first[name].attrs.get("units", ""))
         a.set_xlabel("time [s]")
         a.set_ylabel(rf"$\langle {name} \rangle$" + (f" [{units}]" if units else ""))
         a.axhline(0.0, color="0.6", lw=0.5)
-    axes[0].legend(fontsize="small")
+    # One legend, in the first panel, with every entry of every panel: a band drawn only in
+    # a later panel (a group without the first invariant's spread) keeps its entry.
+    entries = {}
+    for a in axes:
+        for handle, text in zip(*a.get_legend_handles_labels()):
+            entries.setdefault(text, handle)
+    axes[0].legend(list(entries.values()), list(entries), fontsize="small")
     return fig

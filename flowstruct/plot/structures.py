@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .style import axis_label, view_plane
+from .style import axis_label, unit_text, view_plane
 from ..structures.tracks import EVENTS
 
 _MARKERS = {"birth": ("o", "birth"), "death": ("x", "death"), "merge": ("*", "merge"),
@@ -134,7 +134,7 @@ def plot_structure_tracks(properties, tracks, *, colour=None, plane=None, ax=Non
     points = ax.scatter(xy[..., 0][finite], xy[..., 1][finite], c=value[finite], s=12,
                         cmap=cmap if diverging else "viridis", zorder=2,
                         vmin=-limit if diverging else None, vmax=limit if diverging else None)
-    units = values.attrs.get("units", "")
+    units = unit_text(values.attrs.get("units", ""))
     fig.colorbar(points, ax=ax, label=f"{name} [{units}]" if units else name)
     for kind, (marker, label) in _MARKERS.items():
         at = [(x, y) for k, x, y in _event_points(properties, tracks, plane) if k == kind]

@@ -32,6 +32,11 @@ _TYPES = {"Float32": "f4", "Float64": "f8", "Int8": "i1", "UInt8": "u1", "Int16"
           "UInt16": "u2", "Int32": "i4", "UInt32": "u4", "Int64": "i8", "UInt64": "u8"}
 _POINT_TYPES = ("UnstructuredGrid", "PolyData")
 
+try:
+    from lzma import LZMAError as _LZMAError
+except ImportError:  # a Python without liblzma reads no lzma file, so meets no such error
+    _LZMAError = zlib.error
+
 
 def _decompress(compressor):
     """The decompression function of a ``compressor`` attribute (None: uncompressed)."""
@@ -127,37 +132,102 @@ def _parse(path):
     return root, appended_encoding, appended
 
 
+def _count(element, attribute, default, path):
+    """A whole-number attribute (``NumberOfPoints``, ``NumberOfComponents``, ``offset``)."""
+    text = element.get(attribute)
+    if text is None:
+        return default
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        name = element.get("Name")
+        what = f"<{element.tag}>" + (f" {name!r}" if name else "")
+        raise HistoryFormatError(f"{path}: {what} has {attribute}={text!r}; expected a "
+                                 "whole number >= 0")
+    return value
+
+
+def _ascii(element, dtype, path):
+    """The values of an ascii DataArray; a word that is not a number is named."""
+    words = (element.text or "").split()
+    try:
+        return np.array(words, dtype=dtype)
+    except (ValueError, OverflowError):
+        pass
+    for index, word in enumerate(words):
+        try:
+            np.array(word, dtype=dtype)
+        except (ValueError, OverflowError):
+            raise HistoryFormatError(
+                f"{path}: DataArray {element.get('Name', '?')!r}: value {index} is "
+                f"{word!r}; expected a number of type {element.get('type')}") from None
+    raise AssertionError("unreachable: every word converts alone")
+
+
+def _binary(element, encoding, appended, dtype):
+    """The values of a ``binary`` (inline base64) or ``appended`` DataArray."""
+    appended_encoding, block, offsets = appended
+    if element.get("format") == "binary":
+        return encoding.data(encoding.decode_base64((element.text or "").encode()), dtype)
+    offset = int(element.get("offset", 0))
+    chunk = block[offset:]
+    if appended_encoding == "base64":  # offsets count base64 characters
+        after = [o for o in offsets if o > offset]
+        chunk = block[offset:after[0]] if after else chunk
+        chunk = encoding.decode_base64(chunk.strip())
+    return encoding.data(chunk, dtype)
+
+
 def _array(element, encoding, appended, path):
     """One DataArray as numpy, shape (n,) or (n, components). ``appended``: the
     AppendedData's encoding, bytes and every array's offset into them, sorted."""
-    appended_encoding, block, offsets = appended
     name = element.get("Name", "?")
     dtype = _TYPES.get(element.get("type"))
     if dtype is None:
         raise HistoryFormatError(f"{path}: DataArray {name!r} has type "
                                  f"{element.get('type')!r}; expected one of {sorted(_TYPES)}")
     fmt = element.get("format", "ascii")
+    components = _count(element, "NumberOfComponents", 1, path)
     if fmt == "ascii":
-        values = np.array((element.text or "").split(), dtype=dtype)
-    elif fmt == "binary":
-        values = encoding.data(encoding.decode_base64((element.text or "").encode()), dtype)
-    elif fmt == "appended":
-        offset = int(element.get("offset", 0))
-        chunk = block[offset:]
-        if appended_encoding == "base64":  # offsets count base64 characters
-            after = [o for o in offsets if o > offset]
-            chunk = block[offset:after[0]] if after else chunk
-            chunk = encoding.decode_base64(chunk.strip())
-        values = encoding.data(chunk, dtype)
+        values = _ascii(element, dtype, path)
+    elif fmt in ("binary", "appended"):
+        try:
+            values = _binary(element, encoding, appended, dtype)
+        except (ValueError, zlib.error, _LZMAError) as error:  # bad base64, short, corrupt
+            raise HistoryFormatError(f"{path}: DataArray {name!r} ({fmt}) cannot be decoded "
+                                     f"({error}); a truncated or damaged file?") from None
     else:
         raise HistoryFormatError(f"{path}: DataArray {name!r} has format {fmt!r}")
-    components = int(element.get("NumberOfComponents", 1))
     if components > 1:
         if values.size % components:
             raise HistoryFormatError(f"{path}: DataArray {name!r}: {values.size} values are "
                                      f"not a whole number of {components}-vectors")
         values = values.reshape(-1, components)
     return values
+
+
+def _piece_points(piece, array, path):
+    """A Piece's points as (n, 3) float64 (2D points padded with z = 0), checked against
+    its ``NumberOfPoints``; None for a Piece of no points and no ``<Points>``."""
+    n = _count(piece, "NumberOfPoints", 0, path)
+    element = piece.find("Points/DataArray")
+    if element is None:
+        if n:
+            raise HistoryFormatError(f"{path}: a Piece with {n} points has no <Points>")
+        return None
+    if element.get("Name") is None:  # so that a refusal names the array
+        element.set("Name", "Points")
+    values = np.asarray(array(element), dtype=np.float64)
+    if values.ndim == 1:  # NumberOfComponents not given: n rows of whatever there is
+        whole = n and values.size and values.size % n == 0
+        values = values.reshape(n, -1) if whole else values.reshape(-1, 1 if values.size else 3)
+    if values.shape[0] != n or not 1 <= values.shape[1] <= 3:
+        raise HistoryFormatError(
+            f"{path}: a Piece with NumberOfPoints={n} has {values.size} values in <Points>; "
+            f"expected {n} points of 3 components, or 2 (x, y): {3 * n} or {2 * n} values")
+    return np.pad(values, ((0, 0), (0, 3 - values.shape[1])))
 
 
 def read_vtk_xml(path):
@@ -185,7 +255,10 @@ def read_vtk_xml(path):
                                  f"{' or '.join(_POINT_TYPES)} files (.vtu, .vtp)")
     encoding = _Encoding(root)
     grid = root.find(kind)
-    offsets = sorted({int(e.get("offset", 0)) for e in root.iter("DataArray")
+    if grid is None:
+        raise HistoryFormatError(f"{path}: <VTKFile type={kind!r}> has no <{kind}> element; "
+                                 f"expected one holding the file's Piece elements")
+    offsets = sorted({_count(e, "offset", 0, path) for e in root.iter("DataArray")
                       if e.get("format") == "appended"})
 
     def array(element):
@@ -197,14 +270,10 @@ def read_vtk_xml(path):
             field_data[element.get("Name", "?")] = array(element)
     points, pieces = [], []
     for piece in grid.findall("Piece"):
-        element = piece.find("Points/DataArray")
-        n = int(piece.get("NumberOfPoints", 0))
-        if element is None:
-            if n:
-                raise HistoryFormatError(f"{path}: a Piece with {n} points has no <Points>")
+        xyz = _piece_points(piece, array, path)
+        if xyz is None:
             continue
-        xyz = np.asarray(array(element), dtype=np.float64).reshape(n, -1)
-        points.append(np.pad(xyz, ((0, 0), (0, 3 - xyz.shape[1]))))
+        points.append(xyz)
         pieces.append({e.get("Name", "?"): array(e) for e in piece.findall("PointData/DataArray")})
     if not points:
         raise HistoryFormatError(f"{path}: no Piece with points")

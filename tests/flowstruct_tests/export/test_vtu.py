@@ -56,6 +56,25 @@ def test_points_and_arrays_read_back_in_their_types(tmp_path, compress):
     np.testing.assert_array_equal(mesh.cells[0].data.ravel(), np.arange(N))
 
 
+@pytest.mark.parametrize("compress", [True, False])
+def test_a_frame_of_no_particles_reads_back_as_empty_arrays(tmp_path, compress):
+    # E.g. a frame after every particle left the domain: zero rows of each array's
+    # width and dtype, as a frame of N particles would have.
+    path = tmp_path / "empty.vtu"
+    empty = {name: values[:0] for name, values in DATA.items()}
+    write_vtu(path, POINTS_2D[:0], empty, compress=compress)
+    points, data, _ = read_vtk_xml(path)
+    assert points.shape == (0, 3) and points.dtype == np.float64
+    assert sorted(data) == sorted(DATA)
+    shapes = {name: (values.shape, values.dtype) for name, values in data.items()}
+    assert shapes == {"density": ((0,), np.float64), "kind": ((0,), np.int8),
+                      "valid": ((0,), np.uint8), "velocity": ((0, 3), np.float64),
+                      "particle": ((0,), np.int64)}
+    piece = _header(path).find("UnstructuredGrid/Piece")
+    assert (piece.get("NumberOfPoints"), piece.get("NumberOfCells")) == ("0", "0")
+    # meshio (5.3) reads no file of zero cells, its own included, so no second reader here.
+
+
 def test_blocks_follow_vtks_compressed_header(monkeypatch):
     monkeypatch.setattr(vtu, "BLOCK_SIZE", 16)
     raw = np.arange(5, dtype="<f8").tobytes()  # 40 bytes: blocks of 16, 16, 8

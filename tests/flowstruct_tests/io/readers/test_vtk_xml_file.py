@@ -197,23 +197,42 @@ def test_a_collection_that_cannot_be_read_is_refused(tmp_path, body, message):
         read_pvd(other)
 
 
-# Known bugs (reported, not fixed here): malformed files that escape as an AttributeError
-# or a bare ValueError without the file's name. strict: the mark must go when fixed.
-@pytest.mark.xfail(strict=True, raises=(AttributeError, ValueError),
-                   reason="read_vtk_xml: a missing grid element, a point count that does not "
-                          "match the Points, or a non-number in an ascii array is not a "
-                          "HistoryFormatError naming the file")
-@pytest.mark.parametrize("text", [
-    '<VTKFile type="PolyData"></VTKFile>',
-    '<VTKFile type="PolyData"><PolyData><Piece NumberOfPoints="2"><Points><DataArray '
-    'type="Float64" NumberOfComponents="3" format="ascii">0 0 0</DataArray></Points></Piece>'
-    "</PolyData></VTKFile>",
-    '<VTKFile type="PolyData"><PolyData><Piece NumberOfPoints="1"><Points><DataArray '
-    'type="Float64" NumberOfComponents="3" format="ascii">0 a 0</DataArray></Points></Piece>'
-    "</PolyData></VTKFile>",
-], ids=["no-grid-element", "count-not-the-points", "not-a-number"])
-def test_a_malformed_file_is_refused_naming_it(tmp_path, text):
+@pytest.mark.parametrize(("text", "message"), [
+    ('<VTKFile type="PolyData"></VTKFile>',
+     r"<VTKFile type='PolyData'> has no <PolyData> element; expected one holding the file's "
+     r"Piece elements"),
+    ('<VTKFile type="PolyData"><PolyData><Piece NumberOfPoints="2"><Points><DataArray '
+     'type="Float64" NumberOfComponents="3" format="ascii">0 0 0</DataArray></Points></Piece>'
+     "</PolyData></VTKFile>",
+     r"a Piece with NumberOfPoints=2 has 3 values in <Points>; expected 2 points of 3 "
+     r"components, or 2 \(x, y\): 6 or 4 values"),
+    ('<VTKFile type="PolyData"><PolyData><Piece NumberOfPoints="2"><Points><DataArray '
+     'type="Float64" format="ascii">0 0 0</DataArray></Points></Piece></PolyData></VTKFile>',
+     r"a Piece with NumberOfPoints=2 has 3 values in <Points>; expected 2 points"),
+    ('<VTKFile type="PolyData"><PolyData><Piece NumberOfPoints="1"><Points><DataArray '
+     'type="Float64" NumberOfComponents="3" format="ascii">0 a 0</DataArray></Points></Piece>'
+     "</PolyData></VTKFile>",
+     r"DataArray 'Points': value 1 is 'a'; expected a number of type Float64"),
+    ('<VTKFile type="PolyData"><PolyData><Piece NumberOfPoints="1"><PointData><DataArray '
+     'type="Int32" Name="id" format="ascii">1.5</DataArray></PointData><Points><DataArray '
+     'type="Float64" NumberOfComponents="3" format="ascii">0 0 0</DataArray></Points></Piece>'
+     "</PolyData></VTKFile>",
+     r"DataArray 'id': value 0 is '1.5'; expected a number of type Int32"),
+    ('<VTKFile type="PolyData"><PolyData><Piece NumberOfPoints="many"/></PolyData></VTKFile>',
+     r"<Piece> has NumberOfPoints='many'; expected a whole number >= 0"),
+    ('<VTKFile type="PolyData"><PolyData><Piece NumberOfPoints="1"><Points><DataArray '
+     'type="Float64" Name="pts" NumberOfComponents="three" format="ascii">0 0 0</DataArray>'
+     "</Points></Piece></PolyData></VTKFile>",
+     r"<DataArray> 'pts' has NumberOfComponents='three'; expected a whole number >= 0"),
+    ('<VTKFile type="PolyData"><PolyData><Piece NumberOfPoints="1"><Points><DataArray '
+     'type="Float64" Name="pts" NumberOfComponents="3" format="binary">AAAA!!</DataArray>'
+     "</Points></Piece></PolyData></VTKFile>",
+     r"DataArray 'pts' \(binary\) cannot be decoded \(.*\); a truncated or damaged file\?"),
+], ids=["no-grid-element", "count-not-the-points", "flat-count-not-the-points",
+        "not-a-number", "not-an-integer", "count-not-a-number", "components-not-a-number",
+        "bad-base64"])
+def test_a_malformed_file_is_refused_naming_it(tmp_path, text, message):
     path = tmp_path / "frame_0008.vtp"
     path.write_text(text)
-    with pytest.raises(HistoryFormatError, match=r"frame_0008\.vtp: "):
+    with pytest.raises(HistoryFormatError, match=r"frame_0008\.vtp: " + message):
         read_vtk_xml(path)

@@ -130,14 +130,15 @@ def row_specs(setup: OpsSetup) -> dict:
 
 def initial_values(rows: NewRows, specs: dict) -> dict:
     """Host values of ``rows`` for every array of ``specs``: the fields of ``rows`` (cast
-    to the array's dtype), zeros for the others."""
+    to the array's dtype), zeros for the others. Always new arrays: a backend writes into
+    them, and the caller's rows must stay as they were."""
     n = np.asarray(rows.ids).size
     given = rows._asdict()
     values = {}
     for name, (tail, dtype) in specs.items():
         if name in given:
-            values[name] = np.ascontiguousarray(np.reshape(given[name], (n,) + tail),
-                                                dtype=dtype)
+            values[name] = np.array(np.reshape(given[name], (n,) + tail), dtype=dtype,
+                                    order="C", copy=True)
         else:
             values[name] = np.zeros((n,) + tail, dtype=dtype)
     return values

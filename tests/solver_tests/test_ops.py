@@ -125,6 +125,15 @@ def test_initial_values_cast_the_rows_and_zero_the_rest():
     assert values["kind"].dtype == np.int8 and values["ids"][0] == 10
 
 
+def test_initial_values_never_share_the_callers_arrays():
+    """Rows already of the held dtype and layout are copied too: a backend steps its
+    arrays in place, and a caller's NewRows must not move with them."""
+    rows = new_rows()
+    values = initial_values(rows, row_specs(setup()))
+    for name in NewRows._fields:
+        assert not np.shares_memory(values[name], np.asarray(getattr(rows, name))), name
+
+
 def test_initial_values_take_flat_rows_of_vectors():
     """One particle given as flat vectors gets its (1, dim) rows."""
     rows = NewRows(np.array([7]), np.array([0]), np.array([0.5, 0.25]), np.array([1.0, 2.0]),

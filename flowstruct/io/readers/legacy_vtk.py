@@ -102,6 +102,35 @@ def _read_header(cursor):
         raise HistoryFormatError(f"{path}: expected a DATASET line, got {dataset!r}")
 
 
+def _count(cursor, words, index):
+    """Word ``index`` of a section line as a count (a whole number >= 0)."""
+    try:
+        value = int(words[index])
+    except (IndexError, ValueError):
+        value = -1
+    if value < 0:
+        found = repr(words[index]) if index < len(words) else "nothing"
+        raise HistoryFormatError(f"{cursor.path}: {' '.join(words)[:60]!r}: expected a count "
+                                 f"(a whole number >= 0) as word {index + 1}, found {found}")
+    return value
+
+
+def _word(cursor, words, index, what):
+    """Word ``index`` of a section line (a name or a data type), which must be there."""
+    if index >= len(words):
+        raise HistoryFormatError(f"{cursor.path}: {' '.join(words)[:60]!r}: expected "
+                                 f"{what} as word {index + 1}")
+    return words[index]
+
+
+def _points_known(cursor, n_points, section):
+    """The number of points, which point data needs: POINTS must have come first."""
+    if n_points is None:
+        raise HistoryFormatError(f"{cursor.path}: {section} before POINTS; expected the "
+                                 "POINTS section first (it gives the number of points)")
+    return n_points
+
+
 def _read_section(cursor, text, state):
     """Read the section that starts with the line ``text`` into ``state``.
 
@@ -111,21 +140,27 @@ def _read_section(cursor, text, state):
     key = words[0].upper()
     n_points, point_data = state["n_points"], state["point_data"]
     if key == "POINTS":
-        state["n_points"] = n_points = int(words[1])
-        state["points"] = cursor.block(3 * n_points, words[2], "POINTS").reshape(n_points, 3)
+        state["n_points"] = n_points = _count(cursor, words, 1)
+        state["points"] = cursor.block(3 * n_points, _word(cursor, words, 2, "a data type"),
+                                       "POINTS").reshape(n_points, 3)
     elif key in _CELL_SECTIONS:
-        cursor.block(int(words[2]), "int", key)
+        cursor.block(_count(cursor, words, 2), "int", key)
     elif key == "CELL_TYPES":
-        cursor.block(int(words[1]), "int", key)
+        cursor.block(_count(cursor, words, 1), "int", key)
     elif key == "POINT_DATA":
-        if n_points is not None and int(words[1]) != n_points:
+        count = _count(cursor, words, 1)
+        if n_points is not None and count != n_points:
             raise HistoryFormatError(
                 f"{cursor.path}: POINT_DATA {words[1]} != POINTS {n_points}")
     elif key == "SCALARS":
-        point_data[words[1]] = _read_scalars(cursor, words, n_points)
+        name = _word(cursor, words, 1, "a name")
+        point_data[name] = _read_scalars(
+            cursor, words, _points_known(cursor, n_points, f"SCALARS {name}"))
     elif key in ("VECTORS", "NORMALS"):
-        point_data[words[1]] = cursor.block(
-            3 * n_points, words[2], f"{key} {words[1]}").reshape(n_points, 3)
+        name = _word(cursor, words, 1, "a name")
+        n = _points_known(cursor, n_points, f"{key} {name}")
+        point_data[name] = cursor.block(
+            3 * n, _word(cursor, words, 2, "a data type"), f"{key} {name}").reshape(n, 3)
     elif key == "FIELD":
         point_data.update(_read_field(cursor, words))
     elif key in _TRAILING_SECTIONS:
@@ -137,12 +172,13 @@ def _read_section(cursor, text, state):
 
 def _read_scalars(cursor, words, n_points):
     """``SCALARS name type [components]`` and its optional ``LOOKUP_TABLE`` line."""
-    components = int(words[3]) if len(words) > 3 else 1
+    components = _count(cursor, words, 3) if len(words) > 3 else 1
+    vtk_type = _word(cursor, words, 2, "a data type")
     following = cursor.at
     peek = cursor.line()
     if peek is None or not peek.upper().startswith("LOOKUP_TABLE"):
         cursor.at = following  # no lookup table: the data starts here
-    values = cursor.block(n_points * components, words[2], f"SCALARS {words[1]}")
+    values = cursor.block(n_points * components, vtk_type, f"SCALARS {words[1]}")
     if components == 1:
         return values.reshape(n_points, components).squeeze(axis=1)
     return values.reshape(n_points, components)
@@ -151,12 +187,13 @@ def _read_scalars(cursor, words, n_points):
 def _read_field(cursor, words):
     """The arrays of ``FIELD name count``: one ``name components tuples type`` each."""
     arrays = {}
-    for _ in range(int(words[2])):
+    for _ in range(_count(cursor, words, 2)):
         spec = cursor.line()
         if spec is None:
             raise HistoryFormatError(f"{cursor.path}: truncated in FIELD {words[1]}")
-        name, components, count, vtk_type = spec.split()[:4]
-        values = cursor.block(int(components) * int(count), vtk_type, f"field {name}")
-        arrays[name] = values if int(components) == 1 else values.reshape(
-            int(count), int(components))
+        spec = spec.split()
+        name, vtk_type = spec[0], _word(cursor, spec, 3, "a data type")
+        components, count = _count(cursor, spec, 1), _count(cursor, spec, 2)
+        values = cursor.block(components * count, vtk_type, f"field {name}")
+        arrays[name] = values if components == 1 else values.reshape(count, components)
     return arrays

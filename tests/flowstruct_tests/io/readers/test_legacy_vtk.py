@@ -105,16 +105,27 @@ def test_what_is_not_binary_legacy_vtk_is_refused(tmp_path):
         read_legacy_vtk(no_dataset)
 
 
-# Known bugs (reported, not fixed here): damaged files that escape as a bare TypeError or
-# ValueError without the file's name. strict: the mark must go when the reader is fixed.
-@pytest.mark.xfail(strict=True, raises=(TypeError, ValueError),
-                   reason="read_legacy_vtk: data before POINTS, or a non-number count, is not "
-                          "a HistoryFormatError naming the file")
-@pytest.mark.parametrize("body", [
-    b"POINT_DATA 2\nSCALARS p double\n" + np.zeros(2, ">f8").tobytes() + b"\n",
-    b"POINTS two float\n",
-], ids=["data-before-points", "count-not-a-number"])
-def test_a_malformed_section_is_refused_naming_the_file(tmp_path, body):
+@pytest.mark.parametrize(("body", "message"), [
+    (b"POINT_DATA 2\nSCALARS p double\n" + np.zeros(2, ">f8").tobytes() + b"\n",
+     r"SCALARS p before POINTS; expected the POINTS section first \(it gives the number of "
+     r"points\)"),
+    (b"POINT_DATA 2\nVECTORS v double\n" + np.zeros(6, ">f8").tobytes() + b"\n",
+     r"VECTORS v before POINTS; expected the POINTS section first"),
+    (b"POINTS two float\n",
+     r"'POINTS two float': expected a count \(a whole number >= 0\) as word 2, found 'two'"),
+    (b"POINTS 2\n", r"'POINTS 2': expected a data type as word 3"),
+    (_points()[1] + b"POINT_DATA 2\nSCALARS p double many\n",
+     r"'SCALARS p double many': expected a count \(a whole number >= 0\) as word 4"),
+    (_points()[1] + b"POINT_DATA 2\nFIELD FieldData 1\nrho 1 two double\n",
+     r"'rho 1 two double': expected a count \(a whole number >= 0\) as word 3, found 'two'"),
+    (_points()[1] + b"POINT_DATA 2\nFIELD FieldData 1\nrho 1 2\n",
+     r"'rho 1 2': expected a data type as word 4"),
+    (_points()[1] + b"VERTICES 2\n", r"'VERTICES 2': expected a count .* word 3, found nothing"),
+    (_points()[1] + b"POINT_DATA 2\nSCALARS\n", r"'SCALARS': expected a name as word 2"),
+], ids=["scalars-before-points", "vectors-before-points", "count-not-a-number",
+        "no-data-type", "components-not-a-number", "field-count-not-a-number",
+        "field-no-data-type", "cells-no-size", "scalars-no-name"])
+def test_a_malformed_section_is_refused_naming_the_file(tmp_path, body, message):
     path = _hand_file(tmp_path / "PartFluid_0004.vtk", body)
-    with pytest.raises(HistoryFormatError, match=r"PartFluid_0004\.vtk: "):
+    with pytest.raises(HistoryFormatError, match=r"PartFluid_0004\.vtk: " + message):
         read_legacy_vtk(path)

@@ -510,6 +510,8 @@ def _layout(first, arrays, named, dimension):
             raise HistoryFormatError(f"{first}: fluid array {name!r} has no stored velocity")
         if "m" not in props:
             raise HistoryFormatError(f"{first}: array {name!r} has no mass 'm'")
+        if "rho" not in props:  # every frame reads it; the spacing is estimated from it
+            raise HistoryFormatError(f"{first}: array {name!r} has no density 'rho'")
         layout_arrays.append((name, start, n, moving))
         masses.append(np.asarray(props["m"], dtype=np.float64)[order[name]])
         kind_codes_.append(np.full(n, kind, dtype=np.int8))

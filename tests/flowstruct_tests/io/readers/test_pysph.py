@@ -486,12 +486,11 @@ def test_global_ids_order_the_particles(tmp_path):
 
 
 @pytest.mark.parametrize(("drop", "message"), [
+    # Checked before the spacing is estimated from it (once a bare KeyError).
     pytest.param(("fluid", "rho"), r"tiny_00000\.hdf5: array 'fluid' has no density 'rho'",
-                 marks=pytest.mark.xfail(strict=True, raises=KeyError,
-                                         reason="bug: open_pysph estimates the spacing from "
-                                                "the first file's 'rho' before checking it "
-                                                "is there (a bare KeyError)"),
                  id="rho-in-the-first-file"),
+    pytest.param(("wall", "rho"), r"tiny_00000\.hdf5: array 'wall' has no density 'rho'",
+                 id="rho-of-the-walls"),
     pytest.param(("wall", "m"), r"tiny_00000\.hdf5: array 'wall' has no mass 'm'", id="m"),
     pytest.param(("fluid", "v"), r"tiny_00000\.hdf5: fluid array 'fluid' has no stored "
                  "velocity", id="v"),

@@ -91,6 +91,8 @@ def open_history(path, chunks=None, *, format=None, **reader_options):
     context = current_options() if format is None and not reader_options else {}
     if isinstance(path, (str, os.PathLike)) and not any(c in os.fspath(path) for c in "*?[") \
             and not os.path.exists(path):
-        raise FileNotFoundError(f"{os.fspath(path)}: no such particle-history file")
+        # The wording of flowstruct's detection (solver.core.limits.regular_file), so that
+        # every command says one thing: other codes' output is read here too.
+        raise FileNotFoundError(f"{os.fspath(path)}: no such particle-output file")
     return open_any(path, format=format or context.get("format"), chunks=chunks,
                     context_options=context.get("options"), **reader_options)

@@ -138,9 +138,8 @@ def test_a_missing_file_or_an_empty_glob_is_named_in_one_line(tmp_path, capsys, 
     missing = tmp_path / "missing.nc"
     assert main([command, str(missing), *extra]) == 2
     err = capsys.readouterr().err
-    # pdf detects its inputs itself ("particle-output"); the others open the history.
-    assert err in (f"error: {missing}: no such particle-history file\n",
-                   f"error: {missing}: no such particle-output file\n")
+    # One wording whether the command detects its inputs itself (pdf) or opens the history.
+    assert err == f"error: {missing}: no such particle-output file\n"
     pattern = str(tmp_path / "none_*.nc")
     assert main([command, pattern, *extra]) == 2
     assert capsys.readouterr().err == f"error: {pattern}: no file matches this pattern\n"

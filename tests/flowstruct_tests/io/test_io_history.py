@@ -10,7 +10,7 @@ from flowstruct.io import errors
 
 
 def test_a_missing_file_is_named():
-    with pytest.raises(FileNotFoundError, match="no_such.nc: no such particle-history file"):
+    with pytest.raises(FileNotFoundError, match="no_such.nc: no such particle-output file"):
         open_history("no_such.nc")
 
 

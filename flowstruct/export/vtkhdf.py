@@ -14,8 +14,9 @@ The format (``/VTKHDF`` group, attributes ``Version`` and ``Type``; ``NumberOfPo
 ``Connectivity``, ``Offsets``, ``Types``, ``PointData/NAME`` concatenated over frames;
 ``Steps/Values``, ``PartOffsets``, ``NumberOfParts``, ``PointOffsets``, ``CellOffsets``,
 ``ConnectivityIdOffsets``, ``PointDataOffsets/NAME``) is VTK's VTKHDF specification
-(docs.vtk.org, *VTKHDF File Format*). ``tests/flowstruct_tests/export/test_vtk_lean.py`` reads it
-back with h5py against the VTU files.
+(docs.vtk.org, *VTKHDF File Format*). ``tests/flowstruct_tests/export/test_vtkhdf.py`` reads it
+back with h5py, every frame from its offsets; ``test_vtk_lean.py`` checks its steps hold
+what the export-vtk command's VTU files hold.
 """
 
 from __future__ import annotations

@@ -8,10 +8,12 @@ size, the last block's size and every compressed size, as VTK's own writer does)
 keep their dtype (float32 positions stay float32). :func:`write_pvd` writes the
 collection ParaView opens as one time series, of one or several parts per time.
 
-numpy, zlib and the standard library only. ``flowstruct.open_vtk_xml``
-(``flowstruct/readers/vtk_xml_file.py``), meshio and VTK's readers read these files
-(``tests/flowstruct_tests/export/test_vtk.py``, ``test_vtk_lean.py``). See
-``docs/guide/paraview.md``.
+numpy, zlib and the standard library only. flowstruct's own reader
+(:func:`flowstruct.io.readers.vtk_xml_file.read_vtk_xml`, behind ``flowstruct.open_vtk_xml``)
+and meshio read these files back (``tests/flowstruct_tests/export/test_vtu.py``; the
+export-vtk command's frames in ``test_vtk.py`` and ``test_vtk_lean.py``); a file of zero
+points (a frame every particle has left) reads back as empty arrays with flowstruct's
+reader (meshio 5.3 reads no file of zero cells). See ``docs/guide/paraview.md``.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Run by hand::
 
-    python benchmarks/lid_driven_cavity.py                     # Re = 100, nx = 20 25 30
+    python benchmarks/lid_driven_cavity.py                     # Re = 100, nx = 15 20 25
     python benchmarks/lid_driven_cavity.py --nx 25 50 --end-time 15
     python benchmarks/lid_driven_cavity.py --re 1000 --nx 50 100 --end-time 60
     python benchmarks/lid_driven_cavity.py --histories runs/   # keep (and reuse) the runs
@@ -11,9 +11,9 @@ For each resolution ``nx = L / dx`` it runs the bundled ``lid_driven_cavity`` sc
 (spacing ``1 / nx``, viscosity ``U L / Re``) to ``--end-time``, then takes the last frame:
 
 * **steady state**: the kinetic energy's relative change per unit time over the last
-  output interval, ``|E(t_n) - E(t_n-1)| / (E(t_n) (t_n - t_n-1))``, is reported beside
-  the criterion ``STEADY_RATE`` (1e-3 per unit time); a run that misses it is flagged
-  "not steady", and its errors hold the start-up transient too;
+  ``STEADY_WINDOW`` (2 L/U), the slope of a straight line fitted to ``E(t)`` there over
+  its mean, is reported beside the criterion ``STEADY_RATE`` (1e-3 per unit time); a run
+  that misses it is flagged "not steady", and its errors hold the start-up transient too;
 * **centreline profiles**: ``u(y)`` on ``x = 0.5`` and ``v(x)`` on ``y = 0.5`` at the
   abscissae of Ghia et al.'s Tables I and II, interpolated from the particles by
   :func:`flowstruct.velocity_gradient_at` (the first-order consistent, corrected
@@ -44,8 +44,10 @@ ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = ROOT / "tests" / "data" / "reference"
 U_TABLE = REFERENCE / "ghia_1982_table1_u_vertical_centreline.csv"
 V_TABLE = REFERENCE / "ghia_1982_table2_v_horizontal_centreline.csv"
-#: The steady-state criterion: relative kinetic-energy change per unit time [1/s].
+#: The steady-state criterion: relative kinetic-energy change per unit time [1/s], fitted
+#: over the last STEADY_WINDOW [s] of the run.
 STEADY_RATE = 1e-3
+STEADY_WINDOW = 2.0
 U_LID = 1.0  # the scene's lid speed [m/s]; L = 1 m
 
 
@@ -84,9 +86,12 @@ def kinetic_energy(ds) -> np.ndarray:
 
 
 def steady_rate(ds) -> float:
-    """Relative kinetic-energy change per unit time over the last output interval."""
+    """Relative kinetic-energy change per unit time over the run's last STEADY_WINDOW:
+    ``|dE/dt| / mean(E)`` of a straight line fitted there."""
     energy, t = kinetic_energy(ds), ds.time.values
-    return abs(energy[-1] - energy[-2]) / (energy[-1] * (t[-1] - t[-2]))
+    last = t >= t[-1] - STEADY_WINDOW - 1e-9
+    slope = np.polyfit(t[last], energy[last], 1)[0]
+    return abs(slope) / energy[last].mean()
 
 
 def centrelines(frame, re: int) -> dict:
@@ -99,8 +104,10 @@ def centrelines(frame, re: int) -> dict:
                              include_boundary=True).velocity.values[:, 0] / U_LID
     v = velocity_gradient_at(np.c_[x, np.full(len(x), 0.5)], frame,
                              include_boundary=True).velocity.values[:, 1] / U_LID
+    du, dv = np.abs(u - u_ref), np.abs(v - v_ref)
     return {"y": y, "u": u, "u_ref": u_ref, "x": x, "v": v, "v_ref": v_ref,
-            "u_err": np.max(np.abs(u - u_ref)), "v_err": np.max(np.abs(v - v_ref))}
+            "u_err": du.max(), "v_err": dv.max(), "u_at": y[du.argmax()],
+            "v_at": x[dv.argmax()]}
 
 
 def dense_centrelines(frame, n: int = 101) -> dict:
@@ -146,13 +153,13 @@ def report(nx: int, ds, points: dict) -> str:
     flag = "" if rate < STEADY_RATE else "  not steady"
     worst = max(points["u_err"], points["v_err"])
     return (f"{nx:>5} {ds.sizes['particle']:>9,} {float(ds.time.values[-1]):>6g} "
-            f"{rate:>10.2e} {points['u_err']:>9.2%} {points['v_err']:>9.2%} "
-            f"{worst:>9.2%}{flag}")
+            f"{rate:>10.2e} {points['u_err']:>9.2%} {points['u_at']:>7.4f} "
+            f"{points['v_err']:>9.2%} {points['v_at']:>7.4f} {worst:>9.2%}{flag}")
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--nx", type=int, nargs="+", default=[20, 25, 30])
+    parser.add_argument("--nx", type=int, nargs="+", default=[15, 20, 25])
     parser.add_argument("--re", type=int, default=100, choices=(100, 400, 1000))
     parser.add_argument("--end-time", type=float, default=10.0)
     parser.add_argument("--histories", type=Path, default=None,
@@ -174,8 +181,9 @@ def main():
             results[nx] = (points, dense_centrelines(frame))
             rows.append(report(nx, ds, points))
             ds.close()
-    print(f"{'nx':>5} {'particles':>9} {'t':>6} {'dE/dt / E':>10} {'max du':>9} "
-          f"{'max dv':>9} {'max':>9}   (errors: fraction of U_lid, Ghia's interior rows)")
+    print(f"{'nx':>5} {'particles':>9} {'t':>6} {'dE/dt / E':>10} {'max du':>9} {'at y':>7} "
+          f"{'max dv':>9} {'at x':>7} {'max':>9}   (errors: fraction of U_lid, Ghia's "
+          "interior rows)")
     print("\n".join(rows))
     figure(results, args.re, args.figure)
     print(f"# figure: {args.figure}")

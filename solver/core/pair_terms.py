@@ -64,6 +64,8 @@ from .physics import (
 from .schema import KIND_FLUID
 
 ANTISYMMETRIC, SYMMETRIC, GATHER_ONLY = "antisymmetric", "symmetric", "gather only"
+#: ``PairTerm.fluid_only`` of a term that acts only where ``b`` is not fluid (a wall).
+WALLS_ONLY = "walls only"
 CHANNELS = ("gradient", "velocity", "vector", "xsph", "rate")
 
 #: The members of a term's ``pair`` tuple, in order: the separation ``x_ab`` (``d2 = 0``
@@ -80,14 +82,14 @@ class PairTerm(NamedTuple):
     """One term of a sweep: its ``function`` (``term(sa, sb, pair, c, fields)``), the
     ``channel`` its value enters (:data:`CHANNELS`), its ``symmetry``, the ``switch``
     (``switch(c) -> bool``, None: always on) and whether it acts only when ``b`` is fluid
-    (``fluid_only``)."""
+    (``fluid_only`` True) or only when it is not (:data:`WALLS_ONLY`)."""
 
     name: str
     function: object
     channel: str
     symmetry: str
     switch: object
-    fluid_only: bool
+    fluid_only: bool | str
 
 
 class Coefficients(NamedTuple):
@@ -266,6 +268,17 @@ def morris_viscosity_value(sa, sb, pair, c, fields):
 
 
 @sph_function(inline=True)
+def wall_no_slip_value(sa, sb, pair, c, fields):
+    """No-slip at a wall neighbour ``b``: Morris's term once more, so that the wall's pair
+    sums ``2 v_ab = v_a - (2 v_b - v_a)``, the viscous term against the mirrored ghost
+    velocity ``2 v_w - v_a`` (Morris, Fox & Zhu 1997's mirror with equal distances; the
+    pairwise form of Adami, Hu & Adams 2012's ``2 v_w - v~``). With the wall's own velocity
+    alone the wall holds the fluid's shear at about half a spacing's slip (docs/method.md
+    §1, "Walls")."""
+    return morris_viscosity_value(sa, sb, pair, c, fields)
+
+
+@sph_function(inline=True)
 def xsph_value(sa, sb, pair, c, fields):
     """XSPH (26): ``W_ab / rho_ab`` in front of ``-eps m_b v_ab``
     (:func:`solver.core.physics.xsph_pair`)."""
@@ -356,6 +369,8 @@ monaghan_av = PairTerm("monaghan_av", monaghan_av_value, "gradient", ANTISYMMETR
                        monaghan_on, False)
 morris_viscosity = PairTerm("morris_viscosity", morris_viscosity_value, "velocity",
                             ANTISYMMETRIC, morris_on, False)
+wall_no_slip = PairTerm("wall_no_slip", wall_no_slip_value, "velocity", ANTISYMMETRIC,
+                        morris_on, WALLS_ONLY)
 xsph = PairTerm("xsph", xsph_value, "xsph", ANTISYMMETRIC, xsph_on, True)
 continuity = PairTerm("continuity", continuity_value, "rate", SYMMETRIC, rate_on, False)
 delta_diffusion = PairTerm("delta_diffusion", delta_diffusion_value, "rate", SYMMETRIC,
@@ -375,9 +390,10 @@ PAPER = (pressure, monaghan_av, morris_viscosity, xsph)
 DELTA_RATE = (continuity, delta_diffusion)
 #: The "delta" scheme's sweep: the paper's terms and the carried density's rate.
 DELTA = PAPER + DELTA_RATE
-#: The "corrected" scheme (Negi & Ramachandran 2022): gather only.
-CORRECTED = (cut_support_pressure, corrected_pressure, monaghan_av, morris_viscosity, xsph,
-             corrected_continuity, delta_diffusion)
+#: The "corrected" scheme (Negi & Ramachandran 2022), with the mirrored no-slip wall
+#: velocity: gather only.
+CORRECTED = (cut_support_pressure, corrected_pressure, monaghan_av, morris_viscosity,
+             wall_no_slip, xsph, corrected_continuity, delta_diffusion)
 #: A scheme no scene selects yet: the paper's terms with Antuono's full delta-SPH
 #: diffusion, which reads the renormalised density gradient (``fields.grad_rho``).
 DELTA_ANTUONO = PAPER + (continuity, antuono_diffusion)

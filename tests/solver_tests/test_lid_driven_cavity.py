@@ -97,6 +97,21 @@ def test_the_lid_drives_the_fluid_on_the_cpu():
     np.testing.assert_array_equal(still, 0.0)
 
 
+def test_the_corrected_scheme_pulls_against_the_mirrored_ghost_velocity():
+    """One step from rest: the lid's viscous pull on the top row is Morris's term against
+    the ghost velocity ``2 U - v_a`` (pair_terms.wall_no_slip) in the corrected scheme,
+    against the lid's own ``U`` in the paper's: twice as strong (to the 2% by which the
+    paper's Morris regularisation, 0.01 h^2 against 1e-4 h^2, weakens the nearest pairs)."""
+    pulls = {}
+    for scheme in ("corrected", "paper"):
+        x, v, kind = step_cavity("cpu", dict(TINY, **{"numerics.scheme": scheme,
+                                                     "numerics.dt": 1e-4}), steps=1)
+        # the middle columns of the top row: clear of the corners' pressure
+        top = (kind == KIND_FLUID) & (x[:, 1] > 1.0 - 0.125) & (np.abs(x[:, 0] - 0.5) < 0.3)
+        pulls[scheme] = v[top, 0].mean()
+    assert 1.9 < pulls["corrected"] / pulls["paper"] < 2.1
+
+
 @pytest.mark.slow
 def test_the_lid_drives_the_fluid_under_the_cuda_simulator(tmp_path):
     """Slow: the simulator's start-up and initialisation alone take a minute or more on a

@@ -158,6 +158,11 @@ class Numerics:
     XSPH, docs/method.md §1), ``"delta"`` (continuity density with delta-SPH density
     diffusion) or ``"corrected"`` (kernel-gradient-corrected operators with
     Taylor-corrected shifting).
+    ``cfl``, ``force_factor`` and ``viscous_factor`` scale the three limits of the adaptive
+    time step (docs/method.md §1, "Time step"): ``cfl`` = ``force_factor`` = 0.5, the largest
+    of the speed-accuracy ladder (0.25-0.5, benchmarks/speed_accuracy_timestep.py) at which
+    the dam break's front and column height against Martin & Moyce and Taylor-Green's decay
+    stay at the errors of 0.25 under every scheme, in half the steps (0.25 until 2026-12).
     ``gravity_ramp_time`` > 0 switches gravity on smoothly, ``g (1 - cos(pi t / t_r)) / 2``
     for ``t < t_r``, from water at rest and uncompressed (docs/method.md §1, "Starting
     still water"); its blocks then start at ``pressure = "zero"``.
@@ -168,8 +173,8 @@ class Numerics:
     xsph_eps: float = key("a number >= 0 (XSPH epsilon)", non_negative, default=0.5)
     shifting: float = key("a number >= 0 (particle shifting coefficient A)", non_negative,
                           default=0.0)
-    cfl: float = key("a number in (0, 1] (CFL factor)", lambda v: 0 < v <= 1, default=0.25)
-    force_factor: float = key("a number > 0 (force time-step factor)", positive, default=0.25)
+    cfl: float = key("a number in (0, 1] (CFL factor)", lambda v: 0 < v <= 1, default=0.5)
+    force_factor: float = key("a number > 0 (force time-step factor)", positive, default=0.5)
     viscous_factor: float = key("a number > 0 (viscous time-step factor)", positive,
                                 default=0.125)
     dt: float | None = key("a number > 0 (fixed time step [s])", positive, default=None)

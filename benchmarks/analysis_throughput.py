@@ -136,6 +136,11 @@ def one_run(n_target, threads, repeat):
     }))
 
 
+#: Pair evaluations per second that 2 cores of the development machine allow (issue 29):
+#: the yardstick the pair rates are printed against.
+PAIR_LIMIT = 1e9
+
+
 def pynbody_run(python, size, threads, repeat):
     """benchmarks/pynbody_vgt.py in a pynbody venv's python: its JSON line, as a dict."""
     script = os.path.join(os.path.dirname(os.path.abspath(__file__)), "pynbody_vgt.py")
@@ -183,7 +188,10 @@ def main():
               f"{s['classify']:.2f} s")
         print(f"   whole chain (corrected -> smooth -> normalise -> invariants -> classes): "
               f"{s['chain']:.2f} s; the first frame of a fresh process: "
-              f"{s['first_chain']:.2f} s")
+              f"{s['first_chain']:.2f} s ({s['first_chain'] / s['chain']:.2f}x the next)")
+        print(f"   pair rates against the ~{PAIR_LIMIT:.0e} pairs/s of these 2 cores: VGT "
+              f"corrected (search included) {p['vgt_corrected'] / PAIR_LIMIT:.1%}, smoothing "
+              f"{p['smooth'] / PAIR_LIMIT:.1%}")
         if args.pynbody:
             b = pynbody_run(args.pynbody, size, args.threads, args.repeat)
             bs, nb = b["seconds"], b["seconds"]["numba"]

@@ -126,7 +126,11 @@ def _neighbours(position, kind, volume, geometry, cache=None, sweep=None):
 
     def build(spare):
         ran.append(sweep is not None)
-        found = _search(position.copy(), kind.copy(), absent, geometry, spare, sweep)
+        # Absent particles are moved and retyped in the arrays given: copies then, so
+        # that the caller's stay as they were (without any, nothing is written).
+        mine = absent.any()
+        found = _search(position.copy() if mine else position, kind.copy() if mine else kind,
+                        absent, geometry, spare, sweep)
         return found, found.nbr
 
     found = (NEIGHBOUR_CACHE if cache is None else cache).get_or_build(key, build)
@@ -195,10 +199,13 @@ def _sort(position, kind, absent, geometry):
     support) and sort them by cell, once: the sorted particles' cells are the binned ones
     gathered, so the search does not bin them again."""
     k = KernelConstants(geometry["kernel"], geometry["h"], geometry["dimension"])
-    kind[absent] = _ABSENT
-    present = position[~absent] if absent.any() else position
+    some = absent.any()  # written only then: without, the arrays may be read-only
+    if some:
+        kind[absent] = _ABSENT
+    present = position[~absent] if some else position
     lower, upper = grid_bounds(present, geometry, k.support)
-    position[absent] = lower  # anywhere inside the grid; they take part in nothing
+    if some:
+        position[absent] = lower  # anywhere inside the grid; they take part in nothing
     position = wrap_into_period(position, lower, upper - lower, geometry["periodic"])
     grid = make_grid(lower, upper, geometry["periodic"], k.support)
     # Work in cell order: a solver history is stored by particle id, which scatters in

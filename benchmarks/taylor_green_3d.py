@@ -27,11 +27,17 @@ It runs the bundled ``taylor_green_3d`` scene (spacing ``2 pi / nx``; ``U = L = 
   Chong, Perry & Cantwell 1990: stable focus/stretching ``Delta > 0, R < 0``, unstable
   focus/compressing ``Delta > 0, R > 0``, stable node/saddle/saddle ``Delta < 0, R < 0``,
   unstable node/saddle/saddle ``Delta < 0, R > 0``), with the share of samples near each
-  branch of Delta = 0 (the Vieillefosse tail lies along the right one, R > 0).
+  branch of Delta = 0 (the Vieillefosse tail lies along the right one, R > 0);
+* **the mean flow in the Q-R plane**: the mean (dR/dt, dQ/dt) of the particles in each
+  quadrant, following each particle from the frame before the peak to the one after
+  (:func:`qr_drift`; coarse: the output interval, 0.5, is longer than the Kolmogorov
+  time of the DNS, ~0.2).
 
 The DNS of isotropic turbulence (Ooi, Martin, Soria & Chong 1999, J. Fluid Mech. 381,
 141-174) gives the "teardrop": most samples in the stable-focus/stretching and the
-unstable-node/saddle/saddle sectors, the PDF elongated along the right Delta = 0 branch.
+unstable-node/saddle/saddle sectors, the PDF elongated along the right Delta = 0 branch,
+and a mean flow that turns clockwise about the origin (SFS -> UFC -> the right branch ->
+SN/S/S).
 
 One figure (``--figure``): -dE/dt against t for SPH (both estimates) and the DNS, and the
 Q-R PDF with the Delta = 0 curve. The measured results are in docs/validation.md ("3D
@@ -115,6 +121,26 @@ def quadrant_fractions(inv):
                                  ("branch", by_branch))} | {"samples": int(q.size)}
 
 
+def qr_drift(ds, k):
+    """The mean Lagrangian velocity (dR/dt, dQ/dt) of the normalised invariants in each
+    quadrant of the signs of Q and R at frame ``k``: central differences over frames
+    ``k - 1`` and ``k + 1`` following each particle (the history keeps its order). The
+    teardrop's mean flow turns clockwise in the (R, Q) plane (Ooi et al. 1999): rightward
+    where Q > 0, leftward where Q < 0."""
+    k = min(max(k, 1), ds.sizes["time"] - 2)
+    inv = [qr_frame(ds, j)[1] for j in (k - 1, k, k + 1)]
+    dt = float(ds.time[k + 1] - ds.time[k - 1])
+    q, r = inv[1]["Q"].values, inv[1]["R"].values
+    dq = (inv[2]["Q"].values - inv[0]["Q"].values) / dt
+    dr = (inv[2]["R"].values - inv[0]["R"].values) / dt
+    ok = np.isfinite(q) & np.isfinite(r) & np.isfinite(dq) & np.isfinite(dr)
+    drift = {}
+    for name, mask in (("Q>0 R<0", (q > 0) & (r < 0)), ("Q>0 R>0", (q > 0) & (r > 0)),
+                       ("Q<0 R>0", (q < 0) & (r > 0)), ("Q<0 R<0", (q < 0) & (r < 0))):
+        drift[name] = (float(np.mean(dr[ok & mask])), float(np.mean(dq[ok & mask])))
+    return drift
+
+
 def run_scene(nx, end_time, out, threads):
     """Run ``taylor_green_3d`` at ``nx`` particles a side to ``end_time`` into ``out``."""
     scene = solver.load_scene("taylor_green_3d", spacing=2 * math.pi / nx, end_time=end_time)
@@ -135,7 +161,8 @@ def report(label, ds):
           f"(DNS {np.interp(t[-1], dns_t, _):.5f})")
     print(f"{label}: -dE/dt peak {height:.5f} at t = {when:.2f}; DNS {dns_peak:.5f} at "
           f"{dns_time:.2f}: height error {height / dns_peak - 1:+.1%}, time error "
-          f"{when - dns_time:+.2f}")
+          f"{when - dns_time:+.2f}" + (" (the last frame: the run ends before its peak)"
+                                       if when >= t[-1] else ""))
     b_height, b_when = peak(t, budget)
     print(f"{label}: budget dissipation peak {b_height:.5f} at t = {b_when:.2f}")
     k = int(np.argmin(np.abs(t - when)))
@@ -146,6 +173,9 @@ def report(label, ds):
           f"median |tr A|/|A| = {np.nanmedian(trace):.3f})")
     for group, shares in fractions.items():
         print(f"{label}:   {group:>8}: " + ", ".join(f"{n} {v:.3f}" for n, v in shares.items()))
+    drift = qr_drift(ds, k)
+    print(f"{label}:    drift: " + ", ".join(f"{n} (dR/dt {a:+.3f}, dQ/dt {b:+.3f})"
+                                              for n, (a, b) in drift.items()))
     return t, rate, budget, inv, float(t[k])
 
 
@@ -171,7 +201,7 @@ def figure(path, curves, pdf_of):
     ax.legend(fontsize=8)
     ax.set_title("3D Taylor-Green vortex, Re = 1600")
     label, inv, when = pdf_of
-    pdf = qr_pdf(inv, bins=60)
+    pdf = qr_pdf(inv, bins=30)  # a few thousand particles: coarse bins
     plot_qr_pdf(pdf, ax=ax_qr, colorbar=True)
     ax_qr.set_xlabel("$R$ of the normalised VGT [-]")
     ax_qr.set_ylabel("$Q$ of the normalised VGT [-]")

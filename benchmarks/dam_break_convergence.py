@@ -20,7 +20,9 @@ stated in; and for each run the largest miss against Martin & Moyce: the front a
 their Table 2, the height against their Table 6 (both in tests/data/reference/; Table 6's
 tau = t sqrt(g/a) is T / sqrt 2). ``--set KEY=VALUE`` changes the scene for every run.
 
-Measured (2026-12-24, 2 threads, load ~1-2 from a second run beside; to T = 3, before the
+Measured at cfl = force_factor = 0.25, the defaults then (0.5 since issue 29: the
+speed-accuracy ladder in docs/method.md §1, "Time step", found the same errors) (2026-12-24,
+2 threads, load ~1-2 from a second run beside; to T = 3, before the
 surge reaches the far wall), ``--set numerics.alpha=...``:
 
 | scheme, alpha | front, a/40 vs a/80 | height, a/40 vs a/80 | a/80: front / height vs M&M | a/80 run |

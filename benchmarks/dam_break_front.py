@@ -17,7 +17,8 @@ It also prints the residual column height at the back wall against their Table 6
 (``max |dH|`` in units of 2a, over the table's times the run reached, tau <= 2.4).
 ``--set KEY=VALUE`` changes the scene for every run.
 
-Measured at alpha = 0.1, the scenes' value then (2026-12-24, 2 threads, load ~1.5, this
+Measured at alpha = 0.1, the scenes' value then, and cfl = force_factor = 0.25, the
+defaults then (2026-12-24, 2 threads, load ~1.5, this
 script's runs alone; the same numbers in a second run, wall times within 20% for the short
 2D runs):
 
@@ -94,6 +95,8 @@ def height_miss(t, H, table) -> float:
     the largest |H - H_MM| over the table's times the run reached (tau = t sqrt(g / a))."""
     tau = np.asarray(t) * math.sqrt(G / A)
     reached = table["tau"] <= tau[-1]
+    if not reached.any():
+        return math.nan
     return float(np.abs(np.interp(table["tau"][reached], tau, H) - table["H"][reached]).max())
 
 

@@ -36,10 +36,12 @@ QUICK = {
 }
 
 #: Solver knobs varied one at a time, around the scene's own values (None: the scene's).
+#: ``cfl`` 0.25 is the previous default, half the step of today's 0.5 (docs/method.md §1,
+#: "Time step"; benchmarks/speed_accuracy_timestep.py is the whole ladder).
 SOLVER_KNOBS = {"neighbours": [32, 48], "kernel": ["cubic_spline"], "precision": ["float32"],
-                "cfl": [0.4], "c_s_factor": [1.5]}
+                "cfl": [0.25], "c_s_factor": [1.5]}
 QUICK_SOLVER_KNOBS = {"neighbours": [32], "kernel": ["cubic_spline"], "precision": ["float32"],
-                      "cfl": [0.4], "c_s_factor": [1.5]}
+                      "cfl": [0.25], "c_s_factor": [1.5]}
 #: The scenes' own c_s, so that c_s can be scaled (the scenes choose c_s >= 10 U).
 SCENE_C_S = {"taylor_green_2d": 10.0, "dam_break_2d": 63.0, "still_water_2d": 31.3}
 #: Each solver case's base ``numerics.scheme`` (the scene's declared one), set explicitly in

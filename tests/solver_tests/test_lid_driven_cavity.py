@@ -142,11 +142,11 @@ def test_the_lid_drives_the_fluid_under_the_cuda_simulator(tmp_path):
 @pytest.mark.slow
 def test_centreline_velocities_approach_ghia_at_re_100(tmp_path):
     """nx = 20 to t = 10: the ladder's coarsest rung (docs/validation.md, "Lid-driven
-    cavity"): within 20% of U_lid of Ghia's Tables I and II everywhere inside."""
+    cavity"; measured 5.7%): within 7% of U_lid of Ghia's Tables I and II everywhere inside."""
     sys.path.insert(0, str(REPO / "benchmarks"))
     import lid_driven_cavity as ldc
     from flowstruct import open_history
 
     ds = open_history(ldc.run_history(20, 100, 10.0, tmp_path, threads=2))
     points = ldc.centrelines(ds.isel(time=-1).load(), 100)
-    assert max(points["u_err"], points["v_err"]) < 0.20
+    assert max(points["u_err"], points["v_err"]) < 0.07

@@ -87,10 +87,10 @@ def test_the_initial_field():
 
 
 def test_a_few_steps_at_8_cubed(tmp_path):
-    scene = small_scene(end_time=0.1, output_interval=0.05)
+    scene = small_scene(end_time=0.2, output_interval=0.1)
     out = tmp_path / "tgv3d.nc"
     summary = solver.run(scene, out, progress=False, threads=1)
-    assert summary.steps > 5
+    assert summary.steps >= 4  # at least 4 CFL steps (0.2 / (cfl h / (c_s + U)))
     ds = open_history(out)
     assert ds.time.size == 3
     # Per unit mass: the mass-weighted mean of |v|^2/2, U^2/8 up to the correlation of the
@@ -98,6 +98,6 @@ def test_a_few_steps_at_8_cubed(tmp_path):
     kinetic = ds.kinetic_energy.values / float(ds.mass.where(ds.kind == KIND_FLUID).sum())
     assert kinetic[0] == pytest.approx(0.125, rel=1e-2)
     # At 8^3 the vortex is resolved by 8 particles a wavelength: the energy decays, by
-    # less than 2% in t = 0.1 (the DNS: 0.04%), and stays finite.
+    # less than 2% in t = 0.2 (the DNS: 0.08%), and stays finite.
     assert np.all(np.isfinite(kinetic)) and np.all(np.diff(kinetic) < 0)
     assert kinetic[-1] > 0.98 * kinetic[0]

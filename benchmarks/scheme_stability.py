@@ -33,6 +33,17 @@ every factor and in float32 under paper and delta (at alpha 0.1, and again at th
 alpha = 0.01: ``--schemes paper delta --end-time 0.8 --nx 25``, load 1.4); the corrected
 scheme's stops at cfl 0.1, 0.25, 0.75 (its density falls to 0.45, 0.05, 0.34 rho0) and 1
 and in float32 (a particle leaves the domain at t = 0.77 s), and runs at 0.5. The README's table has the errors.
+
+Again with the defaults of issue 29 (cfl = force_factor = 0.5; 2026-12-25, ``--nx 25 --cfl
+0.5 0.75 1 --with-force-factor --end-time 0.8 --threads 1``, load 12-20): no run crashed.
+Paper: Taylor-Green stable at 0.5 (and at c_s = 10 and 20 U, and in float32), stopped at
+0.75 and 1 (density guard at t = 0.2: rho/rho0 - 1 = 0.39 and 1.19); the dam break stable
+at every factor and in float32. Delta: stable everywhere, both cases. Corrected:
+Taylor-Green stable at every factor (max-speed error 0.55% / 0.26% / 2.4% at 0.5 / 0.75 /
+1); its dam break stops at t = 0.6 s at every factor (density 0.20-0.22 rho0 after the
+far-wall impact, as the 2D ladder's a/dx 20 runs stop at every factor from 0.25 up:
+docs/method.md §1, "Time step"; the dam-break scenes take the paper scheme). So 0.5 keeps
+a margin of 1.5x below the first factor that stops a stable scheme.
 """
 
 from __future__ import annotations

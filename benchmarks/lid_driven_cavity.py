@@ -2,7 +2,7 @@
 
 Run by hand::
 
-    python benchmarks/lid_driven_cavity.py                     # Re = 100, nx = 15 20 25
+    python benchmarks/lid_driven_cavity.py                     # Re = 100, nx = 15 .. 35
     python benchmarks/lid_driven_cavity.py --nx 25 50 --end-time 15
     python benchmarks/lid_driven_cavity.py --re 1000 --nx 50 100 --end-time 60
     python benchmarks/lid_driven_cavity.py --histories runs/   # keep (and reuse) the runs
@@ -24,7 +24,11 @@ For each resolution ``nx = L / dx`` it runs the bundled ``lid_driven_cavity`` sc
   itself), as a fraction of the lid speed; the issue's target at Re = 100 is 2%.
 
 One figure (``--figure``) shows the two profiles per resolution with Ghia's points.
-The results are in docs/validation.md ("Lid-driven cavity").
+The results are in docs/validation.md ("Lid-driven cavity"). Measured 2026-12-25 (2
+threads, shared 2-core machine at load 7-20), Re = 100, t = 10, largest error of U:
+
+    nx      15      20     25     30     35
+    error   10.5%   5.7%   3.6%   1.79%  1.58%     (nx 30 and 35: within the 2% target)
 """
 
 from __future__ import annotations
@@ -159,7 +163,7 @@ def report(nx: int, ds, points: dict) -> str:
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--nx", type=int, nargs="+", default=[15, 20, 25])
+    parser.add_argument("--nx", type=int, nargs="+", default=[15, 20, 25, 30, 35])
     parser.add_argument("--re", type=int, default=100, choices=(100, 400, 1000))
     parser.add_argument("--end-time", type=float, default=10.0)
     parser.add_argument("--histories", type=Path, default=None,

@@ -50,7 +50,9 @@ records. The backend holds the particle arrays; the stepper reads them from it
 (``stepper.position`` is ``stepper.ops.position``).
 
 The time step is ``min(cfl h / (c_s + |v|max), force_factor sqrt(h / |a|max),
-viscous_factor h^2 / nu)`` (Monaghan 1992; Morris et al. 1997), or the scene's fixed ``dt``,
+viscous_factor h^2 / nu)`` (Monaghan 1992; Morris et al. 1997), and with Fickian particle
+shifting of coefficient A at most ``0.25 h / (A |v|max)`` (:data:`SHIFT_DIFFUSION_NUMBER`),
+or the scene's fixed ``dt``,
 which is refused once its Courant number ``dt (c_s + |v|max) / h`` exceeds one.
 """
 
@@ -81,6 +83,12 @@ CORRECTED_ETA2 = 1e-4
 #: The longest shift of one step in the "corrected" scheme, in units of h: a particle
 #: squeezed against another must not jump past it.
 SHIFT_CAP = 0.1
+
+#: The Fickian shift (paper and delta schemes) is a diffusion of the positions with
+#: coefficient ``A h |v|max``; its explicit step is stable while ``A |v|max dt / h`` stays
+#: below about this (docs/method.md §1, "Time step": Taylor-Green at nx 50 kept its error
+#: at 0.27, doubled it at 0.36 and blew up at 0.41).
+SHIFT_DIFFUSION_NUMBER = 0.25
 
 #: Attributes read through the stepper from its backend (stepper name -> backend name):
 #: the particle state (``stepper.position`` is ``stepper.ops.position``, a host or a device
@@ -435,15 +443,19 @@ class Stepper:
 
     # ---- time step ----------------------------------------------------------------------------
     def dt_limits(self) -> dict[str, float]:
-        """Each limit of the adaptive step, ``{"cfl", "force", "viscous"}`` [s] (module
-        docstring; docs/method.md §1, "Time step"): ``inf`` where a limit does not apply
-        (no acceleration yet, no viscosity). The smallest binds."""
+        """Each limit of the adaptive step, ``{"cfl", "force", "viscous", "shifting"}`` [s]
+        (module docstring; docs/method.md §1, "Time step"): ``inf`` where a limit does not
+        apply (no acceleration yet, no viscosity, no Fickian shifting: the corrected
+        scheme caps its shift instead, :data:`SHIFT_CAP`). The smallest binds."""
         nm, fl, h = self.scene.numerics, self.scene.fluid, self.kernel.h
+        fickian = self.shifting and not self.corrected and self.vmax > 0.0
         return {"cfl": nm.cfl * h / (fl.c_s + self.vmax),
                 "force": (nm.force_factor * math.sqrt(h / self.amax) if self.amax > 0.0
                           else math.inf),
                 "viscous": (nm.viscous_factor * h * h / fl.viscosity if fl.viscosity > 0.0
-                            else math.inf)}
+                            else math.inf),
+                "shifting": (SHIFT_DIFFUSION_NUMBER * h / (nm.shifting * self.vmax)
+                             if fickian else math.inf)}
 
     def stable_dt(self) -> float:
         """The adaptive step: the smallest of :meth:`dt_limits`."""

@@ -84,13 +84,31 @@ def test_stable_dt_without_acceleration_or_viscosity_is_the_cfl_limit():
     nm, h = stepper.scene.numerics, stepper.kernel.h
     assert stepper.stable_dt() == nm.cfl * h / (stepper.scene.fluid.c_s + 2.0)
     assert stepper.dt_limits() == {"cfl": stepper.stable_dt(), "force": math.inf,
-                                   "viscous": math.inf}
+                                   "viscous": math.inf, "shifting": math.inf}
 
 
 def test_dt_limits_name_each_limit():
     stepper = stepper_of()
     stepper.vmax, stepper.amax = 3.0, 40.0
-    assert stepper.dt_limits() == dict(zip(("cfl", "force", "viscous"), limits(stepper)))
+    # The scene's corrected scheme caps its shift: no shifting limit.
+    assert stepper.dt_limits() == dict(zip(("cfl", "force", "viscous", "shifting"),
+                                           (*limits(stepper), math.inf)))
+
+
+def test_fickian_shifting_limits_the_step():
+    """Under the paper scheme the shift A h |v| dt grad C is an explicit diffusion: the
+    step is at most SHIFT_DIFFUSION_NUMBER h / (A |v|max) (docs/method.md §1, "Time
+    step"); at A = 10, |v| = 1 it is below the CFL limit at cfl 0.5 and sets the step."""
+    from solver.integrator import SHIFT_DIFFUSION_NUMBER
+
+    stepper = stepper_of(overrides=dict(TINY, **{"numerics.scheme": "paper",
+                                                 "numerics.shifting": 10.0}))
+    stepper.vmax, stepper.amax = 1.0, 0.0
+    h = stepper.kernel.h
+    expected = SHIFT_DIFFUSION_NUMBER * h / (10.0 * 1.0)
+    assert stepper.dt_limits()["shifting"] == expected
+    assert stepper.dt_limits()["cfl"] > 1.5 * expected
+    assert stepper.stable_dt() == expected
 
 
 @pytest.mark.parametrize(("remaining", "fraction"),

@@ -72,6 +72,10 @@ CASES = {
                                                 "numerics.scheme": "corrected"}, 2),
     "taylor_green_2d_corrected": ("taylor_green_2d", {"spacing": 0.125, "neighbours": 16,
                                                       "numerics.scheme": "corrected"}, 2),
+    # A moving wall face (the lid) with laminar viscosity: the corrected scheme's no-slip
+    # ghost velocity against the walls (pair_terms.wall_no_slip), no gravity.
+    "lid_driven_cavity_corrected": ("lid_driven_cavity", {"spacing": 0.125, "neighbours": 16,
+                                                          "wall.0.layers": 2}, 2),
     # 3D: walls on five faces, gravity.
     "still_water_3d": ("still_water_3d", {"spacing": 0.125, "neighbours": 55,
                                           "wall.0.layers": 1,

@@ -61,7 +61,7 @@ def assert_round_off_equal(gpu, cpu, name):
 #: solver.run instead, see RUN_OVERRIDES).
 STEPPER_CASES = ["dam_break_2d", "taylor_green_2d_float32", "dam_break_2d_delta",
                  "taylor_green_2d_delta", "dam_break_2d_corrected",
-                 "taylor_green_2d_corrected"] + (
+                 "taylor_green_2d_corrected", "lid_driven_cavity_corrected"] + (
     ["taylor_green_2d_tracers"] if HAS_ADD_PARTICLES else [])
 
 #: Taylor-Green through solver.run: fixed dt, two steps, frames at 0, dt and 2 dt.

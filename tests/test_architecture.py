@@ -8,7 +8,11 @@
 - no import cycle among the two packages' modules, counting the imports inside functions too
   (a cycle broken only by a deferred import is still two modules that need each other);
 - the backends (``solver.backends``) import only the core and each other: nothing runs back
-  up into the stepper, the runner or the scene.
+  up into the stepper, the runner or the scene;
+- nothing is compiled with ``fastmath`` (a compiled primitive's bits must not depend on its
+  first caller);
+- tests mirror the modules: every module has a test file of its name, and no two test files
+  share one.
 """
 
 import ast
@@ -274,3 +278,28 @@ def test_the_fastmath_check_finds_one(tmp_path):
     planted.write_text("import numba\n\n\n@numba.njit(fastmath={'contract'})\ndef f(x):\n"
                        "    return x\n")
     assert list(fastmath_uses(planted)) == [4]
+
+
+def mirror_names(module):
+    """The test file names that mirror ``module``: ``test_<stem>.py`` or, where two modules
+    share a stem, ``test_<parent>_<stem>.py`` (a leading underscore dropped)."""
+    stem = module.stem.lstrip("_")
+    return {f"test_{stem}.py", f"test_{module.parent.name}_{stem}.py"}
+
+
+def test_every_module_has_a_test_file_of_its_name():
+    """Tests mirror the modules: each module of both packages (``__main__`` aside, a
+    two-line entry point the CLI tests run) has a test file named after it, so a reader
+    finds a module's tests, and a new module without tests shows here."""
+    tests = {path.name for path in (ROOT / "tests").rglob("test_*.py")}
+    missing = [str(path.relative_to(ROOT)) for path in sources("solver") + sources("flowstruct")
+               if path.name not in ("__init__.py", "__main__.py")
+               and not mirror_names(path) & tests]
+    assert not missing, f"modules without a test file of their name: {missing}"
+
+
+def test_mirror_names():
+    assert mirror_names(Path("flowstruct/io/readers/_common.py")) == {
+        "test_common.py", "test_readers_common.py"}
+    assert mirror_names(Path("solver/backends/cuda_kernels.py")) == {
+        "test_cuda_kernels.py", "test_backends_cuda_kernels.py"}

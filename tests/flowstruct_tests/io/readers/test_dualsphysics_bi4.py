@@ -35,26 +35,10 @@ from flowstruct.io.readers.dualsphysics_bi4 import (_kernel_from_run_out, _kerne
 DATA = Path(__file__).resolve().parents[3] / "data"
 sys.path.insert(0, str(DATA))
 import make_dualsphysics_bi4 as bi4w  # noqa: E402
+from test_bi4 import _hand_array, _hand_value  # noqa: E402  (the bytes decoded by hand)
 
 RUN = DATA / "dualsphysics_bi4"
 PART0 = RUN / "data" / "Part_0000.bi4"
-
-
-def _hand_value(raw, name, fmt):
-    """A value of the root item found by its bytes: uint32 len, name, int32 type, value."""
-    key = struct.pack("<I", len(name)) + name.encode()
-    at = raw.index(key) + len(key)
-    (code,) = struct.unpack_from("<i", raw, at)
-    return code, struct.unpack_from("<" + fmt, raw, at + 4)[0]
-
-
-def _hand_array(raw, name, dtype, width):
-    """An array found by its bytes: "\\nARRAY", name, hide, type, count, size, data."""
-    key = struct.pack("<I", 6) + b"\nARRAY" + struct.pack("<I", len(name)) + name.encode()
-    at = raw.index(key) + len(key)
-    _, code, count, size = struct.unpack_from("<iiII", raw, at)
-    data = np.frombuffer(raw, dtype=dtype, count=count * width, offset=at + 16)
-    return code, count, size, data.reshape(count, width) if width > 1 else data
 
 
 def test_real_run_opens_with_the_files_numbers_and_the_hydrostatic_start():

@@ -74,7 +74,8 @@ RUN_OVERRIDES = {"spacing": 0.125, "neighbours": 16, "numerics.dt": 1e-3, "end_t
 ESCAPE_OVERRIDES = {"spacing": 0.125, "neighbours": 16, "domain.periodic": [False, False],
                     "numerics.scheme": "paper",
                     "block.0.velocity_field": "uniform", "block.0.velocity": [100.0, 0.0],
-                    "block.0.pressure": "zero", "end_time": 1.0, "output_interval": 1.0}
+                    "block.0.pressure": "zero", "end_time": 1.0, "output_interval": 1.0,
+                    "numerics.shifting": 0.0}  # the CFL limit, not the shifting one, sets dt
 
 
 def escape_message(backend):

@@ -1,6 +1,7 @@
 """The command line as a user meets it: scenes, run, overrides, summary JSON, bad input."""
 
 import json
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -220,6 +221,10 @@ def test_importing_flowstruct_in_a_program_keeps_pythons_ctrl_c():
     code = ("import signal, flowstruct, xarray as xr; "
             "assert signal.getsignal(signal.SIGINT) is signal.default_int_handler; "
             "assert hasattr(xr.Dataset(), 'flowstruct')")
+    # Started as from a shell, with Ctrl-C's default action: an ignored SIGINT is inherited
+    # across exec, and Python then installs no handler (a test before this one in the same
+    # worker process left SIGINT ignored once, in CI's clean clone on 2026-12-25).
     out = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True,
-                         text=True, timeout=300)
+                         text=True, timeout=300,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     assert out.returncode == 0, out.stderr
